@@ -1,0 +1,5 @@
+import sys
+
+from imusim.cli import main
+
+sys.exit(main())

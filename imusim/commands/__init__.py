@@ -1,0 +1,1 @@
+"""Sub-commands of ``imu-testbench``: one module each (see :mod:`imusim.cli`)."""

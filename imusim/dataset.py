@@ -1,0 +1,222 @@
+"""A generated dataset on disk: ``NAME.txt`` (Razor), ``NAME.truth.csv``, ``NAME.json``.
+
+Written atomically and in chunks: the two data files grow as ``.NAME.*.partial`` files in the
+target folder and are renamed into place by :meth:`DatasetWriter.finish`, which writes the JSON
+metadata (with each file's sha256) last. A run killed mid-way therefore leaves only ``.partial``
+files and no ``NAME.json``: nothing that looks complete. An existing dataset is never overwritten
+unless ``force`` is given. :func:`verify_dir` checks the recorded sha256s.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from imusim.errors import UserError
+from imusim.razor import format_lines
+from imusim.types import GroundTruth, ImuStream, euler_zxy_from_quat
+
+TRUTH_COLUMNS = (
+    ["t_s", "t_sample_s", "qw", "qx", "qy", "qz", "yaw_deg", "pitch_deg", "roll_deg"]
+    + [f"gyro_true_{a}_rad_s" for a in "xyz"]
+    + [f"acc_true_{a}_m_s2" for a in "xyz"]
+    + [f"gyro_bias_{a}_rad_s" for a in "xyz"]
+    + [f"acc_bias_{a}_m_s2" for a in "xyz"]
+)
+_TRUTH_ROW_FMT = ",".join(["%.6f", "%.9f"] + ["%.10g"] * (len(TRUTH_COLUMNS) - 2)) + "\n"
+
+
+def dataset_paths(out_dir, name: str) -> dict[str, Path]:
+    out_dir = Path(out_dir)
+    return {"razor": out_dir / f"{name}.txt", "truth": out_dir / f"{name}.truth.csv",
+            "meta": out_dir / f"{name}.json"}
+
+
+def format_truth_rows(truth: GroundTruth) -> bytes:
+    n = len(truth)
+    if n == 0:
+        return b""
+    zeros = np.zeros((n, 3))
+
+    def col3(a):
+        return zeros if a is None else np.asarray(a, dtype=np.float64)
+
+    ypr_deg = np.degrees(euler_zxy_from_quat(truth.q_world_sensor))
+    t_sample = truth.t_s if truth.t_sample_s is None else truth.t_sample_s
+    table = np.column_stack([
+        truth.t_s, t_sample, truth.q_world_sensor, ypr_deg,
+        col3(truth.gyro_true_rad_s), col3(truth.acc_true_m_s2),
+        col3(truth.gyro_bias_rad_s), col3(truth.acc_bias_m_s2),
+    ])
+    return "".join([_TRUTH_ROW_FMT % tuple(r) for r in table.tolist()]).encode("ascii")
+
+
+def read_truth_csv(path) -> GroundTruth:
+    """Read a ``NAME.truth.csv`` written by :class:`DatasetWriter` into a :class:`GroundTruth`."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError("no such truth file", path=path)
+    with open(path, encoding="ascii", errors="replace") as fh:
+        header = fh.readline().strip().split(",")
+    missing = [c for c in ("t_s", "qw", "qx", "qy", "qz") if c not in header]
+    if missing:
+        raise UserError(f"not a truth file: missing column(s) {missing}", path=path, line=1)
+    try:
+        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:
+        raise UserError(f"unreadable truth file: {exc}", path=path) from None
+    if table.shape[1] != len(header):
+        raise UserError(f"{table.shape[1]} columns, header names {len(header)}", path=path)
+    col = {name: table[:, i] for i, name in enumerate(header)}
+
+    def triad(prefix, unit):
+        names = [f"{prefix}_{a}_{unit}" for a in "xyz"]
+        return np.column_stack([col[n] for n in names]) if all(n in col for n in names) else None
+
+    return GroundTruth(
+        t_s=col["t_s"],
+        q_world_sensor=np.column_stack([col["qw"], col["qx"], col["qy"], col["qz"]]),
+        gyro_true_rad_s=triad("gyro_true", "rad_s"),
+        acc_true_m_s2=triad("acc_true", "m_s2"),
+        gyro_bias_rad_s=triad("gyro_bias", "rad_s"),
+        acc_bias_m_s2=triad("acc_bias", "m_s2"),
+        t_sample_s=col.get("t_sample_s"),
+        source=str(path),
+    )
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_bytes_atomic(path, data: bytes, *, force: bool = False) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename in the same folder."""
+    path = Path(path)
+    if path.exists() and not force:
+        raise UserError("exists; use --force to overwrite", path=path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+class DatasetWriter:
+    """Chunked, atomic writer of one dataset ``NAME`` in ``out_dir``.
+
+    Use as a context manager; call :meth:`append` per chunk and :meth:`finish` once. On an
+    exception (or without :meth:`finish`) the partial files are removed.
+    """
+
+    def __init__(self, out_dir, name: str, *, force: bool = False):
+        self.paths = dataset_paths(out_dir, name)
+        self.name = name
+        existing = [p for p in self.paths.values() if p.exists()]
+        if existing and not force:
+            raise UserError(f"dataset '{name}' exists ({', '.join(p.name for p in existing)}); "
+                            "use --force to overwrite", path=Path(out_dir))
+        self.force = force
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        tag = f"partial-{os.getpid()}"
+        self._tmp = {k: p.with_name(f".{p.name}.{tag}") for k, p in self.paths.items()}
+        self._fh = {k: open(self._tmp[k], "wb") for k in ("razor", "truth")}
+        self._hash = {k: hashlib.sha256() for k in ("razor", "truth")}
+        self._write("truth", (",".join(TRUTH_COLUMNS) + "\n").encode("ascii"))
+        self.samples = 0
+        self._done = False
+
+    def _write(self, key: str, data: bytes) -> None:
+        self._fh[key].write(data)
+        self._hash[key].update(data)
+
+    def append(self, stream: ImuStream, truth: GroundTruth, razor_bytes: bytes | None = None):
+        """Append one chunk. ``razor_bytes`` overrides the formatted lines (corrupted-line tests)."""
+        if len(stream) != len(truth):
+            raise ValueError("stream and truth chunks differ in length")
+        if razor_bytes is None:
+            razor_bytes = format_lines(stream.t_s, stream.acc_counts, stream.gyro_counts)
+        self._write("razor", razor_bytes)
+        self._write("truth", format_truth_rows(truth))
+        self.samples += len(stream)
+
+    def finish(self, metadata: dict) -> dict:
+        """Move the data files into place, then write ``NAME.json`` (metadata + sha256s)."""
+        for fh in self._fh.values():
+            fh.flush()
+            os.fsync(fh.fileno())
+            fh.close()
+        if self.paths["meta"].exists():
+            self.paths["meta"].unlink()  # never leave an old, complete-looking metadata file
+        for k in ("razor", "truth"):
+            os.replace(self._tmp[k], self.paths[k])
+        meta = dict(metadata)
+        meta["samples"] = self.samples
+        meta["files"] = {self.paths[k].name: {"sha256": self._hash[k].hexdigest(),
+                                              "bytes": self.paths[k].stat().st_size}
+                         for k in ("razor", "truth")}
+        write_bytes_atomic(self.paths["meta"],
+                           (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode(),
+                           force=True)
+        self._done = True
+        return meta
+
+    def abort(self) -> None:
+        for fh in self._fh.values():
+            if not fh.closed:
+                fh.close()
+        for p in self._tmp.values():
+            if p.exists():
+                p.unlink()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if not self._done:
+            self.abort()
+        return False
+
+
+def verify_dir(out_dir) -> list[tuple[str, str]]:
+    """Check every ``*.json`` dataset in ``out_dir``; returns (file, problem) pairs (empty = ok)."""
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        raise UserError("no such folder", path=out_dir)
+    metas = sorted(out_dir.glob("*.json"))
+    problems: list[tuple[str, str]] = []
+    found = 0
+    for mp in metas:
+        try:
+            meta = json.loads(mp.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            problems.append((mp.name, f"unreadable metadata: {exc}"))
+            continue
+        files = meta.get("files") if isinstance(meta, dict) else None
+        if not isinstance(files, dict):
+            continue  # not a dataset metadata file (e.g. metrics.json)
+        found += 1
+        for fname, info in files.items():
+            p = out_dir / fname
+            if not p.is_file():
+                problems.append((fname, "missing"))
+            elif _sha256(p) != info.get("sha256"):
+                problems.append((fname, "sha256 differs from the metadata"))
+    for partial in sorted(out_dir.glob(".*.partial-*")):
+        problems.append((partial.name, "left over from an interrupted run"))
+    if found == 0:
+        problems.append((str(out_dir), "no dataset metadata (*.json with 'files') found"))
+    return problems

@@ -1,0 +1,59 @@
+"""Errors a user can cause and fix: the command line prints them without a traceback.
+
+Exit codes: 0 success, 1 :class:`UserError` (data or settings), 2 usage error (argparse).
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+
+class UserError(Exception):
+    """A data or settings problem, reported as ``file:line: reason`` without a traceback."""
+
+    def __init__(self, message: str, *, path: object | None = None, line: int | None = None,
+                 key: str | None = None):
+        self.path = None if path is None else str(path)
+        self.line = line
+        self.key = key
+        self.reason = message
+        where = ""
+        if self.path is not None:
+            where = self.path
+            if line is not None:
+                where += f":{line}"
+        if key is not None:
+            where = f"{where}: key '{key}'" if where else f"key '{key}'"
+        super().__init__(f"{where}: {message}" if where else message)
+
+
+class FormatError(UserError):
+    """A malformed line in a data file. ``reason_code`` is a short machine-readable category."""
+
+    def __init__(self, message: str, *, path: object | None = None, line: int | None = None,
+                 reason_code: str = "malformed", text: str | None = None):
+        self.reason_code = reason_code
+        self.text = text
+        if text is not None:
+            message = f"{message}: {ascii(shorten(text))}"
+        super().__init__(message, path=path, line=line)
+
+
+def shorten(text: str, limit: int = 80) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def suggest(word: str, choices: Iterable[str]) -> str:
+    """' (did you mean 'x'?)' for the nearest valid choice, or ''."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.5)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def check_keys(mapping: dict, allowed: Iterable[str], *, path: object, prefix: str = "") -> None:
+    """Raise :class:`UserError` naming the first unknown key, with the nearest valid one."""
+    allowed = list(allowed)
+    for k in mapping:
+        if k not in allowed:
+            raise UserError(f"unknown key{suggest(k, allowed)}; valid keys: {', '.join(allowed)}",
+                            path=path, key=prefix + k)

@@ -1,0 +1,206 @@
+"""The data types passed from stage to stage.
+
+Frames and conventions (DESIGN.md section 3):
+
+* sensor frame = Razor board frame, mounted on the quadrotor with y forward (nose), x right, z up;
+  at rest and level the accelerometer reads about +1 g on +z (specific force);
+* world frame ENU (x east, y north, z up);
+* quaternions are ``[w, x, y, z]``, sensor-to-world (``q_world_sensor`` rotates a sensor-frame
+  vector into the world frame);
+* Euler angles are intrinsic Z-X-Y: ``R = Rz(yaw) Rx(pitch) Ry(roll)``, i.e.
+  ``Rotation.from_euler('ZXY', [yaw, pitch, roll])``. Pitch is about sensor x (nose up positive),
+  roll about sensor y (right side down positive), yaw about z (counter-clockwise from above).
+
+Three types:
+
+* :class:`ImuStream` -- what a sensor delivers: timestamps, specific force, angular rate, and the
+  raw integer counts where the source has them. Real recordings and synthetic runs both become one.
+* :class:`GroundTruth` -- the true attitude (and, for synthetic runs, the exact signals) on the
+  stream's sample times.
+* :class:`PhysicsChunk` -- a block of consecutive physics-rate rows from the simulator, before the
+  sensor error model samples them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+EULER_SEQ = "ZXY"  # intrinsic; as_euler returns (yaw, pitch, roll)
+
+
+def _as_float_array(name: str, value, shape_tail: tuple[int, ...]) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
+        want = "(N" + "".join(f", {d}" for d in shape_tail) + ")"
+        raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
+    return arr
+
+
+def euler_zxy_from_quat(q_wxyz: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions [w x y z] sensor-to-world -> (N, 3) [yaw, pitch, roll] in rad."""
+    q = np.asarray(q_wxyz, dtype=np.float64)
+    if len(q) == 0:
+        return np.zeros((0, 3))
+    return Rotation.from_quat(q, scalar_first=True).as_euler(EULER_SEQ)
+
+
+def quat_from_euler_zxy(yaw_rad, pitch_rad, roll_rad) -> np.ndarray:
+    """Yaw, pitch, roll (rad, each (N,)) -> (N, 4) quaternions [w x y z] sensor-to-world."""
+    ypr = np.column_stack([np.broadcast_to(yaw_rad, np.shape(pitch_rad)), pitch_rad, roll_rad])
+    return Rotation.from_euler(EULER_SEQ, ypr).as_quat(scalar_first=True)
+
+
+@dataclass
+class ImuStream:
+    """A stream of IMU samples.
+
+    Attributes
+    ----------
+    t_s : (N,) float64
+        Sample timestamps [s]. For Razor files these are host receive times (Unix seconds).
+    acc_m_s2 : (N, 3) float64
+        Specific force in the sensor frame [m/s^2] (+g on z when level and still).
+    gyro_rad_s : (N, 3) float64
+        Angular rate in the sensor frame [rad/s].
+    acc_counts, gyro_counts : (N, 3) int64 or None
+        Raw integer counts where the source has them (Razor), else None.
+    source : str
+        Where it came from (a file path, or ``"synthetic:<scenario>"``).
+    meta : dict
+        Free-form provenance: format, conversion factors, bad-line counts, ...
+    """
+
+    t_s: np.ndarray
+    acc_m_s2: np.ndarray
+    gyro_rad_s: np.ndarray
+    acc_counts: np.ndarray | None = None
+    gyro_counts: np.ndarray | None = None
+    source: str = ""
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.t_s = _as_float_array("t_s", self.t_s, ())
+        self.acc_m_s2 = _as_float_array("acc_m_s2", self.acc_m_s2, (3,))
+        self.gyro_rad_s = _as_float_array("gyro_rad_s", self.gyro_rad_s, (3,))
+        n = len(self.t_s)
+        for name in ("acc_m_s2", "gyro_rad_s", "acc_counts", "gyro_counts"):
+            arr = getattr(self, name)
+            if arr is not None and len(arr) != n:
+                raise ValueError(f"{name} has {len(arr)} rows, t_s has {n}")
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1] - self.t_s[0]) if len(self) > 1 else 0.0
+
+    @property
+    def rate_hz(self) -> float:
+        """Mean rate (N - 1) / span [Hz]; 0 for fewer than two samples."""
+        span = self.duration_s
+        return (len(self) - 1) / span if span > 0 else 0.0
+
+    def slice(self, sl: slice | np.ndarray) -> "ImuStream":
+        return ImuStream(
+            self.t_s[sl], self.acc_m_s2[sl], self.gyro_rad_s[sl],
+            None if self.acc_counts is None else self.acc_counts[sl],
+            None if self.gyro_counts is None else self.gyro_counts[sl],
+            self.source, dict(self.meta),
+        )
+
+
+@dataclass
+class GroundTruth:
+    """True attitude on the stream's sample times.
+
+    Attributes
+    ----------
+    t_s : (N,) float64
+        Times [s], on the same clock as the matching :class:`ImuStream` (row for row for synthetic
+        runs).
+    q_world_sensor : (N, 4) float64
+        Attitude quaternion [w x y z], sensor-to-world (ENU). Rows may be NaN where the truth is
+        missing (optical marker loss in BROAD).
+    gyro_true_rad_s, acc_true_m_s2 : (N, 3) float64 or None
+        The exact angular rate and specific force at the IMU, sensor frame, before any error.
+    gyro_bias_rad_s, acc_bias_m_s2 : (N, 3) float64 or None
+        The bias the error model added on each sample (turn-on + random walk + instability).
+    t_sample_s : (N,) float64 or None
+        The physical sampling instant on the simulator clock (host timestamps differ by jitter).
+    valid : (N,) bool or None
+        Samples to score (BROAD's ``movement`` mask); None means all.
+    """
+
+    t_s: np.ndarray
+    q_world_sensor: np.ndarray
+    gyro_true_rad_s: np.ndarray | None = None
+    acc_true_m_s2: np.ndarray | None = None
+    gyro_bias_rad_s: np.ndarray | None = None
+    acc_bias_m_s2: np.ndarray | None = None
+    t_sample_s: np.ndarray | None = None
+    valid: np.ndarray | None = None
+    source: str = ""
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.t_s = _as_float_array("t_s", self.t_s, ())
+        self.q_world_sensor = _as_float_array("q_world_sensor", self.q_world_sensor, (4,))
+        if len(self.q_world_sensor) != len(self.t_s):
+            raise ValueError("q_world_sensor and t_s differ in length")
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @property
+    def ypr_rad(self) -> np.ndarray:
+        """(N, 3) [yaw, pitch, roll] in rad, intrinsic Z-X-Y; NaN rows where the truth is missing."""
+        out = np.full((len(self), 3), np.nan)
+        ok = np.all(np.isfinite(self.q_world_sensor), axis=1)
+        out[ok] = euler_zxy_from_quat(self.q_world_sensor[ok])
+        return out
+
+    @property
+    def yaw_rad(self) -> np.ndarray:
+        return self.ypr_rad[:, 0]
+
+    @property
+    def pitch_rad(self) -> np.ndarray:
+        return self.ypr_rad[:, 1]
+
+    @property
+    def roll_rad(self) -> np.ndarray:
+        return self.ypr_rad[:, 2]
+
+
+@dataclass
+class PhysicsChunk:
+    """Consecutive physics-rate rows from the simulator (one ``sensordata`` row per step).
+
+    All sensor-frame quantities are exact (no errors). Rows are the state *before* each
+    ``mj_step`` (DESIGN.md section 6), so readings and truth on a row always agree.
+
+    Attributes
+    ----------
+    t_s : (M,) float64             simulation time of each row [s]
+    acc_m_s2 : (M, 3) float64      specific force at the IMU site, sensor frame [m/s^2]
+    gyro_rad_s : (M, 3) float64    angular rate, sensor frame [rad/s]
+    mag : (M, 3) float64           magnetic field, sensor frame (model units, MuJoCo's opt.magnetic)
+    q_world_sensor : (M, 4) float64  IMU site attitude [w x y z], sensor-to-world
+    pos_world_m : (M, 3) float64   IMU site position, world ENU [m]
+    dt_s : float                   physics timestep [s]
+    """
+
+    t_s: np.ndarray
+    acc_m_s2: np.ndarray
+    gyro_rad_s: np.ndarray
+    mag: np.ndarray
+    q_world_sensor: np.ndarray
+    pos_world_m: np.ndarray
+    dt_s: float
+
+    def __len__(self) -> int:
+        return len(self.t_s)

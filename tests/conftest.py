@@ -1,0 +1,48 @@
+"""Shared fixtures: where the real recordings are, and a skip with the reason when they are not."""
+
+from __future__ import annotations
+
+import pytest
+
+from imusim.paths import DATA_ENV_VAR, REAL_RAZOR_FILES, broad_data_dir, razor_data_dir
+
+
+def _real_file(key: str):
+    path = razor_data_dir() / REAL_RAZOR_FILES[key]
+    if not path.is_file():
+        pytest.skip(f"real Razor recording {path} not found (set {DATA_ENV_VAR} to the folder "
+                    "holding razor/ and broad/)")
+    return path
+
+
+@pytest.fixture
+def real_static():
+    return _real_file("static")
+
+
+@pytest.fixture
+def real_pitch():
+    return _real_file("pitch55")
+
+
+@pytest.fixture
+def real_roll():
+    return _real_file("roll65")
+
+
+@pytest.fixture
+def real_yaw():
+    return _real_file("yaw90")
+
+
+@pytest.fixture
+def real_razor_files():
+    return {k: _real_file(k) for k in REAL_RAZOR_FILES}
+
+
+@pytest.fixture
+def broad_dir():
+    d = broad_data_dir()
+    if not d.is_dir() or not any(d.glob("*.mat")):
+        pytest.skip(f"BROAD trials not found in {d} (set {DATA_ENV_VAR})")
+    return d
