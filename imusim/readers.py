@@ -1,0 +1,27 @@
+"""One entry point for IMU files: the sentence on the first line picks the reader."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from imusim.errors import UserError
+from imusim.razor import read_razor
+from imusim.types import ImuStream
+from imusim.vectornav import read_vnqmr
+
+
+def sniff_format(path) -> str:
+    """'razor' or 'vnqmr' from the first kilobyte; 'razor' when nothing tells."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError("no such file", path=path)
+    with open(path, "rb") as fh:
+        head = fh.read(1024)
+    return "vnqmr" if b"$VNQMR" in head else "razor"
+
+
+def read_imu_file(path, *, skip_bad_lines: bool = False) -> ImuStream:
+    """Read a Razor ``$SFIMU`` or VectorNav ``$VNQMR`` file into an :class:`ImuStream`."""
+    if sniff_format(path) == "vnqmr":
+        return read_vnqmr(path, skip_bad_lines=skip_bad_lines)
+    return read_razor(path, skip_bad_lines=skip_bad_lines)
