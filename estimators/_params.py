@@ -1,0 +1,8 @@
+"""Parameter declarations shared by several estimators (same name, unit and meaning everywhere)."""
+
+from estimators.registry import Param
+
+GYRO_VAR = Param("gyro_var", 1e-4, "rad^2/s",
+                 "gyro white-noise density squared: angle variance growth per second; Q = gyro_var*dt")
+BIAS_VAR = Param("bias_var", 1e-8, "rad^2/s^3", "gyro bias random-walk density squared")
+ACC_VAR_ANGLE = Param("acc_var", 1e-2, "rad^2", "variance of the accelerometer angle; R")

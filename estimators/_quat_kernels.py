@@ -1,0 +1,306 @@
+"""Compiled loops (numba, cached) of the quaternion filters: Madgwick, Mahony, MEKF.
+
+Conventions: quaternions [w x y z], sensor-to-world (``v_world = q v_sensor q*``); world z up, so
+at rest the normalised specific force equals ``R(q)^T e_z``. The attitude algebra outside these
+loops uses scipy's Rotation; inside, it is written out because a per-sample Python call would be
+1000x slower. The math of each filter is in its module's docstring (madgwick.py, mahony.py,
+mekf.py).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+# ---------------------------------------------------------------------------------------------
+# quaternion helpers (inlined into the loops)
+
+
+@nb.njit(cache=True, inline="always")
+def _qmul(aw, ax, ay, az, bw, bx, by, bz):
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+@nb.njit(cache=True, inline="always")
+def _gravity_in_sensor(w, x, y, z):
+    """R(q)^T e_z: the world's up direction in the sensor frame (q unit)."""
+    return 2.0 * (x * z - w * y), 2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)
+
+
+@nb.njit(cache=True, inline="always")
+def _normalised_or(w, x, y, z, pw, px, py, pz):
+    """(w, x, y, z) / norm, or the fallback p if the norm is 0 or not finite."""
+    n = np.sqrt(w * w + x * x + y * y + z * z)
+    if n > 0.0 and np.isfinite(n):
+        return w / n, x / n, y / n, z / n
+    return pw, px, py, pz
+
+
+@nb.njit(cache=True, inline="always")
+def _quat_exp(rx, ry, rz):
+    """Unit quaternion of the rotation vector r [rad] (exact; series near 0)."""
+    th = np.sqrt(rx * rx + ry * ry + rz * rz)
+    if th < 1e-8:
+        s = 0.5 - th * th / 48.0
+        return np.cos(0.5 * th), s * rx, s * ry, s * rz
+    s = np.sin(0.5 * th) / th
+    return np.cos(0.5 * th), s * rx, s * ry, s * rz
+
+
+@nb.njit(cache=True, inline="always")
+def _store_row(out, bias, k, w, x, y, z, bx, by, bz):
+    """Write sample k's quaternion and bias estimate."""
+    out[k, 0] = w
+    out[k, 1] = x
+    out[k, 2] = y
+    out[k, 3] = z
+    bias[k, 0] = bx
+    bias[k, 1] = by
+    bias[k, 2] = bz
+
+
+# ---------------------------------------------------------------------------------------------
+# Madgwick (IMU form)
+
+
+@nb.njit(cache=True)
+def madgwick_loop(dt_s, acc, gyro, beta, q0):
+    """(N, 4) quaternions; see estimators/madgwick.py."""
+    n = len(dt_s)
+    out = np.empty((n, 4))
+    w, x, y, z = q0[0], q0[1], q0[2], q0[3]
+    for k in range(n):
+        gx, gy, gz = gyro[k, 0], gyro[k, 1], gyro[k, 2]
+        # rate of change from the gyro: 0.5 q (x) [0, omega]
+        dw, dx, dy, dz = _qmul(w, x, y, z, 0.0, gx, gy, gz)
+        dw *= 0.5
+        dx *= 0.5
+        dy *= 0.5
+        dz *= 0.5
+        ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
+        an = np.sqrt(ax * ax + ay * ay + az * az)
+        if an > 0.0:
+            vx, vy, vz = _gravity_in_sensor(w, x, y, z)
+            fx = vx - ax / an
+            fy = vy - ay / an
+            fz = vz - az / an
+            # gradient J^T f of 0.5 |f|^2, J = d(R^T e_z)/dq
+            g0 = -2.0 * y * fx + 2.0 * x * fy
+            g1 = 2.0 * z * fx + 2.0 * w * fy - 4.0 * x * fz
+            g2 = -2.0 * w * fx + 2.0 * z * fy - 4.0 * y * fz
+            g3 = 2.0 * x * fx + 2.0 * y * fy
+            gn = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3)
+            if gn > 0.0:
+                dw -= beta * g0 / gn
+                dx -= beta * g1 / gn
+                dy -= beta * g2 / gn
+                dz -= beta * g3 / gn
+        dt = dt_s[k]
+        w, x, y, z = _normalised_or(w + dw * dt, x + dx * dt, y + dy * dt, z + dz * dt, w, x, y, z)
+        out[k, 0] = w
+        out[k, 1] = x
+        out[k, 2] = y
+        out[k, 3] = z
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Mahony (explicit complementary filter, IMU form, with the bias integral)
+
+
+@nb.njit(cache=True)
+def mahony_loop(dt_s, acc, gyro, k_p, k_i, q0, b0):
+    """(N, 4) quaternions and (N, 3) bias estimates [rad/s]; see estimators/mahony.py."""
+    n = len(dt_s)
+    out = np.empty((n, 4))
+    bias = np.empty((n, 3))
+    w, x, y, z = q0[0], q0[1], q0[2], q0[3]
+    bx, by, bz = b0[0], b0[1], b0[2]
+    for k in range(n):
+        dt = dt_s[k]
+        ox, oy, oz = gyro[k, 0], gyro[k, 1], gyro[k, 2]
+        ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
+        an = np.sqrt(ax * ax + ay * ay + az * az)
+        if an > 0.0:
+            ax /= an
+            ay /= an
+            az /= an
+            vx, vy, vz = _gravity_in_sensor(w, x, y, z)
+            # innovation omega_mes = measured x estimated direction
+            ex = ay * vz - az * vy
+            ey = az * vx - ax * vz
+            ez = ax * vy - ay * vx
+            bx -= k_i * ex * dt
+            by -= k_i * ey * dt
+            bz -= k_i * ez * dt
+            ox = ox - bx + k_p * ex
+            oy = oy - by + k_p * ey
+            oz = oz - bz + k_p * ez
+        else:
+            ox -= bx
+            oy -= by
+            oz -= bz
+        dw, dx, dy, dz = _qmul(w, x, y, z, 0.0, ox, oy, oz)
+        h = 0.5 * dt
+        w, x, y, z = _normalised_or(w + dw * h, x + dx * h, y + dy * h, z + dz * h, w, x, y, z)
+        _store_row(out, bias, k, w, x, y, z, bx, by, bz)
+    return out, bias
+
+
+# ---------------------------------------------------------------------------------------------
+# MEKF: error state x = [dtheta (3, sensor frame), dbias (3)], q_true = q (x) Exp(dtheta)
+
+
+@nb.njit(cache=True, inline="always")
+def _matmul(A, B, C, transpose_b):
+    """C = A @ B (or A @ B.T) for small dense matrices (no BLAS call per sample)."""
+    n, m = A.shape
+    p = B.shape[0] if transpose_b else B.shape[1]
+    for i in range(n):
+        for j in range(p):
+            s = 0.0
+            for k in range(m):
+                s += A[i, k] * (B[j, k] if transpose_b else B[k, j])
+            C[i, j] = s
+
+
+@nb.njit(cache=True, inline="always")
+def _rotmat_T(w, x, y, z, M):
+    """M = R(q)^T (3x3) for a unit quaternion."""
+    M[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    M[1, 0] = 2.0 * (x * y - w * z)
+    M[2, 0] = 2.0 * (x * z + w * y)
+    M[0, 1] = 2.0 * (x * y + w * z)
+    M[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    M[2, 1] = 2.0 * (y * z - w * x)
+    M[0, 2] = 2.0 * (x * z - w * y)
+    M[1, 2] = 2.0 * (w * x + y * z)
+    M[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@nb.njit(cache=True)
+def mekf_loop(dt_s, acc, gyro, gyro_var, bias_var, acc_var, q0, b0, P0):
+    """(N, 4) quaternions, (N, 3) biases, (N, 6) covariance diagonals; see estimators/mekf.py."""
+    n = len(dt_s)
+    out = np.empty((n, 4))
+    bias = np.empty((n, 3))
+    pdiag = np.empty((n, 6))
+    w, x, y, z = q0[0], q0[1], q0[2], q0[3]
+    bx, by, bz = b0[0], b0[1], b0[2]
+    P = P0.copy()
+    F = np.zeros((6, 6))
+    T = np.empty((6, 6))
+    H = np.zeros((3, 6))
+    PHt = np.empty((6, 3))
+    S = np.empty((3, 3))
+    Si = np.empty((3, 3))
+    K = np.empty((6, 3))
+    A = np.empty((6, 6))
+    Rt = np.empty((3, 3))
+    dx = np.empty(6)
+    for k in range(n):
+        dt = dt_s[k]
+        # ---- predict: nominal state, then P = F P F^T + Q
+        rx = (gyro[k, 0] - bx) * dt
+        ry = (gyro[k, 1] - by) * dt
+        rz = (gyro[k, 2] - bz) * dt
+        ew, ex, ey, ez = _quat_exp(rx, ry, rz)
+        w, x, y, z = _qmul(w, x, y, z, ew, ex, ey, ez)
+        w, x, y, z = _normalised_or(w, x, y, z, 1.0, 0.0, 0.0, 0.0)
+        _rotmat_T(ew, ex, ey, ez, Rt)  # d(dtheta)/d(dtheta) = R(omega dt)^T
+        for i in range(6):
+            for j in range(6):
+                F[i, j] = 0.0
+        for i in range(3):
+            for j in range(3):
+                F[i, j] = Rt[i, j]
+            F[i, i + 3] = -dt
+            F[i + 3, i + 3] = 1.0
+        _matmul(F, P, T, False)
+        _matmul(T, F, P, True)
+        for i in range(3):
+            P[i, i] += gyro_var * dt
+            P[i + 3, i + 3] += bias_var * dt
+        # ---- update with the accelerometer direction
+        ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
+        an = np.sqrt(ax * ax + ay * ay + az * az)
+        if an > 0.0:
+            vx, vy, vz = _gravity_in_sensor(w, x, y, z)
+            # h(dtheta) = Exp(dtheta)^T v ~ v + [v]x dtheta  ->  H = [[v]x, 0]
+            H[0, 0] = 0.0
+            H[0, 1] = -vz
+            H[0, 2] = vy
+            H[1, 0] = vz
+            H[1, 1] = 0.0
+            H[1, 2] = -vx
+            H[2, 0] = -vy
+            H[2, 1] = vx
+            H[2, 2] = 0.0
+            _matmul(P, H, PHt, True)
+            _matmul(H, PHt, S, False)
+            for i in range(3):
+                S[i, i] += acc_var
+            # S^-1 by cofactors (S is symmetric positive definite)
+            c00 = S[1, 1] * S[2, 2] - S[1, 2] * S[2, 1]
+            c01 = S[1, 2] * S[2, 0] - S[1, 0] * S[2, 2]
+            c02 = S[1, 0] * S[2, 1] - S[1, 1] * S[2, 0]
+            det = S[0, 0] * c00 + S[0, 1] * c01 + S[0, 2] * c02
+            Si[0, 0] = c00 / det
+            Si[1, 0] = c01 / det
+            Si[2, 0] = c02 / det
+            Si[0, 1] = (S[0, 2] * S[2, 1] - S[0, 1] * S[2, 2]) / det
+            Si[1, 1] = (S[0, 0] * S[2, 2] - S[0, 2] * S[2, 0]) / det
+            Si[2, 1] = (S[0, 1] * S[2, 0] - S[0, 0] * S[2, 1]) / det
+            Si[0, 2] = (S[0, 1] * S[1, 2] - S[0, 2] * S[1, 1]) / det
+            Si[1, 2] = (S[0, 2] * S[1, 0] - S[0, 0] * S[1, 2]) / det
+            Si[2, 2] = (S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]) / det
+            _matmul(PHt, Si, K, False)
+            y0 = ax / an - vx
+            y1 = ay / an - vy
+            y2 = az / an - vz
+            for i in range(6):
+                dx[i] = K[i, 0] * y0 + K[i, 1] * y1 + K[i, 2] * y2
+            # Joseph form: P = (I - K H) P (I - K H)^T + K R K^T
+            for i in range(6):
+                for j in range(6):
+                    s = 1.0 if i == j else 0.0
+                    for m in range(3):
+                        s -= K[i, m] * H[m, j]
+                    A[i, j] = s
+            _matmul(A, P, T, False)
+            _matmul(T, A, P, True)
+            for i in range(6):
+                for j in range(6):
+                    P[i, j] += acc_var * (K[i, 0] * K[j, 0] + K[i, 1] * K[j, 1] + K[i, 2] * K[j, 2])
+            # inject the error into the nominal state, then reset it (G = blockdiag(I - [dtheta/2]x, I))
+            ew, ex, ey, ez = _quat_exp(dx[0], dx[1], dx[2])
+            w, x, y, z = _qmul(w, x, y, z, ew, ex, ey, ez)
+            w, x, y, z = _normalised_or(w, x, y, z, 1.0, 0.0, 0.0, 0.0)
+            bx += dx[3]
+            by += dx[4]
+            bz += dx[5]
+            for i in range(6):
+                for j in range(6):
+                    F[i, j] = 1.0 if i == j else 0.0
+            hx, hy, hz = 0.5 * dx[0], 0.5 * dx[1], 0.5 * dx[2]
+            F[0, 1] = hz
+            F[0, 2] = -hy
+            F[1, 0] = -hz
+            F[1, 2] = hx
+            F[2, 0] = hy
+            F[2, 1] = -hx
+            _matmul(F, P, T, False)
+            _matmul(T, F, P, True)
+        # keep P symmetric against rounding
+        for i in range(6):
+            for j in range(i + 1, 6):
+                s = 0.5 * (P[i, j] + P[j, i])
+                P[i, j] = s
+                P[j, i] = s
+        _store_row(out, bias, k, w, x, y, z, bx, by, bz)
+        for i in range(6):
+            pdiag[k, i] = P[i, i]
+    return out, bias, pdiag

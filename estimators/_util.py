@@ -1,0 +1,64 @@
+"""Small helpers shared by the estimator modules: time steps and up-front parameter checks.
+
+Not an estimator (the leading underscore keeps ``estimators/__init__`` from importing it as one).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def time_steps_s(t_s: np.ndarray) -> np.ndarray:
+    """Per-sample time step [s], (N,) float64, with ``dt[0] = 0`` as the course does it.
+
+    ``dt[k] = t[k] - t[k-1]`` for k >= 1. Duplicate timestamps give ``dt = 0`` (a step that changes
+    nothing); :func:`estimators.registry.validate_inputs` has already rejected time going backwards.
+    """
+    dt = np.zeros(len(t_s))
+    if len(t_s) > 1:
+        dt[1:] = np.diff(t_s)
+    return dt
+
+
+def nominal_rate_hz(t_s: np.ndarray) -> float:
+    """Sample rate [Hz] from the median of the positive time steps; ValueError if there is none."""
+    dt = np.diff(t_s)
+    dt = dt[dt > 0]
+    if len(dt) == 0:
+        raise ValueError("t_s: need at least two distinct timestamps to know the sample rate")
+    return float(1.0 / np.median(dt))
+
+
+def check_positive(name: str, value, *, allow_zero: bool = False) -> float:
+    """``float(value)``, or ValueError naming ``name`` if it is not a finite number > 0 (>= 0)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    ok = np.isfinite(v) and (v >= 0 if allow_zero else v > 0)
+    if not ok:
+        raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'} and finite, got {value!r}")
+    return v
+
+
+def check_choice(name: str, value, choices) -> str:
+    """``value`` if it is one of ``choices``, else ValueError naming ``name``."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+    return value
+
+
+def check_vector3(name: str, value) -> np.ndarray:
+    """(3,) float64 from ``value``; ValueError naming ``name`` unless it is 3 finite numbers."""
+    v = np.asarray(value, dtype=np.float64)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
+    return v
+
+
+def check_quaternion(name: str, value) -> np.ndarray:
+    """(4,) float64 unit quaternion [w x y z] from ``value``; ValueError naming ``name``."""
+    q = np.asarray(value, dtype=np.float64)
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0:
+        raise ValueError(f"{name} must be 4 finite numbers [w x y z], not all zero, got {value!r}")
+    return q / np.linalg.norm(q)

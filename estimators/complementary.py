@@ -1,0 +1,60 @@
+"""Complementary filter per axis: high-pass the gyro-integrated angle, low-pass the accelerometer's.
+
+Math (W. Higgins, "A comparison of complementary and Kalman filtering", IEEE Trans. Aerospace
+and Electronic Systems AES-11(3), 1975; the usual discrete form):
+
+    theta[k] = alpha * (theta[k-1] + u[k] * dt[k]) + (1 - alpha) * z[k]
+
+with u the gyro rate of the axis (pitch: gyro_x, roll: gyro_y), z the accelerometer angle
+(:func:`estimators.tilt.tilt_from_acc`), ``theta[-1] = z[0]``. With a constant ``alpha`` it is a
+first-order IIR filter, run with ``scipy.signal.lfilter``. Given a time constant ``tau_s``,
+``alpha[k] = tau / (tau + dt[k])`` follows the actual time steps (a crossover at
+1 / (2 pi tau) Hz whatever the jitter; dt = 0 gives alpha = 1, a step that changes nothing), run
+as a time-varying first-order recursion.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators._linear_kernels import first_order
+from estimators._util import check_positive, time_steps_s
+from estimators.registry import AttitudeEstimate, Param, register, validate_inputs
+from estimators.tilt import tilt_from_acc
+
+
+@register(
+    "complementary",
+    "Complementary filter per axis: alpha*(theta + gyro*dt) + (1-alpha)*acc angle",
+    params=(
+        Param("alpha", 0.98, "-", "gyro weight per sample, 0 <= alpha <= 1 (used when tau_s is None)"),
+        Param("tau_s", None, "s", "time constant; if given, alpha[k] = tau/(tau + dt[k])"),
+    ),
+    outputs=("pitch", "roll"),
+)
+def complementary(t_s, acc_m_s2, gyro_rad_s, *, alpha=0.98, tau_s=None) -> AttitudeEstimate:
+    """Complementary-filter pitch and roll.
+
+    Parameters
+    ----------
+    t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
+    alpha : float in [0, 1]; tau_s : float [s] or None
+
+    Returns
+    -------
+    AttitudeEstimate
+        ``pitch_rad``, ``roll_rad`` (N,); ``info['alpha']`` (scalar or (N,)).
+    """
+    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    dt = time_steps_s(t)
+    if tau_s is None:
+        a = check_positive("alpha", alpha, allow_zero=True)
+        if a > 1.0:
+            raise ValueError(f"alpha must be in [0, 1], got {alpha!r}")
+    else:
+        tau = check_positive("tau_s", tau_s)
+        a = tau / (tau + dt)
+    out = []
+    for u, z in zip((gyro[:, 0], gyro[:, 1]), tilt_from_acc(acc)):
+        out.append(first_order(a, a * (u * dt) + (1.0 - a) * z, float(z[0])))
+    return AttitudeEstimate(t_s=t, pitch_rad=out[0], roll_rad=out[1], info={"alpha": a})

@@ -1,0 +1,71 @@
+"""2-state Kalman filter per axis: the angle and the gyro bias.
+
+Model (R. Labbe, "Kalman and Bayesian Filters in Python", chapter 6; filterpy's names). Per axis
+(pitch: gyro_x, roll: gyro_y), state ``x = [angle, bias]``, the gyro reading u = rate + bias:
+
+    predict   x = F x + B u,   F = [[1, -dt], [0, 1]],   B = [dt, 0]
+              P = F P F^T + Q, Q = diag(gyro_var * dt, bias_var * dt)
+    update    z = accelerometer angle,  H = [1, 0],  R = acc_var,
+              K = P H^T / (H P H^T + R),  x = x + K (z - H x),
+              P = (I - K H) P (I - K H)^T + K R K^T (Joseph form, as filterpy)
+
+Units: gyro_var [rad^2/s] (gyro white-noise density squared), bias_var [rad^2/s^3] (bias random-walk
+density squared: the bias variance grows by bias_var per second), acc_var [rad^2].
+
+As in the 1-D filter, P and K do not depend on the data: the gain sequence (N, 2) is computed once
+for both axes, then each axis runs its 2-state time-varying linear recursion (compiled loops in
+:mod:`estimators._linear_kernels`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators._linear_kernels import kalman2_gains, kalman2_states
+from estimators._params import ACC_VAR_ANGLE, BIAS_VAR, GYRO_VAR
+from estimators._util import check_positive, time_steps_s
+from estimators.registry import AttitudeEstimate, Param, register, validate_inputs
+from estimators.tilt import tilt_from_acc
+
+
+@register(
+    "kalman2",
+    "2-state Kalman filter per axis (angle + gyro bias), predict with the gyro, update with the acc angle",
+    params=(
+        GYRO_VAR,
+        BIAS_VAR,
+        ACC_VAR_ANGLE,
+        Param("P0_bias", 1e-3, "rad^2/s^2", "initial bias variance (initial bias 0)"),
+    ),
+    outputs=("pitch", "roll"),
+)
+def kalman2(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2,
+            P0_bias=1e-3) -> AttitudeEstimate:
+    """Angle + bias Kalman pitch and roll.
+
+    Parameters
+    ----------
+    t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
+    gyro_var [rad^2/s], bias_var [rad^2/s^3], acc_var [rad^2], P0_bias [rad^2/s^2]
+        The initial angle is the first accelerometer angle with variance acc_var.
+
+    Returns
+    -------
+    AttitudeEstimate
+        ``pitch_rad``, ``roll_rad`` (N,); ``info['gyro_bias_rad_s']`` (N, 2): the x and y bias
+        estimates; ``info['K']`` (N, 2) gains.
+    """
+    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
+    bias_var = check_positive("bias_var", bias_var, allow_zero=True)
+    acc_var = check_positive("acc_var", acc_var)
+    P0_bias = check_positive("P0_bias", P0_bias, allow_zero=True)
+    dt = time_steps_s(t)
+    K = kalman2_gains(dt, gyro_var, bias_var, acc_var, acc_var, P0_bias)
+    angles, biases = [], []
+    for u, z in zip((gyro[:, 0], gyro[:, 1]), tilt_from_acc(acc)):
+        a, b = kalman2_states(K, dt, np.ascontiguousarray(u), z, float(z[0]), 0.0)
+        angles.append(a)
+        biases.append(b)
+    return AttitudeEstimate(t_s=t, pitch_rad=angles[0], roll_rad=angles[1],
+                            info={"gyro_bias_rad_s": np.column_stack(biases), "K": K})

@@ -1,0 +1,155 @@
+"""BROAD: the reader against the .mat arrays, the `broad` command, `-p` parsing, and our Madgwick
+against ahrs's on a real trial. Tests that need the BROAD files skip when they are absent."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.io
+from scipy.spatial.transform import Rotation
+
+import estimators
+from imusim import broad
+from imusim.cli import main
+from imusim.errors import UserError
+from imusim.params import parse_params, parse_value
+from imusim.scoring import broad_rmse_deg
+
+FS = 285.714285714
+
+
+def _write_synthetic_trial(path, n=1500, tilt_deg=3.0, nan_rows=slice(200, 220)):
+    """A still, tilted sensor (BROAD layout): truth tilted about x, movement on the second half."""
+    q = Rotation.from_euler("x", tilt_deg, degrees=True)
+    acc = np.tile(q.inv().apply([0.0, 0.0, 9.81]), (n, 1))
+    quat = np.tile(q.as_quat(scalar_first=True), (n, 1))
+    quat[nan_rows] = np.nan
+    movement = np.zeros((n, 1), np.uint8)
+    movement[n // 2:] = 1
+    scipy.io.savemat(str(path), {
+        "imu_gyr": np.zeros((n, 3)), "imu_acc": acc, "imu_mag": np.tile([20.0, 0.0, -40.0], (n, 1)),
+        "opt_quat": quat, "opt_pos": np.zeros((n, 3)), "sampling_rate": np.array([[FS]]),
+        "movement": movement, "info": np.array(["synthetic test trial"]),
+    })
+
+
+def test_reader_equals_mat_arrays(broad_dir):
+    path = sorted(broad_dir.glob("*.mat"))[0]
+    m = scipy.io.loadmat(str(path))
+    stream, truth = broad.read_trial(path)
+    n = len(m["imu_gyr"])
+    fs = float(m["sampling_rate"][0, 0])
+    assert fs == pytest.approx(285.714, abs=1e-3)
+    assert np.array_equal(stream.gyro_rad_s, m["imu_gyr"])
+    assert np.array_equal(stream.acc_m_s2, m["imu_acc"])
+    assert np.array_equal(stream.meta["mag_uT"], m["imu_mag"])
+    assert np.array_equal(truth.q_world_sensor, m["opt_quat"], equal_nan=True)
+    assert np.isnan(truth.q_world_sensor).any()  # missing truth kept as NaN
+    assert np.array_equal(truth.valid, m["movement"][:, 0] == 1)
+    assert np.array_equal(truth.meta["pos_m"], m["opt_pos"], equal_nan=True)
+    assert np.allclose(stream.t_s, np.arange(n) / fs, rtol=0, atol=1e-12)
+    assert np.array_equal(truth.t_s, stream.t_s)
+    assert stream.rate_hz == pytest.approx(fs)
+    assert stream.meta["trial"] == path.stem
+
+
+def test_reader_rejects_bad_files(tmp_path):
+    with pytest.raises(UserError, match="file not found"):
+        broad.read_trial(tmp_path / "nope.mat")
+    junk = tmp_path / "junk.mat"
+    junk.write_text("not matlab")
+    with pytest.raises(UserError, match="readable"):
+        broad.read_trial(junk)
+    scipy.io.savemat(str(tmp_path / "partial.mat"), {"imu_gyr": np.zeros((3, 3))})
+    with pytest.raises(UserError, match="missing imu_acc"):
+        broad.read_trial(tmp_path / "partial.mat")
+
+
+def test_command_json_table_and_plots(tmp_path, capsys):
+    data = tmp_path / "trials"
+    data.mkdir()
+    _write_synthetic_trial(data / "01_still_tilted.mat")
+    _write_synthetic_trial(data / "02_still_tilted.mat", tilt_deg=-5.0)
+    out = tmp_path / "plots"
+    assert main(["broad", str(data), "--estimator", "vqf6d", "--json", "--out", str(out)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [t["trial"] for t in doc["trials"]] == ["01_still_tilted", "02_still_tilted"]
+    for t in doc["trials"]:
+        assert t["inclination_rmse_deg"] == pytest.approx(0.0, abs=1e-3)  # still: levelled exactly
+        assert t["total_rmse_deg"] is not None
+        assert t["n_samples"] == 750
+    assert doc["mean"]["inclination_rmse_deg"] == pytest.approx(0.0, abs=1e-3)
+    assert "total_rmse_deg" in doc["mean"]
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert pngs == ["01_still_tilted_inclination.png", "02_still_tilted_inclination.png"]
+    assert (out / pngs[0]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    assert main(["broad", str(data), "-e", "vqf6d", "-p", "tau_acc_s=2"]) == 0
+    table = capsys.readouterr().out
+    assert "01_still_tilted" in table and "mean" in table and "tau_acc_s=2.0" in table
+
+
+def test_command_user_errors(tmp_path, capsys):
+    assert main(["broad", str(tmp_path / "missing"), "-e", "vqf6d"]) == 1
+    assert "BROAD folder not found" in capsys.readouterr().err
+    assert main(["broad", str(tmp_path), "-e", "vqf6d"]) == 1
+    assert "no BROAD trial (*.mat)" in capsys.readouterr().err
+    _write_synthetic_trial(tmp_path / "t.mat", n=300)
+    assert main(["broad", str(tmp_path), "-e", "vqf6d", "-p", "tau=3"]) == 1
+    err = capsys.readouterr().err
+    assert "has no parameter 'tau'" in err and "valid: tau_acc_s" in err and "Traceback" not in err
+    assert main(["broad", str(tmp_path), "-e", "no_such_estimator"]) == 1
+    assert "unknown estimator" in capsys.readouterr().err
+    assert main(["broad", str(tmp_path), "-e", "vqf6d", "-p", "tau_acc_s=-1"]) == 1
+    assert "tau_acc_s" in capsys.readouterr().err
+
+
+def test_default_dir_follows_env(tmp_path, monkeypatch, capsys):
+    (tmp_path / "broad").mkdir()
+    _write_synthetic_trial(tmp_path / "broad" / "x.mat", n=300)
+    monkeypatch.setenv("IMU_TESTBENCH_DATA", str(tmp_path))
+    assert main(["broad", "-e", "vqf6d", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["dir"] == str(tmp_path / "broad")
+
+
+def test_parse_values_and_params():
+    assert parse_value("true") is True and parse_value("Off") is False
+    assert parse_value("3") == 3 and isinstance(parse_value("3"), int)
+    assert parse_value("1e-3") == pytest.approx(1e-3)
+    assert parse_value("madgwick") == "madgwick"
+    spec = estimators.get("vqf6d")
+    p = parse_params(["tau_acc_s=2", "motion_bias=false", "rest_th_acc_m_s2=0.4"], spec)
+    assert p == {"tau_acc_s": 2.0, "motion_bias": False, "rest_th_acc_m_s2": 0.4}
+    assert isinstance(p["tau_acc_s"], float)
+    assert parse_params(["anything=x"]) == {"anything": "x"}  # no spec: no name check
+    with pytest.raises(UserError, match="valid: tau_acc_s"):
+        parse_params(["tau_ac=2"], spec)
+    with pytest.raises(UserError, match="KEY=VALUE"):
+        parse_params(["tau_acc_s"], spec)
+    with pytest.raises(UserError, match="bool"):
+        parse_params(["motion_bias=2"], spec)
+    with pytest.raises(UserError, match="number"):
+        parse_params(["tau_acc_s=fast"], spec)
+    with pytest.raises(UserError, match="twice"):
+        parse_params(["tau_acc_s=1", "tau_acc_s=2"], spec)
+
+
+def test_our_madgwick_matches_ahrs_on_broad(broad_dir):
+    """Issue 9: our Madgwick within 0.3 deg of ahrs's Madgwick (beta 0.12, same trial, same metric)."""
+    try:
+        spec = estimators.get("madgwick")
+    except KeyError:
+        pytest.skip("estimators.get('madgwick') does not exist yet (lab estimators not landed)")
+    ahrs = pytest.importorskip("ahrs", reason="ahrs (test extra) is not installed")
+    path = broad_dir / "02_undisturbed_slow_rotation_B.mat"
+    if not path.is_file():
+        path = sorted(broad_dir.glob("*.mat"))[0]
+    stream, truth = broad.read_trial(path)
+    ours = spec.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, beta=0.12).quaternion()
+    ref = ahrs.filters.Madgwick(gyr=stream.gyro_rad_s, acc=stream.acc_m_s2,
+                                frequency=stream.meta["rate_hz"], gain=0.12).Q
+    a = broad_rmse_deg(ours, truth.q_world_sensor, truth.valid)["inclination_rmse_deg"]
+    b = broad_rmse_deg(ref, truth.q_world_sensor, truth.valid)["inclination_rmse_deg"]
+    assert abs(a - b) <= 0.3, f"ours {a:.3f} deg vs ahrs {b:.3f} deg"

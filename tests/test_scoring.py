@@ -1,0 +1,197 @@
+"""Scoring: Euler and quaternion errors, wrap-around, lag, drift, windows, masks, interpolation."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from estimators.registry import AttitudeEstimate
+from imusim.scoring import (broad_rmse_deg, estimate_lag_s, quat_errors_rad, score, truth_on_times,
+                            wrap_rad)
+from imusim.types import GroundTruth
+
+FS = 100.0
+
+
+def _motion(n=3000, fs=FS):
+    """Smooth attitude motion: yaw sweeps, pitch and roll oscillate (rad)."""
+    t = np.arange(n) / fs
+    ypr = np.column_stack([0.8 * np.sin(0.21 * t), 0.4 * np.sin(0.7 * t + 0.3), 0.5 * np.sin(0.5 * t)])
+    return t, ypr
+
+
+def _truth(t, ypr, **kw):
+    return GroundTruth(t, Rotation.from_euler("ZXY", ypr).as_quat(scalar_first=True), **kw)
+
+
+def _est_from_quat(t, q):
+    return AttitudeEstimate(t, q_world_sensor=q)
+
+
+@pytest.mark.parametrize("axis, inc, head", [("x", 2.0, 0.0), ("y", 2.0, 0.0), ("z", 0.0, 2.0)])
+def test_earth_frame_offset_splits_into_inclination_and_heading(axis, inc, head):
+    t, ypr = _motion()
+    truth = _truth(t, ypr)
+    offset = Rotation.from_euler(axis, 2.0, degrees=True)
+    q_est = (offset * Rotation.from_quat(truth.q_world_sensor, scalar_first=True)).as_quat(scalar_first=True)
+    s = score(_est_from_quat(t, q_est), truth)
+    # arccos near 1 resolves angles to ~1e-6 deg only
+    assert s.inclination_rmse_deg == pytest.approx(inc, abs=1e-5)
+    assert s.heading_rmse_deg == pytest.approx(head, abs=1e-5)
+    assert s.total_rmse_deg == pytest.approx(2.0, abs=1e-5)
+    r = broad_rmse_deg(q_est, truth.q_world_sensor)
+    assert r["inclination_rmse_deg"] == pytest.approx(inc, abs=1e-5)
+    assert r["heading_rmse_deg"] == pytest.approx(head, abs=1e-5)
+
+
+def test_quat_errors_ignore_sign_and_norm():
+    q = Rotation.from_euler("ZXY", [[0.3, 0.2, -0.1]]).as_quat(scalar_first=True)
+    e = quat_errors_rad(-3.0 * q, q)
+    assert np.allclose([e["total"][0], e["heading"][0], e["inclination"][0]], 0.0, atol=1e-7)
+
+
+def test_euler_errors_constant_yaw_offset():
+    t, ypr = _motion()
+    truth = _truth(t, ypr)
+    est = AttitudeEstimate(t, yaw_rad=ypr[:, 0] + np.radians(2.0), pitch_rad=ypr[:, 1], roll_rad=ypr[:, 2])
+    s = score(est, truth)
+    assert s.rmse_deg["yaw"] == pytest.approx(2.0, abs=1e-9)
+    assert s.mean_deg["yaw"] == pytest.approx(2.0, abs=1e-9)
+    assert s.max_abs_deg["yaw"] == pytest.approx(2.0, abs=1e-9)
+    assert s.std_deg["yaw"] == pytest.approx(0.0, abs=1e-9)
+    assert s.rmse_deg["pitch"] == pytest.approx(0.0, abs=1e-9)
+    assert s.rmse_deg["roll"] == pytest.approx(0.0, abs=1e-9)
+    assert s.heading_rmse_deg == pytest.approx(2.0, abs=1e-6)
+    assert s.inclination_rmse_deg == pytest.approx(0.0, abs=1e-6)
+    assert s.drift_deg_s["yaw"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_wrap_around_180():
+    assert wrap_rad(np.radians(359.0)) == pytest.approx(np.radians(-1.0))
+    n = 500
+    t = np.arange(n) / FS
+    yaw_true = np.radians(179.5) + np.radians(1.0) * np.sin(t)  # crosses +180 back and forth
+    ypr = np.column_stack([yaw_true, np.zeros(n), np.zeros(n)])
+    truth = _truth(t, ypr)
+    est_yaw = wrap_rad(yaw_true + np.radians(1.0))  # jumps between +180 and -180
+    est = AttitudeEstimate(t, yaw_rad=est_yaw, pitch_rad=np.zeros(n), roll_rad=np.zeros(n))
+    s = score(est, truth)
+    assert s.rmse_deg["yaw"] == pytest.approx(1.0, abs=1e-9)
+    assert s.max_abs_deg["yaw"] == pytest.approx(1.0, abs=1e-9)
+    assert s.mean_deg["yaw"] == pytest.approx(1.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("delay_ms", [0.0, 37.0, 120.0, -25.0])
+def test_lag_recovered_from_delayed_copy(delay_ms):
+    t, ypr = _motion(n=6000)
+    d = delay_ms / 1e3
+    truth = _truth(t, ypr)
+    pitch = 0.4 * np.sin(0.7 * (t - d) + 0.3) + 0.1 * np.sin(3.1 * (t - d))
+    truth_p = _truth(t, np.column_stack([ypr[:, 0], 0.4 * np.sin(0.7 * t + 0.3) + 0.1 * np.sin(3.1 * t),
+                                         ypr[:, 2]]))
+    est = AttitudeEstimate(t, pitch_rad=pitch, roll_rad=truth.roll_rad)
+    lag = estimate_lag_s(t, pitch, truth_p.pitch_rad)
+    assert lag * 1e3 == pytest.approx(delay_ms, abs=0.5)  # sub-sample (10 ms steps)
+    s = score(est, truth_p)
+    assert s.lag_angle in ("pitch", "roll")
+    assert s.lag_ms_by_angle["pitch"] == pytest.approx(delay_ms, abs=0.5)
+    assert s.lag_ms_by_angle["yaw"] is None
+
+
+def test_drift_slope():
+    t, ypr = _motion()
+    truth = _truth(t, ypr)
+    est = AttitudeEstimate(t, yaw_rad=ypr[:, 0] + np.radians(0.05) * t, pitch_rad=ypr[:, 1],
+                           roll_rad=ypr[:, 2] - np.radians(0.01) * t)
+    s = score(est, truth)
+    assert s.drift_deg_s["yaw"] == pytest.approx(0.05, rel=1e-9)
+    assert s.drift_deg_s["roll"] == pytest.approx(-0.01, rel=1e-9)
+    assert s.drift_deg_s["pitch"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_window_and_settling():
+    t, ypr = _motion()  # 30 s
+    truth = _truth(t, ypr)
+    pitch = ypr[:, 1].copy()
+    pitch[t < 5.0] += np.radians(10.0)          # start-up transient
+    pitch[(t >= 20.0) & (t < 25.0)] += np.radians(1.0)
+    est = AttitudeEstimate(t, pitch_rad=pitch, roll_rad=ypr[:, 2])
+    assert score(est, truth).max_abs_deg["pitch"] == pytest.approx(10.0)
+    s = score(est, truth, settle_s=5.0)
+    assert s.max_abs_deg["pitch"] == pytest.approx(1.0)
+    assert s.n_samples == np.sum(t >= 5.0)
+    w = score(est, truth, settle_s=5.0, window_s=(20.0, 24.99))
+    assert w.rmse_deg["pitch"] == pytest.approx(1.0)
+    assert w.window_s == [20.0, 24.99]
+    with pytest.raises(ValueError, match="window_s"):
+        score(est, truth, window_s=(3.0, 1.0))
+    with pytest.raises(ValueError, match="settle_s"):
+        score(est, truth, settle_s=-1.0)
+
+
+def test_nan_truth_and_valid_mask_are_skipped():
+    t, ypr = _motion()
+    q = Rotation.from_euler("ZXY", ypr).as_quat(scalar_first=True)
+    q_est = q.copy()
+    bad = (t > 10) & (t < 12)
+    q_est[bad] = Rotation.from_euler("x", 30, degrees=True).as_quat(scalar_first=True)
+    q_true = q.copy()
+    q_true[(t > 20) & (t < 21)] = np.nan
+    truth = GroundTruth(t, q_true, valid=~bad)
+    s = score(_est_from_quat(t, q_est), truth)
+    assert s.n_samples == np.sum(~bad & np.isfinite(q_true[:, 0]))
+    assert s.total_rmse_deg == pytest.approx(0.0, abs=1e-6)
+    assert s.rmse_deg["pitch"] == pytest.approx(0.0, abs=1e-6)
+    r = broad_rmse_deg(q_est, q_true, ~bad)
+    assert r["inclination_rmse_deg"] == pytest.approx(0.0, abs=1e-6)
+    assert r["n_samples"] == s.n_samples
+
+
+def test_missing_angles_are_none_and_json_clean():
+    t, ypr = _motion(n=500)
+    truth = _truth(t, ypr)
+    est = AttitudeEstimate(t, pitch_rad=ypr[:, 1])
+    d = score(est, truth).to_dict()
+    text = json.dumps(d, allow_nan=False)  # no NaN anywhere
+    assert json.loads(text)["rmse_deg"]["roll"] is None
+    assert d["rmse_deg"]["yaw"] is None and d["rmse_deg"]["pitch"] == pytest.approx(0.0, abs=1e-9)
+    assert d["inclination_rmse_deg"] is None and d["total_rmse_deg"] is None
+    for key in ("rmse_deg", "max_abs_deg", "mean_deg", "std_deg", "inclination_rmse_deg",
+                "heading_rmse_deg", "total_rmse_deg", "lag_ms", "drift_deg_s"):
+        assert key in d
+    tilt_only = score(AttitudeEstimate(t, pitch_rad=ypr[:, 1], roll_rad=ypr[:, 2]), truth)
+    assert tilt_only.inclination_rmse_deg == pytest.approx(0.0, abs=1e-6)  # yaw 0 is only heading
+    assert tilt_only.heading_rmse_deg is None
+
+
+def test_heading_free_drops_yaw_and_heading():
+    t, ypr = _motion(n=500)
+    truth = _truth(t, ypr)
+    q = (Rotation.from_euler("z", 40, degrees=True)
+         * Rotation.from_quat(truth.q_world_sensor, scalar_first=True)).as_quat(scalar_first=True)
+    s = score(_est_from_quat(t, q), truth, heading_free=True)
+    assert s.rmse_deg["yaw"] is None and s.heading_rmse_deg is None and s.total_rmse_deg is None
+    assert s.inclination_rmse_deg == pytest.approx(0.0, abs=1e-6)
+
+
+def test_truth_interpolated_with_slerp_onto_other_times():
+    # constant-rate rotation about a fixed axis: Slerp is exact for it
+    t_true = np.arange(0, 10, 0.02)
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    rot = lambda tt: Rotation.from_rotvec(np.outer(0.7 * tt, axis))  # noqa: E731
+    q_true = rot(t_true).as_quat(scalar_first=True)
+    q_true[100:103] = np.nan  # a gap: estimate times next to it get no truth
+    truth = GroundTruth(t_true, q_true)
+    t_est = np.arange(0.005, 10.5, 0.01)  # between truth samples, and past the end
+    q_i, valid = truth_on_times(truth, t_est)
+    inside = valid
+    assert not valid[t_est > t_true[-1]].any()
+    assert not valid[(t_est > t_true[99]) & (t_est < t_true[103])].any()
+    err = np.degrees(quat_errors_rad(q_i[inside], rot(t_est[inside]).as_quat(scalar_first=True))["total"])
+    assert err.max() < 1e-5
+    s = score(_est_from_quat(t_est, rot(t_est).as_quat(scalar_first=True)), truth)
+    assert s.total_rmse_deg == pytest.approx(0.0, abs=1e-5)
+    assert s.n_samples == int(valid.sum())
