@@ -3,18 +3,40 @@
 Each sub-command lives in its own module under :mod:`imusim.commands` and defines ``NAME``,
 ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``; modules are discovered, so adding a
 command touches no other file. Exit codes: 0 success, 1 data or settings error
-(:class:`~imusim.errors.UserError`), 2 usage error. ``--debug`` shows tracebacks.
+(:class:`~imusim.errors.UserError`, and operating-system errors such as a permission problem or
+a full disk, reported with the file), 2 usage error (argparse, :class:`~imusim.errors.UsageError`).
+Errors go to stderr as one line, never as a traceback; ``--debug`` shows the traceback. An
+unexpected exception (a bug) is reported as an internal error, exit code 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
+import types
 
 from imusim import __version__, commands
-from imusim.errors import UserError
+from imusim.errors import UserError, from_os_error
+
+
+def _broken_command(name: str, exc: BaseException) -> types.ModuleType:
+    """Stand-in for a command module that fails to import: the other commands keep working, and
+    running this one reports the import error (with --debug, its traceback)."""
+    mod = types.ModuleType(f"imusim.commands.{name}")
+    mod.NAME = name
+    mod.HELP = f"(unavailable: {type(exc).__name__} while loading imusim.commands.{name})"
+
+    def add_arguments(p):
+        p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+
+    def run(args):
+        raise exc
+
+    mod.add_arguments, mod.run = add_arguments, run
+    return mod
 
 
 def _command_modules():
@@ -22,7 +44,11 @@ def _command_modules():
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
         if info.name.startswith("_"):
             continue
-        mod = importlib.import_module(f"imusim.commands.{info.name}")
+        try:
+            mod = importlib.import_module(f"imusim.commands.{info.name}")
+        except Exception as exc:  # noqa: BLE001 - one broken command must not break the others
+            mods.append(_broken_command(info.name, exc))
+            continue
         if hasattr(mod, "NAME") and hasattr(mod, "run"):
             mods.append(mod)
     return mods
@@ -45,6 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _error(command: str, message: str) -> None:
+    print(f"imu-testbench {command}: error: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -56,13 +86,35 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         if args.debug:
             raise
-        print(f"imu-testbench {args.command}: error: {exc}", file=sys.stderr)
-        return 1
+        _error(args.command, str(exc))
+        return exc.exit_code
     except KeyboardInterrupt:
         print(f"imu-testbench {args.command}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
+        # stdout closed early (| head): not an error; keep Python from complaining at exit
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
         return 0
+    except OSError as exc:  # permission, full disk, ...: the file and the reason, no traceback
+        if args.debug:
+            raise
+        _error(args.command, str(from_os_error(exc)))
+        return 1
+    except MemoryError:
+        if args.debug:
+            raise
+        _error(args.command, "out of memory")
+        return 1
+    except Exception as exc:  # noqa: BLE001 - a bug: say so, without a traceback
+        if args.debug:
+            raise
+        _error(args.command, f"internal error: {type(exc).__name__}: {exc} "
+               "(this is a bug; run again with --debug for the traceback)")
+        return 1
 
 
 if __name__ == "__main__":

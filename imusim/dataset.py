@@ -97,11 +97,31 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def _fsync_dir(folder: Path) -> None:
+    """Make renames in ``folder`` durable (best effort: not every file system allows it)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 def write_bytes_atomic(path, data: bytes, *, force: bool = False) -> None:
-    """Write ``data`` to ``path`` through a temporary file and a rename in the same folder."""
+    """Write ``data`` to ``path`` through a temporary file and a rename in the same folder.
+
+    Readers see the old file or the new one, never a part; a run killed mid-way leaves at most a
+    ``.NAME.partial-PID`` file (reported by :func:`verify_dir`).
+    """
     path = Path(path)
     if path.exists() and not force:
         raise UserError("exists; use --force to overwrite", path=path)
+    if path.is_dir():
+        raise UserError("is a folder", path=path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
     try:
@@ -110,16 +130,47 @@ def write_bytes_atomic(path, data: bytes, *, force: bool = False) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+        _fsync_dir(path.parent)
+    except OSError as exc:
+        raise UserError(f"cannot write: {exc.strerror or exc}", path=path) from exc
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True  # someone else's process (or not a pid): leave its files alone
+    return True
+
+
+def remove_stale_partials(out_dir, name: str) -> list[Path]:
+    """Remove ``.NAME.*.partial-PID`` files of dataset ``name`` whose writer process is gone (a
+    run killed mid-way); files of a live process are kept. Returns the removed paths."""
+    removed = []
+    for p in Path(out_dir).glob(f".{name}.*.partial-*"):
+        stem, _, pid = p.name.rpartition(".partial-")
+        if stem not in {f".{q.name}" for q in dataset_paths(out_dir, name).values()}:
+            continue  # another dataset whose name starts like this one
+        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+            try:
+                p.unlink()
+                removed.append(p)
+            except FileNotFoundError:
+                pass
+    return removed
 
 
 class DatasetWriter:
     """Chunked, atomic writer of one dataset ``NAME`` in ``out_dir``.
 
     Use as a context manager; call :meth:`append` per chunk and :meth:`finish` once. On an
-    exception (or without :meth:`finish`) the partial files are removed.
+    exception (or without :meth:`finish`) the partial files are removed. Partial files of the
+    same dataset left by a killed run (their process is gone) are removed when a new run starts.
     """
 
     def __init__(self, out_dir, name: str, *, force: bool = False):
@@ -130,17 +181,27 @@ class DatasetWriter:
             raise UserError(f"dataset '{name}' exists ({', '.join(p.name for p in existing)}); "
                             "use --force to overwrite", path=Path(out_dir))
         self.force = force
+        self._done = False
+        self._fh = {}
+        self.samples = 0
         Path(out_dir).mkdir(parents=True, exist_ok=True)
+        remove_stale_partials(out_dir, name)
         tag = f"partial-{os.getpid()}"
         self._tmp = {k: p.with_name(f".{p.name}.{tag}") for k, p in self.paths.items()}
-        self._fh = {k: open(self._tmp[k], "wb") for k in ("razor", "truth")}
-        self._hash = {k: hashlib.sha256() for k in ("razor", "truth")}
-        self._write("truth", (",".join(TRUTH_COLUMNS) + "\n").encode("ascii"))
-        self.samples = 0
-        self._done = False
+        try:
+            for k in ("razor", "truth"):
+                self._fh[k] = open(self._tmp[k], "wb")
+            self._hash = {k: hashlib.sha256() for k in ("razor", "truth")}
+            self._write("truth", (",".join(TRUTH_COLUMNS) + "\n").encode("ascii"))
+        except BaseException:
+            self.abort()
+            raise
 
     def _write(self, key: str, data: bytes) -> None:
-        self._fh[key].write(data)
+        try:
+            self._fh[key].write(data)
+        except OSError as exc:  # full disk, file size limit, ...: name the file
+            raise UserError(f"cannot write: {exc.strerror or exc}", path=self.paths[key]) from exc
         self._hash[key].update(data)
 
     def append(self, stream: ImuStream, truth: GroundTruth, razor_bytes: bytes | None = None):
@@ -155,14 +216,25 @@ class DatasetWriter:
 
     def finish(self, metadata: dict) -> dict:
         """Move the data files into place, then write ``NAME.json`` (metadata + sha256s)."""
-        for fh in self._fh.values():
-            fh.flush()
-            os.fsync(fh.fileno())
-            fh.close()
+        if not self.force:
+            clash = [p for p in self.paths.values() if p.exists()]
+            if clash:  # appeared while this run was writing: do not overwrite it
+                raise UserError(f"dataset '{self.name}' appeared while writing "
+                                f"({', '.join(p.name for p in clash)}); use --force to overwrite",
+                                path=self.paths["meta"].parent)
+        for k, fh in self._fh.items():
+            try:
+                fh.flush()
+                os.fsync(fh.fileno())
+                fh.close()
+            except OSError as exc:
+                raise UserError(f"cannot write: {exc.strerror or exc}",
+                                path=self.paths[k]) from exc
         if self.paths["meta"].exists():
             self.paths["meta"].unlink()  # never leave an old, complete-looking metadata file
         for k in ("razor", "truth"):
             os.replace(self._tmp[k], self.paths[k])
+        _fsync_dir(self.paths["meta"].parent)
         meta = dict(metadata)
         meta["samples"] = self.samples
         meta["files"] = {self.paths[k].name: {"sha256": self._hash[k].hexdigest(),
@@ -175,12 +247,18 @@ class DatasetWriter:
         return meta
 
     def abort(self) -> None:
+        """Close and remove the partial files (the final files are untouched)."""
         for fh in self._fh.values():
             if not fh.closed:
-                fh.close()
+                try:
+                    fh.close()
+                except OSError:
+                    pass  # e.g. a full disk failing the last flush: the file goes anyway
         for p in self._tmp.values():
-            if p.exists():
+            try:
                 p.unlink()
+            except FileNotFoundError:
+                pass
 
     def __enter__(self):
         return self
@@ -192,31 +270,63 @@ class DatasetWriter:
 
 
 def verify_dir(out_dir) -> list[tuple[str, str]]:
-    """Check every ``*.json`` dataset in ``out_dir``; returns (file, problem) pairs (empty = ok)."""
+    """Check every ``*.json`` dataset in ``out_dir``; returns (file, problem) pairs (empty = ok).
+
+    Problems: a listed file missing, of another size, or with another sha256 than recorded;
+    unreadable metadata; ``.partial`` files left by an interrupted run; a ``NAME.txt`` +
+    ``NAME.truth.csv`` pair without its ``NAME.json`` (an incomplete dataset).
+    """
     out_dir = Path(out_dir)
-    if not out_dir.is_dir():
+    if not out_dir.exists():
         raise UserError("no such folder", path=out_dir)
+    if not out_dir.is_dir():
+        raise UserError("not a folder", path=out_dir)
     metas = sorted(out_dir.glob("*.json"))
     problems: list[tuple[str, str]] = []
     found = 0
+    listed: set[str] = set()
     for mp in metas:
         try:
-            meta = json.loads(mp.read_text())
+            meta = json.loads(mp.read_bytes())
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             problems.append((mp.name, f"unreadable metadata: {exc}"))
+            continue
+        except OSError as exc:
+            problems.append((mp.name, f"cannot read: {exc.strerror}"))
             continue
         files = meta.get("files") if isinstance(meta, dict) else None
         if not isinstance(files, dict):
             continue  # not a dataset metadata file (e.g. metrics.json)
         found += 1
         for fname, info in files.items():
+            listed.add(fname)
+            if Path(fname).name != fname or fname in ("", ".", ".."):
+                problems.append((mp.name, f"lists {fname!r}, not a file name in this folder"))
+                continue
+            if not isinstance(info, dict) or not isinstance(info.get("sha256"), str):
+                problems.append((mp.name, f"no sha256 recorded for {fname}"))
+                continue
             p = out_dir / fname
             if not p.is_file():
                 problems.append((fname, "missing"))
-            elif _sha256(p) != info.get("sha256"):
+                continue
+            try:
+                size = p.stat().st_size
+                digest = _sha256(p)
+            except OSError as exc:
+                problems.append((fname, f"cannot read: {exc.strerror}"))
+                continue
+            if "bytes" in info and info["bytes"] != size:
+                problems.append((fname, f"{size} bytes, the metadata says {info['bytes']}"))
+            if digest != info["sha256"]:
                 problems.append((fname, "sha256 differs from the metadata"))
     for partial in sorted(out_dir.glob(".*.partial-*")):
         problems.append((partial.name, "left over from an interrupted run"))
+    for razor in sorted(out_dir.glob("*.txt")):
+        name = razor.name[: -len(".txt")]
+        truth = out_dir / f"{name}.truth.csv"
+        if truth.is_file() and razor.name not in listed and not (out_dir / f"{name}.json").exists():
+            problems.append((razor.name, f"incomplete dataset: no {name}.json metadata"))
     if found == 0:
         problems.append((str(out_dir), "no dataset metadata (*.json with 'files') found"))
     return problems

@@ -1,6 +1,7 @@
 """Errors a user can cause and fix: the command line prints them without a traceback.
 
-Exit codes: 0 success, 1 :class:`UserError` (data or settings), 2 usage error (argparse).
+Exit codes: 0 success, 1 :class:`UserError` (data or settings), 2 usage error (argparse, or
+:class:`UsageError` raised by a command for a bad combination of options).
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ from collections.abc import Iterable
 
 class UserError(Exception):
     """A data or settings problem, reported as ``file:line: reason`` without a traceback."""
+
+    exit_code = 1
 
     def __init__(self, message: str, *, path: object | None = None, line: int | None = None,
                  key: str | None = None):
@@ -26,6 +29,23 @@ class UserError(Exception):
         if key is not None:
             where = f"{where}: key '{key}'" if where else f"key '{key}'"
         super().__init__(f"{where}: {message}" if where else message)
+
+
+class UsageError(UserError):
+    """A bad command line (options that do not go together, a value out of range): exit code 2,
+    like argparse's own usage errors."""
+
+    exit_code = 2
+
+
+def from_os_error(exc: OSError, path: object | None = None) -> UserError:
+    """A :class:`UserError` for an operating-system error (permission, full disk, ...) naming the
+    file: ``path: cannot write: No space left on device``."""
+    where = path if path is not None else (exc.filename if exc.filename is not None else None)
+    what = exc.strerror or exc.__class__.__name__
+    if exc.filename2 is not None and path is None:
+        what += f" (-> {exc.filename2})"
+    return UserError(what, path=where)
 
 
 class FormatError(UserError):

@@ -56,21 +56,27 @@ _MAX_EXACT_MANTISSA = 2**53
 
 @numba.njit(cache=True, nogil=True)
 def _parse_int(buf, i, end):
-    """Parse -?[0-9]+ starting at i; returns (value, next_index, status)."""
+    """Parse -?[0-9]+ starting at i; returns (value, next_index, status).
+
+    All digits are consumed (leading zeros do not count toward the size); status 5 when the
+    magnitude is >= 2^31, 2 when there is no digit.
+    """
     neg = False
     if i < end and buf[i] == 45:  # '-'
         neg = True
         i += 1
     start = i
     v = 0
+    big = False
     while i < end and 48 <= buf[i] <= 57:
-        if i - start >= 10:
-            return 0, i, 5
-        v = v * 10 + (buf[i] - 48)
+        if not big:
+            v = v * 10 + (buf[i] - 48)
+            if v >= 2147483648:
+                big = True
         i += 1
     if i == start:
         return 0, i, 2
-    if v >= 2147483648:
+    if big:
         return 0, i, 5
     return (-v if neg else v), i, 0
 
@@ -126,14 +132,17 @@ def _scan(buf, line_starts, line_ends, prev_t, t_out, counts_out, status_out, au
                 ndig += 1
                 if seen_dot:
                     nfrac += 1
-            elif c == 46 and not seen_dot:
+            elif c == 46 and not seen_dot and ndig > 0:  # a digit must come before the dot
                 seen_dot = True
             else:
                 ndig = -1
                 break
             i += 1
-        if ndig <= 0 or (seen_dot and nfrac == 0) or i >= e:
-            status_out[k] = 4 if (ndig <= 0 or (seen_dot and nfrac == 0)) else 1
+        if ndig <= 0 or (seen_dot and nfrac == 0):
+            status_out[k] = 4
+            continue
+        if i >= e:
+            status_out[k] = 1
             continue
         if ndig > 17 or mant >= 9007199254740992:
             status_out[k] = 9
@@ -157,20 +166,24 @@ def _scan(buf, line_starts, line_ends, prev_t, t_out, counts_out, status_out, au
         st = 0
         for f in range(6):
             v, i, st = _parse_int(buf, i, e)
-            if st != 0:
+            if st == 2:
+                break
+            # what ends the field: ',' after the first five, '*' after the sixth
+            want = 44 if f < 5 else 42
+            other = 42 if f < 5 else 44
+            if i < e and buf[i] != want and buf[i] != other:
+                st = 2  # junk after the digits: the field is not an integer
+                break
+            if st == 5:
+                break  # a well-formed integer, too large
+            if i >= e or buf[i] != want:
+                st = 1  # a field missing (early '*' or end) or one too many (',' after the sixth)
                 break
             counts_out[k, f] = v
             if f < 5:
-                if i >= e or buf[i] != 44:
-                    st = 1 if (i >= e or buf[i] == 42) else 2
-                    break
                 i += 1
         if st != 0:
-            # a ',' after the sixth field means extra fields: malformed, not non-numeric
             status_out[k] = st
-            continue
-        if i >= e or buf[i] != 42:  # '*'
-            status_out[k] = 1 if (i >= e or buf[i] == 44) else 2
             continue
         star = i
         if e - star != 3:
@@ -188,12 +201,12 @@ def _scan(buf, line_starts, line_ends, prev_t, t_out, counts_out, status_out, au
         if x != h1 * 16 + h2:
             status_out[k] = 3
             continue
+        t_out[k] = t
         if status_out[k] == 9:
             continue  # timestamp order is checked in Python for this rare case
         if t < prev_t:
-            status_out[k] = 7
+            status_out[k] = 7  # t_out[k] is kept: the slow path redoes the order check
             continue
-        t_out[k] = t
         status_out[k] = 0
         prev_t = t
     return prev_t
@@ -284,10 +297,11 @@ def iter_razor_chunks(path, *, skip_bad_lines: bool = False,
             counts = np.empty((n, 6), dtype=np.int64)
             status = np.zeros(n, dtype=np.int8)
             aux = np.empty(n, dtype=np.int64)
+            prev_block = prev_t
             prev_t = _scan(buf, starts, ends, prev_t, t, counts, status, aux)
             slow = np.flatnonzero(status == _NEEDS_PYTHON_FLOAT)
             if len(slow):
-                prev_t = _fix_long_timestamps(buf, starts, ends, status, t, slow)
+                prev_t = _fix_long_timestamps(buf, starts, ends, status, t, slow, prev_block)
             bad = np.flatnonzero(status != OK)
             if len(bad):
                 if not skip_bad_lines:
@@ -326,15 +340,15 @@ def iter_razor_chunks(path, *, skip_bad_lines: bool = False,
         raise UserError("file is empty: no $SFIMU lines", path=path)
 
 
-def _fix_long_timestamps(buf, starts, ends, status, t, idx) -> float:
+def _fix_long_timestamps(buf, starts, ends, status, t, idx, prev_t: float) -> float:
     """Timestamps with more digits than a double holds exactly: parse with Python's float, then
-    redo the backwards check for the whole block in order."""
+    redo the backwards check for the whole block in order, starting from ``prev_t`` (the last
+    good timestamp before the block). Returns the last good timestamp of the block."""
     for k in idx:
         raw = buf[starts[k]:ends[k]].tobytes().split(b",", 1)[0]
-        t[k] = float(raw)
-        status[k] = OK
-    # recompute the order check over the block (rare path, simple loop)
-    prev = -np.inf
+        t[k] = float(raw)  # the scanner checked the grammar [0-9]+(.[0-9]+)?
+        status[k] = OK if math.isfinite(t[k]) else 4  # e.g. 400 digits: inf
+    prev = prev_t
     for k in range(len(status)):
         if status[k] == OK or status[k] == 7:
             if t[k] < prev:
@@ -457,9 +471,16 @@ def read_razor_bytes(data: bytes, name: str = "<bytes>", **kw) -> ImuStream:
     import tempfile
 
     with tempfile.TemporaryDirectory() as d:
-        p = Path(d) / name.replace("/", "_")
+        p = Path(d) / "data.txt"
         p.write_bytes(data)
-        s = read_razor(p, **kw)
+        try:
+            s = read_razor(p, **kw)
+        except FormatError as exc:
+            err = FormatError(exc.reason, path=name, line=exc.line, reason_code=exc.reason_code)
+            err.text = exc.text
+            raise err from None
+        except UserError as exc:
+            raise UserError(exc.reason, path=name, line=exc.line) from None
     s.source = name
     return s
 

@@ -13,10 +13,15 @@ from imusim.vectornav import read_vnqmr
 def sniff_format(path) -> str:
     """'razor' or 'vnqmr' from the first kilobyte; 'razor' when nothing tells."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise UserError("no such file", path=path)
-    with open(path, "rb") as fh:
-        head = fh.read(1024)
+    if path.is_dir():
+        raise UserError("is a folder, not an IMU file", path=path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1024)
+    except OSError as exc:
+        raise UserError(f"cannot open: {exc.strerror}", path=path) from None
     return "vnqmr" if b"$VNQMR" in head else "razor"
 
 

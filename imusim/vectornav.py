@@ -17,6 +17,8 @@ so the device's attitude becomes ``R_enu_sensor = M R_ned_vnbody M``. No VN-100 
 
 from __future__ import annotations
 
+import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -29,53 +31,92 @@ from imusim.types import ImuStream
 AXIS_SWAP = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
+_NUM = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_HEX = re.compile(r"[0-9A-Fa-f]{2}")
+QUAT_NORM_TOL = 1e-3  # the VN-100 sends unit quaternions to 6 decimals: |q| within a few 1e-6 of 1
+
+
+def _number(text: str) -> float | None:
+    """A finite decimal number (``+0.123``, ``-1.5e-3``), or None; no ``nan``, ``inf``, ``1_0``,
+    blanks, which Python's float() would take."""
+    if not _NUM.fullmatch(text):
+        return None
+    v = float(text)
+    return v if math.isfinite(v) else None
+
+
 def _parse_line(line: str):
-    if "$VNQMR," not in line or "*" not in line:
-        return None, "malformed", "not a $VNQMR sentence"
-    head, _, cs = line.rpartition("*")
-    dollar = head.find("$")
+    """(values, None, None) or (None, reason_code, message) for one line without its line end.
+
+    values: [t, q0..q3 (x y z w), mx, my, mz, ax, ay, az, gx, gy, gz] as read (VN-100 frame).
+    """
+    if line == "":
+        return None, "empty_line", "empty line"
+    if any(not (32 <= ord(c) <= 126) for c in line):
+        return None, "bad_bytes", "NUL, control or non-ASCII byte in line"
+    dollar, star = line.find("$"), line.rfind("*")
+    if dollar < 0 or star < dollar:
+        return None, "malformed", "not a $VNQMR sentence (expected t,$VNQMR,...*CS)"
+    cs = line[star + 1:]
     if len(cs) != 2:
         return None, "malformed", "checksum must be two hex digits"
-    try:
-        want = int(cs, 16)
-    except ValueError:
+    if not _HEX.fullmatch(cs):
         return None, "checksum", "checksum is not hex"
-    got = checksum(head[dollar + 1:].encode("ascii", errors="replace"))
-    if got != want:
+    got = checksum(line[dollar + 1:star].encode("ascii"))
+    if got != int(cs, 16):
         return None, "checksum", f"checksum mismatch (computed {got:02X})"
     csv = line.replace("*", ",").split(",")
-    if len(csv) != 16:
-        return None, "malformed", f"expected 13 values after $VNQMR, got {len(csv) - 3}"
-    try:
-        vals = [float(x) for x in [csv[0]] + csv[2:15]]
-    except ValueError:
-        return None, "non_numeric", "non-numeric field"
-    if not np.all(np.isfinite(vals)):
-        return None, "non_numeric", "non-finite value"
-    return vals, None, None
+    if len(csv) != 16 or csv[1] != "$VNQMR" or line.count("*") != 1:
+        return None, "malformed", (f"expected t,$VNQMR and 13 values, got {len(csv) - 3} values"
+                                   if len(csv) >= 3 and csv[1] == "$VNQMR"
+                                   else "not a $VNQMR sentence (expected t,$VNQMR,...*CS)")
+    t = _number(csv[0])
+    if t is None:
+        return None, "bad_timestamp", "bad timestamp (expected decimal seconds)"
+    vals = [_number(x) for x in csv[2:15]]
+    if any(v is None for v in vals):
+        return None, "non_numeric", "non-numeric or non-finite field"
+    norm = math.sqrt(sum(v * v for v in vals[:4]))
+    if abs(norm - 1.0) > QUAT_NORM_TOL:
+        return None, "bad_quaternion", f"quaternion norm {norm:.6g}, expected 1"
+    return [t, *vals], None, None
 
 
 def read_vnqmr(path, *, skip_bad_lines: bool = False) -> ImuStream:
     """Read a ``$VNQMR`` log into an :class:`ImuStream` in the project's sensor frame.
+
+    Same line rules as the Razor reader: LF or CR LF endings, a UTF-8 byte-order mark at the
+    start is ignored, the checksum is checked, timestamps must not go backwards (relative to the
+    previous good line); strict by default, ``skip_bad_lines`` counts bad lines by reason in
+    ``stream.meta['bad_lines']``.
 
     ``stream.meta['q_world_sensor_device']`` (N, 4) [w x y z] holds the device's own attitude
     estimate, converted to sensor-to-ENU; ``stream.meta['mag_gauss']`` (N, 3) the magnetic field in
     the sensor frame.
     """
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise UserError("no such file", path=path)
+    if path.is_dir():
+        raise UserError("is a folder, not a $VNQMR file", path=path)
     rows, bad = [], {}
     prev_t = -np.inf
-    with open(path, "rb") as fh:
+    n_lines = 0
+    try:
+        fh = open(path, "rb")
+    except OSError as exc:
+        raise UserError(f"cannot open: {exc.strerror}", path=path) from None
+    with fh:
         for no, raw in enumerate(fh, start=1):
-            try:
-                line = raw.decode("ascii").rstrip("\r\n")
-            except UnicodeDecodeError:
-                vals, code, msg = None, "bad_bytes", "non-ASCII byte in line"
-                line = raw.decode("latin-1").rstrip("\r\n")
-            else:
-                vals, code, msg = _parse_line(line)
+            if no == 1 and raw.startswith(b"\xef\xbb\xbf"):  # UTF-8 byte-order mark
+                raw = raw[3:]
+                if not raw:
+                    break  # nothing but the mark: an empty file
+            n_lines = no
+            raw = raw[:-1] if raw.endswith(b"\n") else raw
+            raw = raw[:-1] if raw.endswith(b"\r") else raw
+            line = raw.decode("latin-1")
+            vals, code, msg = _parse_line(line)
             if vals is not None and vals[0] < prev_t:
                 vals, code, msg = None, "time_backwards", "timestamp goes backwards"
             if vals is None:
@@ -85,8 +126,10 @@ def read_vnqmr(path, *, skip_bad_lines: bool = False) -> ImuStream:
                 continue
             prev_t = vals[0]
             rows.append(vals)
+    if n_lines == 0:
+        raise UserError("file is empty: no $VNQMR lines", path=path)
     if not rows:
-        raise UserError(f"no valid $VNQMR line (bad lines: {bad})", path=path)
+        raise UserError(f"no valid $VNQMR line ({sum(bad.values())} bad lines: {bad})", path=path)
     a = np.asarray(rows)
     q_xyzw = a[:, 1:5]
     mag, acc, gyro = a[:, 5:8], a[:, 8:11], a[:, 11:14]
@@ -94,10 +137,15 @@ def read_vnqmr(path, *, skip_bad_lines: bool = False) -> ImuStream:
     R_enu_sensor = AXIS_SWAP @ R_ned_body @ AXIS_SWAP
     q = Rotation.from_matrix(R_enu_sensor).as_quat(scalar_first=True)
     return ImuStream(
-        t_s=a[:, 0], acc_m_s2=acc @ AXIS_SWAP.T, gyro_rad_s=gyro @ AXIS_SWAP.T, source=str(path),
-        meta={"format": "vectornav_vnqmr", "bad_lines": bad, "lines": len(rows) + sum(bad.values()),
-              "q_world_sensor_device": q, "mag_gauss": mag @ AXIS_SWAP.T},
+        t_s=a[:, 0], acc_m_s2=_swap(acc), gyro_rad_s=_swap(gyro), source=str(path),
+        meta={"format": "vectornav_vnqmr", "bad_lines": bad, "lines": n_lines,
+              "q_world_sensor_device": q, "mag_gauss": _swap(mag)},
     )
+
+
+def _swap(v: np.ndarray) -> np.ndarray:
+    """``v @ AXIS_SWAP.T`` exactly (no arithmetic): (x, y, z) -> (y, x, -z)."""
+    return np.column_stack([v[:, 1], v[:, 0], -v[:, 2]])
 
 
 def format_vnqmr(t_s, q_ned_body_xyzw, mag_gauss, acc_m_s2, gyro_rad_s) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from imusim.dataset import verify_dir
+from imusim.errors import UserError
 
 NAME = "verify"
 HELP = "check every dataset in a folder against the sha256s in its metadata"
@@ -17,6 +18,6 @@ def run(args) -> int:
     if problems:
         for fname, what in problems:
             print(f"{args.dir}/{fname}: {what}")
-        return 1
+        raise UserError(f"{len(problems)} problem(s) found", path=args.dir)
     print(f"{args.dir}: all datasets verified")
     return 0

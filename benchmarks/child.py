@@ -1,0 +1,110 @@
+"""Run the project's command line in a child process: wall time and the child's own peak RSS.
+
+The peak resident set size comes from ``os.wait4`` on that one child (Linux ``ru_maxrss``, in
+KiB), so it is the child's alone (``resource.getrusage(RUSAGE_CHILDREN)`` would give the largest
+of every child waited for so far), and the child is started by a small launcher process (see
+``_LAUNCHER``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass
+class ChildResult:
+    """What one child run gave.
+
+    Attributes
+    ----------
+    returncode : int
+    wall_s : float
+    max_rss_mb : float
+        Peak resident set size [MB = 1e6 bytes] of the child.
+    stderr : str
+        The last 2000 characters of its standard error.
+    """
+
+    returncode: int
+    wall_s: float
+    max_rss_mb: float
+    stderr: str
+
+
+def cli_command(*args: str) -> list[str]:
+    """``imu-testbench ARGS``: the console script beside this interpreter, else ``python -m imusim``."""
+    script = Path(sys.executable).with_name("imu-testbench")
+    if script.is_file():
+        return [str(script), *args]
+    return [sys.executable, "-m", "imusim", *args]
+
+
+# A fresh, small launcher starts the measured command and reports that command's rusage. The
+# command cannot be started from the benchmark process itself: Linux folds the memory a forked
+# child shares with its parent before exec into the child's ru_maxrss, so the benchmark's own
+# (large) RSS would show up as the command's peak.
+_LAUNCHER = """
+import json, os, subprocess, sys, time
+out, argv = sys.argv[1], sys.argv[2:]
+t0 = time.perf_counter()
+p = subprocess.Popen(argv)
+_, status, ru = os.wait4(p.pid, 0)
+wall = time.perf_counter() - t0
+with open(out, "w") as fh:
+    json.dump({"returncode": os.waitstatus_to_exitcode(status), "wall_s": wall,
+               "max_rss_kib": ru.ru_maxrss}, fh)
+"""
+
+
+def run_child(argv: list[str], *, cwd=None, timeout_s: float = 900.0) -> ChildResult:
+    """Run ``argv`` (stdout discarded) under a small launcher and return its numbers.
+
+    Raises
+    ------
+    subprocess.TimeoutExpired
+        After ``timeout_s``; the launcher and the command are killed.
+    """
+    import json
+    import signal
+    import tempfile
+
+    env = dict(os.environ)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    with tempfile.TemporaryDirectory(prefix="imu-bench-child-") as d, \
+            open(os.devnull, "wb") as null, _TempErr() as err:
+        report = Path(d) / "rusage.json"
+        proc = subprocess.Popen([sys.executable, "-I", "-c", _LAUNCHER, str(report), *argv],
+                                stdout=null, stderr=err.fh, cwd=cwd, env=env,
+                                start_new_session=True)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            raise
+        tail = err.text()[-2000:]
+        if not report.is_file():
+            raise RuntimeError(f"launcher failed (exit {proc.returncode}): {tail}")
+        r = json.loads(report.read_text())
+    return ChildResult(r["returncode"], r["wall_s"], r["max_rss_kib"] * 1024 / 1e6, tail)
+
+
+class _TempErr:
+    """A temporary file for a child's standard error (a pipe could fill and block it)."""
+
+    def __enter__(self):
+        import tempfile
+
+        self.fh = tempfile.TemporaryFile()
+        return self
+
+    def text(self) -> str:
+        self.fh.seek(0)
+        return self.fh.read().decode("utf-8", "replace")
+
+    def __exit__(self, *exc):
+        self.fh.close()

@@ -1,0 +1,309 @@
+"""Estimators on 60 000 samples: the registry's estimators against their peers.
+
+Targets (issue 7):
+
+* the linear ones (tilt, low-pass, integration, complementary, 1-D Kalman) >= 10 M samples/s;
+  each row also shows the bare numpy/scipy formula as a ceiling (the estimator adds input checks);
+* the 1-D Kalman >= 300x filterpy's ``KalmanFilter`` predict/update loop, with identical output
+  (max |difference| checked here);
+* Madgwick and Mahony >= 100x ahrs 0.4 and at least as fast as vqf's ``BasicVQF.updateBatch``;
+* the quaternion Kalman filter (MEKF) >= 100x ahrs's EKF.
+
+A sample is one (t, acc, gyro) triple, whatever the estimator outputs (both axes for the per-axis
+filters). Slow peers (ahrs ~15 k samples/s, its EKF ~5 k/s, filterpy ~30 k/s) run on the first
+samples only and are scaled per sample; the row says so.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from benchmarks.core import (PEER_MISSING, Target, benchmark, make_row, median_time,
+                             paired_median_times, peer_module, require_module, speedup)
+from benchmarks.synthetic import RATE_HZ, imu_arrays
+
+AREA = "estimators"
+N_SAMPLES = 60_000
+LINEAR_TARGET = Target("value", ">=", 10e6, ">= 10 M samples/s")
+
+
+@functools.lru_cache(maxsize=1)
+def _data():
+    return imu_arrays(N_SAMPLES)
+
+
+def _sizes(quick: bool) -> dict:
+    return {"repeats": 5 if quick else 15, "fast_peer_repeats": 7 if quick else 31,
+            "slice": 1_000 if quick else 5_000, "peer_repeats": 1 if quick else 3}
+
+
+def _estimator(name: str):
+    est = require_module("estimators")
+    if name not in est.REGISTRY:
+        from benchmarks.core import NotAvailable
+
+        raise NotAvailable(f"estimator '{name}' not registered")
+    return est.get(name)
+
+
+def _rate(spec, d, repeats: int, **params) -> tuple[float, list[float]]:
+    med, times = median_time(lambda: spec.run(d.t_s, d.acc_m_s2, d.gyro_rad_s, **params), repeats)
+    return len(d) / med, times
+
+
+# ----------------------------------------------------------------------- bare formulas (ceilings)
+
+
+def _bare_tilt(d):
+    a = d.acc_m_s2
+    return (np.arctan2(a[:, 1], np.sqrt(a[:, 0] ** 2 + a[:, 2] ** 2)),
+            np.arctan2(-a[:, 0], a[:, 2]))
+
+
+def _bare_lowpass(d, sos):
+    from scipy import signal
+
+    zi = signal.sosfilt_zi(sos)[:, :, None] * d.acc_m_s2[0]
+    y, _ = signal.sosfilt(sos, d.acc_m_s2, axis=0, zi=zi)
+    return np.arctan2(y[:, 1], np.sqrt(y[:, 0] ** 2 + y[:, 2] ** 2)), np.arctan2(-y[:, 0], y[:, 2])
+
+
+def _bare_integration(d):
+    dt = np.zeros(len(d))
+    dt[1:] = np.diff(d.t_s)
+    return np.cumsum(d.gyro_rad_s * dt[:, None], axis=0)
+
+
+def _lfilter_complementary(d, alpha):
+    """The complementary filter with a constant alpha as scipy.signal.lfilter (DESIGN.md 9)."""
+    from scipy import signal
+
+    dt = np.zeros(len(d))
+    dt[1:] = np.diff(d.t_s)
+    out = []
+    for u, z in zip((d.gyro_rad_s[:, 0], d.gyro_rad_s[:, 1]), _bare_tilt(d)):
+        x = alpha * u * dt + (1.0 - alpha) * z
+        y, _ = signal.lfilter([1.0], [1.0, -alpha], x, zi=[alpha * z[0]])
+        out.append(y)
+    return out
+
+
+@benchmark(AREA, "linear estimators >= 10 M samples/s")
+def bench_linear(quick: bool):
+    from estimators.lowpass import butter_sos
+
+    d = _data()
+    s = _sizes(quick)
+    sos, _ = butter_sos(2, 2.0, RATE_HZ)
+    cases = [
+        ("tilt", {}, "bare numpy atan2 formula", lambda: _bare_tilt(d)),
+        ("lowpass", {}, "bare scipy sosfilt + atan2", lambda: _bare_lowpass(d, sos)),
+        ("gyro", {}, "bare numpy cumsum(w dt)", lambda: _bare_integration(d)),
+        ("complementary", {"alpha": 0.98}, "scipy lfilter complementary",
+         lambda: _lfilter_complementary(d, 0.98)),
+        ("kalman", {}, "", None),
+    ]
+    rows = []
+    for name, params, peer, peer_fn in cases:
+        try:
+            spec = _estimator(name)
+        except Exception as exc:  # noqa: BLE001 - one missing estimator must not hide the others
+            rows.append(_unavailable(f"{name} samples/s", exc))
+            continue
+        if peer_fn is None:
+            rate, times = _rate(spec, d, s["repeats"], **params)
+            peer_rate = None
+        else:
+            t_p, t_c, times = paired_median_times(
+                lambda: spec.run(d.t_s, d.acc_m_s2, d.gyro_rad_s, **params), peer_fn, s["repeats"])
+            rate, peer_rate = len(d) / t_p, len(d) / t_c
+        rows.append(make_row(
+            AREA, f"{name} samples/s", value=rate, unit="samples/s", peer=peer, peer_value=peer_rate,
+            ratio=speedup(rate, peer_rate), ratio_meaning="speed-up" if peer else "",
+            target=LINEAR_TARGET, details={"times_s": times, "samples": len(d)},
+            limited_by=_linear_limit(rate, peer_rate),
+            note=f"{len(d):,} samples at 100 Hz, median of {s['repeats']}"))
+    return rows
+
+
+def _linear_limit(rate: float, ceiling: float | None) -> str:
+    ns = 1e9 / rate
+    if ceiling is None:
+        return f"{ns:.0f} ns/sample; the machine was shared (rerun on an idle machine)"
+    return (f"{ns:.0f} ns/sample against {1e9 / ceiling:.0f} ns for the bare formula: "
+            "the rest is input validation and copies")
+
+
+def _unavailable(what: str, exc: Exception):
+    from benchmarks.core import NOT_AVAILABLE, Row
+
+    return Row(area=AREA, what=what, status=NOT_AVAILABLE, note=str(exc))
+
+
+# ------------------------------------------------------------------------------- vs filterpy
+
+
+def filterpy_kalman1d(d, gyro_var: float, acc_var: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pitch and roll [rad] by filterpy's KalmanFilter (dim_x = dim_z = dim_u = 1), one
+    predict/update per sample, with the model of :mod:`estimators.kalman1d` (F = H = 1,
+    B = dt[k], Q = gyro_var dt[k], R = acc_var, x0 = first acc angle, P0 = acc_var)."""
+    from filterpy.kalman import KalmanFilter
+
+    dt = np.zeros(len(d))
+    dt[1:] = np.diff(d.t_s)
+    out = []
+    for u, z in zip((d.gyro_rad_s[:, 0], d.gyro_rad_s[:, 1]), _bare_tilt(d)):
+        kf = KalmanFilter(dim_x=1, dim_z=1, dim_u=1)
+        kf.B = np.zeros((1, 1))
+        kf.x[0, 0] = z[0]
+        kf.P[0, 0] = acc_var
+        kf.F[0, 0] = 1.0
+        kf.H[0, 0] = 1.0
+        kf.R[0, 0] = acc_var
+        est = np.empty(len(d))
+        for k in range(len(d)):
+            kf.B[0, 0] = dt[k]
+            kf.Q[0, 0] = gyro_var * dt[k]
+            kf.predict(u=u[k])
+            kf.update(z[k])
+            est[k] = kf.x[0, 0]
+        out.append(est)
+    return out[0], out[1]
+
+
+@benchmark(AREA, "1-D Kalman vs filterpy")
+def bench_kalman_filterpy(quick: bool):
+    spec = _estimator("kalman")
+    d = _data()
+    s = _sizes(quick)
+    gyro_var, acc_var = 1e-4, 1e-2
+    rate, times = _rate(spec, d, s["repeats"], gyro_var=gyro_var, acc_var=acc_var)
+    if peer_module("filterpy") is None:
+        return [make_row(AREA, "kalman vs filterpy KalmanFilter loop", value=rate, unit="samples/s",
+                         peer="filterpy predict/update", status=PEER_MISSING,
+                         note="pip install '.[bench]' for filterpy")]
+    part = d.head(s["slice"])
+    t_peer, peer_times = median_time(lambda: filterpy_kalman1d(part, gyro_var, acc_var),
+                                     s["peer_repeats"], warmup=0)
+    peer_rate = len(part) / t_peer
+    ours = spec.run(part.t_s, part.acc_m_s2, part.gyro_rad_s, gyro_var=gyro_var, acc_var=acc_var)
+    fp_pitch, fp_roll = filterpy_kalman1d(part, gyro_var, acc_var)
+    diff = float(max(np.max(np.abs(ours.pitch_rad - fp_pitch)), np.max(np.abs(ours.roll_rad - fp_roll))))
+    identical = diff <= 1e-9
+    return [make_row(
+        AREA, "kalman vs filterpy KalmanFilter loop", value=rate, unit="samples/s",
+        peer="filterpy predict/update", peer_value=peer_rate, ratio=speedup(rate, peer_rate),
+        ratio_meaning="speed-up", target=Target("ratio", ">=", 300, ">= 300x, same output"),
+        extra_ok=identical,
+        limited_by=("output differs from filterpy" if not identical
+                    else f"{1e9 / rate:.0f} ns/sample"),
+        note=(f"filterpy timed on the first {len(part):,} samples, scaled per sample; both axes; "
+              f"max |ours - filterpy| = {diff:.1e} rad on those samples (<= 1e-9 required)"),
+        details={"times_s": times, "peer_times_s": peer_times, "max_abs_diff_rad": diff})]
+
+
+# ------------------------------------------------------------------- quaternion filters vs peers
+
+
+def _ahrs_rate(cls_name: str, d, n: int, repeats: int, **kw) -> tuple[float, list[float]]:
+    ahrs = peer_module("ahrs")
+    cls = getattr(ahrs.filters, cls_name)
+    part = d.head(n)
+    med, times = median_time(lambda: cls(gyr=part.gyro_rad_s, acc=part.acc_m_s2, frequency=RATE_HZ, **kw),
+                             repeats, warmup=0)
+    return n / med, times
+
+
+def _vs_ahrs_row(name: str, rate: float, times, peer_cls: str, d, s, target: float, **kw):
+    what = f"{name} vs ahrs {peer_cls}"
+    if peer_module("ahrs") is None:
+        return make_row(AREA, what, value=rate, unit="samples/s", peer=f"ahrs {peer_cls}",
+                        status=PEER_MISSING, note="pip install '.[bench]' for ahrs")
+    peer_rate, peer_times = _ahrs_rate(peer_cls, d, s["slice"], s["peer_repeats"], **kw)
+    return make_row(
+        AREA, what, value=rate, unit="samples/s", peer=f"ahrs {peer_cls}", peer_value=peer_rate,
+        ratio=speedup(rate, peer_rate), ratio_meaning="speed-up",
+        target=Target("ratio", ">=", target, f">= {target:g}x"),
+        limited_by=f"{1e9 / rate:.0f} ns/sample in the compiled loop",
+        note=f"ahrs timed on the first {s['slice']:,} samples, scaled per sample",
+        details={"times_s": times, "peer_times_s": peer_times})
+
+
+def _vs_vqf_row(name: str, spec, d, s, **params):
+    what = f"{name} vs vqf BasicVQF.updateBatch"
+    vqf = peer_module("vqf")
+    if vqf is None:
+        rate, _ = _rate(spec, d, s["repeats"], **params)
+        return make_row(AREA, what, value=rate, unit="samples/s", peer="vqf BasicVQF (C++)",
+                        status=PEER_MISSING, note="pip install '.[bench]' for vqf")
+    gyr = np.ascontiguousarray(d.gyro_rad_s)
+    acc = np.ascontiguousarray(d.acc_m_s2)
+
+    def peer():
+        return vqf.BasicVQF(1.0 / RATE_HZ).updateBatch(gyr, acc)
+
+    t_p, t_v, times = paired_median_times(
+        lambda: spec.run(d.t_s, d.acc_m_s2, d.gyro_rad_s, **params), peer, s["fast_peer_repeats"])
+    rate, peer_rate = len(d) / t_p, len(d) / t_v
+    return make_row(
+        AREA, what, value=rate, unit="samples/s", peer="vqf BasicVQF (C++)", peer_value=peer_rate,
+        ratio=speedup(rate, peer_rate), ratio_meaning="speed-up",
+        target=Target("ratio", ">=", 1.0, ">= 1x"),
+        limited_by=f"{1e9 / rate:.0f} ns/sample against {1e9 / peer_rate:.0f} ns in vqf's C++",
+        note=f"both on all {len(d):,} samples, timed alternately, median of {s['fast_peer_repeats']}",
+        details={"times_s": times})
+
+
+@benchmark(AREA, "Madgwick and Mahony vs ahrs and vqf")
+def bench_madgwick_mahony(quick: bool):
+    d = _data()
+    s = _sizes(quick)
+    rows = []
+    for name, ahrs_cls, params, ahrs_kw in (
+            ("madgwick", "Madgwick", {"beta": 0.033}, {"gain": 0.033}),
+            ("mahony", "Mahony", {"k_p": 1.0, "k_i": 0.3}, {"k_P": 1.0, "k_I": 0.3})):
+        try:
+            spec = _estimator(name)
+        except Exception as exc:  # noqa: BLE001
+            rows.append(_unavailable(f"{name} vs peers", exc))
+            continue
+        rate, times = _rate(spec, d, s["repeats"], **params)
+        rows.append(_vs_ahrs_row(name, rate, times, ahrs_cls, d, s, 100, **ahrs_kw))
+        rows.append(_vs_vqf_row(name, spec, d, s, **params))
+    return rows
+
+
+@benchmark(AREA, "MEKF vs ahrs EKF")
+def bench_mekf(quick: bool):
+    spec = _estimator("mekf")
+    d = _data()
+    s = _sizes(quick)
+    rate, times = _rate(spec, d, s["repeats"])
+    s_ekf = {**s, "slice": s["slice"] // 2}
+    return [_vs_ahrs_row("mekf", rate, times, "EKF", d, s_ekf, 100)]
+
+
+@benchmark(AREA, "other estimators (no target)")
+def bench_others(quick: bool):
+    """kalman_lab, kalman2 and vqf6d for information; vqf6d beside vqf's full VQF (C++)."""
+    d = _data()
+    s = _sizes(quick)
+    rows = []
+    est = require_module("estimators")
+    vqf = peer_module("vqf")
+    for name in ("kalman_lab", "kalman2", "vqf6d"):
+        if name not in est.REGISTRY:
+            continue
+        rate, times = _rate(est.get(name), d, s["repeats"])
+        peer, peer_rate = "", None
+        if name == "vqf6d" and vqf is not None:
+            gyr, acc = np.ascontiguousarray(d.gyro_rad_s), np.ascontiguousarray(d.acc_m_s2)
+            t_v, _ = median_time(lambda: vqf.VQF(1.0 / RATE_HZ).updateBatch(gyr, acc), s["repeats"])
+            peer, peer_rate = "vqf VQF.updateBatch (C++)", len(d) / t_v
+        rows.append(make_row(AREA, f"{name} samples/s", value=rate, unit="samples/s", peer=peer,
+                             peer_value=peer_rate, ratio=speedup(rate, peer_rate),
+                             ratio_meaning="speed-up" if peer else "",
+                             details={"times_s": times}))
+    return rows

@@ -1,0 +1,85 @@
+"""Memory: peak RSS of the command line in a child process, against its import footprint.
+
+Targets (issue 7): generating one hour of a stand scenario at 100 Hz stays under 300 MB peak
+RSS; reading a 1 GB Razor file (``imu-testbench info``) stays under 1.5 GB. Each command runs in a
+child whose own peak RSS comes from ``os.wait4`` (:mod:`benchmarks.child`); the comparison is a
+child that only imports the modules the command uses, so the table shows what the data adds.
+The 1 GB file (1 GiB) is written in a temporary folder in chunks (:func:`write_razor_file`) and
+removed afterwards. ``--quick`` shrinks both (2 minutes of stand, a 20 MB file): those rows are
+marked quick and say so.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+from benchmarks.child import cli_command, run_child
+from benchmarks.core import NotAvailable, Target, benchmark, make_row, require_module
+from benchmarks.synthetic import write_razor_file
+
+AREA = "memory"
+MB = 1e6
+STAND_SCENARIO = "pitch55"
+
+
+def _import_footprint_mb(modules: tuple[str, ...]) -> float:
+    code = "; ".join(f"import {m}" for m in modules)
+    res = run_child([sys.executable, "-c", code])
+    if res.returncode != 0:
+        raise RuntimeError(f"importing {modules} failed: {res.stderr}")
+    return res.max_rss_mb
+
+
+@benchmark(AREA, "generate 1 h stand at 100 Hz, peak RSS")
+def bench_generate(quick: bool):
+    require_module("imusim.pipeline")
+    gen = require_module("imusim.commands.generate")
+    if not hasattr(gen, "run"):
+        raise NotAvailable("imusim.commands.generate has no run()")
+    prof = require_module("imusim.profile")
+    profile = "razor" if "razor" in prof.available_profiles() else "ideal"
+    duration = 120.0 if quick else 3600.0
+    with tempfile.TemporaryDirectory(prefix="imu-bench-mem-") as d:
+        res = run_child(cli_command("generate", STAND_SCENARIO, "--profile", profile,
+                                    "--duration", f"{duration:g}", "--out", d, "--force"))
+        if res.returncode != 0:
+            raise RuntimeError(f"generate exited {res.returncode}: {res.stderr}")
+        files = {p.name: p.stat().st_size for p in Path(d).iterdir()}
+    base = _import_footprint_mb(("imusim.cli", "imusim.pipeline", "imusim.commands.generate"))
+    steps = int(duration * 1000) + 1
+    what = f"generate {duration / 60:g} min stand at 100 Hz, peak RSS"
+    return [make_row(
+        AREA, what, value=res.max_rss_mb, unit="MB", peer="imports only", peer_value=base,
+        ratio=res.max_rss_mb / base, ratio_meaning="x import footprint",
+        target=Target("value", "<=", 300.0, "<= 300 MB"),
+        limited_by=f"{res.max_rss_mb - base:.0f} MB above the {base:.0f} MB the imports take",
+        note=(("quick: 2 min instead of 1 h; " if quick else "")
+              + f"scenario {STAND_SCENARIO}, profile {profile}, {res.wall_s:.1f} s wall "
+              f"({steps / res.wall_s / 1e3:.0f} k physics steps/s end to end), "
+              f"{sum(files.values()) / MB:.0f} MB written"),
+        details={"wall_s": res.wall_s, "files_bytes": files, "duration_s": duration})]
+
+
+@benchmark(AREA, "info on a 1 GB Razor file, peak RSS")
+def bench_info(quick: bool):
+    require_module("imusim.commands.info")
+    target_bytes = 20 * 10**6 if quick else 2**30
+    with tempfile.TemporaryDirectory(prefix="imu-bench-mem-") as d:
+        path = Path(d) / "big.txt"
+        lines, size = write_razor_file(path, min_bytes=target_bytes, chunk_lines=100_000)
+        res = run_child(cli_command("info", str(path), "--json"))
+        if res.returncode != 0:
+            raise RuntimeError(f"info exited {res.returncode}: {res.stderr}")
+    base = _import_footprint_mb(("imusim.cli", "imusim.commands.info", "imusim.razor"))
+    label = f"{size / MB:.0f} MB" if quick else "1 GB"
+    return [make_row(
+        AREA, f"info on a {label} Razor file, peak RSS", value=res.max_rss_mb, unit="MB",
+        peer="imports only", peer_value=base, ratio=res.max_rss_mb / base,
+        ratio_meaning="x import footprint", target=Target("value", "<=", 1500.0, "<= 1500 MB"),
+        limited_by=f"{res.max_rss_mb - base:.0f} MB above the {base:.0f} MB the imports take",
+        note=(("quick: 20 MB instead of 1 GiB; " if quick else "")
+              + f"{size / MB:,.0f} MB, {lines:,} lines, {res.wall_s:.1f} s wall "
+              f"({lines / res.wall_s / 1e6:.2f} M lines/s end to end, file in page cache)"),
+        details={"wall_s": res.wall_s, "bytes": size, "lines": lines})]

@@ -1,0 +1,173 @@
+"""Simulation: the whole generate pipeline against raw ``mujoco.rollout`` stepping.
+
+Targets (issue 7): the pipeline (physics, error model, sampling, writing the dataset files) at
+>= 70 % of the speed of raw ``mujoco.rollout.rollout`` stepping of the same model for the same
+duration on a stand scenario, >= 50 % on a flight scenario with its controller; a Monte Carlo of
+16 runs >= 1.7x faster with 2 processes than with 1 (the wall time of the whole command, with
+``--jobs 1`` and ``--jobs 2``, ``generate --runs`` where it exists, else ``score --runs``).
+
+The ceiling is exact: the model the pipeline builds (:class:`imusim.simulate.Simulation`), from
+the same initial state, for the same number of steps, in one ``rollout`` call. Stand: the servo
+references of the scenario, computed before timing. Flight: the rotor commands the pipeline's
+own controller produced (recorded from its thrust sensors before timing), replayed open loop, so
+the raw run flies the same trajectory. Pipeline and ceiling are timed alternately; medians.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.child import cli_command, run_child
+from benchmarks.core import (NotAvailable, Target, benchmark, interleaved_median_times, make_row,
+                             require_module)
+
+AREA = "simulation"
+STAND_SCENARIO = "pitch55"
+FLIGHT_SCENARIO = "figure8"
+ROTOR_SENSORS = ("thrust_fr", "thrust_fl", "thrust_bl", "thrust_br")
+MC_RUNS = 16
+
+
+def _profile_name() -> str:
+    """'razor' (the full error model) where it exists, else 'ideal'."""
+    prof = require_module("imusim.profile")
+    names = prof.available_profiles() if hasattr(prof, "available_profiles") else []
+    return "razor" if "razor" in names else "ideal"
+
+
+def _raw_rollout_inputs(scenario):
+    """(model, initial_state (1, nstate), control (1, nstep, nu), nstep) of the pipeline's run."""
+    import mujoco
+
+    simulate = require_module("imusim.simulate")
+    sim = simulate.Simulation(scenario)
+    m = sim.model
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, sim.data, state, spec)
+    if scenario.kind == "stand":
+        control = sim.stand_reference(np.arange(sim.n_steps) * sim.dt_s)
+    else:
+        extras = [e for _, e in sim.chunks_with_extras()]
+        control = np.column_stack([np.concatenate([e[k] for e in extras]) for k in ROTOR_SENSORS])
+    if control.shape[1] != m.nu:
+        raise RuntimeError(f"control has {control.shape[1]} columns, model has nu = {m.nu}")
+    return m, state[None], np.ascontiguousarray(control[None]), sim.n_steps
+
+
+def _physics_only(scenario) -> None:
+    """The pipeline's physics (and controller) alone: every chunk of Simulation.chunks()."""
+    simulate = require_module("imusim.simulate")
+    for _ in simulate.Simulation(scenario).chunks():
+        pass
+
+
+def _pipeline_vs_rollout(kind: str, name: str, duration_s: float, repeats: int, target: float):
+    import mujoco
+    from mujoco import rollout
+
+    scenario_mod = require_module("imusim.scenario")
+    pipeline = require_module("imusim.pipeline")
+    scenario = scenario_mod.load_scenario(name).with_duration(duration_s)
+    if scenario.kind != kind:
+        raise RuntimeError(f"scenario {name} is {scenario.kind}, expected {kind}")
+    profile = _profile_name()
+    model, state0, control, nstep = _raw_rollout_inputs(scenario)
+    data = mujoco.MjData(model)
+    with tempfile.TemporaryDirectory(prefix="imu-bench-sim-") as d:
+        (t_pipe, t_raw, t_phys), times = interleaved_median_times(
+            [lambda: pipeline.generate(scenario, profile, seed=1, out_dir=d, force=True),
+             lambda: rollout.rollout(model, data, state0, control),
+             lambda: _physics_only(scenario)], repeats)
+        samples = sum(1 for _ in open(Path(d) / f"{scenario.name}.txt", "rb"))
+    pipe_rate, raw_rate = nstep / t_pipe, nstep / t_raw
+    ratio = pipe_rate / raw_rate
+    what = "stand pipeline vs raw rollout" if kind == "stand" else "flight pipeline + controller vs raw rollout"
+    limit = (f"physics{' + controller' if kind == 'flight' else ''} alone (Simulation.chunks) "
+             f"{t_phys:.2f} s = {t_raw / t_phys:.0%} of raw speed; the pipeline takes "
+             f"{max(t_pipe - t_phys, 0.0):.2f} s more for error model, sampling and writing")
+    return make_row(
+        AREA, what, value=pipe_rate, unit="steps/s", peer="mujoco.rollout, same model/steps",
+        peer_value=raw_rate, ratio=ratio, ratio_meaning="fraction of ceiling",
+        target=Target("ratio", ">=", target, f">= {target:.0%} of raw"), limited_by=limit,
+        note=(f"scenario {name}, {duration_s:g} s simulated = {nstep:,} steps, profile {profile}, "
+              f"{samples:,} Razor lines written; median of {repeats}, alternating"),
+        details={"pipeline_s": times[0], "rollout_s": times[1], "physics_only_s": times[2],
+                 "steps": nstep})
+
+
+@benchmark(AREA, "stand pipeline vs raw rollout")
+def bench_stand(quick: bool):
+    return [_pipeline_vs_rollout("stand", STAND_SCENARIO, 20.0 if quick else 60.0,
+                                 3 if quick else 5, 0.70)]
+
+
+@benchmark(AREA, "flight pipeline + controller vs raw rollout")
+def bench_flight(quick: bool):
+    return [_pipeline_vs_rollout("flight", FLIGHT_SCENARIO, 20.0 if quick else 60.0,
+                                 3 if quick else 5, 0.50)]
+
+
+def _command_options(name: str) -> set[str]:
+    """Option strings of sub-command ``name`` of the project's command line (empty if none)."""
+    cli = require_module("imusim.cli")
+    parser = cli.build_parser()
+    for action in parser._actions:  # argparse keeps sub-parsers here
+        choices = getattr(action, "choices", None)
+        if isinstance(choices, dict) and name in choices:
+            return {o for a in choices[name]._actions for o in a.option_strings}
+    return set()
+
+
+def _monte_carlo_argv(command: str, workdir: Path, profile: str, duration: float, jobs: int):
+    out = workdir / f"jobs{jobs}"
+    if command == "generate":
+        return cli_command("generate", STAND_SCENARIO, "--profile", profile, "--duration",
+                           f"{duration:g}", "--runs", str(MC_RUNS), "--jobs", str(jobs),
+                           "--out", str(out), "--force")
+    return cli_command("score", str(workdir / "base" / f"{STAND_SCENARIO}.txt"), "--estimator",
+                       "kalman", "--runs", str(MC_RUNS), "--jobs", str(jobs), "--json")
+
+
+@benchmark(AREA, "Monte Carlo 16 runs, 2 processes vs 1")
+def bench_monte_carlo(quick: bool):
+    """Wall time of one Monte Carlo command with --jobs 1 and --jobs 2: ``generate --runs`` where
+    it exists, else ``score --runs`` (which generates every run again, then scores it)."""
+    command = next((c for c in ("generate", "score")
+                    if {"--runs", "--jobs"} <= _command_options(c)), None)
+    if command is None:
+        raise NotAvailable("no command has --runs/--jobs yet")
+    duration = 10.0 if quick else 240.0
+    repeats = 1 if quick else 2
+    profile = _profile_name()
+    times = {1: [], 2: []}
+    with tempfile.TemporaryDirectory(prefix="imu-bench-mc-") as d:
+        work = Path(d)
+        if command == "score":
+            base = run_child(cli_command("generate", STAND_SCENARIO, "--profile", profile,
+                                         "--duration", f"{duration:g}", "--out",
+                                         str(work / "base"), "--force"))
+            if base.returncode != 0:
+                raise RuntimeError(f"generate exited {base.returncode}: {base.stderr}")
+        for rep in range(repeats):
+            for jobs in ((1, 2) if rep % 2 == 0 else (2, 1)):  # 1, 2, 2, 1: drift cancels
+                res = run_child(_monte_carlo_argv(command, work, profile, duration, jobs))
+                if res.returncode != 0:
+                    raise RuntimeError(f"{command} --jobs {jobs} exited {res.returncode}: "
+                                       f"{res.stderr}")
+                times[jobs].append(res.wall_s)
+    t1, t2 = float(np.median(times[1])), float(np.median(times[2]))
+    speed_up = t1 / t2
+    return [make_row(
+        AREA, f"Monte Carlo {MC_RUNS} runs: 2 processes vs 1", value=t2, unit="s",
+        peer="same with --jobs 1", peer_value=t1, ratio=speed_up, ratio_meaning="speed-up",
+        target=Target("ratio", ">=", 1.7, ">= 1.7x"),
+        limited_by=(f"ideal {t1 / 2:.1f} s, measured {t2:.1f} s: {max(t2 - t1 / 2, 0.0):.1f} s did "
+                    "not run in parallel (start-up, pool start, physics once per process) or "
+                    "waited for a core (load average in the JSON details)"),
+        note=(f"imu-testbench {command} ({STAND_SCENARIO}, {duration:g} s, profile {profile}) "
+              f"--runs {MC_RUNS}, wall time of the whole command, median of {repeats}"),
+        details={"command": command, "jobs1_s": times[1], "jobs2_s": times[2]})]

@@ -1,0 +1,51 @@
+"""``imu-testbench generate SCENARIO``: simulate a scenario and write a synthetic Razor dataset."""
+
+from __future__ import annotations
+
+import sys
+
+from imusim.errors import UserError
+
+NAME = "generate"
+HELP = "simulate a scenario and write NAME.txt (Razor), NAME.truth.csv and NAME.json"
+DESCRIPTION = (
+    "Simulate SCENARIO (a name from 'imu-testbench scenarios' or a .toml file) in MuJoCo, pass "
+    "the exact IMU signals through a sensor profile and write DIR/SCENARIO.txt (Razor $SFIMU "
+    "lines), DIR/SCENARIO.truth.csv (time, attitude quaternion, yaw/pitch/roll in degrees, true "
+    "gyro and specific force, biases applied) and DIR/SCENARIO.json (scenario, profile, seed, "
+    "versions, sample count, sha256 of each file)."
+)
+
+
+def add_arguments(p):
+    p.add_argument("scenario", help="scenario name or path of a scenario .toml")
+    p.add_argument("--profile", default="ideal",
+                   help="sensor profile: ideal, razor or a profile .toml (default: ideal)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor errors (default: 0)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="simulated seconds (default: the scenario's duration)")
+    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing dataset")
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from imusim.pipeline import generate
+    from imusim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None:
+        scenario = scenario.with_duration(args.duration)
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}", key="seed")
+    dt = scenario.model.timestep_s
+    total = int(scenario.duration_s / dt + 1e-9) + 1
+    with tqdm(total=total, unit="step", unit_scale=True, disable=not sys.stderr.isatty(),
+              desc=scenario.name, leave=False) as bar:
+        meta = generate(scenario, args.profile, seed=args.seed, out_dir=args.out,
+                        force=args.force, progress=bar.update)
+    files = ", ".join(meta["files"])
+    print(f"{scenario.name}: {meta['samples']} samples ({scenario.duration_s:g} s, profile "
+          f"{meta['profile']}, seed {meta['seed']}) -> {args.out}/ ({files}, {scenario.name}.json)")
+    return 0

@@ -1,0 +1,494 @@
+"""Parameter sweeps of an estimator, and the 1-D Kalman filter's theoretical optimum.
+
+Pure computation: arrays in, arrays and dicts out; nothing here prints, plots or writes files
+(:mod:`imusim.commands.sweep` does, with :mod:`imusim.report` for the heatmap).
+
+Grid axes
+---------
+``name=lo:hi:n:log`` (or ``:lin``): ``n`` values from ``lo`` to ``hi`` inclusive, log- or
+linearly spaced (:func:`parse_grid`). A sweep has one or two axes; every combination is run.
+
+The vectorised Kalman sweep
+---------------------------
+For ``kalman`` and ``kalman_lab`` over ``gyro_var`` x ``acc_var`` the whole grid goes through
+:func:`estimators.kalman1d.kalman1d_grid` (compiled, parallel over the pairs), per axis: pitch
+(gyro_x, accelerometer pitch) and roll (gyro_y, accelerometer roll). Metrics per pair:
+
+* ``pitch_rmse``, ``roll_rmse`` [deg] against the truth, ``tilt_rmse = sqrt((p^2 + r^2) / 2)``;
+  ``*_max`` and ``*_mean`` [deg] too;
+* ``pitch_nll``, ``roll_nll``, ``tilt_nll``: the mean negative log-likelihood of the filter's
+  innovations, ``0.5 * mean(log(2 pi S[k]) + y[k]^2 / S[k])`` [nats per sample], with
+  ``y = z - x_pred`` and ``S = P_pred + acc_var``. It needs no truth, so it also works on real
+  recordings; minimising it is the maximum-likelihood estimate of the two variances.
+
+Why two kinds of metric: with the default start ``P0 = acc_var`` the filter is exactly invariant
+under ``(gyro_var, acc_var) -> (c gyro_var, c acc_var)`` (the Riccati recursion scales by c, the
+gain ``K`` does not change), so its *output*, and every error against the truth, depends on the
+ratio ``gyro_var / acc_var`` alone: an RMSE sweep has a valley along a line of constant ratio and
+cannot tell the two variances apart. The innovation likelihood sees the predicted innovation
+variance ``S``, which scales with c, and so pins both.
+
+The theoretical optimum (:func:`theoretical_optimum`)
+------------------------------------------------------
+The filter's model is ``x[k] = x[k-1] + (w_meas[k] - n_g[k]) dt`` and ``z[k] = x[k] + n_a[k]``.
+With gyro white noise of density ``N_g`` [rad/s/sqrt(Hz)] (per-sample sigma ``N_g / sqrt(dt)``)
+and integer counts of ``LSB_g`` [rad/s] (uniform rounding error, variance ``LSB_g^2 / 12``), the
+angle variance grows per step by ``(N_g^2 / dt + LSB_g^2 / 12) dt^2``, i.e. per second by::
+
+    gyro_var = N_g^2 + LSB_g^2 dt / 12                                        [rad^2/s]
+
+(the unit of the estimators' ``gyro_var``: ``Q = gyro_var * dt``). The accelerometer angle at
+level: ``pitch = atan2(a_y, sqrt(a_x^2 + a_z^2))`` moves by ``da_y / |f|``, so::
+
+    acc_var = (N_a,y^2 / dt + LSB_a^2 / 12) / |f|^2                             [rad^2]
+
+(roll: the x axis), with ``|f|`` the specific force the file reports at rest (``g`` through the
+z axis's gain and turn-on bias, in the file's units). Tilted by ``theta`` the y and z noises mix
+(``cos^2 theta sigma_y^2 + sin^2 theta sigma_z^2``); the level value is the one given. Bias,
+scale errors and non-gravity acceleration are not white noise: they move the best point away from
+this optimum, which is what a sweep on a full profile shows.
+
+Steady state (:func:`steady_state`): with ``r = gyro_var * dt / acc_var`` the predicted variance
+solves ``P^2 - r R P - r R^2 = 0``: ``P_pred / R = (r + sqrt(r^2 + 4 r)) / 2``,
+``K = P_pred / (P_pred + R)``. The filter is then the first-order low-pass
+``x[k] = (1 - K)(x[k-1] + w dt) + K z[k]`` with time constant ``tau = dt (1 - K) / K``: a
+constant gyro bias ``b`` leaves a steady error ``b * tau``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from imusim.errors import UserError
+
+SCALES = ("log", "lin")
+VARIANCE_ESTIMATORS = ("kalman", "kalman_lab")
+AXIS_CHANNEL = {"pitch": 0, "roll": 1}  # gyro_x drives pitch, gyro_y drives roll
+ACC_ANGLE_AXIS = {"pitch": 1, "roll": 0}  # the accelerometer axis whose noise moves the angle
+LAB_SETTINGS = ((1.0, 1.0), (0.1, 1.0), (1.0, 0.1), (0.01, 1.0))  # the lab's (gyro_var, acc_var)
+KALMAN_METRICS = tuple(f"{a}_{s}" for a in ("pitch", "roll", "tilt") for s in ("rmse", "max", "mean",
+                                                                               "nll")
+                       if not (a == "tilt" and s in ("max", "mean")))
+GENERIC_METRICS = ("pitch_rmse", "roll_rmse", "tilt_rmse", "inclination_rmse")
+METRIC_UNITS = {"rmse": "deg", "max": "deg", "mean": "deg", "nll": "nats/sample"}
+
+
+# ---------------------------------------------------------------------------------------------
+# Grid axes
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class GridAxis:
+    """One swept parameter: ``n`` values from ``lo`` to ``hi``, log- or linearly spaced."""
+
+    name: str
+    lo: float
+    hi: float
+    n: int
+    scale: str = "log"
+
+    def values(self) -> np.ndarray:
+        """(n,) float64 grid values."""
+        if self.scale == "log":
+            return np.logspace(math.log10(self.lo), math.log10(self.hi), self.n)
+        return np.linspace(self.lo, self.hi, self.n)
+
+    def spec(self) -> str:
+        return f"{self.name}={self.lo:g}:{self.hi:g}:{self.n}:{self.scale}"
+
+
+def parse_grid(text: str) -> GridAxis:
+    """``'name=lo:hi:n:log'`` (scale ``log`` or ``lin``, default ``log``) -> :class:`GridAxis`.
+
+    Raises
+    ------
+    UserError
+        Naming what is wrong: the form, a non-number, n < 1, lo > hi, a log axis not > 0.
+    """
+    name, sep, rest = text.partition("=")
+    name = name.strip()
+    parts = rest.split(":")
+    form = "--grid NAME=LO:HI:N:log|lin"
+    if not sep or not name or len(parts) not in (3, 4):
+        raise UserError(f"{form} expected, got {text!r}")
+    scale = parts[3].strip().lower() if len(parts) == 4 else "log"
+    if scale not in SCALES:
+        raise UserError(f"grid '{name}': scale must be log or lin, got {parts[3]!r}")
+    try:
+        lo, hi = float(parts[0]), float(parts[1])
+        n = int(parts[2])
+    except ValueError:
+        raise UserError(f"grid '{name}': LO and HI must be numbers and N a whole number, "
+                        f"got {rest!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        raise UserError(f"grid '{name}': need finite LO <= HI, got {lo:g}:{hi:g}")
+    if n < 1 or (n == 1 and lo != hi):
+        raise UserError(f"grid '{name}': N must be >= 1 (1 only when LO == HI), got {n}")
+    if scale == "log" and lo <= 0:
+        raise UserError(f"grid '{name}': a log axis needs LO > 0, got {lo:g}")
+    return GridAxis(name, lo, hi, n, scale)
+
+
+# ---------------------------------------------------------------------------------------------
+# Kalman theory
+# ---------------------------------------------------------------------------------------------
+
+def steady_state(gyro_var, acc_var, dt_s) -> dict:
+    """Steady state of the 1-D Kalman filter (see the module docstring); arrays broadcast.
+
+    Parameters
+    ----------
+    gyro_var : float or array [rad^2/s]; acc_var : float or array [rad^2]; dt_s : float [s]
+
+    Returns
+    -------
+    dict of float or arrays: ``K`` (gain, 1), ``tau_s`` (time constant [s]), ``cutoff_hz``
+    (-3 dB of the equivalent first-order low-pass, ``1 / (2 pi tau)``), ``P_post_rad2`` (posterior
+    variance), ``ratio_per_s`` (``gyro_var / acc_var`` [1/s]).
+    """
+    q = np.asarray(gyro_var, dtype=np.float64) * dt_s
+    R = np.asarray(acc_var, dtype=np.float64)
+    r = q / R
+    p_pred = R * (r + np.sqrt(r * r + 4.0 * r)) / 2.0
+    K = p_pred / (p_pred + R)
+    with np.errstate(divide="ignore"):
+        tau = dt_s * (1.0 - K) / K
+    return {"K": K, "tau_s": tau, "cutoff_hz": 1.0 / (2.0 * np.pi * tau),
+            "P_post_rad2": (1.0 - K) * p_pred, "ratio_per_s": np.asarray(gyro_var) / R}
+
+
+def theoretical_optimum(profile, axis: str = "pitch", *, g_m_s2: float = 9.81,
+                        rate_hz: float | None = None) -> dict:
+    """The Kalman variances a sensor profile implies (module docstring, exact for white noise).
+
+    Parameters
+    ----------
+    profile : imusim.profile.Profile
+    axis : {'pitch', 'roll'}
+    g_m_s2 : float
+        Gravity of the simulation [m/s^2] (the specific force at rest).
+    rate_hz : float or None
+        Sample rate [Hz]; None: the profile's nominal rate.
+
+    Returns
+    -------
+    dict: ``gyro_var_rad2_s``, ``acc_var_rad2``, ``ratio_per_s``, their parts
+    (``gyro_white_rad2_s``, ``gyro_quant_rad2_s``, ``acc_white_rad2``, ``acc_quant_rad2``), the
+    ``acc_norm_m_s2`` used and the steady-state ``K``, ``tau_s`` and expected RMSE
+    ``rmse_deg = sqrt(P_post)``; all plain floats.
+    """
+    from imusim.razor import ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT
+
+    if axis not in AXIS_CHANNEL:
+        raise ValueError(f"axis must be 'pitch' or 'roll', got {axis!r}")
+    fs = float(profile.rate_hz if rate_hz is None else rate_hz)
+    dt = 1.0 / fs
+    gi, ai = AXIS_CHANNEL[axis], ACC_ANGLE_AXIS[axis]
+    gyro, acc = profile.gyro, profile.acc
+    # densities in the file's units: counts_per_unit * (the course conversion per count)
+    g_file = float(gyro.counts_per_unit[gi]) * GYRO_RAD_S_PER_COUNT
+    a_file = float(acc.counts_per_unit[ai]) * ACC_M_S2_PER_COUNT
+    gyro_white = (float(gyro.noise_density[gi]) * g_file) ** 2
+    gyro_quant = GYRO_RAD_S_PER_COUNT ** 2 / 12.0 * dt if gyro.quantize else 0.0
+    # the z reading at rest, in the file's units: gain and turn-on bias of the z axis
+    f_norm = (g_m_s2 * (1.0 + float(acc.scale_factor[2])) + float(acc.bias[2])) \
+        * float(acc.counts_per_unit[2]) * ACC_M_S2_PER_COUNT
+    acc_white = (float(acc.noise_density[ai]) * a_file) ** 2 / dt / f_norm ** 2
+    acc_quant = (ACC_M_S2_PER_COUNT ** 2 / 12.0) / f_norm ** 2 if acc.quantize else 0.0
+    gv, av = gyro_white + gyro_quant, acc_white + acc_quant
+    out = {"axis": axis, "rate_hz": fs, "gyro_var_rad2_s": gv, "acc_var_rad2": av,
+           "ratio_per_s": gv / av if av > 0 else math.inf,
+           "gyro_white_rad2_s": gyro_white, "gyro_quant_rad2_s": gyro_quant,
+           "acc_white_rad2": acc_white, "acc_quant_rad2": acc_quant, "acc_norm_m_s2": f_norm}
+    if gv > 0 and av > 0:
+        ss = steady_state(gv, av, dt)
+        out.update(K=float(ss["K"]), tau_s=float(ss["tau_s"]),
+                   rmse_deg=math.degrees(math.sqrt(float(ss["P_post_rad2"]))))
+    return out
+
+
+_NOT_WHITE = ("bias", "bias_sigma", "bias_random_walk", "bias_instability", "scale_factor",
+              "misalignment", "bandwidth_hz", "counts_min")
+_CLOCK_EFFECTS = ("clock_error_ppm", "clock_error_ppm_sigma", "random_phase", "delay_spread_s",
+                  "stall_rate", "stall_mean_s", "min_gap_s", "drop_line_rate", "corrupt_line_rate")
+
+
+def white_noise_only(profile, keep: tuple[str, ...] = ()):
+    """A copy of ``profile`` with every effect off but the white noise (and the integer counts of
+    the file format): the case :func:`theoretical_optimum` is exact for.
+
+    ``keep`` names effects to leave on, as ``"gyroscope.bias"`` or ``"accelerometer.scale_factor"``
+    (to see what each one does to the best point).
+    """
+    effects = [f"{table}.{key}" for table in ("accelerometer", "gyroscope") for key in _NOT_WHITE]
+    effects += ["gyroscope.g_sensitivity"] + [f"clock.{k}" for k in _CLOCK_EFFECTS]
+    from dataclasses import replace
+
+    out = profile.switch_off(*[e for e in effects if e not in keep])
+    return replace(out, name=f"{profile.name}-white" + "".join(f"+{k}" for k in keep),
+                   description=f"{profile.name} with every effect off except white noise"
+                               + (f" and {', '.join(keep)}" if keep else ""))
+
+
+# ---------------------------------------------------------------------------------------------
+# The vectorised Kalman sweep
+# ---------------------------------------------------------------------------------------------
+
+@nb.njit(cache=True, parallel=True)
+def _innovation_nll(dt_s, u_dt, z, gyro_var, acc_var, x0, P0, mask):
+    """Mean innovation negative log-likelihood per pair (same arithmetic as kalman1d)."""
+    G = len(gyro_var)
+    n = len(dt_s)
+    out = np.empty(G)
+    log2pi = np.log(2.0 * np.pi)
+    for g in nb.prange(G):
+        x = x0
+        P = P0[g]
+        R = acc_var[g]
+        s = 0.0
+        c = 0
+        for k in range(n):
+            P = P + gyro_var[g] * dt_s[k]
+            xp = x + u_dt[k]
+            S = P + R
+            y = z[k] - xp
+            if mask[k] and k > 0:
+                s += log2pi + np.log(S) + y * y / S
+                c += 1
+            K = P / S
+            P = (1.0 - K) * (1.0 - K) * P + K * K * R
+            x = xp + K * y
+        out[g] = 0.5 * s / c if c > 0 else np.nan
+    return out
+
+
+def scoring_mask(t_s: np.ndarray, valid: np.ndarray, *, window_s=None, settle_s: float = 0.0):
+    """The samples a sweep scores: valid, after ``settle_s``, inside ``window_s`` (as scoring)."""
+    t_rel = t_s - t_s[0]
+    m = np.asarray(valid, bool) & (t_rel >= settle_s)
+    if window_s is not None:
+        m &= (t_rel >= window_s[0]) & (t_rel <= window_s[1])
+    return m
+
+
+def kalman_grid_metrics(t_s, acc_m_s2, gyro_rad_s, gyro_vars, acc_vars, *, truth_ypr_rad=None,
+                        mask=None, x0=None, P0=None, chunk: int = 256,
+                        progress: Callable[[int], None] | None = None) -> dict:
+    """Every :data:`KALMAN_METRICS` entry for G (gyro_var, acc_var) pairs.
+
+    Parameters
+    ----------
+    t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
+    gyro_vars, acc_vars : (G,) [rad^2/s], [rad^2]
+    truth_ypr_rad : (N, 3) [rad] or None
+        True yaw, pitch, roll; None: only the ``*_nll`` metrics (no truth needed).
+    mask : (N,) bool or None
+        Scored samples (None: all).
+    x0 : float [rad] or None; P0 : float [rad^2] or None
+        As the ``kalman`` estimator (None: first accelerometer angle; each pair's acc_var).
+    chunk : int
+        Pairs per kernel call (the progress callback gets the pairs done after each).
+
+    Returns
+    -------
+    dict name -> (G,) float64: ``*_rmse``, ``*_max``, ``*_mean`` [deg] (NaN without truth),
+    ``*_nll`` [nats/sample].
+    """
+    from estimators._util import time_steps_s
+    from estimators.kalman1d import kalman1d_grid
+    from estimators.tilt import tilt_from_acc
+
+    t = np.asarray(t_s, dtype=np.float64)
+    q_all = np.asarray(gyro_vars, dtype=np.float64)
+    r_all = np.asarray(acc_vars, dtype=np.float64)
+    G = len(q_all)
+    n = len(t)
+    m = np.ones(n, bool) if mask is None else np.asarray(mask, bool)
+    pitch_z, roll_z = tilt_from_acc(np.asarray(acc_m_s2, dtype=np.float64))
+    zs = {"pitch": pitch_z, "roll": roll_z}
+    dt = time_steps_s(t)
+    out = {k: np.full(G, np.nan) for k in KALMAN_METRICS}
+    done = 0
+    for lo in range(0, G, max(1, chunk)):
+        sl = slice(lo, min(G, lo + chunk))
+        q, r = q_all[sl], r_all[sl]
+        p0 = r.copy() if P0 is None else np.full(len(r), float(P0))
+        for axis, ch in AXIS_CHANNEL.items():
+            u = np.ascontiguousarray(gyro_rad_s[:, ch], dtype=np.float64)
+            z = np.ascontiguousarray(zs[axis])
+            start = float(z[0]) if x0 is None else float(x0)
+            if truth_ypr_rad is not None:
+                st = kalman1d_grid(t, u, z, q, r, x0=x0, P0=p0,
+                                   truth_rad=truth_ypr_rad[:, 1 + (axis == "roll")], mask=m)
+                out[f"{axis}_rmse"][sl] = np.degrees(st[:, 0])
+                out[f"{axis}_max"][sl] = np.degrees(st[:, 1])
+                out[f"{axis}_mean"][sl] = np.degrees(st[:, 2])
+            out[f"{axis}_nll"][sl] = _innovation_nll(dt, u * dt, z, q, r, start, p0, m)
+        done = sl.stop
+        if progress is not None:
+            progress(done)
+    out["tilt_rmse"] = np.sqrt(0.5 * (out["pitch_rmse"] ** 2 + out["roll_rmse"] ** 2))
+    out["tilt_nll"] = 0.5 * (out["pitch_nll"] + out["roll_nll"])
+    return out
+
+
+def generic_grid_metrics(spec, stream, truth, points: list[dict], fixed: dict, *, window_s=None,
+                         settle_s: float = 0.0, progress=None) -> dict:
+    """:data:`GENERIC_METRICS` for any estimator, one run per point (a loop, not vectorised)."""
+    from imusim import scoring
+
+    out = {k: np.full(len(points), np.nan) for k in GENERIC_METRICS}
+    for i, pt in enumerate(points):
+        try:
+            est = spec.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, **fixed, **pt)
+        except ValueError as exc:
+            raise UserError(f"estimator '{spec.name}' at {pt}: {exc}") from None
+        sc = scoring.score(est, truth, window_s=window_s, settle_s=settle_s, heading_free=True)
+        p, r = sc.rmse_deg["pitch"], sc.rmse_deg["roll"]
+        out["pitch_rmse"][i] = np.nan if p is None else p
+        out["roll_rmse"][i] = np.nan if r is None else r
+        out["inclination_rmse"][i] = (np.nan if sc.inclination_rmse_deg is None
+                                      else sc.inclination_rmse_deg)
+        if progress is not None:
+            progress(i + 1)
+    out["tilt_rmse"] = np.sqrt(0.5 * (out["pitch_rmse"] ** 2 + out["roll_rmse"] ** 2))
+    return out
+
+
+@dataclass
+class SweepResult:
+    """A finished sweep.
+
+    Attributes
+    ----------
+    estimator : str
+    axes : list[GridAxis]           one or two
+    metric : str                     the metric the best point minimises
+    values : dict name -> (n1[, n2]) arrays of every metric (mean over runs)
+    std : dict or None               the same shapes: standard deviation over Monte Carlo runs
+    runs : int
+    fixed : dict                     the other estimator parameters
+    """
+
+    estimator: str
+    axes: list
+    metric: str
+    values: dict
+    std: dict | None = None
+    runs: int = 1
+    fixed: dict | None = None
+
+    def best(self) -> dict:
+        """The grid point with the smallest finite ``metric``: ``{axis: value, ..., metric: v}``."""
+        v = np.asarray(self.values[self.metric], dtype=np.float64)
+        if not np.any(np.isfinite(v)):
+            raise UserError(f"metric '{self.metric}' is not finite anywhere on the grid (is a "
+                            "truth needed?)")
+        idx = np.unravel_index(int(np.nanargmin(v)), v.shape)
+        out = {ax.name: float(ax.values()[i]) for ax, i in zip(self.axes, idx)}
+        out["index"] = [int(i) for i in idx]
+        out[self.metric] = float(v[idx])
+        for k, arr in self.values.items():
+            if k != self.metric and np.isfinite(arr[idx]):
+                out[k] = float(arr[idx])
+        return out
+
+    def rows(self):
+        """Yield one tuple per grid point: axis values then every metric (sorted names)."""
+        names = sorted(self.values)
+        grids = np.meshgrid(*[a.values() for a in self.axes], indexing="ij")
+        flat = [g.ravel() for g in grids]
+        cols = [self.values[k].ravel() for k in names]
+        if self.std is not None:
+            cols += [self.std[k].ravel() for k in names]
+        for i in range(flat[0].size):
+            yield tuple(f[i] for f in flat) + tuple(c[i] for c in cols)
+
+    def column_names(self, units: dict) -> list[str]:
+        """CSV header matching :meth:`rows`: ``gyro_var_rad2_s``, ..., ``pitch_rmse_deg``, ..."""
+        def unit_tag(u: str) -> str:
+            return u.replace("^", "").replace("/", "_").replace(" ", "")
+
+        head = [f"{a.name}_{unit_tag(units[a.name])}" if units.get(a.name) not in (None, "", "-")
+                else a.name for a in self.axes]
+        met = [f"{k}_{unit_tag(METRIC_UNITS.get(k.rsplit('_', 1)[-1], ''))}".rstrip("_")
+               for k in sorted(self.values)]
+        if self.std is not None:
+            met += [f"{m}_std" for m in met]
+        return head + met
+
+
+def metric_choices(estimator: str) -> tuple[str, ...]:
+    return KALMAN_METRICS if estimator in VARIANCE_ESTIMATORS else GENERIC_METRICS
+
+
+def is_variance_grid(estimator: str, axes: list) -> bool:
+    """True when the sweep can use the vectorised kernel: a Kalman filter over its variances."""
+    names = sorted(a.name for a in axes)
+    return estimator in VARIANCE_ESTIMATORS and names == ["acc_var", "gyro_var"]
+
+
+def sweep_stream(spec, stream, truth, axes: list, *, metric: str, fixed: dict | None = None,
+                 window_s=None, settle_s: float = 0.0, progress=None) -> dict:
+    """All metrics over the grid for one stream: dict name -> array of the grid's shape.
+
+    ``truth`` may be None for the ``*_nll`` metrics of the Kalman sweep.
+    """
+    from imusim.scoring import truth_on_times
+    from imusim.types import euler_zxy_from_quat
+
+    fixed = dict(fixed or {})
+    shape = tuple(a.n for a in axes)
+    grids = np.meshgrid(*[a.values() for a in axes], indexing="ij")
+    t = stream.t_s
+    if truth is not None:
+        q_true, valid = truth_on_times(truth, t)
+        finite = np.all(np.isfinite(q_true), axis=1)
+        ypr = np.full((len(t), 3), np.nan)
+        ypr[finite] = euler_zxy_from_quat(q_true[finite])
+        valid = valid & finite
+    else:
+        ypr, valid = None, np.ones(len(t), bool)
+    mask = scoring_mask(t, valid, window_s=window_s, settle_s=settle_s)
+    if not mask.any():
+        raise UserError("no sample left to score (check --window and --settle)")
+    if is_variance_grid(spec.name, axes):
+        by_name = {a.name: g.ravel() for a, g in zip(axes, grids)}
+        if spec.name == "kalman_lab":
+            x0 = float(fixed.get("est_angle0", spec.defaults()["est_angle0"]))
+            P0 = float(fixed.get("est_var0", spec.defaults()["est_var0"]))
+        else:
+            x0, P0 = fixed.get("x0"), fixed.get("P0")
+        vals = kalman_grid_metrics(t, stream.acc_m_s2, stream.gyro_rad_s, by_name["gyro_var"],
+                                   by_name["acc_var"], truth_ypr_rad=ypr, mask=mask, x0=x0, P0=P0,
+                                   progress=progress)
+    else:
+        if truth is None:
+            raise UserError(f"sweeping '{spec.name}' needs a ground truth")
+        points = [{a.name: float(g.ravel()[i]) for a, g in zip(axes, grids)}
+                  for i in range(grids[0].size)]
+        vals = generic_grid_metrics(spec, stream, truth, points, fixed, window_s=window_s,
+                                    settle_s=settle_s, progress=progress)
+    if metric not in vals:
+        raise UserError(f"metric '{metric}' is not computed for '{spec.name}'; choose one of "
+                        f"{', '.join(sorted(vals))}")
+    # metrics that need a truth are NaN everywhere without one: leave them out
+    return {k: v.reshape(shape) for k, v in vals.items() if k == metric or np.any(np.isfinite(v))}
+
+
+def lab_settings_metrics(result: SweepResult, stream, truth, spec, *, window_s=None,
+                         settle_s: float = 0.0) -> list[dict]:
+    """The sweep's metrics at the lab's four settings (computed exactly, not read off the grid)."""
+    out = []
+    for qi, ri in LAB_SETTINGS:
+        ax = [GridAxis("gyro_var", qi, qi, 1, "lin"), GridAxis("acc_var", ri, ri, 1, "lin")]
+        vals = sweep_stream(spec, stream, truth, ax, metric=result.metric, fixed=result.fixed,
+                            window_s=window_s, settle_s=settle_s)
+        out.append({"gyro_var": float(qi), "acc_var": float(ri),
+                    **{k: float(v.ravel()[0]) for k, v in vals.items() if np.isfinite(v.ravel()[0])}})
+    return out

@@ -1,0 +1,50 @@
+<!--
+  Free-flying quadrotor (airframe.xml) above a floor, with four rotors and an IMU.
+
+  World frame ENU (x east, y north, z up). Rotors: thrust along the rotor axis (body z) through
+  site transmission, plus the yaw reaction torque via the sixth gear component: k = 0.016 m
+  (torque / thrust). Front-right and back-left spin counter-clockwise seen from above (reaction
+  torque -z), front-left and back-right clockwise (+z). ctrl = commanded thrust per rotor [N],
+  0 to 6.5 N (thrust/weight 2.65); the rotor follows it with a first-order lag of 30 ms
+  (act = actual thrust). The body rests on its feet with its origin at z = 0.11 m.
+
+  Sensors on site imu: accelerometer (specific force, m/s^2), gyro (rad/s), magnetometer
+  (opt.magnetic in the site frame; uT, Odense: 0.9 E, 17.0 N, -46.6 U), framequat and framepos
+  (ground truth). Also: rotor thrusts (actuatorfrc, N) and the feet touch sensor (N).
+  Timestep, gravity and the IMU pose are overridden by imusim.model.
+-->
+<mujoco model="quadrotor">
+  <compiler angle="radian"/>
+  <option timestep="0.001" gravity="0 0 -9.81" magnetic="0.9 17.0 -46.6" integrator="Euler"/>
+  <visual><global offwidth="800" offheight="600"/></visual>
+  <worldbody>
+    <light pos="0 0 5" dir="0 0 -1"/>
+    <geom name="floor" type="plane" size="20 20 0.1" rgba="0.6 0.7 0.6 1"/>
+    <body name="quad" pos="0 0 0.11">
+      <freejoint name="root"/>
+      <include file="airframe.xml"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <general name="rotor_fr" site="rotor_fr" gear="0 0 1 0 0 -0.016" ctrlrange="0 6.5" ctrllimited="true"
+             dyntype="filterexact" dynprm="0.03"/>
+    <general name="rotor_fl" site="rotor_fl" gear="0 0 1 0 0 0.016" ctrlrange="0 6.5" ctrllimited="true"
+             dyntype="filterexact" dynprm="0.03"/>
+    <general name="rotor_bl" site="rotor_bl" gear="0 0 1 0 0 -0.016" ctrlrange="0 6.5" ctrllimited="true"
+             dyntype="filterexact" dynprm="0.03"/>
+    <general name="rotor_br" site="rotor_br" gear="0 0 1 0 0 0.016" ctrlrange="0 6.5" ctrllimited="true"
+             dyntype="filterexact" dynprm="0.03"/>
+  </actuator>
+  <sensor>
+    <accelerometer name="imu_acc" site="imu"/>
+    <gyro name="imu_gyro" site="imu"/>
+    <magnetometer name="imu_mag" site="imu"/>
+    <framequat name="imu_quat" objtype="site" objname="imu"/>
+    <framepos name="imu_pos" objtype="site" objname="imu"/>
+    <actuatorfrc name="thrust_fr" actuator="rotor_fr"/>
+    <actuatorfrc name="thrust_fl" actuator="rotor_fl"/>
+    <actuatorfrc name="thrust_bl" actuator="rotor_bl"/>
+    <actuatorfrc name="thrust_br" actuator="rotor_br"/>
+    <touch name="feet_touch" site="feet"/>
+  </sensor>
+</mujoco>

@@ -1,0 +1,114 @@
+"""imusim.executors: the same results, in input order, whatever the executor and worker count."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from imusim.errors import UserError
+from imusim.executors import make_executor, seeds_for_runs
+
+
+def mini_monte_carlo(item):
+    """A small deterministic task: one 'run' of a noisy random-walk gyro from its own seed.
+
+    Returns the raw bytes of the run's metrics, so equality below is bit-for-bit.
+    """
+    seed, n = item
+    rng = np.random.default_rng(seed)
+    dt = 0.01
+    bias = np.cumsum(1e-4 * np.sqrt(dt) * rng.standard_normal(n))
+    gyro = bias + 0.01 / np.sqrt(dt) * rng.standard_normal(n)
+    angle = np.cumsum(gyro) * dt
+    metrics = np.array([gyro.mean(), gyro.std(), angle[-1], np.abs(angle).max()])
+    return seed, metrics.tobytes()
+
+
+def slow_inverse(i):
+    """Later items finish first: the result order must still be the input order."""
+    time.sleep(0.05 * (3 - i % 4))
+    return i * i
+
+
+def fails_on_three(i):
+    if i == 3:
+        raise ValueError("task 3 failed")
+    return i
+
+
+ITEMS = [(s, 5000) for s in seeds_for_runs(20240611, 8)]
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return [mini_monte_carlo(it) for it in ITEMS]
+
+
+def _check_pool(ex, reference):
+    """Identical results, progress calls, input order with out-of-order completion, errors."""
+    done = []
+    assert ex.map(mini_monte_carlo, ITEMS, on_done=done.append) == reference
+    assert done == list(range(1, 9))
+    assert ex.map(slow_inverse, range(8)) == [i * i for i in range(8)]
+    assert ex.map(slow_inverse, []) == []
+    with pytest.raises(ValueError, match="task 3 failed"):
+        ex.map(fails_on_three, range(6))
+
+
+def test_seeds_depend_only_on_base_seed():
+    a = seeds_for_runs(7, 8)
+    assert a == seeds_for_runs(7, 8)
+    assert a[:3] == seeds_for_runs(7, 3)
+    assert len(set(a)) == 8 and all(0 <= s < 2**63 for s in a)
+    assert a != seeds_for_runs(8, 8)
+
+
+def test_serial_when_one_job(reference):
+    with make_executor("process", jobs=1) as ex:
+        assert ex.kind == "serial"
+        done = []
+        assert ex.map(mini_monte_carlo, ITEMS, on_done=done.append) == reference
+        assert done == list(range(1, 9))
+
+
+def test_process_pool_identical_and_ordered(reference):
+    with make_executor("process", jobs=2) as ex:
+        assert ex.kind == "process" and ex.workers == 2
+        _check_pool(ex, reference)
+
+
+def test_bad_arguments():
+    with pytest.raises(UserError, match="unknown executor 'threads'"):
+        make_executor("threads")
+    with pytest.raises(UserError, match="--jobs"):
+        make_executor("process", jobs=0)
+    with pytest.raises(UserError, match="--scheduler needs --executor dask"):
+        make_executor("process", jobs=2, scheduler="tcp://127.0.0.1:8786")
+
+
+def test_dask_local_cluster_and_address_identical(reference):
+    pytest.importorskip("dask.distributed", reason="dask[distributed] not installed "
+                        "(optional extra: pip install 'imu-testbench[dask]')")
+    from dask.distributed import LocalCluster
+
+    with make_executor("dask", jobs=2) as ex:
+        assert ex.kind == "dask" and ex.workers == 2
+        _check_pool(ex, reference)
+    assert ex.client is None  # closed with the context
+
+    # An already running cluster, reached through its scheduler address (the real-cluster path).
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        with make_executor("dask", scheduler=cluster.scheduler_address) as ex:
+            assert ex.workers == 1
+            assert ex.map(mini_monte_carlo, ITEMS) == reference
+
+
+def test_dask_unreachable_scheduler_is_a_user_error():
+    pytest.importorskip("dask.distributed", reason="dask[distributed] not installed")
+    from imusim.executors import DaskExecutor
+
+    with pytest.raises(UserError, match="cannot connect to scheduler tcp://127.0.0.1:9"):
+        DaskExecutor(1, "tcp://127.0.0.1:9", connect_timeout_s=1.0)

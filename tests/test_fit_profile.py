@@ -1,0 +1,86 @@
+"""fit-profile: the shipped razor profile is its output, it recovers a known profile from
+synthetic recordings, and it refuses to overwrite."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imusim.cli import main
+from imusim.fit_profile import fit_static, parse_tilt_arg
+from imusim.paths import profiles_dir
+from imusim.profile import load_profile
+from imusim.razor import read_razor
+
+REAL_TILTS = ("imu_razor_data_pitch_55deg.txt@5.2-7.2", "imu_razor_data_roll_65deg.txt@3.9-4.45,12.0-12.7")
+
+
+def test_shipped_razor_profile_is_fit_profile_output(real_razor_files, tmp_path, capsys):
+    d = real_razor_files["static"].parent
+    out = tmp_path / "razor.toml"
+    argv = ["fit-profile", str(real_razor_files["static"])]
+    for t in REAL_TILTS:
+        argv += ["--tilt", str(d / t)]
+    assert main(argv + ["-o", str(out)]) == 0
+    assert out.read_text() == (profiles_dir() / "razor.toml").read_text()
+    printed = capsys.readouterr().out
+    assert "+-" in printed and "counts per g" in printed and "noise density" in printed
+    # refuses to overwrite without --force, overwrites with it
+    assert main(argv + ["-o", str(out)]) == 1
+    assert "exists" in capsys.readouterr().err
+    assert main(argv + ["-o", str(out), "--force"]) == 0
+
+
+def test_rounding_is_removed_from_the_noise(real_static):
+    fit = fit_static(read_razor(real_static))
+    std = fit.gyro_std_counts.value
+    np.testing.assert_allclose(fit.gyro_sigma_counts.value ** 2 + 1 / 12, std ** 2, rtol=1e-12)
+    assert fit.rate_hz.value == pytest.approx(101.49, abs=0.005)
+
+
+def _generate(name, tmp_path, seed):
+    from imusim.pipeline import generate
+    from imusim.scenario import load_scenario
+
+    generate(load_scenario(name), "razor", seed=seed, out_dir=tmp_path)
+    return tmp_path / f"{name}.txt"
+
+
+@pytest.mark.slow
+def test_fit_recovers_the_razor_profile_from_synthetic_recordings(tmp_path):
+    """Closed loop: the razor profile on the simulated stand, fitted back."""
+    static = _generate("static", tmp_path, 1)
+    pitch = _generate("pitch55", tmp_path, 2)
+    roll = _generate("roll65", tmp_path, 3)
+    out = tmp_path / "refit.toml"
+    assert main(["fit-profile", str(static), "--tilt", str(pitch), "--tilt", str(roll),
+                 "-o", str(out)]) == 0
+    ref, got = load_profile("razor"), load_profile(out)
+    assert got.rate_hz == pytest.approx(ref.rate_hz, abs=0.02)
+    np.testing.assert_allclose(got.gyro.noise_density, ref.gyro.noise_density, rtol=0.05)
+    np.testing.assert_allclose(got.acc.noise_density, ref.acc.noise_density, rtol=0.05)
+    np.testing.assert_allclose(got.gyro.bias, ref.gyro.bias, atol=1e-4)  # 4 sigma
+    np.testing.assert_allclose(got.acc.bias[:2], ref.acc.bias[:2], atol=3e-3)
+    assert got.clock.delay_spread_s == pytest.approx(ref.clock.delay_spread_s, rel=0.1)
+    # counts per g on every axis (z is the weakest: a small 1 - cos lever)
+    k_ref = 1 + ref.acc.scale_factor
+    k_got = 1 + got.acc.scale_factor
+    np.testing.assert_allclose(k_got, k_ref, rtol=0.03)
+
+
+def test_parse_tilt_arg():
+    assert parse_tilt_arg("a.txt") == (parse_tilt_arg("a.txt")[0], None)
+    p, w = parse_tilt_arg("dir/a.txt@1-2,3.5-4")
+    assert p.name == "a.txt" and w == [(1.0, 2.0), (3.5, 4.0)]
+    with pytest.raises(ValueError):
+        parse_tilt_arg("a.txt@2-1")
+    with pytest.raises(ValueError):
+        parse_tilt_arg("a.txt@x")
+
+
+def test_bad_input_is_a_user_error(tmp_path, capsys):
+    bad = tmp_path / "short.txt"
+    bad.write_bytes(b"1.000000,$SFIMU,1,2,3,4,5,6*30\r\n")
+    rc = main(["fit-profile", str(bad), "-o", str(tmp_path / "x.toml")])
+    assert rc == 1
+    assert "error" in capsys.readouterr().err

@@ -1,0 +1,77 @@
+"""Monte Carlo: N seeds, mean and std of each metric, identical whatever --jobs is."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from imusim import montecarlo as mc
+from _cli import cli, write_white_profile
+
+
+@pytest.fixture(scope="module")
+def noisy_dataset(tmp_path_factory):
+    d = tmp_path_factory.mktemp("mc")
+    prof = write_white_profile(d / "white.toml")
+    assert cli("generate", "pitch55", "--profile", prof, "--seed", 7, "--out", d)[0] == 0
+    return d / "pitch55.txt", prof
+
+
+def test_summarise_mean_and_sample_std():
+    runs = [{"a": 1.0, "b": {"x": 2.0, "y": None}, "s": "k"},
+            {"a": 3.0, "b": {"x": 6.0, "y": 1.0}, "s": "k"},
+            {"a": 5.0, "b": {"x": 4.0, "y": 2.0}, "s": "k"}]
+    mean, std = mc.summarise(runs)
+    assert mean["a"] == 3.0 and std["a"] == pytest.approx(np.std([1, 3, 5], ddof=1))
+    assert mean["b"]["x"] == 4.0 and std["b"]["x"] == pytest.approx(2.0)
+    assert mean["b"]["y"] is None  # missing in one run: no made-up mean
+    assert mean["s"] == "k" and std["s"] is None
+    one_mean, one_std = mc.summarise(runs[:1])
+    assert one_mean["a"] == 1.0 and one_std["a"] is None
+
+
+def test_one_run_reproduces_the_generated_file(noisy_dataset):
+    """simulate(twin, seed) is what generate writes: same counts, same timestamps."""
+    from imusim.readers import read_imu_file
+
+    path, prof = noisy_dataset
+    stream, truth = mc.simulate(mc.twin_of_dataset(path, str(prof)), 7)
+    ref = read_imu_file(path)
+    assert np.array_equal(stream.acc_counts, ref.acc_counts)
+    assert np.array_equal(stream.gyro_counts, ref.gyro_counts)
+    assert np.array_equal(stream.t_s, ref.t_s)
+    assert len(truth) == len(ref)
+
+
+def test_score_runs_identical_for_jobs_1_and_2(noisy_dataset):
+    path, prof = noisy_dataset
+    base = ["score", path, "-e", "kalman", "-p", "gyro_var=3e-8", "-p", "acc_var=3e-5",
+            "--runs", 3, "--seed", 11, "--profile", prof, "--json"]
+    rc1, out1 = cli(*base, "--jobs", 1)
+    rc2, out2 = cli(*base, "--jobs", 2)
+    assert rc1 == 0 and rc2 == 0
+    assert out1 == out2  # byte-identical
+    doc = json.loads(out1)
+    assert doc["runs"] == 3 and len(set(doc["seeds"])) == 3
+    per = [r["rmse_deg"]["pitch"] for r in doc["per_run"]]
+    assert len(set(per)) == 3  # other seeds, other noise
+    assert doc["mean"]["rmse_deg"]["pitch"] == pytest.approx(np.mean(per), rel=1e-12)
+    assert doc["std"]["rmse_deg"]["pitch"] == pytest.approx(np.std(per, ddof=1), rel=1e-12)
+
+
+def test_sweep_runs_identical_for_jobs_1_and_2(noisy_dataset, tmp_path):
+    path, prof = noisy_dataset
+    base = ["sweep", path, "--grid", "gyro_var=1e-9:1e-5:5:log", "--grid",
+            "acc_var=1e-6:1e-3:4:log", "--runs", 2, "--seed", 5, "--profile", prof]
+    assert cli(*base, "--jobs", 1, "--out", tmp_path / "j1")[0] == 0
+    assert cli(*base, "--jobs", 2, "--out", tmp_path / "j2")[0] == 0
+    for name in ("sweep.csv", "sweep.json"):
+        assert (tmp_path / "j1" / name).read_bytes() == (tmp_path / "j2" / name).read_bytes()
+    head = (tmp_path / "j1" / "sweep.csv").read_text().splitlines()[0]
+    assert "pitch_rmse_deg_std" in head
+
+
+def test_runs_need_a_generated_dataset(real_pitch):
+    assert cli("score", real_pitch, "-e", "tilt", "--runs", 2)[0] == 1

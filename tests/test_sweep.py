@@ -1,0 +1,116 @@
+"""Variance sweeps and the 1-D Kalman filter's theory: grid parsing, steady state, scale
+invariance, the theoretical optimum's units, and a sweep's best point against the theory."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import estimators
+from imusim import sweep as sw
+from imusim.errors import UserError
+from imusim.montecarlo import Twin, simulate
+from imusim.profile import load_profile
+from _cli import cli, write_white_profile
+
+
+@pytest.fixture(scope="module")
+def white_profile(tmp_path_factory):
+    """The razor profile with every effect off except white noise (and integer counts)."""
+    return write_white_profile(tmp_path_factory.mktemp("prof") / "white.toml")
+
+
+def test_parse_grid():
+    ax = sw.parse_grid("gyro_var=1e-6:1e1:25:log")
+    v = ax.values()
+    assert len(v) == 25 and v[0] == pytest.approx(1e-6) and v[-1] == pytest.approx(10.0)
+    assert np.allclose(np.diff(np.log10(v)), 7 / 24)
+    assert np.allclose(sw.parse_grid("x=0:1:5:lin").values(), [0, 0.25, 0.5, 0.75, 1])
+    for bad in ("gyro_var", "g=1:2", "g=1:2:3:cubic", "g=0:1:5:log", "g=2:1:5", "g=a:1:3", "g=1:2:0"):
+        with pytest.raises(UserError):
+            sw.parse_grid(bad)
+
+
+def test_steady_state_is_where_the_filter_converges_and_its_time_constant():
+    dt, q, r = 0.01, 1e-3, 1e-2
+    t = np.arange(3000) * dt
+    still = np.zeros((len(t), 3))
+    acc = np.tile([0.0, 0.0, 9.81], (len(t), 1))
+    est = estimators.get("kalman").run(t, acc, still, gyro_var=q, acc_var=r)
+    ss = sw.steady_state(q, r, dt)
+    assert est.info["K"][-1] == pytest.approx(float(ss["K"]), rel=1e-9)
+    assert est.info["P_rad2"][-1] == pytest.approx(float(ss["P_post_rad2"]), rel=1e-9)
+    # a constant gyro bias b leaves the steady error b * tau (first-order low-pass)
+    b = 0.05
+    biased = still + [b, 0.0, 0.0]
+    est = estimators.get("kalman").run(t, acc, biased, gyro_var=q, acc_var=r)
+    assert est.pitch_rad[-1] == pytest.approx(b * float(ss["tau_s"]), rel=1e-6)
+
+
+def test_output_depends_only_on_the_ratio_of_the_variances(real_pitch):
+    """(gyro_var, acc_var) -> (c gyro_var, c acc_var) leaves K and the estimate unchanged."""
+    from imusim.readers import read_imu_file
+
+    s = read_imu_file(real_pitch)
+    k = estimators.get("kalman")
+    a = k.run(s.t_s, s.acc_m_s2, s.gyro_rad_s, gyro_var=1.0, acc_var=1.0)
+    b = k.run(s.t_s, s.acc_m_s2, s.gyro_rad_s, gyro_var=0.1, acc_var=0.1)
+    assert np.max(np.abs(a.pitch_rad - b.pitch_rad)) < 1e-12
+    assert np.max(np.abs(a.info["K"] - b.info["K"])) < 1e-12
+
+
+def test_theory_units_match_the_simulated_noise(white_profile):
+    """gyro_var is the variance growth per second of the integrated gyro, acc_var the per-sample
+    variance of the accelerometer angle: both measured on a white-noise-only still run."""
+    prof = load_profile(white_profile)
+    stream, truth = simulate(Twin("static", str(white_profile), 120.0), seed=3)
+    th = sw.theoretical_optimum(prof, "pitch")
+    from estimators.tilt import tilt_from_acc
+
+    pitch, _ = tilt_from_acc(stream.acc_m_s2)
+    assert np.var(pitch) == pytest.approx(th["acc_var_rad2"], rel=0.1)
+    dt = np.diff(stream.t_s)
+    incr = stream.gyro_rad_s[1:, 0] * dt  # angle increment per step, the truth is still
+    assert np.mean(incr ** 2) / np.mean(dt) == pytest.approx(th["gyro_var_rad2_s"], rel=0.1)
+
+
+def test_white_noise_sweep_finds_the_theoretical_optimum(white_profile, tmp_path):
+    """A long white-noise-only stand run: the likelihood sweep's best point is within a factor 3
+    of the theory in each variance; the RMSE sweep (which only sees the ratio) in the ratio."""
+    assert cli("generate", "static", "--profile", white_profile, "--duration", 600,
+               "--out", tmp_path)[0] == 0
+    data = tmp_path / "static.txt"
+    grid = ["--grid", "gyro_var=1e-10:1e-5:21:log", "--grid", "acc_var=1e-6:1e-3:19:log"]
+    rc, text = cli("sweep", data, *grid, "--metric", "pitch_nll", "--profile", white_profile,
+                   "--out", tmp_path / "nll")
+    assert rc == 0 and "best pitch_nll" in text
+    doc = json.loads((tmp_path / "nll" / "sweep.json").read_text())
+    r = doc["best_over_theory"]
+    assert 1 / 3 < r["gyro_var"] < 3 and 1 / 3 < r["acc_var"] < 3
+    assert len(doc["lab_settings"]) == 4
+    rows = (tmp_path / "nll" / "sweep.csv").read_text().splitlines()
+    assert len(rows) == 1 + 21 * 19 and rows[0].startswith("gyro_var_rad2_s,acc_var_rad2,")
+    assert (tmp_path / "nll" / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    rc, _ = cli("sweep", data, *grid, "--metric", "pitch_rmse", "--profile", white_profile,
+                "--out", tmp_path / "rmse")
+    doc = json.loads((tmp_path / "rmse" / "sweep.json").read_text())
+    assert 1 / 3 < doc["best_over_theory"]["ratio"] < 3
+    # the best RMSE is near the optimal filter's steady-state error sqrt(P_post)
+    assert doc["best"]["pitch_rmse"] == pytest.approx(doc["theory"]["rmse_deg"], rel=0.3)
+    # an existing sweep is not overwritten without --force
+    assert cli("sweep", data, *grid, "--out", tmp_path / "rmse")[0] == 1
+
+
+def test_sweep_runs_on_a_real_recording_without_truth(real_static, tmp_path):
+    rc, text = cli("sweep", real_static, "--grid", "gyro_var=1e-8:1e-2:7:log",
+                   "--grid", "acc_var=1e-5:1e-1:5:log", "--metric", "roll_nll", "--out", tmp_path)
+    assert rc == 0
+    doc = json.loads((tmp_path / "sweep.json").read_text())
+    assert doc["source"]["truth"] is None and math.isfinite(doc["best"]["roll_nll"])
+    # metrics that need a truth are asked for: a clear error
+    assert cli("sweep", real_static, "--grid", "gyro_var=1e-8:1e-2:3:log", "--grid",
+               "acc_var=1e-5:1e-1:3:log", "--out", tmp_path / "x")[0] == 1
