@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from imusim.errors import UserError
+from imusim.fastfmt import format_fixed
 from imusim.razor import format_lines
 from imusim.types import GroundTruth, ImuStream, euler_zxy_from_quat
 
@@ -26,8 +27,16 @@ TRUTH_COLUMNS = (
     + [f"acc_true_{a}_m_s2" for a in "xyz"]
     + [f"gyro_bias_{a}_rad_s" for a in "xyz"]
     + [f"acc_bias_{a}_m_s2" for a in "xyz"]
+    + [f"pos_{a}_m" for a in "xyz"]
+    + [f"vel_{a}_m_s" for a in "xyz"]
 )
-_TRUTH_ROW_FMT = ",".join(["%.6f", "%.9f"] + ["%.10g"] * (len(TRUTH_COLUMNS) - 2)) + "\n"
+# digits after the point per column: microsecond host times, nanosecond sample times, and far
+# below every tolerance the tests and estimators need for the physical values
+_TRUTH_DECIMALS = [6, 9] + [10] * 4 + [8] * 3 + [10] * 3 + [9] * 3 + [10] * 3 + [9] * 3 \
+    + [9] * 3 + [9] * 3
+
+
+assert len(_TRUTH_DECIMALS) == len(TRUTH_COLUMNS)
 
 
 def dataset_paths(out_dir, name: str) -> dict[str, Path]:
@@ -42,8 +51,10 @@ def format_truth_rows(truth: GroundTruth) -> bytes:
         return b""
     zeros = np.zeros((n, 3))
 
-    def col3(a):
-        return zeros if a is None else np.asarray(a, dtype=np.float64)
+    def col3(a, missing=zeros):
+        return missing if a is None else np.asarray(a, dtype=np.float64)
+
+    unknown = np.full((n, 3), np.nan)
 
     ypr_deg = np.degrees(euler_zxy_from_quat(truth.q_world_sensor))
     t_sample = truth.t_s if truth.t_sample_s is None else truth.t_sample_s
@@ -51,8 +62,9 @@ def format_truth_rows(truth: GroundTruth) -> bytes:
         truth.t_s, t_sample, truth.q_world_sensor, ypr_deg,
         col3(truth.gyro_true_rad_s), col3(truth.acc_true_m_s2),
         col3(truth.gyro_bias_rad_s), col3(truth.acc_bias_m_s2),
+        col3(truth.pos_world_m, unknown), col3(truth.vel_world_m_s, unknown),
     ])
-    return "".join([_TRUTH_ROW_FMT % tuple(r) for r in table.tolist()]).encode("ascii")
+    return format_fixed(table, _TRUTH_DECIMALS)
 
 
 def read_truth_csv(path) -> GroundTruth:
@@ -75,7 +87,10 @@ def read_truth_csv(path) -> GroundTruth:
 
     def triad(prefix, unit):
         names = [f"{prefix}_{a}_{unit}" for a in "xyz"]
-        return np.column_stack([col[n] for n in names]) if all(n in col for n in names) else None
+        if not all(n in col for n in names):
+            return None
+        a = np.column_stack([col[n] for n in names])
+        return None if len(a) and np.isnan(a).all() else a  # written as nan: unknown
 
     return GroundTruth(
         t_s=col["t_s"],
@@ -86,6 +101,8 @@ def read_truth_csv(path) -> GroundTruth:
         acc_bias_m_s2=triad("acc_bias", "m_s2"),
         t_sample_s=col.get("t_sample_s"),
         source=str(path),
+        pos_world_m=triad("pos", "m"),
+        vel_world_m_s=triad("vel", "m_s"),
     )
 
 
@@ -176,6 +193,8 @@ class DatasetWriter:
     def __init__(self, out_dir, name: str, *, force: bool = False):
         self.paths = dataset_paths(out_dir, name)
         self.name = name
+        if Path(out_dir).exists() and not Path(out_dir).is_dir():
+            raise UserError("not a folder (the output folder of the dataset)", path=out_dir)
         existing = [p for p in self.paths.values() if p.exists()]
         if existing and not force:
             raise UserError(f"dataset '{name}' exists ({', '.join(p.name for p in existing)}); "

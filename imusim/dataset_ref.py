@@ -212,18 +212,9 @@ class DatasetRef:
                 raise UserError(f"sample at t = {stream.t_s[k]:.6f} s has no truth row",
                                 path=self.truth_path)
             rows = rows_c
-        position = self._extra_columns(POSITION_COLUMNS)
-        velocity = self._extra_columns(VELOCITY_COLUMNS)
+        position, velocity = truth.pos_world_m, truth.vel_world_m_s
         return LoadedDataset(stream, truth, rows, t_us, truth_t_us, position, velocity,
                              dict(stream.meta.get("bad_lines", {})))
-
-    def _extra_columns(self, names) -> np.ndarray | None:
-        with open(self.truth_path, encoding="ascii", errors="replace") as fh:
-            header = fh.readline().strip().split(",")
-        if not all(n in header for n in names):
-            return None
-        cols = [header.index(n) for n in names]
-        return np.loadtxt(self.truth_path, delimiter=",", skiprows=1, usecols=cols, ndmin=2)
 
 
 __all__ = ["DatasetRef", "LoadedDataset", "POSITION_COLUMNS", "VELOCITY_COLUMNS"]

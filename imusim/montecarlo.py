@@ -58,7 +58,10 @@ def twin_of_dataset(path, profile: str | None = None) -> Twin:
         sc = meta["scenario"]
         name = sc["name"] if isinstance(sc, dict) else str(sc)
         duration = float(sc["duration_s"]) if isinstance(sc, dict) and "duration_s" in sc else None
-        prof = profile or meta["profile"]
+        prof = profile
+        if prof is None:
+            recorded = meta.get("profile_path")
+            prof = recorded if recorded and Path(recorded).is_file() else meta["profile"]
     except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
         raise UserError(f"not a dataset metadata file ({type(exc).__name__}: {exc})",
                         path=meta_path) from None
@@ -67,6 +70,8 @@ def twin_of_dataset(path, profile: str | None = None) -> Twin:
         local = p.parent / sc["file"]
         if local.is_file():
             scenario = str(local)
+        elif sc.get("path") and Path(sc["path"]).is_file():
+            scenario = sc["path"]
     return Twin(scenario=scenario, profile=str(prof), duration_s=duration)
 
 
@@ -102,7 +107,7 @@ def simulate_scenario(scenario, profile, seed: int, duration_s: float | None = N
     and ``read_imu_file`` read (bad lines from the profile's line faults skipped); the truth is
     the exact one, in memory.
     """
-    from imusim.pipeline import _razor_bytes
+    from imusim.pipeline import razor_bytes
     from imusim.profile import load_profile
     from imusim.razor import read_razor_bytes
     from imusim.sensor_model import SensorModel
@@ -115,7 +120,7 @@ def simulate_scenario(scenario, profile, seed: int, duration_s: float | None = N
     for chunk in chunks:
         s, t = model.process(chunk)
         if len(s):
-            raw.append(_razor_bytes(s))
+            raw.append(razor_bytes(s))
             truths.append(t)
     name = scenario.name if hasattr(scenario, "name") else Path(str(scenario)).stem
     if not truths:
@@ -130,7 +135,8 @@ def simulate_scenario(scenario, profile, seed: int, duration_s: float | None = N
     truth = GroundTruth(t_s=cat("t_s"), q_world_sensor=cat("q_world_sensor"),
                         gyro_true_rad_s=cat("gyro_true_rad_s"), acc_true_m_s2=cat("acc_true_m_s2"),
                         gyro_bias_rad_s=cat("gyro_bias_rad_s"), acc_bias_m_s2=cat("acc_bias_m_s2"),
-                        t_sample_s=cat("t_sample_s"), source=stream.source)
+                        t_sample_s=cat("t_sample_s"), source=stream.source,
+                        pos_world_m=cat("pos_world_m"), vel_world_m_s=cat("vel_world_m_s"))
     return stream, truth
 
 

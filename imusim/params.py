@@ -17,9 +17,15 @@ _TRUE = {"true", "yes", "on"}
 _FALSE = {"false", "no", "off"}
 
 
-def parse_value(text: str) -> bool | int | float | str:
-    """'true'/'false' (also yes/no/on/off) -> bool, '3' -> int, '1e-3' -> float, else str."""
+def parse_value(text: str) -> bool | int | float | str | list:
+    """'true'/'false' (also yes/no/on/off) -> bool, '3' -> int, '1e-3' -> float,
+    'a,b,c' -> list of numbers (e.g. a per-axis bias or a [start, end] segment), else str."""
     s = text.strip()
+    if "," in s:
+        parts = [parse_value(x) for x in s.split(",")]
+        if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in parts):
+            return [float(x) for x in parts]
+        return s
     low = s.lower()
     if low in _TRUE:
         return True

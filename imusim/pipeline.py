@@ -34,7 +34,8 @@ def package_versions() -> dict[str, str]:
             "numba": numba.__version__}
 
 
-def _razor_bytes(stream) -> bytes:
+def razor_bytes(stream) -> bytes:
+    """The stream's Razor lines, with the lines the clock model flagged damaged as it says."""
     data = format_lines(stream.t_s, stream.acc_counts, stream.gyro_counts)
     faults = stream.meta.get("line_faults")
     if faults is not None and np.any(faults):
@@ -79,16 +80,18 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
         for chunk in sim.chunks():
             stream, truth = model.process(chunk)
             if len(stream):
-                writer.append(stream, truth, razor_bytes=_razor_bytes(stream))
+                writer.append(stream, truth, razor_bytes=razor_bytes(stream))
             if progress is not None:
                 progress(len(chunk))
         meta = {
             "scenario": {"name": scenario.name, "kind": scenario.kind,
-                         "file": scenario.path.name, "description": scenario.description,
+                         "file": scenario.path.name, "path": str(scenario.path.resolve()),
+                         "description": scenario.description,
                          "duration_s": scenario.duration_s, "model": scenario.model.as_dict()},
             "physics": {"timestep_s": sim.dt_s, "steps": sim.n_steps,
                         "mass_kg": sim.mass_kg},
             "profile": profile.name,
+            "profile_path": None if profile.path is None else str(Path(profile.path).resolve()),
             "seed": int(seed),
             "lines_dropped": int(model.lines_dropped),
             "gyro_turn_on_bias_rad_s": model.gyro_turn_on_bias_rad_s.tolist(),
@@ -132,5 +135,8 @@ def simulate_in_memory(scenario: Scenario, profile: Profile | str = "ideal", *, 
                         gyro_bias_rad_s=cat(truths, "gyro_bias_rad_s"),
                         acc_bias_m_s2=cat(truths, "acc_bias_m_s2"),
                         t_sample_s=cat(truths, "t_sample_s"), source=f"synthetic:{scenario.name}",
+                        pos_world_m=cat(truths, "pos_world_m"),
+                        vel_world_m_s=(None if any(t.vel_world_m_s is None for t in truths)
+                                       else cat(truths, "vel_world_m_s")),
                         meta={"physics_dt_s": sim.dt_s})
     return stream, truth

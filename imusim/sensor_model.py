@@ -264,7 +264,10 @@ class SensorModel:
                             gyro_true_rad_s=gyro_true[j], acc_true_m_s2=acc_true[j],
                             gyro_bias_rad_s=np.ascontiguousarray(b_gyro),
                             acc_bias_m_s2=np.ascontiguousarray(b_acc),
-                            t_sample_s=t_sample, source=f"synthetic:{self.profile.name}")
+                            t_sample_s=t_sample, source=f"synthetic:{self.profile.name}",
+                            pos_world_m=np.asarray(chunk.pos_world_m)[j],
+                            vel_world_m_s=(None if chunk.vel_world_m_s is None
+                                           else np.asarray(chunk.vel_world_m_s)[j]))
         return stream, truth
 
     def _empty(self) -> tuple[ImuStream, GroundTruth]:
@@ -272,7 +275,8 @@ class SensorModel:
         zi = np.zeros((0, 3), dtype=np.int64)
         stream = ImuStream(np.zeros(0), z3, z3, zi, zi.copy(), f"synthetic:{self.profile.name}",
                            {"line_faults": np.zeros(0, np.uint8), "t_us": np.zeros(0, np.int64)})
-        truth = GroundTruth(np.zeros(0), np.zeros((0, 4)), z3, z3, z3, z3, np.zeros(0))
+        truth = GroundTruth(np.zeros(0), np.zeros((0, 4)), z3, z3, z3, z3, np.zeros(0),
+                            pos_world_m=z3, vel_world_m_s=z3)
         return stream, truth
 
 

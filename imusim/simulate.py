@@ -184,6 +184,7 @@ class Simulation:
             q_world_sensor=sens[:, L["imu_quat"]],
             pos_world_m=sens[:, L["imu_pos"]],
             dt_s=self.dt_s,
+            vel_world_m_s=sens[:, L["imu_vel"]] if "imu_vel" in L else None,
         )
 
     def chunks(self) -> Iterator[PhysicsChunk]:
@@ -217,6 +218,7 @@ def run_all(scenario: Scenario, chunk_steps: int = DEFAULT_CHUNK_STEPS
     parts = list(sim.chunks_with_extras())
     cat = lambda name: np.concatenate([getattr(c, name) for c, _ in parts])
     chunk = PhysicsChunk(cat("t_s"), cat("acc_m_s2"), cat("gyro_rad_s"), cat("mag"),
-                         cat("q_world_sensor"), cat("pos_world_m"), sim.dt_s)
+                         cat("q_world_sensor"), cat("pos_world_m"), sim.dt_s,
+                         cat("vel_world_m_s") if parts[0][0].vel_world_m_s is not None else None)
     extras = {k: np.concatenate([e[k] for _, e in parts]) for k in parts[0][1]}
     return chunk, extras

@@ -133,6 +133,8 @@ class GroundTruth:
         The physical sampling instant on the simulator clock (host timestamps differ by jitter).
     valid : (N,) bool or None
         Samples to score (BROAD's ``movement`` mask); None means all.
+    pos_world_m, vel_world_m_s : (N, 3) float64 or None
+        IMU position [m] and velocity [m/s] in the world frame (ENU), where known.
     """
 
     t_s: np.ndarray
@@ -145,6 +147,8 @@ class GroundTruth:
     valid: np.ndarray | None = None
     source: str = ""
     meta: dict = field(default_factory=dict)
+    pos_world_m: np.ndarray | None = None
+    vel_world_m_s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.t_s = _as_float_array("t_s", self.t_s, ())
@@ -192,6 +196,7 @@ class PhysicsChunk:
     q_world_sensor : (M, 4) float64  IMU site attitude [w x y z], sensor-to-world
     pos_world_m : (M, 3) float64   IMU site position, world ENU [m]
     dt_s : float                   physics timestep [s]
+    vel_world_m_s : (M, 3) float64 or None   IMU site velocity, world ENU [m/s]
     """
 
     t_s: np.ndarray
@@ -201,6 +206,7 @@ class PhysicsChunk:
     q_world_sensor: np.ndarray
     pos_world_m: np.ndarray
     dt_s: float
+    vel_world_m_s: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t_s)

@@ -41,6 +41,7 @@
     <magnetometer name="imu_mag" site="imu"/>
     <framequat name="imu_quat" objtype="site" objname="imu"/>
     <framepos name="imu_pos" objtype="site" objname="imu"/>
+    <framelinvel name="imu_vel" objtype="site" objname="imu"/>
     <actuatorfrc name="thrust_fr" actuator="rotor_fr"/>
     <actuatorfrc name="thrust_fl" actuator="rotor_fl"/>
     <actuatorfrc name="thrust_bl" actuator="rotor_bl"/>

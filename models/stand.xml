@@ -56,6 +56,7 @@
     <magnetometer name="imu_mag" site="imu"/>
     <framequat name="imu_quat" objtype="site" objname="imu"/>
     <framepos name="imu_pos" objtype="site" objname="imu"/>
+    <framelinvel name="imu_vel" objtype="site" objname="imu"/>
     <jointpos name="q_yaw" joint="yaw"/>
     <jointpos name="q_pitch" joint="pitch"/>
     <jointpos name="q_roll" joint="roll"/>

@@ -223,3 +223,24 @@ def test_ros2_bag_read_back_gives_the_same_messages(dataset, tmp_path, capsys):
                     "--force"]) == 1
     assert "not a ROS 2 bag" in capsys.readouterr().err
     assert (other / "notes.txt").read_text() == "keep me"
+
+
+def test_generated_flight_exports_position_and_velocity(tmp_path):
+    """A generated flight's truth holds the IMU's world position and velocity (MuJoCo framepos,
+    framelinvel): EuRoC's p_RS_R and v_RS_R are then known, and v is the derivative of p."""
+    from imusim.pipeline import generate
+    from imusim.scenario import load_scenario
+
+    generate(load_scenario("hover").with_duration(3.0), "ideal", out_dir=tmp_path / "ds")
+    out = tmp_path / "euroc"
+    assert _export([tmp_path / "ds" / "hover.txt", "--format", "euroc", "--out", out]) == 0
+    gt_t, gt = read_euroc_csv(out / "mav0/state_groundtruth_estimate0/data.csv", 16)
+    truth = read_truth_csv(tmp_path / "ds" / "hover.truth.csv")
+    np.testing.assert_array_equal(gt[:, 0:3], truth.pos_world_m)
+    np.testing.assert_array_equal(gt[:, 7:10], truth.vel_world_m_s)
+    assert truth.pos_world_m[-1, 2] > 1.0  # took off
+    t_s = np.asarray(truth.t_sample_s)
+    v_fd = np.gradient(truth.pos_world_m[:, 2], t_s)
+    assert np.max(np.abs(v_fd - truth.vel_world_m_s[:, 2])) < 0.05
+    info = json.loads((out / "export_info.json").read_text())
+    assert info["unknown"] == []

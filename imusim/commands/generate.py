@@ -26,6 +26,11 @@ def add_arguments(p):
                    help="simulated seconds (default: the scenario's duration)")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
     p.add_argument("--force", action="store_true", help="overwrite an existing dataset")
+    p.add_argument("--runs", type=int, default=None, metavar="N",
+                   help="Monte Carlo: N datasets SCENARIO_run000... with seeds drawn from --seed")
+    from imusim.executors import add_executor_arguments
+
+    add_executor_arguments(p)
 
 
 def run(args) -> int:
@@ -34,6 +39,15 @@ def run(args) -> int:
     from imusim.pipeline import generate
     from imusim.scenario import load_scenario
 
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}", key="seed")
+    if args.runs is not None:
+        from imusim.montecarlo import Twin, generate_runs
+
+        metas = generate_runs(Twin(args.scenario, args.profile, args.duration), args.seed,
+                              args.runs, args.out, force=args.force, executor_args=args)
+        print(f"{len(metas)} datasets -> {args.out}/")
+        return 0
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.with_duration(args.duration)
