@@ -75,3 +75,17 @@ def test_sweep_runs_identical_for_jobs_1_and_2(noisy_dataset, tmp_path):
 
 def test_runs_need_a_generated_dataset(real_pitch):
     assert cli("score", real_pitch, "-e", "tilt", "--runs", 2)[0] == 1
+
+
+def test_eight_runs_identical_on_process_pool_and_dask(noisy_dataset):
+    """Issue 10: a Monte Carlo of 8 runs gives identical metrics on the local process pool and on
+    a Dask LocalCluster (each run carries its own seed, nothing depends on the worker)."""
+    pytest.importorskip("distributed", reason="dask.distributed not installed (extra 'dask')")
+    path, prof = noisy_dataset
+    base = ["score", path, "-e", "madgwick", "--runs", 8, "--seed", 3, "--profile", prof,
+            "--json", "--jobs", 2]
+    rc_p, out_p = cli(*base, "--executor", "process")
+    rc_d, out_d = cli(*base, "--executor", "dask")
+    assert rc_p == 0 and rc_d == 0
+    assert out_p == out_d
+    assert json.loads(out_p)["runs"] == 8
