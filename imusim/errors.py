@@ -60,6 +60,22 @@ class FormatError(UserError):
         super().__init__(message, path=path, line=line)
 
 
+def open_input(path, what: str = "file"):
+    """Open ``path`` for binary reading, or raise a :class:`UserError` naming it: no such file,
+    a folder (``is a folder, not a <what>``), or the operating system's reason (permission...)."""
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.exists():
+        raise UserError("no such file", path=path)
+    if path.is_dir():
+        raise UserError(f"is a folder, not a {what}", path=path)
+    try:
+        return open(path, "rb")
+    except OSError as exc:
+        raise UserError(f"cannot open: {exc.strerror}", path=path) from None
+
+
 def shorten(text: str, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 

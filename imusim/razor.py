@@ -28,7 +28,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from imusim.errors import FormatError, UserError
+from imusim.errors import FormatError, UserError, open_input
 from imusim.types import ImuStream
 
 ACC_M_S2_PER_COUNT = 4.0 / 1000.0 * 9.82
@@ -230,15 +230,7 @@ class ReadStats:
 
 
 def _open_checked(path: Path):
-    path = Path(path)
-    if not path.exists():
-        raise UserError("no such file", path=path)
-    if path.is_dir():
-        raise UserError("is a folder, not a Razor file", path=path)
-    try:
-        return open(path, "rb")
-    except OSError as exc:
-        raise UserError(f"cannot open: {exc.strerror}", path=path) from None
+    return open_input(path, "Razor file")
 
 
 def _line_text(raw: bytes) -> str:

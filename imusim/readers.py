@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from imusim.errors import UserError
+from imusim.errors import open_input
 from imusim.razor import read_razor
 from imusim.types import ImuStream
 from imusim.vectornav import read_vnqmr
@@ -12,16 +10,8 @@ from imusim.vectornav import read_vnqmr
 
 def sniff_format(path) -> str:
     """'razor' or 'vnqmr' from the first kilobyte; 'razor' when nothing tells."""
-    path = Path(path)
-    if not path.exists():
-        raise UserError("no such file", path=path)
-    if path.is_dir():
-        raise UserError("is a folder, not an IMU file", path=path)
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(1024)
-    except OSError as exc:
-        raise UserError(f"cannot open: {exc.strerror}", path=path) from None
+    with open_input(path, "IMU file") as fh:
+        head = fh.read(1024)
     return "vnqmr" if b"$VNQMR" in head else "razor"
 
 

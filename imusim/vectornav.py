@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from imusim.errors import FormatError, UserError
+from imusim.errors import FormatError, UserError, open_input
 from imusim.razor import checksum
 from imusim.types import ImuStream
 
@@ -95,17 +95,10 @@ def read_vnqmr(path, *, skip_bad_lines: bool = False) -> ImuStream:
     the sensor frame.
     """
     path = Path(path)
-    if not path.exists():
-        raise UserError("no such file", path=path)
-    if path.is_dir():
-        raise UserError("is a folder, not a $VNQMR file", path=path)
     rows, bad = [], {}
     prev_t = -np.inf
     n_lines = 0
-    try:
-        fh = open(path, "rb")
-    except OSError as exc:
-        raise UserError(f"cannot open: {exc.strerror}", path=path) from None
+    fh = open_input(path, "$VNQMR file")
     with fh:
         for no, raw in enumerate(fh, start=1):
             if no == 1 and raw.startswith(b"\xef\xbb\xbf"):  # UTF-8 byte-order mark

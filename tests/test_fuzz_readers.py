@@ -122,22 +122,29 @@ def _byte_reasons(line: bytes):
     return None
 
 
-def ref_sfimu_line(line: bytes) -> Ref:
-    r = _byte_reasons(line)
-    if r:
-        return Ref(False, reasons=r)
-    text = line.decode("ascii")
+def _sentence_reasons(text: str, shape: str) -> set:
+    """'malformed' unless ``text`` has the sentence's shape; 'checksum' unless its NMEA checksum
+    verifies."""
     reasons = set()
-    parts = text.split(",")
-    if not _is_decimal_seconds(parts[0]):
-        reasons.add("bad_timestamp")
-    if not re.fullmatch(r"[^,*]*,\$SFIMU(,[^,*]*){6}\*[^,*]{2}", text):
+    if not re.fullmatch(shape, text):
         reasons.add("malformed")
     cs = _checksum_wrong(text)
     if cs is None:
         reasons.add("malformed")
     elif cs:
         reasons.add("checksum")
+    return reasons
+
+
+def ref_sfimu_line(line: bytes) -> Ref:
+    r = _byte_reasons(line)
+    if r:
+        return Ref(False, reasons=r)
+    text = line.decode("ascii")
+    reasons = _sentence_reasons(text, r"[^,*]*,\$SFIMU(,[^,*]*){6}\*[^,*]{2}")
+    parts = text.split(",")
+    if not _is_decimal_seconds(parts[0]):
+        reasons.add("bad_timestamp")
     if len(parts) >= 3 and parts[1] == "$SFIMU":
         fields = text.split(",", 2)[2].split("*", 1)[0].split(",")[:6]
         if any(not _is_count(f) for f in fields):
@@ -155,14 +162,7 @@ def ref_vnqmr_line(line: bytes) -> Ref:
     if r:
         return Ref(False, reasons=r)
     text = line.decode("ascii")
-    reasons = set()
-    if not re.fullmatch(r"[^,*]*,\$VNQMR(,[^,*]*){13}\*[^,*]{2}", text):
-        reasons.add("malformed")
-    cs = _checksum_wrong(text)
-    if cs is None:
-        reasons.add("malformed")
-    elif cs:
-        reasons.add("checksum")
+    reasons = _sentence_reasons(text, r"[^,*]*,\$VNQMR(,[^,*]*){13}\*[^,*]{2}")
     items = text.replace("*", ",").split(",")
     if not _is_number(items[0]):
         reasons.add("bad_timestamp")
@@ -660,6 +660,9 @@ def test_real_recordings_pass_the_oracle():
 @pytest.fixture(scope="module", autouse=True)
 def _report_cases():
     yield
+    import shutil
+
+    shutil.rmtree(_TMP_ROOT, ignore_errors=True)
     total = sum(CASES.values())
     msg = f"fuzz cases run: {total} ({dict(CASES)}), IMU_FUZZ_EXAMPLES={N_EXAMPLES}"
     print("\n" + msg, file=sys.stderr)
