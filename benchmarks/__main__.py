@@ -15,7 +15,7 @@ import sys
 import time
 
 from benchmarks import AREAS
-from benchmarks.core import ERROR, REGISTERED, Row, run_one
+from benchmarks.core import ERROR, REGISTERED, Row, load_average_1min, run_one
 
 _PREFIXES = ((1e9, "G"), (1e6, "M"), (1e3, "k"))
 
@@ -72,13 +72,6 @@ def format_table(rows: list[Row]) -> str:
     return "\n".join(out)
 
 
-def _load_1min() -> float:
-    try:
-        return os.getloadavg()[0]
-    except OSError:
-        return float("nan")
-
-
 def _environment() -> dict:
     env = {"python": platform.python_version(), "machine": platform.machine(),
            "cpus": os.cpu_count(), "platform": platform.platform()}
@@ -116,12 +109,12 @@ def main(argv: list[str] | None = None) -> int:
             continue
         print(f"... {bench.area}: {bench.title}", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
-        load0 = _load_1min()
+        load0 = load_average_1min()
         new = run_one(bench, args.quick)
         for r in new:
             r.details.setdefault("benchmark_wall_s", time.perf_counter() - t0)
-            r.details.setdefault("load_average_1min", [load0, _load_1min()])
-        loads += [load0, _load_1min()]
+            r.details.setdefault("load_average_1min", [load0, load_average_1min()])
+        loads += [load0, load_average_1min()]
         rows += new
     wall = time.perf_counter() - start
     print(format_table(rows))

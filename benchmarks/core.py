@@ -9,6 +9,7 @@ row, so one failing area never hides the others.
 from __future__ import annotations
 
 import importlib.util
+import os
 import statistics
 import time
 import traceback
@@ -171,6 +172,14 @@ def paired_median_times(fn_a: Callable[[], object], fn_b: Callable[[], object], 
     {'a_s': times, 'b_s': times})."""
     (ma, mb), (ta, tb) = interleaved_median_times([fn_a, fn_b], repeats, warmup=warmup)
     return ma, mb, {"a_s": ta, "b_s": tb}
+
+
+def load_average_1min() -> float:
+    """The machine's 1-minute load average (NaN where the OS has none): how shared it was."""
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return float("nan")
 
 
 # ------------------------------------------------------------------------------- availability

@@ -20,8 +20,9 @@ import functools
 
 import numpy as np
 
-from benchmarks.core import (PEER_MISSING, Target, benchmark, make_row, median_time,
-                             paired_median_times, peer_module, require_module, speedup)
+from benchmarks.core import (NOT_AVAILABLE, PEER_MISSING, NotAvailable, Row, Target, benchmark,
+                             make_row, median_time, paired_median_times, peer_module,
+                             require_module, speedup)
 from benchmarks.synthetic import RATE_HZ, imu_arrays
 
 AREA = "estimators"
@@ -35,15 +36,15 @@ def _data():
 
 
 def _sizes(quick: bool) -> dict:
-    return {"repeats": 5 if quick else 15, "fast_peer_repeats": 7 if quick else 31,
+    # a call takes milliseconds: many repeats are cheap and make the medians robust to bursts of
+    # other load on the shared machine
+    return {"repeats": 7 if quick else 41, "fast_peer_repeats": 7 if quick else 41,
             "slice": 1_000 if quick else 5_000, "peer_repeats": 1 if quick else 3}
 
 
 def _estimator(name: str):
     est = require_module("estimators")
     if name not in est.REGISTRY:
-        from benchmarks.core import NotAvailable
-
         raise NotAvailable(f"estimator '{name}' not registered")
     return est.get(name)
 
@@ -98,19 +99,20 @@ def bench_linear(quick: bool):
     s = _sizes(quick)
     sos, _ = butter_sos(2, 2.0, RATE_HZ)
     cases = [
-        ("tilt", {}, "bare numpy atan2 formula", lambda: _bare_tilt(d)),
-        ("lowpass", {}, "bare scipy sosfilt + atan2", lambda: _bare_lowpass(d, sos)),
-        ("gyro", {}, "bare numpy cumsum(w dt)", lambda: _bare_integration(d)),
-        ("complementary", {"alpha": 0.98}, "scipy lfilter complementary",
+        ("tilt", "accelerometer tilt", {}, "bare numpy atan2 formula", lambda: _bare_tilt(d)),
+        ("lowpass", "low-pass tilt", {}, "bare scipy sosfilt + atan2", lambda: _bare_lowpass(d, sos)),
+        ("gyro", "gyro integration", {}, "bare numpy cumsum(w dt)", lambda: _bare_integration(d)),
+        ("complementary", "complementary", {"alpha": 0.98}, "scipy lfilter complementary",
          lambda: _lfilter_complementary(d, 0.98)),
-        ("kalman", {}, "", None),
+        ("kalman", "1-D Kalman", {}, "", None),
     ]
     rows = []
-    for name, params, peer, peer_fn in cases:
+    for name, label, params, peer, peer_fn in cases:
+        what = f"{label} ({name}), samples/s"
         try:
             spec = _estimator(name)
-        except Exception as exc:  # noqa: BLE001 - one missing estimator must not hide the others
-            rows.append(_unavailable(f"{name} samples/s", exc))
+        except NotAvailable as exc:  # one missing estimator must not hide the others
+            rows.append(_unavailable(what, exc))
             continue
         if peer_fn is None:
             rate, times = _rate(spec, d, s["repeats"], **params)
@@ -120,7 +122,7 @@ def bench_linear(quick: bool):
                 lambda: spec.run(d.t_s, d.acc_m_s2, d.gyro_rad_s, **params), peer_fn, s["repeats"])
             rate, peer_rate = len(d) / t_p, len(d) / t_c
         rows.append(make_row(
-            AREA, f"{name} samples/s", value=rate, unit="samples/s", peer=peer, peer_value=peer_rate,
+            AREA, what, value=rate, unit="samples/s", peer=peer, peer_value=peer_rate,
             ratio=speedup(rate, peer_rate), ratio_meaning="speed-up" if peer else "",
             target=LINEAR_TARGET, details={"times_s": times, "samples": len(d)},
             limited_by=_linear_limit(rate, peer_rate),
@@ -131,14 +133,12 @@ def bench_linear(quick: bool):
 def _linear_limit(rate: float, ceiling: float | None) -> str:
     ns = 1e9 / rate
     if ceiling is None:
-        return f"{ns:.0f} ns/sample; the machine was shared (rerun on an idle machine)"
-    return (f"{ns:.0f} ns/sample against {1e9 / ceiling:.0f} ns for the bare formula: "
-            "the rest is input validation and copies")
+        return f"{ns:.0f} ns/sample (10 M samples/s needs <= 100 ns)"
+    return (f"{ns:.0f} ns/sample, {ns - 1e9 / ceiling:.0f} ns more than the bare formula "
+            "(input checks, copies)")
 
 
-def _unavailable(what: str, exc: Exception):
-    from benchmarks.core import NOT_AVAILABLE, Row
-
+def _unavailable(what: str, exc: Exception) -> Row:
     return Row(area=AREA, what=what, status=NOT_AVAILABLE, note=str(exc))
 
 
@@ -266,7 +266,7 @@ def bench_madgwick_mahony(quick: bool):
             ("mahony", "Mahony", {"k_p": 1.0, "k_i": 0.3}, {"k_P": 1.0, "k_I": 0.3})):
         try:
             spec = _estimator(name)
-        except Exception as exc:  # noqa: BLE001
+        except NotAvailable as exc:
             rows.append(_unavailable(f"{name} vs peers", exc))
             continue
         rate, times = _rate(spec, d, s["repeats"], **params)

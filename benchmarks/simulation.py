@@ -15,14 +15,15 @@ the raw run flies the same trajectory. Pipeline and ceiling are timed alternatel
 
 from __future__ import annotations
 
+import os
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from benchmarks.child import cli_command, run_child
-from benchmarks.core import (NotAvailable, Target, benchmark, interleaved_median_times, make_row,
-                             require_module)
+from benchmarks.core import (NotAvailable, Target, benchmark, interleaved_median_times,
+                             load_average_1min, make_row, require_module)
 
 AREA = "simulation"
 STAND_SCENARIO = "pitch55"
@@ -85,7 +86,8 @@ def _pipeline_vs_rollout(kind: str, name: str, duration_s: float, repeats: int, 
         samples = sum(1 for _ in open(Path(d) / f"{scenario.name}.txt", "rb"))
     pipe_rate, raw_rate = nstep / t_pipe, nstep / t_raw
     ratio = pipe_rate / raw_rate
-    what = "stand pipeline vs raw rollout" if kind == "stand" else "flight pipeline + controller vs raw rollout"
+    what = ("stand pipeline vs raw rollout" if kind == "stand"
+            else "flight pipeline + controller vs raw rollout")
     limit = (f"physics{' + controller' if kind == 'flight' else ''} alone (Simulation.chunks) "
              f"{t_phys:.2f} s = {t_raw / t_phys:.0%} of raw speed; the pipeline takes "
              f"{max(t_pipe - t_phys, 0.0):.2f} s more for error model, sampling and writing")
@@ -140,10 +142,14 @@ def bench_monte_carlo(quick: bool):
                     if {"--runs", "--jobs"} <= _command_options(c)), None)
     if command is None:
         raise NotAvailable("no command has --runs/--jobs yet")
-    duration = 10.0 if quick else 240.0
-    repeats = 1 if quick else 2
+    # The command's start-up and process pool cost a few seconds whatever the work, so the runs
+    # must be long for the ratio to mean anything; the 5-minute budget then allows one
+    # measurement of each (a --quick run only shows that it works).
+    duration = 10.0 if quick else 180.0
+    repeats = 1
     profile = _profile_name()
     times = {1: [], 2: []}
+    loads = [load_average_1min()]
     with tempfile.TemporaryDirectory(prefix="imu-bench-mc-") as d:
         work = Path(d)
         if command == "score":
@@ -159,6 +165,7 @@ def bench_monte_carlo(quick: bool):
                     raise RuntimeError(f"{command} --jobs {jobs} exited {res.returncode}: "
                                        f"{res.stderr}")
                 times[jobs].append(res.wall_s)
+                loads.append(load_average_1min())
     t1, t2 = float(np.median(times[1])), float(np.median(times[2]))
     speed_up = t1 / t2
     return [make_row(
@@ -167,7 +174,21 @@ def bench_monte_carlo(quick: bool):
         target=Target("ratio", ">=", 1.7, ">= 1.7x"),
         limited_by=(f"ideal {t1 / 2:.1f} s, measured {t2:.1f} s: {max(t2 - t1 / 2, 0.0):.1f} s did "
                     "not run in parallel (start-up, pool start, physics once per process) or "
-                    "waited for a core (load average in the JSON details)"),
+                    f"waited for a core: 1-min load average {min(loads):.1f}-{max(loads):.1f} "
+                    f"on {os.cpu_count()} cores during the measurement"
+                    + ("; the kernel's autogroup scheduling is on, so while other sessions are "
+                       "busy this command's processes share one session's part of the cores, "
+                       "however many there are" if _autogroup_on() else "")),
         note=(f"imu-testbench {command} ({STAND_SCENARIO}, {duration:g} s, profile {profile}) "
-              f"--runs {MC_RUNS}, wall time of the whole command, median of {repeats}"),
-        details={"command": command, "jobs1_s": times[1], "jobs2_s": times[2]})]
+              f"--runs {MC_RUNS}, wall time of the whole command, "
+              + (f"median of {repeats}" if repeats > 1 else "one measurement each")),
+        details={"command": command, "jobs1_s": times[1], "jobs2_s": times[2],
+                 "load_average_1min": loads})]
+
+
+def _autogroup_on() -> bool:
+    """Whether Linux's autogroup scheduling is on (CPU shared between sessions, not processes)."""
+    try:
+        return Path("/proc/sys/kernel/sched_autogroup_enabled").read_text().strip() == "1"
+    except OSError:
+        return False

@@ -78,3 +78,27 @@ def bench_sweep(quick: bool):
         details={"times_s": times, "single_times_s": single_times, "pairs": len(gv),
                  "best_pair": {"gyro_var": float(gv[best]), "acc_var": float(av[best]),
                                "rmse_rad": float(stats[best, 0])}})]
+
+
+@benchmark(AREA, "sweep command's metrics (no target)")
+def bench_sweep_metrics(quick: bool):
+    """:func:`imusim.sweep.kalman_grid_metrics`, what ``imu-testbench sweep`` runs: pitch and roll,
+    RMSE/max/mean against the truth and the innovation likelihood, timed on fewer pairs and
+    projected to 10 000 (information: the target is on the kernel above)."""
+    sw = require_module("imusim.sweep")
+    if not hasattr(sw, "kalman_grid_metrics"):
+        raise NotAvailable("imusim.sweep.kalman_grid_metrics not found")
+    d = imu_arrays(N_SAMPLES)
+    truth = np.column_stack([np.zeros(len(d)), d.pitch_rad, d.roll_rad])
+    gv, av = variance_grid(10 if quick else 24)
+    sw.kalman_grid_metrics(d.t_s[:20], d.acc_m_s2[:20], d.gyro_rad_s[:20], gv[:4], av[:4],
+                           truth_ypr_rad=truth[:20])
+    t, times = median_time(lambda: sw.kalman_grid_metrics(d.t_s, d.acc_m_s2, d.gyro_rad_s, gv, av,
+                                                           truth_ypr_rad=truth), 1 if quick else 2,
+                           warmup=0)
+    return [make_row(
+        AREA, f"kalman_grid_metrics {N_PAIRS:,} pairs (projected)", value=t * N_PAIRS / len(gv),
+        unit="s", note=(f"imusim.sweep.kalman_grid_metrics on {len(gv):,} pairs x {N_SAMPLES:,} "
+                        "samples, both axes, error statistics and innovation likelihood; "
+                        f"time projected to {N_PAIRS:,} pairs"),
+        details={"times_s": times, "pairs": len(gv)})]
