@@ -41,6 +41,25 @@ def check_positive(name: str, value, *, allow_zero: bool = False) -> float:
     return v
 
 
+def check_finite(name: str, value) -> float:
+    """``float(value)``, or ValueError naming ``name`` if it is not a finite number."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def as_float_array(name: str, value) -> np.ndarray:
+    """``np.asarray(value, float64)``, or ValueError naming ``name`` if it holds non-numbers."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers, got {value!r}") from None
+
+
 def check_choice(name: str, value, choices) -> str:
     """``value`` if it is one of ``choices``, else ValueError naming ``name``."""
     if value not in choices:
@@ -50,7 +69,7 @@ def check_choice(name: str, value, choices) -> str:
 
 def check_vector3(name: str, value) -> np.ndarray:
     """(3,) float64 from ``value``; ValueError naming ``name`` unless it is 3 finite numbers."""
-    v = np.asarray(value, dtype=np.float64)
+    v = as_float_array(name, value)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
     return v
@@ -58,7 +77,7 @@ def check_vector3(name: str, value) -> np.ndarray:
 
 def check_quaternion(name: str, value) -> np.ndarray:
     """(4,) float64 unit quaternion [w x y z] from ``value``; ValueError naming ``name``."""
-    q = np.asarray(value, dtype=np.float64)
+    q = as_float_array(name, value)
     if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0:
         raise ValueError(f"{name} must be 4 finite numbers [w x y z], not all zero, got {value!r}")
     return q / np.linalg.norm(q)

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators._util import check_choice, check_vector3, time_steps_s
+from estimators._util import as_float_array, check_choice, check_vector3, time_steps_s
 from estimators.registry import AttitudeEstimate, Param, register, validate_inputs
 
 RULES = ("rectangle", "trapezoid")
@@ -38,7 +38,7 @@ BIAS_MODES = ("none", "segment", "constant", "linear")
 
 def segment_mask(t_rel_s: np.ndarray, bias_segment_s) -> np.ndarray:
     """(N,) bool: samples with ``start <= t_rel_s <= end`` for any ``[start, end]`` pair given."""
-    seg = np.asarray(bias_segment_s, dtype=np.float64)
+    seg = as_float_array("bias_segment_s", bias_segment_s)
     if seg.shape == (2,):
         seg = seg[None, :]
     if seg.ndim != 2 or seg.shape[1] != 2 or not np.all(np.isfinite(seg)) or np.any(seg[:, 1] < seg[:, 0]):

@@ -41,7 +41,7 @@ import numpy as np
 from estimators._linear_kernels import (kalman1d_gains, kalman1d_grid_full, kalman1d_grid_stats,
                                         kalman1d_states)
 from estimators._params import ACC_VAR_ANGLE, GYRO_VAR
-from estimators._util import check_positive, time_steps_s
+from estimators._util import check_finite, check_positive, time_steps_s
 from estimators.registry import AttitudeEstimate, Param, register, validate_inputs
 from estimators.tilt import tilt_from_acc
 
@@ -87,6 +87,7 @@ def kalman(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P
     gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
     acc_var = check_positive("acc_var", acc_var)
     P0 = acc_var if P0 is None else check_positive("P0", P0, allow_zero=True)
+    x0 = None if x0 is None else check_finite("x0", x0)
     return _run_axes(t, acc, gyro, gyro_var, acc_var, x0, P0)
 
 
@@ -119,9 +120,8 @@ def kalman_lab(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_an
     gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
     acc_var = check_positive("acc_var", acc_var)
     est_var0 = check_positive("est_var0", est_var0, allow_zero=True)
-    if not np.isfinite(float(est_angle0)):
-        raise ValueError(f"est_angle0 must be finite, got {est_angle0!r}")
-    return _run_axes(t, acc, gyro, gyro_var, acc_var, float(est_angle0), est_var0)
+    est_angle0 = check_finite("est_angle0", est_angle0)
+    return _run_axes(t, acc, gyro, gyro_var, acc_var, est_angle0, est_var0)
 
 
 def kalman1d_grid(t_s, gyro_rate_rad_s, acc_angle_rad, gyro_var, acc_var, *, x0=None, P0=None,

@@ -82,7 +82,7 @@ import math
 import numpy as np
 from scipy.signal import butter
 
-from estimators._util import check_positive, check_vector3
+from estimators._util import check_finite, check_positive, check_vector3
 from estimators.registry import AttitudeEstimate, Param, register, validate_inputs
 
 _BIAS_V_REF_DEG_S = 0.1  # variance growth reference of the random walk [deg/s]
@@ -169,8 +169,8 @@ def vqf6d(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bi
     rest_tau = check_positive("rest_filter_tau_s", rest_filter_tau_s)
     th_gyr = check_positive("rest_th_gyr_deg_s", rest_th_gyr_deg_s)
     th_acc = check_positive("rest_th_acc_m_s2", rest_th_acc_m_s2)
-    latency_s = float(latency_s)
-    if not (math.isfinite(latency_s) and abs(latency_s) <= 1.0):
+    latency_s = check_finite("latency_s", latency_s)
+    if not abs(latency_s) <= 1.0:
         raise ValueError(f"latency_s must be finite and within +-1 s, got {latency_s}")
     bias0 = np.zeros(3) if bias0_rad_s is None else check_vector3("bias0_rad_s", bias0_rad_s)
 

@@ -100,6 +100,8 @@ class DatasetRef:
                 break
         else:
             raise UserError("a dataset is given by its NAME.txt or NAME.json path", path=p)
+        if not p.exists():
+            raise UserError("no such file", path=p)
         paths = dataset_paths(p.parent, name)
         for key in ("meta", "razor", "truth"):
             if not paths[key].is_file():

@@ -91,7 +91,10 @@ def _physics_chunks(scenario, duration_s: float | None = None):
     from imusim.simulate import Simulation
 
     sc = _load(scenario, duration_s)
-    key = (str(sc.path), sc.duration_s, repr(sc.key_t_s.tolist()), repr(sc.key_ypr_rad.tolist()))
+    # everything the physics depends on (a Scenario object may differ from its file)
+    key = (str(sc.path), sc.kind, sc.duration_s, repr(sc.model.as_dict()),
+           repr(sc.key_t_s.tolist()), repr(sc.key_ypr_rad.tolist()), repr(sc.segments),
+           repr(sc.start_xy_m.tolist()), sc.start_yaw_rad, sc.controller_rate_hz)
     if key not in _PHYSICS:
         sim = Simulation(sc)
         _PHYSICS.clear()  # keep one scenario: the runs of a command share it

@@ -199,6 +199,11 @@ def load_scenario(name_or_path: str | Path, stand_joint_range_rad: np.ndarray | 
             doc = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"not valid TOML: {exc}", path=path) from None
+    except UnicodeDecodeError as exc:
+        raise UserError(f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset "
+                        f"{exc.start}): a scenario is a TOML text file", path=path) from None
+    except OSError as exc:
+        raise UserError(f"cannot read scenario: {exc.strerror or exc}", path=path) from None
     kind = doc.get("kind")
     if kind not in KINDS:
         raise UserError(f"must be one of {', '.join(KINDS)}, got {kind!r}"

@@ -6,7 +6,7 @@ For each triad (DESIGN.md section 7; ``dt = 1/fs`` the sample period)::
     y[k]    = (I + S + M) @ x_lp[j(k)] + b[k] + n[k]  sample rate, j(k) the row at or before t[k]
     b[k]    = b_turn_on + b_rw[k] + b_gm[k]
     b_rw[k] = b_rw[k-1] + K sqrt(dt) w[k]
-    b_gm[k] = exp(-dt/tau) b_gm[k-1] + B sqrt(1 - exp(-2 dt/tau)) w[k]
+    b_gm[k] = exp(-dt/tau) b_gm[k-1] + B sqrt(1 - exp(-2 dt/tau)) w[k],  b_gm[-1] ~ N(0, B^2)
     n[k]    = N / sqrt(dt) w[k]
     counts  = clip(round(y * counts_per_unit), counts_min, counts_max)
 
@@ -64,7 +64,11 @@ class _Triad:
         self.has_gm = bool(np.any(tri.bias_instability > 0))
         self.gm_a = np.exp(-sample_dt_s / tri.bias_instability_tau_s)
         self.gm_b = tri.bias_instability * np.sqrt(1.0 - self.gm_a ** 2)
-        self.gm_zi = np.zeros((3, 1))  # lfilter state per axis
+        # stationary start: b_gm[-1] ~ N(0, B^2), so the process has its steady-state sigma B
+        # from the first sample on (a start at 0 would leave it near 0 for about tau)
+        b_gm_init = (tri.bias_instability * self.rng_gm.standard_normal(3) if self.has_gm
+                     else np.zeros(3))
+        self.gm_zi = (self.gm_a * b_gm_init).reshape(3, 1)  # lfilter state per axis
         self.gain = tri.gain_matrix
         self.has_gain = not np.array_equal(self.gain, np.eye(3))
         self.has_gsens = bool(np.any(tri.g_sensitivity != 0))

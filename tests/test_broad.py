@@ -138,10 +138,7 @@ def test_parse_values_and_params():
 
 def test_our_madgwick_matches_ahrs_on_broad(broad_dir):
     """Issue 9: our Madgwick within 0.3 deg of ahrs's Madgwick (beta 0.12, same trial, same metric)."""
-    try:
-        spec = estimators.get("madgwick")
-    except KeyError:
-        pytest.skip("estimators.get('madgwick') does not exist yet (lab estimators not landed)")
+    spec = estimators.get("madgwick")  # registered: a missing estimator is a failure, not a skip
     ahrs = pytest.importorskip("ahrs", reason="ahrs (test extra) is not installed")
     path = broad_dir / "02_undisturbed_slow_rotation_B.mat"
     if not path.is_file():

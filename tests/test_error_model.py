@@ -272,3 +272,21 @@ def test_line_faults_make_lines_the_reader_rejects():
     np.testing.assert_array_equal(clean.t_s, s.t_s)
     np.testing.assert_array_equal(clean.acc_m_s2, s.acc_m_s2)
     np.testing.assert_array_equal(clean.gyro_rad_s, s.gyro_rad_s)
+
+
+def test_gauss_markov_bias_starts_in_steady_state():
+    """Regression: the Gauss-Markov state started at 0, so with tau = 100 s (the profiles'
+    default) a one-minute run had much less than the configured steady-state sigma B. A
+    stationary process has variance B^2 at every sample, the first one included."""
+    b_gm, tau = 0.01, 100.0
+    prof = profile_from_dict({"clock": {"rate_hz": 100.0},
+                              "gyroscope": {"bias_instability": b_gm,
+                                            "bias_instability_tau_s": tau, "quantize": False}})
+    first, last = [], []
+    for seed in range(300):
+        out = run(SensorModel(prof, seed, DT), [still_chunk(1.0)])
+        first.append(out["gyro_bias"][0])
+        last.append(out["gyro_bias"][-1])
+    # 900 draws: the variance is known to about 5 % (1 sigma)
+    assert np.var(first) == pytest.approx(b_gm ** 2, rel=0.15)
+    assert np.var(last) == pytest.approx(b_gm ** 2, rel=0.15)

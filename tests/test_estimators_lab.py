@@ -86,6 +86,18 @@ def test_bad_parameters_name_the_parameter():
         estimators.get("kalman").run(t, acc, gyro, acc_var=0.0)
     with pytest.raises(ValueError, match="beta"):
         estimators.get("madgwick").run(t, acc, gyro, beta=-1)
+    # regression: non-numeric values (as `-p x0=` gives) used to raise numpy's bare
+    # "could not convert string to float" without the parameter's name
+    with pytest.raises(ValueError, match="x0"):
+        estimators.get("kalman").run(t, acc, gyro, x0="")
+    with pytest.raises(ValueError, match="est_angle0"):
+        estimators.get("kalman_lab").run(t, acc, gyro, est_angle0="a")
+    with pytest.raises(ValueError, match="bias_segment_s"):
+        estimators.get("gyro").run(t, acc, gyro, bias="segment", bias_segment_s="0:1")
+    with pytest.raises(ValueError, match="q0"):
+        estimators.get("mahony").run(t, acc, gyro, q0="a,b")
+    with pytest.raises(ValueError, match="latency_s"):
+        estimators.get("vqf6d").run(t, acc, gyro, latency_s="soon")
 
 
 # ---------------------------------------------------------------------------- tilt

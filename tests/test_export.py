@@ -164,8 +164,14 @@ def test_user_errors(dataset, tmp_path, capsys):
     assert _export([razor, "--format", "euroc", "--out", tmp_path / "x"]) == 1
     err = capsys.readouterr().err
     assert "synthetic.json" in err and "--profile FILE" in err
+    # a path that does not exist is named as such (it used to blame the missing NAME.json)
     assert _export([tmp_path / "nothing.txt", "--format", "euroc", "--out", out]) == 1
-    assert "nothing.json" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "nothing.txt" in err and "no such file" in err
+    # the .txt is there but its metadata is not
+    (tmp_path / "orphan.txt").write_bytes(razor.read_bytes())
+    assert _export([tmp_path / "orphan.txt", "--format", "euroc", "--out", out]) == 1
+    assert "orphan.json" in capsys.readouterr().err
     assert _export([prof, "--format", "euroc", "--out", out]) == 1
     assert "NAME.txt or NAME.json" in capsys.readouterr().err
 

@@ -89,3 +89,19 @@ def test_eight_runs_identical_on_process_pool_and_dask(noisy_dataset):
     assert rc_p == 0 and rc_d == 0
     assert out_p == out_d
     assert json.loads(out_p)["runs"] == 8
+
+
+def test_physics_cache_tells_modified_scenarios_apart():
+    """Regression: the per-process physics cache was keyed on the scenario's path, duration and
+    keyframes only, so a Scenario with other model settings (here gravity) reused the physics
+    of the file's own settings."""
+    from imusim.model import ModelSettings
+    from imusim.scenario import load_scenario
+
+    plain = load_scenario("static").with_duration(0.2)
+    heavy = load_scenario("static").with_duration(0.2)
+    heavy.model = ModelSettings(gravity_m_s2=(0.0, 0.0, -9.5))
+    _, a = mc._physics_chunks(plain)
+    _, b = mc._physics_chunks(heavy)
+    np.testing.assert_allclose(a[0].acc_m_s2[:, 2], 9.81, atol=1e-6)
+    np.testing.assert_allclose(b[0].acc_m_s2[:, 2], 9.5, atol=1e-6)

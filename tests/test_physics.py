@@ -126,7 +126,10 @@ def test_gyro_equals_rate_of_consecutive_physics_quaternions(name):
     # the integrator advances the pose with the velocity after the step: row k -> k+1 uses w[k+1]
     err = np.abs(w_fd - chunk.gyro_rad_s[1:]).max()
     assert np.abs(chunk.gyro_rad_s).max() > 0.1          # it really turns
-    assert err < 1e-3
+    # MuJoCo integrates the orientation exactly (quaternion exponential of w dt), so only
+    # rounding remains (~1e-11 rad/s); a one-row misalignment of gyro and pose (w[k] instead of
+    # w[k+1]) is dt * |angular acceleration|, 1.0e-3 rad/s on roll65, which 1e-3 would let pass
+    assert err < 1e-8
 
 
 @pytest.mark.parametrize("name", ["pitch55", "roll65", "yaw90", "figure8"])

@@ -263,3 +263,13 @@ def test_figure8_must_be_whole_laps(tmp_path):
 def test_unknown_scenario_name_suggests():
     with pytest.raises(UserError, match="did you mean 'pitch55'"):
         load_scenario("pitch56")
+
+
+def test_non_utf8_scenario_file_is_a_user_error(tmp_path, capsys):
+    """Regression: a binary .toml used to escape as a UnicodeDecodeError traceback."""
+    p = tmp_path / "binary.toml"
+    p.write_bytes(b"kind = \"stand\"\n\xff\xfe\x00\x80\n")
+    err = _error(p)
+    assert "binary.toml" in str(err) and "UTF-8" in str(err)
+    assert main(["scenarios", str(p)]) == 1
+    assert "binary.toml" in capsys.readouterr().err

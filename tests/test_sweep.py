@@ -114,3 +114,21 @@ def test_sweep_runs_on_a_real_recording_without_truth(real_static, tmp_path):
     # metrics that need a truth are asked for: a clear error
     assert cli("sweep", real_static, "--grid", "gyro_var=1e-8:1e-2:3:log", "--grid",
                "acc_var=1e-5:1e-1:3:log", "--out", tmp_path / "x")[0] == 1
+
+
+def test_unknown_grid_parameter_suggests_the_nearest(tmp_path):
+    """A typo in a --grid name gets the same 'did you mean' as a typo in -p."""
+    import io
+    from contextlib import redirect_stderr
+
+    from imusim.cli import main
+
+    data = tmp_path / "d"
+    assert cli("generate", "static", "--duration", 1, "--out", data)[0] == 0
+    err = io.StringIO()
+    with redirect_stderr(err):
+        rc = main(["sweep", str(data / "static.txt"), "-e", "kalman", "--grid",
+                   "gyro_vr=1e-6:1e-2:3:log", "--grid", "acc_var=1e-4:1e-2:3:log",
+                   "--out", str(tmp_path / "sw")])
+    assert rc == 1
+    assert "gyro_vr" in err.getvalue() and "did you mean 'gyro_var'" in err.getvalue()

@@ -14,9 +14,8 @@ from imusim.scoring import broad_rmse_deg, quat_errors_rad
 FS = 200.0
 G = 9.81
 
-# Measured here (imu-testbench broad -e vqf6d, defaults) on the four trials in shared/data/broad:
-# 0.429, 1.023, 0.299, 0.607 deg, mean 0.590 deg; vqf 2.1.2 VQF 6D: 0.429, 1.023, 0.299, 0.607.
-MEASURED_MEAN_INCLINATION_DEG = 0.590
+# On the four trials in shared/data/broad, ours and vqf 2.1.2's VQF 6D both give 0.429, 1.023,
+# 0.299, 0.607 deg (mean 0.590): the tests compare with vqf run in the test, not with these numbers.
 
 
 def _rotating_run(duration_s=90.0, bias=(0.0, 0.0, 0.0), lin_acc_world=None, seed=0, noise=True):
@@ -140,30 +139,23 @@ def test_bad_parameters_name_themselves():
 
 
 def test_broad_mean_inclination(broad_dir):
-    """Issue 9's goal: mean inclination RMSE <= 1.0 deg with one common (default) parameter set.
-    Measured 0.590 deg; the margin (0.05 deg) only allows for numerical differences."""
+    """Issue 9's goal: mean inclination RMSE <= 1.0 deg with one common (default) parameter set,
+    and every trial equal to the reference implementation (vqf's VQF 6D, same metric) to 0.02 deg.
+    The reference is computed here, never typed in from an earlier run."""
+    vqf = pytest.importorskip("vqf", reason="vqf (bench extra) is not installed")
     files = sorted(broad_dir.glob("*.mat"))
     names = {f.stem for f in files}
     expected = {"02_undisturbed_slow_rotation_B", "07_undisturbed_fast_rotation_B",
                 "10_undisturbed_slow_translation_A", "24_disturbed_tapping_A"}
-    if names != expected:
-        pytest.skip(f"expected the four BROAD trials {sorted(expected)}, found {sorted(names)}")
     spec = estimators.get("vqf6d")
-    per = []
+    ours, ref = [], []
     for f in files:
         s, tr = broad.read_trial(f)
-        per.append(broad.score_trial(spec, s, tr).inclination_rmse_deg)
-    mean = float(np.mean(per))
-    assert mean <= 1.0
-    assert mean == pytest.approx(MEASURED_MEAN_INCLINATION_DEG, abs=0.05), per
-
-
-def test_agrees_with_vqf_package_on_broad(broad_dir):
-    vqf = pytest.importorskip("vqf", reason="vqf (bench extra) is not installed")
-    path = sorted(broad_dir.glob("*.mat"))[0]
-    s, tr = broad.read_trial(path)
-    ours = broad.score_trial(estimators.get("vqf6d"), s, tr).inclination_rmse_deg
-    out = vqf.VQF(1.0 / s.meta["rate_hz"]).updateBatch(np.ascontiguousarray(s.gyro_rad_s),
-                                                      np.ascontiguousarray(s.acc_m_s2))
-    ref = broad_rmse_deg(out["quat6D"], tr.q_world_sensor, tr.valid)["inclination_rmse_deg"]
-    assert ours == pytest.approx(ref, abs=0.02)
+        ours.append(broad.score_trial(spec, s, tr).inclination_rmse_deg)
+        out = vqf.VQF(1.0 / s.meta["rate_hz"]).updateBatch(np.ascontiguousarray(s.gyro_rad_s),
+                                                          np.ascontiguousarray(s.acc_m_s2))
+        ref.append(broad_rmse_deg(out["quat6D"], tr.q_world_sensor, tr.valid)
+                   ["inclination_rmse_deg"])
+    np.testing.assert_allclose(ours, ref, atol=0.02, err_msg=f"ours {ours} vs vqf {ref}")
+    if names == expected:  # the goal is stated for the four trials given
+        assert float(np.mean(ours)) <= 1.0, ours

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imusim.errors import UserError
+from imusim.errors import UserError, suggest
 from imusim.params import add_param_argument, parse_params
 
 NAME = "sweep"
@@ -83,8 +83,8 @@ def run(args) -> int:
     pnames = {p.name: p for p in spec.params}
     for a in axes:
         if a.name not in pnames:
-            raise UserError(f"estimator '{spec.name}' has no parameter '{a.name}'; valid: "
-                            f"{', '.join(pnames)}")
+            raise UserError(f"estimator '{spec.name}' has no parameter '{a.name}'"
+                            f"{suggest(a.name, pnames)}; valid: {', '.join(pnames)}")
         if a.name in fixed:
             raise UserError(f"'{a.name}' is both swept (--grid) and fixed (-p)")
     if len({a.name for a in axes}) != len(axes):
