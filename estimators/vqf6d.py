@@ -62,6 +62,13 @@ noise W settles at :math:`P_\infty` solving :math:`P^2 + PV = VW`, so choosing
 largest variance is ``bias_sigma_init_deg_s``^2; innovations and the estimate are clipped to
 ``bias_clip_deg_s``.
 
+Defaults. The paper's values, except ``bias_clip_deg_s`` and ``rest_th_gyr_deg_s``: 6 deg/s instead
+of 2. The testbench showed why: the Razor's ITG-3200 has a turn-on bias of 4.3 deg/s on x (4.9 deg/s
+in norm, real static recording), so with 2 deg/s the raw gyro never looks at rest and the bias
+estimate stops at the clip; on the razor-profile ``static`` twin the inclination error was
+10.2 deg instead of the 4.5 deg the accelerometer's own bias allows. On the four BROAD trials the
+change leaves the mean inclination RMSE at 0.590 deg.
+
 Latency. ``latency_s`` (default 0) predicts the output ahead by
 :math:`q \otimes \exp((\omega_{gyr} - \hat b)\,\tau_{lat})`, to compensate a sensor's internal
 filter delay or a known time offset; it changes the output only, not the filter. It stays 0 by
@@ -96,14 +103,16 @@ PARAMS = (
           "(also the largest the uncertainty can grow to)"),
     Param("bias_forgetting_time_s", 100.0, "s", "time over which the bias variance grows by "
           "(0.1 deg/s)^2 (how fast the bias may change)"),
-    Param("bias_clip_deg_s", 2.0, "deg/s", "largest bias estimate and innovation per axis"),
+    Param("bias_clip_deg_s", 6.0, "deg/s", "largest bias estimate and innovation per axis; must "
+          "exceed the gyro's turn-on bias (Razor ITG-3200: 4.3 deg/s on x)"),
     Param("bias_sigma_motion_deg_s", 0.1, "deg/s", "steady-state bias uncertainty reached in motion"),
     Param("bias_vertical_forgetting", 1e-4, "1", "weight of the pseudo-measurement 'no bias about the "
           "earth vertical' relative to the motion measurement, in (0, 1]"),
     Param("bias_sigma_rest_deg_s", 0.03, "deg/s", "steady-state bias uncertainty reached at rest"),
     Param("rest_min_t_s", 1.5, "s", "time the rest criteria must hold before rest is detected"),
     Param("rest_filter_tau_s", 0.5, "s", "time constant of the rest detection low-pass filters"),
-    Param("rest_th_gyr_deg_s", 2.0, "deg/s", "rest threshold on the gyro (deviation and magnitude)"),
+    Param("rest_th_gyr_deg_s", 6.0, "deg/s", "rest threshold on the raw gyro (deviation and "
+          "magnitude); must exceed the gyro's bias magnitude or rest is never seen"),
     Param("rest_th_acc_m_s2", 0.5, "m/s^2", "rest threshold on the accelerometer deviation"),
     Param("latency_s", 0.0, "s", "sensor latency to compensate: the output is predicted this far ahead "
           "with the bias-corrected gyro (0 = off)"),
@@ -127,9 +136,9 @@ def butterworth_tau(tau_s: float, ts_s: float, name: str = "tau_s") -> tuple[np.
           "low-pass in an almost-inertial frame, gyro bias estimation in motion and at rest",
           PARAMS, ("yaw", "pitch", "roll", "quaternion"))
 def vqf6d(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bias=True,
-          bias_sigma_init_deg_s=0.5, bias_forgetting_time_s=100.0, bias_clip_deg_s=2.0,
+          bias_sigma_init_deg_s=0.5, bias_forgetting_time_s=100.0, bias_clip_deg_s=6.0,
           bias_sigma_motion_deg_s=0.1, bias_vertical_forgetting=1e-4, bias_sigma_rest_deg_s=0.03,
-          rest_min_t_s=1.5, rest_filter_tau_s=0.5, rest_th_gyr_deg_s=2.0, rest_th_acc_m_s2=0.5,
+          rest_min_t_s=1.5, rest_filter_tau_s=0.5, rest_th_gyr_deg_s=6.0, rest_th_acc_m_s2=0.5,
           latency_s=0.0, bias0_rad_s=None) -> AttitudeEstimate:
     """Estimate the attitude from gyro and accelerometer (batch form).
 

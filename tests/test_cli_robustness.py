@@ -182,17 +182,11 @@ BAD = [
     ("generate", ["{typo_toml}", "--out", "{dir}/g"], ["typo.toml", "duraton_s",
                                                        "did you mean 'duration_s'"]),
     ("generate", ["{syntax_toml}", "--out", "{dir}/g"], ["syntax.toml"]),
-    pytest.param("generate", ["{garbage_toml}", "--out", "{dir}/g"], ["garbage.toml"],
-                 marks=pytest.mark.xfail(reason="imusim/scenario.py (not ours): a non-UTF-8 "
-                                         "scenario file raises UnicodeDecodeError, reported")),
+    ("generate", ["{garbage_toml}", "--out", "{dir}/g"], ["garbage.toml"]),
     ("generate", ["{missing}", "--out", "{dir}/g"], ["missing.txt"]),
     ("scenarios", ["{typo_toml}"], ["typo.toml", "did you mean 'duration_s'"]),
-    pytest.param("scenarios", ["{garbage_toml}"], ["garbage.toml"],
-                 marks=pytest.mark.xfail(reason="imusim/scenario.py (not ours): a non-UTF-8 "
-                                         "scenario file raises UnicodeDecodeError, reported")),
-    pytest.param("scenarios", ["{garbage}"], ["garbage.bin"],
-                 marks=pytest.mark.xfail(reason="imusim/scenario.py (not ours): a non-UTF-8 "
-                                         "scenario file raises UnicodeDecodeError, reported")),
+    ("scenarios", ["{garbage_toml}"], ["garbage.toml"]),
+    ("scenarios", ["{garbage}"], ["garbage.bin"]),
     ("scenarios", ["{missing}"], ["missing.txt"]),
     ("export", ["{missing}", "--format", "euroc", "--out", "{dir}/ex"], ["missing"]),
     ("export", ["{garbage}", "--format", "euroc", "--out", "{dir}/ex"], ["garbage.bin"]),

@@ -165,8 +165,6 @@ def test_flip_too_low_is_rejected(tmp_path):
     _expect_error(scenario.load_scenario, p, "floor")
 
 
-@pytest.mark.xfail(reason="imusim/scenario.py (not ours): a non-UTF-8 scenario file raises "
-                          "UnicodeDecodeError instead of a UserError; reported")
 def test_scenario_non_utf8_file(tmp_path):
     scenario = _module("imusim.scenario")
     p = tmp_path / "binary.toml"

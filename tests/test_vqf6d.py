@@ -152,8 +152,12 @@ def test_broad_mean_inclination(broad_dir):
     for f in files:
         s, tr = broad.read_trial(f)
         ours.append(broad.score_trial(spec, s, tr).inclination_rmse_deg)
-        out = vqf.VQF(1.0 / s.meta["rate_hz"]).updateBatch(np.ascontiguousarray(s.gyro_rad_s),
-                                                          np.ascontiguousarray(s.acc_m_s2))
+        # the reference with our defaults' bias clip and rest threshold (6 deg/s, see vqf6d)
+        ref_filter = vqf.VQF(1.0 / s.meta["rate_hz"],
+                             biasClip=spec.defaults()["bias_clip_deg_s"],
+                             restThGyr=spec.defaults()["rest_th_gyr_deg_s"])
+        out = ref_filter.updateBatch(np.ascontiguousarray(s.gyro_rad_s),
+                                     np.ascontiguousarray(s.acc_m_s2))
         ref.append(broad_rmse_deg(out["quat6D"], tr.q_world_sensor, tr.valid)
                    ["inclination_rmse_deg"])
     np.testing.assert_allclose(ours, ref, atol=0.02, err_msg=f"ours {ours} vs vqf {ref}")
