@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imusim.errors import UserError
+from imusim.errors import UsageError, UserError
 
 
 @dataclass(frozen=True)
@@ -213,7 +213,7 @@ def _executor(executor_args):
 
 def _check_runs(runs: int) -> None:
     if runs < 1:
-        raise UserError(f"--runs must be >= 1, got {runs}")
+        raise UsageError(f"--runs must be >= 1, got {runs}")
 
 
 def _base_seed(twin_path, base_seed):

@@ -159,25 +159,12 @@ BAD = [
     ("score", ["{good}", "-e", "madgwick", "--truth", "{empty}"], ["empty.txt"]),
     ("score", ["{good}", "-e", "madgwick", "--truth", "{folder}"], ["folder"]),
     ("score", ["{good}", "-e", "madgwick", "--truth", "{missing}"], ["missing.txt"]),
-    ("score", ["{good}", "-e", "madgwick", "--window", "5:1", "--truth", "{garbage}"],
-     ["--window"]),
-    ("score", ["{good}", "-e", "madgwick", "--settle", "nan", "--truth", "{garbage}"],
-     ["--settle"]),
-    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_var=abc", "--out", "{dir}/sw"],
-     ["--grid"]),
-    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_var=2:1:3:lin", "--out", "{dir}/sw"],
-     ["gyro_var"]),
-    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_vr=1:2:3:lin", "--out", "{dir}/sw"],
-     ["gyro_vr"]),
     ("fit-profile", ["{missing}", "-o", "{dir}/p.toml"], ["missing.txt", "no such file"]),
     ("fit-profile", ["{folder}", "-o", "{dir}/p.toml"], ["folder"]),
     ("fit-profile", ["{corrupt}", "-o", "{dir}/p.toml"], ["corrupt.txt:21:"]),
     ("fit-profile", ["{good}", "-o", "{exists}"], ["exists.csv", "--force"]),
     ("generate", ["hovr", "--out", "{dir}/g"], ["did you mean 'hover'"]),
     ("generate", ["hover", "--profile", "razr", "--out", "{dir}/g"], ["did you mean 'razor'"]),
-    ("generate", ["hover", "--duration", "-1", "--out", "{dir}/g"], ["duration"]),
-    ("generate", ["hover", "--duration", "nan", "--out", "{dir}/g"], ["duration"]),
-    ("generate", ["hover", "--seed", "-1", "--out", "{dir}/g"], ["seed"]),
     ("generate", ["hover", "--duration", "1", "--out", "{exists}"], ["exists.csv"]),
     ("generate", ["{typo_toml}", "--out", "{dir}/g"], ["typo.toml", "duraton_s",
                                                        "did you mean 'duration_s'"]),
@@ -212,6 +199,39 @@ def test_bad_input_is_a_clean_error(files, command, args, fragments):
     r = cli(command, *_fill(args, files), cwd=files["dir"])
     assert_user_error(r, command, *[_fill([f], files)[0] for f in fragments])
     assert r.stdout == "" or command == "verify"
+
+
+# option values out of range or malformed: usage errors (exit 2), named in one clean line
+BAD_OPTION_VALUES = [
+    ("score", ["{good}", "-e", "madgwick", "--window", "5:1", "--truth", "{garbage}"],
+     ["--window"]),
+    ("score", ["{good}", "-e", "madgwick", "--settle", "nan", "--truth", "{garbage}"],
+     ["--settle"]),
+    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_var=abc", "--out", "{dir}/sw"],
+     ["--grid"]),
+    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_var=2:1:3:lin", "--out", "{dir}/sw"],
+     ["gyro_var"]),
+    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_vr=1:2:3:lin", "--out", "{dir}/sw"],
+     ["gyro_vr", "did you mean 'gyro_var'"]),
+    ("generate", ["hover", "--duration", "-1", "--out", "{dir}/g"], ["--duration"]),
+    ("generate", ["hover", "--duration", "nan", "--out", "{dir}/g"], ["--duration"]),
+    ("generate", ["hover", "--seed", "-1", "--out", "{dir}/g"], ["--seed"]),
+    ("generate", ["hover", "--runs", "0", "--out", "{dir}/g"], ["--runs"]),
+    ("fit-profile", ["{good}", "-o", "{dir}/p.toml", "--gravity", "-3"], ["--gravity"]),
+]
+
+
+@pytest.mark.parametrize("command,args,fragments", BAD_OPTION_VALUES,
+                         ids=[_id(i, c) for i, c in enumerate(BAD_OPTION_VALUES)])
+def test_bad_option_values_are_usage_errors(files, command, args, fragments):
+    _needs(command)
+    r = cli(command, *_fill(args, files), cwd=files["dir"])
+    assert_no_traceback(r)
+    assert r.returncode == 2, f"rc {r.returncode}; stderr: {r.stderr[-2000:]}"
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"imu-testbench {command}: error:"), r.stderr
+    for f in fragments:
+        assert _fill([f], files)[0] in lines[0], (f, lines[0])
 
 
 USAGE = [

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import tomllib
 from pathlib import Path
 
 from imusim.dataset import write_bytes_atomic
-from imusim.errors import UserError
+from imusim.errors import UsageError, UserError
 from imusim.fit_profile import (G_SIM_M_S2, build_profile, fit_acc_scale, fit_static,
                                 parse_tilt_arg, report_lines, tilt_observations)
 from imusim.profile import profile_from_dict, profile_to_toml
@@ -35,6 +36,9 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    if not (math.isfinite(args.gravity) and 5.0 < args.gravity < 15.0):
+        raise UsageError(f"--gravity must be a plausible gravity in m/s^2 (5 to 15), got "
+                         f"{args.gravity}")
     out = Path(args.output)
     if out.exists() and not args.force:
         raise UserError("exists; use --force to overwrite", path=out)

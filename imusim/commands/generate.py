@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
-from imusim.errors import UserError
+from imusim.errors import UsageError, UserError
 
 NAME = "generate"
 HELP = "simulate a scenario and write NAME.txt (Razor), NAME.truth.csv and NAME.json"
@@ -40,7 +41,9 @@ def run(args) -> int:
     from imusim.scenario import load_scenario
 
     if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}", key="seed")
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise UsageError(f"--duration must be a positive number of seconds, got {args.duration}")
     if args.runs is not None:
         from imusim.montecarlo import Twin, generate_runs
 
@@ -51,8 +54,6 @@ def run(args) -> int:
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.with_duration(args.duration)
-    if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}", key="seed")
     dt = scenario.model.timestep_s
     total = int(scenario.duration_s / dt + 1e-9) + 1
     with tqdm(total=total, unit="step", unit_scale=True, disable=not sys.stderr.isatty(),

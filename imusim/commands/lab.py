@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from imusim.errors import UserError
+from imusim.errors import UsageError, UserError
 
 NAME = "lab"
 HELP = "reproduce the SDU IMU lab (figures 1-8, the Kalman question) on the real recordings and their twins"
@@ -40,7 +40,7 @@ def run(args) -> int:
     if (out / "report.html").exists() and not args.force:
         raise UserError("a report exists there; use --force to overwrite", path=out)
     if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}")
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
     real_dir = Path(args.real) if args.real else razor_data_dir()
     real = lab.find_real(real_dir) if real_dir.is_dir() else {}
     if args.real and not real:

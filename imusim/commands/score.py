@@ -13,7 +13,7 @@ import math
 import sys
 from pathlib import Path
 
-from imusim.errors import UserError
+from imusim.errors import UsageError, UserError
 from imusim.params import add_param_argument, parse_params
 
 NAME = "score"
@@ -56,7 +56,7 @@ def parse_window(text: str | None) -> tuple[float, float] | None:
     except ValueError:
         lo = hi = math.nan
     if not sep or not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise UserError(f"--window must be A:B seconds with A < B, got {text!r}")
+        raise UsageError(f"--window must be A:B seconds with A < B, got {text!r}")
     return lo, hi
 
 
@@ -126,7 +126,7 @@ def run(args) -> int:
     params = parse_params(args.param, spec)
     window = parse_window(args.window)
     if not (args.settle >= 0 and math.isfinite(args.settle)):
-        raise UserError(f"--settle must be >= 0 seconds, got {args.settle}")
+        raise UsageError(f"--settle must be >= 0 seconds, got {args.settle}")
     head = {"file": str(args.file), "estimator": spec.name, "params": {**spec.defaults(), **params}}
     if args.runs is not None:
         from imusim import montecarlo

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imusim.errors import UserError, suggest
+from imusim.errors import UsageError, UserError, suggest
 from imusim.params import add_param_argument, parse_params
 
 NAME = "sweep"
@@ -78,21 +78,24 @@ def run(args) -> int:
     spec = get_spec(args.estimator)
     fixed = parse_params(args.param, spec)
     if not 1 <= len(args.grid) <= 2:
-        raise UserError("give one or two --grid NAME=LO:HI:N:log|lin")
-    axes = [sw.parse_grid(g) for g in args.grid]
+        raise UsageError("give one or two --grid NAME=LO:HI:N:log|lin")
+    try:
+        axes = [sw.parse_grid(g) for g in args.grid]
+    except UserError as exc:  # a malformed option value: a usage error
+        raise UsageError(str(exc)) from None
     pnames = {p.name: p for p in spec.params}
     for a in axes:
         if a.name not in pnames:
-            raise UserError(f"estimator '{spec.name}' has no parameter '{a.name}'"
-                            f"{suggest(a.name, pnames)}; valid: {', '.join(pnames)}")
+            raise UsageError(f"estimator '{spec.name}' has no parameter '{a.name}'"
+                             f"{suggest(a.name, pnames)}; valid: {', '.join(pnames)}")
         if a.name in fixed:
-            raise UserError(f"'{a.name}' is both swept (--grid) and fixed (-p)")
+            raise UsageError(f"'{a.name}' is both swept (--grid) and fixed (-p)")
     if len({a.name for a in axes}) != len(axes):
-        raise UserError("the two --grid axes must be different parameters")
+        raise UsageError("the two --grid axes must be different parameters")
     if args.metric not in sw.metric_choices(spec.name) or (
             not sw.is_variance_grid(spec.name, axes) and args.metric not in sw.GENERIC_METRICS):
         choices = sw.KALMAN_METRICS if sw.is_variance_grid(spec.name, axes) else sw.GENERIC_METRICS
-        raise UserError(f"--metric '{args.metric}' is not one of {', '.join(choices)}")
+        raise UsageError(f"--metric '{args.metric}' is not one of {', '.join(choices)}")
     window = parse_window(args.window)
     out = Path(args.out)
     existing = [n for n in OUTPUTS if (out / n).exists()]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from imusim.errors import UserError
+from imusim.errors import UsageError, UserError
 
 NAME = "view"
 HELP = "replay a scenario in MuJoCo's interactive viewer (needs a screen)"
@@ -35,7 +35,7 @@ def run(args) -> int:
                         "cannot open a window; use 'imu-testbench render SCENARIO --out run.mp4' "
                         "(or --frame T --out frame.png) instead")
     if not (0 < args.fps <= 240):
-        raise UserError(f"--fps must be in (0, 240], got {args.fps}")
+        raise UsageError(f"--fps must be in (0, 240], got {args.fps}")
     import time
 
     import mujoco
