@@ -103,7 +103,7 @@ def test_score_window_settle_and_errors(ideal_pitch, tmp_path):
     assert doc["window_s"] == [5.2, 7.2]
     # yaw is held at 0 by the stand: the gyro's yaw error is zero to the gyro's count
     assert doc["rmse_deg"]["yaw"] < 0.01
-    assert cli("score", ideal_pitch, "-e", "tilt", "--window", "7:5")[0] == 1
+    assert cli("score", ideal_pitch, "-e", "tilt", "--window", "7:5")[0] == 2  # usage error
     lone = tmp_path / "lone.txt"
     lone.write_bytes(ideal_pitch.read_bytes())
     assert cli("score", lone, "-e", "tilt")[0] == 1  # no truth beside it

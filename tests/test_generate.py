@@ -87,7 +87,7 @@ def test_existing_dataset_needs_force(tmp_path, capsys):
 def test_generate_errors_are_user_errors(tmp_path, capsys):
     assert main(["generate", "pitch56", "--out", str(tmp_path)]) == 1
     assert "did you mean 'pitch55'" in capsys.readouterr().err
-    assert main(["generate", "static", "--duration", "-2", "--out", str(tmp_path)]) == 1
+    assert main(["generate", "static", "--duration", "-2", "--out", str(tmp_path)]) == 2  # usage
     assert "duration" in capsys.readouterr().err
     assert main(["generate", "static", "--profile", "razr", "--out", str(tmp_path)]) == 1
     assert "razr" in capsys.readouterr().err

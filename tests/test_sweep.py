@@ -130,5 +130,5 @@ def test_unknown_grid_parameter_suggests_the_nearest(tmp_path):
         rc = main(["sweep", str(data / "static.txt"), "-e", "kalman", "--grid",
                    "gyro_vr=1e-6:1e-2:3:log", "--grid", "acc_var=1e-4:1e-2:3:log",
                    "--out", str(tmp_path / "sw")])
-    assert rc == 1
+    assert rc == 2  # a bad option value: usage error
     assert "gyro_vr" in err.getvalue() and "did you mean 'gyro_var'" in err.getvalue()
