@@ -12,11 +12,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from imusim.errors import UserError
+from imusim.errors import FormatError, UserError
 from imusim.fastfmt import format_fixed
 from imusim.razor import format_lines
 from imusim.types import GroundTruth, ImuStream, euler_zxy_from_quat
@@ -78,11 +79,19 @@ def read_truth_csv(path) -> GroundTruth:
     if missing:
         raise UserError(f"not a truth file: missing column(s) {missing}", path=path, line=1)
     try:
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as exc:
-        raise UserError(f"unreadable truth file: {exc}", path=path) from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
+            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError:
+        _raise_first_bad_truth_line(path, len(header))
+        raise  # not reached
+    if table.size == 0:
+        raise UserError("truth file has a header but no rows", path=path)
     if table.shape[1] != len(header):
         raise UserError(f"{table.shape[1]} columns, header names {len(header)}", path=path)
+    if not np.all(np.isfinite(table[:, header.index("t_s")])):
+        bad = int(np.argmax(~np.isfinite(table[:, header.index("t_s")])))
+        raise UserError("t_s is not a finite number", path=path, line=bad + 2)
     col = {name: table[:, i] for i, name in enumerate(header)}
 
     def triad(prefix, unit):
@@ -104,6 +113,26 @@ def read_truth_csv(path) -> GroundTruth:
         pos_world_m=triad("pos", "m"),
         vel_world_m_s=triad("vel", "m_s"),
     )
+
+
+def _raise_first_bad_truth_line(path: Path, n_columns: int) -> None:
+    """The error path of :func:`read_truth_csv`: find the first malformed row and name it."""
+    with open(path, "rb") as fh:
+        for no, raw in enumerate(fh, start=1):
+            if no == 1:
+                continue
+            text = raw.decode("ascii", errors="replace").rstrip("\r\n")
+            cells = text.split(",")
+            if len(cells) != n_columns:
+                raise FormatError(f"{len(cells)} fields, the header names {n_columns}", path=path,
+                                  line=no, reason_code="malformed", text=text)
+            for name_i, cell in enumerate(cells):
+                try:
+                    float(cell)
+                except ValueError:
+                    raise FormatError(f"field {name_i + 1} is not a number", path=path, line=no,
+                                      reason_code="non_numeric", text=text) from None
+    raise UserError("unreadable truth file", path=path)
 
 
 def _sha256(path: Path) -> str:

@@ -298,3 +298,26 @@ def test_generate_on_a_full_disk_is_a_clean_error(tmp_path):
     assert "Traceback" not in r.stderr
     assert "error:" in r.stderr and "File too large" in r.stderr and str(out) in r.stderr
     assert not list(out.glob("*")) and not list(out.glob(".*")), list(out.iterdir())
+
+
+def test_truth_file_errors_name_the_line(tmp_path):
+    """A damaged truth file is named with the line and the problem, like the Razor reader."""
+    from imusim.dataset import read_truth_csv
+    from imusim.errors import FormatError, UserError
+    from imusim.pipeline import generate
+    from imusim.scenario import load_scenario
+
+    generate(load_scenario("static").with_duration(0.5), "ideal", out_dir=tmp_path / "d")
+    lines = (tmp_path / "d" / "static.truth.csv").read_text().splitlines(keepends=True)
+    bad = tmp_path / "bad.truth.csv"
+    bad.write_text("".join(lines[:4]) + lines[4].replace(",1.0000000000,", ",x,", 1))
+    with pytest.raises(FormatError) as ei:
+        read_truth_csv(bad)
+    assert ei.value.line == 5 and "not a number" in str(ei.value)
+    bad.write_text("".join(lines[:3]) + "1,2,3\n")
+    with pytest.raises(FormatError) as ei:
+        read_truth_csv(bad)
+    assert ei.value.line == 4 and "3 fields" in str(ei.value)
+    bad.write_text(lines[0])
+    with pytest.raises(UserError, match="no rows"):
+        read_truth_csv(bad)
