@@ -17,7 +17,8 @@ import operator
 import tempfile
 from pathlib import Path
 
-from benchmarks.core import Target, benchmark, make_row, median_time, require_module, speedup
+from benchmarks.core import (Target, benchmark, interleaved_median_times, make_row, median_time,
+                             require_module, speedup)
 from benchmarks.synthetic import write_razor_file
 
 AREA = "reader"
@@ -63,16 +64,16 @@ def bench_reader(quick: bool):
     n_lines = 200_000 if quick else 1_000_000
     n_python = 100_000 if quick else 200_000
     repeats = 3 if quick else 5
-    py_repeats = 1 if quick else 3
     with tempfile.TemporaryDirectory(prefix="imu-bench-") as d:
         path = Path(d) / "bench.txt"
         _, size = write_razor_file(path, n_lines)
-        t_read, times_read = median_time(lambda: razor.read_razor(path), repeats)
+        razor.read_razor(path)  # compile / load the cached scanner, warm the page cache
+        # timed in turn (reader, parser, parser + checksum, ...): load changes hit all alike
+        (t_read, t_plain, t_cs), (times_read, times_plain, times_cs) = interleaved_median_times(
+            [lambda: razor.read_razor(path),
+             lambda: course_parse(path, n_python, verify_checksum=False),
+             lambda: course_parse(path, n_python, verify_checksum=True)], repeats, warmup=0)
         t_bytes, _ = median_time(lambda: _read_bytes(path), repeats)
-        t_plain, times_plain = median_time(
-            lambda: course_parse(path, n_python, verify_checksum=False), py_repeats, warmup=0)
-        t_cs, times_cs = median_time(
-            lambda: course_parse(path, n_python, verify_checksum=True), py_repeats, warmup=0)
         breakdown = _stage_breakdown(razor, path, 3)
     reader = n_lines / t_read
     plain = n_python / t_plain
@@ -80,7 +81,8 @@ def bench_reader(quick: bool):
     ceiling = n_lines / t_bytes
     ns = 1e9 / reader
     limit = (f"{ns:.0f} ns/line in read_razor" + (f" ({breakdown})" if breakdown else ""))
-    common = dict(unit="lines/s", details={"lines": n_lines, "bytes": size, "read_s": times_read})
+    common = dict(unit="lines/s", details={"lines": n_lines, "bytes": size, "read_s": times_read,
+                                           "breakdown": breakdown})
     note_py = f"Python parser timed on the first {n_python:,} of {n_lines:,} lines, per line"
     return [
         make_row(AREA, "read_razor, checksums verified", value=reader, peer="file bytes read (ceiling)",
@@ -101,31 +103,32 @@ def bench_reader(quick: bool):
 
 
 def _stage_breakdown(razor, path, repeats: int) -> str:
-    """Where read_razor's time goes: the compiled line scanner against everything around it.
+    """Where read_razor's time goes: the compiled one-pass line scanner on the file's bytes in
+    memory (output arrays allocated once, outside the timing) against the whole public read.
 
     Uses the module's private scanner if it still has one with the known signature; '' if not
     (the breakdown is a diagnosis, not a target)."""
     import numpy as np
 
-    scan = getattr(razor, "_scan", None)
-    if scan is None:
+    scan, out_cls = getattr(razor, "_scan_lines", None), getattr(razor, "_Out", None)
+    if scan is None or out_cls is None:
         return ""
     try:
         buf = np.frombuffer(Path(path).read_bytes(), dtype=np.uint8)
-        ends = np.flatnonzero(buf == 10).astype(np.int64)
-        starts = np.empty_like(ends)
-        starts[0] = 0
-        starts[1:] = ends[:-1] + 1
-        n = len(ends)
-        t = np.empty(n)
-        counts = np.empty((n, 6), dtype=np.int64)
-        status = np.zeros(n, dtype=np.int8)
-        aux = np.empty(n, dtype=np.int64)
-        t_scan, _ = median_time(lambda: scan(buf, starts, ends, -np.inf, t, counts, status, aux),
-                                repeats)
+        out = out_cls(len(buf) // 23 + 2)
+        result = {}
+
+        def kernel():
+            result["r"] = scan(buf, 0, len(buf), True, -np.inf, 0, 0, out.t, out.counts, out.acc,
+                               out.gyro, razor.ACC_M_S2_PER_COUNT, razor.GYRO_RAD_S_PER_COUNT,
+                               np.zeros(16, dtype=np.int64), np.zeros(8, dtype=np.int64))
+
+        t_scan, _ = median_time(kernel, repeats)
         t_total, _ = median_time(lambda: razor.read_razor(path), repeats)
+        n = int(result["r"][2])  # lines scanned
     except Exception:  # noqa: BLE001 - private API changed: no breakdown
         return ""
     n_bytes = len(buf)
-    return (f"byte scanner _scan {t_scan / n * 1e9:.0f} ns/line = {t_scan / n_bytes * 1e9:.1f} ns/byte, "
-            f"{t_scan / t_total:.0%} of the time; the rest is newline search, masks, copies, concat")
+    return (f"one-pass scanner _scan_lines {t_scan / n * 1e9:.0f} ns/line = "
+            f"{t_scan / n_bytes * 1e9:.2f} ns/byte, {t_scan / t_total:.0%} of the time; the rest "
+            "is reading the file into the block buffer and first touches of the output arrays")

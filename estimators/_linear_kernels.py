@@ -75,18 +75,50 @@ def _kalman1d_pair_step(x, P, u_dt, q_dt, z, R):
     return x, P
 
 
+# The grid kernels run _GRID_LANES pairs side by side in each prange iteration: one pair's step
+# is a serial chain bound by the division's latency, several independent chains overlap (and
+# vectorise). Every pair does exactly the arithmetic of the single-pair filter, in the same order:
+# the results are bit-identical to one pair at a time. A last, partial block repeats its last
+# pair in the spare lanes (computed, not written).
+_GRID_LANES = 16
+
+
+@nb.njit(cache=True, inline="always")
+def _grid_block_init(st, b, gyro_var, acc_var, x0, P0):
+    """State rows of block ``b``: 0 x, 1 P, 2 gyro_var, 3 acc_var (the rest zero)."""
+    L = st.shape[1]
+    G = len(gyro_var)
+    for j in range(L):
+        g = min(b * L + j, G - 1)
+        st[0, j] = x0
+        st[1, j] = P0[g]
+        st[2, j] = gyro_var[g]
+        st[3, j] = acc_var[g]
+
+
+@nb.njit(cache=True, inline="always")
+def _grid_lanes_step(st, dt, u_dt, z):
+    """One predict/update of every lane of a block (rows 0 x, 1 P, 2 gyro_var, 3 acc_var)."""
+    for j in range(st.shape[1]):
+        st[0, j], st[1, j] = _kalman1d_pair_step(st[0, j], st[1, j], u_dt, st[2, j] * dt, z,
+                                                 st[3, j])
+
+
 @nb.njit(cache=True, parallel=True)
 def kalman1d_grid_full(dt_s, u_dt, z, gyro_var, acc_var, x0, P0):
     """(G, N) estimates for G variance pairs (small G only: the output is G*N floats)."""
     G = len(gyro_var)
     n = len(dt_s)
     out = np.empty((G, n))
-    for g in nb.prange(G):
-        x = x0
-        P = P0[g]
+    L = min(_GRID_LANES, max(G, 1))  # (fewer pairs: no spare lanes)
+    for b in nb.prange((G + L - 1) // L):
+        st = np.zeros((4, L))
+        _grid_block_init(st, b, gyro_var, acc_var, x0, P0)
+        m = min(L, G - b * L)
         for k in range(n):
-            x, P = _kalman1d_pair_step(x, P, u_dt[k], gyro_var[g] * dt_s[k], z[k], acc_var[g])
-            out[g, k] = x
+            _grid_lanes_step(st, dt_s[k], u_dt[k], z[k])
+            for j in range(m):
+                out[b * L + j, k] = st[0, j]
     return out
 
 
@@ -104,30 +136,44 @@ def kalman1d_grid_stats(dt_s, u_dt, z, gyro_var, acc_var, x0, P0, truth, mask):
     for k in range(n):
         if mask[k]:
             count += 1
-    for g in nb.prange(G):
-        x = x0
-        P = P0[g]
-        s2 = 0.0
-        s1 = 0.0
-        emax = 0.0
+    L = min(_GRID_LANES, max(G, 1))  # (fewer pairs: no spare lanes)
+    for b in nb.prange((G + L - 1) // L):
+        st = np.zeros((7, L))  # x, P, gyro_var, acc_var, sum e^2, sum e, max |e|
+        _grid_block_init(st, b, gyro_var, acc_var, x0, P0)
         for k in range(n):
-            x, P = _kalman1d_pair_step(x, P, u_dt[k], gyro_var[g] * dt_s[k], z[k], acc_var[g])
+            _grid_lanes_step(st, dt_s[k], u_dt[k], z[k])
             if mask[k]:
-                e = x - truth[k]
-                if e > np.pi or e < -np.pi:
-                    e = np.arctan2(np.sin(e), np.cos(e))
-                s2 += e * e
-                s1 += e
-                if abs(e) > emax:
-                    emax = abs(e)
-        if count > 0:
-            out[g, 0] = np.sqrt(s2 / count)
-            out[g, 1] = emax
-            out[g, 2] = s1 / count
-        else:
-            out[g, 0] = np.nan
-            out[g, 1] = np.nan
-            out[g, 2] = np.nan
+                tk = truth[k]
+                wrap = False
+                for j in range(L):
+                    e = st[0, j] - tk
+                    wrap |= (e > np.pi) | (e < -np.pi)
+                if wrap:
+                    for j in range(L):
+                        e = st[0, j] - tk
+                        if e > np.pi or e < -np.pi:
+                            e = np.arctan2(np.sin(e), np.cos(e))
+                        st[4, j] += e * e
+                        st[5, j] += e
+                        ae = abs(e)
+                        st[6, j] = ae if ae > st[6, j] else st[6, j]
+                else:
+                    for j in range(L):
+                        e = st[0, j] - tk
+                        st[4, j] += e * e
+                        st[5, j] += e
+                        ae = abs(e)
+                        st[6, j] = ae if ae > st[6, j] else st[6, j]
+        for j in range(min(L, G - b * L)):
+            g = b * L + j
+            if count > 0:
+                out[g, 0] = np.sqrt(st[4, j] / count)
+                out[g, 1] = st[6, j]
+                out[g, 2] = st[5, j] / count
+            else:
+                out[g, 0] = np.nan
+                out[g, 1] = np.nan
+                out[g, 2] = np.nan
     return out
 
 

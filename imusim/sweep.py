@@ -239,32 +239,76 @@ def white_noise_only(profile, keep: tuple[str, ...] = ()):
 # The vectorised Kalman sweep
 # ---------------------------------------------------------------------------------------------
 
+_NLL_LANES = 16  # pairs side by side per prange iteration (as estimators._linear_kernels)
+
+
 @nb.njit(cache=True, parallel=True)
-def _innovation_nll(dt_s, u_dt, z, gyro_var, acc_var, x0, P0, mask):
-    """Mean innovation negative log-likelihood per pair (same arithmetic as kalman1d)."""
+def _innovation_nll_axes(dt_s, u_dt, z, x0, gyro_var, acc_var, P0, mask):
+    """Mean innovation negative log-likelihood per axis and pair, (A, G) (same arithmetic as
+    kalman1d), for A axes sharing the time steps, the variances and P0: ``u_dt``, ``z`` (A, N),
+    ``x0`` (A,).
+
+    The variance recursion (P, S = P + R, K) does not depend on the data, so it and log(S) are
+    computed once for all axes. _NLL_LANES pairs run side by side (their serial chains overlap;
+    the filter step vectorises), each with exactly the arithmetic of one pair and one axis at a
+    time: bit-identical results.
+    """
+    A = u_dt.shape[0]
     G = len(gyro_var)
     n = len(dt_s)
-    out = np.empty(G)
+    out = np.empty((A, G))
     log2pi = np.log(2.0 * np.pi)
-    for g in nb.prange(G):
-        x = x0
-        P = P0[g]
-        R = acc_var[g]
-        s = 0.0
-        c = 0
+    c = 0
+    for k in range(1, n):
+        if mask[k]:
+            c += 1
+    L = min(_NLL_LANES, max(G, 1))  # (fewer pairs: no spare lanes)
+    for b in nb.prange((G + L - 1) // L):
+        # rows: 0 P, 1 gyro_var, 2 acc_var, 3 S, 4 K; per axis a: 5+3a x, 6+3a sum, 7+3a y^2/S
+        st = np.zeros((5 + 3 * A, L))
+        for j in range(L):
+            g = min(b * L + j, G - 1)  # a last, partial block repeats its last pair
+            st[0, j] = P0[g]
+            st[1, j] = gyro_var[g]
+            st[2, j] = acc_var[g]
+            for a in range(A):
+                st[5 + 3 * a, j] = x0[a]
         for k in range(n):
-            P = P + gyro_var[g] * dt_s[k]
-            xp = x + u_dt[k]
-            S = P + R
-            y = z[k] - xp
+            dtk = dt_s[k]
+            for j in range(L):
+                R = st[2, j]
+                P = st[0, j] + st[1, j] * dtk
+                S = P + R
+                K = P / S
+                st[3, j] = S
+                st[4, j] = K
+                st[0, j] = (1.0 - K) * (1.0 - K) * P + K * K * R
+            for a in range(A):
+                uk = u_dt[a, k]
+                zk = z[a, k]
+                r = 5 + 3 * a
+                for j in range(L):
+                    xp = st[r, j] + uk
+                    y = zk - xp
+                    st[r + 2, j] = y * y / st[3, j]
+                    st[r, j] = xp + st[4, j] * y
             if mask[k] and k > 0:
-                s += log2pi + np.log(S) + y * y / S
-                c += 1
-            K = P / S
-            P = (1.0 - K) * (1.0 - K) * P + K * K * R
-            x = xp + K * y
-        out[g] = 0.5 * s / c if c > 0 else np.nan
+                for j in range(L):
+                    lg = np.log(st[3, j])
+                    for a in range(A):
+                        st[6 + 3 * a, j] += log2pi + lg + st[7 + 3 * a, j]
+        for j in range(min(L, G - b * L)):
+            for a in range(A):
+                out[a, b * L + j] = 0.5 * st[6 + 3 * a, j] / c if c > 0 else np.nan
     return out
+
+
+def _innovation_nll(dt_s, u_dt, z, gyro_var, acc_var, x0, P0, mask):
+    """Mean innovation negative log-likelihood per pair, one axis (:func:`_innovation_nll_axes`)."""
+    return _innovation_nll_axes(np.asarray(dt_s, dtype=np.float64),
+                                np.ascontiguousarray(u_dt, dtype=np.float64)[None],
+                                np.ascontiguousarray(z, dtype=np.float64)[None],
+                                np.array([float(x0)]), gyro_var, acc_var, P0, mask)[0]
 
 
 def scoring_mask(t_s: np.ndarray, valid: np.ndarray, *, window_s=None, settle_s: float = 0.0):
@@ -310,25 +354,30 @@ def kalman_grid_metrics(t_s, acc_m_s2, gyro_rad_s, gyro_vars, acc_vars, *, truth
     n = len(t)
     m = np.ones(n, bool) if mask is None else np.asarray(mask, bool)
     pitch_z, roll_z = tilt_from_acc(np.asarray(acc_m_s2, dtype=np.float64))
-    zs = {"pitch": pitch_z, "roll": roll_z}
+    zs = {"pitch": np.ascontiguousarray(pitch_z), "roll": np.ascontiguousarray(roll_z)}
     dt = time_steps_s(t)
+    us = {axis: np.ascontiguousarray(gyro_rad_s[:, ch], dtype=np.float64)
+          for axis, ch in AXIS_CHANNEL.items()}
+    u_dt = np.stack([us[axis] * dt for axis in AXIS_CHANNEL])
+    z_axes = np.stack([zs[axis] for axis in AXIS_CHANNEL])
+    starts = np.array([float(zs[axis][0]) if x0 is None else float(x0) for axis in AXIS_CHANNEL])
     out = {k: np.full(G, np.nan) for k in KALMAN_METRICS}
     done = 0
     for lo in range(0, G, max(1, chunk)):
         sl = slice(lo, min(G, lo + chunk))
         q, r = q_all[sl], r_all[sl]
         p0 = r.copy() if P0 is None else np.full(len(r), float(P0))
-        for axis, ch in AXIS_CHANNEL.items():
-            u = np.ascontiguousarray(gyro_rad_s[:, ch], dtype=np.float64)
-            z = np.ascontiguousarray(zs[axis])
-            start = float(z[0]) if x0 is None else float(x0)
+        for axis in AXIS_CHANNEL:
             if truth_ypr_rad is not None:
-                st = kalman1d_grid(t, u, z, q, r, x0=x0, P0=p0,
+                st = kalman1d_grid(t, us[axis], zs[axis], q, r, x0=x0, P0=p0,
                                    truth_rad=truth_ypr_rad[:, 1 + (axis == "roll")], mask=m)
                 out[f"{axis}_rmse"][sl] = np.degrees(st[:, 0])
                 out[f"{axis}_max"][sl] = np.degrees(st[:, 1])
                 out[f"{axis}_mean"][sl] = np.degrees(st[:, 2])
-            out[f"{axis}_nll"][sl] = _innovation_nll(dt, u * dt, z, q, r, start, p0, m)
+        # both axes in one call: they share the variance recursion and its log(S)
+        nll = _innovation_nll_axes(dt, u_dt, z_axes, starts, q, r, p0, m)
+        for i, axis in enumerate(AXIS_CHANNEL):
+            out[f"{axis}_nll"][sl] = nll[i]
         done = sl.stop
         if progress is not None:
             progress(done)
