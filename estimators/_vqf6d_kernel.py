@@ -6,38 +6,156 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from estimators._quat_kernels import _qmul, _rotmat_T  # shared quaternion algebra (inlined)
+from estimators._quat_kernels import _qmul, _rotmat_T, _store_row  # shared helpers (inlined)
 
 
-@njit(cache=True)
-def _normalise(q):
-    n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    for i in range(4):
-        q[i] /= n
+@njit(cache=True, inline="always")
+def _normalised(q):
+    """q / |q| for a 4-tuple q (no check: the quaternions here never vanish)."""
+    w, x, y, z = q
+    n = np.sqrt(w * w + x * x + y * y + z * z)
+    return w / n, x / n, y / n, z / n
 
 
-@njit(cache=True)
-def _lp_step(x, state, y, b, a):
-    """One step of a 2nd-order IIR filter (direct form II transposed) on every element of x.
+# 2nd-order IIR low-pass filters (direct form II transposed) on a group of independent elements:
+# input x, output y, states s0 and s1, all (M,); numerator (b0, b1, b2), denominator (1, a1, a2)
+# passed as scalars so that they stay in registers.
 
-    x, y : (M,) input and output; state : (M, 2); b : (3,) numerator; a : (3,) denominator, a[0]=1.
-    """
+
+@njit(cache=True, inline="always")
+def _lp(x, s0, s1, y, b0, b1, b2, a1, a2):
+    """One step of every element."""
     for i in range(x.shape[0]):
-        yi = b[0] * x[i] + state[i, 0]
-        state[i, 0] = b[1] * x[i] - a[1] * yi + state[i, 1]
-        state[i, 1] = b[2] * x[i] - a[2] * yi
+        yi = b0 * x[i] + s0[i]
+        s0[i] = b1 * x[i] - a1 * yi + s1[i]
+        s1[i] = b2 * x[i] - a2 * yi
         y[i] = yi
 
 
-@njit(cache=True)
-def _lp_init(x, state, b, a):
-    """Set the state so that a constant input x is the filter's steady state (output = x)."""
+@njit(cache=True, inline="always")
+def _lp_init(x, s0, s1, b0, b2, a2):
+    """States for which a constant input x is the steady state (output = x)."""
     for i in range(x.shape[0]):
-        state[i, 1] = (b[2] - a[2]) * x[i]
-        state[i, 0] = (1.0 - b[0]) * x[i]
+        s1[i] = (b2 - a2) * x[i]
+        s0[i] = (1.0 - b0) * x[i]
 
 
-@njit(cache=True)
+# --- 3x3 linear algebra of the bias update, written out on scalars: no allocation and no
+# BLAS/LAPACK call per sample (which made the loop 7x slower than vqf's C++).
+
+
+@njit(cache=True, inline="always")
+def _dot3(a0, a1, a2, b0, b1, b2):
+    return a0 * b0 + a1 * b1 + a2 * b2
+
+
+@njit(cache=True, inline="always")
+def _inv3(s00, s01, s02, s10, s11, s12, s20, s21, s22):
+    """Inverse of a nonsingular 3x3 matrix (row-major 9-tuple in and out) by its adjugate; S here
+    is H P H^T + W, symmetric positive definite and well conditioned (W > 0)."""
+    c00 = s11 * s22 - s12 * s21
+    c01 = s12 * s20 - s10 * s22
+    c02 = s10 * s21 - s11 * s20
+    r = 1.0 / (s00 * c00 + s01 * c01 + s02 * c02)
+    return (c00 * r, (s02 * s21 - s01 * s22) * r, (s01 * s12 - s02 * s11) * r,
+            c01 * r, (s00 * s22 - s02 * s20) * r, (s02 * s10 - s00 * s12) * r,
+            c02 * r, (s01 * s20 - s00 * s21) * r, (s00 * s11 - s01 * s10) * r)
+
+
+@njit(cache=True, inline="always")
+def _rows_bt(a0, a1, a2, b):
+    """The row (a0, a1, a2) times b^T, b a 3x3 row-major 9-tuple."""
+    return (_dot3(a0, a1, a2, b[0], b[1], b[2]), _dot3(a0, a1, a2, b[3], b[4], b[5]),
+            _dot3(a0, a1, a2, b[6], b[7], b[8]))
+
+
+@njit(cache=True, inline="always")
+def _mm_bt(a, b):
+    """a @ b^T for 3x3 matrices as row-major 9-tuples."""
+    return (_rows_bt(a[0], a[1], a[2], b) + _rows_bt(a[3], a[4], a[5], b)
+            + _rows_bt(a[6], a[7], a[8], b))
+
+
+@njit(cache=True, inline="always")
+def _mm(a, b):
+    """a @ b for 3x3 matrices as row-major 9-tuples."""
+    return _mm_bt(a, (b[0], b[3], b[6], b[1], b[4], b[7], b[2], b[5], b[8]))
+
+
+@njit(cache=True, inline="always")
+def _kalman_update(P, h, w0, w1, w2, e0, e1, e2, b0, b1, b2):
+    """Measurement update of the 3-state bias filter b with H (row-major 9-tuple h),
+    W = diag(w), innovation e: S = H P H^T + W, K = P H^T S^-1; returns b + K e and sets
+    P <- sym(P - K H P) in place.
+
+    P must be exactly symmetric (it is: the update ends by symmetrising it), so H P = (P H^T)^T
+    bit for bit and is not computed a second time."""
+    p = (P[0, 0], P[0, 1], P[0, 2], P[1, 0], P[1, 1], P[1, 2], P[2, 0], P[2, 1], P[2, 2])
+    g = _mm_bt(p, h)  # P H^T
+    s = _mm(h, g)
+    x = _inv3(s[0] + w0, s[1], s[2], s[3], s[4] + w1, s[5], s[6], s[7], s[8] + w2)
+    k = _mm(g, x)  # K
+    b0 += k[0] * e0 + k[1] * e1 + k[2] * e2
+    b1 += k[3] * e0 + k[4] * e1 + k[5] * e2
+    b2 += k[6] * e0 + k[7] * e1 + k[8] * e2
+    khp = _mm_bt(k, g)  # K (H P)
+    for i in range(3):
+        for j in range(i, 3):
+            tij = p[3 * i + j] - khp[3 * i + j]
+            tji = p[3 * j + i] - khp[3 * j + i]
+            P[i, j] = P[j, i] = 0.5 * (tij + tji)
+    return b0, b1, b2
+
+
+@njit(cache=True, inline="always")
+def _clip(x, lim):
+    return min(max(x, -lim), lim)
+
+
+@njit(cache=True, inline="always")
+def _wrap_pi(a):
+    if a < -np.pi:
+        return a + 2 * np.pi
+    if a > np.pi:
+        return a - 2 * np.pi
+    return a
+
+
+@njit(cache=True, inline="always")
+def _euler_zxy(w, x, y, z):
+    """Intrinsic Z-X-Y angles (yaw, pitch, roll) of the quaternion [w x y z] and 1 at gimbal lock
+    (pitch within 1e-7 rad of +-90 deg, roll then 0), else 0.
+
+    The same operations as scipy's ``Rotation.from_quat(q, scalar_first=True).as_euler('ZXY')``
+    (normalisation, then Bernardes & Viollet 2022, doi:10.1371/journal.pone.0276302), so the angles
+    agree with scipy's."""
+    nrm = np.sqrt(x * x + y * y + z * z + w * w)
+    x /= nrm
+    y /= nrm
+    z /= nrm
+    w /= nrm
+    a = w - x
+    b = y - z
+    c = x + w
+    d = -z - y
+    th = 2 * np.arctan2(np.hypot(c, d), np.hypot(a, b))
+    case = 0
+    if abs(th) <= 1e-7:
+        case = 1
+    elif abs(th - np.pi) <= 1e-7:
+        case = 2
+    half_sum = np.arctan2(b, a)
+    half_diff = np.arctan2(d, c)
+    if case == 0:
+        roll = half_sum - half_diff
+        yaw = half_sum + half_diff
+    else:
+        roll = 0.0
+        yaw = 2 * half_sum if case == 1 else 2 * half_diff
+    return _wrap_pi(-yaw), _wrap_pi(th - 0.5 * np.pi), _wrap_pi(roll), 1 if case != 0 else 0
+
+
+@njit(cache=True, error_model="numpy")
 def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest_bias,
                p0, v, w_motion, w_vertical, w_rest, bias_clip, rest_min_t, rest_th_gyr2,
                rest_th_acc2, bias0):
@@ -61,69 +179,61 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
 
     Returns
     -------
-    quat : (N, 4) [w x y z] sensor-to-earth; bias : (N, 3) [rad/s]; rest : (N,) bool
+    quat : (N, 4) [w x y z] sensor-to-earth; bias : (N, 3) [rad/s]; rest : (N,) bool;
+    ypr : (N, 3) yaw, pitch, roll [rad] of quat (intrinsic Z-X-Y, as scipy's as_euler);
+    n_gimbal : int, samples at gimbal lock (roll set to 0 there)
     """
     n = acc.shape[0]
     quat = np.empty((n, 4))
     bias_out = np.empty((n, 3))
     rest_out = np.zeros(n, dtype=np.bool_)
+    ypr = np.empty((n, 3))
+    n_gimbal = 0
     if n == 0:
-        return quat, bias_out, rest_out
+        return quat, bias_out, rest_out, ypr, n_gimbal
 
-    qg = np.array([1.0, 0.0, 0.0, 0.0])      # sensor -> almost-inertial frame I (gyro strapdown)
-    qa = np.array([1.0, 0.0, 0.0, 0.0])      # I -> earth E (inclination correction)
-    q6 = np.empty(4)
-    bias = bias0.copy()
+    ba0, ba1, ba2, aa1, aa2 = b_acc[0], b_acc[1], b_acc[2], a_acc[1], a_acc[2]
+    br0, br1, br2, ar1, ar2 = b_rest[0], b_rest[1], b_rest[2], a_rest[1], a_rest[2]
+    # filter groups, each x, s0, s1, y: the raw gyro and acc for rest detection (rest filter); the
+    # acc in I; R row-major and R b_hat (tau_acc filter)
+    rx, rs0, rs1, ry = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    ix, is0, is1, iy = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    hx, hs0, hs1, hy = np.empty(12), np.empty(12), np.empty(12), np.empty(12)
+    rt = np.empty((3, 3))  # R^T, filled by _rotmat_T
+    hrt = hx[:9].reshape((3, 3)).T  # R^T whose R is hx[:9] row-major
     P = np.eye(3) * p0
 
-    acc_i = np.empty(3)
-    acc_lp = np.empty(3)
-    acc_lp_state = np.zeros((3, 2))
-    rmat_t = np.empty((3, 3))  # R^T, filled by _rotmat_T
-    rmat = rmat_t.T  # view: R itself
-    rvec = np.empty(9)
-    rvec_lp = np.empty(9)
-    r_lp_state = np.zeros((9, 2))
-    rb = np.empty(3)
-    rb_lp = np.empty(3)
-    rb_lp_state = np.zeros((3, 2))
-    gyr_lp = np.empty(3)
-    gyr_lp_state = np.zeros((3, 2))
-    accr_lp = np.empty(3)
-    accr_lp_state = np.zeros((3, 2))
-    H = np.empty((3, 3))
-    W = np.empty(3)
-    e = np.empty(3)
+    qg0, qg1, qg2, qg3 = 1.0, 0.0, 0.0, 0.0  # sensor -> almost-inertial frame I (gyro strapdown)
+    qa0, qa1, qa2, qa3 = 1.0, 0.0, 0.0, 0.0  # I -> earth E (inclination correction)
+    b0, b1, b2 = bias0[0], bias0[1], bias0[2]
+    g0 = g1 = g2 = 0.0  # low-passed gyro (rest detection)
     rest_time = 0.0
     first = True
 
     for k in range(n):
         # --- 1. strapdown integration of the bias-corrected rate: qg <- qg * exp(w dt / 2)
-        wx = gyr[k, 0] - bias[0]
-        wy = gyr[k, 1] - bias[1]
-        wz = gyr[k, 2] - bias[2]
+        wx = gyr[k, 0] - b0
+        wy = gyr[k, 1] - b1
+        wz = gyr[k, 2] - b2
         wn = np.sqrt(wx * wx + wy * wy + wz * wz)
         ang = wn * dt[k]
         if ang > 1e-15:
             s = np.sin(0.5 * ang) / wn
-            r0, r1, r2, r3 = _qmul(qg[0], qg[1], qg[2], qg[3], np.cos(0.5 * ang), s * wx, s * wy, s * wz)
-            qg[0], qg[1], qg[2], qg[3] = r0, r1, r2, r3
-            _normalise(qg)
+            qg0, qg1, qg2, qg3 = _normalised(_qmul(qg0, qg1, qg2, qg3, np.cos(0.5 * ang),
+                                                    s * wx, s * wy, s * wz))
 
         # --- 2. rest detection on the raw signals (sensor frame)
         if rest_bias:
-            if first:
-                _lp_init(gyr[k], gyr_lp_state, b_rest, a_rest)
-                _lp_init(acc[k], accr_lp_state, b_rest, a_rest)
-            _lp_step(gyr[k], gyr_lp_state, gyr_lp, b_rest, a_rest)
-            _lp_step(acc[k], accr_lp_state, accr_lp, b_rest, a_rest)
-            dg = 0.0
-            da = 0.0
-            gl = 0.0
             for i in range(3):
-                dg += (gyr[k, i] - gyr_lp[i]) ** 2
-                da += (acc[k, i] - accr_lp[i]) ** 2
-                gl += gyr_lp[i] ** 2
+                rx[i] = gyr[k, i]
+                rx[3 + i] = acc[k, i]
+            if first:
+                _lp_init(rx, rs0, rs1, br0, br2, ar2)
+            _lp(rx, rs0, rs1, ry, br0, br1, br2, ar1, ar2)
+            g0, g1, g2 = ry[0], ry[1], ry[2]
+            dg = (rx[0] - g0) ** 2 + (rx[1] - g1) ** 2 + (rx[2] - g2) ** 2
+            da = (rx[3] - ry[3]) ** 2 + (rx[4] - ry[4]) ** 2 + (rx[5] - ry[5]) ** 2
+            gl = g0 ** 2 + g1 ** 2 + g2 ** 2
             if dg < rest_th_gyr2 and da < rest_th_acc2 and gl < rest_th_gyr2:
                 rest_time += dt[k]
             else:
@@ -132,18 +242,21 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
         rest_out[k] = is_rest
 
         # --- 3. accelerometer low-pass in the almost-inertial frame I
-        _rotmat_T(qg[0], qg[1], qg[2], qg[3], rmat_t)
-        for i in range(3):
-            acc_i[i] = rmat[i, 0] * acc[k, 0] + rmat[i, 1] * acc[k, 1] + rmat[i, 2] * acc[k, 2]
+        _rotmat_T(qg0, qg1, qg2, qg3, rt)
+        ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
+        ix[0] = rt[0, 0] * ax + rt[1, 0] * ay + rt[2, 0] * az
+        ix[1] = rt[0, 1] * ax + rt[1, 1] * ay + rt[2, 1] * az
+        ix[2] = rt[0, 2] * ax + rt[1, 2] * ay + rt[2, 2] * az
         if first:
-            _lp_init(acc_i, acc_lp_state, b_acc, a_acc)
-        _lp_step(acc_i, acc_lp_state, acc_lp, b_acc, a_acc)
+            _lp_init(ix, is0, is1, ba0, ba2, aa2)
+        _lp(ix, is0, is1, iy, ba0, ba1, ba2, aa1, aa2)
+        f0, f1, f2 = iy[0], iy[1], iy[2]
 
         # --- 4. inclination correction: rotate the filtered vector into E, turn it onto +z
-        _rotmat_T(qa[0], qa[1], qa[2], qa[3], rmat_t)
-        ux = rmat[0, 0] * acc_lp[0] + rmat[0, 1] * acc_lp[1] + rmat[0, 2] * acc_lp[2]
-        uy = rmat[1, 0] * acc_lp[0] + rmat[1, 1] * acc_lp[1] + rmat[1, 2] * acc_lp[2]
-        uz = rmat[2, 0] * acc_lp[0] + rmat[2, 1] * acc_lp[1] + rmat[2, 2] * acc_lp[2]
+        _rotmat_T(qa0, qa1, qa2, qa3, rt)
+        ux = rt[0, 0] * f0 + rt[1, 0] * f1 + rt[2, 0] * f2
+        uy = rt[0, 1] * f0 + rt[1, 1] * f1 + rt[2, 1] * f2
+        uz = rt[0, 2] * f0 + rt[1, 2] * f1 + rt[2, 2] * f2
         un = np.sqrt(ux * ux + uy * uy + uz * uz)
         if un > 0.0:
             ux /= un
@@ -154,76 +267,53 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
                 cq = (c, 0.5 * uy / c, -0.5 * ux / c, 0.0)
             else:  # pointing straight down: half a turn about x
                 cq = (0.0, 1.0, 0.0, 0.0)
-            r0, r1, r2, r3 = _qmul(cq[0], cq[1], cq[2], cq[3], qa[0], qa[1], qa[2], qa[3])
-            qa[0], qa[1], qa[2], qa[3] = r0, r1, r2, r3
-            _normalise(qa)
+            qa0, qa1, qa2, qa3 = _normalised(_qmul(cq[0], cq[1], cq[2], cq[3], qa0, qa1, qa2, qa3))
         else:
             ux = 0.0
             uy = 0.0
 
-        r0, r1, r2, r3 = _qmul(qa[0], qa[1], qa[2], qa[3], qg[0], qg[1], qg[2], qg[3])
-        q6[0], q6[1], q6[2], q6[3] = r0, r1, r2, r3
-        _normalise(q6)
+        q0, q1, q2, q3 = _normalised(_qmul(qa0, qa1, qa2, qa3, qg0, qg1, qg2, qg3))
 
         # --- 5. gyro bias: Kalman-like update of b (3 states, random walk)
         if motion_bias or rest_bias:
-            _rotmat_T(q6[0], q6[1], q6[2], q6[3], rmat_t)  # R: sensor -> earth
+            _rotmat_T(q0, q1, q2, q3, hrt)  # R: sensor -> earth, into hx[:9]
             for i in range(3):
-                rb[i] = rmat[i, 0] * bias[0] + rmat[i, 1] * bias[1] + rmat[i, 2] * bias[2]
-                for j in range(3):
-                    rvec[3 * i + j] = rmat[i, j]
+                hx[9 + i] = hx[3 * i] * b0 + hx[3 * i + 1] * b1 + hx[3 * i + 2] * b2
             if first:
-                _lp_init(rvec, r_lp_state, b_acc, a_acc)
-                _lp_init(rb, rb_lp_state, b_acc, a_acc)
-            _lp_step(rvec, r_lp_state, rvec_lp, b_acc, a_acc)
-            _lp_step(rb, rb_lp_state, rb_lp, b_acc, a_acc)
-
-            have_meas = False
-            if is_rest:
-                for i in range(3):
-                    for j in range(3):
-                        H[i, j] = 1.0 if i == j else 0.0
-                    e[i] = gyr_lp[i] - bias[i]
-                    W[i] = w_rest
-                have_meas = True
-            elif motion_bias and not first:  # the first correction is the initial levelling
-                for i in range(3):
-                    for j in range(3):
-                        H[i, j] = rvec_lp[3 * i + j]
-                hb0 = H[0, 0] * bias[0] + H[0, 1] * bias[1] + H[0, 2] * bias[2]
-                hb1 = H[1, 0] * bias[0] + H[1, 1] * bias[1] + H[1, 2] * bias[2]
-                hb2 = H[2, 0] * bias[0] + H[2, 1] * bias[1] + H[2, 2] * bias[2]
-                # measured R b: the negated correction rate plus the filtered R b_hat
-                e[0] = -uy / ts + rb_lp[0] - hb0
-                e[1] = ux / ts + rb_lp[1] - hb1
-                e[2] = -hb2  # pseudo-measurement: no bias about the earth vertical
-                W[0] = w_motion
-                W[1] = w_motion
-                W[2] = w_vertical
-                have_meas = True
+                _lp_init(hx, hs0, hs1, ba0, ba2, aa2)
+            _lp(hx, hs0, hs1, hy, ba0, ba1, ba2, aa1, aa2)
+            # R low-passed: H of the motion measurement
+            h00, h01, h02, h10, h11, h12 = hy[0], hy[1], hy[2], hy[3], hy[4], hy[5]
+            h20, h21, h22, rbl0, rbl1 = hy[6], hy[7], hy[8], hy[9], hy[10]
 
             # predict: random walk, variance capped at the initial one
             if P[0, 0] < p0 and P[1, 1] < p0 and P[2, 2] < p0:
                 for i in range(3):
                     P[i, i] += v
-            if have_meas:
-                for i in range(3):
-                    e[i] = min(max(e[i], -bias_clip), bias_clip)
-                PHt = P @ H.T
-                S = H @ PHt
-                for i in range(3):
-                    S[i, i] += W[i]
-                K = PHt @ np.linalg.inv(S)
-                for i in range(3):
-                    bias[i] += K[i, 0] * e[0] + K[i, 1] * e[1] + K[i, 2] * e[2]
-                P = P - K @ (H @ P)
-                P = 0.5 * (P + P.T)
-                for i in range(3):
-                    bias[i] = min(max(bias[i], -bias_clip), bias_clip)
+            if is_rest:  # H = I: the low-passed gyro measures b
+                b0, b1, b2 = _kalman_update(
+                    P, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), w_rest, w_rest, w_rest,
+                    _clip(g0 - b0, bias_clip), _clip(g1 - b1, bias_clip),
+                    _clip(g2 - b2, bias_clip), b0, b1, b2)
+                b0, b1, b2 = _clip(b0, bias_clip), _clip(b1, bias_clip), _clip(b2, bias_clip)
+            elif motion_bias and not first:  # the first correction is the initial levelling
+                hb0 = h00 * b0 + h01 * b1 + h02 * b2
+                hb1 = h10 * b0 + h11 * b1 + h12 * b2
+                hb2 = h20 * b0 + h21 * b1 + h22 * b2
+                # measured R b: the negated correction rate plus the filtered R b_hat; the
+                # vertical is a pseudo-measurement: no bias about the earth vertical
+                b0, b1, b2 = _kalman_update(
+                    P, (h00, h01, h02, h10, h11, h12, h20, h21, h22), w_motion, w_motion,
+                    w_vertical,
+                    _clip(-uy / ts + rbl0 - hb0, bias_clip), _clip(ux / ts + rbl1 - hb1, bias_clip),
+                    _clip(-hb2, bias_clip), b0, b1, b2)
+                b0, b1, b2 = _clip(b0, bias_clip), _clip(b1, bias_clip), _clip(b2, bias_clip)
 
-        for i in range(4):
-            quat[k, i] = q6[i]
-        for i in range(3):
-            bias_out[k, i] = bias[i]
+        _store_row(quat, bias_out, k, q0, q1, q2, q3, b0, b1, b2)
+        yaw, pitch, roll, lock = _euler_zxy(q0, q1, q2, q3)
+        ypr[k, 0] = yaw
+        ypr[k, 1] = pitch
+        ypr[k, 2] = roll
+        n_gimbal += lock
         first = False
-    return quat, bias_out, rest_out
+    return quat, bias_out, rest_out, ypr, n_gimbal

@@ -84,7 +84,9 @@ accelerometer sample and its heading (yaw) is 0.
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 
 import numpy as np
 from scipy.signal import butter
@@ -128,8 +130,16 @@ def butterworth_tau(tau_s: float, ts_s: float, name: str = "tau_s") -> tuple[np.
     if fc >= 0.99 * nyq:
         raise ValueError(f"{name} = {tau_s} s is too short for the sampling time {ts_s} s "
                          f"(needs >= {math.sqrt(2.0) / (2.0 * math.pi * 0.99 * nyq):.3g} s)")
-    b, a = butter(2, fc, btype="low", fs=1.0 / ts_s)
-    return np.ascontiguousarray(b, dtype=np.float64), np.ascontiguousarray(a, dtype=np.float64)
+    b, a = _butter_lowpass2(fc, 1.0 / ts_s)
+    return np.array(b), np.array(a)
+
+
+@functools.lru_cache(maxsize=64)
+def _butter_lowpass2(fc_hz: float, fs_hz: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """scipy's 2nd-order Butterworth low-pass (b, a) as tuples, cached: designing it takes longer
+    than filtering a few thousand samples, and the same two filters serve every call."""
+    b, a = butter(2, fc_hz, btype="low", fs=fs_hz)
+    return tuple(float(x) for x in b), tuple(float(x) for x in a)
 
 
 @register("vqf6d", "VQF-style 6-axis filter (Laidig & Seel 2023): strapdown gyro, accelerometer "
@@ -201,17 +211,20 @@ def vqf6d(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bi
 
     from estimators._vqf6d_kernel import run_kernel
 
-    quat, bias, rest = run_kernel(
+    quat, bias, rest, ypr, n_gimbal = run_kernel(
         dt, np.ascontiguousarray(acc), np.ascontiguousarray(gyr), ts, b_acc, a_acc, b_rest, a_rest,
         bool(motion_bias), bool(rest_bias), (sig_init * d2r) ** 2, v, w_motion, w_motion / f_vert,
         w_rest, clip * d2r, rest_min_t_s, (th_gyr * d2r) ** 2, th_acc ** 2, bias0)
 
-    from scipy.spatial.transform import Rotation
-
-    rot = Rotation.from_quat(quat, scalar_first=True)
     if latency_s != 0.0:  # predict ahead by the rotation vector (w - b) * latency; output only
+        from scipy.spatial.transform import Rotation
+
+        rot = Rotation.from_quat(quat, scalar_first=True)
         rot = rot * Rotation.from_rotvec((gyr - bias) * latency_s)
         quat = rot.as_quat(scalar_first=True)
-    ypr = rot.as_euler("ZXY")
+        ypr = rot.as_euler("ZXY")
+    elif n_gimbal:  # the kernel's angles are scipy's as_euler('ZXY'); so is the warning
+        warnings.warn("Gimbal lock detected. Setting third angle to zero since it is not possible "
+                      "to uniquely determine all angles.", UserWarning, stacklevel=2)
     return AttitudeEstimate(t, ypr[:, 0], ypr[:, 1], ypr[:, 2], quat,
                             info={"gyro_bias_rad_s": bias, "rest": rest, "heading_free": True})
