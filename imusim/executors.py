@@ -48,7 +48,7 @@ from imusim.errors import UserError
 KINDS = ("process", "dask")
 _FORKSERVER_PRELOAD = ["numpy", "scipy.signal", "scipy.spatial.transform", "mujoco", "numba",
                        "imusim.razor", "imusim.profile", "imusim.model", "imusim.simulate",
-                       "imusim.sensor_model"]  # a module that is missing is skipped
+                       "imusim.sensor_model", "imusim._warmup"]  # a missing module is skipped
 _VERSIONED_MODULES = ("imusim", "numpy", "scipy", "mujoco")
 
 
