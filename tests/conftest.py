@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+from hypothesis import settings
 
 from imusim.paths import DATA_ENV_VAR, REAL_RAZOR_FILES, broad_data_dir, razor_data_dir
+
+# Property tests draw the same examples on every run (reproducible CI); set IMU_FUZZ_RANDOM=1 to
+# explore new ones locally.
+settings.register_profile("imu-testbench", derandomize=os.environ.get("IMU_FUZZ_RANDOM") != "1")
+settings.load_profile("imu-testbench")
 
 
 def _real_file(key: str):

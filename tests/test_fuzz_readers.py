@@ -52,7 +52,7 @@ from imusim.readers import read_imu_file
 from imusim.vectornav import QUAT_NORM_TOL, format_vnqmr, read_vnqmr
 
 N_EXAMPLES = int(os.environ.get("IMU_FUZZ_EXAMPLES", "250"))
-FUZZ = settings(max_examples=N_EXAMPLES, deadline=None, database=None,
+FUZZ = settings(settings.default, max_examples=N_EXAMPLES, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 CASES: Counter = Counter()
 
