@@ -62,7 +62,8 @@ def kalman1d_states(K: np.ndarray, dt_s: np.ndarray, rate: np.ndarray, z: np.nda
 
     ``x[k] = (1 - K[k]) (x[k-1] + rate[k] dt[k]) + K[k] z[k]``, i.e. predict then update.
     """
-    return first_order(1.0 - K, (1.0 - K) * (rate * dt_s) + K * z, x0)
+    a = 1.0 - K
+    return first_order(a, a * (rate * dt_s) + K * z, x0)
 
 
 @nb.njit(cache=True, inline="always")

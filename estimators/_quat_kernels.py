@@ -191,7 +191,10 @@ def mekf_loop(dt_s, acc, gyro, gyro_var, bias_var, acc_var, q0, b0, P0):
     w, x, y, z = q0[0], q0[1], q0[2], q0[3]
     bx, by, bz = b0[0], b0[1], b0[2]
     P = P0.copy()
-    F = np.zeros((6, 6))
+    F = np.zeros((6, 6))  # constant part: [[., 0], [0, I]]; per sample the Rt block and -dt
+    for i in range(3):
+        F[i + 3, i + 3] = 1.0
+    G = np.eye(6)  # reset Jacobian; per update only its skew block
     T = np.empty((6, 6))
     H = np.zeros((3, 6))
     PHt = np.empty((6, 3))
@@ -211,14 +214,10 @@ def mekf_loop(dt_s, acc, gyro, gyro_var, bias_var, acc_var, q0, b0, P0):
         w, x, y, z = _qmul(w, x, y, z, ew, ex, ey, ez)
         w, x, y, z = _normalised_or(w, x, y, z, 1.0, 0.0, 0.0, 0.0)
         _rotmat_T(ew, ex, ey, ez, Rt)  # d(dtheta)/d(dtheta) = R(omega dt)^T
-        for i in range(6):
-            for j in range(6):
-                F[i, j] = 0.0
         for i in range(3):
             for j in range(3):
                 F[i, j] = Rt[i, j]
             F[i, i + 3] = -dt
-            F[i + 3, i + 3] = 1.0
         _matmul(F, P, T, False)
         _matmul(T, F, P, True)
         for i in range(3):
@@ -282,18 +281,15 @@ def mekf_loop(dt_s, acc, gyro, gyro_var, bias_var, acc_var, q0, b0, P0):
             bx += dx[3]
             by += dx[4]
             bz += dx[5]
-            for i in range(6):
-                for j in range(6):
-                    F[i, j] = 1.0 if i == j else 0.0
             hx, hy, hz = 0.5 * dx[0], 0.5 * dx[1], 0.5 * dx[2]
-            F[0, 1] = hz
-            F[0, 2] = -hy
-            F[1, 0] = -hz
-            F[1, 2] = hx
-            F[2, 0] = hy
-            F[2, 1] = -hx
-            _matmul(F, P, T, False)
-            _matmul(T, F, P, True)
+            G[0, 1] = hz
+            G[0, 2] = -hy
+            G[1, 0] = -hz
+            G[1, 2] = hx
+            G[2, 0] = hy
+            G[2, 1] = -hx
+            _matmul(G, P, T, False)
+            _matmul(T, G, P, True)
         # keep P symmetric against rounding
         for i in range(6):
             for j in range(i + 1, 6):

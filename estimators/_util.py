@@ -20,13 +20,24 @@ def time_steps_s(t_s: np.ndarray) -> np.ndarray:
     return dt
 
 
-def nominal_rate_hz(t_s: np.ndarray) -> float:
-    """Sample rate [Hz] from the median of the positive time steps; ValueError if there is none."""
+def nominal_step_s(t_s: np.ndarray, default: float | None = None) -> float:
+    """Nominal time step [s]: the median of the positive time steps.
+
+    ``default`` if there is none (fewer than two distinct timestamps); without a default,
+    ValueError.
+    """
     dt = np.diff(t_s)
     dt = dt[dt > 0]
     if len(dt) == 0:
+        if default is not None:
+            return default
         raise ValueError("t_s: need at least two distinct timestamps to know the sample rate")
-    return float(1.0 / np.median(dt))
+    return float(np.median(dt))
+
+
+def nominal_rate_hz(t_s: np.ndarray) -> float:
+    """Sample rate [Hz] from the median of the positive time steps; ValueError if there is none."""
+    return 1.0 / nominal_step_s(t_s)
 
 
 def check_positive(name: str, value, *, allow_zero: bool = False) -> float:
@@ -73,6 +84,11 @@ def check_vector3(name: str, value) -> np.ndarray:
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
     return v
+
+
+def optional_vector3(name: str, value) -> np.ndarray:
+    """:func:`check_vector3` of ``value``, or (3,) zeros when it is None."""
+    return np.zeros(3) if value is None else check_vector3(name, value)
 
 
 def check_quaternion(name: str, value) -> np.ndarray:

@@ -189,8 +189,6 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
     rest_out = np.zeros(n, dtype=np.bool_)
     ypr = np.empty((n, 3))
     n_gimbal = 0
-    if n == 0:
-        return quat, bias_out, rest_out, ypr, n_gimbal
 
     ba0, ba1, ba2, aa1, aa2 = b_acc[0], b_acc[1], b_acc[2], a_acc[1], a_acc[2]
     br0, br1, br2, ar1, ar2 = b_rest[0], b_rest[1], b_rest[2], a_rest[1], a_rest[2]

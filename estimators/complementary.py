@@ -15,8 +15,6 @@ as a time-varying first-order recursion.
 
 from __future__ import annotations
 
-import numpy as np
-
 from estimators._linear_kernels import first_order
 from estimators._util import check_positive, time_steps_s
 from estimators.registry import AttitudeEstimate, Param, register, validate_inputs

@@ -56,7 +56,7 @@ def _run_axes(t, acc, gyro, gyro_var, acc_var, x0, P0) -> AttitudeEstimate:
     out = {}
     for name, u, z in (("pitch", gyro[:, 0], pitch_z), ("roll", gyro[:, 1], roll_z)):
         start = z[0] if x0 is None else float(x0)
-        out[name] = kalman1d_states(K, dt, np.ascontiguousarray(u), z, start)
+        out[name] = kalman1d_states(K, dt, u, z, start)
     return AttitudeEstimate(t_s=t, pitch_rad=out["pitch"], roll_rad=out["roll"],
                             info={"K": K, "P_rad2": P})
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from estimators._quat_common import prepare, quaternion_estimate
 from estimators._quat_kernels import madgwick_loop
+from estimators._params import Q0
 from estimators._util import check_positive
 from estimators.registry import Param, register
 
@@ -39,7 +40,7 @@ from estimators.registry import Param, register
     "Madgwick gradient-descent filter (IMU form): gyro integration corrected toward the acc direction",
     params=(
         Param("beta", 0.033, "rad/s", "gradient-step gain (Madgwick's IMU value 0.033; BROAD's baseline 0.12)"),
-        Param("q0", None, "-", "initial quaternion [w x y z] sensor-to-world; None: acc tilt, yaw 0"),
+        Q0,
     ),
     outputs=("quaternion",),
 )

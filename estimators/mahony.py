@@ -24,11 +24,10 @@ Compiled loop: :func:`estimators._quat_kernels.mahony_loop`.
 
 from __future__ import annotations
 
-import numpy as np
-
 from estimators._quat_common import prepare, quaternion_estimate
 from estimators._quat_kernels import mahony_loop
-from estimators._util import check_positive, check_vector3
+from estimators._params import B0, Q0
+from estimators._util import check_positive, optional_vector3
 from estimators.registry import Param, register
 
 
@@ -38,8 +37,8 @@ from estimators.registry import Param, register
     params=(
         Param("k_p", 1.0, "1/s", "proportional gain on the acc-direction error (BROAD's baseline 0.74)"),
         Param("k_i", 0.3, "1/s^2", "integral gain of the bias estimate (BROAD's baseline 0.0012)"),
-        Param("q0", None, "-", "initial quaternion [w x y z] sensor-to-world; None: acc tilt, yaw 0"),
-        Param("b0", None, "rad/s", "initial gyro bias, 3 numbers; None: zero"),
+        Q0,
+        B0,
     ),
     outputs=("quaternion",),
 )
@@ -59,6 +58,6 @@ def mahony(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None):
     t, dt, acc, gyro, start = prepare(t_s, acc_m_s2, gyro_rad_s, q0)
     k_p = check_positive("k_p", k_p, allow_zero=True)
     k_i = check_positive("k_i", k_i, allow_zero=True)
-    bias0 = np.zeros(3) if b0 is None else check_vector3("b0", b0)
+    bias0 = optional_vector3("b0", b0)
     q, bias = mahony_loop(dt, acc, gyro, k_p, k_i, start, bias0)
     return quaternion_estimate(t, q, gyro_bias_rad_s=bias)

@@ -37,8 +37,8 @@ import numpy as np
 
 from estimators._quat_common import prepare, quaternion_estimate
 from estimators._quat_kernels import mekf_loop
-from estimators._params import BIAS_VAR, GYRO_VAR
-from estimators._util import check_positive, check_vector3
+from estimators._params import B0, BIAS_VAR, GYRO_VAR, Q0
+from estimators._util import check_positive, optional_vector3
 from estimators.registry import Param, register
 
 
@@ -51,8 +51,8 @@ from estimators.registry import Param, register
         Param("acc_var", 1e-2, "rad^2", "variance of the normalised accelerometer direction, per axis"),
         Param("P0_att", 1e-2, "rad^2", "initial attitude-error variance, per axis"),
         Param("P0_bias", 1e-4, "rad^2/s^2", "initial bias variance, per axis"),
-        Param("q0", None, "-", "initial quaternion [w x y z] sensor-to-world; None: acc tilt, yaw 0"),
-        Param("b0", None, "rad/s", "initial gyro bias, 3 numbers; None: zero"),
+        Q0,
+        B0,
     ),
     outputs=("quaternion",),
 )
@@ -78,6 +78,6 @@ def mekf(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-
     acc_var = check_positive("acc_var", acc_var)
     P0 = np.diag([check_positive("P0_att", P0_att, allow_zero=True)] * 3
                  + [check_positive("P0_bias", P0_bias, allow_zero=True)] * 3)
-    bias0 = np.zeros(3) if b0 is None else check_vector3("b0", b0)
+    bias0 = optional_vector3("b0", b0)
     q, bias, pdiag = mekf_loop(dt, acc, gyro, gyro_var, bias_var, acc_var, start, bias0, P0)
     return quaternion_estimate(t, q, gyro_bias_rad_s=bias, P_diag=pdiag)

@@ -91,7 +91,7 @@ import warnings
 import numpy as np
 from scipy.signal import butter
 
-from estimators._util import check_finite, check_positive, check_vector3
+from estimators._util import check_finite, check_positive, nominal_step_s, optional_vector3
 from estimators.registry import AttitudeEstimate, Param, register, validate_inputs
 
 _BIAS_V_REF_DEG_S = 0.1  # variance growth reference of the random walk [deg/s]
@@ -191,13 +191,13 @@ def vqf6d(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bi
     latency_s = check_finite("latency_s", latency_s)
     if not abs(latency_s) <= 1.0:
         raise ValueError(f"latency_s must be finite and within +-1 s, got {latency_s}")
-    bias0 = np.zeros(3) if bias0_rad_s is None else check_vector3("bias0_rad_s", bias0_rad_s)
+    bias0 = optional_vector3("bias0_rad_s", bias0_rad_s)
 
     if n == 0:
         return AttitudeEstimate(t, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 4)),
                                 info={"gyro_bias_rad_s": np.zeros((0, 3)), "rest": np.zeros(0, bool)})
     steps = np.diff(t)
-    ts = float(np.median(steps[steps > 0])) if np.any(steps > 0) else 0.01
+    ts = nominal_step_s(t, default=0.01)
     dt = np.concatenate([[ts], steps])
     b_acc, a_acc = butterworth_tau(tau_acc_s, ts, "tau_acc_s")
     b_rest, a_rest = butterworth_tau(rest_tau, ts, "rest_filter_tau_s")
