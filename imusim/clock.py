@@ -23,7 +23,8 @@ Timestamps are integer microseconds (the file has 6 decimals).
 Line faults, for testing readers: a line can be dropped (never written: the stream has no row
 for it) or damaged in the file. Damage is signalled to the writer as a per-sample code in
 ``stream.meta["line_faults"]`` ((N,) uint8: :data:`LINE_OK`, :data:`LINE_BAD_CHECKSUM`,
-:data:`LINE_TRUNCATED`); the writer applies :func:`damage_lines` to the formatted lines.
+:data:`LINE_TRUNCATED`); the writer's :func:`razor_bytes` applies :func:`damage_lines` to the
+formatted lines.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import math
 import numpy as np
 
 from imusim.profile import ClockProfile
+from imusim.razor import format_lines
 
 LINE_OK = 0
 LINE_BAD_CHECKSUM = 1
@@ -185,5 +187,14 @@ def damage_lines(lines: list[bytes], codes: np.ndarray) -> list[bytes]:
     return out
 
 
+def razor_bytes(stream) -> bytes:
+    """The stream's Razor lines, with the lines the clock model flagged damaged as it says."""
+    data = format_lines(stream.t_s, stream.acc_counts, stream.gyro_counts)
+    faults = stream.meta.get("line_faults")
+    if faults is not None and np.any(faults):
+        data = b"".join(damage_lines(data.splitlines(keepends=True), faults))
+    return data
+
+
 __all__ = ["LINE_BAD_CHECKSUM", "LINE_OK", "LINE_TRUNCATED", "SampleClock", "damage_line",
-           "damage_lines"]
+           "damage_lines", "razor_bytes"]

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from imusim.clock import razor_bytes as format_razor_bytes
 from imusim.errors import FormatError, UserError
 from imusim.fastfmt import format_fixed
-from imusim.razor import format_lines
 from imusim.types import GroundTruth, ImuStream, euler_zxy_from_quat
 
 TRUTH_COLUMNS = (
@@ -253,11 +253,13 @@ class DatasetWriter:
         self._hash[key].update(data)
 
     def append(self, stream: ImuStream, truth: GroundTruth, razor_bytes: bytes | None = None):
-        """Append one chunk. ``razor_bytes`` overrides the formatted lines (corrupted-line tests)."""
+        """Append one chunk. Its Razor lines are :func:`imusim.clock.razor_bytes` (damaged where
+        ``stream.meta['line_faults']`` says); ``razor_bytes`` overrides them (corrupted-line
+        tests)."""
         if len(stream) != len(truth):
             raise ValueError("stream and truth chunks differ in length")
         if razor_bytes is None:
-            razor_bytes = format_lines(stream.t_s, stream.acc_counts, stream.gyro_counts)
+            razor_bytes = format_razor_bytes(stream)
         self._write("razor", razor_bytes)
         self._write("truth", format_truth_rows(truth))
         self.samples += len(stream)

@@ -23,11 +23,6 @@ from imusim.dataset import dataset_paths, read_truth_csv
 from imusim.errors import UserError
 from imusim.types import GroundTruth, ImuStream
 
-# Optional truth columns (not yet written by DatasetWriter; read when present), world ENU.
-POSITION_COLUMNS = ("pos_x_m", "pos_y_m", "pos_z_m")
-VELOCITY_COLUMNS = ("vel_x_m_s", "vel_y_m_s", "vel_z_m_s")
-
-
 @dataclass
 class LoadedDataset:
     """A dataset's samples matched row for row with their truth.
@@ -194,9 +189,7 @@ class DatasetRef:
         """
         from imusim.razor import read_razor
 
-        stream = read_razor(self.razor_path, skip_bad_lines=True)
-        if len(stream) == 0:
-            raise UserError("no valid $SFIMU line", path=self.razor_path)
+        stream = read_razor(self.razor_path, skip_bad_lines=True)  # raises if no line is good
         truth = read_truth_csv(self.truth_path)
         t_us = _to_us(stream.t_s)
         truth_t_us = _to_us(truth.t_s)
@@ -219,4 +212,4 @@ class DatasetRef:
                              dict(stream.meta.get("bad_lines", {})))
 
 
-__all__ = ["DatasetRef", "LoadedDataset", "POSITION_COLUMNS", "VELOCITY_COLUMNS"]
+__all__ = ["DatasetRef", "LoadedDataset"]

@@ -333,8 +333,7 @@ def tilt_observations(stream: ImuStream, plateaus_s=None, *, name: str = "",
         pm = acc[a:b].mean(axis=0)
         lm = np.mean(lvl_means, axis=0)
         pse2 = acc[a:b].var(axis=0, ddof=1) / (b - a)
-        gp = math.degrees(math.atan2(u_p[1], math.hypot(u_p[0], u_p[2])))
-        gr = math.degrees(math.atan2(-u_p[0], u_p[2]))
+        gp, gr = tilt_deg(u_p)  # the same formulas on the gyro-predicted gravity direction
         ap, ar = tilt_deg(pm)
         obs.append(TiltObservation(
             file=name, plateau_s=(float(t_rel[a]), float(t_rel[b - 1])),

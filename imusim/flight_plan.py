@@ -44,7 +44,6 @@ class FlightPlan:
             self._starts.append((pos.copy(), yaw))
             if seg.type == "move":
                 pos, yaw = seg.pos_m.copy(), seg.yaw_rad
-        self.z_rest_m = z_rest_m
 
     def reference(self, t_s: np.ndarray) -> np.ndarray:
         """Reference rows at controller tick times.

@@ -14,10 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from imusim import __version__
-from imusim.clock import damage_lines
+from imusim.clock import razor_bytes  # re-exported: imusim.montecarlo imports it from here
 from imusim.dataset import DatasetWriter
 from imusim.profile import Profile, load_profile
-from imusim.razor import format_lines
 from imusim.scenario import Scenario
 from imusim.sensor_model import SensorModel
 from imusim.simulate import DEFAULT_CHUNK_STEPS, Simulation
@@ -32,15 +31,6 @@ def package_versions() -> dict[str, str]:
     return {"python": platform.python_version(), "imu-testbench": __version__,
             "mujoco": mujoco.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
             "numba": numba.__version__}
-
-
-def razor_bytes(stream) -> bytes:
-    """The stream's Razor lines, with the lines the clock model flagged damaged as it says."""
-    data = format_lines(stream.t_s, stream.acc_counts, stream.gyro_counts)
-    faults = stream.meta.get("line_faults")
-    if faults is not None and np.any(faults):
-        data = b"".join(damage_lines(data.splitlines(keepends=True), faults))
-    return data
 
 
 def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int = 0,
@@ -80,7 +70,7 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
         for chunk in sim.chunks():
             stream, truth = model.process(chunk)
             if len(stream):
-                writer.append(stream, truth, razor_bytes=razor_bytes(stream))
+                writer.append(stream, truth)
             if progress is not None:
                 progress(len(chunk))
         meta = {

@@ -214,8 +214,6 @@ class Profile:
                 tri = replace(tri, counts_min=None, counts_max=None)
             elif key == "quantize":
                 tri = replace(tri, quantize=False)
-            elif key == "bias_instability":
-                tri = replace(tri, bias_instability=np.zeros(3))
             elif key in _PER_AXIS_KEYS and key not in ("counts_per_unit",
                                                        "bias_instability_tau_s"):
                 tri = replace(tri, **{key: np.zeros(3)})

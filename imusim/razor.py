@@ -20,6 +20,7 @@ reads in blocks (into one reused buffer), so a file of any size streams through
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import sys
@@ -441,11 +442,13 @@ def _last_lf(buf, lo, hi):
 
 @dataclass
 class ReadStats:
-    """Line bookkeeping of one read: ``lines`` read, ``good`` kept, ``bad`` counted by reason."""
+    """Line bookkeeping of one read: ``lines`` read, ``good`` kept, ``bad`` counted by reason,
+    ``first_bad`` (line number, reason) of the first bad line."""
 
     lines: int = 0
     good: int = 0
     bad: Counter | None = None
+    first_bad: tuple | None = None
 
     def __post_init__(self):
         if self.bad is None:
@@ -574,9 +577,8 @@ class _Scanner:
             for code in np.flatnonzero(delta):
                 st.bad[REASONS[int(code)][0]] += int(delta[code])
             self._counted = self.bad_counts.copy()
-            if "first_bad" not in st.__dict__:
-                st.__dict__["first_bad"] = (int(info[_I_FIRST_LINE]),
-                                            REASONS[int(info[_I_FIRST_CODE])][1])
+            if st.first_bad is None:
+                st.first_bad = (int(info[_I_FIRST_LINE]), REASONS[int(info[_I_FIRST_CODE])][1])
 
     def _long_timestamp(self, buf, out: _Out) -> None:
         """A valid line whose timestamp has more digits than a double holds exactly: Python's
@@ -605,37 +607,49 @@ class _Scanner:
                           text=_line_text(buf[s:e].tobytes()))
 
 
+def _file_size(fh) -> int:
+    try:
+        return os.fstat(fh.fileno()).st_size
+    except (OSError, ValueError):
+        return 0
+
+
 def _read(path: Path, skip_bad_lines: bool, acc_k: float, gyro_k: float, block_bytes: int,
           stats: ReadStats, whole: bool) -> Iterator[ImuStream]:
-    """The reading loop: a stream per block with good lines (``whole=False``), or the whole
-    file as one stream (``whole=True``: one set of output arrays, sized from the file)."""
-    sc = _Scanner(path, skip_bad_lines, acc_k, gyro_k, stats)
-    out = None
+    """:func:`_read_fh` on the opened file ``path``."""
     with _open_checked(path) as fh:
-        try:
-            size = os.fstat(fh.fileno()).st_size
-        except (OSError, ValueError):
-            size = 0
-        for buf, pos, stop in _iter_spans(fh, block_bytes):
-            if not whole:
-                out = _Out((stop - pos) // _MIN_GOOD_LINE + 2)  # no more good lines than this
-            elif out is None:
-                # sized for the whole file from the line density of its first 64 kB, 10 % margin
-                # (grown if that is short)
-                probe = min(stop, pos + 65536)
-                lf = int(np.count_nonzero(buf[pos:probe] == 10))
-                cap = (stop - pos) // _MIN_GOOD_LINE + 2
-                if lf and size > stop:
-                    cap = min(int(size * lf / (probe - pos) * 1.1) + 1024,
-                              size // _MIN_GOOD_LINE + 2)
-                out = _Out(cap)
-            sc.scan(buf, pos, stop, out)
-            if not whole and out.n:
-                yield out.stream(str(path))
+        yield from _read_fh(fh, path, _file_size(fh), skip_bad_lines, acc_k, gyro_k,
+                            block_bytes, stats, whole)
+
+
+def _read_fh(fh, name, size: int, skip_bad_lines: bool, acc_k: float, gyro_k: float,
+             block_bytes: int, stats: ReadStats, whole: bool) -> Iterator[ImuStream]:
+    """The reading loop over an open binary file ``fh`` (anything with ``readinto``) of
+    ``size`` bytes (0 if unknown), errors naming ``name``: a stream per block with good lines
+    (``whole=False``), or the whole file as one stream (``whole=True``: one set of output arrays,
+    sized from the file)."""
+    sc = _Scanner(name, skip_bad_lines, acc_k, gyro_k, stats)
+    out = None
+    for buf, pos, stop in _iter_spans(fh, block_bytes):
+        if not whole:
+            out = _Out((stop - pos) // _MIN_GOOD_LINE + 2)  # no more good lines than this
+        elif out is None:
+            # sized for the whole file from the line density of its first 64 kB, 10 % margin
+            # (grown if that is short)
+            probe = min(stop, pos + 65536)
+            lf = int(np.count_nonzero(buf[pos:probe] == 10))
+            cap = (stop - pos) // _MIN_GOOD_LINE + 2
+            if lf and size > stop:
+                cap = min(int(size * lf / (probe - pos) * 1.1) + 1024,
+                          size // _MIN_GOOD_LINE + 2)
+            out = _Out(cap)
+        sc.scan(buf, pos, stop, out)
+        if not whole and out.n:
+            yield out.stream(str(name))
     if stats.lines == 0:
-        raise UserError("file is empty: no $SFIMU lines", path=path)
+        raise UserError("file is empty: no $SFIMU lines", path=name)
     if whole and out is not None and out.n:
-        yield out.stream(str(path))
+        yield out.stream(str(name))
 
 
 def iter_razor_chunks(path, *, skip_bad_lines: bool = False,
@@ -665,17 +679,24 @@ def read_razor(path, *, skip_bad_lines: bool = False,
     stats = ReadStats()
     parts = list(_read(Path(path), skip_bad_lines, acc_m_s2_per_count, gyro_rad_s_per_count,
                        block_bytes, stats, whole=True))
+    return _whole_stream(parts, stats, path, acc_m_s2_per_count, gyro_rad_s_per_count)
+
+
+def _whole_stream(parts: list[ImuStream], stats: ReadStats, name, acc_k: float,
+                  gyro_k: float) -> ImuStream:
+    """The one stream of a whole read (``parts``), with the read's line bookkeeping in its meta;
+    :class:`UserError` naming ``name`` if no line was good."""
     if not parts:
-        first = stats.__dict__.get("first_bad")
+        first = stats.first_bad
         detail = f"; first bad line {first[0]}: {first[1]}" if first else ""
         raise UserError(f"no valid $SFIMU line ({stats.bad_total} bad lines: "
-                        f"{dict(stats.bad)}){detail}", path=path)
+                        f"{dict(stats.bad)}){detail}", path=name)
     stream = parts[0]
     stream.meta.update({
         "lines": stats.lines,
         "bad_lines": dict(stats.bad),
-        "acc_m_s2_per_count": acc_m_s2_per_count,
-        "gyro_rad_s_per_count": gyro_rad_s_per_count,
+        "acc_m_s2_per_count": acc_k,
+        "gyro_rad_s_per_count": gyro_k,
     })
     return stream
 
@@ -740,28 +761,16 @@ def write_razor(dest, t_s, acc_counts, gyro_counts) -> int:
     return len(data)
 
 
-def write_stream(dest, stream: ImuStream) -> int:
-    """Write an :class:`ImuStream` that carries counts (a synthetic or a read Razor stream)."""
-    if stream.acc_counts is None or stream.gyro_counts is None:
-        raise ValueError("stream has no integer counts to write")
-    return write_razor(dest, stream.t_s, stream.acc_counts, stream.gyro_counts)
-
-
-def read_razor_bytes(data: bytes, name: str = "<bytes>", **kw) -> ImuStream:
-    """Read Razor lines from memory (tests, pipes). Same rules as :func:`read_razor`."""
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as d:
-        p = Path(d) / "data.txt"
-        p.write_bytes(data)
-        try:
-            s = read_razor(p, **kw)
-        except FormatError as exc:
-            err = FormatError(exc.reason, path=name, line=exc.line, reason_code=exc.reason_code)
-            err.text = exc.text
-            raise err from None
-        except UserError as exc:
-            raise UserError(exc.reason, path=name, line=exc.line) from None
+def read_razor_bytes(data: bytes, name: str = "<bytes>", *, skip_bad_lines: bool = False,
+                     acc_m_s2_per_count: float = ACC_M_S2_PER_COUNT,
+                     gyro_rad_s_per_count: float = GYRO_RAD_S_PER_COUNT,
+                     block_bytes: int = _BLOCK_BYTES) -> ImuStream:
+    """Read Razor lines from memory (tests, pipes). Same rules as :func:`read_razor`; errors
+    name ``name``."""
+    stats = ReadStats()
+    parts = list(_read_fh(io.BytesIO(data), name, len(data), skip_bad_lines, acc_m_s2_per_count,
+                          gyro_rad_s_per_count, block_bytes, stats, whole=True))
+    s = _whole_stream(parts, stats, name, acc_m_s2_per_count, gyro_rad_s_per_count)
     s.source = name
     return s
 
@@ -769,5 +778,4 @@ def read_razor_bytes(data: bytes, name: str = "<bytes>", **kw) -> ImuStream:
 __all__ = [
     "ACC_M_S2_PER_COUNT", "GYRO_RAD_S_PER_COUNT", "REASONS", "ReadStats", "checksum",
     "format_lines", "iter_razor_chunks", "read_razor", "read_razor_bytes", "write_razor",
-    "write_stream",
 ]

@@ -143,6 +143,12 @@ class Scenario:
     controller_rate_hz: float = 500.0
     segments: list[Segment] = field(default_factory=list)
 
+    @property
+    def n_steps(self) -> int:
+        """Physics rows a run yields: t = 0, dt, ... while t <= ``duration_s`` (dt the model's
+        ``timestep_s``, a 1e-9 step tolerance on the last)."""
+        return int(math.floor(self.duration_s / self.model.timestep_s + 1e-9)) + 1
+
     def with_duration(self, duration_s: float) -> "Scenario":
         """A copy running for ``duration_s`` [s] (shorter: cut; longer: the last state holds)."""
         if not (duration_s > 0 and math.isfinite(duration_s)):

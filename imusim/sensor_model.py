@@ -178,7 +178,6 @@ class SensorModel:
         self.gyro = _Triad(profile.gyro, rngs, "gyro", self.physics_dt_s, sample_dt_s,
                            GYRO_RAD_S_PER_COUNT)
         self._t0: float | None = None
-        self.samples_out = 0
         self.lines_dropped = 0
 
     @property
@@ -258,7 +257,6 @@ class SensorModel:
             t_us, faults, j, t_sample = t_us[keep], faults[keep], j[keep], t_sample[keep]
             acc_counts, acc_val, b_acc = acc_counts[keep], acc_val[keep], b_acc[keep]
             gyro_counts, gyro_val, b_gyro = gyro_counts[keep], gyro_val[keep], b_gyro[keep]
-        self.samples_out += len(t_us)
         t_host = t_us / 1e6
         stream = ImuStream(t_s=t_host, acc_m_s2=acc_val, gyro_rad_s=gyro_val,
                            acc_counts=acc_counts, gyro_counts=gyro_counts,

@@ -74,7 +74,7 @@ class Simulation:
         self.data = mujoco.MjData(self.model)
         self.layout = SensorLayout.of(self.model)
         self.dt_s = float(self.model.opt.timestep)
-        self.n_steps = int(math.floor(scenario.duration_s / self.dt_s + 1e-9)) + 1
+        self.n_steps = scenario.n_steps  # dt_s is the scenario's timestep_s, bit for bit
         self.mass_kg = airframe_mass_kg(self.model)
         if scenario.kind == "stand":
             self._init_stand()

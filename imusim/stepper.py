@@ -70,6 +70,12 @@ if NATIVE:
                 out[i, j] = sensordata[j]
 
 
+def ticks_in_block(first_step: int, nstep: int, decimation: int) -> int:
+    """Controller ticks among steps ``first_step .. first_step + nstep - 1``: the multiples of
+    ``decimation`` (> 0) in that range."""
+    return max(0, (first_step + nstep - 1) // decimation - (first_step - 1) // decimation)
+
+
 def step_closed_loop(model: mujoco.MjModel, data: mujoco.MjData, nstep: int, first_step: int,
                      decimation: int, refs: np.ndarray, params: np.ndarray,
                      ctl_state: np.ndarray, out: np.ndarray) -> None:
@@ -94,7 +100,7 @@ def step_closed_loop(model: mujoco.MjModel, data: mujoco.MjData, nstep: int, fir
     out : (>= nstep, nsensordata) float
         Row i receives ``sensordata`` of step i (the state before that step).
     """
-    n_ticks = sum(1 for i in range(nstep) if (first_step + i) % decimation == 0)
+    n_ticks = ticks_in_block(first_step, nstep, decimation)
     if len(refs) < n_ticks:
         raise ValueError(f"refs has {len(refs)} rows, the block needs {n_ticks}")
     if NATIVE:

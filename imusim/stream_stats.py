@@ -31,7 +31,6 @@ class StreamSummary:
     _dt_m2: float = 0.0
     _dt_min: float = np.inf
     _dt_max: float = -np.inf
-    _n: int = 0
     _mean_si: np.ndarray = field(default_factory=lambda: np.zeros(6))
     _m2_si: np.ndarray = field(default_factory=lambda: np.zeros(6))
     _mean_counts: np.ndarray = field(default_factory=lambda: np.zeros(6))
@@ -98,21 +97,20 @@ class StreamSummary:
         self._add_dts(dt)
         self.gyro_angle_rad += (s.gyro_rad_s * dt_first[:, None]).sum(axis=0)
         si = np.column_stack([s.acc_m_s2, s.gyro_rad_s])
-        self._mean_si, self._m2_si = self._merge(self._n, self._mean_si, self._m2_si, si)
+        self._mean_si, self._m2_si = self._merge(self.samples, self._mean_si, self._m2_si, si)
         if s.acc_counts is not None and s.gyro_counts is not None and self.has_counts:
             c = np.column_stack([s.acc_counts, s.gyro_counts]).astype(np.float64)
-            self._mean_counts, self._m2_counts = self._merge(self._n, self._mean_counts,
+            self._mean_counts, self._m2_counts = self._merge(self.samples, self._mean_counts,
                                                              self._m2_counts, c)
         else:
             self.has_counts = False
-        self._n += len(s)
         self.samples += len(s)
         self.t_last = float(s.t_s[-1])
 
     def as_dict(self) -> dict:
         has_dt = self._dt_n > 0
         span = (self.t_last - self.t_first) if self.samples > 1 else 0.0
-        ddof = max(self._n - 1, 1)
+        ddof = max(self.samples - 1, 1)
 
         def chans(mean, m2):
             return {c: {"mean": float(mean[i]), "std": float(np.sqrt(m2[i] / ddof))}

@@ -54,9 +54,7 @@ def run(args) -> int:
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.with_duration(args.duration)
-    dt = scenario.model.timestep_s
-    total = int(scenario.duration_s / dt + 1e-9) + 1
-    with tqdm(total=total, unit="step", unit_scale=True, disable=not sys.stderr.isatty(),
+    with tqdm(total=scenario.n_steps, unit="step", unit_scale=True, disable=not sys.stderr.isatty(),
               desc=scenario.name, leave=False) as bar:
         meta = generate(scenario, args.profile, seed=args.seed, out_dir=args.out,
                         force=args.force, progress=bar.update)
