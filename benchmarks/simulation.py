@@ -3,8 +3,8 @@
 Targets (issue 7): the pipeline (physics, error model, sampling, writing the dataset files) at
 >= 70 % of the speed of raw ``mujoco.rollout.rollout`` stepping of the same model for the same
 duration on a stand scenario, >= 50 % on a flight scenario with its controller; a Monte Carlo of
-16 runs >= 1.7x faster with 2 processes than with 1 (the wall time of the whole command, with
-``--jobs 1`` and ``--jobs 2``, ``generate --runs`` where it exists, else ``score --runs``).
+16 runs >= 1.7x faster with 2 processes than with 1 (the wall time of the whole command
+``generate --runs``, with ``--jobs 1`` and ``--jobs 2``).
 
 The ceiling is exact: the model the pipeline builds (:class:`imusim.simulate.Simulation`), from
 the same initial state, for the same number of steps, in one ``rollout`` call. Stand: the servo
@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.child import cli_command, run_child
-from benchmarks.core import (NotAvailable, Target, benchmark, interleaved_median_times,
-                             load_average_1min, make_row, require_module)
+from benchmarks.core import (Target, benchmark, interleaved_median_times, load_average_1min,
+                             make_row, require_module)
 
 AREA = "simulation"
 STAND_SCENARIO = "pitch55"
@@ -35,7 +35,7 @@ MC_RUNS = 16
 def _profile_name() -> str:
     """'razor' (the full error model) where it exists, else 'ideal'."""
     prof = require_module("imusim.profile")
-    names = prof.available_profiles() if hasattr(prof, "available_profiles") else []
+    names = prof.available_profiles()
     return "razor" if "razor" in names else "ideal"
 
 
@@ -113,60 +113,32 @@ def bench_flight(quick: bool):
                                  3 if quick else 5, 0.50)]
 
 
-def _command_options(name: str) -> set[str]:
-    """Option strings of sub-command ``name`` of the project's command line (empty if none)."""
-    cli = require_module("imusim.cli")
-    parser = cli.build_parser()
-    for action in parser._actions:  # argparse keeps sub-parsers here
-        choices = getattr(action, "choices", None)
-        if isinstance(choices, dict) and name in choices:
-            return {o for a in choices[name]._actions for o in a.option_strings}
-    return set()
-
-
-def _monte_carlo_argv(command: str, workdir: Path, profile: str, duration: float, jobs: int):
-    out = workdir / f"jobs{jobs}"
-    if command == "generate":
-        return cli_command("generate", STAND_SCENARIO, "--profile", profile, "--duration",
-                           f"{duration:g}", "--runs", str(MC_RUNS), "--jobs", str(jobs),
-                           "--out", str(out), "--force")
-    return cli_command("score", str(workdir / "base" / f"{STAND_SCENARIO}.txt"), "--estimator",
-                       "kalman", "--runs", str(MC_RUNS), "--jobs", str(jobs), "--json")
+def _monte_carlo_argv(workdir: Path, profile: str, duration: float, jobs: int):
+    return cli_command("generate", STAND_SCENARIO, "--profile", profile, "--duration",
+                       f"{duration:g}", "--runs", str(MC_RUNS), "--jobs", str(jobs),
+                       "--out", str(workdir / f"jobs{jobs}"), "--force")
 
 
 @benchmark(AREA, "Monte Carlo 16 runs, 2 processes vs 1")
 def bench_monte_carlo(quick: bool):
-    """Wall time of one Monte Carlo command with --jobs 1 and --jobs 2: ``generate --runs`` where
-    it exists, else ``score --runs`` (which generates every run again, then scores it)."""
-    command = next((c for c in ("generate", "score")
-                    if {"--runs", "--jobs"} <= _command_options(c)), None)
-    if command is None:
-        raise NotAvailable("no command has --runs/--jobs yet")
+    """Wall time of one Monte Carlo command, ``generate --runs``, with --jobs 1 and --jobs 2."""
+    command = "generate"
     # The command's start-up and process pool cost a few seconds whatever the work, so the runs
     # must be long for the ratio to mean anything; the 5-minute budget then allows one
     # measurement of each (a --quick run only shows that it works).
     duration = 10.0 if quick else 180.0
-    repeats = 1
     profile = _profile_name()
-    times = {1: [], 2: []}
+    times = {}
     loads = [load_average_1min()]
     with tempfile.TemporaryDirectory(prefix="imu-bench-mc-") as d:
-        work = Path(d)
-        if command == "score":
-            base = run_child(cli_command("generate", STAND_SCENARIO, "--profile", profile,
-                                         "--duration", f"{duration:g}", "--out",
-                                         str(work / "base"), "--force"))
-            if base.returncode != 0:
-                raise RuntimeError(f"generate exited {base.returncode}: {base.stderr}")
-        for rep in range(repeats):
-            for jobs in ((1, 2) if rep % 2 == 0 else (2, 1)):  # 1, 2, 2, 1: drift cancels
-                res = run_child(_monte_carlo_argv(command, work, profile, duration, jobs))
-                if res.returncode != 0:
-                    raise RuntimeError(f"{command} --jobs {jobs} exited {res.returncode}: "
-                                       f"{res.stderr}")
-                times[jobs].append(res.wall_s)
-                loads.append(load_average_1min())
-    t1, t2 = float(np.median(times[1])), float(np.median(times[2]))
+        for jobs in (1, 2):
+            res = run_child(_monte_carlo_argv(Path(d), profile, duration, jobs))
+            if res.returncode != 0:
+                raise RuntimeError(f"{command} --jobs {jobs} exited {res.returncode}: "
+                                   f"{res.stderr}")
+            times[jobs] = [res.wall_s]
+            loads.append(load_average_1min())
+    t1, t2 = float(times[1][0]), float(times[2][0])
     speed_up = t1 / t2
     return [make_row(
         AREA, f"Monte Carlo {MC_RUNS} runs: 2 processes vs 1", value=t2, unit="s",
@@ -180,8 +152,7 @@ def bench_monte_carlo(quick: bool):
                        "busy this command's processes share one session's part of the cores, "
                        "however many there are" if _autogroup_on() else "")),
         note=(f"imu-testbench {command} ({STAND_SCENARIO}, {duration:g} s, profile {profile}) "
-              f"--runs {MC_RUNS}, wall time of the whole command, "
-              + (f"median of {repeats}" if repeats > 1 else "one measurement each")),
+              f"--runs {MC_RUNS}, wall time of the whole command, one measurement each"),
         details={"command": command, "jobs1_s": times[1], "jobs2_s": times[2],
                  "load_average_1min": loads})]
 

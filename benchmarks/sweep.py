@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmarks.core import NotAvailable, Target, benchmark, make_row, median_time, require_module
+from benchmarks.core import Target, benchmark, make_row, median_time, require_module
 from benchmarks.synthetic import imu_arrays
 
 AREA = "sweep"
@@ -28,8 +28,6 @@ def variance_grid(n_side: int) -> tuple[np.ndarray, np.ndarray]:
 @benchmark(AREA, "1-D Kalman variance sweep")
 def bench_sweep(quick: bool):
     k1 = require_module("estimators.kalman1d")
-    if not hasattr(k1, "kalman1d_grid"):
-        raise NotAvailable("estimators.kalman1d.kalman1d_grid not found")
     from estimators.tilt import tilt_from_acc
 
     d = imu_arrays(N_SAMPLES)
@@ -86,8 +84,6 @@ def bench_sweep_metrics(quick: bool):
     RMSE/max/mean against the truth and the innovation likelihood, timed on fewer pairs and
     projected to 10 000 (information: the target is on the kernel above)."""
     sw = require_module("imusim.sweep")
-    if not hasattr(sw, "kalman_grid_metrics"):
-        raise NotAvailable("imusim.sweep.kalman_grid_metrics not found")
     d = imu_arrays(N_SAMPLES)
     truth = np.column_stack([np.zeros(len(d)), d.pitch_rad, d.roll_rad])
     gv, av = variance_grid(10 if quick else 24)

@@ -139,9 +139,15 @@ def score_trial(spec, stream: ImuStream, truth: GroundTruth, params: dict | None
     """Run the estimator ``spec`` (an :class:`~estimators.registry.EstimatorSpec`) on a trial and
     score its quaternion with BROAD's definitions over the movement samples."""
     est = spec.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, **(params or {}))
+    return score_estimate(est, stream, truth)
+
+
+def score_estimate(est, stream: ImuStream, truth: GroundTruth) -> TrialResult:
+    """Score an estimate already made on a trial (:func:`score_trial` without the run)."""
     q = est.quaternion()
-    r = broad_rmse_deg(q, truth.q_world_sensor, truth.valid)
-    inc = np.degrees(quat_errors_rad(q, truth.q_world_sensor)["inclination"])
+    errs = quat_errors_rad(q, truth.q_world_sensor)
+    r = broad_rmse_deg(q, truth.q_world_sensor, truth.valid, errs=errs)
+    inc = np.degrees(errs["inclination"])
     valid = np.ones(len(truth), bool) if truth.valid is None else truth.valid
     return TrialResult(truth.meta.get("trial", stream.source), r["total_rmse_deg"],
                        r["heading_rmse_deg"], r["inclination_rmse_deg"], r["n_samples"],

@@ -21,9 +21,9 @@ written as the shortest decimal that reads back to the same double.
 The ground truth has EuRoC's 17 columns: timestamp; ``p_RS_R`` (position of S in the world R,
 ENU) [m]; ``q_RS`` [w x y z] (S to R, the dataset's sensor-to-world quaternion); ``v_RS_R`` [m/s];
 ``b_w_RS_S`` [rad/s] and ``b_a_RS_S`` [m/s^2], the biases the error model added (turn-on + random
-walk + instability: measured = true + bias, the EuRoC convention). Position and velocity are
-written as ``nan`` when the truth file does not hold them (the current ``NAME.truth.csv`` has
-attitude but no position): unknown, never zero. The truth rows are every row of the truth file,
+walk + instability: measured = true + bias, the EuRoC convention). Position and velocity come
+from the truth file's ``pos_*_m`` and ``vel_*_m_s`` columns; a truth file without them (written
+by an older version) gives ``nan``: unknown, never zero. The truth rows are every row of the truth file,
 including those of Razor lines lost to the profile's line faults.
 
 Clocks (``clock``): ``host`` (default) uses the Razor file's host timestamps (with the profile's

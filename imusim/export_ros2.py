@@ -15,7 +15,7 @@ by default or mcap) holds two topics, one message per sample, each recorded at i
       -1`` (REP 145's "no estimate").
 ``/ground_truth`` -- ``geometry_msgs/msg/PoseStamped``, ``header.frame_id = "world"`` (ENU): the
     pose of the IMU frame S. ``orientation`` is the truth quaternion (sensor to world);
-    ``position`` is NaN while the truth file has no position (unknown, never zero).
+    ``position`` is the truth file's position, NaN when it has none (unknown, never zero).
 
 Timestamps follow the same ``clock`` choice as the EuRoC export (:mod:`imusim.export_euroc`).
 """

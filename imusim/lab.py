@@ -27,7 +27,8 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -46,18 +47,26 @@ LOWPASS_CUTOFFS_HZ = (10.0, 3.0)
 
 @dataclass
 class Run:
-    """One recording: ``kind`` 'real' or 'twin'; ``truth`` None for a real one."""
+    """One recording: ``kind`` 'real' or 'twin'; ``truth`` None for a real one.
+
+    ``t`` and ``truth_ypr_deg`` are computed once (the stream and truth are not changed after the
+    Run is made); ``memo`` keeps the estimator runs the figures share (:func:`_run`,
+    :func:`lab_kalman_outputs`).
+    """
 
     key: str
     kind: str
     stream: object
     truth: object | None = None
+    memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
-    @property
+    @cached_property
     def t(self) -> np.ndarray:
         return self.stream.t_s - self.stream.t_s[0]
 
+    @cached_property
     def truth_ypr_deg(self) -> np.ndarray | None:
+        """True yaw, pitch, roll [deg] on the stream's times (None for a real recording)."""
         if self.truth is None:
             return None
         from imusim.scoring import truth_on_times
@@ -65,6 +74,20 @@ class Run:
 
         q, _ = truth_on_times(self.truth, self.stream.t_s)
         return np.degrees(euler_zxy_from_quat(q))
+
+
+def _frozen(v):
+    """A hashable stand-in for a parameter value (lists become tuples; the type is kept, so
+    1, 1.0 and True stay different keys)."""
+    if isinstance(v, (list, tuple)):
+        return (type(v).__name__, tuple(_frozen(x) for x in v))
+    if isinstance(v, np.ndarray):
+        return ("ndarray", v.dtype.str, v.shape, v.tobytes())
+    return (type(v).__name__, v)
+
+
+def _memo_key(name: str, params: dict) -> tuple:
+    return (name, tuple(sorted((k, _frozen(v)) for k, v in params.items())))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -188,10 +211,14 @@ def make_twins(profile_name: str, seed: int, out_dir, *, force: bool = False,
 # ---------------------------------------------------------------------------------------------
 
 def _run(name: str, run: Run, **params):
-    import estimators
+    """Estimator ``name`` on the run's stream, computed once per (name, params) and Run."""
+    key = ("run",) + _memo_key(name, params)
+    if key not in run.memo:
+        import estimators
 
-    s = run.stream
-    return estimators.get(name).run(s.t_s, s.acc_m_s2, s.gyro_rad_s, **params)
+        s = run.stream
+        run.memo[key] = estimators.get(name).run(s.t_s, s.acc_m_s2, s.gyro_rad_s, **params)
+    return run.memo[key]
 
 
 def _window_mean(t, x, window) -> float:
@@ -200,7 +227,7 @@ def _window_mean(t, x, window) -> float:
 
 
 def _truth_axis(run: Run, j: int):
-    ypr = run.truth_ypr_deg()
+    ypr = run.truth_ypr_deg
     return None if ypr is None else ypr[:, j]
 
 
@@ -258,7 +285,7 @@ def fig_lowpass(run: Run) -> dict:
                    "group_delay_ms": 1e3 * est.info["delay_s"], "lag_ms": 1e3 * lag,
                    "lag_reference": "truth" if truth is not None else "unfiltered accelerometer"}
             if truth is not None:
-                row["rmse_vs_truth_deg"] = float(np.sqrt(np.mean((y - truth) ** 2)))
+                row["rmse_vs_truth_deg"] = _rms(y - truth)
             rows.append(row)
     return {"series": series, "metrics": {"filters": rows}}
 
@@ -309,7 +336,19 @@ def fig_drift(run: Run, remove_bias: bool) -> dict:
 
 def lab_kalman_outputs(run: Run, *, bias_rad_s=None, settings=None) -> dict:
     """The lab's code (``kalman_lab``, start -pi/4) at each setting, the gyro bias left in (the
-    template's ``bias_gyro_x = 0.0``) unless ``bias_rad_s`` is given."""
+    template's ``bias_gyro_x = 0.0``) unless ``bias_rad_s`` is given.
+
+    Computed once per (bias, settings) and Run (figure 8 and the question share it); each call
+    returns a new dict of the same arrays.
+    """
+    key = ("lab_kalman",) + _memo_key("kalman_lab", {"bias_rad_s": bias_rad_s,
+                                                     "settings": settings})
+    if key not in run.memo:
+        run.memo[key] = _lab_kalman_outputs(run, bias_rad_s, settings)
+    return dict(run.memo[key])
+
+
+def _lab_kalman_outputs(run: Run, bias_rad_s, settings) -> dict:
     from imusim.sweep import LAB_SETTINGS
 
     s = run.stream
@@ -339,7 +378,7 @@ def fig_kalman(run: Run) -> dict:
         row = {"gyro_var": q, "acc_var": r, "K": float(ss["K"]), "tau_s": float(ss["tau_s"]),
                "plateau_deg": _window_mean(run.t, y, PITCH_PLATEAU_S)}
         if truth is not None:
-            row["rmse_vs_truth_deg"] = float(np.sqrt(np.mean((y - truth) ** 2)))
+            row["rmse_vs_truth_deg"] = _rms(y - truth)
         rows.append(row)
     series = {"t": run.t, "acc_deg": acc, "gyro_deg": gyro, "truth_deg": truth,
               "kalman": {f"{q:g},{r:g}": y for (q, r), y in outs.items()}}
@@ -446,6 +485,8 @@ def kalman_question(pitch_run: Run, static_run: Run | None) -> dict:
 
 
 def _rms(x) -> float:
+    """sqrt(mean(x^2)); NaN if any element is (unlike :func:`imusim.scoring.rms`, which skips
+    non-finite elements)."""
     return float(np.sqrt(np.mean(np.asarray(x) ** 2)))
 
 

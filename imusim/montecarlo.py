@@ -42,26 +42,65 @@ class Twin:
         return {"scenario": self.scenario, "profile": self.profile, "duration_s": self.duration_s}
 
 
-def twin_of_dataset(path, profile: str | None = None) -> Twin:
-    """The :class:`Twin` that generated the dataset ``path`` (``NAME.txt``), from ``NAME.json``.
+@dataclass(frozen=True)
+class DatasetMeta:
+    """A dataset's metadata file ``NAME.json`` as read once by :func:`read_dataset_meta`.
 
-    ``profile`` overrides the profile recorded there (needed when it was a file not shipped).
+    ``found``: the file exists; ``doc``: its parsed JSON (None when not found or not parsed);
+    ``error``: the ``ValueError`` parsing it raised, for each reader to report its own way.
     """
+
+    path: Path
+    found: bool
+    doc: object = None
+    error: ValueError | None = None
+
+    def get(self, key: str, default=None):
+        """``doc.get(key, default)``; ``default`` when there is no readable JSON object."""
+        if not self.found or self.error is not None or not isinstance(self.doc, dict):
+            return default
+        return self.doc.get(key, default)
+
+
+def read_dataset_meta(path) -> DatasetMeta:
+    """Read ``NAME.json`` beside the dataset ``path`` (``NAME.txt``) once, for
+    :func:`twin_of_dataset`, :func:`_base_seed` and the sweep's profile. An ``OSError`` reading
+    an existing file propagates."""
     p = Path(path)
     meta_path = p.with_name(p.stem + ".json")
     if not meta_path.is_file():
+        return DatasetMeta(meta_path, False)
+    try:
+        return DatasetMeta(meta_path, True, json.loads(meta_path.read_text()))
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
+        return DatasetMeta(meta_path, True, error=exc)
+
+
+def twin_of_dataset(path, profile: str | None = None, meta: DatasetMeta | None = None) -> Twin:
+    """The :class:`Twin` that generated the dataset ``path`` (``NAME.txt``), from ``NAME.json``.
+
+    ``profile`` overrides the profile recorded there (needed when it was a file not shipped);
+    ``meta``: the metadata if already read (:func:`read_dataset_meta`).
+    """
+    p = Path(path)
+    if meta is None:
+        meta = read_dataset_meta(p)
+    meta_path = meta.path
+    if not meta.found:
         raise UserError(f"--runs needs the dataset's metadata {meta_path.name} beside it (written "
                         "by 'imu-testbench generate'); real recordings cannot be run again",
                         path=p)
     try:
-        meta = json.loads(meta_path.read_text())
-        sc = meta["scenario"]
+        if meta.error is not None:
+            raise meta.error
+        doc = meta.doc
+        sc = doc["scenario"]
         name = sc["name"] if isinstance(sc, dict) else str(sc)
         duration = float(sc["duration_s"]) if isinstance(sc, dict) and "duration_s" in sc else None
         prof = profile
         if prof is None:
-            recorded = meta.get("profile_path")
-            prof = recorded if recorded and Path(recorded).is_file() else meta["profile"]
+            recorded = doc.get("profile_path")
+            prof = recorded if recorded and Path(recorded).is_file() else doc["profile"]
     except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
         raise UserError(f"not a dataset metadata file ({type(exc).__name__}: {exc})",
                         path=meta_path) from None
@@ -216,15 +255,15 @@ def _check_runs(runs: int) -> None:
         raise UsageError(f"--runs must be >= 1, got {runs}")
 
 
-def _base_seed(twin_path, base_seed):
+def _base_seed(meta: DatasetMeta, base_seed):
+    """``--seed``, else the seed recorded in the dataset's metadata (0 if none is readable)."""
     if base_seed is not None:
         if base_seed < 0:
             raise UserError(f"--seed must be >= 0, got {base_seed}")
         return int(base_seed)
-    meta = Path(twin_path).with_name(Path(twin_path).stem + ".json")
     try:
-        return int(json.loads(meta.read_text()).get("seed", 0))
-    except (OSError, ValueError, AttributeError):
+        return int(meta.get("seed", 0))
+    except ValueError:
         return 0
 
 
@@ -251,8 +290,9 @@ def score_runs(path, estimator: str, params: dict, *, runs: int, base_seed=None,
     from imusim.executors import seeds_for_runs
 
     _check_runs(runs)
-    twin = twin_of_dataset(path, profile)
-    base = _base_seed(path, base_seed)
+    meta = read_dataset_meta(path)
+    twin = twin_of_dataset(path, profile, meta)
+    base = _base_seed(meta, base_seed)
     seeds = seeds_for_runs(base, runs)
     items = [(twin, s, estimator, params, window, settle_s, heading_free) for s in seeds]
     with _executor(executor_args) as ex:

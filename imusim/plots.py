@@ -13,7 +13,6 @@ import math
 import numpy as np
 
 DPI = 110
-COLORS = {"real": "C0", "truth": "k", "acc": "C0", "gyro": "C2", "kalman": "C3"}
 
 
 def _plt():
@@ -56,19 +55,18 @@ def finish_axes(ax, *, xlabel: str, ylabel: str, title: str | None = None, legen
         ax.legend(loc=legend_loc, fontsize=fontsize)
 
 
-def _edges_log(v: np.ndarray) -> np.ndarray:
-    lv = np.log10(v)
-    if len(v) == 1:
-        return 10.0 ** np.array([lv[0] - 0.5, lv[0] + 0.5])
-    mid = 0.5 * (lv[1:] + lv[:-1])
-    return 10.0 ** np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]])
-
-
 def _edges_lin(v: np.ndarray) -> np.ndarray:
+    """Cell edges around the grid values ``v``: midpoints, the ends mirrored (a single value
+    gets +-0.5)."""
     if len(v) == 1:
         return np.array([v[0] - 0.5, v[0] + 0.5])
     mid = 0.5 * (v[1:] + v[:-1])
     return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def _edges_log(v: np.ndarray) -> np.ndarray:
+    """:func:`_edges_lin` in log10 space (a single value gets a decade around it)."""
+    return 10.0 ** _edges_lin(np.log10(v))
 
 
 def variance_heatmap(ax, fig, x_values, y_values, z, *, x_label: str, y_label: str,

@@ -156,6 +156,36 @@ def truth_on_times(truth: GroundTruth, t_s: np.ndarray) -> tuple[np.ndarray, np.
     return q_out, v_out
 
 
+def truth_for_scoring(truth: GroundTruth, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The truth prepared for scoring on the times ``t_s``: what :func:`score` and the sweeps
+    (:func:`imusim.sweep.sweep_stream`) share.
+
+    Returns
+    -------
+    q_true : (M, 4) float64
+        :func:`truth_on_times`' attitude, NaN rows where unknown.
+    usable : (M,) bool
+        Valid and finite truth rows.
+    ypr_true : (M, 3) float64
+        True yaw, pitch, roll [rad] (intrinsic Z-X-Y), NaN where the truth is not finite.
+    """
+    q_true, valid = truth_on_times(truth, t_s)
+    finite = np.all(np.isfinite(q_true), axis=1)
+    ypr_true = np.full((len(q_true), 3), np.nan)
+    ypr_true[finite] = euler_zxy_from_quat(q_true[finite])
+    return q_true, valid & finite, ypr_true
+
+
+def scoring_mask(t_s: np.ndarray, usable: np.ndarray, *, window_s=None, settle_s: float = 0.0):
+    """The samples scored: ``usable``, at least ``settle_s`` after the first sample and inside
+    ``window_s = (a, b)`` [s from the first sample] (None: everywhere)."""
+    t_rel = t_s - t_s[0] if len(t_s) else t_s
+    m = np.asarray(usable, bool) & (t_rel >= settle_s)
+    if window_s is not None:
+        m &= (t_rel >= window_s[0]) & (t_rel <= window_s[1])
+    return m
+
+
 # ---------------------------------------------------------------------------------------------
 # Lag and drift
 # ---------------------------------------------------------------------------------------------
@@ -341,36 +371,22 @@ def score(estimate: AttitudeEstimate, truth: GroundTruth, *, window_s: tuple[flo
     -------
     Score
     """
-    if settle_s < 0 or not math.isfinite(settle_s):
-        raise ValueError(f"settle_s must be finite and >= 0, got {settle_s}")
-    if window_s is not None:
-        a, b = (float(window_s[0]), float(window_s[1]))
-        if not (math.isfinite(a) and math.isfinite(b) and a < b):
-            raise ValueError(f"window_s must be (a, b) with a < b, got {window_s}")
+    window = check_scoring_args(window_s, settle_s)
     t = np.asarray(estimate.t_s, dtype=np.float64)
     n = len(t)
-    q_true, valid = truth_on_times(truth, t)
-    finite_true = np.all(np.isfinite(q_true), axis=1)
-    t_rel = t - t[0] if n else t
-    mask = valid & finite_true & (t_rel >= settle_s)
-    if window_s is not None:
-        mask &= (t_rel >= a) & (t_rel <= b)
+    q_true, usable, ypr_true = truth_for_scoring(truth, t)
+    mask = scoring_mask(t, usable, window_s=window, settle_s=settle_s)
 
-    angles = estimated_angles(estimate)
-    if heading_free:
-        angles = tuple(x for x in angles if x != "yaw")
+    angles = _scored_angles(estimate, heading_free)
     ypr_est = estimate.ypr()
-    ypr_true = np.full((n, 3), np.nan)
-    ypr_true[finite_true] = euler_zxy_from_quat(q_true[finite_true])
 
     rmse, mx, mean, std, drift, lag = ({a_: None for a_ in ANGLES} for _ in range(6))
     for j, name in enumerate(ANGLES):
         if name not in angles:
             continue
-        d = wrap_rad(ypr_est[mask, j] - ypr_true[mask, j])
-        d_deg = np.degrees(d[np.isfinite(d)])
+        d, d_deg = _angle_errors(ypr_est, ypr_true, mask, j)
         if len(d_deg):
-            rmse[name] = _none_if_nan(np.sqrt(np.mean(d_deg ** 2)))
+            rmse[name] = _rmse_deg(d_deg)
             mx[name] = float(np.max(np.abs(d_deg)))
             mean[name] = float(np.mean(d_deg))
             std[name] = float(np.std(d_deg))
@@ -393,17 +409,69 @@ def score(estimate: AttitudeEstimate, truth: GroundTruth, *, window_s: tuple[flo
     inc = head = tot = None
     if has_tilt and n:
         errs = quat_errors_rad(estimate.quaternion(), q_true)
-        inc = _none_if_nan(np.degrees(rms(errs["inclination"][mask])))
+        inc = _quat_rmse_deg(errs, "inclination", mask)
         if has_all:
-            head = _none_if_nan(np.degrees(rms(errs["heading"][mask])))
-            tot = _none_if_nan(np.degrees(rms(errs["total"][mask])))
+            head = _quat_rmse_deg(errs, "heading", mask)
+            tot = _quat_rmse_deg(errs, "total", mask)
     return Score(
         n_samples=int(mask.sum()), rmse_deg=rmse, max_abs_deg=mx, mean_deg=mean, std_deg=std,
         inclination_rmse_deg=inc, heading_rmse_deg=head, total_rmse_deg=tot,
         lag_ms=None if lag_angle is None else lag[lag_angle], lag_angle=lag_angle,
         lag_ms_by_angle=lag, drift_deg_s=drift,
-        window_s=None if window_s is None else [a, b], settle_s=float(settle_s),
+        window_s=None if window is None else list(window), settle_s=float(settle_s),
     )
+
+
+def check_scoring_args(window_s, settle_s: float):
+    """:func:`score`'s checks of ``settle_s`` and ``window_s``; the window as floats (or None)."""
+    if settle_s < 0 or not math.isfinite(settle_s):
+        raise ValueError(f"settle_s must be finite and >= 0, got {settle_s}")
+    if window_s is None:
+        return None
+    a, b = (float(window_s[0]), float(window_s[1]))
+    if not (math.isfinite(a) and math.isfinite(b) and a < b):
+        raise ValueError(f"window_s must be (a, b) with a < b, got {window_s}")
+    return a, b
+
+
+def _scored_angles(estimate: AttitudeEstimate, heading_free: bool) -> tuple[str, ...]:
+    angles = estimated_angles(estimate)
+    return tuple(x for x in angles if x != "yaw") if heading_free else angles
+
+
+def _angle_errors(ypr_est, ypr_true, mask, j: int):
+    """Wrapped error of Euler angle ``j`` over the masked samples: (d [rad], its finite part
+    [deg])."""
+    d = wrap_rad(ypr_est[mask, j] - ypr_true[mask, j])
+    return d, np.degrees(d[np.isfinite(d)])
+
+
+def _rmse_deg(d_deg) -> float | None:
+    return _none_if_nan(np.sqrt(np.mean(d_deg ** 2)))
+
+
+def _quat_rmse_deg(errs: dict, kind: str, mask) -> float | None:
+    return _none_if_nan(np.degrees(rms(errs[kind][mask])))
+
+
+def heading_free_rmse_deg(estimate: AttitudeEstimate, q_true, ypr_true, mask) -> dict:
+    """Only the tilt RMSEs [deg] of :func:`score` with ``heading_free=True`` (``rmse_deg`` of
+    pitch and roll, ``inclination_rmse_deg``; None where :func:`score` gives None), for a truth
+    already prepared on ``estimate.t_s`` (:func:`truth_for_scoring`, :func:`scoring_mask`).
+    Same expressions as :func:`score`: equal numbers, without the lag, drift and other statistics.
+    """
+    angles = _scored_angles(estimate, True)
+    ypr_est = estimate.ypr()
+    out = {"pitch": None, "roll": None, "inclination": None}
+    for j, name in enumerate(ANGLES):
+        if name in angles and name in out:
+            _, d_deg = _angle_errors(ypr_est, ypr_true, mask, j)
+            if len(d_deg):
+                out[name] = _rmse_deg(d_deg)
+    if "pitch" in angles and "roll" in angles and len(estimate.t_s):
+        out["inclination"] = _quat_rmse_deg(quat_errors_rad(estimate.quaternion(), q_true),
+                                            "inclination", mask)
+    return out
 
 
 def _unwrap_nan(x: np.ndarray) -> np.ndarray:
@@ -415,20 +483,23 @@ def _unwrap_nan(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def broad_rmse_deg(q_est: np.ndarray, q_true: np.ndarray, valid: np.ndarray | None = None) -> dict:
+def broad_rmse_deg(q_est: np.ndarray, q_true: np.ndarray, valid: np.ndarray | None = None, *,
+                   errs: dict | None = None) -> dict:
     """BROAD's three RMSE [deg] over the valid samples (NaN truth rows skipped).
 
     Parameters
     ----------
     q_est, q_true : (N, 4) float    [w x y z] sensor-to-earth
     valid : (N,) bool or None       samples to score (the movement mask); None: all
+    errs : dict or None             ``quat_errors_rad(q_est, q_true)`` if already computed
 
     Returns
     -------
     dict ``total_rmse_deg``, ``heading_rmse_deg``, ``inclination_rmse_deg`` (float or None) and
     ``n_samples`` (int).
     """
-    errs = quat_errors_rad(q_est, q_true)
+    if errs is None:
+        errs = quat_errors_rad(q_est, q_true)
     m = np.all(np.isfinite(np.asarray(q_true, dtype=np.float64)), axis=1)
     if valid is not None:
         valid = np.asarray(valid, bool)

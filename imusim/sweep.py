@@ -65,6 +65,7 @@ import numba as nb
 import numpy as np
 
 from imusim.errors import UserError
+from imusim.scoring import scoring_mask  # the samples a sweep scores: those score() scores
 
 SCALES = ("log", "lin")
 VARIANCE_ESTIMATORS = ("kalman", "kalman_lab")
@@ -303,23 +304,6 @@ def _innovation_nll_axes(dt_s, u_dt, z, x0, gyro_var, acc_var, P0, mask):
     return out
 
 
-def _innovation_nll(dt_s, u_dt, z, gyro_var, acc_var, x0, P0, mask):
-    """Mean innovation negative log-likelihood per pair, one axis (:func:`_innovation_nll_axes`)."""
-    return _innovation_nll_axes(np.asarray(dt_s, dtype=np.float64),
-                                np.ascontiguousarray(u_dt, dtype=np.float64)[None],
-                                np.ascontiguousarray(z, dtype=np.float64)[None],
-                                np.array([float(x0)]), gyro_var, acc_var, P0, mask)[0]
-
-
-def scoring_mask(t_s: np.ndarray, valid: np.ndarray, *, window_s=None, settle_s: float = 0.0):
-    """The samples a sweep scores: valid, after ``settle_s``, inside ``window_s`` (as scoring)."""
-    t_rel = t_s - t_s[0]
-    m = np.asarray(valid, bool) & (t_rel >= settle_s)
-    if window_s is not None:
-        m &= (t_rel >= window_s[0]) & (t_rel <= window_s[1])
-    return m
-
-
 def kalman_grid_metrics(t_s, acc_m_s2, gyro_rad_s, gyro_vars, acc_vars, *, truth_ypr_rad=None,
                         mask=None, x0=None, P0=None, chunk: int = 256,
                         progress: Callable[[int], None] | None = None) -> dict:
@@ -388,21 +372,33 @@ def kalman_grid_metrics(t_s, acc_m_s2, gyro_rad_s, gyro_vars, acc_vars, *, truth
 
 def generic_grid_metrics(spec, stream, truth, points: list[dict], fixed: dict, *, window_s=None,
                          settle_s: float = 0.0, progress=None) -> dict:
-    """:data:`GENERIC_METRICS` for any estimator, one run per point (a loop, not vectorised)."""
+    """:data:`GENERIC_METRICS` for any estimator, one run per point (a loop, not vectorised).
+
+    The numbers of :func:`imusim.scoring.score` (``heading_free=True``), with the truth brought
+    onto the estimates' times once (again only if an estimate comes on other times) and only the
+    RMSEs computed.
+    """
     from imusim import scoring
 
+    prepared = None  # (times, q_true, ypr_true, mask) of the last estimate's times
     out = {k: np.full(len(points), np.nan) for k in GENERIC_METRICS}
     for i, pt in enumerate(points):
         try:
             est = spec.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, **fixed, **pt)
         except ValueError as exc:
             raise UserError(f"estimator '{spec.name}' at {pt}: {exc}") from None
-        sc = scoring.score(est, truth, window_s=window_s, settle_s=settle_s, heading_free=True)
-        p, r = sc.rmse_deg["pitch"], sc.rmse_deg["roll"]
+        window = scoring.check_scoring_args(window_s, settle_s)  # as score(): ValueError
+        t_est = np.asarray(est.t_s, dtype=np.float64)
+        if prepared is None or not np.array_equal(t_est, prepared[0]):
+            q_true, usable, ypr_true = scoring.truth_for_scoring(truth, t_est)
+            prepared = (t_est, q_true, ypr_true,
+                        scoring.scoring_mask(t_est, usable, window_s=window, settle_s=settle_s))
+        _, q_true, ypr_true, mask = prepared
+        sc = scoring.heading_free_rmse_deg(est, q_true, ypr_true, mask)
+        p, r = sc["pitch"], sc["roll"]
         out["pitch_rmse"][i] = np.nan if p is None else p
         out["roll_rmse"][i] = np.nan if r is None else r
-        out["inclination_rmse"][i] = (np.nan if sc.inclination_rmse_deg is None
-                                      else sc.inclination_rmse_deg)
+        out["inclination_rmse"][i] = np.nan if sc["inclination"] is None else sc["inclination"]
         if progress is not None:
             progress(i + 1)
     out["tilt_rmse"] = np.sqrt(0.5 * (out["pitch_rmse"] ** 2 + out["roll_rmse"] ** 2))
@@ -488,31 +484,14 @@ def sweep_stream(spec, stream, truth, axes: list, *, metric: str, fixed: dict | 
 
     ``truth`` may be None for the ``*_nll`` metrics of the Kalman sweep.
     """
-    from imusim.scoring import truth_on_times
-    from imusim.types import euler_zxy_from_quat
-
     fixed = dict(fixed or {})
     shape = tuple(a.n for a in axes)
     grids = np.meshgrid(*[a.values() for a in axes], indexing="ij")
     t = stream.t_s
-    if truth is not None:
-        q_true, valid = truth_on_times(truth, t)
-        finite = np.all(np.isfinite(q_true), axis=1)
-        ypr = np.full((len(t), 3), np.nan)
-        ypr[finite] = euler_zxy_from_quat(q_true[finite])
-        valid = valid & finite
-    else:
-        ypr, valid = None, np.ones(len(t), bool)
-    mask = scoring_mask(t, valid, window_s=window_s, settle_s=settle_s)
-    if not mask.any():
-        raise UserError("no sample left to score (check --window and --settle)")
+    ypr, mask = _truth_and_mask(stream, truth, window_s=window_s, settle_s=settle_s)
     if is_variance_grid(spec.name, axes):
         by_name = {a.name: g.ravel() for a, g in zip(axes, grids)}
-        if spec.name == "kalman_lab":
-            x0 = float(fixed.get("est_angle0", spec.defaults()["est_angle0"]))
-            P0 = float(fixed.get("est_var0", spec.defaults()["est_var0"]))
-        else:
-            x0, P0 = fixed.get("x0"), fixed.get("P0")
+        x0, P0 = _kalman_start(spec, fixed)
         vals = kalman_grid_metrics(t, stream.acc_m_s2, stream.gyro_rad_s, by_name["gyro_var"],
                                    by_name["acc_var"], truth_ypr_rad=ypr, mask=mask, x0=x0, P0=P0,
                                    progress=progress)
@@ -523,21 +502,64 @@ def sweep_stream(spec, stream, truth, axes: list, *, metric: str, fixed: dict | 
                   for i in range(grids[0].size)]
         vals = generic_grid_metrics(spec, stream, truth, points, fixed, window_s=window_s,
                                     settle_s=settle_s, progress=progress)
-    if metric not in vals:
-        raise UserError(f"metric '{metric}' is not computed for '{spec.name}'; choose one of "
-                        f"{', '.join(sorted(vals))}")
+    _check_metric(metric, vals, spec)
     # metrics that need a truth are NaN everywhere without one: leave them out
     return {k: v.reshape(shape) for k, v in vals.items() if k == metric or np.any(np.isfinite(v))}
 
 
+def _truth_and_mask(stream, truth, *, window_s=None, settle_s: float = 0.0):
+    """(true yaw/pitch/roll [rad] on the stream's times or None without a truth, scored samples);
+    UserError when no sample is left."""
+    from imusim.scoring import truth_for_scoring
+
+    t = stream.t_s
+    if truth is not None:
+        _, valid, ypr = truth_for_scoring(truth, t)
+    else:
+        ypr, valid = None, np.ones(len(t), bool)
+    mask = scoring_mask(t, valid, window_s=window_s, settle_s=settle_s)
+    if not mask.any():
+        raise UserError("no sample left to score (check --window and --settle)")
+    return ypr, mask
+
+
+def _kalman_start(spec, fixed: dict):
+    """(x0, P0) of :func:`kalman_grid_metrics` for the estimator's fixed parameters."""
+    if spec.name == "kalman_lab":
+        return (float(fixed.get("est_angle0", spec.defaults()["est_angle0"])),
+                float(fixed.get("est_var0", spec.defaults()["est_var0"])))
+    return fixed.get("x0"), fixed.get("P0")
+
+
+def _check_metric(metric: str, vals: dict, spec) -> None:
+    if metric not in vals:
+        raise UserError(f"metric '{metric}' is not computed for '{spec.name}'; choose one of "
+                        f"{', '.join(sorted(vals))}")
+
+
 def lab_settings_metrics(result: SweepResult, stream, truth, spec, *, window_s=None,
                          settle_s: float = 0.0) -> list[dict]:
-    """The sweep's metrics at the lab's four settings (computed exactly, not read off the grid)."""
-    out = []
-    for qi, ri in LAB_SETTINGS:
-        ax = [GridAxis("gyro_var", qi, qi, 1, "lin"), GridAxis("acc_var", ri, ri, 1, "lin")]
-        vals = sweep_stream(spec, stream, truth, ax, metric=result.metric, fixed=result.fixed,
-                            window_s=window_s, settle_s=settle_s)
-        out.append({"gyro_var": float(qi), "acc_var": float(ri),
-                    **{k: float(v.ravel()[0]) for k, v in vals.items() if np.isfinite(v.ravel()[0])}})
-    return out
+    """The sweep's metrics at the lab's four settings (computed exactly, not read off the grid):
+    one :func:`kalman_grid_metrics` call for the four pairs (each pair's numbers are those of a
+    call with that pair alone)."""
+    if spec.name not in VARIANCE_ESTIMATORS:  # not a variance sweep: one grid point per setting
+        out = []
+        for qi, ri in LAB_SETTINGS:
+            ax = [GridAxis("gyro_var", qi, qi, 1, "lin"), GridAxis("acc_var", ri, ri, 1, "lin")]
+            vals = sweep_stream(spec, stream, truth, ax, metric=result.metric, fixed=result.fixed,
+                                window_s=window_s, settle_s=settle_s)
+            out.append({"gyro_var": float(qi), "acc_var": float(ri),
+                        **{k: float(v.ravel()[0]) for k, v in vals.items()
+                           if np.isfinite(v.ravel()[0])}})
+        return out
+    fixed = dict(result.fixed or {})
+    ypr, mask = _truth_and_mask(stream, truth, window_s=window_s, settle_s=settle_s)
+    x0, P0 = _kalman_start(spec, fixed)
+    q = np.array([qi for qi, _ in LAB_SETTINGS], dtype=np.float64)
+    r = np.array([ri for _, ri in LAB_SETTINGS], dtype=np.float64)
+    vals = kalman_grid_metrics(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, q, r,
+                               truth_ypr_rad=ypr, mask=mask, x0=x0, P0=P0)
+    _check_metric(result.metric, vals, spec)
+    return [{"gyro_var": float(qi), "acc_var": float(ri),
+             **{k: float(v[i]) for k, v in vals.items() if np.isfinite(v[i])}}
+            for i, (qi, ri) in enumerate(LAB_SETTINGS)]

@@ -53,14 +53,14 @@ def format_table(name: str, params: dict, results, means: dict) -> str:
 
 
 def plot_trial(result, estimator: str, path: Path) -> None:
-    """PNG of one trial's inclination error [deg] against time [s], movement phase shaded."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """PNG of one trial's inclination error [deg] against time [s], movement phase shaded
+    (written atomically; an existing file is replaced)."""
     import numpy as np
 
-    fig, ax = plt.subplots(figsize=(10, 4), dpi=110)
+    from imusim.dataset import write_bytes_atomic
+    from imusim.plots import figure, finish_axes, png_bytes
+
+    fig, ax = figure(width=10, height=4)
     t = result.t_s
     ax.plot(t, result.inclination_err_deg, lw=0.7, color="C0", label=f"{estimator}: inclination error")
     mv = result.valid.astype(float)
@@ -71,23 +71,19 @@ def plot_trial(result, estimator: str, path: Path) -> None:
     if result.inclination_rmse_deg is not None:
         ax.axhline(result.inclination_rmse_deg, color="C3", ls="--", lw=1,
                    label=f"RMSE over movement = {result.inclination_rmse_deg:.2f} deg")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("inclination error [deg]")
-    ax.set_title(f"BROAD {result.trial}: inclination error of {estimator}")
     ax.set_xlim(t[0], t[-1])
     ax.set_ylim(bottom=0)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
+    finish_axes(ax, xlabel="time [s]", ylabel="inclination error [deg]",
+                title=f"BROAD {result.trial}: inclination error of {estimator}",
+                legend_loc="upper right")
     fig.text(0.99, 0.01, "data: BROAD, Laidig et al. 2021, CC BY 4.0", ha="right", va="bottom",
              fontsize=6, color="0.4")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    write_bytes_atomic(path, png_bytes(fig), force=True)
 
 
 def run(args) -> int:
     from imusim import broad
-    from imusim.commands.estimate import get_spec
+    from imusim.commands.estimate import get_spec, run_estimator
     from imusim.paths import broad_data_dir
 
     spec = get_spec(args.estimator)
@@ -105,10 +101,7 @@ def run(args) -> int:
     results = []
     for f in files:
         stream, truth = broad.read_trial(f)
-        try:
-            res = broad.score_trial(spec, stream, truth, params)
-        except ValueError as exc:
-            raise UserError(f"estimator '{spec.name}': {exc}", path=f) from None
+        res = broad.score_estimate(run_estimator(spec, stream, params, path=f), stream, truth)
         results.append(res)
         if out_dir is not None:
             plot_trial(res, spec.name, out_dir / f"{res.trial}_inclination.png")

@@ -54,18 +54,6 @@ def add_arguments(p) -> None:
     add_executor_arguments(p)
 
 
-def _dataset_profile(path):
-    import json
-
-    meta = Path(path).with_name(Path(path).stem + ".json")
-    if meta.is_file():
-        try:
-            return json.loads(meta.read_text()).get("profile")
-        except (ValueError, AttributeError):
-            return None
-    return None
-
-
 def run(args) -> int:
     from tqdm import tqdm
 
@@ -73,7 +61,7 @@ def run(args) -> int:
     from imusim.commands.estimate import get_spec
     from imusim.commands.score import parse_window, truth_path_for
     from imusim.dataset import write_bytes_atomic
-    from imusim.montecarlo import dumps
+    from imusim.montecarlo import dumps, read_dataset_meta
 
     spec = get_spec(args.estimator)
     fixed = parse_params(args.param, spec)
@@ -103,15 +91,21 @@ def run(args) -> int:
         raise UserError(f"a sweep exists there ({', '.join(existing)}); use --force to overwrite",
                         path=out)
     npts = int(np.prod([a.n for a in axes]))
-    profile_name = args.profile or _dataset_profile(args.file)
+    meta = None  # the dataset's NAME.json, read (once) when first needed
+    profile_name = args.profile
+    if not profile_name:
+        meta = read_dataset_meta(args.file)
+        profile_name = meta.get("profile")
 
     if args.runs is not None:
         from imusim.executors import seeds_for_runs
         from imusim.montecarlo import _base_seed, _check_runs, sweep_runs, twin_of_dataset
 
         _check_runs(args.runs)
-        twin = twin_of_dataset(args.file, args.profile)
-        base = _base_seed(args.file, args.seed)
+        if meta is None:
+            meta = read_dataset_meta(args.file)
+        twin = twin_of_dataset(args.file, args.profile, meta)
+        base = _base_seed(meta, args.seed)
         seeds = seeds_for_runs(base, args.runs)
         with tqdm(total=args.runs, unit="run", desc="sweep runs", disable=None) as bar:
             mean, std = sweep_runs(twin, seeds, spec.name, axes, metric=args.metric, fixed=fixed,
