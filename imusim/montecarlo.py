@@ -263,7 +263,7 @@ def _base_seed(meta: DatasetMeta, base_seed):
         return int(base_seed)
     try:
         return int(meta.get("seed", 0))
-    except ValueError:
+    except (TypeError, ValueError):  # null or not a number
         return 0
 
 

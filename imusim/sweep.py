@@ -468,10 +468,6 @@ class SweepResult:
         return head + met
 
 
-def metric_choices(estimator: str) -> tuple[str, ...]:
-    return KALMAN_METRICS if estimator in VARIANCE_ESTIMATORS else GENERIC_METRICS
-
-
 def is_variance_grid(estimator: str, axes: list) -> bool:
     """True when the sweep can use the vectorised kernel: a Kalman filter over its variances."""
     names = sorted(a.name for a in axes)

@@ -364,3 +364,18 @@ def test_permission_denied_on_a_real_file(files, tmp_path):
         assert_user_error(r, "info", "secret.txt", "Permission denied")
     finally:
         p.chmod(0o600)
+
+
+def test_sweep_metric_follows_the_grid_path_and_settle_is_checked(tmp_path):
+    """A Kalman filter swept over one variance takes the generic path, whose metrics include the
+    inclination; a negative --settle is a usage error there as in 'score'."""
+    _needs("sweep")
+    assert cli("generate", "pitch55", "--duration", "3", "--out", tmp_path / "d").returncode == 0
+    base = ["sweep", tmp_path / "d" / "pitch55.txt", "-e", "kalman", "--grid",
+            "gyro_var=1e-6:1e-2:3:log"]
+    r = cli(*base, "--metric", "inclination_rmse", "--out", tmp_path / "sw_incl")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "sw_incl" / "sweep.csv").is_file()
+    r = cli(*base, "--settle", "-1", "--out", tmp_path / "sw_settle")
+    assert_no_traceback(r)
+    assert r.returncode == 2 and "--settle" in r.stderr

@@ -105,3 +105,12 @@ def test_physics_cache_tells_modified_scenarios_apart():
     _, b = mc._physics_chunks(heavy)
     np.testing.assert_allclose(a[0].acc_m_s2[:, 2], 9.81, atol=1e-6)
     np.testing.assert_allclose(b[0].acc_m_s2[:, 2], 9.5, atol=1e-6)
+
+
+def test_unreadable_recorded_seed_falls_back_to_zero(tmp_path):
+    """A metadata seed that is null or not a number is 'none readable': seed 0, not a crash."""
+    for value in (None, "abc", [1]):
+        meta = mc.DatasetMeta(tmp_path / "x.json", True, {"seed": value})
+        assert mc._base_seed(meta, None) == 0
+    assert mc._base_seed(mc.DatasetMeta(tmp_path / "x.json", True, {"seed": 9}), None) == 9
+    assert mc._base_seed(mc.DatasetMeta(tmp_path / "x.json", True, {"seed": 9}), 4) == 4

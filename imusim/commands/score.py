@@ -73,6 +73,12 @@ def truth_path_for(path, truth=None) -> Path:
     return cand
 
 
+def check_settle(settle_s: float) -> None:
+    """``--settle`` must be a finite number of seconds >= 0 (a usage error otherwise)."""
+    if not (settle_s >= 0 and math.isfinite(settle_s)):
+        raise UsageError(f"--settle must be >= 0 seconds, got {settle_s}")
+
+
 def score_stream(spec, params, stream, truth, *, window=None, settle_s=0.0,
                  heading_free=False, path=None) -> dict:
     """Run ``spec`` on ``stream`` and score it against ``truth``: the :class:`Score` as a dict."""
@@ -125,8 +131,7 @@ def run(args) -> int:
     spec = get_spec(args.estimator)
     params = parse_params(args.param, spec)
     window = parse_window(args.window)
-    if not (args.settle >= 0 and math.isfinite(args.settle)):
-        raise UsageError(f"--settle must be >= 0 seconds, got {args.settle}")
+    check_settle(args.settle)
     head = {"file": str(args.file), "estimator": spec.name, "params": {**spec.defaults(), **params}}
     if args.runs is not None:
         from imusim import montecarlo

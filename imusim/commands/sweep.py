@@ -59,7 +59,7 @@ def run(args) -> int:
 
     from imusim import sweep as sw
     from imusim.commands.estimate import get_spec
-    from imusim.commands.score import parse_window, truth_path_for
+    from imusim.commands.score import check_settle, parse_window, truth_path_for
     from imusim.dataset import write_bytes_atomic
     from imusim.montecarlo import dumps, read_dataset_meta
 
@@ -80,11 +80,12 @@ def run(args) -> int:
             raise UsageError(f"'{a.name}' is both swept (--grid) and fixed (-p)")
     if len({a.name for a in axes}) != len(axes):
         raise UsageError("the two --grid axes must be different parameters")
-    if args.metric not in sw.metric_choices(spec.name) or (
-            not sw.is_variance_grid(spec.name, axes) and args.metric not in sw.GENERIC_METRICS):
-        choices = sw.KALMAN_METRICS if sw.is_variance_grid(spec.name, axes) else sw.GENERIC_METRICS
+    # the metrics are those of the path the grid takes: the variance kernel or the generic loop
+    choices = sw.KALMAN_METRICS if sw.is_variance_grid(spec.name, axes) else sw.GENERIC_METRICS
+    if args.metric not in choices:
         raise UsageError(f"--metric '{args.metric}' is not one of {', '.join(choices)}")
     window = parse_window(args.window)
+    check_settle(args.settle)
     out = Path(args.out)
     existing = [n for n in OUTPUTS if (out / n).exists()]
     if existing and not args.force:
