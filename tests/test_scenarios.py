@@ -16,7 +16,8 @@ from imusim.core.rotations import euler_zxy_from_quat
 
 SHIPPED = {"static", "pitch55", "roll65", "yaw90", "hover", "attitude_steps", "figure8", "flip",
            "mag_tumble", "mag_ferrous_pass", "mag_high_throttle",
-           "hover_vibration", "hover_bad_prop", "hover_bad_prop_soft", "figure8_vibration"}
+           "hover_vibration", "hover_bad_prop", "hover_bad_prop_soft", "figure8_vibration",
+           "razor_static_twin", "razor_pitch55_twin", "razor_roll65_twin", "razor_yaw90_twin"}
 FLIGHT = ("hover", "attitude_steps", "figure8", "flip")
 
 

@@ -27,6 +27,7 @@ by an amount set by the ratio. Settings with one ratio give one output (tested o
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -146,11 +147,37 @@ def _toml_value(v) -> str:
     return repr(float(v)) if isinstance(v, float) else str(v)
 
 
-def twin_scenario_toml(key: str, profile) -> tuple[str, list[MappedKeyframe]]:
-    """TOML text of the twin of recording ``key``, keyframes mapped to true angles.
+def twin_scenario_name(profile_name: str, key: str) -> str:
+    """Scenario name of the twin of recording ``key`` for a profile: ``razor_pitch55_twin``
+    (characters other than letters, digits, ``_`` and ``-`` in the profile's name become ``_``)."""
+    return f"{re.sub(r'[^A-Za-z0-9_-]+', '_', profile_name)}_{key}_twin"
 
-    Returns the text and the mapped keyframe angles.
+
+def _twin_description(key: str, profile_name: str, mapped: list[MappedKeyframe]) -> str:
+    """One line for ``imu-testbench scenarios``: whose twin, and what its accelerometer reads."""
+    head = f"twin of the {key} recording for --profile {profile_name}"
+    if not mapped:
+        return f"{head}: the motion of {key} (level and yaw keyframes need no mapping)"
+    pairs = {}
+    for m in mapped:
+        pairs.setdefault((m.axis, m.acc_deg), m.true_deg)
+    axis = "/".join(sorted({a for a, _ in pairs}))
+    acc = ", ".join(f"{a:+.2f}" for _, a in pairs)
+    true = ", ".join(f"{t:+.2f}" for t in pairs.values())
+    plural = "s" if len(pairs) > 1 else ""
+    return (f"{head}: its accelerometer reads the recording's {axis} plateau{plural} {acc} deg "
+            f"(true {true} deg; timing of {key})")
+
+
+def twin_scenario_toml(key: str, profile) -> tuple[str, list[MappedKeyframe]]:
+    """TOML text of the twin of recording ``key`` (the stand scenario ``data/scenarios/KEY.toml``)
+    for ``profile``, its non-zero pitch and roll keyframes mapped to true angles
+    (:func:`true_angle_for_acc`, rounded to 1e-4 deg); the description and the header say so.
+
+    Returns the text and the mapped keyframe angles. The shipped ``razor_KEY_twin.toml`` files are
+    this text for the razor profile (``imu-testbench twins``; tests/test_twin_scenarios.py checks).
     """
+    from imusim.core.paths import profiles_dir
     from imusim.sim.scenario import resolve
 
     src = resolve(key)
@@ -164,29 +191,100 @@ def twin_scenario_toml(key: str, profile) -> tuple[str, list[MappedKeyframe]]:
                 mapped.append(MappedKeyframe(t_s=kf["t_s"], axis=axis, acc_deg=float(kf[name]),
                                              true_deg=true))
                 kf[name] = round(true, 4)
-    lines = [f"# Twin of the recording '{key}' for the sensor profile '{profile.name}', written by "
-             "'imu-testbench lab'",
-             f"# from {src.name}: its plateaus are what the recording's accelerometer showed; "
-             "here they are the true angles",
-             "# that make the profile's accelerometer (scale errors, biases) show those plateaus."]
+    doc["description"] = _twin_description(key, profile.name, mapped)
+    name = twin_scenario_name(profile.name, key)
+    # a shipped profile is named by its place in the checkout, a user's by its file name only
+    # (the text must not depend on where the files are)
+    path = Path(profile.path).resolve() if profile.path is not None else None
+    shipped = path is not None and path == (profiles_dir() / path.name).resolve()
+    prof_ref = f"data/profiles/{path.name}" if shipped else (path.name if path else profile.name)
+    prof_arg = profile.name if shipped else (path.name if path else "FILE")
+    lines = [f"# {name}: twin of the {key} recording ({REAL_RAZOR_FILES[key]}) for the sensor "
+             f"profile '{profile.name}'.",
+             f"# Generated from data/scenarios/{src.name} and {prof_ref} by",
+             f"#   imu-testbench twins --profile {prof_arg} --out DIR",
+             "# (do not edit: the shipped ones are checked by tests/test_twin_scenarios.py).",
+             f"# {src.name} is the nominal motion: its true angles are the plateaus the "
+             "recording's",
+             "# accelerometer showed. Here each non-zero pitch or roll keyframe is the true angle "
+             "at which",
+             "# the profile's static accelerometer model (f = (I + S + M) R^T [0, 0, g] + b, then "
+             "the tilt",
+             "# equations) shows that plateau; level keyframes stay level (the fit took the "
+             "static board as level)."]
+    seen = set()
+    for m in mapped:
+        if (m.axis, m.acc_deg) not in seen:
+            seen.add((m.axis, m.acc_deg))
+            lines.append(f"#   {m.axis} {m.acc_deg:+.2f} deg read by the accelerometer <- true "
+                         f"{m.true_deg:+.4f} deg")
+    if not mapped:
+        lines.append("#   nothing to map: the same keyframes as the nominal scenario.")
     tables = {k: v for k, v in doc.items() if isinstance(v, dict)}
     arrays = {k: v for k, v in doc.items() if isinstance(v, list) and v and isinstance(v[0], dict)}
     for k, v in doc.items():
         if k not in tables and k not in arrays:
             lines.append(f"{k} = {_toml_value(v)}")
-    for name, tab in tables.items():
-        lines += ["", f"[{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in tab.items()]
-    for name, items in arrays.items():
+    for tname, tab in tables.items():
+        lines += ["", f"[{tname}]"] + [f"{k} = {_toml_value(v)}" for k, v in tab.items()]
+    for aname, items in arrays.items():
         for it in items:
-            lines += ["", f"[[{name}]]"] + [f"{k} = {_toml_value(v)}" for k, v in it.items()]
+            lines += ["", f"[[{aname}]]"] + [f"{k} = {_toml_value(v)}" for k, v in it.items()]
     return "\n".join(lines) + "\n", mapped
 
 
-def make_twins(profile_name: str, seed: int, out_dir, *, force: bool = False,
-               progress=None) -> tuple[dict, dict]:
-    """Generate the four twins into ``out_dir`` (datasets and their scenario files) and read them
-    back: ({key: (ImuStream, GroundTruth)}, {key: mapped keyframes})."""
+def write_twin_scenarios(profile, out_dir, *, force: bool = False) -> list[Path]:
+    """Write the four twin scenarios of ``profile`` (:func:`twin_scenario_toml`) to
+    ``out_dir/NAME.toml`` (NAME from :func:`twin_scenario_name`); nothing is written when one
+    exists and ``force`` is not set. Returns the paths, in :data:`KEYS` order."""
+    from imusim.core.atomic import check_replaceable, write_bytes_atomic
+
+    out_dir = Path(out_dir)
+    texts = {out_dir / f"{twin_scenario_name(profile.name, k)}.toml": twin_scenario_toml(k, profile)[0]
+             for k in KEYS}
+    for path in texts:
+        check_replaceable(path, force=force)
+    for path, text in texts.items():
+        write_bytes_atomic(path, text.encode(), force=force)
+    return list(texts)
+
+
+def twin_scenarios(profile, out_dir) -> tuple[dict, dict]:
+    """The twin scenario of each recording for ``profile``: the shipped ``data/scenarios`` file
+    where it is this profile's twin (the same text as :func:`twin_scenario_toml`: the razor
+    profile), else one written to ``out_dir/KEY.toml`` (a user's profile, or a razor.toml changed
+    since the shipped twins were written). Returns ({key: Path}, {key: mapped keyframes})."""
     from imusim.core.atomic import write_bytes_atomic
+    from imusim.core.paths import scenarios_dir
+
+    paths, mapping = {}, {}
+    for key in KEYS:
+        text, mapping[key] = twin_scenario_toml(key, profile)
+        shipped = scenarios_dir() / f"{twin_scenario_name(profile.name, key)}.toml"
+        if shipped.is_file() and shipped.read_text(encoding="utf-8") == text:
+            paths[key] = shipped
+        else:
+            paths[key] = write_bytes_atomic(Path(out_dir) / f"{key}.toml", text.encode(),
+                                            force=True)
+    return paths, mapping
+
+
+def scenario_label(path: Path) -> str:
+    """A twin scenario's name for the report: the stem of a shipped one (``razor_pitch55_twin``),
+    else ``twins/FILE`` (written beside the datasets)."""
+    from imusim.core.paths import scenarios_dir
+
+    path = Path(path)
+    if path.resolve().parent == scenarios_dir().resolve():
+        return path.stem
+    return f"twins/{path.name}"
+
+
+def make_twins(profile_name: str, seed: int, out_dir, *, force: bool = False,
+               progress=None) -> tuple[dict, dict, dict]:
+    """Generate the four twins' datasets into ``out_dir`` from their scenarios
+    (:func:`twin_scenarios`: the shipped ones for the razor profile) and read them back:
+    ({key: (ImuStream, GroundTruth)}, {key: mapped keyframes}, {key: scenario Path})."""
     from imusim.formats.dataset import dataset_paths, read_truth_csv
     from imusim.pipeline.generate import generate
     from imusim.sensor.profile import load_profile
@@ -195,19 +293,16 @@ def make_twins(profile_name: str, seed: int, out_dir, *, force: bool = False,
 
     profile = load_profile(profile_name)
     out_dir = Path(out_dir)
-    twins, mapping = {}, {}
+    scenarios, mapping = twin_scenarios(profile, out_dir)
+    twins = {}
     for key in KEYS:
-        text, mapped = twin_scenario_toml(key, profile)
-        sc_path = out_dir / f"{key}.toml"
-        write_bytes_atomic(sc_path, text.encode(), force=True)
-        generate(load_scenario(sc_path), profile, seed=seed, out_dir=out_dir, name=key,
+        generate(load_scenario(scenarios[key]), profile, seed=seed, out_dir=out_dir, name=key,
                  force=force)
         files = dataset_paths(out_dir, key)
         twins[key] = (read_imu_file(files["razor"]), read_truth_csv(files["truth"]))
-        mapping[key] = mapped
         if progress is not None:
             progress(key)
-    return twins, mapping
+    return twins, mapping, scenarios
 
 
 # ---------------------------------------------------------------------------------------------

@@ -355,8 +355,9 @@ def _inflation_section(r: LabResult):
 def _intro(r: LabResult) -> str:
     return (f"<p>The figures 1-8 of the SDU IMU lab and its open question about the Kalman "
             f"filter, computed on the four real Razor recordings and on their synthetic twins: the "
-            f"stand scenarios static, pitch55, roll65 and yaw90 simulated in MuJoCo with the "
-            f"'{html.escape(r.twins.profile)}' sensor profile, seed {r.twins.seed}. The twins share "
+            f"stand scenarios {html.escape(', '.join(r.twins.scenarios.values()))} simulated in "
+            f"MuJoCo with the '{html.escape(r.twins.profile)}' sensor profile, seed "
+            f"{r.twins.seed}. The twins share "
             "the recordings' time axis; their truth is the dashed black line. Real recordings: "
             f"{len(r.real_found)} of 4 found in <code>{html.escape(r.real_dir)}</code>.</p>")
 
@@ -394,7 +395,8 @@ def build(result: LabResult) -> Report:
     parts.append(SECTION.substitute(
         anchor="files", number=len(sections) + 1, title="Files",
         body="<p><code>metrics.json</code> beside this page holds every number; <code>twins/</code> "
-             "holds the twins' datasets and scenario files (score and sweep them with "
+             "holds the twins' datasets (and their scenario files when they are not shipped "
+             "ones; score and sweep them with "
              "<code>imu-testbench score</code> / <code>sweep</code>); each figure is also a PNG "
              "here.</p>"))
     text = PAGE.substitute(css=CSS, intro=_intro(result), note=_note(result),

@@ -291,6 +291,9 @@ class TwinsInfo:
     profile: str
     seed: int
     keyframes_mapped: dict[str, list[MappedKeyframe]]
+    # {key: scenario}: a shipped scenario's name (razor_pitch55_twin), else the file written
+    # beside the datasets (twins/pitch55.toml)
+    scenarios: dict[str, str]
 
 
 @dataclass(kw_only=True)

@@ -21,8 +21,9 @@ def run_lab(out_dir, *, real_dir=None, profile: str = "razor", seed: int = 0,
     Parameters
     ----------
     out_dir : str or Path
-        The report's folder; the twins (datasets and their scenario files) are written to
-        ``out_dir/twins``.
+        The report's folder; the twins' datasets are written to ``out_dir/twins``, with their
+        scenario files unless the shipped ``razor_*_twin`` scenarios are this profile's twins
+        (:func:`imusim.lab.analyses.twin_scenarios`).
     real_dir : str or Path, optional
         Folder of the four real Razor recordings; default :func:`imusim.core.paths.razor_data_dir`
         (``$IMU_TESTBENCH_DATA/razor``). Given explicitly, it must hold at least one of them;
@@ -51,8 +52,8 @@ def run_lab(out_dir, *, real_dir=None, profile: str = "razor", seed: int = 0,
     if real_dir and not real:
         raise UserError("no Razor recording found there", path=real_path)
 
-    twins, mapping = lab.make_twins(profile, seed, out_dir / "twins", force=force,
-                                    progress=lambda k: note(f"twin {k} generated"))
+    twins, mapping, scenarios = lab.make_twins(profile, seed, out_dir / "twins", force=force,
+                                               progress=lambda k: note(f"twin {k} generated"))
     R = {k: lab.Run(k, "real", s) for k, s in real.items()}
     T = {k: lab.Run(k, "twin", s, t) for k, (s, t) in twins.items()}
 
@@ -78,7 +79,7 @@ def run_lab(out_dir, *, real_dir=None, profile: str = "razor", seed: int = 0,
         question=both(lab.kalman_question, "pitch55", static=True),
     )
     note("figures 1-9 computed")
-    shift = lab.best_point_shift(profile, seed, out_dir / "twins" / "pitch55.toml")
+    shift = lab.best_point_shift(profile, seed, scenarios["pitch55"])
     note("variance sweeps computed")
     from imusim.analysis.kalman_theory import inflation_table
     from imusim.analysis.twin_compare import compare_streams
@@ -92,7 +93,9 @@ def run_lab(out_dir, *, real_dir=None, profile: str = "razor", seed: int = 0,
         note("twin versus real compared")
     inflation = inflation_table(prof, base_seed=seed)
     note("why-inflate-Q table computed")
-    return LabResult(**figures, twins=TwinsInfo(profile=profile, seed=seed, keyframes_mapped=mapping),
+    return LabResult(**figures, twins=TwinsInfo(
+                         profile=profile, seed=seed, keyframes_mapped=mapping,
+                         scenarios={k: lab.scenario_label(p) for k, p in scenarios.items()}),
                      real_dir=str(real_path), real_found=sorted(R), sweep_best_point_shift=shift,
                      real_missing=[k for k in lab.KEYS if k not in R], twin_versus_real=cmp,
                      twin_static_t_s=T["static"].stream.t_s,
