@@ -140,3 +140,20 @@ def test_generated_twin_reads_the_recorded_plateau_within_the_noise(tmp_path, ke
         expect = lab.acc_tilt_deg_of_true(prof, *((true, 0.0) if j == 1 else (0.0, true)))[j - 1]
         assert abs(m_n - expect) < 3.0 * s_n / math.sqrt(n_n), (key, w, m_n, expect)
         assert abs(m_n - m_r) > 20 * tol
+
+
+def test_a_profile_that_cannot_show_the_plateau_is_refused(tmp_path):
+    from dataclasses import replace
+
+    from imusim.core.errors import UserError
+    from imusim.sensor.profile import profile_to_toml
+
+    prof = load_profile("razor")
+    # a 30 m/s^2 y bias: the accelerometer's pitch stays above +70 deg at any true pitch
+    bad = replace(prof, acc=replace(prof.acc, bias=np.array([0.5, 30.0, -2.2])))
+    with pytest.raises(UserError, match="no true pitch between -89 and 89 deg"):
+        lab.true_angle_for_acc(bad, "pitch", -55.85)
+    path = tmp_path / "bad.toml"
+    path.write_text(profile_to_toml(bad))
+    rc, _ = cli("twins", "--profile", path, "--out", tmp_path / "out")
+    assert rc == 1 and not (tmp_path / "out").exists()  # nothing half written

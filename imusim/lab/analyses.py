@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from imusim.core.errors import UserError
 from imusim.core.paths import REAL_RAZOR_FILES
 from imusim.lab.results import (DriftFigure, DriftVariant, GyroYaw, KalmanFigure, KalmanQuestion,
                                 KalmanSetting, LowpassFigure, LowpassFilter, MappedKeyframe,
@@ -125,7 +126,11 @@ def acc_tilt_deg_of_true(profile, pitch_deg: float, roll_deg: float, g_m_s2: flo
 
 
 def true_angle_for_acc(profile, axis: str, acc_deg: float) -> float:
-    """The true pitch (or roll) [deg] at which the profile's accelerometer shows ``acc_deg``."""
+    """The true pitch (or roll) [deg] at which the profile's accelerometer shows ``acc_deg``.
+
+    Raises :class:`UserError` naming the profile when no true angle in [-89, 89] deg gives it
+    (biases or scale errors too large for the stand's tilt to reach the recorded plateau).
+    """
     from scipy.optimize import brentq
 
     j = 0 if axis == "pitch" else 1
@@ -134,6 +139,12 @@ def true_angle_for_acc(profile, axis: str, acc_deg: float) -> float:
         args = (x, 0.0) if axis == "pitch" else (0.0, x)
         return acc_tilt_deg_of_true(profile, *args)[j] - acc_deg
 
+    lo, hi = f(-89.0), f(89.0)
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo * hi > 0:
+        raise UserError(f"its accelerometer shows {axis} {acc_deg:g} deg at no true {axis} "
+                        "between -89 and 89 deg (static model with its biases and scale "
+                        "factors): no twin of that plateau", path=profile.path or profile.name,
+                        key="accelerometer")
     return float(brentq(f, -89.0, 89.0, xtol=1e-9))
 
 
@@ -203,7 +214,8 @@ def twin_scenario_toml(key: str, profile) -> tuple[str, list[MappedKeyframe]]:
              f"profile '{profile.name}'.",
              f"# Generated from data/scenarios/{src.name} and {prof_ref} by",
              f"#   imu-testbench twins --profile {prof_arg} --out DIR",
-             "# (do not edit: the shipped ones are checked by tests/test_twin_scenarios.py).",
+             ("# (do not edit: tests/test_twin_scenarios.py checks the shipped ones)." if shipped
+              else "# (run it again after changing the profile)."),
              f"# {src.name} is the nominal motion: its true angles are the plateaus the "
              "recording's",
              "# accelerometer showed. Here each non-zero pitch or roll keyframe is the true angle "

@@ -342,8 +342,8 @@ def _inflation_section(r: LabResult):
             rel = _f(row.q_factor / ref, ".3g") if math.isfinite(ref) and ref > 0 else "-"
         rows.append([row.source, f"{_f(row.nees_at_theory, '.3g')} (dof {row.dof})",
                      f"{100 * row.hit_rate_at_theory:.0f} %", q, rel])
-    body = ("<p>The MEKF with Q and R from the profile's white-noise theory, on the roll65 twin "
-            "with one error source switched on at a time (Monte Carlo over seeds): the mean NEES "
+    body = ("<p>The MEKF with Q and R from the profile's white-noise theory, on the simulated roll65 "
+            "scenario (its nominal motion) with one error source switched on at a time (Monte Carlo over seeds): the mean NEES "
             "with the theory's Q, and the factor on Q that makes the filter consistent (mean NEES "
             "= its degrees of freedom). Sources no Q factor makes consistent (biases, scale, "
             "misalignment) belong in the state or the calibration, not in Q.</p>"
