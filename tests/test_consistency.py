@@ -138,7 +138,7 @@ def test_why_inflate_q_table_has_one_row_per_error_source():
     theory's P0_bias = 0 says is absent) needs far more Q than white noise alone, and every row
     needs at least as much Q as white noise does."""
     rows = kt.inflation_table(load_profile("razor"), estimator="mekf", runs=1,
-                              factors=np.logspace(0, 6, 4))
+                              factors=np.logspace(0, 6, 4), vibration=())
     assert [r.source for r in rows] == ["white noise", *kt.ERROR_SOURCES]
     by = {r.source: r for r in rows}
     assert by["turn-on bias"].nees_at_theory > 100 * by["white noise"].nees_at_theory
@@ -147,6 +147,60 @@ def test_why_inflate_q_table_has_one_row_per_error_source():
         assert r.q_factor >= 1.0
     table = kt.format_inflation(rows)
     assert table.count("\n") == 2 + len(kt.ERROR_SOURCES) and "| turn-on bias |" in table
+
+
+def _steady_state_tilt_var(theory: dict, rate_hz: float) -> float:
+    """Posterior tilt variance [rad^2] the theory's filter settles to on one axis: the scalar
+    Riccati recursion of a random walk with Q = gyro_var dt and a measurement of variance R."""
+    q, r = theory["gyro_var"] / rate_hz, theory["acc_var"]
+    p = r
+    for _ in range(20000):
+        m = p + q
+        p = m * r / (m + r)
+    return p
+
+
+def test_why_inflate_q_vibration_rows_follow_the_accelerometer_physics():
+    """The vibration rows: rotor vibration on and off on the same flight and seed, white noise
+    through the chip's sampling path. What each row must show follows from what the chip passes
+    to the accelerometer (measured from the streams, on minus off: the noise cancels):
+
+    * balanced props: the chip passes more vibration variance than the white noise has (the
+      rotor lines aliased by the 100 Hz register), but at 28-36 Hz, where the theory's filter
+      (gain ~ sqrt(Q/R) ~ 3e-3 per sample) passes almost nothing, and the mean tilt it adds
+      is tiny against the filter's own tilt variance P_ss: the NEES moves by well under the
+      dof's tenth, and so the consistent Q hardly moves;
+    * chipped prop: the normalised accelerometer rectifies the vibration into a mean tilt d.
+      The filter follows the accelerometer's mean (the gyro has no bias), and after an update
+      its tilt variance is below R = acc_var, so at every Q the NEES is at least about
+      d^2 / acc_var: when that is far above the dof no Q factor can make the filter consistent,
+      and with the theory's Q (P_ss << R) the NEES exceeds d^2 / acc_var.
+    """
+    prof = load_profile("razor")
+    rows = kt.inflation_table(prof, estimator="mekf", runs=1, sources=(),
+                              factors=np.logspace(0, 8, 9), vibration_duration_s=8.0,
+                              vibration_settle_s=5.0)
+    assert [r.source for r in rows] == [kt.NO_VIBRATION, *(n for n, _ in kt.VIBRATION_CASES)]
+    ref, balanced, chipped = rows
+    assert ref.reference == balanced.reference == chipped.reference == kt.NO_VIBRATION
+    assert "hover_vibration flight without vibration" in ref.scenario
+    assert "hover_bad_prop" in chipped.scenario and "16 kHz" in chipped.scenario
+    assert ref.acc_vibration_var_ratio is None and ref.r_factor is not None
+
+    vp = kt.vibration_profile(prof)
+    theory = kt.recommend(vp, "mekf").params
+    p_ss = _steady_state_tilt_var(theory, vp.rate_hz)
+    # the chip passes the rotor lines: more than the white noise's variance on the accelerometer
+    assert balanced.acc_vibration_var_ratio > 1.0
+    assert np.radians(balanced.acc_tilt_offset_deg) ** 2 / p_ss < 0.05
+    assert abs(balanced.nees_at_theory - ref.nees_at_theory) < 0.1 * ref.dof
+
+    d2_over_r = np.radians(chipped.acc_tilt_offset_deg) ** 2 / theory["acc_var"]
+    assert d2_over_r > 10 * chipped.dof
+    assert chipped.nees_at_theory > d2_over_r
+    assert chipped.q_factor == np.inf and chipped.nees_at_factor > chipped.dof
+    table = kt.format_inflation(rows)
+    assert table.count("\n") == 1 + len(rows) and "| rotor vibration, chipped prop |" in table
 
 
 def test_score_reports_nees_and_nis(white_rw_profile, tmp_path):

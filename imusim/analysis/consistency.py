@@ -32,6 +32,7 @@ is 0.95 for a consistent filter whatever the correlation.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -43,6 +44,7 @@ from imusim.analysis.scoring import scoring_mask, truth_for_scoring
 CONFIDENCE = 0.95
 
 
+@functools.lru_cache(maxsize=1024)  # scipy's ppf costs ~0.3 ms; a Q scan asks the same few
 def chi2_band(dof: float, n: int = 1, confidence: float = CONFIDENCE) -> tuple[float, float]:
     """Two-sided ``confidence`` interval of the mean of n chi^2(dof) draws: ``chi^2(n dof) / n``."""
     a = 0.5 * (1.0 - confidence)

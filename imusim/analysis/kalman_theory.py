@@ -40,7 +40,8 @@ bias_sigma^2`` (the filters start at b = 0).
 
 Everything else in a profile (turn-on bias, scale, misalignment, g-sensitivity, the low-pass,
 timing jitter) is not white noise: :func:`imusim.analysis.sweep.white_noise_only` removes it, and
-:func:`inflation_table` (the "why inflate Q" table) measures what each does.
+:func:`inflation_table` (the "why inflate Q" table) measures what each does, and what rotor
+vibration does through the chip's sampling path (:data:`VIBRATION_CASES`).
 """
 
 from __future__ import annotations
@@ -238,6 +239,30 @@ def source_profiles(profile) -> dict:
     }
 
 
+#: (row name, flight scenario): rotor vibration on and off on the same flight, same seeds
+VIBRATION_CASES = (("rotor vibration, balanced props", "hover_vibration"),
+                   ("rotor vibration, chipped prop", "hover_bad_prop"))
+#: the vibration rows' reference: the same flight without ``[model.vibration]``
+NO_VIBRATION = "no vibration (flight)"
+
+
+def vibration_profile(profile):
+    """White noise only (as :func:`source_profiles`' ``"white noise"``) plus the chip's sampling
+    path that rotor vibration goes through: internal rate, full-scale range and on-chip low-pass
+    (``bandwidth_hz``, ``counts_min/max``) kept from ``profile``. The noise is added after the
+    chip's register (:mod:`imusim.sensor.error_model`), so the path does not change the white
+    noise the theory sees; without vibration it only delays the slow flight motion."""
+    from dataclasses import replace
+
+    from imusim.analysis.sweep import white_noise_only
+
+    keep = ("accelerometer.bandwidth_hz", "gyroscope.bandwidth_hz", "accelerometer.counts_min",
+            "gyroscope.counts_min")
+    out = white_noise_only(profile, keep=keep).switch_off("gyroscope.quantize",
+                                                          "accelerometer.quantize")
+    return replace(out, name=f"{profile.name}-white+chip")
+
+
 @dataclass(frozen=True)
 class InflationRow:
     """One error source: the NEES with the white-noise theory's Q, and the Q factor that makes
@@ -253,6 +278,20 @@ class InflationRow:
                                     low end when the theory is already conservative
     nees_at_factor : float          the pooled mean NEES at that factor (interpolated)
     dof : int
+    scenario : str                  what the runs simulate (scenario, duration, rate)
+    reference : str                 the row whose q_factor this row's is relative to (white
+                                    noise on the same scenario)
+    r_factor : float or None        the factor on R (acc_var, Q at the theory's) giving mean NEES =
+                                    dof (inf: none on the range); None: not scanned
+    nees_at_r_factor : float or None
+    acc_vibration_var_ratio : float or None
+                                    vibration rows: the accelerometer variance rotor vibration adds
+                                    to the stream (on minus off, same seed: the noise cancels), over
+                                    the white noise's per-sample variance; the larger of x, y
+    acc_tilt_offset_deg : float or None
+                                    vibration rows: the mean tilt the vibration adds to the
+                                    accelerometer's direction over the scored part [deg] (what the
+                                    normalised measurement rectifies; magnitude over the two tilts)
     """
 
     source: str
@@ -261,13 +300,23 @@ class InflationRow:
     q_factor: float
     nees_at_factor: float
     dof: int
+    scenario: str = "roll65"
+    reference: str = "white noise"
+    r_factor: float | None = None
+    nees_at_r_factor: float | None = None
+    acc_vibration_var_ratio: float | None = None
+    acc_tilt_offset_deg: float | None = None
 
 
 def inflation_table(profile, *, estimator: str = "mekf", scenario: str = "roll65",
                     duration_s: float | None = None, runs: int = 8, base_seed: int = 0,
-                    factors=None, settle_s: float = 2.0) -> list[InflationRow]:
+                    factors=None, settle_s: float = 2.0, sources=None,
+                    vibration=VIBRATION_CASES, vibration_runs: int | None = None,
+                    vibration_duration_s: float = 12.0,
+                    vibration_settle_s: float = 6.0) -> list[InflationRow]:
     """"Why inflate Q": for each of :func:`source_profiles`, Monte Carlo runs of ``scenario``
-    and the factor on the white-noise theory's Q at which the pooled mean NEES equals its dof.
+    and the factor on the white-noise theory's Q at which the pooled mean NEES equals its dof;
+    then rotor vibration on its flights.
 
     Parameters
     ----------
@@ -276,46 +325,164 @@ def inflation_table(profile, *, estimator: str = "mekf", scenario: str = "roll65
     scenario : str               a stand scenario with tilts (scale and misalignment act on
                                  rotation and on tilted gravity only)
     runs : int                   seeds per source (the same seeds for every source)
-    factors : array or None      the Q factors scanned (default 10^0 .. 10^5, 21 values)
+    factors : array or None      the Q (and R) factors scanned (default 10^0 .. 10^8, 33 values)
     settle_s : float             the first seconds left out
+    sources : sequence of str or None
+                                 the rows of :func:`source_profiles` to run (None: all; ``()``:
+                                 the vibration rows only)
+    vibration : sequence of (name, flight scenario)
+                                 :data:`VIBRATION_CASES` by default; ``()`` leaves them out
+    vibration_runs : int or None
+                                 seeds per vibration row (None: ``runs``)
+    vibration_duration_s, vibration_settle_s : float
+                                 the flights cut to this length (16 kHz physics: the cost), and
+                                 the take-off left out of the NEES
 
     The runs are simulated in memory (the error model on the scenario's physics, no Razor file,
     so the white-noise row has no integer counts). The theory's R (acc_var) and start are kept:
-    only Q moves. The crossing is interpolated in
-    log(factor) and log(NEES) between the two scanned factors around it.
+    only Q moves. The crossing is interpolated in log(factor) and log(NEES) between the two
+    scanned factors around it.
+
+    Vibration rows: each flight runs with its ``[model.vibration]`` and without it (the same
+    physics timestep, the same seeds: the sensor noise is identical, the difference is the
+    vibration and the flight controller's 30 Hz input low-pass that comes with it), with
+    :func:`vibration_profile` (white noise through the chip's sampling path). The rows without
+    vibration are one reference row (:data:`NO_VIBRATION`) when the flights are the same but for
+    the vibration. Each of these rows also scans R (acc_var, Q at the theory's): vibration
+    reaches the filter mostly through the accelerometer.
     """
     from imusim import estimators
 
-    from imusim.analysis.consistency import consistency, pool
-    from imusim.analysis.evaluate import run_estimator
-
     profiles = source_profiles(profile)
+    if sources is not None:
+        unknown = [n for n in sources if n not in profiles]
+        if unknown:
+            raise ValueError(f"unknown error source(s) {unknown}; have {', '.join(profiles)}")
     theory = recommend(profiles["white noise"], estimator).params
     fs = np.logspace(0, 8, 33) if factors is None else np.asarray(factors, dtype=np.float64)
     spec = estimators.get(estimator)
+    where = f"{scenario} stand, {profiles['white noise'].rate_hz:g} Hz"
     rows = []
     for name, prof in profiles.items():
+        if sources is not None and name not in sources:
+            continue
         runs_data = [_simulate_in_memory(scenario, prof, base_seed + i, duration_s)
                      for i in range(runs)]
-        means, hit0, dof = [], None, 2
-        for f in fs:
-            params = {**theory, "gyro_var": theory["gyro_var"] * f,
-                      "bias_var": theory["bias_var"] * f}
-            stats = []
-            for stream, truth in runs_data:
-                est = run_estimator(spec, stream, params)
-                stats.append(consistency(est, truth, settle_s=settle_s).nees)
-            p = pool(stats)
-            dof = p.dof
-            means.append(p.mean)
-            if hit0 is None:
-                hit0 = p.hit_rate
-        means = np.asarray(means)
-        factor, at = _crossing(fs, means, dof)
-        rows.append(InflationRow(source=name, nees_at_theory=float(means[0]),
-                                 hit_rate_at_theory=float(hit0), q_factor=factor,
-                                 nees_at_factor=at, dof=dof))
+        rows.append(_scanned_row(name, where, "white noise", runs_data, spec, theory, fs,
+                                 settle_s, scan_r=False))
+    if vibration:
+        rows += _vibration_rows(profile, vibration, spec, estimator, fs,
+                                runs if vibration_runs is None else vibration_runs, base_seed,
+                                vibration_duration_s, vibration_settle_s)
     return rows
+
+
+def _nees_scan(runs_data, spec, params0: dict, keys: tuple, fs, settle_s: float):
+    """Pooled mean NEES with ``params0[k] * f`` for each of ``keys`` over ``fs`` up to the first
+    factor where it is <= dof (all the crossing needs: the scan stops there), the hit rate at the
+    first factor, and the dof."""
+    from imusim.analysis.consistency import consistency, pool
+    from imusim.analysis.evaluate import run_estimator
+    from imusim.analysis.scoring import truth_for_scoring
+
+    # the truth on the estimate's times is the same at every factor: brought there once per run
+    prepared = [None] * len(runs_data)
+    means, hit0, dof = [], None, 2
+    for f in fs:
+        params = {**params0, **{k: params0[k] * f for k in keys}}
+        stats = []
+        for i, (stream, truth) in enumerate(runs_data):
+            est = run_estimator(spec, stream, params)
+            t = np.asarray(est.t_s, dtype=np.float64)
+            if prepared[i] is None or not np.array_equal(prepared[i][0], t):
+                prepared[i] = (t, truth_for_scoring(truth, t))
+            stats.append(consistency(est, settle_s=settle_s, prepared=prepared[i][1]).nees)
+        p = pool(stats)
+        dof = p.dof
+        means.append(p.mean)
+        if hit0 is None:
+            hit0 = p.hit_rate
+        if p.mean <= dof:
+            break
+    return np.asarray(means), float(hit0), dof
+
+
+def _scanned_row(name, where, reference, runs_data, spec, theory, fs, settle_s, *, scan_r,
+                 **extra) -> InflationRow:
+    means, hit0, dof = _nees_scan(runs_data, spec, theory, ("gyro_var", "bias_var"), fs,
+                                  settle_s)
+    factor, at = _crossing(fs[:len(means)], means, dof)
+    r_factor = r_at = None
+    if scan_r:
+        r_means, _, _ = _nees_scan(runs_data, spec, theory, ("acc_var",), fs, settle_s)
+        r_factor, r_at = _crossing(fs[:len(r_means)], r_means, dof)
+    return InflationRow(source=name, nees_at_theory=float(means[0]), hit_rate_at_theory=hit0,
+                        q_factor=factor, nees_at_factor=at, dof=dof, scenario=where,
+                        reference=reference, r_factor=r_factor, nees_at_r_factor=r_at, **extra)
+
+
+def _vibration_rows(profile, cases, spec, estimator, fs, runs, base_seed, duration_s,
+                    settle_s) -> list[InflationRow]:
+    from dataclasses import replace
+
+    from imusim.sim.model import VibrationSettings
+    from imusim.sim.scenario import load_scenario
+
+    prof = vibration_profile(profile)
+    theory = recommend(prof, estimator).params
+
+    def flight(sc, without=""):
+        return (f"{sc.name} flight{without}, {sc.duration_s:g} s, "
+                f"{1 / sc.model.timestep_s / 1000:g} kHz physics, {prof.rate_hz:g} Hz")
+
+    def physics_key(sc):
+        # what the flight's physics depends on, its name and file left out
+        return (sc.kind, sc.duration_s, repr(sc.model.as_dict()), repr(sc.segments),
+                repr(sc.start_xy_m.tolist()), sc.start_yaw_rad, sc.controller_rate_hz,
+                repr([d.as_dict() for d in sc.dipoles]))
+
+    rows, refs = [], {}
+    for name, scn in cases:
+        sc_on = load_scenario(scn).with_duration(duration_s)
+        if sc_on.kind != "flight" or not sc_on.model.vibration.enabled:
+            raise ValueError(f"'{scn}' is not a flight with [model.vibration]")
+        sc_off = replace(sc_on, model=replace(sc_on.model, vibration=VibrationSettings()))
+        on = [_simulate_in_memory(sc_on, prof, base_seed + i, None) for i in range(runs)]
+        key = physics_key(sc_off)
+        if key not in refs:
+            off = [_simulate_in_memory(sc_off, prof, base_seed + i, None) for i in range(runs)]
+            ref_name = NO_VIBRATION if not refs else f"{NO_VIBRATION}, {sc_on.name}"
+            refs[key] = (ref_name, off)
+            rows.append(_scanned_row(ref_name, flight(sc_on, " without vibration"), ref_name,
+                                     off, spec, theory, fs, settle_s, scan_r=True))
+        ref_name, off = refs[key]
+        ratio, tilt = _vibration_in_stream(on[0][0], off[0][0], prof, settle_s)
+        rows.append(_scanned_row(name, flight(sc_on), ref_name, on, spec, theory, fs, settle_s,
+                                 scan_r=True, acc_vibration_var_ratio=ratio,
+                                 acc_tilt_offset_deg=tilt))
+    return rows
+
+
+def acc_tilt_rad(acc_m_s2: np.ndarray) -> np.ndarray:
+    """(N, 2) roll and pitch [rad] of the accelerometer's direction (sensor frame, z up at rest):
+    the tilt the filters' normalised measurement sees."""
+    a = np.asarray(acc_m_s2, dtype=np.float64)
+    return np.stack([np.arctan2(a[:, 1], a[:, 2]),
+                     np.arctan2(-a[:, 0], np.hypot(a[:, 1], a[:, 2]))], axis=1)
+
+
+def _vibration_in_stream(s_on, s_off, prof, settle_s: float) -> tuple[float, float]:
+    """(the larger x/y ratio of the accelerometer variance vibration adds to the white noise's
+    per-sample variance, the mean tilt it adds over the scored part [deg]) of one seed's streams
+    with and without vibration (same seed and clock: the sensor noise cancels)."""
+    if not np.array_equal(s_on.t_s, s_off.t_s):
+        raise ValueError("the runs with and without vibration must share their sample instants")
+    scored = s_on.t_s - s_on.t_s[0] >= settle_s
+    d = (s_on.acc_m_s2 - s_off.acc_m_s2)[scored]
+    white = prof.acc.noise_density ** 2 * s_on.rate_hz
+    ratio = float(np.max(d[:, :2].var(axis=0) / white[:2]))
+    dtilt = (acc_tilt_rad(s_on.acc_m_s2) - acc_tilt_rad(s_off.acc_m_s2))[scored].mean(axis=0)
+    return ratio, float(np.degrees(np.hypot(*dtilt)))
 
 
 def _simulate_in_memory(scenario, profile, seed: int, duration_s):
@@ -353,19 +520,50 @@ def _crossing(fs: np.ndarray, means: np.ndarray, dof: float) -> tuple[float, flo
     return float(math.exp(x)), float(dof)
 
 
-def format_inflation(rows: list[InflationRow]) -> str:
-    """The table as Markdown (for docs, the README and the lab report); the first row is the
-    white-noise reference the last column divides by."""
-    ref = rows[0].q_factor if rows else math.nan
-    lines = ["| error source (alone, on white noise) | mean NEES with the theory's Q | "
-             "in 95 % band | Q factor for mean NEES = dof | relative to white noise |",
-             "|---|---:|---:|---:|---:|"]
+def inflation_cells(rows: list[InflationRow]) -> list[dict]:
+    """Per row the table's cells as text: ``source``, ``scenario``, ``nees`` (with the dof),
+    ``band``, ``q``, ``relative`` (to the white-noise row of the same scenario), ``r`` and
+    ``vibration`` (what the vibration adds to the accelerometer stream); the Markdown table and
+    the lab report show the same text."""
+    q_of = {r.source: r.q_factor for r in rows}
+
+    def factor(f, at):
+        if f is None:
+            return "-"
+        if not math.isfinite(f):
+            return f"none (NEES {at:.3g} at the largest)"
+        return "1 (already consistent)" if f <= 1.0 else f"{f:.3g}"
+
+    out = []
     for r in rows:
-        if not math.isfinite(r.q_factor):
-            q, rel = f"none (NEES {r.nees_at_factor:.3g} at the largest)", "-"
-        else:
-            q = "1 (already consistent)" if r.q_factor <= 1.0 else f"{r.q_factor:.3g}"
-            rel = f"{r.q_factor / ref:.3g}" if math.isfinite(ref) else "-"
-        lines.append(f"| {r.source} | {r.nees_at_theory:.3g} (dof {r.dof}) | "
-                     f"{100 * r.hit_rate_at_theory:.0f} % | {q} | {rel} |")
+        ref = q_of.get(r.reference, math.nan)
+        rel = (f"{r.q_factor / ref:.3g}" if math.isfinite(r.q_factor) and math.isfinite(ref)
+               and ref > 0 else "-")
+        vib = ("-" if r.acc_vibration_var_ratio is None else
+               f"acc variance x{r.acc_vibration_var_ratio:.3g} the white noise's, mean tilt "
+               f"{r.acc_tilt_offset_deg:.2g} deg")
+        out.append({"source": r.source, "scenario": r.scenario,
+                    "nees": f"{r.nees_at_theory:.3g} (dof {r.dof})",
+                    "band": f"{100 * r.hit_rate_at_theory:.0f} %",
+                    "q": factor(r.q_factor, r.nees_at_factor), "relative": rel,
+                    "r": factor(r.r_factor, r.nees_at_r_factor), "vibration": vib})
+    return out
+
+
+#: the columns of :func:`inflation_cells`, with their headings
+INFLATION_COLUMNS = (("source", "error source (alone, on white noise)"), ("scenario", "scenario"),
+                     ("nees", "mean NEES with the theory's Q"), ("band", "in 95 % band"),
+                     ("q", "Q factor for mean NEES = dof"),
+                     ("relative", "relative to white noise on the same scenario"),
+                     ("r", "R factor for mean NEES = dof (Q of the theory)"),
+                     ("vibration", "what vibration adds to the accelerometer"))
+
+
+def format_inflation(rows: list[InflationRow]) -> str:
+    """The table as Markdown (for docs and the README); ``relative`` divides by the row's
+    reference (white noise on the same scenario)."""
+    lines = ["| " + " | ".join(h for _, h in INFLATION_COLUMNS) + " |",
+             "|---|---|" + "---:|" * (len(INFLATION_COLUMNS) - 3) + "---|"]
+    for c in inflation_cells(rows):
+        lines.append("| " + " | ".join(c[k] for k, _ in INFLATION_COLUMNS) + " |")
     return "\n".join(lines)

@@ -332,23 +332,21 @@ def _twin_section(r: LabResult):
 
 
 def _inflation_section(r: LabResult):
-    rows = []
-    ref = r.q_inflation[0].q_factor if r.q_inflation else math.nan
-    for row in r.q_inflation:
-        if not math.isfinite(row.q_factor):
-            q, rel = "none on the scanned range", "-"
-        else:
-            q = _f(row.q_factor, ".3g")
-            rel = _f(row.q_factor / ref, ".3g") if math.isfinite(ref) and ref > 0 else "-"
-        rows.append([row.source, f"{_f(row.nees_at_theory, '.3g')} (dof {row.dof})",
-                     f"{100 * row.hit_rate_at_theory:.0f} %", q, rel])
-    body = ("<p>The MEKF with Q and R from the profile's white-noise theory, on the roll65 twin "
-            "with one error source switched on at a time (Monte Carlo over seeds): the mean NEES "
-            "with the theory's Q, and the factor on Q that makes the filter consistent (mean NEES "
-            "= its degrees of freedom). Sources no Q factor makes consistent (biases, scale, "
-            "misalignment) belong in the state or the calibration, not in Q.</p>"
-            + _table(["error source (alone)", "mean NEES, theory's Q", "in 95 % band",
-                      "Q factor for NEES = dof", "relative to white noise"], rows))
+    from imusim.analysis.kalman_theory import INFLATION_COLUMNS, inflation_cells
+
+    rows = [[c[k] for k, _ in INFLATION_COLUMNS] for c in inflation_cells(r.q_inflation)]
+    body = ("<p>The MEKF with Q and R from the profile's white-noise theory, with one error source "
+            "switched on at a time (Monte Carlo over seeds): the mean NEES with the theory's Q, and "
+            "the factor on Q that makes the filter consistent (mean NEES = its degrees of "
+            "freedom). The error-model sources run on the roll65 stand; rotor vibration is physics "
+            "of a flight, so its rows run a hover at 16 kHz physics with the vibration on and off "
+            "(same seeds; white noise through the chip's sampling path), and also scan R, since "
+            "vibration reaches the filter through the accelerometer. Sources no Q factor makes "
+            "consistent (biases, scale, misalignment) belong in the state or the calibration, not "
+            "in Q. The last column is what the chip passes to the accelerometer from the rotors "
+            "(the variance over the white noise's, and the mean tilt of its direction): variance "
+            "aliased far above the filter's bandwidth is rejected, a mean tilt is not.</p>"
+            + _table([h for _, h in INFLATION_COLUMNS], rows))
     return "inflate", "Why practitioners inflate Q", body, []
 
 
