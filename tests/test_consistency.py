@@ -166,7 +166,7 @@ def test_why_inflate_q_vibration_rows_follow_the_accelerometer_physics():
     to the accelerometer (measured from the streams, on minus off: the noise cancels):
 
     * balanced props: the chip passes more vibration variance than the white noise has (the
-      rotor lines aliased by the 100 Hz register), but at 28-36 Hz, where the theory's filter
+      rotor lines aliased by the 100 Hz register), but at 35-39 Hz, where the theory's filter
       (gain ~ sqrt(Q/R) ~ 3e-3 per sample) passes almost nothing, and the mean tilt it adds
       is tiny against the filter's own tilt variance P_ss: the NEES moves by well under the
       dof's tenth, and so the consistent Q hardly moves;

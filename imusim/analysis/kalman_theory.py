@@ -529,7 +529,7 @@ def inflation_cells(rows: list[InflationRow]) -> list[dict]:
 
     def factor(f, at):
         if f is None:
-            return "-"
+            return "not scanned"
         if not math.isfinite(f):
             return f"none (NEES {at:.3g} at the largest)"
         return "1 (already consistent)" if f <= 1.0 else f"{f:.3g}"

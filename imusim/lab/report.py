@@ -341,7 +341,7 @@ def _inflation_section(r: LabResult):
             "freedom). The error-model sources run on the roll65 stand; rotor vibration is physics "
             "of a flight, so its rows run a hover at 16 kHz physics with the vibration on and off "
             "(same seeds; white noise through the chip's sampling path), and also scan R, since "
-            "vibration reaches the filter through the accelerometer. Sources no Q factor makes "
+            "vibration reaches the filter mostly through the accelerometer. Sources no Q factor makes "
             "consistent (biases, scale, misalignment) belong in the state or the calibration, not "
             "in Q. The last column is what the chip passes to the accelerometer from the rotors "
             "(the variance over the white noise's, and the mean tilt of its direction): variance "
