@@ -246,7 +246,8 @@ cpu = "import resource; r = resource.getrusage(resource.RUSAGE_SELF); print(r.ru
 bare = _cpu_of(cpu)
 preload = _cpu_of("".join(f"import {m}\n" for m in _FORKSERVER_PRELOAD) + cpu)
 twin = Twin(sys.argv[1], sys.argv[2], float(sys.argv[3]))
-items = [(twin, s, sys.argv[4], f"r{i}", True) for i, s in enumerate(mc.seeds_for_runs(7, 4))]
+items = [(twin, s, sys.argv[4], f"r{i}", True, False)
+         for i, s in enumerate(mc.seeds_for_runs(7, 4))]
 with ProcessExecutor(2) as ex:
     t0 = time.perf_counter()
     ex.map(trivial, [0, 1])

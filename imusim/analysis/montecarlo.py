@@ -310,25 +310,31 @@ def sweep_runs(plan: RunPlan, estimator, axes, *, metric: str, fixed: dict,
 # ---------------------------------------------------------------------------------------------
 
 def generate_task(item) -> dict:
-    """One dataset of ``generate --runs``: item = (twin, seed, out_dir, name, force) -> metadata."""
+    """One dataset of ``generate --runs``: item = (twin, seed, out_dir, name, force, strict) ->
+    metadata."""
     from imusim.pipeline.generate import generate
     from imusim.sim.scenario import load_scenario
 
-    twin, seed, out_dir, name, force = item
+    twin, seed, out_dir, name, force, strict = item
     sc = load_scenario(twin.scenario)
     if twin.duration_s is not None:
         sc = sc.with_duration(twin.duration_s)
-    return generate(sc, twin.profile, seed=seed, out_dir=out_dir, name=name, force=force)
+    return generate(sc, twin.profile, seed=seed, out_dir=out_dir, name=name, force=force,
+                    strict=strict)
 
 
 def generate_runs(twin: Twin, base_seed: int, runs: int, out_dir, *, force=False,
-                  executor: Executor | None = None) -> list[dict]:
+                  executor: Executor | None = None, strict: bool = False) -> list[dict]:
     """N datasets ``SCENARIO_run000`` ... in ``out_dir``, one per seed of ``base_seed``.
 
     ``executor``: where the runs go (opened and closed by the caller); None runs them here.
+    ``strict``: see :func:`imusim.pipeline.generate.generate`. The seeds drive the sensor errors
+    only, so every run flies the same flight and gets the same verdict: a strict failure stops
+    each run before it publishes.
     """
     check_runs(runs)
     stem = Path(twin.scenario).stem
     seeds = seeds_for_runs(base_seed, runs)
-    items = [(twin, s, str(out_dir), f"{stem}_run{i:03d}", force) for i, s in enumerate(seeds)]
+    items = [(twin, s, str(out_dir), f"{stem}_run{i:03d}", force, strict)
+             for i, s in enumerate(seeds)]
     return _map(executor, generate_task, items)

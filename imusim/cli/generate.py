@@ -19,7 +19,10 @@ DESCRIPTION = (
     "A second run writing the same dataset at the same time is refused (a lock in DIR). A "
     "scenario with kind = \"replay\" runs your own MJCF model instead: [model] names the file, "
     "the body carrying the IMU and its pose, [replay] the recorded (CSV) or scripted control "
-    "sequence of its actuators (docs/any_model.md)."
+    "sequence of its actuators (docs/any_model.md). A flight records its flight health "
+    "(controller saturation, tracking error) in the metadata and warns when it is beyond the "
+    "scenario's limits (data/scenarios/README.md, \"Flight health\"); --strict makes that an "
+    "error."
 )
 
 
@@ -35,6 +38,9 @@ def add_arguments(p):
     p.add_argument("--force", action="store_true", help="overwrite an existing dataset")
     p.add_argument("--runs", type=int, default=None, metavar="N",
                    help="Monte Carlo: N datasets SCENARIO_run000... with seeds drawn from --seed")
+    p.add_argument("--strict", action="store_true",
+                   help="a flight beyond its health limits (saturated controller, large "
+                   "tracking error) is an error: exit 1, nothing written")
     add_executor_arguments(p)
 
 
@@ -57,7 +63,9 @@ def run(args) -> int:
         check_runs(args.runs)
         with executor_from_args(args) as executor:
             metas = generate_runs(Twin(args.scenario, args.profile, args.duration), args.seed,
-                                  args.runs, args.out, force=args.force, executor=executor)
+                                  args.runs, args.out, force=args.force, executor=executor,
+                                  strict=args.strict)
+        _warn_flight_health(metas)
         print(f"{len(metas)} datasets -> {args.out}/")
         return 0
     scenario = load_scenario(args.scenario)
@@ -66,7 +74,8 @@ def run(args) -> int:
     with tqdm(total=scenario.n_steps, unit="step", unit_scale=True, disable=not sys.stderr.isatty(),
               desc=scenario.name, leave=False) as bar:
         meta = generate(scenario, args.profile, seed=args.seed, out_dir=args.out,
-                        force=args.force, progress=bar.update)
+                        force=args.force, progress=bar.update, strict=args.strict)
+    _warn_flight_health([meta])
     files = ", ".join(meta["files"])
     print(f"{scenario.name}: {meta['samples']} samples ({scenario.duration_s:g} s, profile "
           f"{meta['profile']}, seed {meta['seed']}) -> {args.out}/ ({files}, {scenario.name}.json)")
@@ -83,3 +92,18 @@ def _warn_past_the_end(scenario, duration_s: float) -> None:
     print(f"imu-testbench generate: warning: --duration {duration_s:g} s runs "
           f"{duration_s - own:g} s past the end of scenario '{scenario.name}' ({own:g} s); from "
           f"t = {own:g} s on {rest} (nothing more is scripted)", file=sys.stderr)
+
+
+def _warn_flight_health(metas: list[dict]) -> None:
+    """One warning per distinct verdict of the runs' ``flight_health`` (Monte Carlo runs share
+    the physics, so usually one for all)."""
+    verdicts: dict[tuple, list[str]] = {}
+    for meta in metas:
+        health = meta.get("flight_health")
+        if health is not None and not health["ok"]:
+            verdicts.setdefault(tuple(health["problems"]), []).append(meta["scenario"]["name"])
+    for problems, names in verdicts.items():
+        runs = "" if len(metas) == 1 else f" ({len(names)} of {len(metas)} runs)"
+        print(f"imu-testbench generate: warning: scenario '{names[0]}'{runs}: flight health: "
+              f"{'; '.join(problems)}; the data do not show the planned flight (see "
+              "flight_health in the metadata; --strict makes this an error)", file=sys.stderr)

@@ -4,6 +4,13 @@ from __future__ import annotations
 
 NAME = "scenarios"
 HELP = "list the scenarios 'generate' can run, or check a scenario .toml"
+DESCRIPTION = (
+    "Without FILE: list the shipped scenarios. With FILE: read and check it (keys, types, "
+    "limits such as move accelerations and tilt references) and print 'ok' if it is valid. "
+    "Nothing is simulated, so 'ok' does not mean the quadrotor can fly the plan as written: "
+    "'generate' checks that (flight health: controller saturation and tracking error, warned "
+    "about or, with --strict, an error; data/scenarios/README.md)."
+)
 
 
 def add_arguments(p):
@@ -19,5 +26,5 @@ def run(args) -> int:
     for s in rows:
         print(f"{s.name:<{width}}  {s.kind:<6}  {s.duration_s:6.1f} s  {s.description}")
     if args.file:
-        print(f"{args.file}: ok")
+        print(f"{args.file}: ok (valid; flight health is checked by generate)")
     return 0

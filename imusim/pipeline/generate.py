@@ -67,7 +67,7 @@ def check_free_space(scenario: Scenario, profile: Profile, out_dir) -> None:
 
 def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int = 0,
              out_dir: str | Path = "out", name: str | None = None, force: bool = False,
-             chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None) -> dict:
+             chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None, strict: bool = False) -> dict:
     """Simulate ``scenario``, apply the sensor ``profile`` and write the dataset.
 
     Parameters
@@ -88,6 +88,9 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
         Physics rows per chunk.
     progress : callable(int), optional
         Called with the number of physics rows done after each chunk.
+    strict : bool
+        A flight beyond its health limits (``meta["flight_health"]["ok"]`` false,
+        :mod:`imusim.sim.health`) raises :class:`FlightHealthError` and publishes nothing.
 
     Returns
     -------
@@ -129,7 +132,25 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
             meta["scenario"]["replay"] = scenario.replay.as_dict()
         if rotors is not None:
             meta["vibration"] = vibration_metadata(sim, model, rotors)
+        if scenario.kind == "flight":
+            meta["flight_health"] = check_flight_health(scenario, sim, strict)
         return writer.finish(meta)
+
+
+class FlightHealthError(UserError):
+    """``strict`` generation of a flight beyond its health limits (nothing is published)."""
+
+
+def check_flight_health(scenario: Scenario, sim: Simulation, strict: bool) -> dict:
+    """The ``flight_health`` metadata block of a finished flight; with ``strict``, a
+    :class:`FlightHealthError` naming each statistic beyond its limit instead."""
+    doc = sim.flight_health().as_dict(scenario.health_limits)
+    if strict and not doc["ok"]:
+        raise FlightHealthError(f"flight health of scenario '{scenario.name}': "
+                                f"{'; '.join(doc['problems'])}; the flight is not the one "
+                                "planned, nothing was written (limits: [health] in the "
+                                "scenario, data/scenarios/README.md)", path=scenario.path)
+    return doc
 
 
 def profile_metadata(profile: Profile, model: SensorModel) -> dict:

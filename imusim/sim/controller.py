@@ -35,6 +35,9 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from imusim.sim.health import (DIAG_ATT_ERR_RAD, DIAG_MOTOR_AT_LIMIT, DIAG_POS_ERR_M,
+                               DIAG_TILT_CLIPPED)
+
 # Reference row layout (one row per controller tick).
 REF_MODE = 0
 REF_POS = slice(1, 4)        # [m] world
@@ -246,7 +249,7 @@ def _mix(T, tau, p, u, d):
 
 
 @numba.njit(cache=True)
-def control_update(qpos, qvel, ref, p, state, u, work):
+def control_update(qpos, qvel, ref, p, state, u, work, diag):
     """One controller tick: true state + reference row -> rotor thrust commands ``u`` [N].
 
     Parameters
@@ -265,6 +268,10 @@ def control_update(qpos, qvel, ref, p, state, u, work):
         Output rotor thrust commands [N], written in place.
     work : (WORK_WIDTH,) float
         Scratch space, reused from tick to tick.
+    diag : (health.DIAG_WIDTH,) float
+        Written in place: whether the tilt was clipped and a rotor sits at a thrust limit, the
+        position error [m] (-1 outside the position mode) and the attitude error [rad]
+        (:mod:`imusim.sim.health`).
     """
     mass, g, dt = p[P_MASS], p[P_G], p[P_DT]
     J = p[P_J]
@@ -295,14 +302,20 @@ def control_update(qpos, qvel, ref, p, state, u, work):
         f[1] = mass * a[1]
         h = np.sqrt(f[0] * f[0] + f[1] * f[1])
         h_max = f[2] * np.tan(p[P_TILT_MAX])
+        diag[DIAG_TILT_CLIPPED] = 0.0
         if h > h_max:
             f[0] *= h_max / h
             f[1] *= h_max / h
+            diag[DIAG_TILT_CLIPPED] = 1.0
+        diag[DIAG_POS_ERR_M] = np.sqrt((ref[1] - qpos[0]) ** 2 + (ref[2] - qpos[1]) ** 2
+                                       + (ref[3] - qpos[2]) ** 2)
         _attitude_from_thrust(f, ref[REF_YAW], R_des, q_des)
         T = f[0] * bz[0] + f[1] * bz[1] + f[2] * bz[2]
         w_ff[2] = ref[REF_YAW_RATE]
         limit_rate = True
     else:
+        diag[DIAG_TILT_CLIPPED] = 0.0
+        diag[DIAG_POS_ERR_M] = -1.0     # horizontal position free (attitude) or open loop (flip)
         for k in range(4):
             q_des[k] = ref[12 + k]
         for k in range(3):
@@ -322,6 +335,8 @@ def control_update(qpos, qvel, ref, p, state, u, work):
     qc[0], qc[1], qc[2], qc[3] = q[0], -q[1], -q[2], -q[3]
     _quat_mul(qc, q_des, qe)
     sgn = 1.0 if qe[0] >= 0 else -1.0
+    qe_vec = np.sqrt(qe[1] * qe[1] + qe[2] * qe[2] + qe[3] * qe[3])
+    diag[DIAG_ATT_ERR_RAD] = 2.0 * np.arctan2(qe_vec, abs(qe[0]))
     katt, krate, rmax = p[P_KATT], p[P_KRATE], p[P_RATE_MAX]
     _rotate(qe, w_ff, ff_body)          # desired-frame feed-forward seen in the body frame
     for k in range(3):
@@ -337,3 +352,8 @@ def control_update(qpos, qvel, ref, p, state, u, work):
     for k in range(3):
         tau[k] += J[k] * (krate[k] * (w_c[k] - w[k]) + ff_body[k])
     _mix(T, tau, p, u, d_mix)
+    at_limit = 0.0
+    for i in range(4):
+        if u[i] <= p[P_TMIN] or u[i] >= p[P_TMAX]:
+            at_limit = 1.0
+    diag[DIAG_MOTOR_AT_LIMIT] = at_limit

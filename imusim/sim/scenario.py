@@ -28,6 +28,10 @@ list of segments, each ending at ``until_s`` and starting where the previous one
     start_xy_m = [0, 0]
     [controller]
     rate_hz = 500
+    [health]                  # optional: limits of the flight-health check of generate
+    max_saturated_s = 0.5     # (imusim.sim.health.HealthLimits; these are the defaults)
+    max_position_error_m = 3.0
+    max_attitude_error_rms_deg = 20.0
     [[segment]]
     type = "move"             # min-jerk move to pos_m (and yaw_deg), arriving at until_s
     until_s = 4.0
@@ -64,6 +68,7 @@ from pathlib import Path
 import numpy as np
 
 from imusim.core.errors import UserError, check_keys, read_regular_bytes, suggest
+from imusim.sim.health import HealthLimits
 from imusim.sim.magnetic import Dipole
 from imusim.sim.model import ModelSettings, VibrationSettings
 from imusim.core.paths import scenarios_dir
@@ -72,8 +77,8 @@ KINDS = ("stand", "flight", "replay")
 TOP_KEYS = {
     "replay": ("kind", "description", "duration_s", "model", "replay"),
     "stand": ("kind", "description", "duration_s", "model", "keyframe", "magnetic_dipole"),
-    "flight": ("kind", "description", "duration_s", "model", "controller", "start_xy_m",
-               "start_yaw_deg", "segment", "magnetic_dipole"),
+    "flight": ("kind", "description", "duration_s", "model", "controller", "health",
+               "start_xy_m", "start_yaw_deg", "segment", "magnetic_dipole"),
 }
 DIPOLE_KEYS = ("pos_m", "moment_A_m2")
 MODEL_KEYS = ("timestep_s", "gravity_m_s2", "imu_offset_m", "imu_rotation_deg", "vibration")
@@ -82,6 +87,7 @@ VIBRATION_KEYS = ("imbalance_g_mm", "imbalance_phase_deg", "dynamic_imbalance_g_
                   "mount", "mount_mass_kg", "mount_stiffness_n_m", "mount_damping_n_s_m",
                   "controller_lowpass_hz")
 CONTROLLER_KEYS = ("rate_hz",)
+HEALTH_KEYS = ("max_saturated_s", "max_position_error_m", "max_attitude_error_rms_deg")
 KEYFRAME_KEYS = ("t_s", "yaw_deg", "pitch_deg", "roll_deg")
 SEGMENT_KEYS = {
     "hold": ("type", "until_s"),
@@ -144,6 +150,9 @@ class Scenario:
     start_xy_m : (2,) float, flight only
     start_yaw_rad : float, flight only
     controller_rate_hz : float, flight only
+    health_limits : HealthLimits, flight only
+        Thresholds of the flight-health check (``[health]``, defaults
+        :class:`~imusim.sim.health.HealthLimits`).
     segments : list of Segment, flight only
     dipoles : list of Dipole
         Magnetic anomalies in the world (``[[magnetic_dipole]]``), empty for none.
@@ -163,6 +172,7 @@ class Scenario:
     start_xy_m: np.ndarray = field(default_factory=lambda: np.zeros(2))
     start_yaw_rad: float = 0.0
     controller_rate_hz: float = 500.0
+    health_limits: HealthLimits = field(default_factory=HealthLimits)
     segments: list[Segment] = field(default_factory=list)
     dipoles: list[Dipole] = field(default_factory=list)
     replay: "ReplaySettings | None" = None
@@ -442,6 +452,13 @@ def _load_flight(r: _Reader, doc: dict, sc: Scenario) -> None:
         r.fail("controller.rate_hz", f"{rate:g} Hz must divide the physics rate "
                f"{1 / sc.model.timestep_s:g} Hz into whole steps")
     sc.controller_rate_hz = rate
+    health = doc.get("health", {})
+    if not isinstance(health, dict):
+        r.fail("health", "must be a table ([health])")
+    check_keys(health, HEALTH_KEYS, path=r.path, prefix="health.")
+    default = HealthLimits()
+    sc.health_limits = HealthLimits(**{k: r.positive(health, k, getattr(default, k), "health.")
+                                       for k in HEALTH_KEYS})
     sc.start_xy_m = r.vector(doc, "start_xy_m", 2, [0.0, 0.0])
     sc.start_yaw_rad = math.radians(r.number(doc, "start_yaw_deg", 0.0))
     segs = r.table_list(doc, "segment")

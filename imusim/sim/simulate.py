@@ -25,6 +25,7 @@ from mujoco import rollout
 
 from imusim.sim import controller as ctl
 from imusim.sim.flight_plan import FlightPlan
+from imusim.sim.health import FlightHealth, new_accumulator
 from imusim.core.errors import UserError
 from imusim.sim.magnetic import anomaly_field_sensor_uT
 from imusim.sim.model import (BODY, STAND_JOINTS, SensorLayout, airframe_inertia_kg_m2,
@@ -143,10 +144,12 @@ class Simulation:
         pos, yaw_coeff, thrust_range = rotor_geometry(m)
         com = m.body_ipos[m.body("quad").id]
         self.decimation = int(round(1.0 / (sc.controller_rate_hz * self.dt_s)))
+        self.gains = ctl.Gains()
         self.ctl_params = ctl.pack_params(
             self.mass_kg, g, airframe_inertia_kg_m2(m), pos - com, yaw_coeff, thrust_range,
-            self.decimation * self.dt_s, ctl.Gains())
+            self.decimation * self.dt_s, self.gains)
         self.ctl_state = np.zeros(ctl.STATE_WIDTH)
+        self.health_totals = new_accumulator()
         vib = sc.model.vibration
         if vib.enabled:
             k_t = rotor_thrust_coeff(m)
@@ -168,8 +171,16 @@ class Simulation:
         t_ticks = np.arange(first_tick, last_tick + 1) * self.decimation * self.dt_s
         refs = self.plan.reference(t_ticks)
         step_closed_loop(m, d, n, first, self.decimation, refs, self.ctl_params,
-                         self.ctl_state, buf, vib=self.vibration)
+                         self.ctl_state, buf, vib=self.vibration, health=self.health_totals)
         return buf
+
+    def flight_health(self) -> FlightHealth | None:
+        """Saturation and tracking error of the ticks flown so far (the whole run once
+        :meth:`chunks` is exhausted); None for a stand scenario (no controller)."""
+        if self.scenario.kind != "flight":
+            return None
+        return FlightHealth.from_totals(self.health_totals, self.decimation * self.dt_s,
+                                        self.gains.tilt_max_deg)
 
     # ---------------------------------------------------------------- output
     def sensordata_blocks(self) -> Iterator[tuple[int, np.ndarray]]:

@@ -22,6 +22,7 @@ import numba
 import numpy as np
 
 from imusim.sim.controller import WORK_WIDTH, control_update
+from imusim.sim.health import DIAG_WIDTH, accumulate, new_accumulator
 from imusim.sim.vibration import advance_rotors, lowpass_state, rotor_wrench
 
 
@@ -56,13 +57,15 @@ if NATIVE:
 
     @numba.njit(cache=False, nogil=True)
     def _loop_native(model_ptr, data_ptr, nstep, first_step, decimation, refs, params, ctl_state,
-                     qpos, qvel, ctrl, sensordata, out):
+                     health, qpos, qvel, ctrl, sensordata, out):
         u = np.empty(4)
         work = np.empty(WORK_WIDTH)
+        diag = np.empty(DIAG_WIDTH)
         k = 0
         for i in range(nstep):
             if (first_step + i) % decimation == 0:
-                control_update(qpos, qvel, refs[k], params, ctl_state, u, work)
+                control_update(qpos, qvel, refs[k], params, ctl_state, u, work, diag)
+                accumulate(health, diag)
                 for j in range(4):
                     ctrl[j] = u[j]
                 k += 1
@@ -72,17 +75,19 @@ if NATIVE:
 
     @numba.njit(cache=False, nogil=True)
     def _loop_native_vib(model_ptr, data_ptr, nstep, first_step, decimation, refs, params,
-                         ctl_state, qpos, qvel, ctrl, act, xfrc, sensordata, out, vib_rotors,
-                         vib_theta, thrust_coeff, blades, dt, lp_coef, lp_state):
+                         ctl_state, health, qpos, qvel, ctrl, act, xfrc, sensordata, out,
+                         vib_rotors, vib_theta, thrust_coeff, blades, dt, lp_coef, lp_state):
         u = np.empty(4)
         work = np.empty(WORK_WIDTH)
+        diag = np.empty(DIAG_WIDTH)
         wrench = np.empty(6)
         qvel_f = np.empty(6)
         k = 0
         for i in range(nstep):
             lowpass_state(qvel, lp_coef, lp_state, qvel_f)
             if (first_step + i) % decimation == 0:
-                control_update(qpos, qvel_f, refs[k], params, ctl_state, u, work)
+                control_update(qpos, qvel_f, refs[k], params, ctl_state, u, work, diag)
+                accumulate(health, diag)
                 for j in range(4):
                     ctrl[j] = u[j]
                 k += 1
@@ -103,7 +108,8 @@ def ticks_in_block(first_step: int, nstep: int, decimation: int) -> int:
 
 def step_closed_loop(model: mujoco.MjModel, data: mujoco.MjData, nstep: int, first_step: int,
                      decimation: int, refs: np.ndarray, params: np.ndarray,
-                     ctl_state: np.ndarray, out: np.ndarray, vib=None) -> None:
+                     ctl_state: np.ndarray, out: np.ndarray, vib=None,
+                     health: np.ndarray | None = None) -> None:
     """Step ``nstep`` times under the flight controller, recording ``sensordata`` per step.
 
     Parameters
@@ -127,49 +133,60 @@ def step_closed_loop(model: mujoco.MjModel, data: mujoco.MjData, nstep: int, fir
     vib : RotorVibration, optional
         Rotor vibration (:mod:`imusim.sim.vibration`): before each step its wrench is written to
         the airframe's ``xfrc_applied`` and the rotor angles advance (``vib.theta`` in place).
+    health : (health.HEALTH_WIDTH,) float, optional
+        Flight-health totals, updated in place at every tick (:func:`imusim.sim.health.accumulate`);
+        None: not kept.
     """
     n_ticks = ticks_in_block(first_step, nstep, decimation)
     if len(refs) < n_ticks:
         raise ValueError(f"refs has {len(refs)} rows, the block needs {n_ticks}")
+    if health is None:
+        health = new_accumulator()
     if vib is not None:
-        _step_vib(model, data, nstep, first_step, decimation, refs, params, ctl_state, out, vib)
+        _step_vib(model, data, nstep, first_step, decimation, refs, params, ctl_state, health,
+                  out, vib)
         return
     if NATIVE:
         _loop_native(model._address, data._address, nstep, first_step, decimation, refs, params,
-                     ctl_state, data.qpos, data.qvel, data.ctrl, data.sensordata, out)
+                     ctl_state, health, data.qpos, data.qvel, data.ctrl, data.sensordata, out)
         return
     u = np.empty(4)
     work = np.empty(WORK_WIDTH)
+    diag = np.empty(DIAG_WIDTH)
     k = 0
     for i in range(nstep):
         if (first_step + i) % decimation == 0:
-            control_update(data.qpos, data.qvel, refs[k], params, ctl_state, u, work)
+            control_update(data.qpos, data.qvel, refs[k], params, ctl_state, u, work, diag)
+            accumulate(health, diag)
             data.ctrl[:] = u
             k += 1
         mujoco.mj_step(model, data)
         out[i] = data.sensordata
 
 
-def _step_vib(model, data, nstep, first_step, decimation, refs, params, ctl_state, out, vib):
+def _step_vib(model, data, nstep, first_step, decimation, refs, params, ctl_state, health, out,
+              vib):
     xfrc = data.xfrc_applied[vib.body_id]
     dt = float(model.opt.timestep)
     if vib.lp_state is None:
         vib.start_lowpass(data.qvel)
     if NATIVE:
         _loop_native_vib(model._address, data._address, nstep, first_step, decimation, refs,
-                         params, ctl_state, data.qpos, data.qvel, data.ctrl, data.act, xfrc,
+                         params, ctl_state, health, data.qpos, data.qvel, data.ctrl, data.act, xfrc,
                          data.sensordata, out, vib.rotors, vib.theta, vib.thrust_coeff,
                          float(vib.blades), dt, vib.lp_coef, vib.lp_state)
         return
     u = np.empty(4)
     work = np.empty(WORK_WIDTH)
+    diag = np.empty(DIAG_WIDTH)
     wrench = np.empty(6)
     qvel_f = np.empty(6)
     k = 0
     for i in range(nstep):
         lowpass_state(data.qvel, vib.lp_coef, vib.lp_state, qvel_f)
         if (first_step + i) % decimation == 0:
-            control_update(data.qpos, qvel_f, refs[k], params, ctl_state, u, work)
+            control_update(data.qpos, qvel_f, refs[k], params, ctl_state, u, work, diag)
+            accumulate(health, diag)
             data.ctrl[:] = u
             k += 1
         rotor_wrench(data.qpos[3:7], data.act, vib.theta, vib.rotors, vib.thrust_coeff,
