@@ -387,6 +387,9 @@ def _scenario_variants():
         yield "stand timestep", stand.format(duration=0.05, timestep=x)
         yield "flight timestep", flight.format(duration=0.05, timestep=x, rate=500)
         yield "flight controller rate", flight.format(duration=0.05, timestep=0.001, rate=x)
+        for key in ("max_saturated_s", "max_position_error_m", "max_attitude_error_rms_deg"):
+            yield (f"flight health.{key}", flight.format(duration=0.05, timestep=0.001, rate=500)
+                   + f"[health]\n{key} = {x}\n")
 
 
 def test_every_scenario_key_on_extreme_values_is_ok_or_a_user_error(tmp_path):

@@ -67,7 +67,8 @@ def check_free_space(scenario: Scenario, profile: Profile, out_dir) -> None:
 
 def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int = 0,
              out_dir: str | Path = "out", name: str | None = None, force: bool = False,
-             chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None, strict: bool = False) -> dict:
+             chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None,
+             strict: bool = False) -> dict:
     """Simulate ``scenario``, apply the sensor ``profile`` and write the dataset.
 
     Parameters

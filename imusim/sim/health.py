@@ -196,7 +196,8 @@ class FlightHealth:
         if self.position_error_max_m > limits.max_position_error_m:
             out.append(HealthProblem(
                 "position_error_max_m", self.position_error_max_m, limits.max_position_error_m,
-                "m", f"distance from the planned position at t = {self.position_error_max_t_s:.2f} s"))
+                "m", "distance from the planned position at t = "
+                f"{self.position_error_max_t_s:.2f} s"))
         if self.attitude_error_rms_deg > limits.max_attitude_error_rms_deg:
             out.append(HealthProblem(
                 "attitude_error_rms_deg", self.attitude_error_rms_deg,
