@@ -93,15 +93,17 @@ def simulate(scenario, profile="ideal", *, seed: int = 0, duration_s: float | No
 
 
 def generate(scenario, profile="ideal", *, seed: int = 0, out_dir="out",
-             duration_s: float | None = None, force: bool = False):
+             duration_s: float | None = None, force: bool = False, strict: bool = False):
     """Simulate and write ``OUT/NAME.txt`` (Razor), ``NAME.truth.csv`` and ``NAME.json``, exactly as
     ``imu-testbench generate`` does; returns the dataset's
-    :class:`~imusim.formats.dataset.DatasetRef`."""
+    :class:`~imusim.formats.dataset.DatasetRef`. A flight's health is in its
+    ``meta["flight_health"]``; ``strict`` raises a UserError for one beyond its limits and writes
+    nothing."""
     from imusim.formats.dataset import DatasetRef, dataset_paths
     from imusim.pipeline.generate import generate as _generate
 
     sc = load_scenario(scenario, duration_s)
-    _generate(sc, profile, seed=seed, out_dir=out_dir, force=force)
+    _generate(sc, profile, seed=seed, out_dir=out_dir, force=force, strict=strict)
     return DatasetRef.open(dataset_paths(Path(out_dir), sc.name)["razor"])
 
 

@@ -233,3 +233,13 @@ def test_monte_carlo_runs_carry_health_and_the_warning_summarises(drift_path, tm
 def test_scenarios_says_ok_means_valid(drift_path, capsys):
     assert main(["scenarios", str(drift_path)]) == 0
     assert "ok (valid; flight health is checked by generate)" in capsys.readouterr().out
+
+
+def test_python_api_generate_is_strict_on_request(drift_path, tmp_path):
+    import imusim.api as im
+
+    ds = im.generate(drift_path, out_dir=tmp_path / "a", duration_s=9.0)
+    assert ds.meta["flight_health"]["ok"] is False
+    with pytest.raises(UserError, match="longest_saturated_s"):
+        im.generate(drift_path, out_dir=tmp_path / "b", duration_s=9.0, strict=True)
+    assert _files(tmp_path / "b") == []
