@@ -276,3 +276,26 @@ def test_non_utf8_scenario_file_is_a_user_error(tmp_path, capsys):
     assert "binary.toml" in str(err) and "UTF-8" in str(err)
     assert main(["scenarios", str(p)]) == 1
     assert "binary.toml" in capsys.readouterr().err
+
+
+def _figure8_text(ramp_s: float, half=(2.0, 0.5), period=10.0) -> str:
+    dur = 6.0 + ramp_s + period          # one lap from 4 s, then 2 s to spare
+    return FLIGHT_OK.replace('type = "hold"\nuntil_s = 10.0',
+                             f'type = "figure8"\nuntil_s = {4.0 + ramp_s + period:g}\n'
+                             f'half_size_m = [{half[0]:g}, {half[1]:g}]\n'
+                             f'period_s = {period:g}\nramp_s = {ramp_s:g}').replace(
+        "duration_s = 10.0", f"duration_s = {dur:g}")
+
+
+def test_figure8_ramp_acceleration_counts(tmp_path):
+    """A short ramp asks a tangential acceleration the laps never do: the phase rate rises to
+    2 pi / period in ramp_s with a min-jerk profile, whose peak slope is 15/8 rate / ramp_s; at the
+    centre (phi ~ 0) the velocity is (ax, 2 ay) * dphi, so the reference needs
+    hypot(ax, 2 ay) * 15/8 * (2 pi / 10) / 0.1 = 26.3 m/s^2 for (ax, ay) = (2, 0.5) m, far above the
+    4 m/s^2 limit although the laps need only 0.79."""
+    err = _error(_write(tmp_path, _figure8_text(0.1)))
+    assert err.key == "segment[1].ramp_s" and "speeds up or slows down" in str(err)
+    need = float(str(err).split("needs ")[1].split(" m/s^2")[0])
+    assert need == pytest.approx(np.hypot(2.0, 1.0) * 15 / 8 * (2 * np.pi / 10.0) / 0.1, rel=0.01)
+    # the same lap with a gentle ramp flies
+    load_scenario(_write(tmp_path, _figure8_text(3.0)))

@@ -104,7 +104,7 @@ MIN_FLIGHT_HEIGHT_M = 0.3      # lowest allowed height of a position reference a
 MAX_MOVE_ACCEL_M_S2 = 4.0      # peak acceleration of a min-jerk move the quadrotor can follow
 MAX_TILT_REF_DEG = 40.0        # largest pitch/roll reference of an attitude segment
 MIN_FLIP_HEIGHT_M = 2.0        # a flip falls about 1 m before the controller catches it
-MAX_FIGURE8_ACCEL_M_S2 = 4.0   # peak centripetal acceleration of a figure-eight
+MAX_FIGURE8_ACCEL_M_S2 = 4.0   # peak acceleration of a figure-eight (its laps and its ramps)
 
 
 @dataclass
@@ -511,11 +511,15 @@ def _load_flight(r: _Reader, doc: dict, sc: Scenario) -> None:
                 r.fail(pre + "period_s", f"the segment's {dur:g} s minus ramp_s {seg.ramp_s:g} s "
                        f"must be a whole number of laps of period_s {seg.period_s:g} s (e.g. "
                        f"period_s = {(dur - seg.ramp_s) / n:g})")
-            w = 2 * math.pi / seg.period_s
-            acc = max(seg.half_size_m[0] * w**2, 4 * seg.half_size_m[1] * w**2)
-            if acc > MAX_FIGURE8_ACCEL_M_S2:
-                r.fail(pre + "period_s", f"the figure-eight needs {acc:.1f} m/s^2 (limit "
-                       f"{MAX_FIGURE8_ACCEL_M_S2:g}); make it slower or smaller")
+            if 2 * seg.ramp_s < dur:
+                acc, in_ramp = _figure8_peak_accel(seg, dur)
+                if acc > MAX_FIGURE8_ACCEL_M_S2:
+                    hint = ("a longer ramp_s, or slower or smaller" if in_ramp
+                            else "make it slower or smaller")
+                    r.fail(pre + ("ramp_s" if in_ramp else "period_s"),
+                           f"the figure-eight needs {acc:.1f} m/s^2 (limit "
+                           f"{MAX_FIGURE8_ACCEL_M_S2:g}){' while it speeds up or slows down' if in_ramp else ''}; "
+                           f"{hint}")
             seg.pos_m = pos
         elif typ == "attitude":
             for key in ("pitch_deg", "roll_deg"):
@@ -740,3 +744,24 @@ def _replay_settings(r: _LineReader, table, path: Path, actuators: list[str],
     if not rp.segments:
         r.fail("replay.segment", "needs at least one [[replay.segment]]")
     return rp
+
+
+def _figure8_peak_accel(seg, dur_s: float) -> tuple[float, bool]:
+    """Peak horizontal reference acceleration [m/s^2] of a figure-eight segment, and whether it
+    is reached in a ramp (speeding up or slowing down) rather than at full speed.
+
+    Sampled from the reference itself (:func:`imusim.sim.trajectory.figure8`), so the ramps'
+    tangential acceleration counts: a short ramp can ask several times the centripetal value.
+    """
+    from imusim.sim.trajectory import figure8
+
+    # 64 points per ramp resolve its min-jerk peak to < 0.1 %; the laps need far fewer
+    n = int(min(200_000, max(2_000, 64 * dur_s / seg.ramp_s, 200 * dur_s / seg.period_s)))
+    t = np.linspace(0.0, dur_s, n)
+    _, _, acc = figure8(t, 0.0, dur_s, np.zeros(3), seg.half_size_m, seg.period_s, seg.ramp_s)
+    norm = np.hypot(acc[:, 0], acc[:, 1])
+    k = int(np.argmax(norm))
+    in_ramp = t[k] < seg.ramp_s or t[k] > dur_s - seg.ramp_s
+    w = 2 * math.pi / seg.period_s
+    cruise = max(seg.half_size_m[0] * w**2, 4 * seg.half_size_m[1] * w**2)
+    return float(max(norm[k], cruise)), bool(in_ramp and norm[k] > cruise)
