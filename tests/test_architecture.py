@@ -103,3 +103,15 @@ def test_only_the_command_layer_parses_arguments_or_prints():
 def test_the_terminal_check_detects_what_it_looks_for():
     source = "import argparse\nimport sys\nprint('x')\nsys.stderr.write('y')\n"
     assert len(_terminal_uses(ast.parse(source))) == 3
+
+
+def test_building_the_command_line_imports_no_numerical_stack():
+    """Every command builds the parser of every command, so a command module's top-level
+    imports are every command's start-up: scipy, numba and MuJoCo (about a second) come only
+    with the command that runs (its ``run``), not with the parser."""
+    code = ("import sys; from imusim.cli import build_parser; build_parser(); "
+            "print(' '.join(m for m in ('scipy', 'numba', 'mujoco') if m in sys.modules))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip() == "", f"building the parser imported {res.stdout.strip()}"

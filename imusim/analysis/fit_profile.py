@@ -54,13 +54,10 @@ from scipy.spatial.transform import Rotation
 from imusim.analysis.allan import white_noise_density
 from imusim.analysis.host_delay_fit import HostDelayFit, fit_host_delay
 from imusim.analysis.mag_calibration import MagCalibration, distinct_readings, fit_ellipsoid
-from imusim.sensor.profile import (HMC5883L_RATES_HZ, ODENSE_INTENSITY_UT, ClockProfile,
-                                   MagnetometerProfile, Profile, TriadProfile)
+from imusim.sensor.profile import (G_SIM_M_S2, HMC5883L_RATES_HZ, ODENSE_INTENSITY_UT,
+                                   ClockProfile, MagnetometerProfile, Profile, TriadProfile)
 from imusim.sensor.razor_counts import ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT
 from imusim.core.types import ImuStream
-
-#: Gravity of the simulated stand [m/s^2] (MuJoCo's default): a level board reads k_z counts.
-G_SIM_M_S2 = 9.81
 
 ACC_COUNTS_PER_M_S2 = 1.0 / ACC_M_S2_PER_COUNT
 GYRO_COUNTS_PER_RAD_S = 1.0 / GYRO_RAD_S_PER_COUNT

@@ -5,11 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from imusim.analysis.twin_compare import compare_streams, comparison_dict
 from imusim.core.errors import UserError
-from imusim.core.atomic import write_bytes_atomic
-from imusim.formats.readers import read_imu_file
-from imusim.sensor.profile import load_profile
 
 NAME = "compare"
 HELP = "compare a twin with a real recording: Allan deviations, timestamp statistics, tests"
@@ -35,6 +31,8 @@ def add_arguments(p):
 
 
 def _twin_profile(twin: Path, name):
+    from imusim.sensor.profile import load_profile
+
     if name is not None:
         return load_profile(name)
     meta = twin.with_suffix(".json")
@@ -49,6 +47,12 @@ def _twin_profile(twin: Path, name):
 
 
 def run(args) -> int:
+    # imported here, not with the module: every command's parser imports this module, and the
+    # comparison's imports (scipy.stats, the readers) cost about a second of each start-up
+    from imusim.analysis.twin_compare import compare_streams, comparison_dict
+    from imusim.core.atomic import write_bytes_atomic
+    from imusim.formats.readers import read_imu_file
+
     if args.out and not args.force:
         for name in ("twin_compare.json", "twin_compare.png"):
             if (Path(args.out) / name).exists():

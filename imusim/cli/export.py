@@ -19,8 +19,7 @@ DESCRIPTION = (
 
 
 def add_arguments(p):
-    from imusim.formats.export.euroc import CLOCKS
-    from imusim.formats.export.ros2 import STORAGES
+    from imusim.formats.export import CLOCKS, STORAGES
 
     p.add_argument("dataset", help="the dataset's NAME.txt or NAME.json")
     p.add_argument("--format", required=True, choices=("euroc", "ros2"), dest="fmt",

@@ -10,13 +10,8 @@ from pathlib import Path
 
 from imusim.core.atomic import check_replaceable, write_bytes_atomic
 from imusim.core.errors import UsageError, UserError
-from imusim.analysis.fit_profile import (G_SIM_M_S2, build_profile, fit_acc_scale, fit_host,
-                                         fit_magnetometer, fit_static, host_report_lines,
-                                         magnetometer_profile, magnetometer_report_lines,
-                                         parse_tilt_arg, report_lines, tilt_observations)
-from imusim.sensor.profile import ODENSE_INTENSITY_UT, profile_from_dict, profile_to_toml
-from imusim.formats.razor import read_razor
-from imusim.formats.razor_ahrs import read_razor_ahrs
+from imusim.sensor.profile import (G_SIM_M_S2, ODENSE_INTENSITY_UT, profile_from_dict,
+                                   profile_to_toml)
 
 NAME = "fit-profile"
 HELP = ("fit a sensor profile (biases, noise, rate, jitter, host delay, accelerometer scale) to "
@@ -50,6 +45,15 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    # imported here, not with the module: every command's parser imports this module, and the
+    # fits' and readers' imports (scipy, numba) cost most of a second of each start-up
+    from imusim.formats.razor import read_razor
+    from imusim.formats.razor_ahrs import read_razor_ahrs
+    from imusim.analysis.fit_profile import (build_profile, fit_acc_scale, fit_host,
+                                             fit_magnetometer, fit_static, host_report_lines,
+                                             magnetometer_profile, magnetometer_report_lines,
+                                             parse_tilt_arg, report_lines, tilt_observations)
+
     if not (math.isfinite(args.gravity) and 5.0 < args.gravity < 15.0):
         raise UsageError(f"--gravity must be a plausible gravity in m/s^2 (5 to 15), got "
                          f"{args.gravity}")

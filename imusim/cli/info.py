@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 
-from imusim.analysis.stream_stats import CHANNELS, summarise_razor_file
-
 NAME = "info"
 HELP = "summarise a Razor $SFIMU file: samples, rate, timing, channel statistics, bad lines"
 
@@ -18,6 +16,9 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    # imported here: every command's parser imports this module (numpy, scipy, numba)
+    from imusim.analysis.stream_stats import CHANNELS, summarise_razor_file
+
     info = summarise_razor_file(args.file, args.skip_bad_lines).as_dict()
     if args.json:
         print(json.dumps(info, indent=2))

@@ -3,7 +3,6 @@ their metadata against ``NAME.json.sha256`` (docs/robustness_outputs.md)."""
 
 from __future__ import annotations
 
-from imusim.formats.dataset import verify_dir
 from imusim.core.errors import UserError
 
 NAME = "verify"
@@ -16,6 +15,8 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from imusim.formats.dataset import verify_dir  # here: every command's parser imports this
+
     problems = verify_dir(args.dir)
     if problems:
         for fname, what in problems:

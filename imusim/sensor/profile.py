@@ -542,6 +542,9 @@ ODENSE_INTENSITY_UT = 50.0563
 ODENSE_INCLINATION_DEG = 69.784
 ODENSE_DECLINATION_DEG = 2.526
 
+#: Gravity of the simulated stand [m/s^2] (MuJoCo's default): a level board reads k_z counts.
+G_SIM_M_S2 = 9.81
+
 _MAG_KEYS = ("intensity_uT", "inclination_deg", "declination_deg", "latitude_deg",
              "longitude_deg", "altitude_m", "decimal_year", "hard_iron_uT", "soft_iron",
              "noise_density", "counts_per_uT", "counts_min", "counts_max", "quantize", "rate_hz",

@@ -63,8 +63,7 @@ from imusim.core.atomic import check_replaceable, write_bytes_atomic
 from imusim.formats.dataset import DatasetRef, LoadedDataset, dataset_paths
 from imusim.core.errors import UserError
 from imusim.core.rotations import rotation_from_euler_zxy
-
-CLOCKS = ("host", "sample")
+from imusim.formats.export import CLOCKS
 IMU_TOPIC = "/imu"
 
 IMU_CSV_HEADER = ("#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"

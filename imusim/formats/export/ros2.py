@@ -36,13 +36,13 @@ import numpy as np
 
 from imusim.core.atomic import create_temp_dir, fsync_dir
 from imusim.core.errors import UserError
+from imusim.formats.export import STORAGES
 from imusim.formats.export.euroc import IMU_TOPIC, ExportData
 
 GROUND_TRUTH_TOPIC = "/ground_truth"
 MAG_TOPIC = "/imu/mag"
 IMU_FRAME = "imu"
 WORLD_FRAME = "world"
-STORAGES = ("sqlite3", "mcap")
 BAG_VERSION = 8
 
 
