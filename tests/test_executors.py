@@ -112,3 +112,35 @@ def test_dask_unreachable_scheduler_is_a_user_error():
 
     with pytest.raises(UserError, match="cannot connect to scheduler tcp://127.0.0.1:9"):
         DaskExecutor(1, "tcp://127.0.0.1:9", connect_timeout_s=1.0)
+
+
+_START_SCRIPT = r"""
+import os, sys
+from multiprocessing import forkserver
+from imusim.core.executors import make_executor
+
+def square(x):
+    return x * x
+
+with make_executor("process", jobs=2) as ex:
+    assert forkserver._forkserver._forkserver_pid is None, "a forkserver before start()"
+    ex.start()
+    pid = forkserver._forkserver._forkserver_pid
+    assert pid is not None and os.waitpid(pid, os.WNOHANG) == (0, 0), "start() started nothing"
+    assert ex.map(square, range(12)) == [x * x for x in range(12)]
+    assert ex.map(square, range(12)) == [x * x for x in range(12)]
+    assert ex.ran_here == 0, ex.ran_here  # a started pool runs every task of later maps
+print("ok")
+"""
+
+
+def test_start_launches_the_forkserver_before_the_first_map():
+    """``start()`` (what ``generate --runs`` calls before its own imports) launches the
+    forkserver at once, in a fresh process (this one may have one already); the maps after it
+    keep the input order."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", _START_SCRIPT], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]

@@ -137,3 +137,20 @@ def test_plan_runs_checks_the_dataset_before_any_run(noisy_dataset, real_pitch):
         mc.plan_runs(DatasetRef.beside(real_pitch), 2)
     with pytest.raises(UserError, match="--runs"):
         mc.plan_runs(DatasetRef.beside(path), 0)
+
+
+def test_generate_runs_byte_identical_for_jobs_1_and_2(tmp_path):
+    """``generate --runs``: the same files, byte for byte, in this process and on a pool of 2
+    (which starts its forkserver before the command's own imports, and where this process runs
+    some runs itself while the workers start); each run's seed is its own."""
+    base = ["generate", "pitch55", "--profile", "razor", "--duration", "3", "--runs", 5,
+            "--seed", 4]
+    out = {}
+    for jobs in (1, 2):
+        assert cli(*base, "--jobs", jobs, "--out", tmp_path / f"j{jobs}")[0] == 0
+        out[jobs] = {p.name: p.read_bytes() for p in sorted((tmp_path / f"j{jobs}").iterdir())}
+    assert sorted(out[1]) == sorted(out[2])
+    assert len([n for n in out[1] if n.endswith(".txt")]) == 5
+    assert out[1] == out[2]
+    texts = [out[1][f"pitch55_run{i:03d}.txt"] for i in range(5)]
+    assert len(set(texts)) == 5  # five seeds, five different noise draws

@@ -14,6 +14,11 @@ import imusim.analysis.sweep  # noqa: F401
 import cloudpickle  # noqa: F401  (tasks arrive as cloudpickle blobs)
 from imusim.core.fastfmt import format_fixed
 from imusim.formats.razor import format_lines, read_razor_bytes
+from imusim.sensor.clock import _wander_run, wander_discretisation
 
 format_fixed(np.zeros((1, 2)), [6, 9])
 read_razor_bytes(format_lines([1.0], [[1, 2, 3]], [[4, 5, 6]]))
+# the host-delay wander of every profile with one (HostDelay.delays_s), with the argument types
+# and layouts it gets there; without it each worker loaded it from numba's cache (0.1-0.15 s)
+_wander_f, _wander_ell, _ = wander_discretisation(1e-3, 1.0, 0.01)
+_wander_run(_wander_f, _wander_ell, np.zeros(2), np.zeros((1, 2)))

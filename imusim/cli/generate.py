@@ -39,27 +39,19 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise UsageError(f"--duration must be a positive number of seconds, got {args.duration}")
+    if args.runs is not None:
+        return _run_many(args)
     from tqdm import tqdm
 
     from imusim.pipeline.generate import generate
     from imusim.sim.scenario import load_scenario
 
-    if args.seed < 0:
-        raise UsageError(f"--seed must be >= 0, got {args.seed}")
-    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
-        raise UsageError(f"--duration must be a positive number of seconds, got {args.duration}")
     if args.duration is not None:
         _warn_past_the_end(load_scenario(args.scenario), args.duration)
-    if args.runs is not None:
-        from imusim.analysis.montecarlo import check_runs, generate_runs
-        from imusim.formats.dataset import Twin
-
-        check_runs(args.runs)
-        with executor_from_args(args) as executor:
-            metas = generate_runs(Twin(args.scenario, args.profile, args.duration), args.seed,
-                                  args.runs, args.out, force=args.force, executor=executor)
-        print(f"{len(metas)} datasets -> {args.out}/")
-        return 0
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.with_duration(args.duration)
@@ -70,6 +62,23 @@ def run(args) -> int:
     files = ", ".join(meta["files"])
     print(f"{scenario.name}: {meta['samples']} samples ({scenario.duration_s:g} s, profile "
           f"{meta['profile']}, seed {meta['seed']}) -> {args.out}/ ({files}, {scenario.name}.json)")
+    return 0
+
+
+def _run_many(args) -> int:
+    """``--runs N``: the process pool's forkserver starts first, so that its imports run beside
+    this process's own (the scenario, the pipeline: about a second each), not after them."""
+    with executor_from_args(args) as executor:
+        executor.start()
+        from imusim.analysis.montecarlo import generate_runs
+        from imusim.formats.dataset import Twin
+        from imusim.sim.scenario import load_scenario
+
+        if args.duration is not None:
+            _warn_past_the_end(load_scenario(args.scenario), args.duration)
+        metas = generate_runs(Twin(args.scenario, args.profile, args.duration), args.seed,
+                              args.runs, args.out, force=args.force, executor=executor)
+    print(f"{len(metas)} datasets -> {args.out}/")
     return 0
 
 

@@ -21,7 +21,9 @@ Kinds
     Measured here (2 shared cores, a pool of 2, first two tasks importing those modules, median
     of 5 runs): forkserver 1.0 s, spawn 2.9 s to the first results; a warm pool costs 0.1-0.3 ms
     per task with either. While the pool starts, the calling process runs tasks itself
-    (:class:`_PoolStart`), so the start-up costs little wall time.
+    (:class:`_PoolStart`), so the start-up costs little wall time. ``start()`` launches the
+    forkserver before the first ``map``, so that its imports run on the other core while the
+    caller does its own (``generate --runs`` calls it before importing the pipeline).
     ``jobs=None`` means every core this process may use; ``jobs=1`` runs the tasks in this
     process (no pool, no pickling), which is also what a debugger wants.
 ``dask``
@@ -146,6 +148,11 @@ class Executor:
             if on_done is not None:
                 on_done(i + 1)
         return out
+
+    def start(self) -> None:
+        """Begin starting the workers now, in the background, so that their start-up overlaps
+        what the caller still does before :meth:`map` (nothing here: the tasks run in this
+        process)."""
 
     def close(self) -> None:
         """Release the workers (idempotent)."""
@@ -338,7 +345,8 @@ class _PoolStart:
 
 
 class ProcessExecutor(Executor):
-    """A local process pool (``forkserver`` start method, else ``spawn``), started lazily."""
+    """A local process pool (``forkserver`` start method, else ``spawn``), started by the first
+    :meth:`map` (its forkserver earlier by :meth:`start`)."""
 
     kind = "process"
 
@@ -347,11 +355,20 @@ class ProcessExecutor(Executor):
         self.workers = jobs
         self.ran_here = 0  # tasks of the last map() this process ran itself while the pool started
         self._pool: ProcessPoolExecutor | None = None
+        self._workers_started = False  # the pool's workers start with the first map's submissions
 
     def _get_pool(self) -> ProcessPoolExecutor:
         if self._pool is None:
             self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=_mp_context())
         return self._pool
+
+    def start(self) -> None:
+        """Start the forkserver now: its imports (:data:`_FORKSERVER_PRELOAD`, about 1.8 s of one
+        core here) then run on the other core while this process imports and prepares the
+        tasks, instead of after. The forkserver takes this process's ``sys.path`` as it is now
+        (:func:`_start_forkserver`): call this after anything that adds to it. The workers
+        themselves still start with the first :meth:`map`."""
+        self._get_pool()
 
     def map(self, fn, items, *, on_done=None) -> list:
         """See :meth:`Executor.map`; while the pool starts, this process runs tasks too (see
@@ -360,10 +377,11 @@ class ProcessExecutor(Executor):
         self.ran_here = 0
         if not items:
             return []
-        starting = self._pool is None
-        pool = self._get_pool()  # the forkserver starts importing while the tasks are pickled
+        starting = not self._workers_started
+        pool = self._get_pool()  # (unless start() did) the forkserver starts importing now
         blobs = [_pickled_task(fn, item) for item in items]
         start = _PoolStart(pool, blobs, self.workers, take_over=starting)
+        self._workers_started = True
         results: list = [None] * len(items)
         finished = 0
         try:
@@ -388,6 +406,7 @@ class ProcessExecutor(Executor):
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+            self._workers_started = False
 
 
 def _versions() -> dict[str, str]:
