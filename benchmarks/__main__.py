@@ -1,4 +1,5 @@
-"""``python -m benchmarks [--quick] [--json OUT.json] [--area AREA ...]``: run, print, write JSON.
+"""``python -m benchmarks [--quick] [--json OUT.json] [--area AREA ...] [--only TEXT ...]``: run,
+print, write JSON.
 
 The only module of the suite that prints. Exit code 0 when every benchmark ran (a target may be
 missed, a module may be 'not available yet'), 1 when a benchmark raised (an 'error' row).
@@ -93,6 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="OUT.json", help="also write every row as JSON here")
     p.add_argument("--area", action="append", choices=AREAS,
                    help="run only this area (repeatable; default: all)")
+    p.add_argument("--only", action="append", metavar="TEXT",
+                   help="run only the benchmarks whose title contains TEXT, case ignored "
+                        "(repeatable), e.g. --only 'monte carlo 16'")
     return p
 
 
@@ -104,8 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     rows: list[Row] = []
     loads: list[float] = []
+    only = [t.lower() for t in args.only or []]
     for bench in REGISTERED:
-        if bench.area not in areas:
+        if bench.area not in areas or only and not any(t in bench.title.lower() for t in only):
             continue
         print(f"... {bench.area}: {bench.title}", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
@@ -116,6 +121,10 @@ def main(argv: list[str] | None = None) -> int:
             r.details.setdefault("load_average_1min", [load0, load_average_1min()])
         loads += [load0, load_average_1min()]
         rows += new
+    if only and not rows:
+        print(f"no benchmark of {', '.join(areas)} has a title containing "
+              f"{' or '.join(repr(t) for t in args.only)}", file=sys.stderr)
+        return 2
     wall = time.perf_counter() - start
     print(format_table(rows))
     print(f"\n{'quick' if args.quick else 'full'} run: {wall:.0f} s wall, "

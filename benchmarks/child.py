@@ -25,6 +25,9 @@ class ChildResult:
     wall_s : float
     max_rss_mb : float
         Peak resident set size [MB = 1e6 bytes] of the child.
+    cpu_s : float
+        CPU time (user + system) [s] of the child and of the processes it waited for (not of
+        grandchildren nobody waited for, such as a process pool's forkserver and workers).
     stderr : str
         The last 2000 characters of its standard error.
     """
@@ -33,6 +36,7 @@ class ChildResult:
     wall_s: float
     max_rss_mb: float
     stderr: str
+    cpu_s: float = float("nan")
 
 
 def cli_command(*args: str) -> list[str]:
@@ -56,7 +60,7 @@ _, status, ru = os.wait4(p.pid, 0)
 wall = time.perf_counter() - t0
 with open(out, "w") as fh:
     json.dump({"returncode": os.waitstatus_to_exitcode(status), "wall_s": wall,
-               "max_rss_kib": ru.ru_maxrss}, fh)
+               "max_rss_kib": ru.ru_maxrss, "cpu_s": ru.ru_utime + ru.ru_stime}, fh)
 """
 
 
@@ -90,7 +94,8 @@ def run_child(argv: list[str], *, cwd=None, timeout_s: float = 900.0) -> ChildRe
         if not report.is_file():
             raise RuntimeError(f"launcher failed (exit {proc.returncode}): {tail}")
         r = json.loads(report.read_text())
-    return ChildResult(r["returncode"], r["wall_s"], r["max_rss_kib"] * 1024 / 1e6, tail)
+    return ChildResult(r["returncode"], r["wall_s"], r["max_rss_kib"] * 1024 / 1e6, tail,
+                       r["cpu_s"])
 
 
 class _TempErr:

@@ -181,7 +181,7 @@ def bench_monte_carlo(quick: bool):
     # measurement of each (a --quick run only shows that it works).
     duration = 10.0 if quick else 180.0
     profile = _profile_name()
-    times = {}
+    times, cpus = {}, {}
     loads = [load_average_1min()]
     with tempfile.TemporaryDirectory(prefix="imu-bench-mc-") as d:
         for jobs in (1, 2):
@@ -189,25 +189,32 @@ def bench_monte_carlo(quick: bool):
             if res.returncode != 0:
                 raise RuntimeError(f"{command} --jobs {jobs} exited {res.returncode}: "
                                    f"{res.stderr}")
-            times[jobs] = [res.wall_s]
+            times[jobs], cpus[jobs] = [res.wall_s], res.cpu_s
             loads.append(load_average_1min())
     t1, t2 = float(times[1][0]), float(times[2][0])
     speed_up = t1 / t2
+    # --jobs 1 runs everything in the one process the launcher waits for, so its CPU time is
+    # the command's whole work; CPU / wall says how much of a core the machine gave it
+    share = cpus[1] / t1
     return [make_row(
         AREA, f"Monte Carlo {MC_RUNS} runs: 2 processes vs 1", value=t2, unit="s",
         peer="same with --jobs 1", peer_value=t1, ratio=speed_up, ratio_meaning="speed-up",
         target=Target("ratio", ">=", 1.7, ">= 1.7x"),
         limited_by=(f"ideal {t1 / 2:.1f} s, measured {t2:.1f} s: {max(t2 - t1 / 2, 0.0):.1f} s did "
-                    "not run in parallel (start-up, pool start, physics once per process) or "
-                    f"waited for a core: 1-min load average {min(loads):.1f}-{max(loads):.1f} "
-                    f"on {os.cpu_count()} cores during the measurement"
+                    "not run in parallel or waited for a core. Serial by design: the interpreter "
+                    "and the parser until the forkserver starts, the forkserver's imports (the "
+                    "start-up row's preload; they run beside this process's own), the last "
+                    "run's tail. Waiting: --jobs "
+                    f"1 had {share:.0%} of a core ({cpus[1]:.1f} s CPU in {t1:.1f} s), 1-min load "
+                    f"average {min(loads):.1f}-{max(loads):.1f} on {os.cpu_count()} cores during "
+                    "the measurement"
                     + ("; the kernel's autogroup scheduling is on, so while other sessions are "
                        "busy this command's processes share one session's part of the cores, "
                        "however many there are" if _autogroup_on() else "")),
         note=(f"imu-testbench {command} ({STAND_SCENARIO}, {duration:g} s, profile {profile}) "
               f"--runs {MC_RUNS}, wall time of the whole command, one measurement each"),
         details={"command": command, "jobs1_s": times[1], "jobs2_s": times[2],
-                 "load_average_1min": loads})]
+                 "jobs1_cpu_s": cpus[1], "load_average_1min": loads})]
 
 
 def _autogroup_on() -> bool:
