@@ -26,8 +26,9 @@ class ChildResult:
     max_rss_mb : float
         Peak resident set size [MB = 1e6 bytes] of the child.
     cpu_s : float
-        CPU time (user + system) [s] of the child and of the processes it waited for (not of
-        grandchildren nobody waited for, such as a process pool's forkserver and workers).
+        CPU time (user + system) [s] of the child and of all its descendants (a process pool's
+        forkserver and workers too), where the kernel has a subreaper (Linux); elsewhere of the
+        child and the processes it waited for.
     stderr : str
         The last 2000 characters of its standard error.
     """
@@ -50,17 +51,32 @@ def cli_command(*args: str) -> list[str]:
 # A fresh, small launcher starts the measured command and reports that command's rusage. The
 # command cannot be started from the benchmark process itself: Linux folds the memory a forked
 # child shares with its parent before exec into the child's ru_maxrss, so the benchmark's own
-# (large) RSS would show up as the command's peak.
+# (large) RSS would show up as the command's peak. The launcher is also the "subreaper" of the
+# command's processes (Linux): a process pool's forkserver, orphaned when the command exits, is
+# waited for here, so the CPU time of every process of the command (its workers are the
+# forkserver's children) adds up in this process's RUSAGE_CHILDREN.
 _LAUNCHER = """
-import json, os, subprocess, sys, time
+import ctypes, json, os, resource, subprocess, sys, time
 out, argv = sys.argv[1], sys.argv[2:]
+try:
+    ctypes.CDLL(None, use_errno=True).prctl(36, 1, 0, 0, 0)  # PR_SET_CHILD_SUBREAPER
+except (OSError, AttributeError):
+    pass
 t0 = time.perf_counter()
 p = subprocess.Popen(argv)
 _, status, ru = os.wait4(p.pid, 0)
 wall = time.perf_counter() - t0
+end = time.monotonic() + 30.0  # orphans (a forkserver) exit once the command has
+while time.monotonic() < end:
+    try:
+        if os.waitpid(-1, os.WNOHANG)[0] == 0:
+            time.sleep(0.02)
+    except ChildProcessError:
+        break
+tree = resource.getrusage(resource.RUSAGE_CHILDREN)
 with open(out, "w") as fh:
     json.dump({"returncode": os.waitstatus_to_exitcode(status), "wall_s": wall,
-               "max_rss_kib": ru.ru_maxrss, "cpu_s": ru.ru_utime + ru.ru_stime}, fh)
+               "max_rss_kib": ru.ru_maxrss, "cpu_s": tree.ru_utime + tree.ru_stime}, fh)
 """
 
 

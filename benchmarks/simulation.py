@@ -193,9 +193,11 @@ def bench_monte_carlo(quick: bool):
             loads.append(load_average_1min())
     t1, t2 = float(times[1][0]), float(times[2][0])
     speed_up = t1 / t2
-    # --jobs 1 runs everything in the one process the launcher waits for, so its CPU time is
-    # the command's whole work; CPU / wall says how much of a core the machine gave it
+    # CPU time of all the command's processes (run_child): --jobs 1 is one process, so CPU /
+    # wall says how much of a core the machine gave it; with --jobs 2 the pool's extra work
+    # (forkserver, worker starts) shows, and 2 free cores could at best reach 2 cpu1 / cpu2
     share = cpus[1] / t1
+    bound = 2.0 * cpus[1] / cpus[2]
     return [make_row(
         AREA, f"Monte Carlo {MC_RUNS} runs: 2 processes vs 1", value=t2, unit="s",
         peer="same with --jobs 1", peer_value=t1, ratio=speed_up, ratio_meaning="speed-up",
@@ -204,8 +206,9 @@ def bench_monte_carlo(quick: bool):
                     "not run in parallel or waited for a core. Serial by design: the interpreter "
                     "and the parser until the forkserver starts, the forkserver's imports (the "
                     "start-up row's preload; they run beside this process's own), the last "
-                    "run's tail. Waiting: --jobs "
-                    f"1 had {share:.0%} of a core ({cpus[1]:.1f} s CPU in {t1:.1f} s), 1-min load "
+                    f"run's tail. Extra work: --jobs 2 took {cpus[2]:.1f} s CPU in all its "
+                    f"processes, --jobs 1 {cpus[1]:.1f} s, so 2 free cores would give at best "
+                    f"{bound:.2f}x. Waiting: --jobs 1 had {share:.0%} of a core, 1-min load "
                     f"average {min(loads):.1f}-{max(loads):.1f} on {os.cpu_count()} cores during "
                     "the measurement"
                     + ("; the kernel's autogroup scheduling is on, so while other sessions are "
@@ -214,7 +217,8 @@ def bench_monte_carlo(quick: bool):
         note=(f"imu-testbench {command} ({STAND_SCENARIO}, {duration:g} s, profile {profile}) "
               f"--runs {MC_RUNS}, wall time of the whole command, one measurement each"),
         details={"command": command, "jobs1_s": times[1], "jobs2_s": times[2],
-                 "jobs1_cpu_s": cpus[1], "load_average_1min": loads})]
+                 "jobs1_cpu_s": cpus[1], "jobs2_cpu_s": cpus[2],
+                 "cpu_bound_speed_up": bound, "load_average_1min": loads})]
 
 
 def _autogroup_on() -> bool:
