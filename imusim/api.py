@@ -93,16 +93,19 @@ def simulate(scenario, profile="ideal", *, seed: int = 0, duration_s: float | No
 
 
 def generate(scenario, profile="ideal", *, seed: int = 0, out_dir="out",
-             duration_s: float | None = None, force: bool = False):
-    """Simulate and write ``OUT/NAME.txt`` (Razor), ``NAME.truth.csv`` and ``NAME.json``, exactly as
-    ``imu-testbench generate`` does; returns the dataset's
-    :class:`~imusim.formats.dataset.DatasetRef`."""
-    from imusim.formats.dataset import DatasetRef, dataset_paths
+             duration_s: float | None = None, force: bool = False, format: str = "razor"):
+    """Simulate and write ``OUT/NAME.txt`` (Razor; ``format="csv"``: ``NAME.imu.csv``, the float
+    values), ``NAME.truth.csv`` and ``NAME.json``, exactly as ``imu-testbench generate`` does;
+    returns the dataset's :class:`~imusim.formats.dataset.DatasetRef`. A profile with
+    ``quantize = false`` written as Razor warns
+    (:class:`~imusim.pipeline.generate.QuantizationWarning`, through :mod:`warnings`): the file
+    holds integer counts."""
+    from imusim.formats.dataset import DatasetRef, samples_path
     from imusim.pipeline.generate import generate as _generate
 
     sc = load_scenario(scenario, duration_s)
-    _generate(sc, profile, seed=seed, out_dir=out_dir, force=force)
-    return DatasetRef.open(dataset_paths(Path(out_dir), sc.name)["razor"])
+    _generate(sc, profile, seed=seed, out_dir=out_dir, force=force, format=format)
+    return DatasetRef.open(samples_path(Path(out_dir), sc.name, format))
 
 
 def read(path, *, truth=None, any_truth: bool = False, **options):

@@ -10,9 +10,9 @@ the summary is computed in the order of the seeds. :func:`plan_runs` checks a da
 
 The physics of a scenario is deterministic (the seed drives only the sensor errors), so each
 process simulates it once and keeps the physics chunks (:func:`_physics_chunks`); every run then
-applies the sensor model with its own seed, formats the Razor lines exactly as
-``imu-testbench generate`` writes them (line faults included) and reads them back, so a run sees
-what the file would hold.
+applies the sensor model with its own seed, formats the samples exactly as
+``imu-testbench generate`` writes them in the dataset's format (Razor lines with their line
+faults, or the float CSV rows) and reads them back, so a run sees what the file would hold.
 
 Summaries (:func:`summarise`): for every numeric leaf of the per-run dicts, the mean and the
 sample standard deviation (``ddof = 1``; None for a single run); a leaf that is None in any run is
@@ -64,14 +64,16 @@ def _physics_chunks(scenario, duration_s: float | None = None, magnetic_field_en
     return _PHYSICS[key]
 
 
-def simulate_scenario(scenario, profile, seed: int, duration_s: float | None = None):
-    """One run: (ImuStream as read back from its Razor bytes, GroundTruth).
+def simulate_scenario(scenario, profile, seed: int, duration_s: float | None = None,
+                      format: str = "razor"):
+    """One run: (ImuStream as read back from its file's bytes, GroundTruth).
 
     ``scenario``: name, path or :class:`~imusim.sim.scenario.Scenario`; ``profile``: name, path or
-    :class:`~imusim.sensor.profile.Profile`. The stream is what ``imu-testbench generate`` would write
-    and ``read_imu_file`` read (bad lines from the profile's line faults skipped); the truth is
-    the exact one, in memory.
+    :class:`~imusim.sensor.profile.Profile`. The stream is what ``imu-testbench generate --format
+    FORMAT`` would write and its reader read (Razor: bad lines from the profile's line faults
+    skipped; csv: the float values, bit-exact); the truth is the exact one, in memory.
     """
+    from imusim.formats.csv_imu import csv_header, format_csv_rows, read_csv_imu
     from imusim.formats.razor import razor_bytes
     from imusim.sensor.profile import load_profile
     from imusim.formats.razor import read_razor_bytes
@@ -82,17 +84,22 @@ def simulate_scenario(scenario, profile, seed: int, duration_s: float | None = N
     field = None if prof.magnetometer is None else prof.magnetometer.field_enu_uT.tolist()
     dt, chunks = _physics_chunks(scenario, duration_s, field)
     model = SensorModel(prof, seed=int(seed), physics_dt_s=dt)
+    mag = prof.magnetometer is not None
     raw, truths = [], []
     for chunk in chunks:
         s, t = model.process(chunk)
         if len(s):
-            raw.append(razor_bytes(s))
+            raw.append(razor_bytes(s) if format == "razor" else format_csv_rows(s, mag=mag))
             truths.append(t)
     name = scenario.name if hasattr(scenario, "name") else Path(str(scenario)).stem
     if not truths:
         raise UserError(f"scenario '{name}' gave no samples")
-    stream = read_razor_bytes(b"".join(raw), name=f"synthetic:{name}:seed{seed}",
-                              skip_bad_lines=True)
+    source = f"synthetic:{name}:seed{seed}"
+    if format == "razor":
+        stream = read_razor_bytes(b"".join(raw), name=source, skip_bad_lines=True)
+    else:
+        text = (csv_header(mag=mag) + "\n").encode("ascii") + b"".join(raw)
+        stream, _ = read_csv_imu(source, text)
 
     truth = GroundTruth.concat(truths, source=stream.source)
     return stream, truth
@@ -100,7 +107,7 @@ def simulate_scenario(scenario, profile, seed: int, duration_s: float | None = N
 
 def simulate(twin: Twin, seed: int):
     """One run of ``twin`` with ``seed`` (see :func:`simulate_scenario`)."""
-    return simulate_scenario(twin.scenario, twin.profile, seed, twin.duration_s)
+    return simulate_scenario(twin.scenario, twin.profile, seed, twin.duration_s, twin.format)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -310,24 +317,36 @@ def sweep_runs(plan: RunPlan, estimator, axes, *, metric: str, fixed: dict,
 # ---------------------------------------------------------------------------------------------
 
 def generate_task(item) -> dict:
-    """One dataset of ``generate --runs``: item = (twin, seed, out_dir, name, force) -> metadata."""
-    from imusim.pipeline.generate import generate
+    """One dataset of ``generate --runs``: item = (twin, seed, out_dir, name, force) -> metadata
+    (in ``twin.format``; its quantisation warning is :func:`generate_runs`' to give, once)."""
+    import warnings
+
+    from imusim.pipeline.generate import QuantizationWarning, generate
     from imusim.sim.scenario import load_scenario
 
     twin, seed, out_dir, name, force = item
     sc = load_scenario(twin.scenario)
     if twin.duration_s is not None:
         sc = sc.with_duration(twin.duration_s)
-    return generate(sc, twin.profile, seed=seed, out_dir=out_dir, name=name, force=force)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", QuantizationWarning)
+        return generate(sc, twin.profile, seed=seed, out_dir=out_dir, name=name, force=force,
+                        format=twin.format)
 
 
 def generate_runs(twin: Twin, base_seed: int, runs: int, out_dir, *, force=False,
                   executor: Executor | None = None) -> list[dict]:
-    """N datasets ``SCENARIO_run000`` ... in ``out_dir``, one per seed of ``base_seed``.
+    """N datasets ``SCENARIO_run000`` ... in ``out_dir``, one per seed of ``base_seed``, in
+    ``twin.format`` (a :class:`~imusim.pipeline.generate.QuantizationWarning` once, here, when
+    the Razor format rounds a ``quantize = false`` profile).
 
     ``executor``: where the runs go (opened and closed by the caller); None runs them here.
     """
+    from imusim.pipeline.generate import warn_quantization
+    from imusim.sensor.profile import load_profile
+
     check_runs(runs)
+    warn_quantization(load_profile(twin.profile), twin.format)
     stem = Path(twin.scenario).stem
     seeds = seeds_for_runs(base_seed, runs)
     items = [(twin, s, str(out_dir), f"{stem}_run{i:03d}", force) for i, s in enumerate(seeds)]

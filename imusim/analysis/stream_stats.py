@@ -1,6 +1,6 @@
 """Summary statistics of a stream, accumulated block by block (bounded memory for any file size),
-and the summary of a Razor file that ``imu-testbench info`` prints
-(:func:`summarise_razor_file`)."""
+and the summary of a recording that ``imu-testbench info`` prints (:func:`summarise_file`: a
+Razor file block by block, :func:`summarise_razor_file`; any other format read whole)."""
 
 from __future__ import annotations
 
@@ -140,7 +140,8 @@ class StreamSummary:
 
 @dataclass
 class RazorFileSummary:
-    """A Razor file's samples (:class:`StreamSummary`) and its line bookkeeping.
+    """A recording's samples (:class:`StreamSummary`) and its line bookkeeping (a Razor file's;
+    other formats: one line a sample, none bad).
 
     Attributes
     ----------
@@ -192,3 +193,30 @@ def summarise_razor_file(path, skip_bad_lines: bool = False) -> RazorFileSummary
         raise UserError(f"no valid $SFIMU line ({stats.bad_total} bad lines: {dict(stats.bad)})",
                         path=path)
     return RazorFileSummary(str(path), summary, stats.lines, stats.bad_total, dict(stats.bad))
+
+
+def summarise_file(path, skip_bad_lines: bool = False) -> RazorFileSummary:
+    """Summarise a recording: a Razor ``$SFIMU`` file block by block
+    (:func:`summarise_razor_file`), any other supported format (e.g. a generated dataset's
+    ``NAME.imu.csv``) read whole by :func:`imusim.formats.recording.read_recording`; its
+    ``lines`` are its samples, none bad, ``counts`` None where the format holds no counts.
+    A dataset's ``NAME.json`` or ``NAME.truth.csv`` names its samples file.
+    """
+    from pathlib import Path
+
+    from imusim.formats.dataset import DatasetRef
+    from imusim.formats.recording import detect_format, read_recording
+
+    samples = DatasetRef.beside(path).imu_path
+    if samples.name != Path(path).name:
+        path = samples
+    # a pipe is read once, as Razor text (block by block); a file is sniffed first
+    p = Path(path)
+    if not (p.is_dir() or p.is_file()) or (p.is_file() and detect_format(p) == "razor"):
+        return summarise_razor_file(path, skip_bad_lines)
+    stream = read_recording(path, skip_bad_lines=skip_bad_lines).stream
+    summary = StreamSummary()
+    summary.add(stream)
+    bad = dict(stream.meta.get("bad_lines", {}))
+    lines = int(stream.meta.get("lines", len(stream)))
+    return RazorFileSummary(str(path), summary, lines, sum(bad.values()), bad)

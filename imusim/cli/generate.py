@@ -4,18 +4,24 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 
 from imusim.cli._options import add_executor_arguments, executor_from_args
 from imusim.core.errors import UsageError
 
 NAME = "generate"
-HELP = "simulate a scenario and write NAME.txt (Razor), NAME.truth.csv and NAME.json"
+HELP = ("simulate a scenario and write NAME.txt (Razor; or NAME.imu.csv, --format csv), "
+        "NAME.truth.csv and NAME.json")
 DESCRIPTION = (
     "Simulate SCENARIO (a name from 'imu-testbench scenarios' or a .toml file) in MuJoCo, pass "
     "the exact IMU signals through a sensor profile and write DIR/SCENARIO.txt (Razor $SFIMU "
     "lines), DIR/SCENARIO.truth.csv (time, attitude quaternion, yaw/pitch/roll in degrees, true "
     "gyro and specific force, biases applied) and DIR/SCENARIO.json (scenario, profile, seed, "
-    "versions, sample count, sha256 of each file) with its own sha256 in DIR/SCENARIO.json.sha256. "
+    "versions, sample count, format, sha256 of each file) with its own sha256 in "
+    "DIR/SCENARIO.json.sha256. --format csv writes DIR/SCENARIO.imu.csv instead of the Razor "
+    "text: the error model's float values in SI units (a header declaring them), unrounded where "
+    "the profile says quantize = false, every value a decimal that reads back bit-exact; every "
+    "command that reads recordings reads it. "
     "A second run writing the same dataset at the same time is refused (a lock in DIR). A "
     "scenario with kind = \"replay\" runs your own MJCF model instead: [model] names the file, "
     "the body carrying the IMU and its pose, [replay] the recorded (CSV) or scripted control "
@@ -33,15 +39,15 @@ def add_arguments(p):
                    help="simulated seconds (default: the scenario's duration)")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
     p.add_argument("--force", action="store_true", help="overwrite an existing dataset")
+    p.add_argument("--format", choices=("razor", "csv"), default="razor", dest="fmt",
+                   help="samples file: razor = NAME.txt, $SFIMU integer counts (default); csv = "
+                        "NAME.imu.csv, float values in SI units, unrounded with quantize = false")
     p.add_argument("--runs", type=int, default=None, metavar="N",
                    help="Monte Carlo: N datasets SCENARIO_run000... with seeds drawn from --seed")
     add_executor_arguments(p)
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
-    from imusim.pipeline.generate import generate
     from imusim.sim.scenario import load_scenario
 
     if args.seed < 0:
@@ -50,14 +56,29 @@ def run(args) -> int:
         raise UsageError(f"--duration must be a positive number of seconds, got {args.duration}")
     if args.duration is not None:
         _warn_past_the_end(load_scenario(args.scenario), args.duration)
+    _warn_quantization(args.profile, args.fmt)
+    with warnings.catch_warnings():
+        from imusim.pipeline.generate import QuantizationWarning
+
+        warnings.simplefilter("ignore", QuantizationWarning)  # said once, above
+        return _generate(args)
+
+
+def _generate(args) -> int:
+    from tqdm import tqdm
+
+    from imusim.pipeline.generate import generate
+    from imusim.sim.scenario import load_scenario
+
     if args.runs is not None:
         from imusim.analysis.montecarlo import check_runs, generate_runs
         from imusim.formats.dataset import Twin
 
         check_runs(args.runs)
         with executor_from_args(args) as executor:
-            metas = generate_runs(Twin(args.scenario, args.profile, args.duration), args.seed,
-                                  args.runs, args.out, force=args.force, executor=executor)
+            metas = generate_runs(Twin(args.scenario, args.profile, args.duration, args.fmt),
+                                  args.seed, args.runs, args.out, force=args.force,
+                                  executor=executor)
         print(f"{len(metas)} datasets -> {args.out}/")
         return 0
     scenario = load_scenario(args.scenario)
@@ -66,7 +87,7 @@ def run(args) -> int:
     with tqdm(total=scenario.n_steps, unit="step", unit_scale=True, disable=not sys.stderr.isatty(),
               desc=scenario.name, leave=False) as bar:
         meta = generate(scenario, args.profile, seed=args.seed, out_dir=args.out,
-                        force=args.force, progress=bar.update)
+                        force=args.force, progress=bar.update, format=args.fmt)
     files = ", ".join(meta["files"])
     print(f"{scenario.name}: {meta['samples']} samples ({scenario.duration_s:g} s, profile "
           f"{meta['profile']}, seed {meta['seed']}) -> {args.out}/ ({files}, {scenario.name}.json)")
@@ -83,3 +104,13 @@ def _warn_past_the_end(scenario, duration_s: float) -> None:
     print(f"imu-testbench generate: warning: --duration {duration_s:g} s runs "
           f"{duration_s - own:g} s past the end of scenario '{scenario.name}' ({own:g} s); from "
           f"t = {own:g} s on {rest} (nothing more is scripted)", file=sys.stderr)
+
+
+def _warn_quantization(profile: str, fmt: str) -> None:
+    """The Razor format rounds a quantize = false profile to counts: say so, once, up front."""
+    from imusim.pipeline.generate import quantization_note
+    from imusim.sensor.profile import load_profile
+
+    note = quantization_note(load_profile(profile), fmt)
+    if note is not None:
+        print(f"imu-testbench generate: warning: {note}", file=sys.stderr)

@@ -1,24 +1,26 @@
-"""``imu-testbench info FILE``: what is in a Razor recording."""
+"""``imu-testbench info FILE``: what is in a recording (Razor, or any supported format)."""
 
 from __future__ import annotations
 
 import json
 
-from imusim.analysis.stream_stats import CHANNELS, summarise_razor_file
+from imusim.analysis.stream_stats import CHANNELS, summarise_file
 
 NAME = "info"
-HELP = "summarise a Razor $SFIMU file: samples, rate, timing, channel statistics, bad lines"
+HELP = ("summarise a recording (Razor $SFIMU, a generated NAME.imu.csv, any supported format): "
+        "samples, rate, timing, channel statistics, bad lines")
 
 
 def add_arguments(p):
-    p.add_argument("file", help="Razor $SFIMU text file")
+    p.add_argument("file", help="Razor $SFIMU text file, a generated dataset's file (NAME.txt, "
+                                "NAME.imu.csv, NAME.json) or any supported recording")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--skip-bad-lines", action="store_true",
                    help="skip malformed lines and count them by reason (default: stop at the first)")
 
 
 def run(args) -> int:
-    info = summarise_razor_file(args.file, args.skip_bad_lines).as_dict()
+    info = summarise_file(args.file, args.skip_bad_lines).as_dict()
     if args.json:
         print(json.dumps(info, indent=2))
         return 0

@@ -289,29 +289,53 @@ def _check_time(path: Path, t_s: np.ndarray) -> None:
                         path=path, line=int(back[0]) + 3)
 
 
-def _shortest(values: np.ndarray) -> list[str]:
-    return [repr(float(v)) for v in values]
+def csv_header(*, mag: bool = False, quat: bool = False) -> str:
+    """The header line :func:`format_csv_rows` writes under (no line end): SI units declared by
+    the column names, with ``mag_{x,y,z}_uT`` and ``qw,qx,qy,qz`` when asked."""
+    return WRITE_HEADER + (",mag_x_uT,mag_y_uT,mag_z_uT" if mag else "") + (
+        ",qw,qx,qy,qz" if quat else "")
+
+
+def format_csv_rows(stream: ImuStream, truth: GroundTruth | None = None, *,
+                    mag: bool | None = None) -> bytes:
+    """The rows of :func:`format_csv` without the header (a chunk of a file written in chunks).
+
+    Every value is ``repr(float)``: the shortest decimal that reads back to the same double, so
+    the file reads back bit-identically. ``mag``: write the magnetometer columns (default: when
+    the stream has ``mag_uT``); the columns must match :func:`csv_header`'s.
+
+    Raises
+    ------
+    UserError
+        A non-finite value (the CSV reader refuses them; nothing is written).
+    """
+    if mag is None:
+        mag = stream.mag_uT is not None
+    if len(stream) == 0:
+        return b""
+    cols = [stream.t_s, *stream.acc_m_s2.T, *stream.gyro_rad_s.T]
+    if mag:
+        if stream.mag_uT is None:
+            raise ValueError("the stream has no mag_uT for the magnetometer columns")
+        cols += list(np.asarray(stream.mag_uT).T)
+    if truth is not None:
+        if len(truth) != len(stream):
+            raise ValueError("truth and stream differ in length")
+        cols += list(truth.q_world_sensor.T)
+    table = np.column_stack(cols)
+    if not np.all(np.isfinite(table)):
+        raise UserError("the stream has non-finite values; nothing written")
+    # repr of a Python float is the shortest round-trip decimal (David Gay / Ryu rule)
+    return "".join(",".join(map(repr, row)) + "\n" for row in table.tolist()).encode("ascii")
 
 
 def format_csv(stream: ImuStream, truth: GroundTruth | None = None) -> bytes:
     """The stream (and optionally the truth on the same rows) as a CSV this module reads back
     bit-identically: SI units, shortest round-trip decimals, LF line ends."""
-    cols = [stream.t_s, *stream.acc_m_s2.T, *stream.gyro_rad_s.T]
-    header = WRITE_HEADER
-    mag = getattr(stream, "mag_uT", None)
-    if mag is not None:
-        cols += list(np.asarray(mag).T)
-        header += ",mag_x_uT,mag_y_uT,mag_z_uT"
-    if truth is not None:
-        if len(truth) != len(stream):
-            raise ValueError("truth and stream differ in length")
-        cols += list(truth.q_world_sensor.T)
-        header += ",qw,qx,qy,qz"
-    table = np.column_stack(cols)
-    if not np.all(np.isfinite(table)):
-        raise UserError("the stream has non-finite values; nothing written")
-    lines = [header] + [",".join(_shortest(row)) for row in table]
-    return ("\n".join(lines) + "\n").encode("ascii")
+    mag = stream.mag_uT is not None
+    header = csv_header(mag=mag, quat=truth is not None)
+    return (header + "\n").encode("ascii") + format_csv_rows(stream, truth, mag=mag)
 
 
-__all__ = ["WRITE_HEADER", "format_csv", "looks_like_csv", "read_csv_imu"]
+__all__ = ["WRITE_HEADER", "csv_header", "format_csv", "format_csv_rows", "looks_like_csv",
+           "read_csv_imu"]

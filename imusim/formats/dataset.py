@@ -1,5 +1,10 @@
 """A generated dataset on disk: ``NAME.txt`` (Razor), ``NAME.truth.csv``, ``NAME.json``.
 
+The samples file has one of two formats (:data:`OUTPUT_FORMATS`, recorded as ``format`` in the
+metadata): ``razor``, the ``$SFIMU`` text ``NAME.txt`` (integer counts), or ``csv``, the generic
+CSV ``NAME.imu.csv`` of :mod:`imusim.formats.csv_imu` (the error model's float values in SI units,
+``repr`` decimals that read back bit-identically; the magnetometer, if any, in its own columns).
+
 With a magnetometer profile also ``NAME.9dof.txt``: the same samples as Razor AHRS ``#osrt``
 9-axis text frames (:mod:`imusim.formats.razor_ahrs`), written and hashed like the others.
 
@@ -46,6 +51,7 @@ from imusim.core.errors import FormatError, UserError, open_input
 from imusim.core.fastfmt import format_fixed
 from imusim.core.rotations import euler_zxy_from_quat
 from imusim.core.types import GroundTruth, ImuStream
+from imusim.formats.csv_imu import csv_header, format_csv_rows
 from imusim.formats.razor_ahrs import stream_frames
 from imusim.sensor.profile import COUNTS_LIMIT
 
@@ -71,10 +77,38 @@ _ROTOR_DECIMALS = [6] * 4
 assert len(_TRUTH_DECIMALS) == len(TRUTH_COLUMNS)
 
 
+#: the formats of a generated dataset's samples file, by ``generate --format`` name
+OUTPUT_FORMATS = {
+    "razor": "NAME.txt, SparkFun Razor $SFIMU text: integer counts (and NAME.9dof.txt with a "
+             "magnetometer)",
+    "csv": "NAME.imu.csv, generic CSV with a units header: the error model's float values, "
+           "bit-exact",
+}
+# the dataset_paths key of each format's samples file
+_SAMPLES_KEY = {"razor": "razor", "csv": "csv"}
+
+
 def dataset_paths(out_dir, name: str) -> dict[str, Path]:
+    """The files of dataset ``name``: ``razor`` (``NAME.txt``), ``csv`` (``NAME.imu.csv``),
+    ``truth``, ``meta`` and ``ahrs`` (``NAME.9dof.txt``); a dataset has one of the two samples
+    files."""
     out_dir = Path(out_dir)
-    return {"razor": out_dir / f"{name}.txt", "truth": out_dir / f"{name}.truth.csv",
-            "meta": out_dir / f"{name}.json", "ahrs": out_dir / f"{name}.9dof.txt"}
+    return {"razor": out_dir / f"{name}.txt", "csv": out_dir / f"{name}.imu.csv",
+            "truth": out_dir / f"{name}.truth.csv", "meta": out_dir / f"{name}.json",
+            "ahrs": out_dir / f"{name}.9dof.txt"}
+
+
+def check_output_format(fmt: str) -> str:
+    """``fmt`` if it is one of :data:`OUTPUT_FORMATS`, else a :class:`UserError` listing them."""
+    if fmt not in OUTPUT_FORMATS:
+        raise UserError(f"unknown dataset format {fmt!r}; choose one of "
+                        f"{', '.join(OUTPUT_FORMATS)}")
+    return fmt
+
+
+def samples_path(out_dir, name: str, fmt: str = "razor") -> Path:
+    """The samples file of dataset ``name`` written in format ``fmt``."""
+    return dataset_paths(out_dir, name)[_SAMPLES_KEY[check_output_format(fmt)]]
 
 
 def format_truth_rows(truth: GroundTruth) -> bytes:
@@ -254,6 +288,21 @@ def _check_counts(stream: ImuStream, path: Path) -> None:
                             "biases and noise (nothing was written)", path=path)
 
 
+def _check_values(stream: ImuStream, path: Path) -> None:
+    """Refuse non-finite sample values (the CSV reader would reject them): an absurd profile."""
+    for what, values in (("accelerometer", stream.acc_m_s2), ("gyro", stream.gyro_rad_s),
+                         ("magnetometer", stream.mag_uT), ("time", stream.t_s)):
+        if values is None or not len(values):
+            continue
+        ok = np.isfinite(values) if values.ndim == 1 else np.isfinite(values).all(axis=1)
+        if not np.all(ok):
+            k = int(np.argmin(ok))
+            raise UserError(f"the sensor model produced {what} value(s) "
+                            f"{np.asarray(values[k]).tolist()} at row {k} of a chunk, not finite; "
+                            "check the profile's gains, biases and noise (nothing was written)",
+                            path=path)
+
+
 def _check_truth(truth: GroundTruth, path: Path) -> None:
     """Refuse a truth chunk with a non-finite value (an absurd profile, a diverged simulation)."""
     columns = {"t_s": truth.t_s, "t_sample_s": truth.t_sample_s, "q": truth.q_world_sensor,
@@ -279,7 +328,9 @@ class DatasetWriter:
     Use as a context manager; call :meth:`append` per chunk and :meth:`finish` once. On an
     exception (or without :meth:`finish`) the partial files are removed. Partial files of the
     same dataset left by a killed run (their process is gone) are removed when a new run starts.
-    ``nine_axis`` adds the ``NAME.9dof.txt`` file (streams with magnetometer counts).
+    ``nine_axis`` adds the ``NAME.9dof.txt`` file (streams with magnetometer counts) in the
+    ``razor`` format, the magnetometer columns in the ``csv`` one. ``format``: the samples file's
+    (:data:`OUTPUT_FORMATS`); recorded as ``format`` in the metadata.
 
     The writer holds ``.NAME.lock`` (:class:`~imusim.core.atomic.OutputLock`) from the start to
     the end: a second writer of the same dataset is refused at once, and the "exists" checks and
@@ -294,9 +345,13 @@ class DatasetWriter:
     """
 
     def __init__(self, out_dir, name: str, *, force: bool = False, nine_axis: bool = False,
-                 rotor_speeds: bool = False):
+                 rotor_speeds: bool = False, format: str = "razor"):
         self.paths = dataset_paths(out_dir, name)
-        self._data_keys = ("razor", "truth", "ahrs") if nine_axis else ("razor", "truth")
+        self.format = check_output_format(format)
+        self._samples_key = _SAMPLES_KEY[format]
+        self._mag = nine_axis
+        self._data_keys = (self._samples_key, "truth") + (
+            ("ahrs",) if nine_axis and format == "razor" else ())
         self.name = name
         out = Path(out_dir)
         if out.exists() and not out.is_dir():
@@ -320,6 +375,8 @@ class DatasetWriter:
             self._hash = {k: hashlib.sha256() for k in self._data_keys}
             columns = TRUTH_COLUMNS + (ROTOR_SPEED_COLUMNS if rotor_speeds else [])
             self._write("truth", (",".join(columns) + "\n").encode("ascii"))
+            if self.format == "csv":
+                self._write("csv", (csv_header(mag=nine_axis) + "\n").encode("ascii"))
         except BaseException:
             self.abort()
             raise
@@ -344,19 +401,29 @@ class DatasetWriter:
         """Append one chunk. Its Razor lines are :func:`imusim.formats.razor.razor_bytes` (damaged
         where ``stream.line_faults`` says); ``razor_bytes`` overrides them (corrupted-line tests).
 
+        In the ``csv`` format the rows are the stream's float values
+        (:func:`imusim.formats.csv_imu.format_csv_rows`); the CSV has no checksums to damage,
+        so ``line_faults`` leave its rows intact.
+
         Raises
         ------
         UserError
-            A count beyond the Razor format's range or a non-finite truth value: the run stops
-            and nothing is published.
+            A count beyond the Razor format's range (``razor``), a non-finite sample value
+            (``csv``) or a non-finite truth value: the run stops and nothing is published.
         """
         if len(stream) != len(truth):
             raise ValueError("stream and truth chunks differ in length")
-        _check_counts(stream, self.paths["razor"])
+        if self.format == "csv":
+            _check_values(stream, self.paths["csv"])
+        else:
+            _check_counts(stream, self.paths["razor"])
         _check_truth(truth, self.paths["truth"])
-        if razor_bytes is None:
-            razor_bytes = format_razor_bytes(stream)
-        self._write("razor", razor_bytes)
+        if self.format == "csv":
+            self._write("csv", format_csv_rows(stream, mag=self._mag))
+        else:
+            if razor_bytes is None:
+                razor_bytes = format_razor_bytes(stream)
+            self._write("razor", razor_bytes)
         self._write("truth", format_truth_rows(truth))
         if "ahrs" in self._files:
             self._write("ahrs", stream_frames(stream))
@@ -370,11 +437,13 @@ class DatasetWriter:
         for p in (sum_path, meta_path):  # never leave an old, complete-looking metadata file
             if os.path.lexists(p):
                 os.unlink(p)
-        if "ahrs" not in self._files and os.path.lexists(self.paths["ahrs"]):
-            os.unlink(self.paths["ahrs"])  # a 9-axis file of an overwritten run is not this run's
+        for k in ("ahrs", "razor", "csv"):  # files of an overwritten run are not this run's
+            if k not in self._files and os.path.lexists(self.paths[k]):
+                os.unlink(self.paths[k])
         for k in self._data_keys:
             self._files[k].commit(replace=self.force)
         meta = dict(metadata)
+        meta["format"] = self.format
         meta["samples"] = self.samples
         meta["files"] = {self.paths[k].name: {"sha256": self._hash[k].hexdigest(),
                                               "bytes": self._files[k].bytes}
@@ -424,7 +493,7 @@ def _is_dataset_meta(mp: Path, meta) -> bool:
     if isinstance(meta, dict) and "files" in meta:
         return True
     beside = [metadata_sum_path(mp), mp.with_name(f"{name}.txt"),
-              mp.with_name(f"{name}.truth.csv")]
+              mp.with_name(f"{name}.imu.csv"), mp.with_name(f"{name}.truth.csv")]
     return any(os.path.lexists(p) for p in beside)
 
 
@@ -449,10 +518,15 @@ def _verify_one(out_dir: Path, mp: Path, meta, data: bytes, listed: set[str]) ->
     if not isinstance(files, dict):
         problems.append((mp.name, "the metadata lists no files"))
         return problems
-    for required in (f"{name}.txt", f"{name}.truth.csv"):
+    fmt = meta.get("format", "razor")
+    if fmt not in OUTPUT_FORMATS:
+        problems.append((mp.name, f"unknown format {fmt!r} (one of {', '.join(OUTPUT_FORMATS)})"))
+        fmt = "razor"
+    samples = samples_path(out_dir, name, fmt).name
+    for required in (samples, f"{name}.truth.csv"):
         if required not in files:
-            problems.append((mp.name, f"does not list {required} (every dataset has {name}.txt "
-                             f"and {name}.truth.csv with their sha256)"))
+            problems.append((mp.name, f"does not list {required} (every {fmt} dataset has "
+                             f"{samples} and {name}.truth.csv with their sha256)"))
     nine_axis = f"{name}.9dof.txt"
     if nine_axis not in files and os.path.lexists(out_dir / nine_axis):
         problems.append((mp.name, f"does not list {nine_axis}, which is beside it"))
@@ -486,10 +560,11 @@ def verify_dir(out_dir) -> list[tuple[str, str]]:
     """Check every ``*.json`` dataset in ``out_dir``; returns (file, problem) pairs (empty = ok).
 
     Problems: the metadata not protected (no ``NAME.json.sha256``) or changed since written; the
-    metadata not listing ``NAME.txt`` and ``NAME.truth.csv`` with their sha256; a listed file
+    metadata not listing its samples file (``NAME.txt``, or ``NAME.imu.csv`` for the recorded
+    ``format = "csv"``) and ``NAME.truth.csv`` with their sha256; a listed file
     missing, not a regular file, of another size, or with another sha256 than recorded;
-    unreadable metadata; ``.partial`` files left by an interrupted run; a ``NAME.txt`` +
-    ``NAME.truth.csv`` pair without its ``NAME.json`` (an incomplete dataset). No file is opened
+    unreadable metadata; ``.partial`` files left by an interrupted run; a ``NAME.txt`` (or
+    ``NAME.imu.csv``) + ``NAME.truth.csv`` pair without its ``NAME.json`` (an incomplete dataset). No file is opened
     in a way that blocks (a FIFO named ``*.json`` is reported, not read).
     """
     out_dir = Path(out_dir)
@@ -522,11 +597,13 @@ def verify_dir(out_dir) -> list[tuple[str, str]]:
         problems += _verify_one(out_dir, mp, meta, data, listed)
     for partial in sorted(out_dir.glob(f".*{PARTIAL_TAG}*")):
         problems.append((partial.name, "left over from an interrupted run"))
-    for razor in sorted(out_dir.glob("*.txt")):
-        name = razor.name[: -len(".txt")]
-        truth = out_dir / f"{name}.truth.csv"
-        if truth.is_file() and razor.name not in listed and not (out_dir / f"{name}.json").exists():
-            problems.append((razor.name, f"incomplete dataset: no {name}.json metadata"))
+    for suffix in (".txt", ".imu.csv"):
+        for samples in sorted(out_dir.glob(f"*{suffix}")):
+            name = samples.name[: -len(suffix)]
+            truth = out_dir / f"{name}.truth.csv"
+            if (truth.is_file() and samples.name not in listed
+                    and not (out_dir / f"{name}.json").exists()):
+                problems.append((samples.name, f"incomplete dataset: no {name}.json metadata"))
     if found == 0:
         problems.append((str(out_dir), "no dataset metadata (*.json with 'files') found"))
     return problems
@@ -535,12 +612,12 @@ def verify_dir(out_dir) -> list[tuple[str, str]]:
 # A dataset read back: its files, metadata, scenario, profile and truth
 # ---------------------------------------------------------------------------------------------
 
-DATASET_SUFFIXES = (".truth.csv", ".json", ".txt")
+DATASET_SUFFIXES = (".truth.csv", ".imu.csv", ".json", ".txt")
 
 
 def dataset_name(path) -> str:
-    """The name ``NAME`` of the dataset a file belongs to: ``NAME.txt``, ``NAME.truth.csv`` and
-    ``NAME.json`` name ``NAME``; any other ``NAME.EXT`` names ``NAME``."""
+    """The name ``NAME`` of the dataset a file belongs to: ``NAME.txt``, ``NAME.imu.csv``,
+    ``NAME.truth.csv`` and ``NAME.json`` name ``NAME``; any other ``NAME.EXT`` names ``NAME``."""
     p = Path(path)
     for suffix in DATASET_SUFFIXES:
         if p.name.endswith(suffix) and len(p.name) > len(suffix):
@@ -560,14 +637,21 @@ class Twin:
         Sensor profile name or path of its .toml.
     duration_s : float or None
         Simulated time [s]; None: the scenario's own.
+    format : str
+        The samples file's format (:data:`OUTPUT_FORMATS`): what a run reads back.
     """
 
     scenario: str
     profile: str
     duration_s: float | None = None
+    format: str = "razor"
 
     def describe(self) -> dict:
-        return {"scenario": self.scenario, "profile": self.profile, "duration_s": self.duration_s}
+        """Scenario, profile and duration (and the format, when not ``razor``)."""
+        doc = {"scenario": self.scenario, "profile": self.profile, "duration_s": self.duration_s}
+        if self.format != "razor":
+            doc["format"] = self.format
+        return doc
 
 
 @dataclass
@@ -577,7 +661,8 @@ class LoadedDataset:
     Attributes
     ----------
     stream : ImuStream
-        The Razor samples (N rows) as read back: counts times the format's conversion factors.
+        The samples (N rows) as read back: Razor counts times the format's conversion factors,
+        or the CSV's float values.
     truth : GroundTruth
         All truth rows (M >= N rows).
     truth_row : (N,) int
@@ -621,7 +706,8 @@ class DatasetRef:
     ----------
     name : str
     imu_path : Path
-        The samples: ``NAME.txt``, or the recording named if it is another file (e.g. VectorNav).
+        The samples: ``NAME.txt`` or ``NAME.imu.csv`` (:meth:`beside`), or the recording named if
+        it is another file (e.g. VectorNav).
     truth_path, meta_path : Path
         ``NAME.truth.csv`` and ``NAME.json`` beside it (they need not exist).
     """
@@ -634,17 +720,38 @@ class DatasetRef:
 
     @classmethod
     def beside(cls, path) -> "DatasetRef":
-        """The dataset the file ``path`` belongs to (:func:`dataset_name`); no file is checked.
+        """The dataset the file ``path`` belongs to (:func:`dataset_name`); nothing is checked.
 
-        ``NAME.truth.csv`` and ``NAME.json`` name the dataset whose samples are ``NAME.txt``;
-        any other file holds the samples itself.
+        ``NAME.truth.csv`` and ``NAME.json`` name the dataset whose samples are the file of the
+        recorded ``format`` (``NAME.txt`` or ``NAME.imu.csv``); without readable metadata
+        ``NAME.txt``, unless only ``NAME.imu.csv`` is there. Any other file holds the samples
+        itself.
         """
         p = Path(path)
         name = dataset_name(p)
         paths = dataset_paths(p.parent, name)
-        own_files = (paths["truth"].name, paths["meta"].name)
-        imu = paths["razor"] if p.name in own_files else p
-        return cls(name, imu, paths["truth"], paths["meta"])
+        ref = cls(name, p, paths["truth"], paths["meta"])
+        if p.name in (paths["truth"].name, paths["meta"].name):
+            fmt = ref.meta_value("format", default=None)
+            if fmt not in OUTPUT_FORMATS:
+                only_csv = not paths["razor"].exists() and paths["csv"].exists()
+                fmt = "csv" if only_csv else "razor"
+            ref.imu_path = paths[_SAMPLES_KEY[fmt]]
+        return ref
+
+    def output_format(self) -> str:
+        """The recorded ``format`` of the samples file (``razor`` when none is recorded).
+
+        Raises
+        ------
+        UserError
+            A recorded format that is not one of :data:`OUTPUT_FORMATS`.
+        """
+        fmt = self.meta_value("format", default="razor")
+        if fmt not in OUTPUT_FORMATS:
+            raise UserError(f"unknown format {fmt!r} (one of {', '.join(OUTPUT_FORMATS)})",
+                            path=self.meta_path, key="format")
+        return fmt
 
     @classmethod
     def open(cls, path) -> "DatasetRef":
@@ -835,7 +942,7 @@ class DatasetRef:
         self.load_scenario()
         self.load_profile(profile)
         return Twin(scenario=self.scenario_source(), profile=self.profile_source(profile),
-                    duration_s=self.duration_s())
+                    duration_s=self.duration_s(), format=self.output_format())
 
     def find_truth(self, truth=None, *, required: bool = True) -> Path | None:
         """The truth CSV: ``truth`` if given, else ``NAME.truth.csv`` beside the dataset.
@@ -854,18 +961,23 @@ class DatasetRef:
 
     # ------------------------------------------------------------------ data
     def load(self) -> LoadedDataset:
-        """Read the Razor samples and the truth and match them row for row (both files print
-        the host time with 6 decimals, so the match is exact in integer microseconds). Lines
-        the profile damaged on purpose (``corrupt_line_rate``) are skipped and counted.
+        """Read the samples (``NAME.imu.csv`` as CSV, else Razor) and the truth and match them
+        row for row (the host times are whole microseconds in both files, so the match is exact
+        in integer microseconds). Razor lines the profile damaged on purpose
+        (``corrupt_line_rate``) are skipped and counted.
 
         Raises
         ------
         UserError
             No valid sample, or a sample whose timestamp has no truth row.
         """
+        from imusim.formats.csv_imu import read_csv_imu
         from imusim.formats.razor import read_razor
 
-        stream = read_razor(self.imu_path, skip_bad_lines=True)  # raises if no line is good
+        if self.imu_path.name.endswith(".imu.csv"):
+            stream, _ = read_csv_imu(self.imu_path)
+        else:
+            stream = read_razor(self.imu_path, skip_bad_lines=True)  # raises if no line is good
         truth = read_truth_csv(self.truth_path)
         t_us = _to_us(stream.t_s)
         truth_t_us = _to_us(truth.t_s)

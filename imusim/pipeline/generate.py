@@ -9,13 +9,14 @@
 from __future__ import annotations
 
 import platform
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from imusim import __version__
 from imusim.core.errors import UserError
-from imusim.formats.dataset import DatasetWriter
+from imusim.formats.dataset import DatasetWriter, check_output_format
 from imusim.sensor.profile import Profile, load_profile
 from imusim.sim.scenario import Scenario
 from imusim.sensor.error_model import SensorModel
@@ -34,17 +35,18 @@ def package_versions() -> dict[str, str]:
             "numba": numba.__version__}
 
 
-# Bytes a sample takes in the files: a Razor line (< 60) and a truth row (< 400), rounded up.
-_BYTES_PER_SAMPLE = 460
+# Bytes a sample takes in the files: a Razor line (< 60) and a truth row (< 400), rounded up;
+# a CSV row is up to 24 bytes a value (repr of a double, its sign and comma), 7 or 10 values.
+_BYTES_PER_SAMPLE = {"razor": 460, "csv": 400 + 24 * 10}
 
 
-def expected_bytes(scenario: Scenario, profile: Profile) -> float:
+def expected_bytes(scenario: Scenario, profile: Profile, format: str = "razor") -> float:
     """About how many bytes a run writes [B] (an upper estimate: samples x bytes a sample)."""
     ppm = abs(profile.clock.clock_error_ppm) + 6.0 * profile.clock.clock_error_ppm_sigma
-    return scenario.duration_s * profile.rate_hz * (1.0 + ppm * 1e-6) * _BYTES_PER_SAMPLE
+    return scenario.duration_s * profile.rate_hz * (1.0 + ppm * 1e-6) * _BYTES_PER_SAMPLE[format]
 
 
-def check_free_space(scenario: Scenario, profile: Profile, out_dir) -> None:
+def check_free_space(scenario: Scenario, profile: Profile, out_dir, format: str = "razor") -> None:
     """:class:`~imusim.core.errors.UserError` before a run whose files would not fit on the disk
     of ``out_dir`` (its nearest existing folder)."""
     import shutil
@@ -58,16 +60,50 @@ def check_free_space(scenario: Scenario, profile: Profile, out_dir) -> None:
         free = shutil.disk_usage(folder).free
     except OSError:
         return  # unknown: the writer reports a full disk when it happens
-    need = expected_bytes(scenario, profile)
+    need = expected_bytes(scenario, profile, format)
     if need > free:
         raise UserError(f"the run would write about {need / 1e9:.3g} GB "
                         f"({scenario.duration_s:g} s at {profile.rate_hz:g} Hz); only "
                         f"{free / 1e9:.3g} GB free (shorten --duration)", path=out_dir)
 
 
+class QuantizationWarning(UserWarning):
+    """A profile asked for unrounded values (``quantize = false``) and the output format holds
+    integer counts (Razor): the written values are rounded anyway."""
+
+
+def quantization_note(profile: Profile, format: str = "razor") -> str | None:
+    """The one-line warning for writing ``profile`` in ``format``, or None when nothing is lost.
+
+    The Razor format holds integer counts, so a triad with ``quantize = false`` is rounded to
+    counts in the file whatever the profile says; the ``csv`` format holds its float values.
+    """
+    if format != "razor":
+        return None
+    triads = [(what, tri) for what, tri in (("accelerometer", profile.acc),
+                                            ("gyroscope", profile.gyro),
+                                            ("magnetometer", profile.magnetometer))
+              if tri is not None and not tri.quantize]
+    if not triads:
+        return None
+    where = "" if profile.path is None else f" ({profile.path})"
+    return (f"profile '{profile.name}'{where} sets quantize = false for the "
+            f"{' and '.join(w for w, _ in triads)}, but the Razor format holds integer counts: "
+            "the written file is rounded to counts anyway; write the csv format (--format csv) "
+            "for the unrounded values")
+
+
+def warn_quantization(profile: Profile, format: str = "razor", stacklevel: int = 3) -> None:
+    """:func:`warnings.warn` the :func:`quantization_note`, if any (a
+    :class:`QuantizationWarning`)."""
+    note = quantization_note(profile, format)
+    if note is not None:
+        warnings.warn(note, QuantizationWarning, stacklevel=stacklevel)
+
+
 def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int = 0,
              out_dir: str | Path = "out", name: str | None = None, force: bool = False,
-             chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None) -> dict:
+             chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None, format: str = "razor") -> dict:
     """Simulate ``scenario``, apply the sensor ``profile`` and write the dataset.
 
     Parameters
@@ -79,7 +115,8 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
     seed : int
         Seed of the sensor model's random draws (the physics is deterministic).
     out_dir : str or Path
-        Target folder; files ``NAME.txt``, ``NAME.truth.csv``, ``NAME.json``.
+        Target folder; files ``NAME.txt`` (or ``NAME.imu.csv``), ``NAME.truth.csv``,
+        ``NAME.json``.
     name : str, optional
         Dataset name, default the scenario's name.
     force : bool
@@ -88,6 +125,10 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
         Physics rows per chunk.
     progress : callable(int), optional
         Called with the number of physics rows done after each chunk.
+    format : {'razor', 'csv'}
+        The samples file (:data:`~imusim.formats.dataset.OUTPUT_FORMATS`): Razor integer counts
+        ``NAME.txt``, or the float values in ``NAME.imu.csv``. Razor with a ``quantize = false``
+        profile warns (:class:`QuantizationWarning`): the file is rounded to counts anyway.
 
     Returns
     -------
@@ -95,13 +136,15 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
         The metadata written to ``NAME.json``.
     """
     profile = load_profile(profile)
-    check_free_space(scenario, profile, out_dir)
+    check_output_format(format)
+    warn_quantization(profile, format)
+    check_free_space(scenario, profile, out_dir, format)
     sim = _simulation(scenario, profile, chunk_steps)
     model = _sensor_model(scenario, profile, seed, sim)
     name = name or scenario.name
     rotors = RotorSpeedStats() if sim.vibration is not None else None
     with DatasetWriter(out_dir, name, force=force, nine_axis=profile.magnetometer is not None,
-                       rotor_speeds=rotors is not None) as writer:
+                       rotor_speeds=rotors is not None, format=format) as writer:
         for chunk in sim.chunks():
             stream, truth = model.process(chunk)
             if rotors is not None:
@@ -119,7 +162,7 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
                         "mass_kg": sim.mass_kg},
             "seed": int(seed),
             "versions": package_versions(),
-            **profile_metadata(profile, model),
+            **profile_metadata(profile, model, format),
         }
         if scenario.kind == "flight":
             meta["scenario"]["controller_rate_hz"] = scenario.controller_rate_hz
@@ -132,9 +175,10 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
         return writer.finish(meta)
 
 
-def profile_metadata(profile: Profile, model: SensorModel) -> dict:
+def profile_metadata(profile: Profile, model: SensorModel, format: str = "razor") -> dict:
     """The profile's part of a dataset's metadata: its name and file, the lines dropped, this
-    run's turn-on biases and, with a magnetometer, its field and format."""
+    run's turn-on biases and, with a magnetometer, its field and where its samples are (the
+    ``format`` of the dataset)."""
     meta = {
         "profile": profile.name,
         "profile_path": None if profile.path is None else str(Path(profile.path).resolve()),
@@ -147,7 +191,8 @@ def profile_metadata(profile: Profile, model: SensorModel) -> dict:
         meta["magnetometer"] = {
             "field_enu_uT": mg.field_enu_uT.tolist(), "field_source": mg.field_source,
             "counts_per_uT": mg.counts_per_uT, "rate_hz": mg.rate_hz,
-            "file_format": "Razor AHRS v1.4.2 #osrt text, host-time prefixed"}
+            "file_format": ("Razor AHRS v1.4.2 #osrt text, host-time prefixed" if format == "razor"
+                            else "columns mag_x_uT, mag_y_uT, mag_z_uT of the samples CSV")}
     return meta
 
 

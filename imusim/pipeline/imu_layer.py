@@ -334,9 +334,11 @@ class ImuLayer:
                 "timestep_s": self.dt_s, "gravity_m_s2": [float(x) for x in m.opt.gravity]}
 
     def write_dataset(self, out_dir, name: str, *, force: bool = False,
-                      description: str = "") -> dict:
+                      description: str = "", format: str = "razor") -> dict:
         """Write the run as ``generate`` does: ``NAME.txt`` (Razor), ``NAME.truth.csv``,
-        ``NAME.json`` (and ``NAME.9dof.txt`` with a magnetometer profile).
+        ``NAME.json`` (and ``NAME.9dof.txt`` with a magnetometer profile); ``format="csv"``
+        writes ``NAME.imu.csv`` (the float values) instead of the Razor files. Razor with a
+        ``quantize = false`` profile warns (:class:`~imusim.pipeline.generate.QuantizationWarning`).
 
         Returns
         -------
@@ -348,8 +350,11 @@ class ImuLayer:
         UserError
             No samples yet, or no framequat on the IMU site (the truth attitude is unknown).
         """
-        from imusim.pipeline.generate import package_versions, profile_metadata
+        from imusim.formats.dataset import check_output_format
+        from imusim.pipeline.generate import package_versions, profile_metadata, warn_quantization
 
+        check_output_format(format)
+        warn_quantization(self.profile, format)
         self.flush()
         if not self._parts:
             raise UserError(f"dataset '{name}': the layer has no samples yet (step the model "
@@ -359,7 +364,8 @@ class ImuLayer:
                             "sensor, so the truth attitude is unknown; add one (attach_imu on "
                             "the model's MjSpec adds it)", path=self.model_file)
         mg = self.profile.magnetometer
-        with DatasetWriter(out_dir, name, force=force, nine_axis=mg is not None) as writer:
+        with DatasetWriter(out_dir, name, force=force, nine_axis=mg is not None,
+                           format=format) as writer:
             for stream, truth in self._parts:
                 writer.append(stream, truth)
             meta = {
@@ -371,7 +377,7 @@ class ImuLayer:
                             "mass_kg": float(np.sum(self.model.body_mass))},
                 "seed": self.seed,
                 "versions": package_versions(),
-                **profile_metadata(self.profile, self.sensor_model),
+                **profile_metadata(self.profile, self.sensor_model, format),
             }
             return writer.finish(meta)
 

@@ -43,7 +43,7 @@ from imusim.sensor.chip import ChipPath, rows_per_internal_sample
 from imusim.sensor.clock import SampleClock
 from imusim.sensor.magnetometer import Magnetometer
 from imusim.sensor.profile import Profile, TriadProfile
-from imusim.sensor.razor_counts import ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT
+from imusim.sensor.razor_counts import ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT, rounded_counts
 from imusim.core.types import GroundTruth, ImuStream, PhysicsChunk
 
 #: 2015-03-16T11:45:50Z, the start of the real static recording: the default host clock start.
@@ -64,9 +64,12 @@ class _Triad:
     """Per-triad state: low-pass filter, bias processes, draws."""
 
     def __init__(self, tri: TriadProfile, rngs: dict, prefix: str, physics_dt_s: float,
-                 sample_dt_s: float, per_count: float) -> None:
+                 sample_dt_s: float, per_count: float, profile_path=None) -> None:
         self.p = tri
         self.per_count = per_count
+        self.what, self.unit = {"acc": ("accelerometer", "m/s^2"),
+                                "gyro": ("gyroscope", "rad/s")}[prefix]
+        self.profile_path = profile_path
         self.rng_white = rngs[prefix + "_white"]
         self.rng_rw = rngs[prefix + "_random_walk"]
         self.rng_gm = rngs[prefix + "_instability"]
@@ -144,7 +147,9 @@ class _Triad:
 
     def adc(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3) [u] -> ((n, 3) int64 counts, (n, 3) float the stream reports [u])."""
-        counts_f = np.rint(y * self.p.counts_per_unit)
+        # checked before the cast: a NaN or huge count is the profile's error, not numpy's warning
+        counts_f = rounded_counts(y, self.p.counts_per_unit, what=self.what, unit=self.unit,
+                                  path=self.profile_path)
         if self.p.counts_min is not None:
             np.clip(counts_f, self.p.counts_min, self.p.counts_max, out=counts_f)
         counts = counts_f.astype(np.int64)
@@ -192,9 +197,9 @@ class SensorModel:
         self.clock = SampleClock(profile.clock, start_unix_s, rngs)
         sample_dt_s = self.clock.period_s
         self.acc = _Triad(profile.acc, rngs, "acc", self.physics_dt_s, sample_dt_s,
-                          ACC_M_S2_PER_COUNT)
+                          ACC_M_S2_PER_COUNT, profile.path)
         self.gyro = _Triad(profile.gyro, rngs, "gyro", self.physics_dt_s, sample_dt_s,
-                           GYRO_RAD_S_PER_COUNT)
+                           GYRO_RAD_S_PER_COUNT, profile.path)
         self._t0: float | None = None
         self.lines_dropped = 0
         # -- magnetometer (its own random streams: imusim.sensor.magnetometer)

@@ -47,6 +47,7 @@ import numpy as np
 from imusim.core.rotations import rotation_from_quat
 from imusim.core.types import PhysicsChunk
 from imusim.sensor.profile import MagnetometerProfile
+from imusim.sensor.razor_counts import rounded_counts
 
 #: spawn keys of the magnetometer's random streams under ``SeedSequence(seed)``
 MAG_STREAM_KEYS = {"mag_white": 64, "mag_phase": 65}
@@ -149,7 +150,7 @@ class Magnetometer:
         m = self.field_uT(chunk, conv_rows) @ self.p.soft_iron.T + self.p.hard_iron_uT
         if self.has_noise and len(m):
             m += self.sigma_uT * self.rng_white.standard_normal((len(m), 3))
-        counts_f = np.rint(m * self.p.counts_per_uT)
+        counts_f = rounded_counts(m, self.p.counts_per_uT, what="magnetometer", unit="uT")
         over = (counts_f < self.p.counts_min) | (counts_f > self.p.counts_max)
         counts = np.where(over, OVERFLOW_COUNTS, counts_f.astype(np.int64))
         value = counts / self.p.counts_per_uT if self.p.quantize else m.copy()

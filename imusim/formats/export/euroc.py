@@ -223,13 +223,16 @@ def _ahrs_path(ref: DatasetRef) -> Path:
 
 
 def _magnetometer_on_samples(ref: DatasetRef, loaded: LoadedDataset) -> np.ndarray | None:
-    """(N, 3) the 9-axis file's field [uT] on the Razor samples, or None without that file.
+    """(N, 3) the field [uT] on the samples: a CSV dataset's own magnetometer columns, else the
+    9-axis file's, or None without either.
 
     The 9-axis file has a frame for every sample the sensor model kept (its lines carry no
     checksum to damage), so every Razor sample finds its frame by host time.
     """
     from imusim.formats.razor_ahrs import read_razor_ahrs
 
+    if loaded.stream.mag_uT is not None:
+        return loaded.stream.mag_uT
     path = _ahrs_path(ref)
     if not path.is_file():
         return None
