@@ -429,14 +429,18 @@ def test_writer_refuses_non_finite_truth(tmp_path):
     '[gyroscope]\nbias = [1e308, 0.0, 0.0]\nscale_factor = [1e308, 0.0, 0.0]\n',  # NaN counts
     '[gyroscope]\nbias = [1e7, 0.0, 0.0]\n',  # 8.2e9 counts
 ])
-def test_generate_publishes_nothing_its_reader_rejects(tmp_path, profile):
+def test_generate_publishes_nothing_its_reader_rejects(tmp_path, profile, capsys):
     p = tmp_path / "absurd.toml"
     p.write_text('name = "absurd"\n' + profile)
     out = tmp_path / "out"
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # numpy's, on casting the NaN counts
+        # the profile's error comes before any cast: numpy has nothing to warn about
+        warnings.simplefilter("error", RuntimeWarning)
         rc, _ = cli("generate", "static", "--duration", "0.2", "--profile", p, "--out", out)
-    assert rc == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1 and len(err) == 1 and "warning" not in err[0], err  # the user error only
+    assert "internal error" not in err[0] and ("no integer count holds it" in err[0]
+                                               or "beyond what the Razor format holds" in err[0])
     assert not out.exists() or list(out.iterdir()) == []
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import sys
-import warnings
 
 from imusim.cli._options import add_executor_arguments, executor_from_args
 from imusim.core.errors import UsageError
@@ -48,6 +47,9 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from tqdm import tqdm
+
+    from imusim.pipeline.generate import generate
     from imusim.sim.scenario import load_scenario
 
     if args.seed < 0:
@@ -56,20 +58,6 @@ def run(args) -> int:
         raise UsageError(f"--duration must be a positive number of seconds, got {args.duration}")
     if args.duration is not None:
         _warn_past_the_end(load_scenario(args.scenario), args.duration)
-    _warn_quantization(args.profile, args.fmt)
-    with warnings.catch_warnings():
-        from imusim.pipeline.generate import QuantizationWarning
-
-        warnings.simplefilter("ignore", QuantizationWarning)  # said once, above
-        return _generate(args)
-
-
-def _generate(args) -> int:
-    from tqdm import tqdm
-
-    from imusim.pipeline.generate import generate
-    from imusim.sim.scenario import load_scenario
-
     if args.runs is not None:
         from imusim.analysis.montecarlo import check_runs, generate_runs
         from imusim.formats.dataset import Twin
@@ -104,13 +92,3 @@ def _warn_past_the_end(scenario, duration_s: float) -> None:
     print(f"imu-testbench generate: warning: --duration {duration_s:g} s runs "
           f"{duration_s - own:g} s past the end of scenario '{scenario.name}' ({own:g} s); from "
           f"t = {own:g} s on {rest} (nothing more is scripted)", file=sys.stderr)
-
-
-def _warn_quantization(profile: str, fmt: str) -> None:
-    """The Razor format rounds a quantize = false profile to counts: say so, once, up front."""
-    from imusim.pipeline.generate import quantization_note
-    from imusim.sensor.profile import load_profile
-
-    note = quantization_note(load_profile(profile), fmt)
-    if note is not None:
-        print(f"imu-testbench generate: warning: {note}", file=sys.stderr)
