@@ -354,7 +354,6 @@ class ImuLayer:
         from imusim.pipeline.generate import package_versions, profile_metadata, warn_quantization
 
         check_output_format(format)
-        warn_quantization(self.profile, format)
         self.flush()
         if not self._parts:
             raise UserError(f"dataset '{name}': the layer has no samples yet (step the model "
@@ -363,6 +362,7 @@ class ImuLayer:
             raise UserError(f"dataset '{name}': site '{self.sensors.site}' has no framequat "
                             "sensor, so the truth attitude is unknown; add one (attach_imu on "
                             "the model's MjSpec adds it)", path=self.model_file)
+        warn_quantization(self.profile, format)
         mg = self.profile.magnetometer
         with DatasetWriter(out_dir, name, force=force, nine_axis=mg is not None,
                            format=format) as writer:

@@ -31,7 +31,10 @@ The returned :class:`~imusim.core.types.ImuStream` holds the integer counts and
 ``acc_m_s2 = acc_counts * ACC_M_S2_PER_COUNT``, ``gyro_rad_s = gyro_counts *
 GYRO_RAD_S_PER_COUNT`` (the Razor format's course conversions: what reading the written file
 gives). With ``quantize = false`` for a triad, its float channel holds the unrounded value
-``y`` instead (its counts are still rounded, since the file holds integers).
+``y`` instead (its counts are still rounded: a Razor file holds integers; ``generate --format
+csv`` writes the float channel). A value whose count no integer holds (NaN, infinite,
+|count| >= 2^63: an absurd gain or bias) is a :class:`~imusim.core.errors.UserError` naming the
+profile, raised before the cast to int64.
 """
 
 from __future__ import annotations
