@@ -205,14 +205,15 @@ def summarise_file(path, skip_bad_lines: bool = False) -> RazorFileSummary:
     from pathlib import Path
 
     from imusim.formats.dataset import DatasetRef
-    from imusim.formats.recording import detect_format, read_recording
+    from imusim.formats.recording import read_recording
 
     samples = DatasetRef.beside(path).imu_path
     if samples.name != Path(path).name:
         path = samples
-    # a pipe is read once, as Razor text (block by block); a file is sniffed first
+    # a pipe is read once, as Razor text (block by block); a file is sniffed first, and one no
+    # reader recognises is judged as Razor text (its error names the first bad line)
     p = Path(path)
-    if not (p.is_dir() or p.is_file()) or (p.is_file() and detect_format(p) == "razor"):
+    if not (p.is_dir() or p.is_file()) or (p.is_file() and _sniffed(p) == "razor"):
         return summarise_razor_file(path, skip_bad_lines)
     stream = read_recording(path, skip_bad_lines=skip_bad_lines).stream
     summary = StreamSummary()
@@ -220,3 +221,13 @@ def summarise_file(path, skip_bad_lines: bool = False) -> RazorFileSummary:
     bad = dict(stream.meta.get("bad_lines", {}))
     lines = int(stream.meta.get("lines", len(stream)))
     return RazorFileSummary(str(path), summary, lines, sum(bad.values()), bad)
+
+
+def _sniffed(path) -> str:
+    """The recording format of the file ``path``; ``razor`` when no reader recognises it."""
+    from imusim.formats.recording import detect_format
+
+    try:
+        return detect_format(path)
+    except UserError:
+        return "razor"

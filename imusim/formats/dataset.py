@@ -297,10 +297,12 @@ def _check_values(stream: ImuStream, path: Path) -> None:
         ok = np.isfinite(values) if values.ndim == 1 else np.isfinite(values).all(axis=1)
         if not np.all(ok):
             k = int(np.argmin(ok))
+            why = ("a magnetometer overflow (the CSV has no overflow marker; the razor format "
+                   "writes the overflow count)" if what == "magnetometer" else
+                   "check the profile's gains, biases and noise")
             raise UserError(f"the sensor model produced {what} value(s) "
-                            f"{np.asarray(values[k]).tolist()} at row {k} of a chunk, not finite; "
-                            "check the profile's gains, biases and noise (nothing was written)",
-                            path=path)
+                            f"{np.asarray(values[k]).tolist()} at row {k} of a chunk, not finite: "
+                            f"{why} (nothing was written)", path=path)
 
 
 def _check_truth(truth: GroundTruth, path: Path) -> None:
@@ -764,7 +766,8 @@ class DatasetRef:
         """
         p = Path(path)
         if not p.name.endswith(DATASET_SUFFIXES):
-            raise UserError("a dataset is given by its NAME.txt or NAME.json path", path=p)
+            raise UserError("a dataset is given by its NAME.txt, NAME.imu.csv or NAME.json path",
+                            path=p)
         if not p.exists():
             raise UserError("no such file", path=p)
         ref = cls.beside(p)
