@@ -46,7 +46,7 @@ def test_names_and_paths():
     assert (vn.name, vn.imu_path, vn.truth_path) == ("rec.vn", Path("d/rec.vn.csv"),
                                                      Path("d/rec.vn.truth.csv"))
     assert dataset_name("d/plain") == "plain"
-    with pytest.raises(UserError, match="NAME.txt or NAME.json"):
+    with pytest.raises(UserError, match="NAME.txt, NAME.imu.csv or NAME.json"):
         DatasetRef.open("d/rec.vn.csv")
 
 
