@@ -366,3 +366,26 @@ def test_render_refuses_a_replay_scenario_cleanly(tmp_path):
     sc = _write_replay(tmp_path, "[[replay.segment]]\nuntil_s = 1\nctrl = 0\n")
     with pytest.raises(UserError, match="render and view do not draw"):
         resolve_source(str(sc))
+
+
+def test_write_dataset_csv_holds_the_float_samples(tmp_path):
+    import warnings
+
+    from imusim.formats.csv_imu import read_csv_imu
+    from imusim.pipeline.generate import QuantizationWarning
+
+    model, imu = attach_imu(_ant_spec(), body="torso")
+    layer = ImuLayer(model, _ideal_float(), seed=2, sensors=imu, model_file=ANT)
+    _run_online(model, layer, 300)
+    stream, _ = layer.result()
+    with pytest.warns(QuantizationWarning, match="quantize = false"):
+        layer.write_dataset(tmp_path / "r", "ant")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        meta = layer.write_dataset(tmp_path / "c", "ant", format="csv")
+    assert meta["format"] == "csv" and "ant.imu.csv" in meta["files"]
+    back, _ = read_csv_imu(tmp_path / "c" / "ant.imu.csv")
+    for name in ("t_s", "acc_m_s2", "gyro_rad_s"):
+        assert np.array_equal(getattr(back, name), getattr(stream, name)), name
+    assert not np.array_equal(back.gyro_rad_s, DatasetRef.open(tmp_path / "r" / "ant.json")
+                              .load().stream.gyro_rad_s)  # the Razor file is rounded

@@ -104,6 +104,14 @@ def test_csv_values_are_the_error_models_floats_bit_exact(static_pair, float_pro
                                   stream.gyro_counts)
 
 
+def test_csv_bytes_do_not_depend_on_the_chunking(tmp_path, float_profile):
+    sc = load_scenario("attitude_steps").with_duration(3.0)
+    a = generate(sc, float_profile, seed=3, out_dir=tmp_path / "a", format="csv")
+    b = generate(sc, float_profile, seed=3, out_dir=tmp_path / "b", format="csv",
+                 chunk_steps=777)
+    assert a["files"] == b["files"]
+
+
 def test_format_csv_round_trips_every_double():
     rng = np.random.default_rng(11)
     n = 400
