@@ -31,6 +31,7 @@ _API = {
     "AttitudeEstimate": "imusim.estimators.registry", "Param": "imusim.estimators.registry",
     "EstimatorSpec": "imusim.estimators.registry",
     "ImuLayer": "imusim.pipeline.imu_layer", "attach_imu": "imusim.sim.any_model",
+    "QuantizationWarning": "imusim.pipeline.generate",
 }
 
 __all__ = ["__version__", *sorted(_API)]

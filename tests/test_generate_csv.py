@@ -261,6 +261,7 @@ def test_razor_with_quantize_false_warns_once(tmp_path, float_profile, capsys):
 def test_api_warns_through_warnings_and_prints_nothing(tmp_path, float_profile, capsys):
     import imusim as im
 
+    assert im.QuantizationWarning is QuantizationWarning
     with pytest.warns(QuantizationWarning, match="profile 'gyro_float'.*Razor format holds"):
         ref = im.generate("static", float_profile, duration_s=0.5, out_dir=tmp_path / "a")
     assert ref.imu_path.name == "static.txt"
