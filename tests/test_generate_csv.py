@@ -15,7 +15,7 @@ from scipy import stats
 from imusim.core.errors import UserError
 from imusim.core.types import ImuStream
 from imusim.formats.csv_imu import format_csv, read_csv_imu
-from imusim.formats.dataset import DatasetRef, Twin, verify_dir
+from imusim.formats.dataset import DatasetRef, verify_dir
 from imusim.formats.razor import read_razor
 from imusim.pipeline.generate import QuantizationWarning, generate, simulate_in_memory
 from imusim.sensor.profile import load_profile

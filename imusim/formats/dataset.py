@@ -77,15 +77,14 @@ _ROTOR_DECIMALS = [6] * 4
 assert len(_TRUTH_DECIMALS) == len(TRUTH_COLUMNS)
 
 
-#: the formats of a generated dataset's samples file, by ``generate --format`` name
+#: the formats of a generated dataset's samples file, by ``generate --format`` name (each is
+#: also the :func:`dataset_paths` key of its samples file)
 OUTPUT_FORMATS = {
     "razor": "NAME.txt, SparkFun Razor $SFIMU text: integer counts (and NAME.9dof.txt with a "
              "magnetometer)",
     "csv": "NAME.imu.csv, generic CSV with a units header: the error model's float values, "
            "bit-exact",
 }
-# the dataset_paths key of each format's samples file
-_SAMPLES_KEY = {"razor": "razor", "csv": "csv"}
 
 
 def dataset_paths(out_dir, name: str) -> dict[str, Path]:
@@ -100,7 +99,7 @@ def dataset_paths(out_dir, name: str) -> dict[str, Path]:
 
 def check_output_format(fmt: str) -> str:
     """``fmt`` if it is one of :data:`OUTPUT_FORMATS`, else a :class:`UserError` listing them."""
-    if fmt not in OUTPUT_FORMATS:
+    if not isinstance(fmt, str) or fmt not in OUTPUT_FORMATS:
         raise UserError(f"unknown dataset format {fmt!r}; choose one of "
                         f"{', '.join(OUTPUT_FORMATS)}")
     return fmt
@@ -108,7 +107,7 @@ def check_output_format(fmt: str) -> str:
 
 def samples_path(out_dir, name: str, fmt: str = "razor") -> Path:
     """The samples file of dataset ``name`` written in format ``fmt``."""
-    return dataset_paths(out_dir, name)[_SAMPLES_KEY[check_output_format(fmt)]]
+    return dataset_paths(out_dir, name)[check_output_format(fmt)]
 
 
 def format_truth_rows(truth: GroundTruth) -> bytes:
@@ -350,9 +349,8 @@ class DatasetWriter:
                  rotor_speeds: bool = False, format: str = "razor"):
         self.paths = dataset_paths(out_dir, name)
         self.format = check_output_format(format)
-        self._samples_key = _SAMPLES_KEY[format]
         self._mag = nine_axis
-        self._data_keys = (self._samples_key, "truth") + (
+        self._data_keys = (format, "truth") + (
             ("ahrs",) if nine_axis and format == "razor" else ())
         self.name = name
         out = Path(out_dir)
@@ -521,7 +519,7 @@ def _verify_one(out_dir: Path, mp: Path, meta, data: bytes, listed: set[str]) ->
         problems.append((mp.name, "the metadata lists no files"))
         return problems
     fmt = meta.get("format", "razor")
-    if fmt not in OUTPUT_FORMATS:
+    if not isinstance(fmt, str) or fmt not in OUTPUT_FORMATS:
         problems.append((mp.name, f"unknown format {fmt!r} (one of {', '.join(OUTPUT_FORMATS)})"))
         fmt = "razor"
     samples = samples_path(out_dir, name, fmt).name
@@ -566,8 +564,9 @@ def verify_dir(out_dir) -> list[tuple[str, str]]:
     ``format = "csv"``) and ``NAME.truth.csv`` with their sha256; a listed file
     missing, not a regular file, of another size, or with another sha256 than recorded;
     unreadable metadata; ``.partial`` files left by an interrupted run; a ``NAME.txt`` (or
-    ``NAME.imu.csv``) + ``NAME.truth.csv`` pair without its ``NAME.json`` (an incomplete dataset). No file is opened
-    in a way that blocks (a FIFO named ``*.json`` is reported, not read).
+    ``NAME.imu.csv``) + ``NAME.truth.csv`` pair without its ``NAME.json`` (an incomplete
+    dataset). No file is opened in a way that blocks (a FIFO named ``*.json`` is reported, not
+    read).
     """
     out_dir = Path(out_dir)
     if not out_dir.exists():
@@ -735,10 +734,10 @@ class DatasetRef:
         ref = cls(name, p, paths["truth"], paths["meta"])
         if p.name in (paths["truth"].name, paths["meta"].name):
             fmt = ref.meta_value("format", default=None)
-            if fmt not in OUTPUT_FORMATS:
+            if not isinstance(fmt, str) or fmt not in OUTPUT_FORMATS:
                 only_csv = not paths["razor"].exists() and paths["csv"].exists()
                 fmt = "csv" if only_csv else "razor"
-            ref.imu_path = paths[_SAMPLES_KEY[fmt]]
+            ref.imu_path = paths[fmt]
         return ref
 
     def output_format(self) -> str:
@@ -750,10 +749,10 @@ class DatasetRef:
             A recorded format that is not one of :data:`OUTPUT_FORMATS`.
         """
         fmt = self.meta_value("format", default="razor")
-        if fmt not in OUTPUT_FORMATS:
-            raise UserError(f"unknown format {fmt!r} (one of {', '.join(OUTPUT_FORMATS)})",
-                            path=self.meta_path, key="format")
-        return fmt
+        try:
+            return check_output_format(fmt)
+        except UserError as exc:
+            raise UserError(exc.reason, path=self.meta_path, key="format") from None
 
     @classmethod
     def open(cls, path) -> "DatasetRef":
