@@ -176,7 +176,7 @@ def test_user_errors(dataset, tmp_path, capsys):
     assert _export([tmp_path / "orphan.txt", "--format", "euroc", "--out", out]) == 1
     assert "orphan.json" in capsys.readouterr().err
     assert _export([prof, "--format", "euroc", "--out", out]) == 1
-    assert "NAME.txt or NAME.json" in capsys.readouterr().err
+    assert "NAME.txt, NAME.imu.csv or NAME.json" in capsys.readouterr().err
 
 
 def test_ros2_bag_read_back_gives_the_same_messages(dataset, tmp_path, capsys):
