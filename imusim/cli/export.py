@@ -5,7 +5,7 @@ from __future__ import annotations
 NAME = "export"
 HELP = "export a generated dataset as a EuRoC/ASL folder or a ROS 2 bag"
 DESCRIPTION = (
-    "Export DATASET (the NAME.txt or NAME.json path of a dataset written by 'imu-testbench "
+    "Export DATASET (the NAME.txt, NAME.imu.csv or NAME.json path of a dataset written by 'imu-testbench "
     "generate'; the other files are found beside it). "
     "--format euroc writes DIR/mav0/imu0/{data.csv,sensor.yaml} and "
     "DIR/mav0/state_groundtruth_estimate0/{data.csv,sensor.yaml}, plus kalibr_imu.yaml (Kalibr), "
@@ -22,7 +22,7 @@ def add_arguments(p):
     from imusim.formats.export.euroc import CLOCKS
     from imusim.formats.export.ros2 import STORAGES
 
-    p.add_argument("dataset", help="the dataset's NAME.txt or NAME.json")
+    p.add_argument("dataset", help="the dataset's NAME.txt, NAME.imu.csv or NAME.json")
     p.add_argument("--format", required=True, choices=("euroc", "ros2"), dest="fmt",
                    help="euroc: EuRoC/ASL folder; ros2: ROS 2 bag (rosbags)")
     p.add_argument("--out", required=True, metavar="DIR",
