@@ -5,8 +5,8 @@ from __future__ import annotations
 NAME = "export"
 HELP = "export a generated dataset as a EuRoC/ASL folder or a ROS 2 bag"
 DESCRIPTION = (
-    "Export DATASET (the NAME.txt, NAME.imu.csv or NAME.json path of a dataset written by 'imu-testbench "
-    "generate'; the other files are found beside it). "
+    "Export DATASET (the NAME.txt, NAME.imu.csv or NAME.json path of a dataset written by "
+    "'imu-testbench generate'; the other files are found beside it). "
     "--format euroc writes DIR/mav0/imu0/{data.csv,sensor.yaml} and "
     "DIR/mav0/state_groundtruth_estimate0/{data.csv,sensor.yaml}, plus kalibr_imu.yaml (Kalibr), "
     "kalibr_imu_chain.yaml (OpenVINS), allan_variance_ros.yaml and export_info.json in DIR. "
