@@ -9,13 +9,18 @@ from imusim.cli._options import add_executor_arguments, executor_from_args
 from imusim.core.errors import UsageError
 
 NAME = "generate"
-HELP = "simulate a scenario and write NAME.txt (Razor), NAME.truth.csv and NAME.json"
+HELP = ("simulate a scenario and write NAME.txt (Razor; or NAME.imu.csv, --format csv), "
+        "NAME.truth.csv and NAME.json")
 DESCRIPTION = (
     "Simulate SCENARIO (a name from 'imu-testbench scenarios' or a .toml file) in MuJoCo, pass "
     "the exact IMU signals through a sensor profile and write DIR/SCENARIO.txt (Razor $SFIMU "
     "lines), DIR/SCENARIO.truth.csv (time, attitude quaternion, yaw/pitch/roll in degrees, true "
     "gyro and specific force, biases applied) and DIR/SCENARIO.json (scenario, profile, seed, "
-    "versions, sample count, sha256 of each file) with its own sha256 in DIR/SCENARIO.json.sha256. "
+    "versions, sample count, format, sha256 of each file) with its own sha256 in "
+    "DIR/SCENARIO.json.sha256. --format csv writes DIR/SCENARIO.imu.csv instead of the Razor "
+    "text: the error model's float values in SI units (a header declaring them), unrounded where "
+    "the profile says quantize = false, every value a decimal that reads back bit-exact; every "
+    "command that reads recordings reads it. "
     "A second run writing the same dataset at the same time is refused (a lock in DIR). A "
     "scenario with kind = \"replay\" runs your own MJCF model instead: [model] names the file, "
     "the body carrying the IMU and its pose, [replay] the recorded (CSV) or scripted control "
@@ -36,6 +41,9 @@ def add_arguments(p):
                    help="simulated seconds (default: the scenario's duration)")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
     p.add_argument("--force", action="store_true", help="overwrite an existing dataset")
+    p.add_argument("--format", choices=("razor", "csv"), default="razor", dest="fmt",
+                   help="samples file: razor = NAME.txt, $SFIMU integer counts (default); csv = "
+                        "NAME.imu.csv, float values in SI units, unrounded with quantize = false")
     p.add_argument("--runs", type=int, default=None, metavar="N",
                    help="Monte Carlo: N datasets SCENARIO_run000... with seeds drawn from --seed")
     p.add_argument("--strict", action="store_true",
@@ -64,7 +72,8 @@ def run(args) -> int:
     with tqdm(total=scenario.n_steps, unit="step", unit_scale=True, disable=not sys.stderr.isatty(),
               desc=scenario.name, leave=False) as bar:
         meta = generate(scenario, args.profile, seed=args.seed, out_dir=args.out,
-                        force=args.force, progress=bar.update, strict=args.strict)
+                        force=args.force, progress=bar.update, strict=args.strict,
+                        format=args.fmt)
     _warn_flight_health([meta])
     files = ", ".join(meta["files"])
     print(f"{scenario.name}: {meta['samples']} samples ({scenario.duration_s:g} s, profile "
@@ -85,9 +94,9 @@ def _run_many(args) -> int:
 
         if args.duration is not None:
             _warn_past_the_end(load_scenario(args.scenario), args.duration)
-        metas = generate_runs(Twin(args.scenario, args.profile, args.duration), args.seed,
-                              args.runs, args.out, force=args.force, executor=executor,
-                              strict=args.strict)
+        metas = generate_runs(Twin(args.scenario, args.profile, args.duration, args.fmt),
+                              args.seed, args.runs, args.out, force=args.force,
+                              executor=executor, strict=args.strict)
     _warn_flight_health(metas)
     print(f"{len(metas)} datasets -> {args.out}/")
     return 0
