@@ -86,6 +86,40 @@ def test_chunking_invariance(sizes):
         np.testing.assert_array_equal(got[key], ref[key], err_msg=key)
 
 
+def _coloured_noise_profile():
+    return profile_from_dict({
+        "name": "coloured", "clock": {"rate_hz": 101.49},
+        "accelerometer": {"noise_density": 0.006, "noise_bandwidth_hz": [20.0, 47.5, 0.0],
+                          "quantize": False}})
+
+
+def test_noise_bandwidth_is_a_first_order_noise_of_the_same_per_sample_std():
+    # n[k] = a n[k-1] + sqrt(1 - a^2) N / sqrt(dt) w[k]: std N / sqrt(dt), lag-1 a = exp(-2 pi f
+    # dt), lag-2 a^2; the axis with 0 stays white
+    prof = _coloured_noise_profile()
+    out = run(SensorModel(prof, seed=3, physics_dt_s=DT), [still_chunk(400.0)])
+    n = out["acc_m_s2"] - np.array([0.0, 0.0, G_M_S2])
+    dt = 1.0 / 101.49
+    sigma = 0.006 / np.sqrt(dt)
+    k = len(n)
+    # 4 sigma of a sample std (AR(1) with a <= 0.3 inflates it by <= 10 %)
+    np.testing.assert_allclose(n.std(axis=0), sigma, rtol=4 * 1.1 / np.sqrt(2 * k))
+    a = np.array([np.exp(-2 * np.pi * 20.0 * dt), np.exp(-2 * np.pi * 47.5 * dt), 0.0])
+    for lag, expect in ((1, a), (2, a * a)):
+        r = np.sum(n[lag:] * n[:-lag], axis=0) / np.sum(n * n, axis=0)
+        np.testing.assert_allclose(r, expect, atol=4 / np.sqrt(k))
+
+
+@pytest.mark.parametrize("sizes", [[1], [7, 13, 1, 500, 2], [997] * 20])
+def test_noise_bandwidth_chunking_invariance(sizes):
+    prof = _coloured_noise_profile()
+    chunk = rotating_chunk(12.0)
+    ref = run(SensorModel(prof, seed=42, physics_dt_s=DT), [chunk])
+    got = run(SensorModel(prof, seed=42, physics_dt_s=DT), split(chunk, sizes))
+    for key in ref:
+        np.testing.assert_array_equal(got[key], ref[key], err_msg=key)
+
+
 def test_chunk_with_no_sample_returns_empty():
     model = SensorModel(load_profile("ideal"), 0, DT)
     first = split(still_chunk(0.03), [1, 3])

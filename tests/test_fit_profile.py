@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from imusim.cli import main
-from imusim.analysis.fit_profile import fit_static, parse_tilt_arg
+from imusim.analysis.fit_profile import fit_static, noise_bandwidth, parse_tilt_arg
 from imusim.core.paths import profiles_dir
 from imusim.sensor.profile import load_profile
 from imusim.formats.razor import read_razor
@@ -36,6 +36,34 @@ def test_rounding_is_removed_from_the_noise(real_static):
     std = fit.gyro_std_counts.value
     np.testing.assert_allclose(fit.gyro_sigma_counts.value ** 2 + 1 / 12, std ** 2, rtol=1e-12)
     assert fit.rate_hz.value == pytest.approx(101.49, abs=0.005)
+
+
+def test_noise_bandwidth_of_the_real_recording(real_static):
+    # The accelerometer's noise is low-passed before the host reads it: the fitted first-order
+    # corner agrees with the ADXL345 datasheet's bandwidth ODR / 2 = 50 Hz (BW_RATE at 100 Hz)
+    # within 2 sigma; the gyroscope's lag-1 autocorrelation is not above 2 sigma: white.
+    fit = fit_static(read_razor(real_static))
+    rate = fit.rate_hz.value
+    acc = noise_bandwidth(fit.acc_lag1, rate)
+    assert abs(acc.value - 50.0) < 2 * acc.sigma and 1.0 < acc.sigma < 4.0
+    assert noise_bandwidth(fit.gyro_lag1, rate).value == 0.0
+    assert load_profile("razor").acc.noise_bandwidth_hz == pytest.approx([acc.value] * 3)
+    assert not np.any(load_profile("razor").gyro.noise_bandwidth_hz)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_noise_bandwidth_is_recovered_from_a_twin(seed):
+    # closed loop: the razor twin of the static recording, fitted back (within 3 of the fit's
+    # own 1-sigma; the rounding's dilution of the correlation is removed by the fit)
+    from imusim.pipeline.generate import simulate_in_memory
+    from imusim.sim.scenario import load_scenario
+
+    prof = load_profile("razor")
+    stream, _ = simulate_in_memory(load_scenario("static"), prof, seed=seed)
+    fit = fit_static(stream)
+    acc = noise_bandwidth(fit.acc_lag1, fit.rate_hz.value)
+    assert abs(acc.value - prof.acc.noise_bandwidth_hz[0]) < 3 * acc.sigma
+    assert noise_bandwidth(fit.gyro_lag1, fit.rate_hz.value).value == 0.0
 
 
 def _generate(name, tmp_path, seed):

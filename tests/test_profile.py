@@ -73,6 +73,8 @@ def _err(tmp_path, text) -> UserError:
      "diagonal"),
     ("[accelerometer]\nmisalignment = [0, 0, 0]\n", "accelerometer.misalignment", "3x3"),
     ("[accelerometer]\nscale_factor = -1.0\n", "accelerometer.scale_factor", "> -1"),
+    ("[accelerometer]\nnoise_bandwidth_hz = -1.0\n", "accelerometer.noise_bandwidth_hz", ">= 0"),
+    ("[gyroscope]\nnoise_bandwidth_hz = inf\n", "gyroscope.noise_bandwidth_hz", "finite"),
     ("[accelerometer]\ncounts_per_unit = 0\n", "accelerometer.counts_per_unit", "> 0"),
     ("[clock]\nrate_hz = 0\n", "clock.rate_hz", "> 0"),
     ("[clock]\nstall_rate = 2.0\n", "clock.stall_rate", "probability"),
@@ -100,7 +102,7 @@ def test_profile_round_trips_through_toml(tmp_path):
     for attr in ("acc", "gyro"):
         a, b = getattr(prof, attr), getattr(back, attr)
         for key in ("noise_density", "bias", "scale_factor", "bandwidth_hz", "counts_per_unit",
-                    "misalignment", "g_sensitivity"):
+                    "misalignment", "g_sensitivity", "noise_bandwidth_hz"):
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
         assert (a.counts_min, a.counts_max, a.quantize) == (b.counts_min, b.counts_max, b.quantize)
     assert back.clock == prof.clock or back.clock.__dict__ == prof.clock.__dict__

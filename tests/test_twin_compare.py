@@ -1,6 +1,7 @@
 """Twin against real (imusim/analysis/twin_compare.py, `compare`): the razor twin of the static
-recording passes; a twin without the host-delay model and one with twice the gyro noise density
-fail, naming the statistic."""
+recording passes (on 8 seeds); a twin without the host-delay model, one with twice the gyro noise
+density and one with white accelerometer noise fail, naming the statistic; twin against twin
+fails no more often than the family-wise level."""
 
 from __future__ import annotations
 
@@ -10,34 +11,81 @@ import json
 import numpy as np
 import pytest
 
-from imusim.analysis.twin_compare import adev_edf, compare_streams
+from imusim.analysis.twin_compare import (ALPHA, N_DRAWS, adev_edf, compare_streams,
+                                          draw_timing, holm_adjust)
 from imusim.formats.razor import read_razor
 from imusim.pipeline.generate import simulate_in_memory
 from imusim.sensor.profile import load_profile
 from imusim.sim.scenario import load_scenario
-
-N_DRAWS = 59  # smallest two-sided Monte-Carlo p: 2 / 60 < 0.05
-
 
 def _twin(profile, seed=1):
     stream, _ = simulate_in_memory(load_scenario("static"), profile, seed=seed)
     return stream
 
 
-def test_razor_twin_passes(real_static):
+@pytest.fixture(scope="module")
+def razor_draws():
+    """The razor profile's clock draws over the static recording's 5924 lines (they depend on
+    the profile and the length only, so every twin below shares them)."""
+    return draw_timing(load_profile("razor"), 5924, N_DRAWS)
+
+
+def test_razor_twin_passes_on_eight_seeds(real_static, razor_draws):
+    # Family-wise level 0.05 (Holm over the 8 tested rows): a correct twin fails on at most 5 %
+    # of seeds. Measured: seeds 0-31 all pass (before the accelerometer's noise bandwidth and
+    # the family-wise correction, 12 of 32 failed, among them seeds 0, 4 and 6 of issue 19).
     real = read_razor(real_static)
     prof = load_profile("razor")
-    cmp = compare_streams(real, _twin(prof), prof, n_draws=N_DRAWS)
-    assert cmp.passed, cmp.failed
+    assert len(real) == 5924  # the lines the draws were made for
+    for seed in range(8):
+        cmp = compare_streams(real, _twin(prof, seed), prof, timing_draws=razor_draws)
+        assert cmp.passed, (seed, cmp.failed)
     names = [t.statistic for t in cmp.tests]
     for stat in ("adev gyro_x", "adev acc_z", "residual std", "wander range", "dt p5", "dt p95"):
         assert stat in names
 
 
+def test_white_accelerometer_noise_fails_on_the_accelerometer_allan_deviation(real_static,
+                                                                              razor_draws):
+    # The razor profile before the fit of noise_bandwidth_hz: per-sample white accelerometer
+    # noise. The real ADXL345 noise is low-passed (lag-1 autocorrelation 0.053 +- 0.008), so
+    # its ADEV at the shortest tau is 2.5 % below a white twin's; seed 0 (the lab's) shows it.
+    real = read_razor(real_static)
+    prof = load_profile("razor")
+    white = prof.switch_off("accelerometer.noise_bandwidth_hz")
+    assert not np.any(white.acc.noise_bandwidth_hz)
+    cmp = compare_streams(real, _twin(white, 0), white, timing_draws=razor_draws)
+    assert cmp.failed and all(f.startswith("adev acc") for f in cmp.failed), cmp.failed
+    worst = next(t for t in cmp.tests if t.statistic == cmp.failed[0])
+    assert "smallest p at tau 0.00985 s" in worst.test
+    assert compare_streams(real, _twin(prof, 0), prof, timing_draws=razor_draws).passed
+
+
+def test_twin_against_twin_fails_at_most_at_the_family_wise_level(razor_draws):
+    # Two twins of one profile: every failure is a false alarm. At level 0.05 over 20 pairs,
+    # Binomial(20, 0.05) exceeds 3 with probability 1.6 %. Measured on these pairs: 1 (on 100
+    # pairs: 4; the per-row verdict before Holm: 21 of 100).
+    prof = load_profile("razor")
+    fails = 0
+    for i in range(20):
+        a, b = _twin(prof, 2000 + i), _twin(prof, 3000 + i)
+        fails += not compare_streams(a, b, prof, timing_draws=razor_draws).passed
+    assert fails <= 3
+
+
+def test_holm_adjust_by_its_definition():
+    # Holm (1979): sorted p_(i) times (K - i + 1), running maximum, capped at 1
+    p = [0.01, 0.04, 0.03, 0.005]
+    np.testing.assert_allclose(holm_adjust(p), [0.03, 0.06, 0.06, 0.02])
+    np.testing.assert_allclose(holm_adjust([0.5, 0.9]), [1.0, 1.0])
+    # the family-wise verdict: the smallest p must beat alpha / K, as the draws allow
+    assert 2.0 / (N_DRAWS + 1) < ALPHA / 8
+
+
 def test_timing_model_off_fails_on_the_timestamps(real_static):
     real = read_razor(real_static)
     off = load_profile("razor").switch_off("clock.host_delay")
-    cmp = compare_streams(real, _twin(off), off, n_draws=N_DRAWS)
+    cmp = compare_streams(real, _twin(off), off)
     assert not cmp.passed
     assert "residual std" in cmp.failed and "wander range" in cmp.failed
     assert not any(f.startswith("adev") for f in cmp.failed)  # the channels are the same

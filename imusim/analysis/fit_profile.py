@@ -13,6 +13,13 @@ What is identified, and how:
 * **white noise**: the std ``s`` of the rounded counts at rest is ``sqrt(sigma^2 + 1/12)``
   (rounding adds a uniform error of variance 1/12 count^2), so ``sigma = sqrt(s^2 - 1/12)``
   counts, and the density is ``sigma / counts_per_unit / sqrt(rate)``.
+* **noise bandwidth** (``noise_bandwidth_hz``): the lag-1 autocorrelation ``r`` of the detrended
+  counts, rounding removed (``a = r s^2 / sigma^2``: the rounding errors are uncorrelated), pooled
+  over the triad's three axes (one chip, one filter). A first-order low-pass of corner ``f`` seen
+  every ``dt`` gives ``a = exp(-2 pi f dt)``, so ``f = -ln(a) / (2 pi dt)``. When the pooled ``a``
+  is not above 2 sigma (``sigma = 1 / sqrt(3 n)``) the noise is white per sample (``f = 0``).
+  The static recording: accelerometer ``a = 0.053 +- 0.008`` (f about 48 Hz, the ADXL345's
+  ODR / 2), gyroscope ``a = -0.003``: white.
 * **turn-on biases**: the static means. The split of the accelerometer mean into bias and tilt
   cannot be made from one still pose: we treat the static board as **level** (true specific
   force ``[0, 0, g]``), so the x/y means are bias and the z mean is ``k_z + bias_z``. A twin
@@ -114,6 +121,8 @@ class StaticFit:
     acc_sigma_counts: Fitted      # white noise before rounding
     gyro_sigma_counts: Fitted
     gyro_adev_1s_counts: np.ndarray  # Allan deviation at tau = 1 s (check of white noise)
+    acc_lag1: Fitted = None       # (3,) lag-1 autocorrelation of the noise, rounding removed
+    gyro_lag1: Fitted = None
 
 
 @dataclass
@@ -208,6 +217,19 @@ def fit_static(stream: ImuStream) -> StaticFit:
 
     acc_mean, acc_std = mean_std(acc)
     gyro_mean, gyro_std = mean_std(gyro)
+    acc_sig, gyro_sig = unrounded(acc_std), unrounded(gyro_std)
+
+    def lag1(c, std: Fitted, sig: Fitted) -> Fitted:
+        # detrended (a slow drift would look like correlation); rounding is white, so it only
+        # dilutes the correlation by sigma^2 / s^2
+        k = np.arange(n, dtype=np.float64)
+        d = c - np.polynomial.polynomial.polyval(
+            k, np.polynomial.polynomial.polyfit(k, c, 1)).T
+        r = np.sum(d[1:] * d[:-1], axis=0) / np.sum(d * d, axis=0)
+        return Fitted(r * std.value ** 2 / sig.value ** 2,
+                      np.full(3, 1.0 / math.sqrt(n)) * std.value ** 2 / sig.value ** 2, "1",
+                      "lag-1 autocorrelation, rounding removed")
+
     adev1 = np.asarray(white_noise_density(gyro, rate, 1.0))
     return StaticFit(
         n_samples=n, span_s=span,
@@ -220,9 +242,26 @@ def fit_static(stream: ImuStream) -> StaticFit:
         min_gap_s=Fitted(float(dt.min()), 0.0, "s", "smallest interval seen (a bound)"),
         acc_mean_counts=acc_mean, acc_std_counts=acc_std,
         gyro_mean_counts=gyro_mean, gyro_std_counts=gyro_std,
-        acc_sigma_counts=unrounded(acc_std), gyro_sigma_counts=unrounded(gyro_std),
+        acc_sigma_counts=acc_sig, gyro_sigma_counts=gyro_sig,
         gyro_adev_1s_counts=adev1,
+        acc_lag1=lag1(acc, acc_std, acc_sig), gyro_lag1=lag1(gyro, gyro_std, gyro_sig),
     )
+
+
+def noise_bandwidth(lag1: Fitted | None, rate_hz: float) -> Fitted:
+    """Pooled first-order noise corner [Hz] of one triad from its lag-1 autocorrelations
+    (see the module doc); 0 (white) when the pooled value is not above 2 sigma."""
+    if lag1 is None:
+        return Fitted(0.0, 0.0, "Hz", "not fitted")
+    a = float(np.mean(lag1.value))
+    a_sig = float(np.sqrt(np.sum(np.asarray(lag1.sigma) ** 2))) / 3.0
+    if not a > 2.0 * a_sig:
+        return Fitted(0.0, 0.0, "Hz", f"white: lag-1 autocorrelation {a:.3f} +- {a_sig:.3f}")
+    if a >= 1.0:
+        raise ValueError(f"lag-1 autocorrelation of the noise {a:.3f} >= 1: not a noise")
+    f = -math.log(a) * rate_hz / (2.0 * math.pi)
+    return Fitted(f, a_sig / a * rate_hz / (2.0 * math.pi), "Hz",
+                  f"lag-1 autocorrelation {a:.3f} +- {a_sig:.3f}")
 
 
 def fit_host(stream: ImuStream, static: StaticFit) -> HostDelayFit:
@@ -455,6 +494,8 @@ def build_profile(static: StaticFit, scale: ScaleFit | None, *, name: str = "raz
     gyro_nd_sig = static.gyro_sigma_counts.sigma / GYRO_COUNTS_PER_RAD_S / math.sqrt(rate)
     gyro_b = static.gyro_mean_counts.value / GYRO_COUNTS_PER_RAD_S
     gyro_b_sig = static.gyro_mean_counts.sigma / GYRO_COUNTS_PER_RAD_S
+    acc_nbw = noise_bandwidth(static.acc_lag1, rate)
+    gyro_nbw = noise_bandwidth(static.gyro_lag1, rate)
 
     clock_keys = {"delay_spread_s": float(static.delay_spread_s.value)}
     clock_keys.update(_host_clock_keys(host))  # the host fit's jitter replaces the i.i.d. one
@@ -470,14 +511,16 @@ def build_profile(static: StaticFit, scale: ScaleFit | None, *, name: str = "raz
         quantize=True, counts_min=int(assumed["acc_counts_min"]),
         counts_max=int(assumed["acc_counts_max"]),
         internal_rate_hz=float(assumed.get("acc_internal_rate_hz", 0.0)),
-        output_data_rate_hz=float(assumed.get("acc_output_data_rate_hz", 0.0)))
+        output_data_rate_hz=float(assumed.get("acc_output_data_rate_hz", 0.0)),
+        noise_bandwidth_hz=np.full(3, float(acc_nbw.value)))
     gyro = TriadProfile(
         unit="rad/s", counts_per_unit=np.full(3, GYRO_COUNTS_PER_RAD_S), noise_density=gyro_nd,
         bias=gyro_b, bandwidth_hz=np.full(3, float(assumed["gyro_bandwidth_hz"])),
         lowpass_order=order, quantize=True, counts_min=int(assumed["gyro_counts_min"]),
         counts_max=int(assumed["gyro_counts_max"]),
         internal_rate_hz=float(assumed.get("gyro_internal_rate_hz", 0.0)),
-        output_data_rate_hz=float(assumed.get("gyro_output_data_rate_hz", 0.0)))
+        output_data_rate_hz=float(assumed.get("gyro_output_data_rate_hz", 0.0)),
+        noise_bandwidth_hz=np.full(3, float(gyro_nbw.value)))
 
     def pm(v, s, fmt="{:.4g}"):
         v, s = np.atleast_1d(v), np.atleast_1d(s)
@@ -503,6 +546,8 @@ def build_profile(static: StaticFit, scale: ScaleFit | None, *, name: str = "raz
         "accelerometer.counts_min": "assumed: ADXL345 full-res +-2 g",
         "accelerometer.bandwidth_hz": "assumed: ODR 100 Hz / 2",
         "gyroscope.noise_density": f"fit {pm(gyro_nd, gyro_nd_sig)}",
+        "accelerometer.noise_bandwidth_hz": _nbw_comment(acc_nbw, pm),
+        "gyroscope.noise_bandwidth_hz": _nbw_comment(gyro_nbw, pm),
         "gyroscope.bias": f"fit {pm(gyro_b, gyro_b_sig)} (includes Earth rate)",
         "gyroscope.counts_min": "assumed: ITG-3200 +-2000 deg/s, 16 bit",
         "gyroscope.bandwidth_hz": "assumed: ITG-3200 DLPF_CFG = 3",
@@ -518,6 +563,12 @@ def build_profile(static: StaticFit, scale: ScaleFit | None, *, name: str = "raz
                    description="SparkFun 9DOF Razor (ADXL345 + ITG-3200), SDU firmware, fitted "
                                "to the 2015 course recordings")
     return prof, comments
+
+
+def _nbw_comment(fit: Fitted, pm) -> str:
+    if not fit.value:
+        return f"fit: {fit.note}"
+    return f"fit {pm(fit.value, fit.sigma)} from the {fit.note} (pooled over the axes)"
 
 
 _HOST_KEYS = ("wander_sigma_s", "wander_tau_s", "sawtooth_step_mean_s", "sawtooth_step_shape",
@@ -577,6 +628,13 @@ def report_lines(static: StaticFit, scale: ScaleFit | None, static_name: str,
                        f"counts, std {std.value[i]:.3f} +- {std.sigma[i]:.3f}, unrounded "
                        f"{sig.value[i]:.3f} +- {sig.sigma[i]:.3f} counts -> noise density "
                        f"{nd:.4e} +- {nd_s:.1e} {unit}/sqrt(Hz)")
+    for label, lag in (("acc", static.acc_lag1), ("gyro", static.gyro_lag1)):
+        if lag is not None:
+            nbw = noise_bandwidth(lag, rate)
+            out.append(f"  {label} noise lag-1 autocorrelation (rounding removed) "
+                       + ", ".join(f"{v:.3f}" for v in lag.value)
+                       + f" +- {float(np.mean(lag.sigma)):.3f} -> noise bandwidth "
+                       + (f"{nbw.value:.1f} +- {nbw.sigma:.1f} Hz" if nbw.value else "0 (white)"))
     out.append("  gyro Allan deviation at 1 s (quantisation included): "
                + ", ".join(f"{v:.3f}" for v in static.gyro_adev_1s_counts) + " counts")
     if scale is None:
@@ -708,6 +766,7 @@ def parse_tilt_arg(text: str) -> tuple[Path, list[tuple[float, float]] | None]:
 
 __all__ = ["Fitted", "G_SIM_M_S2", "MagFit", "RAZOR_ASSUMED", "ScaleFit", "StaticFit",
            "TiltObservation", "acc_bias_counts", "build_profile", "fit_acc_scale", "fit_host",
+           "noise_bandwidth",
            "fit_magnetometer", "fit_static", "host_report_lines", "magnetometer_profile",
            "magnetometer_report_lines",
            "implied_true_pitch_deg", "parse_tilt_arg", "report_lines", "still_segments",

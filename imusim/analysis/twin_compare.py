@@ -10,14 +10,23 @@ Rows of the comparison (:class:`TwinComparison`), one test each:
 
       edf = (3 (N - 1) / (2 m) - 2 (N - 2) / N) * 4 m^2 / (4 m^2 + 5)
 
-  (N points, tau = m tau0). The channel's p-value is the smallest two-sided F p-value over its
-  taus times their number (Bonferroni); pass if p >= ``alpha``. The same degrees of freedom give
-  the chi-squared confidence bands of each curve (:func:`adev_band`).
+  (N + 1 phase points of N samples, tau = m tau0). The channel's own p-value is the smallest
+  two-sided F p-value over its taus times their number (Bonferroni over the taus; the taus'
+  estimates are correlated, so this is conservative). The same degrees of freedom give the
+  chi-squared confidence bands of each curve (:func:`adev_band`).
 * **Timestamp residual std and 0.2 Hz wander range** (:mod:`imusim.analysis.timestamp_stats`):
   the wander is one realisation of a slow process, so one twin is no reference. The twin's
   profile is re-drawn for ``n_draws`` clock seeds (its host-timestamp model only, over as many
   lines as the real recording) and the real value ranked among the draws: Monte-Carlo two-sided
-  p = ``2 min(#(draw <= real) + 1, #(draw >= real) + 1) / (n_draws + 1)``; pass if p >= alpha.
+  p = ``2 min(#(draw <= real) + 1, #(draw >= real) + 1) / (n_draws + 1)``.
+* **Family-wise level.** The verdict is one pass/fail over all these tested rows (6 Allan
+  deviations, 2 timing rows), so each row at ``alpha`` would let a correct twin fail far more
+  often than ``alpha`` (twin against twin, 100 pairs: 10 % had an ADEV row below 0.05, and the
+  two timing rows add 5 % each). The rows' p-values are therefore Holm-adjusted over the family
+  (:func:`holm_adjust`; valid under any dependence) and a row passes if its adjusted p >=
+  ``alpha``: a correctly specified twin fails with probability <= ``alpha``. The Monte-Carlo
+  p cannot go below ``2 / (n_draws + 1)``, which must be below ``alpha / 8`` for the timing rows
+  to be able to fail: hence :data:`N_DRAWS` = 399.
 * **dt percentiles 5 / 25 / 50 / 75 / 95**: an equivalence band, ``|twin - real| <=``
   :data:`DT_PERCENTILE_BAND_S` (0.3 ms, the acceptance of issue 19). Sampling alone moves these
   percentiles by about 0.02 ms, so a statistical test would reject any model short of the real
@@ -30,7 +39,7 @@ Rows of the comparison (:class:`TwinComparison`), one test each:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import stats
@@ -45,7 +54,8 @@ CHANNEL_UNITS = ("m/s^2",) * 3 + ("rad/s",) * 3
 #: equivalence band of each dt percentile [s] (issue 19's acceptance)
 DT_PERCENTILE_BAND_S = 3e-4
 ALPHA = 0.05
-N_DRAWS = 99
+#: clock draws of the Monte-Carlo timing tests: 2 / (N_DRAWS + 1) = 0.005 < ALPHA / 8
+N_DRAWS = 399
 
 
 @dataclass(frozen=True)
@@ -58,7 +68,9 @@ class StatisticTest:
     unit : str
     real, twin : float   the statistic of each stream (for an ADEV row: at tau = 1 s)
     test : str           how it is tested
-    p_value : float or None   None for a band test
+    p_value : float or None   the p the verdict uses: the row's p Holm-adjusted over the family
+                              of tested rows; None for a band test
+    p_row : float or None     the row's own p, before the family-wise adjustment
     band : tuple of float or None   (low, high) the twin must lie in, for a band test
     passed : bool
     gating : bool        False: reported only, not part of the verdict
@@ -73,6 +85,7 @@ class StatisticTest:
     band: tuple[float, float] | None
     passed: bool
     gating: bool = True
+    p_row: float | None = None
 
 
 @dataclass(frozen=True)
@@ -126,7 +139,8 @@ class TwinComparison:
 
 
 def adev_edf(n_points: int, m: np.ndarray) -> np.ndarray:
-    """Equivalent degrees of freedom of the overlapping Allan variance, white rate noise."""
+    """Equivalent degrees of freedom of the overlapping Allan variance, white rate noise
+    (``n_points`` phase points: samples + 1)."""
     m = np.asarray(m, dtype=float)
     n = float(n_points)
     edf = (3.0 * (n - 1.0) / (2.0 * m) - 2.0 * (n - 2.0) / n) * 4.0 * m * m / (4.0 * m * m + 5.0)
@@ -137,7 +151,7 @@ def adev_band(y, rate_hz: float, taus_s, alpha: float = ALPHA) -> AdevCurve:
     """ADEV of ``y`` (N,) and its chi-squared (1 - alpha) band from :func:`adev_edf`."""
     taus, adev = allan_deviation(y, rate_hz, taus_s)
     m = np.round(taus * rate_hz)
-    edf = adev_edf(len(y), m)
+    edf = adev_edf(len(y) + 1, m)
     lo = adev * np.sqrt(edf / stats.chi2.ppf(1.0 - alpha / 2.0, edf))
     hi = adev * np.sqrt(edf / stats.chi2.ppf(alpha / 2.0, edf))
     return AdevCurve(taus, adev, lo, hi, edf)
@@ -191,8 +205,33 @@ def _mc_test(name, real_value, twin_value, draws, alpha) -> StatisticTest:
         p_value=p, band=band, passed=p >= alpha)
 
 
+def holm_adjust(p) -> np.ndarray:
+    """Holm's step-down adjusted p-values of ``p`` (K,): reject row i at family-wise level alpha
+    iff ``adjusted[i] < alpha`` (Holm 1979; no assumption on the rows' dependence)."""
+    p = np.asarray(p, dtype=float)
+    order = np.argsort(p, kind="stable")
+    k = len(p)
+    adj = np.minimum(1.0, np.maximum.accumulate(p[order] * (k - np.arange(k))))
+    out = np.empty(k)
+    out[order] = adj
+    return out
+
+
+def _family_adjust(tests: list, alpha: float) -> list:
+    """The gating rows with a p-value, Holm-adjusted together; verdicts from the adjusted p."""
+    idx = [i for i, t in enumerate(tests) if t.gating and t.p_value is not None]
+    adj = holm_adjust([tests[i].p_value for i in idx])
+    out = list(tests)
+    for i, pa in zip(idx, adj):
+        t = tests[i]
+        out[i] = replace(t, p_value=float(pa), p_row=t.p_value, passed=bool(pa >= alpha),
+                         test=t.test + f"; Holm over {len(idx)} tested rows")
+    return out
+
+
 def compare_streams(real: ImuStream, twin: ImuStream, twin_profile: Profile | None = None, *,
                     alpha: float = ALPHA, n_draws: int = N_DRAWS,
+                    timing_draws: np.ndarray | None = None,
                     real_name: str = "real", twin_name: str = "twin") -> TwinComparison:
     """Compare ``twin`` with ``real`` (see the module doc).
 
@@ -204,7 +243,13 @@ def compare_streams(real: ImuStream, twin: ImuStream, twin_profile: Profile | No
         The twin's sensor profile, for the Monte-Carlo timing tests; without it those two rows
         fall back to the issue-19 bands (20 % on the residual std, 30 % on the wander range).
     alpha : float
-        Level of every test.
+        Family-wise level of the tested rows (Holm); the band rows have fixed bands.
+    n_draws : int
+        Clock draws of the Monte-Carlo timing rows (>= 2 / (alpha / 8) - 1 for them to be able
+        to fail).
+    timing_draws : (n, 2) float, optional
+        ``draw_timing(twin_profile, len(real), n)`` computed beforehand (the draws depend on the
+        profile and the real length only: reuse them over many twins).
     """
     if len(real) < 64 or len(twin) < 64:
         raise ValueError(f"streams too short to compare ({len(real)} and {len(twin)} samples)")
@@ -228,7 +273,8 @@ def compare_streams(real: ImuStream, twin: ImuStream, twin_profile: Profile | No
     rt, tt = timestamp_stats(real.t_s), timestamp_stats(twin.t_s)
     draws = np.zeros((0, 2))
     if twin_profile is not None:
-        draws = draw_timing(twin_profile, len(real), n_draws)
+        draws = (draw_timing(twin_profile, len(real), n_draws) if timing_draws is None
+                 else np.asarray(timing_draws, dtype=float))
         tests.append(_mc_test("residual std", rt.residual_std_s, tt.residual_std_s,
                               draws[:, 0], alpha))
         tests.append(_mc_test("wander range", rt.wander_range_s, tt.wander_range_s,
@@ -244,6 +290,7 @@ def compare_streams(real: ImuStream, twin: ImuStream, twin_profile: Profile | No
         tests.append(StatisticTest(f"dt p{p}", "s", float(rv), float(tv),
                                    f"band: within {DT_PERCENTILE_BAND_S * 1e3:.1f} ms of real",
                                    None, band, bool(band[0] <= tv <= band[1])))
+    tests = _family_adjust(tests, alpha)
     real_dt, twin_dt = np.diff(real.t_s), np.diff(twin.t_s)
     ks = stats.ks_2samp(real_dt, twin_dt)
     tests.append(StatisticTest("dt distribution (KS)", "1", float(ks.statistic),
@@ -260,7 +307,7 @@ def comparison_dict(cmp: TwinComparison) -> dict:
     rows = []
     for t in cmp.tests:
         rows.append({"statistic": t.statistic, "unit": t.unit, "real": t.real, "twin": t.twin,
-                     "test": t.test, "p_value": t.p_value,
+                     "test": t.test, "p_value": t.p_value, "p_row": t.p_row,
                      "band": None if t.band is None else list(t.band), "passed": t.passed,
                      "gating": t.gating})
     return {"real": cmp.real_name, "twin": cmp.twin_name, "passed": cmp.passed,
@@ -269,4 +316,4 @@ def comparison_dict(cmp: TwinComparison) -> dict:
 
 __all__ = ["ALPHA", "AdevCurve", "CHANNELS", "DT_PERCENTILE_BAND_S", "N_DRAWS", "StatisticTest",
            "TwinComparison", "adev_band", "adev_edf", "compare_streams", "comparison_dict",
-           "draw_timing"]
+           "draw_timing", "holm_adjust"]

@@ -7,7 +7,8 @@ For each triad (docs/conventions.md, "Sensor error model"; ``dt = 1/fs`` the sam
     b[k]    = b_turn_on + b_rw[k] + b_gm[k]
     b_rw[k] = b_rw[k-1] + K sqrt(dt) w[k]
     b_gm[k] = exp(-dt/tau) b_gm[k-1] + B sqrt(1 - exp(-2 dt/tau)) w[k],  b_gm[-1] ~ N(0, B^2)
-    n[k]    = N / sqrt(dt) w[k]
+    n[k]    = N / sqrt(dt) w[k]                      (noise_bandwidth_hz = 0: white)
+    n[k]    = a n[k-1] + sqrt(1 - a^2) N / sqrt(dt) w[k],  a = exp(-2 pi f_n dt),  n[0] = N / sqrt(dt) w[0]
     counts  = clip(round(y * counts_per_unit), counts_min, counts_max)
 
 Every random draw comes from its own child of ``SeedSequence(seed)`` (one per effect and
@@ -74,6 +75,14 @@ class _Triad:
                                    if np.any(tri.bias_sigma > 0) else 0.0)
         self.has_white = bool(np.any(tri.noise_density > 0))
         self.white_sigma = tri.noise_density / np.sqrt(sample_dt_s)
+        # A noise low-passed before the host samples it (the ADXL345's ODR/2 filter, fitted from
+        # the recording's lag-1 autocorrelation): a first-order process sampled every dt is an
+        # AR(1) with a = exp(-2 pi f dt); the innovation is scaled so the per-sample std stays
+        # N / sqrt(dt), and the first sample is drawn from the stationary law.
+        self.noise_a = np.where(tri.noise_bandwidth_hz > 0,
+                                np.exp(-2.0 * np.pi * tri.noise_bandwidth_hz * sample_dt_s), 0.0)
+        self.has_colour = bool(np.any(self.noise_a > 0))
+        self.noise_state: np.ndarray | None = None  # n[k-1] per axis, None before the first
         self.has_rw = bool(np.any(tri.bias_random_walk > 0))
         self.rw_step = tri.bias_random_walk * np.sqrt(sample_dt_s)
         self.rw_state = np.zeros(3)
@@ -139,8 +148,27 @@ class _Triad:
         y = x @ self.gain.T if self.has_gain else x.copy()
         y += bias
         if self.has_white and len(y):
-            y += self.white_sigma * self.rng_white.standard_normal((len(y), 3))
+            w = self.rng_white.standard_normal((len(y), 3))
+            y += self.white_sigma * (self._colour(w) if self.has_colour else w)
         return y
+
+    def _colour(self, w: np.ndarray) -> np.ndarray:
+        """(n, 3) unit white draws -> the unit-variance AR(1) of ``noise_a``, state carried."""
+        a = self.noise_a
+        b = np.sqrt(1.0 - a * a)
+        out = np.empty_like(w)
+        start = 0
+        if self.noise_state is None:  # stationary start: n[0] has the per-sample variance
+            out[0] = w[0]
+            self.noise_state = w[0].copy()
+            start = 1
+        for ax in range(3):
+            if start < len(w):
+                out[start:, ax], _ = signal.lfilter([b[ax]], [1.0, -a[ax]], w[start:, ax],
+                                                    zi=[a[ax] * self.noise_state[ax]])
+        if start < len(w):
+            self.noise_state = out[-1].copy()
+        return out
 
     def adc(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3) [u] -> ((n, 3) int64 counts, (n, 3) float the stream reports [u])."""

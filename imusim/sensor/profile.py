@@ -12,6 +12,11 @@ Units, with ``[u]`` the triad's unit (m/s^2 for the accelerometer, rad/s for the
 key                        unit                   effect
 ========================== ====================== =================================================
 ``noise_density``          [u]/sqrt(Hz)           white noise, ``n[k] = N / sqrt(dt) * w[k]``
+``noise_bandwidth_hz``     Hz                     0 = white per sample; > 0: the noise is
+                                                  first-order low-passed at this corner before
+                                                  the host samples it, ``n[k] = a n[k-1] +
+                                                  sqrt(1 - a^2) N / sqrt(dt) w[k]``, ``a =
+                                                  exp(-2 pi f dt)`` (same per-sample std)
 ``bias``                   [u]                    turn-on bias, fixed part
 ``bias_sigma``             [u]                    turn-on bias, drawn once per run from the seed
 ``bias_random_walk``       [u]*sqrt(Hz) = [u]/s^0.5  ``b[k] = b[k-1] + K sqrt(dt) w[k]``
@@ -81,7 +86,7 @@ MAX_CLOCK_DELAY_S = 3600.0  # host delays and gaps: an hour  # an internal low-p
 
 _PER_AXIS_SIGMAS = ("noise_density", "bias_sigma", "bias_random_walk", "bias_instability")
 _PER_AXIS_KEYS = _PER_AXIS_SIGMAS + ("bias", "bias_instability_tau_s", "scale_factor",
-                                     "bandwidth_hz", "counts_per_unit")
+                                     "bandwidth_hz", "counts_per_unit", "noise_bandwidth_hz")
 _MATRIX_KEYS = ("misalignment", "g_sensitivity")
 _CHIP_RATE_KEYS = ("internal_rate_hz", "output_data_rate_hz")
 MIN_CHIP_RATE_HZ, MAX_CHIP_RATE_HZ = 1.0, 1e6  # a chip's internal or register rate [Hz]
@@ -109,6 +114,7 @@ class TriadProfile:
     unit : str
         ``"m/s^2"`` or ``"rad/s"``: the unit ``[u]`` of this triad.
     noise_density : (3,) float      [u]/sqrt(Hz)
+    noise_bandwidth_hz : (3,) float first-order corner of the noise [Hz], 0 = white per sample
     bias, bias_sigma : (3,) float   [u]
     bias_random_walk : (3,) float   [u]/sqrt(s)
     bias_instability : (3,) float   [u]; ``bias_instability_tau_s`` (3,) s
@@ -141,6 +147,7 @@ class TriadProfile:
     counts_max: int | None = None
     internal_rate_hz: float = 0.0
     output_data_rate_hz: float = 0.0
+    noise_bandwidth_hz: np.ndarray = field(default_factory=_zeros3)
 
     @property
     def gain_matrix(self) -> np.ndarray:
@@ -405,7 +412,8 @@ def _triad_from_dict(d: dict, table: str, path) -> TriadProfile:
         if key in d:
             k = f"{table}.{key}"
             arr = _per_axis(d[key], path, k)
-            if key in _PER_AXIS_SIGMAS + ("bandwidth_hz",) and np.any(arr < 0):
+            if key in _PER_AXIS_SIGMAS + ("bandwidth_hz", "noise_bandwidth_hz") and \
+                    np.any(arr < 0):
                 raise UserError("must be >= 0", path=path, key=k)
             if key in _PER_AXIS_SIGMAS + ("bias", "scale_factor") and not np.all(np.isfinite(arr)):
                 raise UserError("must be finite", path=path, key=k)
@@ -416,7 +424,7 @@ def _triad_from_dict(d: dict, table: str, path) -> TriadProfile:
                                 "bias_random_walk)", path=path, key=k)
             if key == "scale_factor" and np.any(arr <= -1):
                 raise UserError("must be > -1 (1 + scale_factor is the gain)", path=path, key=k)
-            if key == "bandwidth_hz" and not np.all(np.isfinite(arr)):
+            if key in ("bandwidth_hz", "noise_bandwidth_hz") and not np.all(np.isfinite(arr)):
                 raise UserError("must be finite (0 = no low-pass)", path=path, key=k)
             if key == "bandwidth_hz" and np.any((arr > 0) & (arr < MIN_BANDWIDTH_HZ)):
                 raise UserError(f"must be 0 (no low-pass) or >= {MIN_BANDWIDTH_HZ:g} Hz (a "
@@ -800,6 +808,9 @@ def profile_to_toml(profile: Profile, header: str = "",
             line(table, "counts_min", str(t.counts_min), "counts, saturation")
             line(table, "counts_max", str(t.counts_max), "counts, saturation")
         line(table, "noise_density", _fmt_axes(t.noise_density), f"{u}/sqrt(Hz), white noise")
+        if np.any(t.noise_bandwidth_hz > 0):
+            line(table, "noise_bandwidth_hz", _fmt_axes(t.noise_bandwidth_hz),
+                 "Hz, first-order corner of the noise, 0 = white per sample")
         line(table, "bias", _fmt_axes(t.bias), f"{u}, turn-on bias (fixed)")
         line(table, "bias_sigma", _fmt_axes(t.bias_sigma), f"{u}, turn-on bias drawn per run")
         line(table, "bias_random_walk", _fmt_axes(t.bias_random_walk), f"{u}/sqrt(s)")
