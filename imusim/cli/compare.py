@@ -17,7 +17,8 @@ DESCRIPTION = (
     "Compare TWIN (e.g. 'generate static --profile razor') with the REAL recording: per channel "
     "the overlapping Allan deviation with chi-squared bands and an F test per cluster time, the "
     "host-timestamp statistics (residual std about the best line, 0.2 Hz wander range, dt "
-    "percentiles 5/25/50/75/95) and a pass/fail test for each (docs/timing.md). The twin's "
+    "percentiles 5/25/50/75/95) and a pass/fail test for each, the tested rows' p-values "
+    "Holm-adjusted together (family-wise level 0.05; docs/timing.md). The twin's "
     "profile (for the Monte-Carlo timing tests) is the one in TWIN's .json, or --profile. "
     "Exit code 0 whether it passes or not; the verdict is printed.")
 
