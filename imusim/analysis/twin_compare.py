@@ -181,12 +181,11 @@ def draw_timing(profile: Profile, n_lines: int, n_draws: int = N_DRAWS,
     """(n_draws, 2) [residual std, wander range] [s] of ``profile``'s host timestamps over
     ``n_lines`` lines, for seeds ``first_seed ...`` (the clock model only, as ``generate``
     draws it)."""
-    from imusim.sensor.error_model import SensorModel
+    from imusim.sensor.error_model import sample_clock
 
     out = np.empty((n_draws, 2))
     for i in range(n_draws):
-        model = SensorModel(profile, first_seed + i, 1e-3)
-        clock = model.clock
+        clock = sample_clock(profile, first_seed + i)
         k, t_rel = clock.instants(clock.phase_s + (n_lines - 0.5) * clock.period_s)
         st = timestamp_stats(clock.host_us(k, t_rel) / 1e6)
         out[i] = st.residual_std_s, st.wander_range_s

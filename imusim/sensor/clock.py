@@ -47,6 +47,7 @@ for it) or damaged in the file. Damage is signalled to the writer as a per-sampl
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -73,6 +74,13 @@ def _wander_run(f, ell, state, e):  # pragma: no cover - compiled
 def wander_discretisation(sigma_s: float, tau_s: float, period_s: float):
     """Exact per-line transition ``F`` (2, 2) and noise factor ``L`` (2, 2) of the Matern 3/2
     wander, and its stationary covariance ``P`` (2, 2) (state: delay [s], its rate [1])."""
+    # cached: Monte-Carlo clock draws of one profile repeat the same matrix exponential
+    return tuple(m.copy() for m in _wander_discretisation(float(sigma_s), float(tau_s),
+                                                          float(period_s)))
+
+
+@functools.lru_cache(maxsize=64)
+def _wander_discretisation(sigma_s: float, tau_s: float, period_s: float):
     lam = math.sqrt(3.0) / tau_s
     a = np.array([[0.0, 1.0], [-lam * lam, -2.0 * lam]])
     f = linalg.expm(a * period_s)

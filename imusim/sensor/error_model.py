@@ -61,6 +61,19 @@ _STREAMS = ("acc_turn_on", "acc_white", "acc_random_walk", "acc_instability",
 _ROW_TOL = 1e-6
 
 
+def _streams(seed: int) -> dict:
+    """The run's random streams, one per effect, children of ``SeedSequence(seed)`` in order."""
+    children = np.random.SeedSequence(int(seed)).spawn(len(_STREAMS))
+    return {name: np.random.Generator(np.random.PCG64(ss)) for name, ss in zip(_STREAMS, children)}
+
+
+def sample_clock(profile: Profile, seed: int,
+                 start_unix_s: float = DEFAULT_START_UNIX_S) -> SampleClock:
+    """The sample clock a :class:`SensorModel` of ``profile`` and ``seed`` has (the same draws),
+    without building its triads: for Monte-Carlo draws of the host timestamps alone."""
+    return SampleClock(profile.clock, start_unix_s, _streams(seed))
+
+
 class _Triad:
     """Per-triad state: low-pass filter, bias processes, draws."""
 
@@ -214,9 +227,7 @@ class SensorModel:
         self.profile = profile
         self.seed = int(seed)
         self.physics_dt_s = float(physics_dt_s)
-        children = np.random.SeedSequence(self.seed).spawn(len(_STREAMS))
-        rngs = {name: np.random.Generator(np.random.PCG64(ss))
-                for name, ss in zip(_STREAMS, children)}
+        rngs = _streams(self.seed)
         self.clock = SampleClock(profile.clock, start_unix_s, rngs)
         sample_dt_s = self.clock.period_s
         self.acc = _Triad(profile.acc, rngs, "acc", self.physics_dt_s, sample_dt_s,
@@ -397,4 +408,4 @@ class SensorModel:
         return stream, truth
 
 
-__all__ = ["DEFAULT_START_UNIX_S", "SensorModel"]
+__all__ = ["DEFAULT_START_UNIX_S", "SensorModel", "sample_clock"]
