@@ -8,7 +8,7 @@ import pytest
 from error_model_helpers import still_chunk
 
 from imusim.analysis.allan import allan_deviation, octave_taus, white_noise_density
-from imusim.sensor.profile import load_profile
+from imusim.sensor.profile import load_profile, low_frequency_noise_density
 from imusim.sensor.error_model import SensorModel
 
 
@@ -70,7 +70,8 @@ def _white_rw_profile():
 
 def test_two_simulated_hours_round_trip_the_noise_parameters():
     """The error model alone on a still board (no physics): 2 h at the razor's rate. The fitted
-    N is within 5 % of the profile's (the integer counts add ~2 %), K within 20 %."""
+    N is within 5 % of the profile's low-frequency density (the integer counts add ~2 %; the
+    accelerometer's noise is first-order at its fitted bandwidth), K within 20 %."""
     from imusim.analysis.allan import allan_of_stream
     from imusim.core.types import ImuStream
 
@@ -85,7 +86,8 @@ def test_two_simulated_hours_round_trip_the_noise_parameters():
     assert stream.t_s[-1] - stream.t_s[0] == pytest.approx(7200.0, abs=1.0)
     r = allan_of_stream(stream)
     for fits, tri in ((r.gyro_fit, prof.gyro), (r.acc_fit, prof.acc)):
-        np.testing.assert_allclose([f.white_density for f in fits], tri.noise_density, rtol=0.05)
+        np.testing.assert_allclose([f.white_density for f in fits],
+                                   low_frequency_noise_density(tri, prof.rate_hz), rtol=0.05)
         np.testing.assert_allclose([f.random_walk for f in fits], tri.bias_random_walk, rtol=0.20)
         assert all(f.white_density_sigma < 0.01 * f.white_density for f in fits)
 
@@ -105,8 +107,10 @@ def test_fit_recovers_each_slope_of_a_synthetic_deviation():
 
 
 def test_real_static_recording_gives_the_densities_fit_profile_found(real_static, tmp_path):
-    """The Allan white-noise densities of the 58 s static recording against the per-sample
-    standard deviations fit-profile wrote into data/profiles/razor.toml (1-sigma ~1 %)."""
+    """The Allan white-noise densities of the 58 s static recording against what fit-profile
+    wrote into data/profiles/razor.toml (1-sigma ~1 %): its per-sample noise for the gyro, and for
+    the accelerometer, whose noise fit-profile found first-order at ~47 Hz, that noise's
+    low-frequency density (the per-sample value is 3-7 % below what the -1/2 line reads)."""
     import json
 
     from _cli import cli
@@ -117,8 +121,8 @@ def test_real_static_recording_gives_the_densities_fit_profile_found(real_static
     prof = load_profile("razor")
     g = [doc["gyroscope"][a]["white_density"] for a in "xyz"]
     a = [doc["accelerometer"][a]["white_density"] for a in "xyz"]
-    np.testing.assert_allclose(g, prof.gyro.noise_density, rtol=0.05)
-    np.testing.assert_allclose(a, prof.acc.noise_density, rtol=0.05)
+    np.testing.assert_allclose(g, low_frequency_noise_density(prof.gyro, prof.rate_hz), rtol=0.05)
+    np.testing.assert_allclose(a, low_frequency_noise_density(prof.acc, prof.rate_hz), rtol=0.05)
     kal = {}  # Kalibr's flat "key: value  # comment" lines
     for line in (tmp_path / "imu.yaml").read_text().splitlines():
         key, sep, rest = line.partition(":")

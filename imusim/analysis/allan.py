@@ -36,6 +36,18 @@ coefficients), with the points of one octave counted as one independent point (t
 neighbouring cluster times is strongly correlated): approximate, not a rigorous interval.
 A coefficient the data do not support (fitted as 0) is reported as 0 with the 1-sigma upper
 bound in its uncertainty.
+
+The white line ``N^2 / tau`` holds only above the noise's correlation time. A sensor whose noise
+is low-passed before it is sampled (the ADXL345's ends near ODR / 2; a profile's
+``noise_bandwidth_hz``) lies below that line at the first cluster times and reaches it within a
+few samples; the fit's most precise points would read that bend as a bias instability, which
+then takes the place of the random walk at long tau (K 25-30 % low on 2 simulated hours). So the
+fit starts at ``min_tau_samples`` sample periods (10: 0.1 s at 100 Hz, where a first-order
+corner at ODR / 2 leaves < 1 % of AVAR), in the spirit of IEEE 952 reading N off the -1/2 line
+at 1 s. ``N`` is then the density at low frequency, the one a filter's Q and R need: for the
+first-order noise of a profile ``N sqrt((1 + a) / (1 - a))`` (``a = exp(-2 pi f dt)``), above
+the per-sample ``N`` of its ``noise_density``
+(:func:`imusim.sensor.profile.low_frequency_noise_density`).
 """
 
 from __future__ import annotations
@@ -181,7 +193,7 @@ def adev_relative_sigma(n_samples: int, taus_s, rate_hz: float) -> np.ndarray:
 
 
 def fit_noise(taus_s, adev, n_samples: int, rate_hz: float, *, per_octave: float = 4.0,
-              iterations: int = 5) -> NoiseFit:
+              iterations: int = 5, min_tau_samples: float = 10.0) -> NoiseFit:
     """Fit N, B and K to one axis's Allan deviation (module docstring).
 
     Parameters
@@ -195,6 +207,9 @@ def fit_noise(taus_s, adev, n_samples: int, rate_hz: float, *, per_octave: float
     per_octave : float
         Cluster times per octave of ``taus_s``: the points of one octave are counted as one
         independent point in the uncertainties (their covariance is scaled by it).
+    min_tau_samples : float
+        The shortest cluster time fitted, in sample periods (module docstring); fewer than 3
+        points above it: the 3 shortest cluster times are used.
     """
     from scipy.optimize import nnls
 
@@ -204,6 +219,11 @@ def fit_noise(taus_s, adev, n_samples: int, rate_hz: float, *, per_octave: float
     t, avar = t[ok], avar[ok]
     if len(t) < 3:
         raise ValueError("need the Allan deviation at 3 or more cluster times")
+    above = t >= min_tau_samples / rate_hz * (1.0 - 1e-9)
+    if np.count_nonzero(above) >= 3:
+        t, avar = t[above], avar[above]
+    else:
+        t, avar = t[:3], avar[:3]
     A = np.column_stack([1.0 / t, np.full_like(t, FLICKER_FLOOR ** 2), t / 3.0])
     rel = 2.0 * adev_relative_sigma(n_samples, t, rate_hz)  # of AVAR: twice that of ADEV
     model = avar.copy()

@@ -155,6 +155,22 @@ class TriadProfile:
         return np.eye(3) + np.diag(self.scale_factor) + self.misalignment
 
 
+def low_frequency_noise_density(tri: TriadProfile, rate_hz: float) -> np.ndarray:
+    """(3,) [u]/sqrt(Hz): the density of ``tri``'s noise well below its ``noise_bandwidth_hz``
+    (what an Allan deviation's -1/2 line reads, and a filter integrates), at sample rate
+    ``rate_hz``.
+
+    White per sample (bandwidth 0): ``noise_density``. First-order noise with the same
+    per-sample std, ``n[k] = a n[k-1] + sqrt(1 - a^2) s w[k]``, has the spectrum at zero
+    frequency ``s^2 dt (1 - a^2) / (1 - a)^2``: the density is
+    ``noise_density * sqrt((1 + a) / (1 - a))``.
+    """
+    dt = 1.0 / float(rate_hz)
+    a = np.where(tri.noise_bandwidth_hz > 0, np.exp(-2.0 * np.pi * tri.noise_bandwidth_hz * dt),
+                 0.0)
+    return tri.noise_density * np.sqrt((1.0 + a) / (1.0 - a))
+
+
 @dataclass(frozen=True, eq=False)
 class ClockProfile:
     """Sample clock and host-side delivery of the lines (see :mod:`imusim.sensor.clock`).
