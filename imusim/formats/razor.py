@@ -63,7 +63,10 @@ REASONS = {
 }
 _NEEDS_PYTHON_FLOAT = 9  # timestamp with more digits than a double holds exactly: parsed in Python
 
-_BLOCK_BYTES = 32 * 1024 * 1024
+# Bytes read a block. The scanner's arrays take about twice a block's bytes (96 bytes a row), so a
+# whole read holds that beside its output: 4 MiB blocks keep it near 13 MB (32 MiB: 100 MB) at no
+# cost in speed.
+_BLOCK_BYTES = 4 * 1024 * 1024
 # Longest line accepted [bytes, without its line end]: a $SFIMU line is under 100 bytes; a file
 # without line breaks is read in bounded memory (the rest of a too-long line is skipped).
 MAX_LINE_BYTES = 256
@@ -659,7 +662,8 @@ class _Out:
             new[:n] = o[:n]
 
     def take_waiting(self, prev: "_Out") -> None:
-        """Start with ``prev``'s waiting line (slot ``prev.w``) in slot 0."""
+        """Start with ``prev``'s waiting line (slot ``prev.w``) in slot 0; ``prev`` may be this
+        one (its rows before that line are then given up)."""
         for new, o in zip(self._arrays(), prev._arrays()):
             new[0] = o[prev.w]
         self.n, self.w = 1, 0
@@ -818,17 +822,20 @@ def _read(path: Path, skip_bad_lines: bool, acc_k: float, gyro_k: float, block_b
 
 def _read_fh(fh, name, size: int, skip_bad_lines: bool, acc_k: float, gyro_k: float,
              block_bytes: int, stats: ReadStats, whole: bool,
-             keep_counts: bool = True) -> Iterator[ImuStream]:
+             keep_counts: bool = True, reuse_block: bool = False) -> Iterator[ImuStream]:
     """The reading loop over an open binary file ``fh`` (anything with ``readinto``: a file, a
     pipe) of ``size`` bytes (0 if unknown), errors naming ``name``: a stream per block with good
     lines (``whole=False``), or the whole file as one stream (``whole=True``: the blocks gathered
     into one set of arrays; without ``keep_counts`` the counts are not kept, 56 bytes a sample).
-    The input is read once, front to back."""
+    The input is read once, front to back. ``reuse_block``: every block is scanned into the same
+    arrays, so a yielded stream is valid only until the next is asked for (the whole read copies
+    each at once; its memory is then one block's, not one per block held by the allocator)."""
     if whole:
         gathered = _Gather(size, keep_counts)
         for part in _read_fh(fh, name, size, skip_bad_lines, acc_k, gyro_k, block_bytes, stats,
-                             False):
+                             False, reuse_block=True):
             gathered.add(part)
+            del part  # (a view of the block's arrays, which the next block overwrites)
         if gathered.n:
             yield gathered.stream(str(name))
         return
@@ -838,10 +845,18 @@ def _read_fh(fh, name, size: int, skip_bad_lines: bool, acc_k: float, gyro_k: fl
         if buf is None:
             sc.too_long(pos)  # (pos holds the line's first bytes)
             continue
-        prev = out
-        out = _Out((stop - pos) // _MIN_GOOD_LINE + 3)  # no more good lines than this
-        if prev is not None and sc.waiting:
-            out.take_waiting(prev)
+        cap = (stop - pos) // _MIN_GOOD_LINE + 3  # no more good lines than this
+        if reuse_block and out is not None and len(out.t) >= cap:
+            if sc.waiting:
+                out.take_waiting(out)
+            else:
+                out.n = out.w = 0
+        else:
+            prev = out
+            out = _Out(cap)
+            if prev is not None and sc.waiting:
+                out.take_waiting(prev)
+            del prev
         sc.scan(buf, pos, stop, out)
         if out.w:
             yield out.stream(str(name), 0, out.w)
