@@ -9,12 +9,12 @@ estimate holds one block of text, not the whole file (nor a Python float per val
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 
 CSV_COLUMNS = ("t_s", "yaw_deg", "pitch_deg", "roll_deg", "qw", "qx", "qy", "qz")
-BLOCK_ROWS = 1 << 16
+BLOCK_ROWS = 1 << 14
 
 
 def _block(estimate, lo: int, hi: int):
@@ -31,16 +31,30 @@ def _block(estimate, lo: int, hi: int):
 def iter_estimate_csv(estimate, *, block_rows: int = BLOCK_ROWS) -> Iterator[bytes]:
     """The CSV of ``estimate`` (an :class:`~imusim.estimators.registry.AttitudeEstimate`) as bytes
     blocks: the header, then ``block_rows`` rows a block."""
+    return iter_estimates_csv((estimate,), block_rows=block_rows)
+
+
+def iter_estimates_csv(estimates: Iterable, *, block_rows: int = BLOCK_ROWS) -> Iterator[bytes]:
+    """The CSV of one estimate given as consecutive parts (AttitudeEstimates of the same
+    estimator, rows in order, e.g. :func:`imusim.analysis.evaluate.iter_estimate_blocks`'s): the
+    same bytes as :func:`iter_estimate_csv` of the whole, a part taken only when the rows before
+    it are written (the whole estimate need never be held)."""
     yield (",".join(CSV_COLUMNS) + "\n").encode("ascii")
-    given = estimate.q_world_sensor is not None
-    present = [given or getattr(estimate, f"{a}_rad") is not None for a in ("yaw", "pitch", "roll")]
-    fmts = ["%.6f"] + ["%.6f" if p else "" for p in present] + ["%.9f"] * 4
-    row = ",".join(fmts) + "\n"
-    n = len(estimate.t_s)
-    for lo in range(0, n, block_rows):
-        part = _block(estimate, lo, min(n, lo + block_rows))
-        ypr = part.ypr()
-        cols = [np.asarray(part.t_s)] + [np.degrees(ypr[:, j]) for j in range(3) if present[j]]
-        cols.extend(part.quaternion().T)
-        table = np.column_stack(cols)
-        yield "".join(row % tuple(r) for r in table.tolist()).encode("ascii")
+    row = None
+    for estimate in estimates:
+        if row is None:
+            given = estimate.q_world_sensor is not None
+            present = [given or getattr(estimate, f"{a}_rad") is not None
+                       for a in ("yaw", "pitch", "roll")]
+            fmts = ["%.6f"] + ["%.6f" if p else "" for p in present] + ["%.9f"] * 4
+            row = ",".join(fmts) + "\n"
+        n = len(estimate.t_s)
+        for lo in range(0, n, block_rows):
+            part = _block(estimate, lo, min(n, lo + block_rows))
+            ypr = part.ypr()
+            cols = [np.asarray(part.t_s)] + [np.degrees(ypr[:, j]) for j in range(3) if present[j]]
+            cols.extend(part.quaternion().T)
+            table = np.column_stack(cols)
+            yield "".join(row % tuple(r) for r in table.tolist()).encode("ascii")
+            del part, ypr, cols, table
+        del estimate  # (before the next part is made: one part at a time)
