@@ -15,14 +15,21 @@ def prepare(t_s, acc_m_s2, gyro_rad_s, q0):
     ``q0`` None: tilt of the first accelerometer sample with yaw 0
     (:func:`imusim.estimators.tilt.initial_quat_from_acc`).
     """
+    t, acc, gyro, start = prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0)
+    return t, time_steps_s(t), acc, gyro, start
+
+
+def prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0):
+    """:func:`prepare` without the time steps: (t, acc, gyro, start), for a block form that takes
+    them a block at a time (:func:`imusim.estimators._util.time_step_blocks_s`)."""
     t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
     if len(t) == 0:
         raise ValueError("t_s: need at least one sample")
     start = initial_quat_from_acc(acc) if q0 is None else check_quaternion("q0", q0)
-    return (t, time_steps_s(t), np.ascontiguousarray(acc), np.ascontiguousarray(gyro),
-            np.ascontiguousarray(start))
+    return t, np.ascontiguousarray(acc), np.ascontiguousarray(gyro), np.ascontiguousarray(start)
 
 
 def quaternion_estimate(t_s, q_world_sensor, **info) -> AttitudeEstimate:
     """AttitudeEstimate holding the quaternions only (Euler angles on demand via ``ypr()``)."""
     return AttitudeEstimate(t_s=t_s, q_world_sensor=q_world_sensor, info=info)
+

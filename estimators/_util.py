@@ -43,11 +43,35 @@ def time_steps_s(t_s: np.ndarray, *, hold_gaps: bool = True) -> np.ndarray:
     the gyro reading after a gap is not integrated over it (the filter holds its attitude, and
     its accelerometer correction then pulls it to the new tilt at its usual rate).
     """
-    dt = np.zeros(len(t_s))
-    if len(t_s) > 1:
-        np.subtract(t_s[1:], t_s[:-1], out=dt[1:])  # (no full-size temporary)
-        if hold_gaps:
-            dt[dt > gap_threshold_s(t_s)] = 0.0
+    thr = gap_threshold_s(t_s) if hold_gaps and len(t_s) > 1 else None
+    return _time_steps_of(t_s, 0, len(t_s), thr)
+
+
+def time_step_blocks_s(t_s: np.ndarray, block_rows: int | None, *, hold_gaps: bool = True):
+    """``(lo, hi, dt)`` of consecutive blocks of at most ``block_rows`` rows (None: one block),
+    ``dt`` (hi - lo,) being ``time_steps_s(t_s, hold_gaps=hold_gaps)[lo:hi]`` [s], computed a block
+    at a time (the gap threshold is the whole record's): a filter whose compiled loop takes its
+    whole state runs block after block, with no full-size time step array."""
+    n = len(t_s)
+    thr = gap_threshold_s(t_s) if hold_gaps and n > 1 else None
+    step = max(n, 1) if block_rows is None else int(block_rows)
+    if step < 1:
+        raise ValueError(f"block_rows must be >= 1, got {block_rows!r}")
+    for lo in range(0, n, step):
+        hi = min(n, lo + step)
+        yield lo, hi, _time_steps_of(t_s, lo, hi, thr)
+
+
+def _time_steps_of(t_s: np.ndarray, lo: int, hi: int, threshold_s: float | None) -> np.ndarray:
+    """Rows [lo, hi) of the time steps, ``dt[0] = 0``; steps above ``threshold_s`` (None: no
+    threshold) set to 0."""
+    dt = np.zeros(hi - lo)
+    if lo == 0:
+        np.subtract(t_s[1:hi], t_s[:hi - 1], out=dt[1:])  # (no full-size temporary)
+    else:
+        np.subtract(t_s[lo:hi], t_s[lo - 1:hi - 1], out=dt)
+    if threshold_s is not None:
+        dt[dt > threshold_s] = 0.0
     return dt
 
 

@@ -28,11 +28,24 @@ Start: accelerometer tilt of the first sample with yaw 0, or ``q0``. Compiled lo
 
 from __future__ import annotations
 
-from ._quat_common import prepare, quaternion_estimate
+from ._quat_common import prepare_inputs, quaternion_estimate
 from ._quat_kernels import madgwick_loop
 from ._params import Q0
-from ._util import check_positive
+from ._util import check_positive, time_step_blocks_s
 from .registry import Param, register
+
+
+def madgwick_blocks(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None, block_rows=None):
+    """:func:`madgwick` in consecutive blocks of at most ``block_rows`` rows (None: one), the
+    same numbers: the filter's whole state, its quaternion, goes from a block's last row into the
+    next. The inputs are checked whole, before the first block."""
+    t, acc, gyro, start = prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0)
+    beta = check_positive("beta", beta, allow_zero=True)
+    for lo, hi, dt in time_step_blocks_s(t, block_rows):
+        q = madgwick_loop(dt, acc[lo:hi], gyro[lo:hi], beta, start)
+        start = q[-1].copy()
+        yield quaternion_estimate(t[lo:hi], q, beta=beta)
+        del q  # (before the next block: one block's estimate at a time)
 
 
 @register(
@@ -43,6 +56,7 @@ from .registry import Param, register
         Q0,
     ),
     outputs=("quaternion",),
+    blocks=madgwick_blocks,
 )
 def madgwick(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None):
     """Madgwick IMU attitude.
@@ -58,6 +72,4 @@ def madgwick(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None):
     AttitudeEstimate
         ``q_world_sensor`` (N, 4) [w x y z]; Euler angles through ``ypr()``.
     """
-    t, dt, acc, gyro, start = prepare(t_s, acc_m_s2, gyro_rad_s, q0)
-    beta = check_positive("beta", beta, allow_zero=True)
-    return quaternion_estimate(t, madgwick_loop(dt, acc, gyro, beta, start), beta=beta)
+    return next(madgwick_blocks(t_s, acc_m_s2, gyro_rad_s, beta=beta, q0=q0))

@@ -26,13 +26,29 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._quat_common import prepare, quaternion_estimate
+from ._quat_common import prepare_inputs, quaternion_estimate
 from ._quat_kernels import mahony_loop
 from ._params import B0, Q0
-from ._util import check_positive, optional_vector3
+from ._util import check_positive, optional_vector3, time_step_blocks_s
 from .registry import Param, register
 
 NO_MAG = np.zeros((0, 3))  # the magnetometer argument of the shared loop: none
+
+
+def mahony_blocks(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None,
+                  block_rows=None):
+    """:func:`mahony` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
+    numbers: the filter's whole state, quaternion and bias, goes from a block's last row into the
+    next. The inputs are checked whole, before the first block."""
+    t, acc, gyro, start = prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0)
+    k_p = check_positive("k_p", k_p, allow_zero=True)
+    k_i = check_positive("k_i", k_i, allow_zero=True)
+    bias0 = optional_vector3("b0", b0)
+    for lo, hi, dt in time_step_blocks_s(t, block_rows):
+        q, bias = mahony_loop(dt, acc[lo:hi], gyro[lo:hi], NO_MAG, k_p, k_i, start, bias0)
+        start, bias0 = q[-1].copy(), bias[-1].copy()
+        yield quaternion_estimate(t[lo:hi], q, gyro_bias_rad_s=bias)
+        del q, bias  # (before the next block: one block's estimate at a time)
 
 
 @register(
@@ -45,6 +61,7 @@ NO_MAG = np.zeros((0, 3))  # the magnetometer argument of the shared loop: none
         B0,
     ),
     outputs=("quaternion",),
+    blocks=mahony_blocks,
 )
 def mahony(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None):
     """Mahony IMU attitude.
@@ -59,9 +76,4 @@ def mahony(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None):
     AttitudeEstimate
         ``q_world_sensor`` (N, 4); ``info['gyro_bias_rad_s']`` (N, 3), the bias estimate.
     """
-    t, dt, acc, gyro, start = prepare(t_s, acc_m_s2, gyro_rad_s, q0)
-    k_p = check_positive("k_p", k_p, allow_zero=True)
-    k_i = check_positive("k_i", k_i, allow_zero=True)
-    bias0 = optional_vector3("b0", b0)
-    q, bias = mahony_loop(dt, acc, gyro, NO_MAG, k_p, k_i, start, bias0)
-    return quaternion_estimate(t, q, gyro_bias_rad_s=bias)
+    return next(mahony_blocks(t_s, acc_m_s2, gyro_rad_s, k_p=k_p, k_i=k_i, q0=q0, b0=b0))

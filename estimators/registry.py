@@ -10,7 +10,7 @@ keyword. It is registered with :func:`register`; modules in this package are imp
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -130,6 +130,9 @@ class EstimatorSpec:
     params: tuple[Param, ...]
     outputs: tuple[str, ...]  # subset of ("yaw", "pitch", "roll", "quaternion")
     inputs: tuple[str, ...] = ("gyro", "acc")  # subset of SENSOR_INPUTS
+    # the same estimate in blocks of rows, its state carried across: (t, acc, gyro, *,
+    # block_rows, **params) -> Iterator[AttitudeEstimate]; None when there is no such form
+    blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None
 
     @property
     def uses_mag(self) -> bool:
@@ -139,9 +142,7 @@ class EstimatorSpec:
     def defaults(self) -> dict:
         return {p.name: p.default for p in self.params}
 
-    def run(self, t_s, acc_m_s2, gyro_rad_s, mag_uT=None, **params) -> AttitudeEstimate:
-        """Run with the defaults updated by ``params``. ``mag_uT`` (N, 3) [uT] goes to a 9-axis
-        estimator (which raises ValueError without it) and is ignored by the others."""
+    def _keywords(self, mag_uT, params: dict) -> dict:
         unknown = set(params) - {p.name for p in self.params}
         if unknown:
             raise ValueError(f"estimator '{self.name}' has no parameter(s) {sorted(unknown)}; "
@@ -150,16 +151,35 @@ class EstimatorSpec:
         kw.update(params)
         if self.uses_mag:
             kw["mag_uT"] = mag_uT
-        return self.func(t_s, acc_m_s2, gyro_rad_s, **kw)
+        return kw
+
+    def run(self, t_s, acc_m_s2, gyro_rad_s, mag_uT=None, **params) -> AttitudeEstimate:
+        """Run with the defaults updated by ``params``. ``mag_uT`` (N, 3) [uT] goes to a 9-axis
+        estimator (which raises ValueError without it) and is ignored by the others."""
+        return self.func(t_s, acc_m_s2, gyro_rad_s, **self._keywords(mag_uT, params))
+
+    def run_blocks(self, t_s, acc_m_s2, gyro_rad_s, mag_uT=None, *, block_rows: int,
+                   **params) -> Iterator[AttitudeEstimate]:
+        """:meth:`run`'s estimate as consecutive blocks of at most ``block_rows`` rows (the same
+        numbers: the estimator's state goes from one block into the next), so that a long record's
+        estimate need not be held whole; one block, :meth:`run`'s, for an estimator without a
+        block form (:attr:`blocks` None). ValueError as :meth:`run`, from the first block."""
+        kw = self._keywords(mag_uT, params)
+        if self.blocks is None:
+            yield self.func(t_s, acc_m_s2, gyro_rad_s, **kw)
+            return
+        yield from self.blocks(t_s, acc_m_s2, gyro_rad_s, block_rows=block_rows, **kw)
 
 
 REGISTRY: dict[str, EstimatorSpec] = {}
 
 
 def register(name: str, summary: str, params: tuple[Param, ...] | list[Param],
-             outputs: tuple[str, ...], inputs: tuple[str, ...] = ("gyro", "acc")):
+             outputs: tuple[str, ...], inputs: tuple[str, ...] = ("gyro", "acc"),
+             blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None):
     """Decorator: add ``func`` to :data:`REGISTRY` under ``name``; ``inputs`` names the sensors it
-    uses (a 9-axis estimator: ``("gyro", "acc", "mag")``, then ``func`` takes ``mag_uT=``)."""
+    uses (a 9-axis estimator: ``("gyro", "acc", "mag")``, then ``func`` takes ``mag_uT=``);
+    ``blocks`` is its block form (:attr:`EstimatorSpec.blocks`), if it has one."""
 
     def deco(func):
         if name in REGISTRY:
@@ -167,7 +187,7 @@ def register(name: str, summary: str, params: tuple[Param, ...] | list[Param],
         if not set(inputs) <= set(SENSOR_INPUTS):
             raise RuntimeError(f"estimator '{name}': inputs {inputs} not in {SENSOR_INPUTS}")
         REGISTRY[name] = EstimatorSpec(name, func, summary, tuple(params), tuple(outputs),
-                                       tuple(inputs))
+                                       tuple(inputs), blocks)
         return func
 
     return deco
@@ -275,6 +295,9 @@ def get(name: str) -> EstimatorSpec:
     return REGISTRY[name]
 
 
+_CHECK_ROWS = 1 << 20  # rows checked at a time (bounded temporaries on long records)
+
+
 def validate_inputs(t_s, acc_m_s2, gyro_rad_s):
     """Return float64 arrays (N,), (N,3), (N,3); ValueError naming the first non-finite sample
     or a shape problem, so no NaN propagates silently."""
@@ -287,13 +310,15 @@ def validate_inputs(t_s, acc_m_s2, gyro_rad_s):
         if a.shape != (len(t), 3):
             raise ValueError(f"{name} must have shape ({len(t)}, 3), got {a.shape}")
     for name, a in (("t_s", t), ("acc_m_s2", acc), ("gyro_rad_s", gyro)):
-        bad = ~np.isfinite(a)
-        if bad.any():
-            idx = int(np.argmax(bad.reshape(len(t), -1).any(axis=1)))
-            raise ValueError(f"{name} is not finite at sample {idx}")
-    if len(t) > 1 and np.any(np.diff(t) < 0):
-        idx = int(np.argmax(np.diff(t) < 0)) + 1
-        raise ValueError(f"t_s goes backwards at sample {idx}")
+        for lo in range(0, len(t), _CHECK_ROWS):  # blocks: no full-size temporaries
+            bad = ~np.isfinite(a[lo:lo + _CHECK_ROWS])
+            if bad.any():
+                idx = lo + int(np.argmax(bad.reshape(len(bad), -1).any(axis=1)))
+                raise ValueError(f"{name} is not finite at sample {idx}")
+    for lo in range(0, len(t) - 1, _CHECK_ROWS):
+        back = np.diff(t[lo:lo + _CHECK_ROWS + 1]) < 0
+        if back.any():
+            raise ValueError(f"t_s goes backwards at sample {lo + int(np.argmax(back)) + 1}")
     return t, acc, gyro
 
 

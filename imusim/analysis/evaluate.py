@@ -105,6 +105,9 @@ def effective_params(estimator: EstimatorLike, params: dict | None = None) -> di
     return dict(params or {})
 
 
+BLOCK_ROWS = 1 << 18  # rows of a block of :func:`iter_estimate_blocks` (a quaternion block: 8 MB)
+
+
 def run_estimator(estimator: EstimatorLike, stream: ImuStream, params: dict | None = None, *,
                   path=None) -> AttitudeEstimate:
     """The estimator on the stream's ``t_s``, ``acc_m_s2`` and ``gyro_rad_s``.
@@ -128,31 +131,94 @@ def run_estimator(estimator: EstimatorLike, stream: ImuStream, params: dict | No
     TypeError
         A callable that does not return an :class:`~imusim.estimators.registry.AttitudeEstimate`.
     """
-    import warnings
-
-    from imusim.analysis.guards import TimeGapWarning, check_estimate, find_gaps
+    from imusim.analysis.guards import find_gaps
 
     if isinstance(estimator, str):
         estimator = get_spec(estimator)
     gaps = find_gaps(stream.t_s)  # before the run: its temporaries never meet the estimate's
-    try:
+    (est,) = _guarded_blocks(estimator, stream, params, path, None)
+    _warn_gaps(gaps, path)
+    return est
+
+
+def iter_estimate_blocks(estimator: EstimatorLike, stream: ImuStream, params: dict | None = None,
+                         *, path=None, block_rows: int | None = None):
+    """:func:`run_estimator`'s estimate as consecutive blocks of at most ``block_rows`` rows
+    (default :data:`BLOCK_ROWS`), each
+    an :class:`~imusim.estimators.registry.AttitudeEstimate` checked by the same guards as it
+    comes (a message names the sample of the whole). An estimator with a block form
+    (:attr:`~imusim.estimators.registry.EstimatorSpec.blocks`: its state carried from block to
+    block, the same numbers) never holds its whole estimate; any other gives one block, its whole
+    estimate. The gap warning comes after the last block.
+
+    Yields
+    ------
+    AttitudeEstimate
+        Rows [lo, hi) of the estimate, in order.
+
+    Raises
+    ------
+    UserError, TypeError
+        As :func:`run_estimator`, when the block concerned is reached: a consumer writing the
+        blocks out must be able to drop what it wrote (e.g. :func:`imusim.core.atomic.write_bytes_atomic`).
+    """
+    from imusim.analysis.guards import find_gaps
+
+    if isinstance(estimator, str):
+        estimator = get_spec(estimator)
+    gaps = find_gaps(stream.t_s)
+    yield from _guarded_blocks(estimator, stream, params, path,
+                               BLOCK_ROWS if block_rows is None else block_rows)
+    _warn_gaps(gaps, path)
+
+
+def _guarded_blocks(estimator, stream: ImuStream, params, path, block_rows: int | None):
+    """The estimator's blocks (``block_rows`` None: one, its :meth:`EstimatorSpec.run`), each
+    checked by :func:`imusim.analysis.guards.check_estimate`; ValueError becomes UserError."""
+    from imusim.analysis.guards import check_estimate
+
+    name = estimator_name(estimator)
+
+    def produce():
         if isinstance(estimator, EstimatorSpec):
             # a 9-axis estimator gets the stream's magnetometer (an error names it when absent)
             mag = stream.mag_uT if estimator.uses_mag else None
-            est = estimator.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, mag_uT=mag,
-                                **(params or {}))
+            if block_rows is None:
+                yield estimator.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, mag_uT=mag,
+                                    **(params or {}))
+            else:
+                yield from estimator.run_blocks(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s,
+                                                mag_uT=mag, block_rows=block_rows,
+                                                **(params or {}))
         else:
-            est = estimator(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, **(params or {}))
-    except ValueError as exc:
-        raise UserError(f"estimator '{estimator_name(estimator)}': {exc}", path=path) from None
-    if not isinstance(est, AttitudeEstimate):
-        raise TypeError(f"estimator '{estimator_name(estimator)}' returned "
-                        f"{type(est).__name__}, not an AttitudeEstimate")
-    check_estimate(est, estimator_name(estimator), path=path)
+            yield estimator(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, **(params or {}))
+
+    blocks = produce()
+    first = 0
+    while True:
+        try:
+            est = next(blocks)
+        except StopIteration:
+            return
+        except ValueError as exc:
+            raise UserError(f"estimator '{name}': {exc}", path=path) from None
+        if not isinstance(est, AttitudeEstimate):
+            raise TypeError(f"estimator '{name}' returned {type(est).__name__}, not an "
+                            "AttitudeEstimate")
+        check_estimate(est, name, path=path, first_sample=first)
+        first += len(est.t_s)
+        yield est
+        del est  # (before the next block: one block's estimate at a time)
+
+
+def _warn_gaps(gaps, path) -> None:
+    import warnings
+
+    from imusim.analysis.guards import TimeGapWarning
+
     if gaps.count:
         where = f"{path}: " if path is not None else ""
-        warnings.warn(TimeGapWarning(where + gaps.message()), stacklevel=2)
-    return est
+        warnings.warn(TimeGapWarning(where + gaps.message()), stacklevel=3)
 
 
 @dataclass(frozen=True)

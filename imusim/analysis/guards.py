@@ -77,9 +77,11 @@ def find_gaps(t_s) -> GapReport:
     return GapReport(n, longest, first, None if first is None else float(t[first]), thr)
 
 
-def check_estimate(est, name: str, *, path=None) -> None:
+def check_estimate(est, name: str, *, path=None, first_sample: int = 0) -> None:
     """:class:`UserError` unless every value of the estimate ``est`` (an
-    :class:`~imusim.estimators.registry.AttitudeEstimate`) is finite and its quaternion a unit one."""
+    :class:`~imusim.estimators.registry.AttitudeEstimate`) is finite and its quaternion a unit one;
+    ``first_sample``: the index of its first row in the whole estimate (a block of one), so that
+    the message names the sample of the whole."""
     fields = [("t_s", est.t_s)] + [(f"{a}_rad", getattr(est, f"{a}_rad"))
                                    for a in ("yaw", "pitch", "roll")]
     fields.append(("q_world_sensor", est.q_world_sensor))
@@ -94,7 +96,7 @@ def check_estimate(est, name: str, *, path=None) -> None:
             blk = a[lo:lo + _BLOCK_ROWS]
             bad = ~np.isfinite(blk).all(axis=1)
             if bad.any():
-                k = lo + int(np.argmax(bad))
+                k = first_sample + lo + int(np.argmax(bad))
                 raise UserError(f"estimator '{name}' returned a non-finite {field_name} at sample "
                                 f"{k}: its settings (e.g. a variance near the float range) or its "
                                 "input drive it out of range; no output written", path=path)
@@ -104,5 +106,5 @@ def check_estimate(est, name: str, *, path=None) -> None:
                 if off.any():
                     k = int(np.argmax(off))
                     raise UserError(f"estimator '{name}' returned a quaternion of norm "
-                                    f"{norm[k]:.6g} at sample {lo + k} (a unit quaternion is "
-                                    "expected)", path=path)
+                                    f"{norm[k]:.6g} at sample {first_sample + lo + k} (a unit "
+                                    "quaternion is expected)", path=path)

@@ -2,7 +2,10 @@
 
 The estimator runs through :func:`imusim.analysis.evaluate.run_estimator`; the CSV is
 :mod:`imusim.formats.estimate_csv`'s, written in blocks (a 10 M-sample estimate never sits in memory
-as text).
+as text). Into a file without ``--plot``, an estimator with a block form (madgwick, mahony: its
+state carried from block to block) runs block by block as the CSV is written
+(:func:`imusim.analysis.evaluate.iter_estimate_blocks`), so its whole estimate is never held
+either; a failing guard then drops the unfinished file.
 """
 
 from __future__ import annotations
@@ -34,9 +37,9 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from imusim.analysis.evaluate import get_spec, run_estimator
+    from imusim.analysis.evaluate import get_spec, iter_estimate_blocks, run_estimator
     from imusim.core.atomic import check_replaceable, write_bytes_atomic
-    from imusim.formats.estimate_csv import iter_estimate_csv
+    from imusim.formats.estimate_csv import iter_estimate_csv, iter_estimates_csv
     from imusim.formats.recording import read_recording
 
     spec = get_spec(args.estimator)
@@ -46,6 +49,12 @@ def run(args) -> int:
             check_replaceable(out, force=args.force)
     stream = read_recording(args.file, skip_bad_lines=args.skip_bad_lines,
                             keep_counts=False).stream
+    if args.out and not args.plot:  # the file is written as the blocks come, atomically
+        n = len(stream)
+        write_bytes_atomic(args.out, iter_estimates_csv(
+            iter_estimate_blocks(spec, stream, params, path=args.file)), force=args.force)
+        print(f"wrote {args.out} ({n} samples, estimator {spec.name})", file=sys.stderr)
+        return 0
     est = run_estimator(spec, stream, params, path=args.file)
     del stream  # its arrays: the CSV needs the estimate only
     blocks = iter_estimate_csv(est)
