@@ -106,7 +106,8 @@ def bench_estimate(quick: bool):
         ratio=res.max_rss_mb / base, ratio_meaning="x import footprint",
         target=Target("value", "<=", 1000.0, "<= 1 GB (issue 17)"),
         limited_by=(f"{per_sample:.0f} bytes a sample above the imports: the input t, acc, gyro "
-                    "(56 B) and the estimator's own dt and quaternion (40 B) are whole arrays"),
+                    "(56 B) is held whole; madgwick runs in blocks (its quaternion carried "
+                    "across), so its time steps and estimate are one block's"),
         note=(("quick: 200 k lines instead of 10 M; " if quick else "")
               + f"{size / MB:,.0f} MB in, {out_bytes / MB:,.0f} MB CSV out, {res.wall_s:.1f} s "
               "wall"),
