@@ -155,15 +155,38 @@ def _euler_zxy(w, x, y, z):
     return _wrap_pi(-yaw), _wrap_pi(th - 0.5 * np.pi), _wrap_pi(roll), 1 if case != 0 else 0
 
 
+# The filter's whole state, (STATE_SIZE,) float64, index -> meaning: the two attitude parts, the
+# bias estimate, the low-passed gyro of the rest detection, the rest time [s], 1 before the first
+# sample (filters not yet started), the low-pass states of the rest, acc-in-I and R / R b_hat
+# filters, and the bias covariance P (row-major). run_kernel takes it in and leaves it after its
+# last sample, so the next block continues exactly.
+_QG, _QA, _B, _G = 0, 4, 8, 11
+_REST_T, _FIRST = 14, 15
+_RS0, _RS1, _IS0, _IS1, _HS0, _HS1, _P = 16, 22, 28, 31, 34, 46, 58
+STATE_SIZE = 67
+
+
+def initial_state(p0: float, bias0: np.ndarray) -> np.ndarray:
+    """(STATE_SIZE,) state before the first sample: identity attitude parts, bias ``bias0`` (3,)
+    [rad/s], P = p0 I [(rad/s)^2], the filters to be started on the first sample."""
+    st = np.zeros(STATE_SIZE)
+    st[_QG] = st[_QA] = 1.0
+    st[_B:_B + 3] = bias0
+    st[_FIRST] = 1.0
+    st[_P:_P + 9] = (np.eye(3) * p0).ravel()
+    return st
+
+
 @njit(cache=True, error_model="numpy")
 def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest_bias,
                p0, v, w_motion, w_vertical, w_rest, bias_clip, rest_min_t, rest_th_gyr2,
-               rest_th_acc2, bias0):
-    """The filter over all samples.
+               rest_th_acc2, state):
+    """The filter over a block of samples, from the state ``state`` (updated in place).
 
     Parameters
     ----------
-    dt : (N,) float64      integration step of each sample [s] (t[k] - t[k-1]; dt[0] = ts)
+    dt : (N,) float64      integration step of each sample [s] (t[k] - t[k-1]; ts on the first
+                           sample of the record)
     acc, gyr : (N, 3)      specific force [m/s^2], angular rate [rad/s], sensor frame
     ts : float             nominal sampling time [s] (filter coefficients, correction rate)
     b_acc, a_acc : (3,)    Butterworth coefficients for the accelerometer filter (tau_acc)
@@ -175,7 +198,8 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
     bias_clip : float      largest bias and innovation per axis [rad/s]
     rest_min_t : float     time the rest criteria must hold [s]
     rest_th_gyr2, rest_th_acc2 : float    squared rest thresholds [(rad/s)^2], [(m/s^2)^2]
-    bias0 : (3,)           initial bias estimate [rad/s]
+    state : (STATE_SIZE,)  the filter's state (:func:`initial_state` before the first sample);
+                           left as it is after the block's last sample
 
     Returns
     -------
@@ -193,20 +217,21 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
     ba0, ba1, ba2, aa1, aa2 = b_acc[0], b_acc[1], b_acc[2], a_acc[1], a_acc[2]
     br0, br1, br2, ar1, ar2 = b_rest[0], b_rest[1], b_rest[2], a_rest[1], a_rest[2]
     # filter groups, each x, s0, s1, y: the raw gyro and acc for rest detection (rest filter); the
-    # acc in I; R row-major and R b_hat (tau_acc filter)
-    rx, rs0, rs1, ry = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
-    ix, is0, is1, iy = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    hx, hs0, hs1, hy = np.empty(12), np.empty(12), np.empty(12), np.empty(12)
+    # acc in I; R row-major and R b_hat (tau_acc filter). The s0, s1 are views of the state.
+    rx, rs0, rs1, ry = np.empty(6), state[_RS0:_RS0 + 6], state[_RS1:_RS1 + 6], np.empty(6)
+    ix, is0, is1, iy = np.empty(3), state[_IS0:_IS0 + 3], state[_IS1:_IS1 + 3], np.empty(3)
+    hx, hs0, hs1, hy = np.empty(12), state[_HS0:_HS0 + 12], state[_HS1:_HS1 + 12], np.empty(12)
     rt = np.empty((3, 3))  # R^T, filled by _rotmat_T
     hrt = hx[:9].reshape((3, 3)).T  # R^T whose R is hx[:9] row-major
-    P = np.eye(3) * p0
+    P = state[_P:_P + 9].reshape((3, 3))
 
-    qg0, qg1, qg2, qg3 = 1.0, 0.0, 0.0, 0.0  # sensor -> almost-inertial frame I (gyro strapdown)
-    qa0, qa1, qa2, qa3 = 1.0, 0.0, 0.0, 0.0  # I -> earth E (inclination correction)
-    b0, b1, b2 = bias0[0], bias0[1], bias0[2]
-    g0 = g1 = g2 = 0.0  # low-passed gyro (rest detection)
-    rest_time = 0.0
-    first = True
+    # sensor -> almost-inertial frame I (gyro strapdown); I -> earth E (inclination correction)
+    qg0, qg1, qg2, qg3 = state[_QG], state[_QG + 1], state[_QG + 2], state[_QG + 3]
+    qa0, qa1, qa2, qa3 = state[_QA], state[_QA + 1], state[_QA + 2], state[_QA + 3]
+    b0, b1, b2 = state[_B], state[_B + 1], state[_B + 2]
+    g0, g1, g2 = state[_G], state[_G + 1], state[_G + 2]  # low-passed gyro (rest detection)
+    rest_time = state[_REST_T]
+    first = state[_FIRST] != 0.0
 
     for k in range(n):
         # --- 1. strapdown integration of the bias-corrected rate: qg <- qg * exp(w dt / 2)
@@ -314,4 +339,10 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
         ypr[k, 2] = roll
         n_gimbal += lock
         first = False
+    state[_QG], state[_QG + 1], state[_QG + 2], state[_QG + 3] = qg0, qg1, qg2, qg3
+    state[_QA], state[_QA + 1], state[_QA + 2], state[_QA + 3] = qa0, qa1, qa2, qa3
+    state[_B], state[_B + 1], state[_B + 2] = b0, b1, b2
+    state[_G], state[_G + 1], state[_G + 2] = g0, g1, g2
+    state[_REST_T] = rest_time
+    state[_FIRST] = 1.0 if first else 0.0
     return quat, bias_out, rest_out, ypr, n_gimbal

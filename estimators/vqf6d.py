@@ -80,6 +80,13 @@ latency (synthetic) a lead only adds error.
 The per-sample loop is in :mod:`imusim.estimators._vqf6d_kernel` (numba, cached). Start: identity for both
 parts, filters in steady state on the first sample, so the first output is levelled on the first
 accelerometer sample and its heading (yaw) is 0.
+
+Blocks. :func:`vqf6d_blocks` gives the same estimate in blocks of rows (``estimate -o`` on a long
+record): the kernel takes the filter's whole state (attitude parts, bias and its covariance, the
+low-pass and rest-detection states, one array) and leaves it for the next block. What needs the
+whole record is computed once, before the first block, from the whole input: the nominal
+sampling time (median step) that sets the filter coefficients and the correction rate, and the
+gap threshold of the time steps. :func:`vqf6d` is that form run as one block.
 """
 
 from __future__ import annotations
@@ -87,12 +94,13 @@ from __future__ import annotations
 import functools
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.signal import butter
 
 from ._util import (check_finite, check_positive, nominal_step_s, optional_vector3,
-                              time_steps_s)
+                    time_step_blocks_s)
 from .registry import AttitudeEstimate, Param, register, validate_inputs
 
 _BIAS_V_REF_DEG_S = 0.1  # variance growth reference of the random walk [deg/s]
@@ -143,9 +151,131 @@ def _butter_lowpass2(fc_hz: float, fs_hz: float) -> tuple[tuple[float, ...], tup
     return tuple(float(x) for x in b), tuple(float(x) for x in a)
 
 
+@dataclass(frozen=True)
+class Vqf6dSetup:
+    """A checked vqf6d run before its first block: the validated inputs, the nominal sampling time
+    and the kernel's fixed arguments (coefficients and variances), shared with vqf9d.
+
+    Attributes
+    ----------
+    t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s], contiguous float64
+    ts_s : float [s], the median step of the whole record (0.01 without two distinct times)
+    kernel_args : tuple, the arguments of ``run_kernel`` between ``gyr`` and ``state``
+    p0 : float [(rad/s)^2], initial bias variance; bias0_rad_s : (3,) initial bias
+    latency_s : float [s], the output's prediction ahead (0: none)
+    """
+
+    t_s: np.ndarray
+    acc_m_s2: np.ndarray
+    gyro_rad_s: np.ndarray
+    ts_s: float
+    kernel_args: tuple
+    p0: float
+    bias0_rad_s: np.ndarray
+    latency_s: float
+
+
+def setup(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bias=True,
+          bias_sigma_init_deg_s=0.5, bias_forgetting_time_s=100.0, bias_clip_deg_s=6.0,
+          bias_sigma_motion_deg_s=0.1, bias_vertical_forgetting=1e-4, bias_sigma_rest_deg_s=0.03,
+          rest_min_t_s=1.5, rest_filter_tau_s=0.5, rest_th_gyr_deg_s=6.0, rest_th_acc_m_s2=0.5,
+          latency_s=0.0, bias0_rad_s=None) -> Vqf6dSetup:
+    """Check the inputs and parameters of :func:`vqf6d` and compute what needs the whole record
+    (the nominal sampling time, hence the filter coefficients); ValueError naming a bad one."""
+    t, acc, gyr = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    tau_acc_s = check_positive("tau_acc_s", tau_acc_s)
+    sig_init = check_positive("bias_sigma_init_deg_s", bias_sigma_init_deg_s)
+    t_forget = check_positive("bias_forgetting_time_s", bias_forgetting_time_s)
+    clip = check_positive("bias_clip_deg_s", bias_clip_deg_s)
+    sig_motion = check_positive("bias_sigma_motion_deg_s", bias_sigma_motion_deg_s)
+    sig_rest = check_positive("bias_sigma_rest_deg_s", bias_sigma_rest_deg_s)
+    f_vert = check_positive("bias_vertical_forgetting", bias_vertical_forgetting)
+    if f_vert > 1:
+        raise ValueError(f"bias_vertical_forgetting must be in (0, 1], got {f_vert}")
+    rest_min_t_s = check_positive("rest_min_t_s", rest_min_t_s, allow_zero=True)
+    rest_tau = check_positive("rest_filter_tau_s", rest_filter_tau_s)
+    th_gyr = check_positive("rest_th_gyr_deg_s", rest_th_gyr_deg_s)
+    th_acc = check_positive("rest_th_acc_m_s2", rest_th_acc_m_s2)
+    latency_s = check_finite("latency_s", latency_s)
+    if not abs(latency_s) <= 1.0:
+        raise ValueError(f"latency_s must be finite and within +-1 s, got {latency_s}")
+    bias0 = optional_vector3("bias0_rad_s", bias0_rad_s)
+
+    ts = nominal_step_s(t, default=0.01)  # the whole record's: a block's median would differ
+    b_acc, a_acc = butterworth_tau(tau_acc_s, ts, "tau_acc_s") if len(t) else (None, None)
+    b_rest, a_rest = butterworth_tau(rest_tau, ts, "rest_filter_tau_s") if len(t) else (None, None)
+
+    d2r = math.pi / 180.0
+    v = (_BIAS_V_REF_DEG_S * d2r) ** 2 * ts / t_forget
+    p_m = (sig_motion * d2r) ** 2
+    p_r = (sig_rest * d2r) ** 2
+    w_motion = p_m * p_m / v + p_m
+    w_rest = p_r * p_r / v + p_r
+    p0 = (sig_init * d2r) ** 2
+    args = (ts, b_acc, a_acc, b_rest, a_rest, bool(motion_bias), bool(rest_bias), p0, v,
+            w_motion, w_motion / f_vert, w_rest, clip * d2r, rest_min_t_s, (th_gyr * d2r) ** 2,
+            th_acc ** 2)
+    return Vqf6dSetup(t, np.ascontiguousarray(acc), np.ascontiguousarray(gyr), ts, args, p0,
+                      bias0, latency_s)
+
+
+def run_blocks(run: Vqf6dSetup, block_rows: int | None):
+    """The estimate of a :func:`setup` in consecutive blocks of at most ``block_rows`` rows (None:
+    one), the kernel's state carried from block to block. Yields (lo, hi, estimate, n_gimbal):
+    rows [lo, hi) and how many of them are at gimbal lock (the warning is the caller's to give;
+    0 with a latency, where scipy gives it)."""
+    from ._vqf6d_kernel import initial_state, run_kernel
+
+    t, acc, gyr = run.t_s, run.acc_m_s2, run.gyro_rad_s
+    if len(t) == 0:
+        yield 0, 0, AttitudeEstimate(t, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 4)),
+                                     info={"gyro_bias_rad_s": np.zeros((0, 3)),
+                                           "rest": np.zeros(0, bool), "heading_free": True}), 0
+        return
+    state = initial_state(run.p0, run.bias0_rad_s)
+    for lo, hi, dt in time_step_blocks_s(t, block_rows):  # a gap held (0), like every estimator
+        if lo == 0:
+            dt[0] = run.ts_s  # the first sample's strapdown step and rest time
+        quat, bias, rest, ypr, n_gimbal = run_kernel(dt, acc[lo:hi], gyr[lo:hi], *run.kernel_args,
+                                                     state)
+        del dt
+        if run.latency_s != 0.0:  # predict ahead by the rotation vector (w - b) * latency; output only
+            from scipy.spatial.transform import Rotation
+
+            rot = Rotation.from_quat(quat, scalar_first=True)
+            rot = rot * Rotation.from_rotvec((gyr[lo:hi] - bias) * run.latency_s)
+            quat = rot.as_quat(scalar_first=True)
+            ypr = rot.as_euler("ZXY")
+            n_gimbal = 0  # (scipy has warned)
+        yield lo, hi, AttitudeEstimate(t[lo:hi], ypr[:, 0], ypr[:, 1], ypr[:, 2], quat,
+                                       info={"gyro_bias_rad_s": bias, "rest": rest,
+                                             "heading_free": True}), n_gimbal
+        del quat, bias, rest, ypr  # (before the next block: one block's estimate at a time)
+
+
+def warn_gimbal_lock(stacklevel: int) -> None:
+    """scipy's as_euler('ZXY') warning, which the kernels' angles (scipy's) share."""
+    warnings.warn("Gimbal lock detected. Setting third angle to zero since it is not possible "
+                  "to uniquely determine all angles.", UserWarning, stacklevel=stacklevel + 1)
+
+
+def vqf6d_blocks(t_s, acc_m_s2, gyro_rad_s, *, block_rows=None, **params):
+    """:func:`vqf6d` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
+    numbers: the filter's whole state goes from a block's last row into the next. The inputs are
+    checked whole and the nominal sampling time taken from the whole record, before the first
+    block. Parameters as :func:`vqf6d`; yields AttitudeEstimate blocks, in order."""
+    warned = False
+    for _lo, _hi, est, n_gimbal in run_blocks(setup(t_s, acc_m_s2, gyro_rad_s, **params),
+                                              block_rows):
+        if n_gimbal and not warned:
+            warn_gimbal_lock(stacklevel=2)
+            warned = True
+        yield est
+
+
 @register("vqf6d", "VQF-style 6-axis filter (Laidig & Seel 2023): strapdown gyro, accelerometer "
           "low-pass in an almost-inertial frame, gyro bias estimation in motion and at rest",
-          PARAMS, ("yaw", "pitch", "roll", "quaternion"))
+          PARAMS, ("yaw", "pitch", "roll", "quaternion"), blocks=vqf6d_blocks)
 def vqf6d(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bias=True,
           bias_sigma_init_deg_s=0.5, bias_forgetting_time_s=100.0, bias_clip_deg_s=6.0,
           bias_sigma_motion_deg_s=0.1, bias_vertical_forgetting=1e-4, bias_sigma_rest_deg_s=0.03,
@@ -174,58 +304,12 @@ def vqf6d(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bi
         yaw, pitch, roll (N,) [rad] intrinsic Z-X-Y; ``info['gyro_bias_rad_s']`` (N, 3) and
         ``info['rest']`` (N,) bool.
     """
-    t, acc, gyr = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    n = len(t)
-    tau_acc_s = check_positive("tau_acc_s", tau_acc_s)
-    sig_init = check_positive("bias_sigma_init_deg_s", bias_sigma_init_deg_s)
-    t_forget = check_positive("bias_forgetting_time_s", bias_forgetting_time_s)
-    clip = check_positive("bias_clip_deg_s", bias_clip_deg_s)
-    sig_motion = check_positive("bias_sigma_motion_deg_s", bias_sigma_motion_deg_s)
-    sig_rest = check_positive("bias_sigma_rest_deg_s", bias_sigma_rest_deg_s)
-    f_vert = check_positive("bias_vertical_forgetting", bias_vertical_forgetting)
-    if f_vert > 1:
-        raise ValueError(f"bias_vertical_forgetting must be in (0, 1], got {f_vert}")
-    rest_min_t_s = check_positive("rest_min_t_s", rest_min_t_s, allow_zero=True)
-    rest_tau = check_positive("rest_filter_tau_s", rest_filter_tau_s)
-    th_gyr = check_positive("rest_th_gyr_deg_s", rest_th_gyr_deg_s)
-    th_acc = check_positive("rest_th_acc_m_s2", rest_th_acc_m_s2)
-    latency_s = check_finite("latency_s", latency_s)
-    if not abs(latency_s) <= 1.0:
-        raise ValueError(f"latency_s must be finite and within +-1 s, got {latency_s}")
-    bias0 = optional_vector3("bias0_rad_s", bias0_rad_s)
-
-    if n == 0:
-        return AttitudeEstimate(t, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 4)),
-                                info={"gyro_bias_rad_s": np.zeros((0, 3)), "rest": np.zeros(0, bool)})
-    steps = time_steps_s(t)[1:]  # a gap held (0), like every estimator
-    ts = nominal_step_s(t, default=0.01)
-    dt = np.concatenate([[ts], steps])
-    b_acc, a_acc = butterworth_tau(tau_acc_s, ts, "tau_acc_s")
-    b_rest, a_rest = butterworth_tau(rest_tau, ts, "rest_filter_tau_s")
-
-    d2r = math.pi / 180.0
-    v = (_BIAS_V_REF_DEG_S * d2r) ** 2 * ts / t_forget
-    p_m = (sig_motion * d2r) ** 2
-    p_r = (sig_rest * d2r) ** 2
-    w_motion = p_m * p_m / v + p_m
-    w_rest = p_r * p_r / v + p_r
-
-    from ._vqf6d_kernel import run_kernel
-
-    quat, bias, rest, ypr, n_gimbal = run_kernel(
-        dt, np.ascontiguousarray(acc), np.ascontiguousarray(gyr), ts, b_acc, a_acc, b_rest, a_rest,
-        bool(motion_bias), bool(rest_bias), (sig_init * d2r) ** 2, v, w_motion, w_motion / f_vert,
-        w_rest, clip * d2r, rest_min_t_s, (th_gyr * d2r) ** 2, th_acc ** 2, bias0)
-
-    if latency_s != 0.0:  # predict ahead by the rotation vector (w - b) * latency; output only
-        from scipy.spatial.transform import Rotation
-
-        rot = Rotation.from_quat(quat, scalar_first=True)
-        rot = rot * Rotation.from_rotvec((gyr - bias) * latency_s)
-        quat = rot.as_quat(scalar_first=True)
-        ypr = rot.as_euler("ZXY")
-    elif n_gimbal:  # the kernel's angles are scipy's as_euler('ZXY'); so is the warning
-        warnings.warn("Gimbal lock detected. Setting third angle to zero since it is not possible "
-                      "to uniquely determine all angles.", UserWarning, stacklevel=2)
-    return AttitudeEstimate(t, ypr[:, 0], ypr[:, 1], ypr[:, 2], quat,
-                            info={"gyro_bias_rad_s": bias, "rest": rest, "heading_free": True})
+    return next(vqf6d_blocks(
+        t_s, acc_m_s2, gyro_rad_s, tau_acc_s=tau_acc_s, motion_bias=motion_bias,
+        rest_bias=rest_bias, bias_sigma_init_deg_s=bias_sigma_init_deg_s,
+        bias_forgetting_time_s=bias_forgetting_time_s, bias_clip_deg_s=bias_clip_deg_s,
+        bias_sigma_motion_deg_s=bias_sigma_motion_deg_s,
+        bias_vertical_forgetting=bias_vertical_forgetting,
+        bias_sigma_rest_deg_s=bias_sigma_rest_deg_s, rest_min_t_s=rest_min_t_s,
+        rest_filter_tau_s=rest_filter_tau_s, rest_th_gyr_deg_s=rest_th_gyr_deg_s,
+        rest_th_acc_m_s2=rest_th_acc_m_s2, latency_s=latency_s, bias0_rad_s=bias0_rad_s))
