@@ -7,14 +7,32 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ._mag_kernels import STATE_SIZE as DETECTOR_STATE_SIZE
 from ._mag_kernels import _to_world, detector_init, detector_step
 from ._quat_kernels import _qmul
 from ._vqf6d_kernel import _euler_zxy, _wrap_pi
 
+# The heading loop's whole state, (STATE_SIZE,) float64: the heading offset delta [rad], the gain
+# floor of the initial averaging (0 once over), 1 while disturbed, then the detector's state.
+_DELTA, _K_INIT, _DISTURBED, _DET = 0, 1, 2, 3
+STATE_SIZE = _DET + DETECTOR_STATE_SIZE
+
+
+@njit(cache=True)
+def initial_state(rejection):
+    """(STATE_SIZE,) state before the first sample: delta 0, the averaging to come, a fresh
+    detector; disturbed when the rejection is on (no reference yet)."""
+    st = np.zeros(STATE_SIZE)
+    st[_K_INIT] = 1.0
+    st[_DISTURBED] = 1.0 if rejection else 0.0
+    st[_DET:] = detector_init()
+    return st
+
 
 @njit(cache=True, error_model="numpy")
-def heading_kernel(q6, mag, gyr_lp_norm, dt, ts, k_mag, tau_mag, det_params, rejection):
-    """Heading offset between the 6-axis and the earth frame, sample by sample.
+def heading_kernel(q6, mag, gyr_lp_norm, dt, ts, k_mag, tau_mag, det_params, rejection, state):
+    """Heading offset between the 6-axis and the earth frame, sample by sample, over a block from
+    the state ``state`` (updated in place: the next block continues from it).
 
     Parameters
     ----------
@@ -27,6 +45,8 @@ def heading_kernel(q6, mag, gyr_lp_norm, dt, ts, k_mag, tau_mag, det_params, rej
     tau_mag : float      its time constant [s] (end of the initial averaging)
     det_params : (PARAM_SIZE,)  disturbance detector parameters (:mod:`imusim.estimators._mag_kernels`)
     rejection : bool     disturbance detection and rejection on
+    state : (STATE_SIZE,)  :func:`initial_state` before the first sample; left as it is after
+                         the block's last sample
 
     Returns
     -------
@@ -39,10 +59,10 @@ def heading_kernel(q6, mag, gyr_lp_norm, dt, ts, k_mag, tau_mag, det_params, rej
     dist_out = np.zeros(n, dtype=np.bool_)
     ypr = np.empty((n, 3))
     n_gimbal = 0
-    st = detector_init()
-    delta = 0.0
-    k_init = 1.0  # gain floor 1/N for the first tau_mag seconds: delta averages the first samples
-    disturbed = rejection
+    st = state[_DET:]
+    delta = state[_DELTA]
+    k_init = state[_K_INIT]  # gain floor 1/N for the first tau_mag s: delta averages the first samples
+    disturbed = state[_DISTURBED] != 0.0
     for k in range(n):
         w, x, y, z = q6[k, 0], q6[k, 1], q6[k, 2], q6[k, 3]
         mx, my, mz = mag[k, 0], mag[k, 1], mag[k, 2]
@@ -74,4 +94,7 @@ def heading_kernel(q6, mag, gyr_lp_norm, dt, ts, k_mag, tau_mag, det_params, rej
         ypr[k, 1] = pitch
         ypr[k, 2] = roll
         n_gimbal += lock
+    state[_DELTA] = delta
+    state[_K_INIT] = k_init
+    state[_DISTURBED] = 1.0 if disturbed else 0.0
     return quat, delta_out, dist_out, ypr, n_gimbal

@@ -52,7 +52,11 @@ the attitude.
    rejection time back at the rate f.
 
 Speed: the heading loop is :func:`imusim.estimators._vqf9d_kernel.heading_kernel` (numba), a second pass
-after the 6-axis kernel. Start: the 6-axis start (levelled on the first accelerometer sample) and
+after the 6-axis kernel, block by block. Blocks (:func:`vqf9d_blocks`, ``estimate -o`` on a long
+record): both kernels take their whole state and leave it for the next block, and so does the
+gyro low-pass of step 4; the nominal sampling time (the whole record's median step, which sets
+the filter coefficients and gains) is taken once before the first block. :func:`vqf9d` is that
+form run as one block. Start: the 6-axis start (levelled on the first accelerometer sample) and
 :math:`\delta` from the first magnetometer sample, then the average of the first ones (step 2).
 
 Compared with the vqf package (2.1, read to understand the rules): the same structure and
@@ -94,14 +98,13 @@ and rejected, the heading stays; without rejection it is pulled towards the magn
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.signal import lfilter
 
 from . import vqf6d as _vqf6d
-from ._util import check_positive, nominal_step_s
+from ._util import check_positive
 from .registry import AttitudeEstimate, Param, register, validate_mag
 
 MAG_PARAMS = (
@@ -166,25 +169,104 @@ class DetectorSettings:
         :func:`imusim.estimators._mag_kernels.detector_step`, and the norm (N,) [rad/s] of the raw gyro
         low-passed with ``gyro_filter_tau_s`` (2nd-order Butterworth, steady state on the first
         sample) that the new-field acceptance needs."""
+        gyr = np.asarray(gyro_rad_s, dtype=np.float64)
+        if len(gyr) == 0:
+            return self.kernel_params(ts_s), np.zeros(0)
+        gyro_filter = GyroNormFilter.started(ts_s, gyro_filter_tau_s, gyr[0])
+        return self.kernel_params(ts_s), gyro_filter.norm_of(gyr)
+
+    def kernel_params(self, ts_s: float) -> np.ndarray:
+        """The parameter vector of :func:`imusim.estimators._mag_kernels.detector_step` at sampling
+        time ``ts_s`` [s]."""
         from ._mag_kernels import detector_params
 
         b_nd, a_nd = _vqf6d.butterworth_tau(self.current_tau_s, ts_s, "mag_current_tau_s")
-        det = detector_params(b_nd, a_nd, 1.0 - math.exp(-ts_s / self.ref_tau_s), self.norm_th,
-                              self.dip_th_rad, self.min_undisturbed_t_s, self.new_t_s,
-                              self.new_first_t_s, self.new_min_gyr_rad_s, self.max_reject_t_s,
-                              self.reject_factor)
-        gyr = np.asarray(gyro_rad_s, dtype=np.float64)
-        if len(gyr) == 0:
-            return det, np.zeros(0)
-        b_r, a_r = _vqf6d.butterworth_tau(gyro_filter_tau_s, ts_s, "rest_filter_tau_s")
-        zi = np.array([1.0 - b_r[0], b_r[2] - a_r[2]])[:, None] * gyr[0][None, :]
-        return det, np.linalg.norm(lfilter(b_r, a_r, gyr, axis=0, zi=zi)[0], axis=1)
+        return detector_params(b_nd, a_nd, 1.0 - math.exp(-ts_s / self.ref_tau_s), self.norm_th,
+                               self.dip_th_rad, self.min_undisturbed_t_s, self.new_t_s,
+                               self.new_first_t_s, self.new_min_gyr_rad_s, self.max_reject_t_s,
+                               self.reject_factor)
+
+
+class GyroNormFilter:
+    """The raw gyro low-passed (2nd-order Butterworth, steady state on the first sample) for the
+    new-field acceptance, a block at a time: its state (2, 3) goes from one block into the next,
+    so the blocks' norms are the whole record's."""
+
+    def __init__(self, b: np.ndarray, a: np.ndarray, zi: np.ndarray):
+        self.b, self.a, self.zi = b, a, zi
+
+    @classmethod
+    def started(cls, ts_s: float, tau_s: float, gyro0_rad_s: np.ndarray) -> "GyroNormFilter":
+        """The filter at sampling time ``ts_s`` [s] with time constant ``tau_s`` [s] (ValueError
+        when too short), in steady state on the first sample ``gyro0_rad_s`` (3,) [rad/s]."""
+        b, a = _vqf6d.butterworth_tau(tau_s, ts_s, "rest_filter_tau_s")
+        zi = np.array([1.0 - b[0], b[2] - a[2]])[:, None] * gyro0_rad_s[None, :]
+        return cls(b, a, zi)
+
+    def norm_of(self, gyro_rad_s: np.ndarray) -> np.ndarray:
+        """(M,) [rad/s] norm of the filtered next M samples ``gyro_rad_s`` (M, 3) [rad/s]."""
+        y, self.zi = lfilter(self.b, self.a, gyro_rad_s, axis=0, zi=self.zi)
+        return np.linalg.norm(y, axis=1)
+
+
+def vqf9d_blocks(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, block_rows=None, tau_mag_s=9.0,
+                 mag_rejection=True, mag_current_tau_s=0.05, mag_ref_tau_s=20.0, mag_norm_th=0.1,
+                 mag_dip_th_deg=10.0, mag_new_t_s=20.0, mag_new_first_t_s=5.0,
+                 mag_new_min_gyr_deg_s=20.0, mag_min_undisturbed_t_s=0.5, mag_max_reject_t_s=60.0,
+                 mag_reject_factor=2.0, **six_axis):
+    """:func:`vqf9d` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
+    numbers: the 6-axis filter's state and the heading loop's (offset, initial averaging,
+    disturbance detector) and the gyro low-pass of the new-field acceptance go from a block's
+    last row into the next. The inputs are checked whole and the nominal sampling time (median
+    step, which sets every filter coefficient and gain) taken from the whole record, before the
+    first block. Parameters as :func:`vqf9d`; yields AttitudeEstimate blocks, in order."""
+    tau_mag = check_positive("tau_mag_s", tau_mag_s)
+    detector = DetectorSettings.checked(mag_current_tau_s, mag_ref_tau_s, mag_norm_th, mag_dip_th_deg,
+                                        mag_new_t_s, mag_new_first_t_s, mag_new_min_gyr_deg_s,
+                                        mag_min_undisturbed_t_s, mag_max_reject_t_s, mag_reject_factor)
+    run = _vqf6d.setup(t_s, acc_m_s2, gyro_rad_s, **six_axis)
+    t = run.t_s
+    mag = validate_mag(mag_uT, len(t))
+    if len(t) == 0:
+        yield AttitudeEstimate(t, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 4)),
+                               info={"gyro_bias_rad_s": np.zeros((0, 3)), "rest": np.zeros(0, bool),
+                                     "heading_free": True, "delta_rad": np.zeros(0),
+                                     "q6d": np.zeros((0, 4)), "mag_disturbed": np.zeros(0, bool)},
+                               heading_meaningful=True)
+        return
+    from ._vqf9d_kernel import heading_kernel, initial_state
+
+    ts = run.ts_s
+    det = detector.kernel_params(ts)
+    gyro_filter = GyroNormFilter.started(ts, six_axis.get("rest_filter_tau_s", 0.5), run.gyro_rad_s[0])
+    k_mag = 1.0 - math.exp(-ts / tau_mag)
+    state = initial_state(bool(mag_rejection))
+    warned = False
+    for lo, hi, six, _n in _vqf6d.run_blocks(run, block_rows):  # (9-axis angles warn, below)
+        dt = np.empty(hi - lo)  # each sample's own step, no gap held (the counters' time)
+        if lo == 0:
+            dt[0] = ts
+            np.subtract(t[1:hi], t[:hi - 1], out=dt[1:])
+        else:
+            np.subtract(t[lo:hi], t[lo - 1:hi - 1], out=dt)
+        quat, delta, disturbed, ypr, n_gimbal = heading_kernel(
+            six.q_world_sensor, mag[lo:hi], gyro_filter.norm_of(run.gyro_rad_s[lo:hi]), dt, ts,
+            k_mag, tau_mag, det, bool(mag_rejection), state)
+        del dt
+        if n_gimbal and not warned:
+            _vqf6d.warn_gimbal_lock(stacklevel=2)
+            warned = True
+        info = {"gyro_bias_rad_s": six.info["gyro_bias_rad_s"], "rest": six.info["rest"],
+                "delta_rad": delta, "mag_disturbed": disturbed, "q6d": six.q_world_sensor}
+        yield AttitudeEstimate(six.t_s, ypr[:, 0], ypr[:, 1], ypr[:, 2], quat, info=info,
+                               heading_meaningful=True)
+        del six, quat, delta, disturbed, ypr, info  # (one block's estimate at a time)
 
 
 @register("vqf9d", "VQF-style 9-axis filter (Laidig & Seel 2023): vqf6d plus a heading-only "
           "magnetometer correction with magnetic disturbance detection and rejection",
           SIX_AXIS_PARAMS + MAG_PARAMS, ("yaw", "pitch", "roll", "quaternion"),
-          inputs=("gyro", "acc", "mag"))
+          inputs=("gyro", "acc", "mag"), blocks=vqf9d_blocks)
 def vqf9d(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, tau_mag_s=9.0, mag_rejection=True,
           mag_current_tau_s=0.05, mag_ref_tau_s=20.0, mag_norm_th=0.1, mag_dip_th_deg=10.0,
           mag_new_t_s=20.0, mag_new_first_t_s=5.0, mag_new_min_gyr_deg_s=20.0,
@@ -209,35 +291,10 @@ def vqf9d(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, tau_mag_s=9.0, mag_rejectio
         ``rest`` (N,) bool, ``delta_rad`` (N,) heading offset of the 6-axis frame,
         ``mag_disturbed`` (N,) bool, ``q6d`` (N, 4) the 6-axis attitude.
     """
-    tau_mag = check_positive("tau_mag_s", tau_mag_s)
-    detector = DetectorSettings.checked(mag_current_tau_s, mag_ref_tau_s, mag_norm_th, mag_dip_th_deg,
-                                        mag_new_t_s, mag_new_first_t_s, mag_new_min_gyr_deg_s,
-                                        mag_min_undisturbed_t_s, mag_max_reject_t_s, mag_reject_factor)
-    with warnings.catch_warnings():  # the gimbal-lock warning is given once, for the 9-axis angles
-        warnings.simplefilter("ignore", UserWarning)
-        six = _vqf6d.vqf6d(t_s, acc_m_s2, gyro_rad_s, **six_axis)
-    t = six.t_s
-    mag = validate_mag(mag_uT, len(t))
-    n = len(t)
-    if n == 0:
-        return AttitudeEstimate(t, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 4)),
-                                info=dict(six.info, delta_rad=np.zeros(0), q6d=np.zeros((0, 4)),
-                                          mag_disturbed=np.zeros(0, bool)),
-                                heading_meaningful=True)
-    ts = nominal_step_s(t, default=0.01)
-    dt = np.empty(n)
-    dt[0] = ts
-    dt[1:] = np.diff(t)
-    det, gyr_lp_norm = detector.compile(ts, gyro_rad_s, six_axis.get("rest_filter_tau_s", 0.5))
-    from ._vqf9d_kernel import heading_kernel
-
-    quat, delta, disturbed, ypr, n_gimbal = heading_kernel(
-        np.ascontiguousarray(six.q_world_sensor), mag, gyr_lp_norm, dt, ts,
-        1.0 - math.exp(-ts / tau_mag), tau_mag, det, bool(mag_rejection))
-    if n_gimbal:
-        warnings.warn("Gimbal lock detected. Setting third angle to zero since it is not possible "
-                      "to uniquely determine all angles.", UserWarning, stacklevel=2)
-    info = {"gyro_bias_rad_s": six.info["gyro_bias_rad_s"], "rest": six.info["rest"],
-            "delta_rad": delta, "mag_disturbed": disturbed, "q6d": six.q_world_sensor}
-    return AttitudeEstimate(t, ypr[:, 0], ypr[:, 1], ypr[:, 2], quat, info=info,
-                            heading_meaningful=True)
+    return next(vqf9d_blocks(
+        t_s, acc_m_s2, gyro_rad_s, mag_uT=mag_uT, tau_mag_s=tau_mag_s, mag_rejection=mag_rejection,
+        mag_current_tau_s=mag_current_tau_s, mag_ref_tau_s=mag_ref_tau_s, mag_norm_th=mag_norm_th,
+        mag_dip_th_deg=mag_dip_th_deg, mag_new_t_s=mag_new_t_s, mag_new_first_t_s=mag_new_first_t_s,
+        mag_new_min_gyr_deg_s=mag_new_min_gyr_deg_s,
+        mag_min_undisturbed_t_s=mag_min_undisturbed_t_s, mag_max_reject_t_s=mag_max_reject_t_s,
+        mag_reject_factor=mag_reject_factor, **six_axis))
