@@ -34,15 +34,19 @@ def rotate_about_world_z(q_world_sensor: np.ndarray, angle_rad: float) -> np.nda
     return np.array([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w])
 
 
+_SEARCH_ROWS = 1 << 16  # rows searched at a time for the first field (no full-size temporary)
+
+
 def initial_quat_from_acc_mag(acc: np.ndarray, mag: np.ndarray) -> np.ndarray:
     """(4,) starting attitude: the accelerometer tilt of the first sample (yaw 0), turned about world
     z so that the horizontal part of the first non-zero magnetometer sample points north; yaw 0 if
     no sample has a field."""
     q = initial_quat_from_acc(acc)
-    nonzero = np.flatnonzero(np.any(mag != 0.0, axis=1))
-    if len(nonzero) == 0:
-        return q
-    return rotate_about_world_z(q, heading_of_field_rad(q, mag[nonzero[0]]))
+    for lo in range(0, len(mag), _SEARCH_ROWS):
+        nonzero = np.flatnonzero(np.any(mag[lo:lo + _SEARCH_ROWS] != 0.0, axis=1))
+        if len(nonzero):
+            return rotate_about_world_z(q, heading_of_field_rad(q, mag[lo + nonzero[0]]))
+    return q
 
 
 def prepare_marg(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0):
@@ -51,10 +55,18 @@ def prepare_marg(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0):
 
     ``q0`` None: :func:`initial_quat_from_acc_mag` of the first samples.
     """
+    t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
+    return t, time_steps_s(t), acc, gyro, mag, start
+
+
+def prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0):
+    """:func:`prepare_marg` without the time steps: (t, acc, gyro, mag, start), for a block form
+    that takes them a block at a time (:func:`imusim.estimators._util.time_step_blocks_s`); the
+    starting attitude needs the first field of the whole record."""
     t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
     mag = validate_mag(mag_uT, len(t))
     if len(t) == 0:
         raise ValueError("t_s: need at least one sample")
     start = initial_quat_from_acc_mag(acc, mag) if q0 is None else check_quaternion("q0", q0)
-    return (t, time_steps_s(t), np.ascontiguousarray(acc), np.ascontiguousarray(gyro), mag,
+    return (t, np.ascontiguousarray(acc), np.ascontiguousarray(gyro), mag,
             np.ascontiguousarray(start))

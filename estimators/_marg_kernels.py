@@ -16,17 +16,28 @@ _SQRT_HALF = np.sqrt(0.5)
 
 
 @nb.njit(cache=True)
-def madgwick_marg_loop(dt_s, acc, gyro, mag, beta, q0):
-    """(N, 4) quaternions (ENU); see estimators/madgwick_marg.py.
+def madgwick_marg_state(q0):
+    """(4,) state of :func:`madgwick_marg_loop` before the first sample, from the starting
+    attitude ``q0`` (4,) [w x y z] (ENU): the quaternion in Madgwick's world."""
+    c = _SQRT_HALF
+    return np.array(_qmul(c, 0.0, 0.0, -c, q0[0], q0[1], q0[2], q0[3]))
+
+
+@nb.njit(cache=True)
+def madgwick_marg_loop(dt_s, acc, gyro, mag, beta, state):
+    """(N, 4) quaternions (ENU) of a block from the state ``state`` (4,) (updated in place: the
+    next block continues from it; :func:`madgwick_marg_state` before the first sample); see
+    estimators/madgwick_marg.py.
 
     The state is kept in Madgwick's world (north on x, west on y, z up): ``q_nwu = Rz(-90 deg) (x)
-    q_enu``, and every output row turned back. His polynomial forms of f and J are used as
-    written: forms that agree on unit quaternions differ in the radial part of J^T f, and since
-    J^T f is normalised that part changes the step."""
+    q_enu``, and every output row turned back (the next block starts from the state, not from a
+    row turned again: that would not give it bit for bit). His polynomial forms of f and J are used as written: forms
+    that agree on unit quaternions differ in the radial part of J^T f, and since J^T f is
+    normalised that part changes the step."""
     n = len(dt_s)
     out = np.empty((n, 4))
     c = _SQRT_HALF
-    w, x, y, z = _qmul(c, 0.0, 0.0, -c, q0[0], q0[1], q0[2], q0[3])
+    w, x, y, z = state[0], state[1], state[2], state[3]
     for k in range(n):
         dw, dx, dy, dz = _qmul(w, x, y, z, 0.0, gyro[k, 0], gyro[k, 1], gyro[k, 2])
         dw *= 0.5
@@ -74,4 +85,5 @@ def madgwick_marg_loop(dt_s, acc, gyro, mag, beta, q0):
         dt = dt_s[k]
         w, x, y, z = _normalised_or(w + dw * dt, x + dx * dt, y + dy * dt, z + dz * dt, w, x, y, z)
         out[k, 0], out[k, 1], out[k, 2], out[k, 3] = _qmul(c, 0.0, 0.0, c, w, x, y, z)
+    state[0], state[1], state[2], state[3] = w, x, y, z
     return out

@@ -54,11 +54,27 @@ with the wrong heading (yaw 0, ``q0`` identity), the filter turns it to yaw -90 
 
 from __future__ import annotations
 
-from ._marg_common import prepare_marg
-from ._marg_kernels import madgwick_marg_loop
+from ._marg_common import prepare_marg_inputs
+from ._marg_kernels import madgwick_marg_loop, madgwick_marg_state
 from ._params import Q0_MARG
-from ._util import check_positive
+from ._util import check_positive, time_step_blocks_s
 from .registry import AttitudeEstimate, Param, register
+
+
+def madgwick_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None, mag_uT=None,
+                         block_rows=None):
+    """:func:`madgwick_marg` in consecutive blocks of at most ``block_rows`` rows (None: one), the
+    same numbers: the filter's whole state, its quaternion in Madgwick's world, goes from a
+    block's last row into the next. The inputs are checked whole and the start taken from the
+    whole record's first field, before the first block."""
+    beta = check_positive("beta", beta, allow_zero=True)
+    t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
+    state = madgwick_marg_state(start)
+    for lo, hi, dt in time_step_blocks_s(t, block_rows):
+        q = madgwick_marg_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], beta, state)
+        yield AttitudeEstimate(t_s=t[lo:hi], q_world_sensor=q, info={"beta": beta},
+                               heading_meaningful=True)
+        del q  # (before the next block: one block's estimate at a time)
 
 
 @register(
@@ -70,6 +86,7 @@ from .registry import AttitudeEstimate, Param, register
     ),
     outputs=("quaternion",),
     inputs=("gyro", "acc", "mag"),
+    blocks=madgwick_marg_blocks,
 )
 def madgwick_marg(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None, mag_uT=None):
     """Madgwick MARG attitude.
@@ -86,7 +103,4 @@ def madgwick_marg(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None, mag_uT=None
     AttitudeEstimate
         ``q_world_sensor`` (N, 4) [w x y z], heading from magnetic north (``heading_meaningful``).
     """
-    beta = check_positive("beta", beta, allow_zero=True)
-    t, dt, acc, gyro, mag, start = prepare_marg(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
-    return AttitudeEstimate(t_s=t, q_world_sensor=madgwick_marg_loop(dt, acc, gyro, mag, beta, start),
-                            info={"beta": beta}, heading_meaningful=True)
+    return next(madgwick_marg_blocks(t_s, acc_m_s2, gyro_rad_s, beta=beta, q0=q0, mag_uT=mag_uT))

@@ -46,11 +46,29 @@ heading returns to north.
 
 from __future__ import annotations
 
-from ._marg_common import prepare_marg
+from ._marg_common import prepare_marg_inputs
 from ._quat_kernels import mahony_loop
 from ._params import B0, Q0_MARG
-from ._util import check_positive, optional_vector3
+from ._util import check_positive, optional_vector3, time_step_blocks_s
 from .registry import AttitudeEstimate, Param, register
+
+
+def mahony_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None,
+                       mag_uT=None, block_rows=None):
+    """:func:`mahony_marg` in consecutive blocks of at most ``block_rows`` rows (None: one), the
+    same numbers: the filter's whole state, quaternion and bias, goes from a block's last row into
+    the next. The inputs are checked whole and the start taken from the whole record's first
+    field, before the first block."""
+    k_p = check_positive("k_p", k_p, allow_zero=True)
+    k_i = check_positive("k_i", k_i, allow_zero=True)
+    bias0 = optional_vector3("b0", b0)
+    t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
+    for lo, hi, dt in time_step_blocks_s(t, block_rows):
+        q, bias = mahony_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], k_p, k_i, start, bias0)
+        start, bias0 = q[-1].copy(), bias[-1].copy()
+        yield AttitudeEstimate(t_s=t[lo:hi], q_world_sensor=q, info={"gyro_bias_rad_s": bias},
+                               heading_meaningful=True)
+        del q, bias  # (before the next block: one block's estimate at a time)
 
 
 @register(
@@ -64,6 +82,7 @@ from .registry import AttitudeEstimate, Param, register
     ),
     outputs=("quaternion",),
     inputs=("gyro", "acc", "mag"),
+    blocks=mahony_marg_blocks,
 )
 def mahony_marg(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None, mag_uT=None):
     """Mahony MARG attitude and gyro bias.
@@ -80,10 +99,5 @@ def mahony_marg(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None
         ``q_world_sensor`` (N, 4), heading from magnetic north (``heading_meaningful``);
         ``info['gyro_bias_rad_s']`` (N, 3).
     """
-    k_p = check_positive("k_p", k_p, allow_zero=True)
-    k_i = check_positive("k_i", k_i, allow_zero=True)
-    bias0 = optional_vector3("b0", b0)
-    t, dt, acc, gyro, mag, start = prepare_marg(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
-    q, bias = mahony_loop(dt, acc, gyro, mag, k_p, k_i, start, bias0)
-    return AttitudeEstimate(t_s=t, q_world_sensor=q, info={"gyro_bias_rad_s": bias},
-                            heading_meaningful=True)
+    return next(mahony_marg_blocks(t_s, acc_m_s2, gyro_rad_s, k_p=k_p, k_i=k_i, q0=q0, b0=b0,
+                                   mag_uT=mag_uT))
