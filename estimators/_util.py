@@ -79,15 +79,27 @@ def nominal_step_s(t_s: np.ndarray, default: float | None = None) -> float:
     """Nominal time step [s]: the median of the positive time steps.
 
     ``default`` if there is none (fewer than two distinct timestamps); without a default,
-    ValueError.
+    ValueError. np.median's number, with one (N - 1,) temporary: the steps, partitioned in place
+    around the middle of the positive ones (the steps <= 0 come first in that order).
     """
-    dt = np.diff(t_s)
-    dt = dt[dt > 0]
-    if len(dt) == 0:
+    dt = np.diff(np.asarray(t_s, dtype=np.float64))
+    n_low = n_pos = 0
+    for lo in range(0, len(dt), _COUNT_ROWS):  # (bounded boolean temporaries)
+        block = dt[lo:lo + _COUNT_ROWS]
+        n_low += int(np.count_nonzero(block <= 0))
+        n_pos += int(np.count_nonzero(block > 0))
+    if n_pos == 0:
         if default is not None:
             return default
         raise ValueError("t_s: need at least two distinct timestamps to know the sample rate")
-    return float(np.median(dt))
+    k_lo, k_hi = n_low + (n_pos - 1) // 2, n_low + n_pos // 2
+    dt.partition([k_lo, k_hi] if k_lo != k_hi else k_hi)
+    if k_lo == k_hi:
+        return float(dt[k_hi])
+    return float((dt[k_lo] + dt[k_hi]) / 2.0)  # as np.median's mean of the two middle ones
+
+
+_COUNT_ROWS = 1 << 20  # steps counted at a time
 
 
 def nominal_rate_hz(t_s: np.ndarray) -> float:

@@ -145,3 +145,24 @@ def test_estimate_out_in_blocks_is_the_whole_csv_9axis(razor9_file, name, tmp_pa
     whole = b"".join(iter_estimate_csv(run_estimator(REGISTRY[name], stream, params)))
     for rows in (100, 333):
         assert _estimate_file_bytes(razor9_file, name, tmp_path, monkeypatch, rows, params) == whole
+
+
+def test_nominal_step_is_numpys_median_of_the_positive_steps(real_razor_files):
+    """The in-place median (one temporary, for a long record's filter coefficients) is
+    np.median's number: on the real recordings, and on steps with repeats, zeros and odd and even
+    counts."""
+    from estimators._util import nominal_step_s
+
+    def reference(t):
+        steps = np.diff(t)
+        return float(np.median(steps[steps > 0]))
+
+    for path in real_razor_files.values():
+        t = read_razor(path).t_s
+        assert nominal_step_s(t) == reference(t)
+    rng = np.random.default_rng(17)
+    for n in (2, 3, 4, 5, 50, 51, 1000):
+        t = np.cumsum(rng.integers(0, 4, n) * 0.0098)
+        if np.any(np.diff(t) > 0):
+            assert nominal_step_s(t) == reference(t)
+    assert nominal_step_s(np.zeros(5), default=0.01) == 0.01
