@@ -115,3 +115,42 @@ def test_building_the_command_line_imports_no_numerical_stack():
                          timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip() == "", f"building the parser imported {res.stdout.strip()}"
+
+
+def _top_level_estimators_imports(tree: ast.AST) -> list[str]:
+    """Imports of the top-level name ``estimators`` (not ``imusim.estimators``)."""
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found += [a.name for a in node.names if a.name.split(".")[0] == "estimators"]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
+                and node.module.split(".")[0] == "estimators":
+            found.append(node.module)
+        elif isinstance(node, ast.Call) and node.args and \
+                getattr(node.func, "attr", getattr(node.func, "id", None)) == "import_module":
+            arg = node.args[0]  # importlib.import_module("estimators.x") or f"estimators.{x}"
+            head = arg.values[0] if isinstance(arg, ast.JoinedStr) and arg.values else arg
+            if isinstance(head, ast.Constant) and isinstance(head.value, str) \
+                    and head.value.split(".")[0] == "estimators":
+                found.append(head.value)
+    return found
+
+
+def test_the_estimators_are_imported_as_imusim_estimators_only():
+    """The estimators are one package, ``imusim.estimators`` (the top-level folder is linked into
+    it). Imported as top-level ``estimators`` from the repository's root, their compiled kernels
+    are cached by numba under the module names ``estimators.*``; an installed tool then loads
+    that cache and imports ``estimators._quat_kernels``, which a user's own ``estimators.py`` in
+    the working folder shadows (tests/test_name_clash.py failed so)."""
+    offenders = {}
+    for folder in ("imusim", "tests", "benchmarks"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            if "estimators" in path.relative_to(ROOT).parts[:2] and folder == "imusim":
+                continue  # the package itself (relative imports)
+            uses = _top_level_estimators_imports(ast.parse(path.read_text(), filename=str(path)))
+            if uses:
+                offenders[str(path.relative_to(ROOT))] = uses
+    assert not offenders, offenders
+    assert _top_level_estimators_imports(ast.parse("import estimators.tilt\nfrom estimators "
+                                                   "import x\nimportlib.import_module(f'estimators.{n}')\n")) == \
+        ["estimators.tilt", "estimators", "estimators."]

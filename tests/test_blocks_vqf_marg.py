@@ -151,7 +151,7 @@ def test_nominal_step_is_numpys_median_of_the_positive_steps(real_razor_files):
     """The in-place median (one temporary, for a long record's filter coefficients) is
     np.median's number: on the real recordings, and on steps with repeats, zeros and odd and even
     counts."""
-    from estimators._util import nominal_step_s
+    from imusim.estimators._util import nominal_step_s
 
     def reference(t):
         steps = np.diff(t)

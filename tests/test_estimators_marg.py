@@ -129,7 +129,7 @@ def test_six_axis_estimators_ignore_mag_and_say_heading_is_free():
 def test_module_examples(name):
     import importlib
 
-    mod = importlib.import_module(f"estimators.{name}")
+    mod = importlib.import_module(f"imusim.estimators.{name}")
     res = doctest.testmod(mod)
     assert res.attempted > 0 and res.failed == 0
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from _cli import cli
 
-from estimators.tilt import tilt_from_acc
+from imusim.estimators.tilt import tilt_from_acc
 from imusim.core.paths import scenarios_dir
 from imusim.formats.readers import read_imu_file
 from imusim.lab import analyses as lab
