@@ -25,7 +25,8 @@ def _first_order_tv(a, b, x0):
 
 
 def first_order(a, b: np.ndarray, x0: float) -> np.ndarray:
-    """``x[k] = a[k] x[k-1] + b[k]`` from ``x[-1] = x0``; (N,) float64.
+    """``x[k] = a[k] x[k-1] + b[k]`` from ``x[-1] = x0``; (N,) float64 (its last row is the
+    ``x0`` of a next block).
 
     ``a`` scalar: ``scipy.signal.lfilter`` (constant coefficients); ``a`` (N,): compiled loop.
     """
@@ -38,7 +39,8 @@ def first_order(a, b: np.ndarray, x0: float) -> np.ndarray:
 
 @nb.njit(cache=True)
 def kalman1d_gains(dt_s, gyro_var, acc_var, P0):
-    """Gain K[k] and posterior variance P[k] of the 1-D angle Kalman filter, (N,) each.
+    """Gain K[k] and posterior variance P[k] of the 1-D angle Kalman filter, (N,) each, from the
+    variance ``P0`` before the first sample (a block's: the last P of the block before).
 
     predict: ``P <- P + gyro_var * dt[k]``; update: ``K = P / (P + R)``, Joseph form
     ``P <- (1 - K)^2 P + K^2 R`` (filterpy's ``KalmanFilter.update``), R = acc_var.
@@ -179,15 +181,16 @@ def kalman1d_grid_stats(dt_s, u_dt, z, gyro_var, acc_var, x0, P0, truth, mask):
 
 
 @nb.njit(cache=True)
-def kalman2_gains(dt_s, gyro_var, bias_var, acc_var, P0_angle, P0_bias):
-    """Gains (N, 2) of the angle + gyro-bias Kalman filter (x = [angle, bias]).
+def kalman2_gains(dt_s, gyro_var, bias_var, acc_var, p00, p01, p11):
+    """Gains (N, 2) of the angle + gyro-bias Kalman filter (x = [angle, bias]), and the posterior
+    covariance after the last sample, ``(p00, p01, p11)``: started from ``P = [[p00, p01], [p01,
+    p11]]``, the next block's call continues exactly where this one stopped.
 
     ``F = [[1, -dt], [0, 1]]``, ``Q = diag(gyro_var dt, bias_var dt)``, ``H = [1, 0]``,
     ``R = acc_var``; Joseph-form update as filterpy.
     """
     n = len(dt_s)
     K = np.empty((n, 2))
-    p00, p01, p11 = P0_angle, 0.0, P0_bias
     R = acc_var
     for k in range(n):
         dt = dt_s[k]
@@ -205,12 +208,14 @@ def kalman2_gains(dt_s, gyro_var, bias_var, acc_var, P0_angle, P0_bias):
         p11 = k1 * k1 * q00 - 2.0 * k1 * q01 + q11 + k1 * k1 * R
         K[k, 0] = k0
         K[k, 1] = k1
-    return K
+    return K, p00, p01, p11
 
 
 @nb.njit(cache=True)
 def kalman2_states(K, dt_s, rate, z, x0_angle, x0_bias):
-    """Angle and bias (N,) each: predict ``angle += (rate - bias) dt``, update with z."""
+    """Angle and bias (N,) each: predict ``angle += (rate - bias) dt``, update with z; from the
+    state ``(x0_angle, x0_bias)`` before the first sample (a block's: the last row of the block
+    before)."""
     n = len(dt_s)
     angle = np.empty(n)
     bias = np.empty(n)

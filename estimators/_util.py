@@ -54,12 +54,19 @@ def time_step_blocks_s(t_s: np.ndarray, block_rows: int | None, *, hold_gaps: bo
     whole state runs block after block, with no full-size time step array."""
     n = len(t_s)
     thr = gap_threshold_s(t_s) if hold_gaps and n > 1 else None
+    for lo, hi in row_blocks(n, block_rows):
+        yield lo, hi, _time_steps_of(t_s, lo, hi, thr)
+
+
+def row_blocks(n: int, block_rows: int | None):
+    """``(lo, hi)`` of consecutive blocks of at most ``block_rows`` of ``n`` rows (None: one
+    block; no rows: one empty block, so a one-block run still has its one estimate); ValueError
+    unless ``block_rows`` is None or >= 1."""
     step = max(n, 1) if block_rows is None else int(block_rows)
     if step < 1:
         raise ValueError(f"block_rows must be >= 1, got {block_rows!r}")
-    for lo in range(0, n, step):
-        hi = min(n, lo + step)
-        yield lo, hi, _time_steps_of(t_s, lo, hi, thr)
+    for lo in range(0, max(n, 1), step):
+        yield lo, min(n, lo + step)
 
 
 def _time_steps_of(t_s: np.ndarray, lo: int, hi: int, threshold_s: float | None) -> np.ndarray:

@@ -27,9 +27,11 @@ forward-Euler sum, trapezoid rule).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ._util import as_float_array, check_choice, check_vector3, time_steps_s
+from ._util import as_float_array, check_choice, check_vector3, time_step_blocks_s
 from .registry import AttitudeEstimate, Param, register, validate_inputs
 
 RULES = ("rectangle", "trapezoid")
@@ -52,31 +54,59 @@ def segment_mask(t_rel_s: np.ndarray, bias_segment_s) -> np.ndarray:
     return mask
 
 
-def gyro_bias_rad_s(t_s, gyro_rad_s, bias="none", bias_segment_s=None, bias_rad_s=None):
-    """(N, 3) bias to subtract [rad/s], and a description of it for ``info``."""
+@dataclass(frozen=True)
+class GyroBias:
+    """The bias to subtract, ``b(t) = offset_rad_s + slope_rad_s2 * t_rel`` per axis.
+
+    Attributes
+    ----------
+    offset_rad_s : (3,) float64 [rad/s]
+    slope_rad_s2 : (3,) float64 [rad/s^2] or None (a constant bias)
+    info : dict
+        Its description for the estimate's ``info['bias']``.
+    """
+
+    offset_rad_s: np.ndarray
+    slope_rad_s2: np.ndarray | None
+    info: dict
+
+    def at(self, t_rel_s: np.ndarray) -> np.ndarray:
+        """(n, 3) bias [rad/s] at the times ``t_rel_s`` (n,) [s] from the first timestamp."""
+        if self.slope_rad_s2 is None:
+            return np.broadcast_to(self.offset_rad_s, (len(t_rel_s), 3))
+        return self.offset_rad_s + np.outer(t_rel_s, self.slope_rad_s2)
+
+
+def gyro_bias(t_s, gyro_rad_s, bias="none", bias_segment_s=None, bias_rad_s=None) -> GyroBias:
+    """The bias model of ``bias`` (see the module docstring), fitted on the whole record."""
     check_choice("bias", bias, BIAS_MODES)
-    n = len(t_s)
     if bias == "none":
-        return np.zeros((n, 3)), {"mode": "none"}
+        return GyroBias(np.zeros(3), None, {"mode": "none"})
     if bias == "constant":
         if bias_rad_s is None:
             raise ValueError("bias_rad_s must be given (3 numbers, rad/s) when bias='constant'")
         b = check_vector3("bias_rad_s", bias_rad_s)
-        return np.broadcast_to(b, (n, 3)).copy(), {"mode": "constant", "bias_rad_s": b}
+        return GyroBias(b, None, {"mode": "constant", "bias_rad_s": b})
     if bias_segment_s is None:
         raise ValueError(f"bias_segment_s must be given ([start, end] s) when bias='{bias}'")
     t_rel = t_s - t_s[0]
     mask = segment_mask(t_rel, bias_segment_s)
     if bias == "segment":
         b = gyro_rad_s[mask].mean(axis=0)
-        return np.broadcast_to(b, (n, 3)).copy(), {"mode": "segment", "bias_rad_s": b}
+        return GyroBias(b, None, {"mode": "segment", "bias_rad_s": b})
     slope, offset = np.polyfit(t_rel[mask], gyro_rad_s[mask], 1)  # each (3,)
-    return offset + np.outer(t_rel, slope), {"mode": "linear", "offset_rad_s": offset,
-                                              "slope_rad_s2": slope}
+    return GyroBias(offset, slope, {"mode": "linear", "offset_rad_s": offset,
+                                    "slope_rad_s2": slope})
 
 
-def integrate_rate(rate: np.ndarray, dt_s: np.ndarray, rule: str = "rectangle") -> np.ndarray:
-    """Cumulative integral of ``rate`` (N, ...) over the steps ``dt_s`` (N,), ``dt_s[0] = 0``."""
+def integrate_rate(rate: np.ndarray, dt_s: np.ndarray, rule: str = "rectangle", *,
+                   before=None) -> np.ndarray:
+    """Cumulative integral of ``rate`` (N, ...) over the steps ``dt_s`` (N,), ``dt_s[0] = 0``.
+
+    ``before``: ``(angle, rate)`` of the row before a block (its last integral and rate, each of
+    a row's shape), so that a block continues the integral exactly (``dt_s[0]`` then the step
+    from that row); None: the start, at 0.
+    """
     check_choice("rule", rule, RULES)
     dt = dt_s.reshape((-1,) + (1,) * (rate.ndim - 1))
     if rule == "rectangle":
@@ -84,7 +114,32 @@ def integrate_rate(rate: np.ndarray, dt_s: np.ndarray, rule: str = "rectangle") 
     else:
         inc = np.zeros_like(rate)
         inc[1:] = 0.5 * (rate[1:] + rate[:-1]) * dt[1:]
+        if before is not None:
+            inc[0] = 0.5 * (rate[0] + before[1]) * dt[0]
+    if before is not None:
+        inc[0] = before[0] + inc[0]  # (the sum in the one-run order: angle[k-1] + inc[k])
     return np.cumsum(inc, axis=0)
+
+
+def gyro_blocks(t_s, acc_m_s2, gyro_rad_s, *, rule="rectangle", bias="none", bias_segment_s=None,
+                bias_rad_s=None, block_rows=None):
+    """:func:`gyro` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
+    numbers: each block continues the integral from the last angles and rate of the one before.
+    Taken from the whole record before the first block: the bias fit (``segment``, ``linear``)
+    and the gap threshold of the time steps."""
+    t, _, w = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    check_choice("rule", rule, RULES)
+    model = gyro_bias(t, w, bias, bias_segment_s, bias_rad_s)
+    t0 = t[:1]  # (the linear bias's time origin, the first timestamp; none in an empty record)
+    before = None
+    for lo, hi, dt in time_step_blocks_s(t, block_rows):
+        rate = w[lo:hi] - model.at(t[lo:hi] - t0)
+        angles = integrate_rate(rate, dt, rule, before=before)
+        yield AttitudeEstimate(t_s=t[lo:hi], yaw_rad=angles[:, 2], pitch_rad=angles[:, 0],
+                               roll_rad=angles[:, 1], info={"bias": model.info, "rule": rule})
+        if hi > lo:  # (an empty record is one empty block)
+            before = (angles[-1].copy(), rate[-1].copy())
+        del rate, angles  # (before the next block: one block's estimate at a time)
 
 
 @register(
@@ -100,6 +155,7 @@ def integrate_rate(rate: np.ndarray, dt_s: np.ndarray, rule: str = "rectangle") 
         Param("bias_rad_s", None, "rad/s", "given constant bias, 3 numbers (e.g. a static recording's mean)"),
     ),
     outputs=("yaw", "pitch", "roll"),
+    blocks=gyro_blocks,
 )
 def gyro(t_s, acc_m_s2, gyro_rad_s, *, rule="rectangle", bias="none", bias_segment_s=None,
          bias_rad_s=None) -> AttitudeEstimate:
@@ -116,9 +172,5 @@ def gyro(t_s, acc_m_s2, gyro_rad_s, *, rule="rectangle", bias="none", bias_segme
     AttitudeEstimate
         ``yaw_rad``, ``pitch_rad``, ``roll_rad`` (N,), 0 on the first sample; ``info['bias']``.
     """
-    t, _, w = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    check_choice("rule", rule, RULES)
-    b, bias_info = gyro_bias_rad_s(t, w, bias, bias_segment_s, bias_rad_s)
-    angles = integrate_rate(w - b, time_steps_s(t), rule)
-    return AttitudeEstimate(t_s=t, yaw_rad=angles[:, 2], pitch_rad=angles[:, 0], roll_rad=angles[:, 1],
-                            info={"bias": bias_info, "rule": rule})
+    return next(gyro_blocks(t_s, acc_m_s2, gyro_rad_s, rule=rule, bias=bias,
+                            bias_segment_s=bias_segment_s, bias_rad_s=bias_rad_s))

@@ -41,7 +41,7 @@ import numpy as np
 from ._linear_kernels import (kalman1d_gains, kalman1d_grid_full, kalman1d_grid_stats,
                                         kalman1d_states)
 from ._params import ACC_VAR_ANGLE, GYRO_VAR
-from ._util import check_finite, check_positive, time_steps_s
+from ._util import check_finite, check_positive, time_step_blocks_s, time_steps_s
 from .registry import (AttitudeEstimate, FilterDiagnostics, Param, register,
                                  validate_inputs)
 from .tilt import tilt_from_acc
@@ -67,24 +67,61 @@ def angle_diagnostics(p_post_rad2, s_rad2, innovations_rad) -> FilterDiagnostics
                              innovation_dof=2)
 
 
-def _run_axes(t, acc, gyro, gyro_var, acc_var, x0, P0) -> AttitudeEstimate:
-    """Pitch (gyro_x) and roll (gyro_y) with one shared gain sequence."""
+def _axes_blocks(t, acc, gyro, gyro_var, acc_var, x0, P0, block_rows):
+    """Pitch (gyro_x) and roll (gyro_y) with one shared gain sequence, in consecutive blocks of
+    at most ``block_rows`` rows (None: one block). The filter's whole state -- each axis's angle
+    and the shared variance P -- goes from a block's last row into the next, so the blocks are the
+    one-run numbers bit for bit. The one thing taken from outside a block is the start: with
+    ``x0`` None, the first sample's accelerometer angle (in the first block)."""
     if len(t) == 0:  # (the start is the first sample's tilt)
         raise ValueError("t_s: need at least one sample")
-    dt = time_steps_s(t, hold_gaps=False)  # propagate: P grows over a gap (docs/robustness.md)
-    K, P = kalman1d_gains(dt, gyro_var, acc_var, P0)
-    pitch_z, roll_z = tilt_from_acc(acc)
-    out, innov = {}, []
-    for name, u, z in (("pitch", gyro[:, 0], pitch_z), ("roll", gyro[:, 1], roll_z)):
-        start = z[0] if x0 is None else float(x0)
-        out[name] = kalman1d_states(K, dt, u, z, start)
-        prev = np.concatenate([[start], out[name][:-1]])
-        innov.append(z - (prev + u * dt))  # y = z - x_pred, x_pred = x[k-1] + u dt
-    # the kernel's predict: P_pred[k] = P[k-1] + gyro_var dt[k] (P[-1] = P0); S = P_pred + R
-    p_pred = np.concatenate([[P0], P[:-1]]) + gyro_var * dt
-    return AttitudeEstimate(t_s=t, pitch_rad=out["pitch"], roll_rad=out["roll"],
-                            info={"K": K, "P_rad2": P},
-                            diagnostics=angle_diagnostics(P, p_pred + acc_var, innov))
+    starts = None if x0 is None else (float(x0), float(x0))
+    P_before = P0  # the posterior variance before the block's first sample
+    # propagate: P grows over a gap (docs/robustness.md)
+    for lo, hi, dt in time_step_blocks_s(t, block_rows, hold_gaps=False):
+        K, P = kalman1d_gains(dt, gyro_var, acc_var, P_before)
+        pitch_z, roll_z = tilt_from_acc(acc[lo:hi])
+        if starts is None:
+            starts = (pitch_z[0], roll_z[0])
+        out, innov = [], []
+        for u, z, start in zip((gyro[lo:hi, 0], gyro[lo:hi, 1]), (pitch_z, roll_z), starts):
+            x = kalman1d_states(K, dt, u, z, start)
+            prev = np.concatenate([[start], x[:-1]])
+            innov.append(z - (prev + u * dt))  # y = z - x_pred, x_pred = x[k-1] + u dt
+            out.append(x)
+        # the kernel's predict: P_pred[k] = P[k-1] + gyro_var dt[k] (P[-1] = P0); S = P_pred + R
+        p_pred = np.concatenate([[P_before], P[:-1]]) + gyro_var * dt
+        yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=out[0], roll_rad=out[1],
+                               info={"K": K, "P_rad2": P},
+                               diagnostics=angle_diagnostics(P, p_pred + acc_var, innov))
+        starts, P_before = (out[0][-1], out[1][-1]), P[-1]
+        del K, P, out, innov, p_pred  # (before the next block: one block's estimate at a time)
+
+
+def kalman_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P0=None,
+                  block_rows=None):
+    """:func:`kalman` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
+    numbers, every field (angles, ``info``, ``diagnostics``) cut at the same rows: the angles and
+    the variance go from a block's last row into the next. The inputs are checked whole, before
+    the first block."""
+    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
+    acc_var = check_positive("acc_var", acc_var)
+    P0 = acc_var if P0 is None else check_positive("P0", P0, allow_zero=True)
+    x0 = None if x0 is None else check_finite("x0", x0)
+    yield from _axes_blocks(t, acc, gyro, gyro_var, acc_var, x0, P0, block_rows)
+
+
+def kalman_lab_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_angle0=0.0,
+                      est_var0=1.0, block_rows=None):
+    """:func:`kalman_lab` in consecutive blocks of at most ``block_rows`` rows (None: one), the
+    same numbers (as :func:`kalman_blocks`)."""
+    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
+    acc_var = check_positive("acc_var", acc_var)
+    est_var0 = check_positive("est_var0", est_var0, allow_zero=True)
+    est_angle0 = check_finite("est_angle0", est_angle0)
+    yield from _axes_blocks(t, acc, gyro, gyro_var, acc_var, est_angle0, est_var0, block_rows)
 
 
 @register(
@@ -95,6 +132,7 @@ def _run_axes(t, acc, gyro, gyro_var, acc_var, x0, P0) -> AttitudeEstimate:
         Param("P0", None, "rad^2", "initial variance; None: acc_var"),
     ),
     outputs=("pitch", "roll"),
+    blocks=kalman_blocks,
 )
 def kalman(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P0=None) -> AttitudeEstimate:
     """1-D Kalman pitch and roll.
@@ -110,12 +148,8 @@ def kalman(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P
         ``pitch_rad``, ``roll_rad`` (N,); ``info['K']`` gains (N,), ``info['P_rad2']`` posterior
         variance; ``diagnostics`` (:func:`angle_diagnostics`): covariance and innovations.
     """
-    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
-    acc_var = check_positive("acc_var", acc_var)
-    P0 = acc_var if P0 is None else check_positive("P0", P0, allow_zero=True)
-    x0 = None if x0 is None else check_finite("x0", x0)
-    return _run_axes(t, acc, gyro, gyro_var, acc_var, x0, P0)
+    return next(kalman_blocks(t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, acc_var=acc_var,
+                              x0=x0, P0=P0))
 
 
 @register(
@@ -128,6 +162,7 @@ def kalman(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P
         Param("est_var0", 1.0, "rad^2", "start variance estVar"),
     ),
     outputs=("pitch", "roll"),
+    blocks=kalman_lab_blocks,
 )
 def kalman_lab(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_angle0=0.0,
                est_var0=1.0) -> AttitudeEstimate:
@@ -143,12 +178,8 @@ def kalman_lab(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_an
     AttitudeEstimate
         As :func:`kalman`: ``pitch_rad``, ``roll_rad`` (N,), ``info['K']``, ``info['P_rad2']``.
     """
-    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
-    acc_var = check_positive("acc_var", acc_var)
-    est_var0 = check_positive("est_var0", est_var0, allow_zero=True)
-    est_angle0 = check_finite("est_angle0", est_angle0)
-    return _run_axes(t, acc, gyro, gyro_var, acc_var, est_angle0, est_var0)
+    return next(kalman_lab_blocks(t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, acc_var=acc_var,
+                                  est_angle0=est_angle0, est_var0=est_var0))
 
 
 def kalman1d_grid(t_s, gyro_rate_rad_s, acc_angle_rad, gyro_var, acc_var, *, x0=None, P0=None,

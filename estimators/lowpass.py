@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from ._util import check_choice, check_positive, nominal_rate_hz
+from ._util import check_choice, check_positive, nominal_rate_hz, row_blocks
 from .registry import AttitudeEstimate, Param, register, validate_inputs
 from .tilt import tilt_from_acc
 
@@ -68,10 +68,61 @@ def butter_filter(x: np.ndarray, sos: np.ndarray, mode: str) -> np.ndarray:
     if mode == "zero_phase":
         padlen = min(3 * (2 * len(sos) + 1), len(x) - 1)
         return signal.sosfiltfilt(sos, x, axis=0, padlen=max(padlen, 0))
-    zi = signal.sosfilt_zi(sos)  # (n_sections, 2), for a unit step
-    zi = zi.reshape(zi.shape + (1,) * (x.ndim - 1)) * x[0]
-    y, _ = signal.sosfilt(sos, x, axis=0, zi=zi)
+    y, _ = signal.sosfilt(sos, x, axis=0, zi=steady_state(sos, x[0]))
     return y
+
+
+def steady_state(sos: np.ndarray, x0) -> np.ndarray:
+    """``sosfilt``'s state (n_sections, 2, ...) in steady state on the constant input ``x0``
+    (a scalar or one row): the filter starts with no transient."""
+    zi = signal.sosfilt_zi(sos)  # (n_sections, 2), for a unit step
+    x0 = np.asarray(x0)
+    return zi.reshape(zi.shape + (1,) * x0.ndim) * x0
+
+
+def lowpass_blocks(t_s, acc_m_s2, gyro_rad_s, *, order=2, cutoff_hz=2.0, mode="causal",
+                   lab_normalisation=False, apply_to="acc", block_rows=None):
+    """:func:`lowpass` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
+    numbers. Taken from the whole record before the first block: the sample rate (the median
+    positive step) that sets the filter, and the starting state (steady state on the first
+    sample). ``mode='causal'`` then carries ``sosfilt``'s state from a block into the next;
+    ``'zero_phase'`` runs backwards from the record's end, so it is filtered whole and its blocks
+    are slices of that (no memory saved)."""
+    t, acc, _ = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    check_choice("mode", mode, MODES)
+    check_choice("apply_to", apply_to, TARGETS)
+    rate_hz = nominal_rate_hz(t)
+    sos, wn = butter_sos(order, cutoff_hz, rate_hz, lab_normalisation=bool(lab_normalisation))
+    delay_s = low_frequency_group_delay_s(sos, rate_hz) if mode == "causal" else 0.0
+    info = {"delay_s": delay_s, "delay_samples": delay_s * rate_hz, "rate_hz": rate_hz, "wn": wn,
+            "effective_cutoff_hz": wn * rate_hz / 2.0}
+    rows = row_blocks(len(t), block_rows)
+    if mode == "zero_phase":
+        if apply_to == "acc":
+            pitch, roll = tilt_from_acc(butter_filter(acc, sos, mode))
+        else:
+            pitch, roll = (butter_filter(a, sos, mode) for a in tilt_from_acc(acc))
+        for lo, hi in rows:
+            yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=pitch[lo:hi], roll_rad=roll[lo:hi],
+                                   info=dict(info))
+        return
+    state = None  # sosfilt's (acc: one, angles: one per angle), after the block before
+    for lo, hi in rows:
+        if apply_to == "acc":
+            x = acc[lo:hi]
+            if state is None:
+                state = steady_state(sos, x[0])
+            y, state = signal.sosfilt(sos, x, axis=0, zi=state)
+            pitch, roll = tilt_from_acc(y)
+        else:
+            angles = tilt_from_acc(acc[lo:hi])
+            if state is None:
+                state = [steady_state(sos, a[0]) for a in angles]
+            filtered = [signal.sosfilt(sos, a, axis=0, zi=zi) for a, zi in zip(angles, state)]
+            (pitch, _), (roll, _) = filtered
+            state = [zf for _, zf in filtered]
+        yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=pitch, roll_rad=roll,
+                               info=dict(info))
 
 
 @register(
@@ -88,6 +139,7 @@ def butter_filter(x: np.ndarray, sos: np.ndarray, mode: str) -> np.ndarray:
               choices=TARGETS),
     ),
     outputs=("pitch", "roll"),
+    blocks=lowpass_blocks,
 )
 def lowpass(t_s, acc_m_s2, gyro_rad_s, *, order=2, cutoff_hz=2.0, mode="causal",
             lab_normalisation=False, apply_to="acc") -> AttitudeEstimate:
@@ -106,16 +158,5 @@ def lowpass(t_s, acc_m_s2, gyro_rad_s, *, order=2, cutoff_hz=2.0, mode="causal",
         ``pitch_rad``, ``roll_rad`` (N,); ``info``: ``delay_s`` (low-frequency group delay, 0 for
         zero-phase), ``delay_samples``, ``rate_hz``, ``wn``, ``effective_cutoff_hz``.
     """
-    t, acc, _ = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    check_choice("mode", mode, MODES)
-    check_choice("apply_to", apply_to, TARGETS)
-    rate_hz = nominal_rate_hz(t)
-    sos, wn = butter_sos(order, cutoff_hz, rate_hz, lab_normalisation=bool(lab_normalisation))
-    if apply_to == "acc":
-        pitch, roll = tilt_from_acc(butter_filter(acc, sos, mode))
-    else:
-        pitch, roll = (butter_filter(a, sos, mode) for a in tilt_from_acc(acc))
-    delay_s = low_frequency_group_delay_s(sos, rate_hz) if mode == "causal" else 0.0
-    info = {"delay_s": delay_s, "delay_samples": delay_s * rate_hz, "rate_hz": rate_hz, "wn": wn,
-            "effective_cutoff_hz": wn * rate_hz / 2.0}
-    return AttitudeEstimate(t_s=t, pitch_rad=pitch, roll_rad=roll, info=info)
+    return next(lowpass_blocks(t_s, acc_m_s2, gyro_rad_s, order=order, cutoff_hz=cutoff_hz,
+                               mode=mode, lab_normalisation=lab_normalisation, apply_to=apply_to))

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._util import row_blocks
 from .registry import AttitudeEstimate, register, validate_inputs
 
 
@@ -57,11 +58,22 @@ def initial_quat_from_acc(acc_m_s2: np.ndarray) -> np.ndarray:
     return quat_from_tilt(float(pitch), float(roll))
 
 
+def tilt_blocks(t_s, acc_m_s2, gyro_rad_s, *, block_rows=None):
+    """:func:`tilt` in consecutive blocks of at most ``block_rows`` rows (None: one): each row
+    is its own sample's, so a block needs nothing from the others. The inputs are checked whole,
+    before the first block."""
+    t, acc, _ = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    for lo, hi in row_blocks(len(t), block_rows):
+        pitch, roll = tilt_from_acc(acc[lo:hi])
+        yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=pitch, roll_rad=roll, info={"delay_s": 0.0})
+
+
 @register(
     "tilt",
     "Accelerometer tilt (seed equations 1-2): pitch = atan2(ay, sqrt(ax^2+az^2)), roll = atan2(-ax, az)",
     params=(),
     outputs=("pitch", "roll"),
+    blocks=tilt_blocks,
 )
 def tilt(t_s, acc_m_s2, gyro_rad_s) -> AttitudeEstimate:
     """Pitch and roll of every sample from the accelerometer alone (no filtering, no delay).
@@ -77,6 +89,4 @@ def tilt(t_s, acc_m_s2, gyro_rad_s) -> AttitudeEstimate:
     AttitudeEstimate
         ``pitch_rad``, ``roll_rad`` (N,); ``info['delay_s'] = 0``.
     """
-    t, acc, _ = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    pitch, roll = tilt_from_acc(acc)
-    return AttitudeEstimate(t_s=t, pitch_rad=pitch, roll_rad=roll, info={"delay_s": 0.0})
+    return next(tilt_blocks(t_s, acc_m_s2, gyro_rad_s))
