@@ -19,7 +19,9 @@ Speed: P and K never depend on the data, only on dt and the two variances. So K[
 cheap scalar recursion (shared by pitch and roll) and the state from the time-varying first-order
 filter ``x[k] = (1 - K[k]) (x[k-1] + u[k] dt[k]) + K[k] z[k]``; both are compiled loops
 (:mod:`imusim.estimators._linear_kernels`). The result equals a filterpy predict/update loop to
-rounding. :func:`kalman1d_grid` runs many (gyro_var, acc_var) pairs at once (numba prange over
+rounding. :func:`kalman_blocks` runs it in blocks of rows, each axis's angle and the variance P
+carried from a block's last row into the next (the start, the first accelerometer angle, is the
+first block's): every output, diagnostics included, is the one-run array bit for bit. :func:`kalman1d_grid` runs many (gyro_var, acc_var) pairs at once (numba prange over
 pairs), returning either the full (G, N) estimates or per-pair error statistics against a truth.
 
 ``kalman_lab`` is the lab's exact code, for comparison::
