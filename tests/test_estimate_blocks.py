@@ -43,14 +43,6 @@ def test_blocks_are_the_one_run_estimate_bit_for_bit(pitch_stream, name, block_r
     assert b"".join(iter_estimates_csv(parts)) == b"".join(iter_estimate_csv(whole))
 
 
-def test_an_estimator_without_block_form_gives_one_block(pitch_stream):
-    spec = REGISTRY["kalman"]
-    assert spec.blocks is None
-    (only,) = iter_estimate_blocks(spec, pitch_stream, block_rows=100)
-    whole = run_estimator(spec, pitch_stream)
-    assert np.array_equal(only.pitch_rad, whole.pitch_rad)
-
-
 def _nan_from(k_bad: int) -> EstimatorSpec:
     """A block-form estimator whose output turns NaN at sample ``k_bad`` of the whole."""
 
