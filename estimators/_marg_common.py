@@ -51,10 +51,36 @@ def prepare_marg(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0):
 
     ``q0`` None: :func:`initial_quat_from_acc_mag` of the first samples.
     """
+    t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
+    return t, time_steps_s(t), acc, gyro, mag, start
+
+
+def prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0):
+    """:func:`prepare_marg` without the time steps: (t, acc, gyro, mag, start), for a block form
+    that takes them a block at a time (:func:`imusim.estimators._util.time_step_blocks_s`). The
+    start looks at the whole record (its first non-zero field), before any block."""
     t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
     mag = validate_mag(mag_uT, len(t))
     if len(t) == 0:
         raise ValueError("t_s: need at least one sample")
     start = initial_quat_from_acc_mag(acc, mag) if q0 is None else check_quaternion("q0", q0)
-    return (t, time_steps_s(t), np.ascontiguousarray(acc), np.ascontiguousarray(gyro), mag,
+    return (t, np.ascontiguousarray(acc), np.ascontiguousarray(gyro), mag,
             np.ascontiguousarray(start))
+
+
+class LowPassNorm:
+    """The norm of a (N, 3) signal low-passed per axis by the filter (b, a) (scipy.signal.lfilter,
+    steady state on the first row ``first_row`` (3,)), computed block after block: each call
+    takes the next rows (n, 3) and returns their (n,) norms, the filter state carried across, so
+    that the blocks give the numbers of one call on the whole signal. For a second-order
+    ``b``, ``a`` (a[0] = 1), as the magnetic disturbance detector's gyro low-pass."""
+
+    def __init__(self, b: np.ndarray, a: np.ndarray, first_row: np.ndarray):
+        self._b, self._a = b, a
+        self._zi = np.array([1.0 - b[0], b[2] - a[2]])[:, None] * np.asarray(first_row)[None, :]
+
+    def __call__(self, rows: np.ndarray) -> np.ndarray:
+        from scipy.signal import lfilter
+
+        y, self._zi = lfilter(self._b, self._a, rows, axis=0, zi=self._zi)
+        return np.linalg.norm(y, axis=1)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ._mag_kernels import STATE_SIZE as DETECTOR_STATE_SIZE
 from ._mag_kernels import _north_in_sensor, _to_world, detector_init, detector_step, has_reference
 
 # ---------------------------------------------------------------------------------------------
@@ -230,31 +231,57 @@ def _inject_reset(P, G, T, dx, w, x, y, z, bx, by, bz):
     return w, x, y, z, bx + dx[3], by + dx[4], bz + dx[5]
 
 
+# The MEKF's whole state between samples, a flat (MEKF_STATE_SIZE,) float64 array, so that a
+# record can be filtered block after block (each block starting from the state the previous one
+# ended with) with the numbers of one run: index -> meaning.
+MEKF_Q = slice(0, 4)  # quaternion [w x y z], sensor-to-world
+MEKF_BIAS = slice(4, 7)  # gyro bias [rad/s]
+MEKF_P = slice(7, 43)  # error-state covariance (6, 6), row-major [rad^2, rad^2/s, rad^2/s^2]
+MEKF_G_REF = 43  # the guard's slow mean of |acc| [m/s^2]; 0: not started (the first sample starts it)
+MEKF_D2 = 44  # the guard's low-passed squared relative deviation of |acc| [1]
+MEKF_DET = slice(45, 45 + DETECTOR_STATE_SIZE)  # the magnetic disturbance detector's state
+MEKF_STATE_SIZE = 45 + DETECTOR_STATE_SIZE
+
+
+def mekf_initial_state(q0: np.ndarray, b0: np.ndarray, P0: np.ndarray) -> np.ndarray:
+    """(MEKF_STATE_SIZE,) state before the first sample: quaternion ``q0`` (4,), bias ``b0`` (3,)
+    [rad/s], covariance ``P0`` (6, 6); guard not started, detector fresh (no reference field)."""
+    state = np.zeros(MEKF_STATE_SIZE)
+    state[MEKF_Q] = q0
+    state[MEKF_BIAS] = b0
+    state[MEKF_P] = np.asarray(P0, dtype=np.float64).reshape(36)
+    state[MEKF_DET] = detector_init()
+    return state
+
+
 @nb.njit(cache=True)
-def mekf_loop(dt_s, acc, gyro, gyro_var, bias_var, acc_var, q0, b0, P0, guard_tol, guard_max,
+def mekf_loop(dt_s, acc, gyro, gyro_var, bias_var, acc_var, state0, guard_tol, guard_max,
               guard_tau, guard_ref_tau, mag,
               gyr_lp_norm, mag_var, det_params, mag_rejection):
-    """(N, 4) quaternions, (N, 3) biases, (N, 6) covariance diagonals, and the consistency
+    """(N, 4) quaternions, (N, 3) biases, (N, 6) covariance diagonals, the consistency
     diagnostics: (N, 3, 3) posterior attitude-error covariance, (N, 3) accelerometer innovations
-    and (N, 3, 3) their covariances S (NaN where no update); see estimators/mekf.py
+    and (N, 3, 3) their covariances S (NaN where no update), and the state after the last sample
+    (MEKF_STATE_SIZE,), from the state ``state0`` before the first (:func:`mekf_initial_state`;
+    not modified); see estimators/mekf.py
     (the specific-force guard: guard_tol, guard_max, guard_tau [s], guard_ref_tau [s]) and estimators/mekf_marg.py (the
     heading update: mag (N, 3) or (0, 3) for none, gyr_lp_norm (N,), mag_var [rad^2],
-    det_params, mag_rejection)."""
+    det_params, mag_rejection). The next block continues exactly from the returned state: the
+    scratch matrices below are rewritten before every use."""
     n = len(dt_s)
     use_mag = mag.shape[0] == n and n > 0
-    st = detector_init()
+    st = state0[45:45 + DETECTOR_STATE_SIZE].copy()
     Km = np.empty(6)
-    d2 = 0.0
-    g_ref = 0.0
+    d2 = state0[MEKF_D2]
+    g_ref = state0[MEKF_G_REF]
     out = np.empty((n, 4))
     bias = np.empty((n, 3))
     pdiag = np.empty((n, 6))
     p_att = np.empty((n, 3, 3))
     innov = np.full((n, 3), np.nan)
     innov_cov = np.full((n, 3, 3), np.nan)
-    w, x, y, z = q0[0], q0[1], q0[2], q0[3]
-    bx, by, bz = b0[0], b0[1], b0[2]
-    P = P0.copy()
+    w, x, y, z = state0[0], state0[1], state0[2], state0[3]
+    bx, by, bz = state0[4], state0[5], state0[6]
+    P = state0[7:43].copy().reshape((6, 6))
     F = np.zeros((6, 6))  # constant part: [[., 0], [0, I]]; per sample the Rt block and -dt
     for i in range(3):
         F[i + 3, i + 3] = 1.0
@@ -395,4 +422,11 @@ def mekf_loop(dt_s, acc, gyro, gyro_var, bias_var, acc_var, q0, b0, P0, guard_to
         for i in range(6):
             pdiag[k, i] = P[i, i]
         p_att[k] = P[:3, :3]
-    return out, bias, pdiag, p_att, innov, innov_cov
+    state = np.empty(MEKF_STATE_SIZE)
+    state[0], state[1], state[2], state[3] = w, x, y, z
+    state[4], state[5], state[6] = bx, by, bz
+    state[7:43] = P.reshape(36)
+    state[MEKF_G_REF] = g_ref
+    state[MEKF_D2] = d2
+    state[45:45 + DETECTOR_STATE_SIZE] = st
+    return out, bias, pdiag, p_att, innov, innov_cov, state

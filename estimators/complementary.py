@@ -16,9 +16,38 @@ as a time-varying first-order recursion.
 from __future__ import annotations
 
 from ._linear_kernels import first_order
-from ._util import check_positive, time_steps_s
+from ._util import check_positive, time_step_blocks_s
 from .registry import AttitudeEstimate, Param, register, validate_inputs
 from .tilt import tilt_from_acc
+
+
+def complementary_blocks(t_s, acc_m_s2, gyro_rad_s, *, alpha=0.98, tau_s=None, block_rows=None):
+    """:func:`complementary` in consecutive blocks of at most ``block_rows`` rows (None: one), the
+    same numbers: the filter's whole state, the last pitch and roll, goes from a block's last row
+    into the next as its ``theta[-1]``. Computed once from the whole input, before the first
+    block: the input checks, the start (the first sample's tilt) and the gap threshold of the time
+    steps."""
+    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    if len(t) == 0:  # (the start is the first sample's tilt)
+        raise ValueError("t_s: need at least one sample")
+    if tau_s is None:
+        a = check_positive("alpha", alpha, allow_zero=True)
+        if a > 1.0:
+            raise ValueError(f"alpha must be in [0, 1], got {alpha!r}")
+    else:
+        tau = check_positive("tau_s", tau_s)
+    theta = None  # pitch, roll before the block's first sample; the first block: its first tilt
+    for lo, hi, dt in time_step_blocks_s(t, block_rows):
+        if tau_s is not None:
+            a = tau / (tau + dt)
+        tilts = tilt_from_acc(acc[lo:hi])
+        if theta is None:
+            theta = [float(z[0]) for z in tilts]
+        out = [first_order(a, a * (u * dt) + (1.0 - a) * z, x0)
+               for u, z, x0 in zip((gyro[lo:hi, 0], gyro[lo:hi, 1]), tilts, theta)]
+        theta = [float(x[-1]) for x in out]
+        yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=out[0], roll_rad=out[1], info={"alpha": a})
+        del out, tilts  # (before the next block: one block's estimate at a time)
 
 
 @register(
@@ -29,6 +58,7 @@ from .tilt import tilt_from_acc
         Param("tau_s", None, "s", "time constant; if given, alpha[k] = tau/(tau + dt[k])"),
     ),
     outputs=("pitch", "roll"),
+    blocks=complementary_blocks,
 )
 def complementary(t_s, acc_m_s2, gyro_rad_s, *, alpha=0.98, tau_s=None) -> AttitudeEstimate:
     """Complementary-filter pitch and roll.
@@ -43,18 +73,4 @@ def complementary(t_s, acc_m_s2, gyro_rad_s, *, alpha=0.98, tau_s=None) -> Attit
     AttitudeEstimate
         ``pitch_rad``, ``roll_rad`` (N,); ``info['alpha']`` (scalar or (N,)).
     """
-    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    if len(t) == 0:  # (the start is the first sample's tilt)
-        raise ValueError("t_s: need at least one sample")
-    dt = time_steps_s(t)
-    if tau_s is None:
-        a = check_positive("alpha", alpha, allow_zero=True)
-        if a > 1.0:
-            raise ValueError(f"alpha must be in [0, 1], got {alpha!r}")
-    else:
-        tau = check_positive("tau_s", tau_s)
-        a = tau / (tau + dt)
-    out = []
-    for u, z in zip((gyro[:, 0], gyro[:, 1]), tilt_from_acc(acc)):
-        out.append(first_order(a, a * (u * dt) + (1.0 - a) * z, float(z[0])))
-    return AttitudeEstimate(t_s=t, pitch_rad=out[0], roll_rad=out[1], info={"alpha": a})
+    return next(complementary_blocks(t_s, acc_m_s2, gyro_rad_s, alpha=alpha, tau_s=tau_s))

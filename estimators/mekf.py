@@ -69,11 +69,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._quat_common import prepare, quaternion_estimate
-from ._quat_kernels import mekf_loop
+from ._quat_common import prepare_inputs
+from ._quat_kernels import mekf_initial_state, mekf_loop
 from ._params import B0, BIAS_VAR, GYRO_VAR, Q0
-from ._util import check_positive, optional_vector3
-from .registry import FilterDiagnostics, Param, register
+from ._util import check_positive, optional_vector3, time_step_blocks_s
+from .registry import AttitudeEstimate, FilterDiagnostics, Param, register
 
 # the heading-update arguments of the shared loop when there is no magnetometer
 NO_MAG = (np.zeros((0, 3)), np.zeros(0), 1.0, np.zeros(0), False)
@@ -96,11 +96,49 @@ PARAMS = (
 )
 
 
+def mekf_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2,
+                acc_guard_tol=0.01, acc_guard_max=100.0, acc_guard_tau_s=1.0,
+                acc_guard_ref_tau_s=10.0, P0_att=1e-2, P0_bias=1e-4, q0=None, b0=None,
+                block_rows=None):
+    """:func:`mekf` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
+    numbers: the filter's whole state (quaternion, bias, P, the guard's slow mean of |acc| and
+    its low-passed deviation; :data:`imusim.estimators._quat_kernels.MEKF_Q` and the indices
+    after it) goes from a block's last row into the next. Computed once from the whole input,
+    before the first block: the input checks, the start (the first sample's tilt, or ``q0``)
+    and the gap threshold of the time steps. The guard's slow mean starts at the first sample's
+    |acc| inside the loop (a state of 0 means "not started"), so it needs nothing up front."""
+    t, acc, gyro, start = prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0)
+    args = filter_args(gyro_var, bias_var, acc_var, acc_guard_tol, acc_guard_max, acc_guard_tau_s,
+                       acc_guard_ref_tau_s, P0_att, P0_bias, b0)
+    state = mekf_initial_state(start, args[3], args[4])
+    for lo, hi, dt in time_step_blocks_s(t, block_rows):
+        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *args[:3], state, *args[5:],
+                                 *NO_MAG)
+        yield mekf_estimate(t[lo:hi], *rows)
+        del rows  # (before the next block: one block's estimate at a time)
+
+
+def mekf_estimate(t_s, q, bias, pdiag, p_att, innov, innov_cov, *,
+                  heading_meaningful: bool = False) -> AttitudeEstimate:
+    """The AttitudeEstimate of :func:`imusim.estimators._quat_kernels.mekf_loop`'s rows (its
+    outputs in order, without the state); shared with estimators/mekf_marg.py."""
+    # consistency diagnostics: the unit-vector measurement has 2 degrees of freedom: y has no
+    # component along h (to first order) and S's eigenvalue along h is the accelerometer's R alone
+    return AttitudeEstimate(t_s=t_s, q_world_sensor=q,
+                            info={"gyro_bias_rad_s": bias, "P_diag": pdiag},
+                            heading_meaningful=heading_meaningful,
+                            diagnostics=FilterDiagnostics(att_frame="sensor", att_cov=p_att,
+                                                          innovation=innov,
+                                                          innovation_cov=innov_cov,
+                                                          innovation_dof=2))
+
+
 @register(
     "mekf",
     "Multiplicative error-state Kalman filter: quaternion + gyro bias, updated with the acc direction",
     params=PARAMS,
     outputs=("quaternion",),
+    blocks=mekf_blocks,
 )
 def mekf(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2,
          acc_guard_tol=0.01, acc_guard_max=100.0, acc_guard_tau_s=1.0, acc_guard_ref_tau_s=10.0,
@@ -120,17 +158,11 @@ def mekf(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-
         the error-state variances [rad^2, rad^2/s^2]; ``diagnostics``: the attitude-error
         covariance (N, 3, 3), the innovations (N, 3) and their covariances S (N, 3, 3).
     """
-    t, dt, acc, gyro, start = prepare(t_s, acc_m_s2, gyro_rad_s, q0)
-    args = filter_args(gyro_var, bias_var, acc_var, acc_guard_tol, acc_guard_max, acc_guard_tau_s,
-                       acc_guard_ref_tau_s, P0_att, P0_bias, b0)
-    q, bias, pdiag, p_att, innov, innov_cov = mekf_loop(dt, acc, gyro, *args[:3], start,
-                                                         *args[3:], *NO_MAG)
-    est = quaternion_estimate(t, q, gyro_bias_rad_s=bias, P_diag=pdiag)
-    # the unit-vector measurement has 2 degrees of freedom: y has no component along h (to
-    # first order) and S's eigenvalue along h is the accelerometer's R alone
-    est.diagnostics = FilterDiagnostics(att_frame="sensor", att_cov=p_att, innovation=innov,
-                                        innovation_cov=innov_cov, innovation_dof=2)
-    return est
+    return next(mekf_blocks(t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, bias_var=bias_var,
+                            acc_var=acc_var, acc_guard_tol=acc_guard_tol,
+                            acc_guard_max=acc_guard_max, acc_guard_tau_s=acc_guard_tau_s,
+                            acc_guard_ref_tau_s=acc_guard_ref_tau_s, P0_att=P0_att,
+                            P0_bias=P0_bias, q0=q0, b0=b0))
 
 
 def filter_args(gyro_var, bias_var, acc_var, acc_guard_tol, acc_guard_max, acc_guard_tau_s,

@@ -54,14 +54,13 @@ magnetometer.
 
 from __future__ import annotations
 
-import numpy as np
-
-from ._marg_common import prepare_marg
+from ._marg_common import LowPassNorm, prepare_marg_inputs
 from ._params import Q0_MARG
-from ._quat_kernels import mekf_loop
-from ._util import check_positive, nominal_step_s
-from .mekf import PARAMS as MEKF_PARAMS, filter_args
-from .registry import AttitudeEstimate, FilterDiagnostics, Param, register
+from ._quat_kernels import mekf_initial_state, mekf_loop
+from ._util import check_positive, nominal_step_s, time_step_blocks_s
+from .mekf import PARAMS as MEKF_PARAMS, filter_args, mekf_estimate
+from .registry import Param, register
+from .vqf6d import butterworth_tau
 from .vqf9d import DETECTOR_PARAMS, DetectorSettings
 
 PARAMS = tuple(Q0_MARG if p.name == "q0" else p for p in MEKF_PARAMS) + (
@@ -74,6 +73,45 @@ PARAMS = tuple(Q0_MARG if p.name == "q0" else p for p in MEKF_PARAMS) + (
 ) + DETECTOR_PARAMS
 
 
+def mekf_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, gyro_var=1e-4, bias_var=1e-8,
+                     acc_var=1e-2, acc_guard_tol=0.01, acc_guard_max=100.0, acc_guard_tau_s=1.0,
+                     acc_guard_ref_tau_s=10.0, P0_att=1e-2, P0_bias=1e-4, q0=None, b0=None,
+                     mag_var=1.0, mag_rejection=True, gyro_filter_tau_s=0.5,
+                     mag_current_tau_s=0.05, mag_ref_tau_s=20.0, mag_norm_th=0.1,
+                     mag_dip_th_deg=10.0, mag_new_t_s=20.0, mag_new_first_t_s=5.0,
+                     mag_new_min_gyr_deg_s=20.0, mag_min_undisturbed_t_s=0.5,
+                     mag_max_reject_t_s=60.0, mag_reject_factor=2.0, block_rows=None):
+    """:func:`mekf_marg` in consecutive blocks of at most ``block_rows`` rows (None: one), the
+    same numbers: the filter's whole state (as :func:`imusim.estimators.mekf.mekf_blocks`, plus
+    the disturbance detector's) and the state of the gyro low-pass the detector reads go from a
+    block's last row into the next. Computed once from the whole input, before the first block:
+    the input checks, the start (the first sample's tilt turned to the first non-zero field, or
+    ``q0``), the nominal time step (median of the positive steps) that sets the detector's
+    filters, the gyro low-pass's start (steady state on the first sample) and the gap threshold
+    of the time steps."""
+    args = filter_args(gyro_var, bias_var, acc_var, acc_guard_tol, acc_guard_max, acc_guard_tau_s,
+                       acc_guard_ref_tau_s, P0_att, P0_bias, b0)
+    r_mag = check_positive("mag_var", mag_var)
+    gyr_tau = check_positive("gyro_filter_tau_s", gyro_filter_tau_s)
+    detector = DetectorSettings.checked(mag_current_tau_s, mag_ref_tau_s, mag_norm_th, mag_dip_th_deg,
+                                        mag_new_t_s, mag_new_first_t_s, mag_new_min_gyr_deg_s,
+                                        mag_min_undisturbed_t_s, mag_max_reject_t_s, mag_reject_factor)
+    t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
+    ts = nominal_step_s(t, default=0.01)
+    det, _ = detector.compile(ts, gyro[:0], gyr_tau)  # its parameter vector; the norm: below
+    b_g, a_g = butterworth_tau(gyr_tau, ts, "gyro_filter_tau_s")
+    gyr_lp_norm = LowPassNorm(b_g, a_g, gyro[0])
+    state = mekf_initial_state(start, args[3], args[4])
+    for lo, hi, dt in time_step_blocks_s(t, block_rows):
+        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *args[:3], state, *args[5:],
+                                 mag[lo:hi], gyr_lp_norm(gyro[lo:hi]), r_mag, det,
+                                 bool(mag_rejection))
+        # the full attitude covariance (heading is observed here) and the accelerometer
+        # innovations, as in mekf
+        yield mekf_estimate(t[lo:hi], *rows, heading_meaningful=True)
+        del rows  # (before the next block: one block's estimate at a time)
+
+
 @register(
     "mekf_marg",
     "MEKF (quaternion + gyro bias) with the acc direction and a heading-only magnetometer update "
@@ -81,6 +119,7 @@ PARAMS = tuple(Q0_MARG if p.name == "q0" else p for p in MEKF_PARAMS) + (
     params=PARAMS,
     outputs=("quaternion",),
     inputs=("gyro", "acc", "mag"),
+    blocks=mekf_marg_blocks,
 )
 def mekf_marg(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2,
               acc_guard_tol=0.01, acc_guard_max=100.0, acc_guard_tau_s=1.0, acc_guard_ref_tau_s=10.0,
@@ -104,25 +143,17 @@ def mekf_marg(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, gyro_var=1e-4, bias_var
     -------
     AttitudeEstimate
         ``q_world_sensor`` (N, 4), heading from magnetic north (``heading_meaningful``);
-        ``info['gyro_bias_rad_s']`` (N, 3); ``info['P_diag']`` (N, 6).
+        ``info['gyro_bias_rad_s']`` (N, 3); ``info['P_diag']`` (N, 6); ``diagnostics`` as
+        :func:`imusim.estimators.mekf.mekf`'s.
     """
-    args = filter_args(gyro_var, bias_var, acc_var, acc_guard_tol, acc_guard_max, acc_guard_tau_s,
-                       acc_guard_ref_tau_s, P0_att, P0_bias, b0)
-    r_mag = check_positive("mag_var", mag_var)
-    gyr_tau = check_positive("gyro_filter_tau_s", gyro_filter_tau_s)
-    detector = DetectorSettings.checked(mag_current_tau_s, mag_ref_tau_s, mag_norm_th, mag_dip_th_deg,
-                                        mag_new_t_s, mag_new_first_t_s, mag_new_min_gyr_deg_s,
-                                        mag_min_undisturbed_t_s, mag_max_reject_t_s, mag_reject_factor)
-    t, dt, acc, gyro, mag, start = prepare_marg(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
-    det, gyr_lp_norm = detector.compile(nominal_step_s(t, default=0.01), gyro, gyr_tau)
-    q, bias, pdiag, p_att, innov, innov_cov = mekf_loop(
-        dt, acc, gyro, *args[:3], start, *args[3:], mag, gyr_lp_norm, r_mag, det,
-        bool(mag_rejection))
-    # consistency diagnostics: the full attitude covariance (heading is observed here) and the
-    # accelerometer innovations (2 degrees of freedom, as in mekf)
-    return AttitudeEstimate(t_s=t, q_world_sensor=q, info={"gyro_bias_rad_s": bias, "P_diag": pdiag},
-                            heading_meaningful=True,
-                            diagnostics=FilterDiagnostics(att_frame="sensor", att_cov=p_att,
-                                                          innovation=innov,
-                                                          innovation_cov=innov_cov,
-                                                          innovation_dof=2))
+    return next(mekf_marg_blocks(
+        t_s, acc_m_s2, gyro_rad_s, mag_uT=mag_uT, gyro_var=gyro_var, bias_var=bias_var,
+        acc_var=acc_var, acc_guard_tol=acc_guard_tol, acc_guard_max=acc_guard_max,
+        acc_guard_tau_s=acc_guard_tau_s, acc_guard_ref_tau_s=acc_guard_ref_tau_s, P0_att=P0_att,
+        P0_bias=P0_bias, q0=q0, b0=b0, mag_var=mag_var, mag_rejection=mag_rejection,
+        gyro_filter_tau_s=gyro_filter_tau_s, mag_current_tau_s=mag_current_tau_s,
+        mag_ref_tau_s=mag_ref_tau_s, mag_norm_th=mag_norm_th, mag_dip_th_deg=mag_dip_th_deg,
+        mag_new_t_s=mag_new_t_s, mag_new_first_t_s=mag_new_first_t_s,
+        mag_new_min_gyr_deg_s=mag_new_min_gyr_deg_s,
+        mag_min_undisturbed_t_s=mag_min_undisturbed_t_s, mag_max_reject_t_s=mag_max_reject_t_s,
+        mag_reject_factor=mag_reject_factor))
