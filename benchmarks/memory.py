@@ -85,31 +85,42 @@ def bench_info(quick: bool):
         details={"wall_s": res.wall_s, "bytes": size, "lines": lines})]
 
 
+# estimators of the estimate rows: the lightest block form, and the one with the most per-sample
+# outputs (quaternion, bias, P diagonal, attitude covariance, innovations and S: 272 bytes)
+ESTIMATE_ESTIMATORS = ("madgwick", "mekf")
+
+
 @benchmark(AREA, "estimate on a 10 M-line Razor file, peak RSS")
 def bench_estimate(quick: bool):
     require_module("imusim.cli.estimate")
     n_lines = 200_000 if quick else 10_000_000
+    runs = []
     with tempfile.TemporaryDirectory(prefix="imu-bench-mem-") as d:
         path = Path(d) / "big.txt"
         lines, size = write_razor_file(path, n_lines)
-        res = run_child(cli_command("estimate", str(path), "-e", "madgwick", "-o",
-                                    str(Path(d) / "est.csv")))
-        if res.returncode != 0:
-            raise RuntimeError(f"estimate exited {res.returncode}: {res.stderr}")
-        out_bytes = (Path(d) / "est.csv").stat().st_size
+        for name in ESTIMATE_ESTIMATORS:
+            out = Path(d) / f"{name}.csv"
+            res = run_child(cli_command("estimate", str(path), "-e", name, "-o", str(out)))
+            if res.returncode != 0:
+                raise RuntimeError(f"estimate -e {name} exited {res.returncode}: {res.stderr}")
+            runs.append((name, res, out.stat().st_size))
+            out.unlink()
     base = _import_footprint_mb(("imusim.cli", "imusim.cli.estimate", "imusim.formats.readers",
                                  "estimators", "scipy.spatial.transform"))
-    per_sample = (res.max_rss_mb - base) * MB / lines
-    return [make_row(
-        AREA, f"estimate (madgwick) on a {lines / 1e6:g} M-line Razor file, peak RSS",
-        value=res.max_rss_mb, unit="MB", peer="imports only", peer_value=base,
-        ratio=res.max_rss_mb / base, ratio_meaning="x import footprint",
-        target=Target("value", "<=", 1000.0, "<= 1 GB (issue 17)"),
-        limited_by=(f"{per_sample:.0f} bytes a sample above the imports: the input t, acc, gyro "
-                    "(56 B) is held whole; madgwick runs in blocks (its quaternion carried "
-                    "across), so its time steps and estimate are one block's"),
-        note=(("quick: 200 k lines instead of 10 M; " if quick else "")
-              + f"{size / MB:,.0f} MB in, {out_bytes / MB:,.0f} MB CSV out, {res.wall_s:.1f} s "
-              "wall"),
-        details={"wall_s": res.wall_s, "bytes": size, "lines": lines,
-                 "bytes_per_sample": per_sample})]
+    rows = []
+    for name, res, out_bytes in runs:
+        per_sample = (res.max_rss_mb - base) * MB / lines
+        rows.append(make_row(
+            AREA, f"estimate ({name}) on a {lines / 1e6:g} M-line Razor file, peak RSS",
+            value=res.max_rss_mb, unit="MB", peer="imports only", peer_value=base,
+            ratio=res.max_rss_mb / base, ratio_meaning="x import footprint",
+            target=Target("value", "<=", 1000.0, "<= 1 GB (issue 17)"),
+            limited_by=(f"{per_sample:.0f} bytes a sample above the imports: the input t, acc, "
+                        f"gyro (56 B) is held whole; {name} runs in blocks (its whole state "
+                        "carried across), so its time steps and estimate are one block's"),
+            note=(("quick: 200 k lines instead of 10 M; " if quick else "")
+                  + f"{size / MB:,.0f} MB in, {out_bytes / MB:,.0f} MB CSV out, "
+                  f"{res.wall_s:.1f} s wall"),
+            details={"wall_s": res.wall_s, "bytes": size, "lines": lines,
+                     "bytes_per_sample": per_sample}))
+    return rows

@@ -2,8 +2,8 @@
 
 The estimator runs through :func:`imusim.analysis.evaluate.run_estimator`; the CSV is
 :mod:`imusim.formats.estimate_csv`'s, written in blocks (a 10 M-sample estimate never sits in memory
-as text). Into a file without ``--plot``, an estimator with a block form (madgwick, mahony: its
-state carried from block to block) runs block by block as the CSV is written
+as text). Into a file without ``--plot``, an estimator with a block form (madgwick, mahony, mekf,
+mekf_marg, complementary: its state carried from block to block) runs block by block as the CSV is written
 (:func:`imusim.analysis.evaluate.iter_estimate_blocks`), so its whole estimate is never held
 either; a failing guard then drops the unfinished file.
 """
