@@ -4,24 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._util import check_quaternion, time_steps_s
+from ._util import check_quaternion
 from .registry import AttitudeEstimate, validate_inputs
 from .tilt import initial_quat_from_acc
 
 
-def prepare(t_s, acc_m_s2, gyro_rad_s, q0):
-    """Validated contiguous (t, dt, acc, gyro) and the starting quaternion (4,).
+def prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0):
+    """Validated contiguous (t, acc, gyro) and the starting quaternion (4,), for a block form that
+    takes the time steps a block at a time (:func:`imusim.estimators._util.time_step_blocks_s`).
 
     ``q0`` None: tilt of the first accelerometer sample with yaw 0
     (:func:`imusim.estimators.tilt.initial_quat_from_acc`).
     """
-    t, acc, gyro, start = prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0)
-    return t, time_steps_s(t), acc, gyro, start
-
-
-def prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0):
-    """:func:`prepare` without the time steps: (t, acc, gyro, start), for a block form that takes
-    them a block at a time (:func:`imusim.estimators._util.time_step_blocks_s`)."""
     t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
     if len(t) == 0:
         raise ValueError("t_s: need at least one sample")
