@@ -70,3 +70,21 @@ def prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0):
     start = initial_quat_from_acc_mag(acc, mag) if q0 is None else check_quaternion("q0", q0)
     return (t, np.ascontiguousarray(acc), np.ascontiguousarray(gyro), mag,
             np.ascontiguousarray(start))
+
+
+class LowPassNorm:
+    """The norm of a (N, 3) signal low-passed per axis by the filter (b, a) (scipy.signal.lfilter,
+    steady state on the first row ``first_row`` (3,)), computed block after block: each call
+    takes the next rows (n, 3) and returns their (n,) norms, the filter state carried across, so
+    that the blocks give the numbers of one call on the whole signal. For a second-order
+    ``b``, ``a`` (a[0] = 1), as the magnetic disturbance detector's gyro low-pass."""
+
+    def __init__(self, b: np.ndarray, a: np.ndarray, first_row: np.ndarray):
+        self._b, self._a = b, a
+        self._zi = np.array([1.0 - b[0], b[2] - a[2]])[:, None] * np.asarray(first_row)[None, :]
+
+    def __call__(self, rows: np.ndarray) -> np.ndarray:
+        from scipy.signal import lfilter
+
+        y, self._zi = lfilter(self._b, self._a, rows, axis=0, zi=self._zi)
+        return np.linalg.norm(y, axis=1)
