@@ -43,7 +43,7 @@ def _sizes(quick: bool) -> dict:
 
 
 def _estimator(name: str):
-    est = require_module("estimators")
+    est = require_module("imusim.estimators")
     if name not in est.REGISTRY:
         raise NotAvailable(f"estimator '{name}' not registered")
     return est.get(name)
@@ -291,7 +291,7 @@ def bench_others(quick: bool):
     d = _data()
     s = _sizes(quick)
     rows = []
-    est = require_module("estimators")
+    est = require_module("imusim.estimators")
     vqf = peer_module("vqf")
     for name in ("kalman_lab", "kalman2", "vqf6d"):
         if name not in est.REGISTRY:

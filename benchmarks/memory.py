@@ -106,7 +106,7 @@ def bench_estimate(quick: bool):
             runs.append((name, res, out.stat().st_size))
             out.unlink()
     base = _import_footprint_mb(("imusim.cli", "imusim.cli.estimate", "imusim.formats.readers",
-                                 "estimators", "scipy.spatial.transform"))
+                                 "imusim.estimators", "scipy.spatial.transform"))
     rows = []
     for name, res, out_bytes in runs:
         per_sample = (res.max_rss_mb - base) * MB / lines

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -126,14 +127,24 @@ def _top_level_estimators_imports(tree: ast.AST) -> list[str]:
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
                 and node.module.split(".")[0] == "estimators":
             found.append(node.module)
-        elif isinstance(node, ast.Call) and node.args and \
-                getattr(node.func, "attr", getattr(node.func, "id", None)) == "import_module":
-            arg = node.args[0]  # importlib.import_module("estimators.x") or f"estimators.{x}"
+        elif isinstance(node, ast.Call) and node.args and _is_importer(node.func):
+            # a module name handed to an importer: import_module("estimators.x"),
+            # f"estimators.{x}", the benchmarks' require_module("estimators"), ...
+            arg = node.args[0]
             head = arg.values[0] if isinstance(arg, ast.JoinedStr) and arg.values else arg
             if isinstance(head, ast.Constant) and isinstance(head.value, str) \
-                    and head.value.split(".")[0] == "estimators":
+                    and _MODULE_NAME.fullmatch(head.value) and not head.value.endswith(".py"):
                 found.append(head.value)
     return found
+
+
+_MODULE_NAME = re.compile(r"estimators(\.\w*)*")
+
+
+def _is_importer(func: ast.AST) -> bool:
+    """import_module, find_spec, __import__, and helpers named like them (``*_module``)."""
+    name = getattr(func, "attr", getattr(func, "id", "")) or ""
+    return name.endswith("module") or name in ("find_spec", "__import__")
 
 
 def test_the_estimators_are_imported_as_imusim_estimators_only():
@@ -152,5 +163,6 @@ def test_the_estimators_are_imported_as_imusim_estimators_only():
                 offenders[str(path.relative_to(ROOT))] = uses
     assert not offenders, offenders
     assert _top_level_estimators_imports(ast.parse("import estimators.tilt\nfrom estimators "
-                                                   "import x\nimportlib.import_module(f'estimators.{n}')\n")) == \
-        ["estimators.tilt", "estimators", "estimators."]
+                                                   "import x\nimportlib.import_module(f'estimators.{n}')\nrequire_module('estimators')\n"
+                                                   "open('estimators.py')\n")) == \
+        ["estimators.tilt", "estimators", "estimators.", "estimators"]

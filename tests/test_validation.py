@@ -182,9 +182,9 @@ def test_shipped_scenarios_load():
 
 
 def _registry():
-    est = _module("estimators")
-    if not getattr(est, "REGISTRY", None):
-        pytest.skip("estimators.REGISTRY is empty")
+    from imusim import estimators as est
+
+    assert est.REGISTRY, "imusim.estimators.REGISTRY is empty"
     return est.REGISTRY
 
 
