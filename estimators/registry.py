@@ -198,7 +198,8 @@ OUTPUT_NAMES = ("yaw", "pitch", "roll", "quaternion")
 
 def estimator(name: str, summary: str, params: tuple[Param, ...] | list[Param] = (),
               outputs: tuple[str, ...] = ("yaw", "pitch", "roll"),
-              inputs: tuple[str, ...] = ("gyro", "acc")):
+              inputs: tuple[str, ...] = ("gyro", "acc"),
+              blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None):
     """Decorator for a plugin: turn ``func`` into an :class:`EstimatorSpec`, registering nothing.
 
     Unlike :func:`register` (the built-ins' decorator, which adds to :data:`REGISTRY` and returns
@@ -222,6 +223,12 @@ def estimator(name: str, summary: str, params: tuple[Param, ...] | list[Param] =
     inputs : tuple of str
         The sensors it uses, from :data:`SENSOR_INPUTS`; with ``"mag"`` (a 9-axis estimator)
         ``func`` takes ``mag_uT=`` (N, 3) [uT] and is given the recording's magnetometer.
+    blocks : callable or None
+        Its block form, if it has one (:attr:`EstimatorSpec.blocks`): ``(t_s, acc_m_s2,
+        gyro_rad_s, *, block_rows, **params)`` yielding the estimate of consecutive blocks of at
+        most ``block_rows`` rows, the filter's state carried from each block into the next, so
+        that the blocks join to ``func``'s estimate. ``estimate -o`` then writes a long record
+        block by block without holding its whole estimate (docs/plugins.md).
 
     Returns
     -------
@@ -280,7 +287,9 @@ def estimator(name: str, summary: str, params: tuple[Param, ...] | list[Param] =
                 raise TypeError(f"estimator '{name}': {func.__name__}() lacks the keyword "
                                 f"parameter(s) {missing} (each Param, and mag_uT for a 9-axis "
                                 "estimator)")
-        return EstimatorSpec(name, func, summary, params, outputs, inputs)
+        if blocks is not None and not callable(blocks):
+            raise TypeError(f"estimator '{name}': blocks must be a callable, got {blocks!r}")
+        return EstimatorSpec(name, func, summary, params, outputs, inputs, blocks)
 
     return deco
 
