@@ -577,13 +577,13 @@ def _through_fifo(data: bytes, read):
     os.mkfifo(fifo)
 
     def write():
-        with open(fifo, "wb") as fh:  # blocks until the reader opens
-            for i in range(0, len(data), 97):  # in pieces, like a pipe
-                try:
+        try:
+            with open(fifo, "wb") as fh:  # blocks until the reader opens
+                for i in range(0, len(data), 97):  # in pieces, like a pipe
                     fh.write(data[i:i + 97])
                     fh.flush()
-                except BrokenPipeError:  # the reader stopped (strict mode)
-                    return
+        except BrokenPipeError:  # the reader stopped (strict mode), also seen on the close
+            return
 
     th = threading.Thread(target=write, daemon=True)
     th.start()
