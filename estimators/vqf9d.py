@@ -98,6 +98,7 @@ and rejected, the heading stays; without rejection it is pulled towards the magn
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -242,7 +243,14 @@ def vqf9d_blocks(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, block_rows=None, tau
     k_mag = 1.0 - math.exp(-ts / tau_mag)
     state = initial_state(bool(mag_rejection))
     warned = False
-    for lo, hi, six, _n in _vqf6d.run_blocks(run, block_rows):  # (9-axis angles warn, below)
+    six_axis_blocks = _vqf6d.run_blocks(run, block_rows)
+    while True:
+        with warnings.catch_warnings():  # the 6-axis angles are not ours: only 9-axis ones warn
+            warnings.simplefilter("ignore", UserWarning)
+            item = next(six_axis_blocks, None)
+        if item is None:
+            break
+        lo, hi, six, _n = item
         dt = np.empty(hi - lo)  # each sample's own step, no gap held (the counters' time)
         if lo == 0:
             dt[0] = ts

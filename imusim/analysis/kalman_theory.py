@@ -198,7 +198,8 @@ __all__ = ["FilterTheory", "THEORY_ESTIMATORS", "recommend", "sensor_terms"]
 
 # Datasheet cross-axis sensitivities (the razor profile fits none): ADXL345 +-1 %, ITG-3200 +-2 %
 DATASHEET_MISALIGNMENT = {"accelerometer": 0.01, "gyroscope": 0.02}
-ERROR_SOURCES = ("turn-on bias", "scale factor", "misalignment", "quantisation", "timing jitter")
+ERROR_SOURCES = ("turn-on bias", "scale factor", "misalignment", "quantisation", "noise bandwidth",
+                 "timing jitter")
 
 
 def _off_diagonal(x: float) -> np.ndarray:
@@ -234,6 +235,8 @@ def source_profiles(profile) -> dict:
                                     gyro_set={"misalignment": mis["gyroscope"]}),
         "quantisation": with_triads("quantisation", acc_set={"quantize": True},
                                     gyro_set={"quantize": True}),
+        "noise bandwidth": with_triads("noise-bandwidth", acc=("noise_bandwidth_hz",),
+                                       gyro=("noise_bandwidth_hz",)),
         "timing jitter": replace(white, name=f"{white.name}+jitter", clock=replace(
             white.clock, **{k: getattr(profile.clock, k) for k in clock_keys})),
     }

@@ -218,7 +218,7 @@ def theoretical_optimum(profile, axis: str = "pitch", *, g_m_s2: float = 9.81,
 
 
 _NOT_WHITE = ("bias", "bias_sigma", "bias_random_walk", "bias_instability", "scale_factor",
-              "misalignment", "bandwidth_hz", "counts_min")
+              "misalignment", "bandwidth_hz", "noise_bandwidth_hz", "counts_min")
 _CLOCK_EFFECTS = ("clock_error_ppm", "clock_error_ppm_sigma", "random_phase", "delay_spread_s",
                   "stall_rate", "stall_mean_s", "min_gap_s", "drop_line_rate", "corrupt_line_rate",
                   "host_delay")

@@ -49,7 +49,7 @@ def run(args) -> int:
             check_replaceable(out, force=args.force)
     stream = read_recording(args.file, skip_bad_lines=args.skip_bad_lines,
                             keep_counts=False).stream
-    if args.out and not args.plot:  # the file is written as the blocks come, atomically
+    if args.out and not args.plot and spec.blocks is not None:  # written as the blocks come
         n = len(stream)
         write_bytes_atomic(args.out, iter_estimates_csv(
             iter_estimate_blocks(spec, stream, params, path=args.file)), force=args.force)

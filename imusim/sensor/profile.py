@@ -442,7 +442,8 @@ def _triad_from_dict(d: dict, table: str, path) -> TriadProfile:
                 raise UserError("must be > -1 (1 + scale_factor is the gain)", path=path, key=k)
             if key in ("bandwidth_hz", "noise_bandwidth_hz") and not np.all(np.isfinite(arr)):
                 raise UserError("must be finite (0 = no low-pass)", path=path, key=k)
-            if key == "bandwidth_hz" and np.any((arr > 0) & (arr < MIN_BANDWIDTH_HZ)):
+            if key in ("bandwidth_hz", "noise_bandwidth_hz") and \
+                    np.any((arr > 0) & (arr < MIN_BANDWIDTH_HZ)):
                 raise UserError(f"must be 0 (no low-pass) or >= {MIN_BANDWIDTH_HZ:g} Hz (a "
                                 "narrower filter is numerically singular)", path=path, key=k)
             kw[key] = arr

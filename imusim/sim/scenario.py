@@ -511,15 +511,14 @@ def _load_flight(r: _Reader, doc: dict, sc: Scenario) -> None:
                 r.fail(pre + "period_s", f"the segment's {dur:g} s minus ramp_s {seg.ramp_s:g} s "
                        f"must be a whole number of laps of period_s {seg.period_s:g} s (e.g. "
                        f"period_s = {(dur - seg.ramp_s) / n:g})")
-            if 2 * seg.ramp_s < dur:
-                acc, in_ramp = _figure8_peak_accel(seg, dur)
-                if acc > MAX_FIGURE8_ACCEL_M_S2:
-                    hint = ("a longer ramp_s, or slower or smaller" if in_ramp
-                            else "make it slower or smaller")
-                    r.fail(pre + ("ramp_s" if in_ramp else "period_s"),
-                           f"the figure-eight needs {acc:.1f} m/s^2 (limit "
-                           f"{MAX_FIGURE8_ACCEL_M_S2:g}){' while it speeds up or slows down' if in_ramp else ''}; "
-                           f"{hint}")
+            acc, in_ramp = _figure8_peak_accel(seg, dur)
+            if acc > MAX_FIGURE8_ACCEL_M_S2:
+                hint = ("a longer ramp_s, or slower or smaller" if in_ramp
+                        else "make it slower or smaller")
+                when = " while it speeds up or slows down" if in_ramp else ""
+                r.fail(pre + ("ramp_s" if in_ramp else "period_s"),
+                       f"the figure-eight needs {acc:.1f} m/s^2 (limit "
+                       f"{MAX_FIGURE8_ACCEL_M_S2:g}){when}; {hint}")
             seg.pos_m = pos
         elif typ == "attitude":
             for key in ("pitch_deg", "roll_deg"):
