@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._util import check_quaternion, time_steps_s
+from ._util import check_quaternion
 from .registry import validate_inputs, validate_mag
 from .tilt import initial_quat_from_acc
 
@@ -49,18 +49,10 @@ def initial_quat_from_acc_mag(acc: np.ndarray, mag: np.ndarray) -> np.ndarray:
     return q
 
 
-def prepare_marg(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0):
-    """Validated contiguous (t, dt, acc, gyro, mag) and the starting quaternion (4,) of a 9-axis
-    estimator; ValueError when there is no magnetometer.
-
-    ``q0`` None: :func:`initial_quat_from_acc_mag` of the first samples.
-    """
-    t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
-    return t, time_steps_s(t), acc, gyro, mag, start
-
-
 def prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0):
-    """:func:`prepare_marg` without the time steps: (t, acc, gyro, mag, start), for a block form
+    """Validated contiguous (t, acc, gyro, mag) and the starting quaternion (4,) of a 9-axis
+    estimator (ValueError without a magnetometer; ``q0`` None: :func:`initial_quat_from_acc_mag`
+    of the first samples), without the time steps, for a block form
     that takes them a block at a time (:func:`imusim.estimators._util.time_step_blocks_s`); the
     starting attitude needs the first field of the whole record."""
     t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)

@@ -26,4 +26,3 @@ def prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0):
 def quaternion_estimate(t_s, q_world_sensor, **info) -> AttitudeEstimate:
     """AttitudeEstimate holding the quaternions only (Euler angles on demand via ``ypr()``)."""
     return AttitudeEstimate(t_s=t_s, q_world_sensor=q_world_sensor, info=info)
-
