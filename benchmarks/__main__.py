@@ -55,12 +55,21 @@ def format_table(rows: list[Row]) -> str:
     lines = []
     for r in rows:
         what = r.what + (" [quick]" if r.quick and r.area == "memory" else "")
-        lines.append((r.area, what, fmt_number(r.value, r.unit), r.peer or "-",
-                      fmt_number(r.peer_value, r.unit), fmt_ratio(r), r.target or "-", verdict(r)))
+        lines.append(
+            (
+                r.area,
+                what,
+                fmt_number(r.value, r.unit),
+                r.peer or "-",
+                fmt_number(r.peer_value, r.unit),
+                fmt_ratio(r),
+                r.target or "-",
+                verdict(r),
+            )
+        )
     widths = [max(len(h), *(len(x[i]) for x in lines)) if lines else len(h) for i, h in enumerate(head)]
     sep = "  "
-    out = [sep.join(h.ljust(w) for h, w in zip(head, widths)),
-           sep.join("-" * w for w in widths)]
+    out = [sep.join(h.ljust(w) for h, w in zip(head, widths)), sep.join("-" * w for w in widths)]
     out += [sep.join(c.ljust(w) for c, w in zip(line, widths)).rstrip() for line in lines]
     missed = [r for r in rows if r.met is False]
     if missed:
@@ -74,8 +83,12 @@ def format_table(rows: list[Row]) -> str:
 
 
 def _environment() -> dict:
-    env = {"python": platform.python_version(), "machine": platform.machine(),
-           "cpus": os.cpu_count(), "platform": platform.platform()}
+    env = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+    }
     for mod in ("numpy", "numba", "mujoco", "scipy", "ahrs", "filterpy", "vqf"):
         try:
             m = importlib.import_module(mod)
@@ -87,16 +100,25 @@ def _environment() -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m benchmarks",
-                                description="imu-testbench performance benchmark (issue 7 targets)")
-    p.add_argument("--quick", action="store_true",
-                   help="small sizes, about a minute (memory rows shrunk and marked quick)")
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks", description="imu-testbench performance benchmark (issue 7 targets)"
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="small sizes, about a minute (memory rows shrunk and marked quick)",
+    )
     p.add_argument("--json", metavar="OUT.json", help="also write every row as JSON here")
-    p.add_argument("--area", action="append", choices=AREAS,
-                   help="run only this area (repeatable; default: all)")
-    p.add_argument("--only", action="append", metavar="TEXT",
-                   help="run only the benchmarks whose title contains TEXT, case ignored "
-                        "(repeatable), e.g. --only 'monte carlo 16'")
+    p.add_argument(
+        "--area", action="append", choices=AREAS, help="run only this area (repeatable; default: all)"
+    )
+    p.add_argument(
+        "--only",
+        action="append",
+        metavar="TEXT",
+        help="run only the benchmarks whose title contains TEXT, case ignored "
+        "(repeatable), e.g. --only 'monte carlo 16'",
+    )
     return p
 
 
@@ -122,20 +144,29 @@ def main(argv: list[str] | None = None) -> int:
         loads += [load0, load_average_1min()]
         rows += new
     if only and not rows:
-        print(f"no benchmark of {', '.join(areas)} has a title containing "
-              f"{' or '.join(repr(t) for t in args.only)}", file=sys.stderr)
+        print(
+            f"no benchmark of {', '.join(areas)} has a title containing "
+            f"{' or '.join(repr(t) for t in args.only)}",
+            file=sys.stderr,
+        )
         return 2
     wall = time.perf_counter() - start
     print(format_table(rows))
-    print(f"\n{'quick' if args.quick else 'full'} run: {wall:.0f} s wall, "
-          f"{sum(r.met is True for r in rows)} met, {sum(r.met is False for r in rows)} missed, "
-          f"{sum(r.status == 'not available yet' for r in rows)} not available yet, "
-          f"{sum(r.status == ERROR for r in rows)} errors; 1-min load average "
-          f"{min(loads, default=0):.1f}-{max(loads, default=0):.1f} on {os.cpu_count()} cores")
+    print(
+        f"\n{'quick' if args.quick else 'full'} run: {wall:.0f} s wall, "
+        f"{sum(r.met is True for r in rows)} met, {sum(r.met is False for r in rows)} missed, "
+        f"{sum(r.status == 'not available yet' for r in rows)} not available yet, "
+        f"{sum(r.status == ERROR for r in rows)} errors; 1-min load average "
+        f"{min(loads, default=0):.1f}-{max(loads, default=0):.1f} on {os.cpu_count()} cores"
+    )
     if args.json:
-        doc = {"quick": args.quick, "wall_s": wall, "environment": _environment(),
-               "load_average_1min": [min(loads, default=0), max(loads, default=0)],
-               "rows": [r.as_dict() for r in rows]}
+        doc = {
+            "quick": args.quick,
+            "wall_s": wall,
+            "environment": _environment(),
+            "load_average_1min": [min(loads, default=0), max(loads, default=0)],
+            "rows": [r.as_dict() for r in rows],
+        }
         with open(args.json, "w") as fh:
             json.dump(doc, fh, indent=2)
     return 1 if any(r.status == ERROR for r in rows) else 0

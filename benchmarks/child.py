@@ -94,12 +94,20 @@ def run_child(argv: list[str], *, cwd=None, timeout_s: float = 900.0) -> ChildRe
 
     env = dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
-    with tempfile.TemporaryDirectory(prefix="imu-bench-child-") as d, \
-            open(os.devnull, "wb") as null, _TempErr() as err:
+    with (
+        tempfile.TemporaryDirectory(prefix="imu-bench-child-") as d,
+        open(os.devnull, "wb") as null,
+        _TempErr() as err,
+    ):
         report = Path(d) / "rusage.json"
-        proc = subprocess.Popen([sys.executable, "-I", "-c", _LAUNCHER, str(report), *argv],
-                                stdout=null, stderr=err.fh, cwd=cwd, env=env,
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-I", "-c", _LAUNCHER, str(report), *argv],
+            stdout=null,
+            stderr=err.fh,
+            cwd=cwd,
+            env=env,
+            start_new_session=True,
+        )
         try:
             proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
@@ -110,8 +118,7 @@ def run_child(argv: list[str], *, cwd=None, timeout_s: float = 900.0) -> ChildRe
         if not report.is_file():
             raise RuntimeError(f"launcher failed (exit {proc.returncode}): {tail}")
         r = json.loads(report.read_text())
-    return ChildResult(r["returncode"], r["wall_s"], r["max_rss_kib"] * 1024 / 1e6, tail,
-                       r["cpu_s"])
+    return ChildResult(r["returncode"], r["wall_s"], r["max_rss_kib"] * 1024 / 1e6, tail, r["cpu_s"])
 
 
 class _TempErr:

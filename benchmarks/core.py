@@ -114,8 +114,9 @@ class Row:
         return asdict(self)
 
 
-def make_row(area: str, what: str, *, target: Target | None = None, extra_ok: bool = True,
-             limited_by: str = "", **kw) -> Row:
+def make_row(
+    area: str, what: str, *, target: Target | None = None, extra_ok: bool = True, limited_by: str = "", **kw
+) -> Row:
     """A measured :class:`Row` whose ``met`` comes from ``target`` (and ``extra_ok``, a second
     condition such as identical output); ``limited_by`` is kept only when the target is missed."""
     row = Row(area=area, what=what, target=target.text if target else "", **kw)
@@ -150,8 +151,9 @@ def median_time(fn: Callable[[], object], repeats: int, *, warmup: int = 1) -> t
     return statistics.median(times), times
 
 
-def interleaved_median_times(fns: list[Callable[[], object]], repeats: int, *,
-                             warmup: int = 1) -> tuple[list[float], list[list[float]]]:
+def interleaved_median_times(
+    fns: list[Callable[[], object]], repeats: int, *, warmup: int = 1
+) -> tuple[list[float], list[list[float]]]:
     """Median times [s] of several functions timed in turn (a, b, c, a, b, c, ...), so that a
     change in the machine's load hits all of them alike; returns (medians, times per function)."""
     for _ in range(warmup):
@@ -166,8 +168,9 @@ def interleaved_median_times(fns: list[Callable[[], object]], repeats: int, *,
     return [statistics.median(ts) for ts in times], times
 
 
-def paired_median_times(fn_a: Callable[[], object], fn_b: Callable[[], object], repeats: int, *,
-                        warmup: int = 1) -> tuple[float, float, dict]:
+def paired_median_times(
+    fn_a: Callable[[], object], fn_b: Callable[[], object], repeats: int, *, warmup: int = 1
+) -> tuple[float, float, dict]:
     """:func:`interleaved_median_times` of two functions: (median_a, median_b,
     {'a_s': times, 'b_s': times})."""
     (ma, mb), (ta, tb) = interleaved_median_times([fn_a, fn_b], repeats, warmup=warmup)
@@ -236,12 +239,18 @@ def run_one(bench: Benchmark, quick: bool) -> list[Row]:
     try:
         rows = bench.func(quick)
     except NotAvailable as exc:
-        return [Row(area=bench.area, what=bench.title, status=NOT_AVAILABLE, note=str(exc),
-                    quick=quick)]
+        return [Row(area=bench.area, what=bench.title, status=NOT_AVAILABLE, note=str(exc), quick=quick)]
     except Exception as exc:  # noqa: BLE001 - a failing benchmark is reported, not fatal
-        return [Row(area=bench.area, what=bench.title, status=ERROR,
-                    note=f"{type(exc).__name__}: {exc}", quick=quick,
-                    details={"traceback": traceback.format_exc()})]
+        return [
+            Row(
+                area=bench.area,
+                what=bench.title,
+                status=ERROR,
+                note=f"{type(exc).__name__}: {exc}",
+                quick=quick,
+                details={"traceback": traceback.format_exc()},
+            )
+        ]
     for r in rows:
         r.quick = quick
     return rows

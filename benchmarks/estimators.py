@@ -20,9 +20,20 @@ import functools
 
 import numpy as np
 
-from benchmarks.core import (NOT_AVAILABLE, PEER_MISSING, NotAvailable, Row, Target, benchmark,
-                             make_row, median_time, paired_median_times, peer_module,
-                             require_module, speedup)
+from benchmarks.core import (
+    NOT_AVAILABLE,
+    PEER_MISSING,
+    NotAvailable,
+    Row,
+    Target,
+    benchmark,
+    make_row,
+    median_time,
+    paired_median_times,
+    peer_module,
+    require_module,
+    speedup,
+)
 from benchmarks.synthetic import RATE_HZ, imu_arrays
 
 AREA = "estimators"
@@ -38,8 +49,12 @@ def _data():
 def _sizes(quick: bool) -> dict:
     # a call takes milliseconds: many repeats are cheap and make the medians robust to bursts of
     # other load on the shared machine
-    return {"repeats": 7 if quick else 41, "fast_peer_repeats": 7 if quick else 41,
-            "slice": 1_000 if quick else 5_000, "peer_repeats": 1 if quick else 3}
+    return {
+        "repeats": 7 if quick else 41,
+        "fast_peer_repeats": 7 if quick else 41,
+        "slice": 1_000 if quick else 5_000,
+        "peer_repeats": 1 if quick else 3,
+    }
 
 
 def _estimator(name: str):
@@ -59,8 +74,7 @@ def _rate(spec, d, repeats: int, **params) -> tuple[float, list[float]]:
 
 def _bare_tilt(d):
     a = d.acc_m_s2
-    return (np.arctan2(a[:, 1], np.sqrt(a[:, 0] ** 2 + a[:, 2] ** 2)),
-            np.arctan2(-a[:, 0], a[:, 2]))
+    return (np.arctan2(a[:, 1], np.sqrt(a[:, 0] ** 2 + a[:, 2] ** 2)), np.arctan2(-a[:, 0], a[:, 2]))
 
 
 def _bare_lowpass(d, sos):
@@ -102,8 +116,13 @@ def bench_linear(quick: bool):
         ("tilt", "accelerometer tilt", {}, "bare numpy atan2 formula", lambda: _bare_tilt(d)),
         ("lowpass", "low-pass tilt", {}, "bare scipy sosfilt + atan2", lambda: _bare_lowpass(d, sos)),
         ("gyro", "gyro integration", {}, "bare numpy cumsum(w dt)", lambda: _bare_integration(d)),
-        ("complementary", "complementary", {"alpha": 0.98}, "scipy lfilter complementary",
-         lambda: _lfilter_complementary(d, 0.98)),
+        (
+            "complementary",
+            "complementary",
+            {"alpha": 0.98},
+            "scipy lfilter complementary",
+            lambda: _lfilter_complementary(d, 0.98),
+        ),
         ("kalman", "1-D Kalman", {}, "", None),
     ]
     rows = []
@@ -119,14 +138,27 @@ def bench_linear(quick: bool):
             peer_rate = None
         else:
             t_p, t_c, times = paired_median_times(
-                lambda: spec.run(d.t_s, d.acc_m_s2, d.gyro_rad_s, **params), peer_fn, s["repeats"])
+                lambda spec=spec, params=params: spec.run(d.t_s, d.acc_m_s2, d.gyro_rad_s, **params),
+                peer_fn,
+                s["repeats"],
+            )
             rate, peer_rate = len(d) / t_p, len(d) / t_c
-        rows.append(make_row(
-            AREA, what, value=rate, unit="samples/s", peer=peer, peer_value=peer_rate,
-            ratio=speedup(rate, peer_rate), ratio_meaning="speed-up" if peer else "",
-            target=LINEAR_TARGET, details={"times_s": times, "samples": len(d)},
-            limited_by=_linear_limit(rate, peer_rate),
-            note=f"{len(d):,} samples at 100 Hz, median of {s['repeats']}"))
+        rows.append(
+            make_row(
+                AREA,
+                what,
+                value=rate,
+                unit="samples/s",
+                peer=peer,
+                peer_value=peer_rate,
+                ratio=speedup(rate, peer_rate),
+                ratio_meaning="speed-up" if peer else "",
+                target=LINEAR_TARGET,
+                details={"times_s": times, "samples": len(d)},
+                limited_by=_linear_limit(rate, peer_rate),
+                note=f"{len(d):,} samples at 100 Hz, median of {s['repeats']}",
+            )
+        )
     return rows
 
 
@@ -134,8 +166,9 @@ def _linear_limit(rate: float, ceiling: float | None) -> str:
     ns = 1e9 / rate
     if ceiling is None:
         return f"{ns:.0f} ns/sample (10 M samples/s needs <= 100 ns)"
-    return (f"{ns:.0f} ns/sample, {ns - 1e9 / ceiling:.0f} ns more than the bare formula "
-            "(input checks, copies)")
+    return (
+        f"{ns:.0f} ns/sample, {ns - 1e9 / ceiling:.0f} ns more than the bare formula (input checks, copies)"
+    )
 
 
 def _unavailable(what: str, exc: Exception) -> Row:
@@ -181,27 +214,46 @@ def bench_kalman_filterpy(quick: bool):
     gyro_var, acc_var = 1e-4, 1e-2
     rate, times = _rate(spec, d, s["repeats"], gyro_var=gyro_var, acc_var=acc_var)
     if peer_module("filterpy") is None:
-        return [make_row(AREA, "kalman vs filterpy KalmanFilter loop", value=rate, unit="samples/s",
-                         peer="filterpy predict/update", status=PEER_MISSING,
-                         note="pip install '.[bench]' for filterpy")]
+        return [
+            make_row(
+                AREA,
+                "kalman vs filterpy KalmanFilter loop",
+                value=rate,
+                unit="samples/s",
+                peer="filterpy predict/update",
+                status=PEER_MISSING,
+                note="pip install '.[bench]' for filterpy",
+            )
+        ]
     part = d.head(s["slice"])
-    t_peer, peer_times = median_time(lambda: filterpy_kalman1d(part, gyro_var, acc_var),
-                                     s["peer_repeats"], warmup=0)
+    t_peer, peer_times = median_time(
+        lambda: filterpy_kalman1d(part, gyro_var, acc_var), s["peer_repeats"], warmup=0
+    )
     peer_rate = len(part) / t_peer
     ours = spec.run(part.t_s, part.acc_m_s2, part.gyro_rad_s, gyro_var=gyro_var, acc_var=acc_var)
     fp_pitch, fp_roll = filterpy_kalman1d(part, gyro_var, acc_var)
     diff = float(max(np.max(np.abs(ours.pitch_rad - fp_pitch)), np.max(np.abs(ours.roll_rad - fp_roll))))
     identical = diff <= 1e-9
-    return [make_row(
-        AREA, "kalman vs filterpy KalmanFilter loop", value=rate, unit="samples/s",
-        peer="filterpy predict/update", peer_value=peer_rate, ratio=speedup(rate, peer_rate),
-        ratio_meaning="speed-up", target=Target("ratio", ">=", 300, ">= 300x, same output"),
-        extra_ok=identical,
-        limited_by=("output differs from filterpy" if not identical
-                    else f"{1e9 / rate:.0f} ns/sample"),
-        note=(f"filterpy timed on the first {len(part):,} samples, scaled per sample; both axes; "
-              f"max |ours - filterpy| = {diff:.1e} rad on those samples (<= 1e-9 required)"),
-        details={"times_s": times, "peer_times_s": peer_times, "max_abs_diff_rad": diff})]
+    return [
+        make_row(
+            AREA,
+            "kalman vs filterpy KalmanFilter loop",
+            value=rate,
+            unit="samples/s",
+            peer="filterpy predict/update",
+            peer_value=peer_rate,
+            ratio=speedup(rate, peer_rate),
+            ratio_meaning="speed-up",
+            target=Target("ratio", ">=", 300, ">= 300x, same output"),
+            extra_ok=identical,
+            limited_by=("output differs from filterpy" if not identical else f"{1e9 / rate:.0f} ns/sample"),
+            note=(
+                f"filterpy timed on the first {len(part):,} samples, scaled per sample; both axes; "
+                f"max |ours - filterpy| = {diff:.1e} rad on those samples (<= 1e-9 required)"
+            ),
+            details={"times_s": times, "peer_times_s": peer_times, "max_abs_diff_rad": diff},
+        )
+    ]
 
 
 # ------------------------------------------------------------------- quaternion filters vs peers
@@ -211,24 +263,39 @@ def _ahrs_rate(cls_name: str, d, n: int, repeats: int, **kw) -> tuple[float, lis
     ahrs = peer_module("ahrs")
     cls = getattr(ahrs.filters, cls_name)
     part = d.head(n)
-    med, times = median_time(lambda: cls(gyr=part.gyro_rad_s, acc=part.acc_m_s2, frequency=RATE_HZ, **kw),
-                             repeats, warmup=0)
+    med, times = median_time(
+        lambda: cls(gyr=part.gyro_rad_s, acc=part.acc_m_s2, frequency=RATE_HZ, **kw), repeats, warmup=0
+    )
     return n / med, times
 
 
 def _vs_ahrs_row(name: str, rate: float, times, peer_cls: str, d, s, target: float, **kw):
     what = f"{name} vs ahrs {peer_cls}"
     if peer_module("ahrs") is None:
-        return make_row(AREA, what, value=rate, unit="samples/s", peer=f"ahrs {peer_cls}",
-                        status=PEER_MISSING, note="pip install '.[bench]' for ahrs")
+        return make_row(
+            AREA,
+            what,
+            value=rate,
+            unit="samples/s",
+            peer=f"ahrs {peer_cls}",
+            status=PEER_MISSING,
+            note="pip install '.[bench]' for ahrs",
+        )
     peer_rate, peer_times = _ahrs_rate(peer_cls, d, s["slice"], s["peer_repeats"], **kw)
     return make_row(
-        AREA, what, value=rate, unit="samples/s", peer=f"ahrs {peer_cls}", peer_value=peer_rate,
-        ratio=speedup(rate, peer_rate), ratio_meaning="speed-up",
+        AREA,
+        what,
+        value=rate,
+        unit="samples/s",
+        peer=f"ahrs {peer_cls}",
+        peer_value=peer_rate,
+        ratio=speedup(rate, peer_rate),
+        ratio_meaning="speed-up",
         target=Target("ratio", ">=", target, f">= {target:g}x"),
         limited_by=f"{1e9 / rate:.0f} ns/sample in the compiled loop",
         note=f"ahrs timed on the first {s['slice']:,} samples, scaled per sample",
-        details={"times_s": times, "peer_times_s": peer_times})
+        details={"times_s": times, "peer_times_s": peer_times},
+    )
 
 
 def _vs_vqf_row(name: str, spec, d, s, **params):
@@ -236,8 +303,15 @@ def _vs_vqf_row(name: str, spec, d, s, **params):
     vqf = peer_module("vqf")
     if vqf is None:
         rate, _ = _rate(spec, d, s["repeats"], **params)
-        return make_row(AREA, what, value=rate, unit="samples/s", peer="vqf BasicVQF (C++)",
-                        status=PEER_MISSING, note="pip install '.[bench]' for vqf")
+        return make_row(
+            AREA,
+            what,
+            value=rate,
+            unit="samples/s",
+            peer="vqf BasicVQF (C++)",
+            status=PEER_MISSING,
+            note="pip install '.[bench]' for vqf",
+        )
     gyr = np.ascontiguousarray(d.gyro_rad_s)
     acc = np.ascontiguousarray(d.acc_m_s2)
 
@@ -245,15 +319,23 @@ def _vs_vqf_row(name: str, spec, d, s, **params):
         return vqf.BasicVQF(1.0 / RATE_HZ).updateBatch(gyr, acc)
 
     t_p, t_v, times = paired_median_times(
-        lambda: spec.run(d.t_s, d.acc_m_s2, d.gyro_rad_s, **params), peer, s["fast_peer_repeats"])
+        lambda: spec.run(d.t_s, d.acc_m_s2, d.gyro_rad_s, **params), peer, s["fast_peer_repeats"]
+    )
     rate, peer_rate = len(d) / t_p, len(d) / t_v
     return make_row(
-        AREA, what, value=rate, unit="samples/s", peer="vqf BasicVQF (C++)", peer_value=peer_rate,
-        ratio=speedup(rate, peer_rate), ratio_meaning="speed-up",
+        AREA,
+        what,
+        value=rate,
+        unit="samples/s",
+        peer="vqf BasicVQF (C++)",
+        peer_value=peer_rate,
+        ratio=speedup(rate, peer_rate),
+        ratio_meaning="speed-up",
         target=Target("ratio", ">=", 1.0, ">= 1x"),
         limited_by=f"{1e9 / rate:.0f} ns/sample against {1e9 / peer_rate:.0f} ns in vqf's C++",
         note=f"both on all {len(d):,} samples, timed alternately, median of {s['fast_peer_repeats']}",
-        details={"times_s": times})
+        details={"times_s": times},
+    )
 
 
 @benchmark(AREA, "Madgwick and Mahony vs ahrs and vqf")
@@ -262,8 +344,9 @@ def bench_madgwick_mahony(quick: bool):
     s = _sizes(quick)
     rows = []
     for name, ahrs_cls, params, ahrs_kw in (
-            ("madgwick", "Madgwick", {"beta": 0.033}, {"gain": 0.033}),
-            ("mahony", "Mahony", {"k_p": 1.0, "k_i": 0.3}, {"k_P": 1.0, "k_I": 0.3})):
+        ("madgwick", "Madgwick", {"beta": 0.033}, {"gain": 0.033}),
+        ("mahony", "Mahony", {"k_p": 1.0, "k_i": 0.3}, {"k_P": 1.0, "k_I": 0.3}),
+    ):
         try:
             spec = _estimator(name)
         except NotAvailable as exc:
@@ -300,10 +383,21 @@ def bench_others(quick: bool):
         peer, peer_rate = "", None
         if name == "vqf6d" and vqf is not None:
             gyr, acc = np.ascontiguousarray(d.gyro_rad_s), np.ascontiguousarray(d.acc_m_s2)
-            t_v, _ = median_time(lambda: vqf.VQF(1.0 / RATE_HZ).updateBatch(gyr, acc), s["repeats"])
+            t_v, _ = median_time(
+                lambda gyr=gyr, acc=acc: vqf.VQF(1.0 / RATE_HZ).updateBatch(gyr, acc), s["repeats"]
+            )
             peer, peer_rate = "vqf VQF.updateBatch (C++)", len(d) / t_v
-        rows.append(make_row(AREA, f"{name} samples/s", value=rate, unit="samples/s", peer=peer,
-                             peer_value=peer_rate, ratio=speedup(rate, peer_rate),
-                             ratio_meaning="speed-up" if peer else "",
-                             details={"times_s": times}))
+        rows.append(
+            make_row(
+                AREA,
+                f"{name} samples/s",
+                value=rate,
+                unit="samples/s",
+                peer=peer,
+                peer_value=peer_rate,
+                ratio=speedup(rate, peer_rate),
+                ratio_meaning="speed-up" if peer else "",
+                details={"times_s": times},
+            )
+        )
     return rows

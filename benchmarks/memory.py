@@ -42,24 +42,46 @@ def bench_generate(quick: bool):
     profile = "razor" if "razor" in prof.available_profiles() else "ideal"
     duration = 120.0 if quick else 3600.0
     with tempfile.TemporaryDirectory(prefix="imu-bench-mem-") as d:
-        res = run_child(cli_command("generate", STAND_SCENARIO, "--profile", profile,
-                                    "--duration", f"{duration:g}", "--out", d, "--force"))
+        res = run_child(
+            cli_command(
+                "generate",
+                STAND_SCENARIO,
+                "--profile",
+                profile,
+                "--duration",
+                f"{duration:g}",
+                "--out",
+                d,
+                "--force",
+            )
+        )
         if res.returncode != 0:
             raise RuntimeError(f"generate exited {res.returncode}: {res.stderr}")
         files = {p.name: p.stat().st_size for p in Path(d).iterdir()}
     base = _import_footprint_mb(("imusim.cli", "imusim.pipeline.generate", "imusim.cli.generate"))
     steps = int(duration * 1000) + 1
     what = f"generate {duration / 60:g} min stand at 100 Hz, peak RSS"
-    return [make_row(
-        AREA, what, value=res.max_rss_mb, unit="MB", peer="imports only", peer_value=base,
-        ratio=res.max_rss_mb / base, ratio_meaning="x import footprint",
-        target=Target("value", "<=", 300.0, "<= 300 MB"),
-        limited_by=f"{res.max_rss_mb - base:.0f} MB above the {base:.0f} MB the imports take",
-        note=(("quick: 2 min instead of 1 h; " if quick else "")
-              + f"scenario {STAND_SCENARIO}, profile {profile}, {res.wall_s:.1f} s wall "
-              f"({steps / res.wall_s / 1e3:.0f} k physics steps/s end to end), "
-              f"{sum(files.values()) / MB:.0f} MB written"),
-        details={"wall_s": res.wall_s, "files_bytes": files, "duration_s": duration})]
+    return [
+        make_row(
+            AREA,
+            what,
+            value=res.max_rss_mb,
+            unit="MB",
+            peer="imports only",
+            peer_value=base,
+            ratio=res.max_rss_mb / base,
+            ratio_meaning="x import footprint",
+            target=Target("value", "<=", 300.0, "<= 300 MB"),
+            limited_by=f"{res.max_rss_mb - base:.0f} MB above the {base:.0f} MB the imports take",
+            note=(
+                ("quick: 2 min instead of 1 h; " if quick else "")
+                + f"scenario {STAND_SCENARIO}, profile {profile}, {res.wall_s:.1f} s wall "
+                f"({steps / res.wall_s / 1e3:.0f} k physics steps/s end to end), "
+                f"{sum(files.values()) / MB:.0f} MB written"
+            ),
+            details={"wall_s": res.wall_s, "files_bytes": files, "duration_s": duration},
+        )
+    ]
 
 
 @benchmark(AREA, "info on a 1 GB Razor file, peak RSS")
@@ -74,15 +96,26 @@ def bench_info(quick: bool):
             raise RuntimeError(f"info exited {res.returncode}: {res.stderr}")
     base = _import_footprint_mb(("imusim.cli", "imusim.cli.info", "imusim.formats.razor"))
     label = f"{size / MB:.0f} MB" if quick else "1 GB"
-    return [make_row(
-        AREA, f"info on a {label} Razor file, peak RSS", value=res.max_rss_mb, unit="MB",
-        peer="imports only", peer_value=base, ratio=res.max_rss_mb / base,
-        ratio_meaning="x import footprint", target=Target("value", "<=", 1500.0, "<= 1500 MB"),
-        limited_by=f"{res.max_rss_mb - base:.0f} MB above the {base:.0f} MB the imports take",
-        note=(("quick: 20 MB instead of 1 GiB; " if quick else "")
-              + f"{size / MB:,.0f} MB, {lines:,} lines, {res.wall_s:.1f} s wall "
-              f"({lines / res.wall_s / 1e6:.2f} M lines/s end to end, file in page cache)"),
-        details={"wall_s": res.wall_s, "bytes": size, "lines": lines})]
+    return [
+        make_row(
+            AREA,
+            f"info on a {label} Razor file, peak RSS",
+            value=res.max_rss_mb,
+            unit="MB",
+            peer="imports only",
+            peer_value=base,
+            ratio=res.max_rss_mb / base,
+            ratio_meaning="x import footprint",
+            target=Target("value", "<=", 1500.0, "<= 1500 MB"),
+            limited_by=f"{res.max_rss_mb - base:.0f} MB above the {base:.0f} MB the imports take",
+            note=(
+                ("quick: 20 MB instead of 1 GiB; " if quick else "")
+                + f"{size / MB:,.0f} MB, {lines:,} lines, {res.wall_s:.1f} s wall "
+                f"({lines / res.wall_s / 1e6:.2f} M lines/s end to end, file in page cache)"
+            ),
+            details={"wall_s": res.wall_s, "bytes": size, "lines": lines},
+        )
+    ]
 
 
 # estimators of the estimate rows: the lightest block form, and the one with the most per-sample
@@ -105,22 +138,40 @@ def bench_estimate(quick: bool):
                 raise RuntimeError(f"estimate -e {name} exited {res.returncode}: {res.stderr}")
             runs.append((name, res, out.stat().st_size))
             out.unlink()
-    base = _import_footprint_mb(("imusim.cli", "imusim.cli.estimate", "imusim.formats.readers",
-                                 "imusim.estimators", "scipy.spatial.transform"))
+    base = _import_footprint_mb(
+        (
+            "imusim.cli",
+            "imusim.cli.estimate",
+            "imusim.formats.readers",
+            "imusim.estimators",
+            "scipy.spatial.transform",
+        )
+    )
     rows = []
     for name, res, out_bytes in runs:
         per_sample = (res.max_rss_mb - base) * MB / lines
-        rows.append(make_row(
-            AREA, f"estimate ({name}) on a {lines / 1e6:g} M-line Razor file, peak RSS",
-            value=res.max_rss_mb, unit="MB", peer="imports only", peer_value=base,
-            ratio=res.max_rss_mb / base, ratio_meaning="x import footprint",
-            target=Target("value", "<=", 1000.0, "<= 1 GB (issue 17)"),
-            limited_by=(f"{per_sample:.0f} bytes a sample above the imports: the input t, acc, "
-                        f"gyro (56 B) is held whole; {name} runs in blocks (its whole state "
-                        "carried across), so its time steps and estimate are one block's"),
-            note=(("quick: 200 k lines instead of 10 M; " if quick else "")
-                  + f"{size / MB:,.0f} MB in, {out_bytes / MB:,.0f} MB CSV out, "
-                  f"{res.wall_s:.1f} s wall"),
-            details={"wall_s": res.wall_s, "bytes": size, "lines": lines,
-                     "bytes_per_sample": per_sample}))
+        rows.append(
+            make_row(
+                AREA,
+                f"estimate ({name}) on a {lines / 1e6:g} M-line Razor file, peak RSS",
+                value=res.max_rss_mb,
+                unit="MB",
+                peer="imports only",
+                peer_value=base,
+                ratio=res.max_rss_mb / base,
+                ratio_meaning="x import footprint",
+                target=Target("value", "<=", 1000.0, "<= 1 GB (issue 17)"),
+                limited_by=(
+                    f"{per_sample:.0f} bytes a sample above the imports: the input t, acc, "
+                    f"gyro (56 B) is held whole; {name} runs in blocks (its whole state "
+                    "carried across), so its time steps and estimate are one block's"
+                ),
+                note=(
+                    ("quick: 200 k lines instead of 10 M; " if quick else "")
+                    + f"{size / MB:,.0f} MB in, {out_bytes / MB:,.0f} MB CSV out, "
+                    f"{res.wall_s:.1f} s wall"
+                ),
+                details={"wall_s": res.wall_s, "bytes": size, "lines": lines, "bytes_per_sample": per_sample},
+            )
+        )
     return rows

@@ -17,8 +17,15 @@ import operator
 import tempfile
 from pathlib import Path
 
-from benchmarks.core import (Target, benchmark, interleaved_median_times, make_row, median_time,
-                             require_module, speedup)
+from benchmarks.core import (
+    Target,
+    benchmark,
+    interleaved_median_times,
+    make_row,
+    median_time,
+    require_module,
+    speedup,
+)
 from benchmarks.synthetic import write_razor_file
 
 AREA = "reader"
@@ -46,7 +53,7 @@ def course_parse(path, max_lines: int, *, verify_checksum: bool) -> list[tuple]:
             ax, ay, az = int(csv[2]), int(csv[3]), int(csv[4])
             gx, gy, gz = int(csv[5]), int(csv[6]), int(csv[7])
             if verify_checksum:
-                body = line[line.index("$") + 1:line.index("*")]
+                body = line[line.index("$") + 1 : line.index("*")]
                 if functools.reduce(xor, body.encode("ascii"), 0) != int(csv[8], 16):
                     raise ValueError(f"checksum mismatch on line {i + 1}")
             out.append((ts, ax, ay, az, gx, gy, gz))
@@ -70,9 +77,14 @@ def bench_reader(quick: bool):
         razor.read_razor(path)  # compile / load the cached scanner, warm the page cache
         # timed in turn (reader, parser, parser + checksum, ...): load changes hit all alike
         (t_read, t_plain, t_cs), (times_read, times_plain, times_cs) = interleaved_median_times(
-            [lambda: razor.read_razor(path),
-             lambda: course_parse(path, n_python, verify_checksum=False),
-             lambda: course_parse(path, n_python, verify_checksum=True)], repeats, warmup=0)
+            [
+                lambda: razor.read_razor(path),
+                lambda: course_parse(path, n_python, verify_checksum=False),
+                lambda: course_parse(path, n_python, verify_checksum=True),
+            ],
+            repeats,
+            warmup=0,
+        )
         t_bytes, _ = median_time(lambda: _read_bytes(path), repeats)
         breakdown = _stage_breakdown(razor, path, 3)
     reader = n_lines / t_read
@@ -80,25 +92,52 @@ def bench_reader(quick: bool):
     with_cs = n_python / t_cs
     ceiling = n_lines / t_bytes
     ns = 1e9 / reader
-    limit = (f"{ns:.0f} ns/line in read_razor" + (f" ({breakdown})" if breakdown else ""))
-    common = dict(unit="lines/s", details={"lines": n_lines, "bytes": size, "read_s": times_read,
-                                           "breakdown": breakdown})
+    limit = f"{ns:.0f} ns/line in read_razor" + (f" ({breakdown})" if breakdown else "")
+    common = dict(
+        unit="lines/s",
+        details={"lines": n_lines, "bytes": size, "read_s": times_read, "breakdown": breakdown},
+    )
     note_py = f"Python parser timed on the first {n_python:,} of {n_lines:,} lines, per line"
     return [
-        make_row(AREA, "read_razor, checksums verified", value=reader, peer="file bytes read (ceiling)",
-                 peer_value=ceiling, ratio=speedup(reader, ceiling), ratio_meaning="fraction of ceiling",
-                 target=Target("value", ">=", 1e6, ">= 1 M lines/s"), limited_by=limit,
-                 note=f"{n_lines:,} lines, {size / 1e6:.0f} MB file", **common),
-        make_row(AREA, "read_razor vs course parser (no checksum)", value=reader,
-                 peer="course per-line parser", peer_value=plain, ratio=speedup(reader, plain),
-                 ratio_meaning="speed-up", target=Target("ratio", ">=", 10, ">= 10x"),
-                 limited_by=limit, note=note_py,
-                 **{**common, "details": {**common["details"], "python_s": times_plain}}),
-        make_row(AREA, "read_razor vs course parser + checksum", value=reader,
-                 peer="course parser + checksum", peer_value=with_cs, ratio=speedup(reader, with_cs),
-                 ratio_meaning="speed-up", target=Target("ratio", ">=", 10, ">= 10x"),
-                 limited_by=limit, note=note_py + "; both verify checksums",
-                 **{**common, "details": {**common["details"], "python_s": times_cs}}),
+        make_row(
+            AREA,
+            "read_razor, checksums verified",
+            value=reader,
+            peer="file bytes read (ceiling)",
+            peer_value=ceiling,
+            ratio=speedup(reader, ceiling),
+            ratio_meaning="fraction of ceiling",
+            target=Target("value", ">=", 1e6, ">= 1 M lines/s"),
+            limited_by=limit,
+            note=f"{n_lines:,} lines, {size / 1e6:.0f} MB file",
+            **common,
+        ),
+        make_row(
+            AREA,
+            "read_razor vs course parser (no checksum)",
+            value=reader,
+            peer="course per-line parser",
+            peer_value=plain,
+            ratio=speedup(reader, plain),
+            ratio_meaning="speed-up",
+            target=Target("ratio", ">=", 10, ">= 10x"),
+            limited_by=limit,
+            note=note_py,
+            **{**common, "details": {**common["details"], "python_s": times_plain}},
+        ),
+        make_row(
+            AREA,
+            "read_razor vs course parser + checksum",
+            value=reader,
+            peer="course parser + checksum",
+            peer_value=with_cs,
+            ratio=speedup(reader, with_cs),
+            ratio_meaning="speed-up",
+            target=Target("ratio", ">=", 10, ">= 10x"),
+            limited_by=limit,
+            note=note_py + "; both verify checksums",
+            **{**common, "details": {**common["details"], "python_s": times_cs}},
+        ),
     ]
 
 
@@ -119,9 +158,23 @@ def _stage_breakdown(razor, path, repeats: int) -> str:
         result = {}
 
         def kernel():
-            result["r"] = scan(buf, 0, len(buf), True, -np.inf, 0, 0, out.t, out.counts, out.acc,
-                               out.gyro, razor.ACC_M_S2_PER_COUNT, razor.GYRO_RAD_S_PER_COUNT,
-                               np.zeros(16, dtype=np.int64), np.zeros(8, dtype=np.int64))
+            result["r"] = scan(
+                buf,
+                0,
+                len(buf),
+                True,
+                -np.inf,
+                0,
+                0,
+                out.t,
+                out.counts,
+                out.acc,
+                out.gyro,
+                razor.ACC_M_S2_PER_COUNT,
+                razor.GYRO_RAD_S_PER_COUNT,
+                np.zeros(16, dtype=np.int64),
+                np.zeros(8, dtype=np.int64),
+            )
 
         t_scan, _ = median_time(kernel, repeats)
         t_total, _ = median_time(lambda: razor.read_razor(path), repeats)
@@ -129,6 +182,8 @@ def _stage_breakdown(razor, path, repeats: int) -> str:
     except Exception:  # noqa: BLE001 - private API changed: no breakdown
         return ""
     n_bytes = len(buf)
-    return (f"one-pass scanner _scan_lines {t_scan / n * 1e9:.0f} ns/line = "
-            f"{t_scan / n_bytes * 1e9:.2f} ns/byte, {t_scan / t_total:.0%} of the time; the rest "
-            "is reading the file into the block buffer and first touches of the output arrays")
+    return (
+        f"one-pass scanner _scan_lines {t_scan / n * 1e9:.0f} ns/line = "
+        f"{t_scan / n_bytes * 1e9:.2f} ns/byte, {t_scan / t_total:.0%} of the time; the rest "
+        "is reading the file into the block buffer and first touches of the output arrays"
+    )

@@ -29,8 +29,14 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.child import cli_command, run_child
-from benchmarks.core import (Target, benchmark, interleaved_median_times, load_average_1min,
-                             make_row, require_module)
+from benchmarks.core import (
+    Target,
+    benchmark,
+    interleaved_median_times,
+    load_average_1min,
+    make_row,
+    require_module,
+)
 
 AREA = "simulation"
 STAND_SCENARIO = "pitch55"
@@ -88,37 +94,51 @@ def _pipeline_vs_rollout(kind: str, name: str, duration_s: float, repeats: int, 
     data = mujoco.MjData(model)
     with tempfile.TemporaryDirectory(prefix="imu-bench-sim-") as d:
         (t_pipe, t_raw, t_phys), times = interleaved_median_times(
-            [lambda: pipeline.generate(scenario, profile, seed=1, out_dir=d, force=True),
-             lambda: rollout.rollout(model, data, state0, control),
-             lambda: _physics_only(scenario)], repeats)
+            [
+                lambda: pipeline.generate(scenario, profile, seed=1, out_dir=d, force=True),
+                lambda: rollout.rollout(model, data, state0, control),
+                lambda: _physics_only(scenario),
+            ],
+            repeats,
+        )
         samples = sum(1 for _ in open(Path(d) / f"{scenario.name}.txt", "rb"))
     pipe_rate, raw_rate = nstep / t_pipe, nstep / t_raw
     ratio = pipe_rate / raw_rate
-    what = ("stand pipeline vs raw rollout" if kind == "stand"
-            else "flight pipeline + controller vs raw rollout")
-    limit = (f"physics{' + controller' if kind == 'flight' else ''} alone (Simulation.chunks) "
-             f"{t_phys:.2f} s = {t_raw / t_phys:.0%} of raw speed; the pipeline takes "
-             f"{max(t_pipe - t_phys, 0.0):.2f} s more for error model, sampling and writing")
+    what = (
+        "stand pipeline vs raw rollout" if kind == "stand" else "flight pipeline + controller vs raw rollout"
+    )
+    limit = (
+        f"physics{' + controller' if kind == 'flight' else ''} alone (Simulation.chunks) "
+        f"{t_phys:.2f} s = {t_raw / t_phys:.0%} of raw speed; the pipeline takes "
+        f"{max(t_pipe - t_phys, 0.0):.2f} s more for error model, sampling and writing"
+    )
     return make_row(
-        AREA, what, value=pipe_rate, unit="steps/s", peer="mujoco.rollout, same model/steps",
-        peer_value=raw_rate, ratio=ratio, ratio_meaning="fraction of ceiling",
-        target=Target("ratio", ">=", target, f">= {target:.0%} of raw"), limited_by=limit,
-        note=(f"scenario {name}, {duration_s:g} s simulated = {nstep:,} steps, profile {profile}, "
-              f"{samples:,} Razor lines written; median of {repeats}, alternating"),
-        details={"pipeline_s": times[0], "rollout_s": times[1], "physics_only_s": times[2],
-                 "steps": nstep})
+        AREA,
+        what,
+        value=pipe_rate,
+        unit="steps/s",
+        peer="mujoco.rollout, same model/steps",
+        peer_value=raw_rate,
+        ratio=ratio,
+        ratio_meaning="fraction of ceiling",
+        target=Target("ratio", ">=", target, f">= {target:.0%} of raw"),
+        limited_by=limit,
+        note=(
+            f"scenario {name}, {duration_s:g} s simulated = {nstep:,} steps, profile {profile}, "
+            f"{samples:,} Razor lines written; median of {repeats}, alternating"
+        ),
+        details={"pipeline_s": times[0], "rollout_s": times[1], "physics_only_s": times[2], "steps": nstep},
+    )
 
 
 @benchmark(AREA, "stand pipeline vs raw rollout")
 def bench_stand(quick: bool):
-    return [_pipeline_vs_rollout("stand", STAND_SCENARIO, 20.0 if quick else 60.0,
-                                 3 if quick else 5, 0.70)]
+    return [_pipeline_vs_rollout("stand", STAND_SCENARIO, 20.0 if quick else 60.0, 3 if quick else 5, 0.70)]
 
 
 @benchmark(AREA, "flight pipeline + controller vs raw rollout")
 def bench_flight(quick: bool):
-    return [_pipeline_vs_rollout("flight", FLIGHT_SCENARIO, 20.0 if quick else 60.0,
-                                 3 if quick else 5, 0.50)]
+    return [_pipeline_vs_rollout("flight", FLIGHT_SCENARIO, 20.0 if quick else 60.0, 3 if quick else 5, 0.50)]
 
 
 @benchmark(AREA, "flight pipeline with rotor vibration vs raw rollout")
@@ -136,8 +156,7 @@ def bench_flight_vibration(quick: bool):
     scenario = scenario_mod.load_scenario(VIBRATION_SCENARIO).with_duration(duration)
     plain_model = dataclasses.replace(scenario.model, vibration=model_mod.VibrationSettings())
     no_vib = dataclasses.replace(scenario, model=plain_model)
-    no_vib_1ms = dataclasses.replace(scenario, model=dataclasses.replace(plain_model,
-                                                                         timestep_s=1e-3))
+    no_vib_1ms = dataclasses.replace(scenario, model=dataclasses.replace(plain_model, timestep_s=1e-3))
     profile = _profile_name()
     model, state0, control, nstep = _raw_rollout_inputs(scenario)
     data = mujoco.MjData(model)
@@ -147,29 +166,64 @@ def bench_flight_vibration(quick: bool):
 
     with tempfile.TemporaryDirectory(prefix="imu-bench-vib-") as d:
         (t_pipe, t_raw, t_plain, t_1ms), times = interleaved_median_times(
-            [gen(scenario, d), lambda: rollout.rollout(model, data, state0, control),
-             gen(no_vib, d), gen(no_vib_1ms, d)], repeats)
+            [
+                gen(scenario, d),
+                lambda: rollout.rollout(model, data, state0, control),
+                gen(no_vib, d),
+                gen(no_vib_1ms, d),
+            ],
+            repeats,
+        )
     ratio = t_raw / t_pipe
     target = 0.50
-    return [make_row(
-        AREA, "flight pipeline with rotor vibration vs raw rollout", value=nstep / t_pipe,
-        unit="steps/s", peer="mujoco.rollout, same model, same 16 kHz steps",
-        peer_value=nstep / t_raw, ratio=ratio, ratio_meaning="fraction of ceiling",
-        target=Target("ratio", ">=", target, f">= {target:.0%} of raw"),
-        limited_by=(f"the vibration pipeline takes {t_pipe:.2f} s, the same scenario without "
-                    f"vibration at 16 kHz {t_plain:.2f} s"),
-        note=(f"scenario {VIBRATION_SCENARIO}, {duration:g} s = {nstep:,} steps at 16 kHz, profile "
-              f"{profile}; without vibration at the same timestep {t_plain:.2f} s (vibration "
-              f"costs {t_pipe / t_plain - 1:+.0%}), at 1 ms {t_1ms:.2f} s ({t_pipe / t_1ms:.1f}x: "
-              f"the price of the timestep); median of {repeats}, alternating"),
-        details={"pipeline_s": times[0], "rollout_s": times[1], "no_vibration_same_dt_s": times[2],
-                 "no_vibration_1ms_s": times[3], "steps": nstep})]
+    return [
+        make_row(
+            AREA,
+            "flight pipeline with rotor vibration vs raw rollout",
+            value=nstep / t_pipe,
+            unit="steps/s",
+            peer="mujoco.rollout, same model, same 16 kHz steps",
+            peer_value=nstep / t_raw,
+            ratio=ratio,
+            ratio_meaning="fraction of ceiling",
+            target=Target("ratio", ">=", target, f">= {target:.0%} of raw"),
+            limited_by=(
+                f"the vibration pipeline takes {t_pipe:.2f} s, the same scenario without "
+                f"vibration at 16 kHz {t_plain:.2f} s"
+            ),
+            note=(
+                f"scenario {VIBRATION_SCENARIO}, {duration:g} s = {nstep:,} steps at 16 kHz, profile "
+                f"{profile}; without vibration at the same timestep {t_plain:.2f} s (vibration "
+                f"costs {t_pipe / t_plain - 1:+.0%}), at 1 ms {t_1ms:.2f} s ({t_pipe / t_1ms:.1f}x: "
+                f"the price of the timestep); median of {repeats}, alternating"
+            ),
+            details={
+                "pipeline_s": times[0],
+                "rollout_s": times[1],
+                "no_vibration_same_dt_s": times[2],
+                "no_vibration_1ms_s": times[3],
+                "steps": nstep,
+            },
+        )
+    ]
 
 
 def _monte_carlo_argv(workdir: Path, profile: str, duration: float, jobs: int):
-    return cli_command("generate", STAND_SCENARIO, "--profile", profile, "--duration",
-                       f"{duration:g}", "--runs", str(MC_RUNS), "--jobs", str(jobs),
-                       "--out", str(workdir / f"jobs{jobs}"), "--force")
+    return cli_command(
+        "generate",
+        STAND_SCENARIO,
+        "--profile",
+        profile,
+        "--duration",
+        f"{duration:g}",
+        "--runs",
+        str(MC_RUNS),
+        "--jobs",
+        str(jobs),
+        "--out",
+        str(workdir / f"jobs{jobs}"),
+        "--force",
+    )
 
 
 @benchmark(AREA, "Monte Carlo 16 runs, 2 processes vs 1")
@@ -187,8 +241,7 @@ def bench_monte_carlo(quick: bool):
         for jobs in (1, 2):
             res = run_child(_monte_carlo_argv(Path(d), profile, duration, jobs))
             if res.returncode != 0:
-                raise RuntimeError(f"{command} --jobs {jobs} exited {res.returncode}: "
-                                   f"{res.stderr}")
+                raise RuntimeError(f"{command} --jobs {jobs} exited {res.returncode}: {res.stderr}")
             times[jobs], cpus[jobs] = [res.wall_s], res.cpu_s
             loads.append(load_average_1min())
     t1, t2 = float(times[1][0]), float(times[2][0])
@@ -198,27 +251,50 @@ def bench_monte_carlo(quick: bool):
     # (forkserver, worker starts) shows, and 2 free cores could at best reach 2 cpu1 / cpu2
     share = cpus[1] / t1
     bound = 2.0 * cpus[1] / cpus[2]
-    return [make_row(
-        AREA, f"Monte Carlo {MC_RUNS} runs: 2 processes vs 1", value=t2, unit="s",
-        peer="same with --jobs 1", peer_value=t1, ratio=speed_up, ratio_meaning="speed-up",
-        target=Target("ratio", ">=", 1.7, ">= 1.7x"),
-        limited_by=(f"ideal {t1 / 2:.1f} s, measured {t2:.1f} s: {max(t2 - t1 / 2, 0.0):.1f} s did "
-                    "not run in parallel or waited for a core. Serial by design: the interpreter "
-                    "and the parser until the forkserver starts, the forkserver's imports (the "
-                    "start-up row's preload; they run beside this process's own), the last "
-                    f"run's tail. Extra work: --jobs 2 took {cpus[2]:.1f} s CPU in all its "
-                    f"processes, --jobs 1 {cpus[1]:.1f} s, so 2 free cores would give at best "
-                    f"{bound:.2f}x. Waiting: --jobs 1 had {share:.0%} of a core, 1-min load "
-                    f"average {min(loads):.1f}-{max(loads):.1f} on {os.cpu_count()} cores during "
-                    "the measurement"
-                    + ("; the kernel's autogroup scheduling is on, so while other sessions are "
-                       "busy this command's processes share one session's part of the cores, "
-                       "however many there are" if _autogroup_on() else "")),
-        note=(f"imu-testbench {command} ({STAND_SCENARIO}, {duration:g} s, profile {profile}) "
-              f"--runs {MC_RUNS}, wall time of the whole command, one measurement each"),
-        details={"command": command, "jobs1_s": times[1], "jobs2_s": times[2],
-                 "jobs1_cpu_s": cpus[1], "jobs2_cpu_s": cpus[2],
-                 "cpu_bound_speed_up": bound, "load_average_1min": loads})]
+    return [
+        make_row(
+            AREA,
+            f"Monte Carlo {MC_RUNS} runs: 2 processes vs 1",
+            value=t2,
+            unit="s",
+            peer="same with --jobs 1",
+            peer_value=t1,
+            ratio=speed_up,
+            ratio_meaning="speed-up",
+            target=Target("ratio", ">=", 1.7, ">= 1.7x"),
+            limited_by=(
+                f"ideal {t1 / 2:.1f} s, measured {t2:.1f} s: {max(t2 - t1 / 2, 0.0):.1f} s did "
+                "not run in parallel or waited for a core. Serial by design: the interpreter "
+                "and the parser until the forkserver starts, the forkserver's imports (the "
+                "start-up row's preload; they run beside this process's own), the last "
+                f"run's tail. Extra work: --jobs 2 took {cpus[2]:.1f} s CPU in all its "
+                f"processes, --jobs 1 {cpus[1]:.1f} s, so 2 free cores would give at best "
+                f"{bound:.2f}x. Waiting: --jobs 1 had {share:.0%} of a core, 1-min load "
+                f"average {min(loads):.1f}-{max(loads):.1f} on {os.cpu_count()} cores during "
+                "the measurement"
+                + (
+                    "; the kernel's autogroup scheduling is on, so while other sessions are "
+                    "busy this command's processes share one session's part of the cores, "
+                    "however many there are"
+                    if _autogroup_on()
+                    else ""
+                )
+            ),
+            note=(
+                f"imu-testbench {command} ({STAND_SCENARIO}, {duration:g} s, profile {profile}) "
+                f"--runs {MC_RUNS}, wall time of the whole command, one measurement each"
+            ),
+            details={
+                "command": command,
+                "jobs1_s": times[1],
+                "jobs2_s": times[2],
+                "jobs1_cpu_s": cpus[1],
+                "jobs2_cpu_s": cpus[2],
+                "cpu_bound_speed_up": bound,
+                "load_average_1min": loads,
+            },
+        )
+    ]
 
 
 def _autogroup_on() -> bool:
@@ -293,25 +369,38 @@ def bench_monte_carlo_startup(quick: bool):
     profile = _profile_name()
     duration = 10.0 if quick else 30.0
     with tempfile.TemporaryDirectory(prefix="imu-bench-mcs-") as d:
-        res = subprocess.run([sys.executable, "-c", _STARTUP_SCRIPT, STAND_SCENARIO, profile,
-                              f"{duration:g}", d], capture_output=True, text=True, timeout=900)
+        res = subprocess.run(
+            [sys.executable, "-c", _STARTUP_SCRIPT, STAND_SCENARIO, profile, f"{duration:g}", d],
+            capture_output=True,
+            text=True,
+            timeout=900,
+        )
     if res.returncode != 0:
         raise RuntimeError(f"start-up probe exited {res.returncode}: {res.stderr[-1000:]}")
     m = json.loads(res.stdout.strip().splitlines()[-1])
     run_cpu = sorted(m["run_cpu_s"])[len(m["run_cpu_s"]) // 2]
     first = m["first_run_extra_cpu_s"]
-    return [make_row(
-        AREA, "Monte Carlo start-up: pool of 2 ready", value=m["pool_ready_wall_s"], unit="s",
-        note=(f"forkserver preload imports {m['preload_import_cpu_s']:.2f} s CPU (after "
-              f"{m['python_start_cpu_s']:.2f} s interpreter start); a worker's first run costs "
-              f"{'-' if first is None else f'{first:+.2f}'} s CPU more than its next "
-              f"(one run: {run_cpu:.2f} s CPU, {STAND_SCENARIO} {duration:g} s, {profile}); "
-              f"warm pool {m['per_task_overhead_ms']:.2f} ms per task; 1-min load "
-              f"{load_average_1min():.1f} on {os.cpu_count()} cores"),
-        details=m)]
+    return [
+        make_row(
+            AREA,
+            "Monte Carlo start-up: pool of 2 ready",
+            value=m["pool_ready_wall_s"],
+            unit="s",
+            note=(
+                f"forkserver preload imports {m['preload_import_cpu_s']:.2f} s CPU (after "
+                f"{m['python_start_cpu_s']:.2f} s interpreter start); a worker's first run costs "
+                f"{'-' if first is None else f'{first:+.2f}'} s CPU more than its next "
+                f"(one run: {run_cpu:.2f} s CPU, {STAND_SCENARIO} {duration:g} s, {profile}); "
+                f"warm pool {m['per_task_overhead_ms']:.2f} ms per task; 1-min load "
+                f"{load_average_1min():.1f} on {os.cpu_count()} cores"
+            ),
+            details=m,
+        )
+    ]
 
 
 # ------------------------------------------------------------------ the IMU layer (issue 20)
+
 
 def _layer_model():
     """Gymnasium's ant (its own RK4, 2 ms) with an IMU on the torso, or None without gymnasium."""
@@ -368,17 +457,27 @@ def bench_imu_layer(quick: bool):
     t_bare = float(np.median([a for a, _ in runs]))
     t_layer = t_bare + float(np.median([b for _, b in runs]))
     overhead = (t_layer - t_bare) / t_bare
-    rows = [make_row(
-        AREA, "IMU layer online: overhead per mj_step (ant)", value=overhead * 100, unit="%",
-        peer="mj_step of the same model in the same Python loop",
-        peer_value=t_bare / steps * 1e6, ratio=overhead, ratio_meaning="extra time / mj_step",
-        target=Target("ratio", "<=", 0.10, "<= 10 % of mj_step"),
-        limited_by="the Python call per step and the sensor model per chunk",
-        note=(f"Gymnasium ant, IMU on the torso, 2 ms RK4, random controls, {steps:,} steps, "
-              f"profile {profile}, chunk_rows {imu_layer.DEFAULT_CHUNK_ROWS}; mj_step "
-              f"{t_bare / steps * 1e6:.1f} us, layer {(t_layer - t_bare) / steps * 1e6:.2f} "
-              f"us per step (the sensor model's chunks included), both timed inside the same "
-              f"loop; median of {repeats}"))]
+    rows = [
+        make_row(
+            AREA,
+            "IMU layer online: overhead per mj_step (ant)",
+            value=overhead * 100,
+            unit="%",
+            peer="mj_step of the same model in the same Python loop",
+            peer_value=t_bare / steps * 1e6,
+            ratio=overhead,
+            ratio_meaning="extra time / mj_step",
+            target=Target("ratio", "<=", 0.10, "<= 10 % of mj_step"),
+            limited_by="the Python call per step and the sensor model per chunk",
+            note=(
+                f"Gymnasium ant, IMU on the torso, 2 ms RK4, random controls, {steps:,} steps, "
+                f"profile {profile}, chunk_rows {imu_layer.DEFAULT_CHUNK_ROWS}; mj_step "
+                f"{t_bare / steps * 1e6:.1f} us, layer {(t_layer - t_bare) / steps * 1e6:.2f} "
+                f"us per step (the sensor model's chunks included), both timed inside the same "
+                f"loop; median of {repeats}"
+            ),
+        )
+    ]
 
     # offline: recorded rows of the same run through a fresh layer
     sens = np.empty((steps, model.nsensordata))
@@ -394,9 +493,18 @@ def bench_imu_layer(quick: bool):
         n_samples.append(len(layer.from_sensordata(0.0, sens)[0]))
 
     (t_off,), _ = interleaved_median_times([offline], repeats)
-    rows.append(make_row(
-        AREA, "IMU layer offline: samples/s from recorded sensordata", value=n_samples[0] / t_off,
-        unit="samples/s", peer="physics rows", peer_value=steps / t_off,
-        note=(f"{steps:,} rows ({steps * 0.002:g} s of the ant at 2 ms) -> {n_samples[0]:,} "
-              f"samples, profile {profile}, one call; median of {repeats}")))
+    rows.append(
+        make_row(
+            AREA,
+            "IMU layer offline: samples/s from recorded sensordata",
+            value=n_samples[0] / t_off,
+            unit="samples/s",
+            peer="physics rows",
+            peer_value=steps / t_off,
+            note=(
+                f"{steps:,} rows ({steps * 0.002:g} s of the ant at 2 ms) -> {n_samples[0]:,} "
+                f"samples, profile {profile}, one call; median of {repeats}"
+            ),
+        )
+    )
     return rows

@@ -49,7 +49,7 @@ def bench_sweep(quick: bool):
 
     def singles():
         for g in range(n_single):
-            k1.kalman1d_grid(d.t_s, u, pitch_z, gv[g:g + 1], av[g:g + 1], truth_rad=d.pitch_rad)
+            k1.kalman1d_grid(d.t_s, u, pitch_z, gv[g : g + 1], av[g : g + 1], truth_rad=d.pitch_rad)
 
     t_single, single_times = median_time(singles, repeats)
     projected = t_grid * N_PAIRS / len(gv)
@@ -61,21 +61,38 @@ def bench_sweep(quick: bool):
         threads = numba.get_num_threads()
     except Exception:  # noqa: BLE001
         threads = None
-    note = (f"{len(gv):,} pairs x {N_SAMPLES:,} samples, statistics mode, {threads} numba threads; "
-            f"one-pair calls timed on {n_single} pairs, scaled")
+    note = (
+        f"{len(gv):,} pairs x {N_SAMPLES:,} samples, statistics mode, {threads} numba threads; "
+        f"one-pair calls timed on {n_single} pairs, scaled"
+    )
     if len(gv) != N_PAIRS:
         note += f"; quick: time projected from {len(gv):,} to {N_PAIRS:,} pairs"
     ns_per = t_grid / (len(gv) * N_SAMPLES) * 1e9
-    return [make_row(
-        AREA, f"{N_PAIRS:,} pairs x {N_SAMPLES:,} samples", value=projected, unit="s",
-        peer="same filter, one pair per call", peer_value=projected_single,
-        ratio=projected_single / projected if projected > 0 else None, ratio_meaning="speed-up",
-        target=Target("value", "<=", 10.0, "<= 10 s"),
-        limited_by=f"{ns_per:.2f} ns per pair-sample on {threads} threads",
-        note=note,
-        details={"times_s": times, "single_times_s": single_times, "pairs": len(gv),
-                 "best_pair": {"gyro_var": float(gv[best]), "acc_var": float(av[best]),
-                               "rmse_rad": float(stats[best, 0])}})]
+    return [
+        make_row(
+            AREA,
+            f"{N_PAIRS:,} pairs x {N_SAMPLES:,} samples",
+            value=projected,
+            unit="s",
+            peer="same filter, one pair per call",
+            peer_value=projected_single,
+            ratio=projected_single / projected if projected > 0 else None,
+            ratio_meaning="speed-up",
+            target=Target("value", "<=", 10.0, "<= 10 s"),
+            limited_by=f"{ns_per:.2f} ns per pair-sample on {threads} threads",
+            note=note,
+            details={
+                "times_s": times,
+                "single_times_s": single_times,
+                "pairs": len(gv),
+                "best_pair": {
+                    "gyro_var": float(gv[best]),
+                    "acc_var": float(av[best]),
+                    "rmse_rad": float(stats[best, 0]),
+                },
+            },
+        )
+    ]
 
 
 @benchmark(AREA, "sweep command's metrics (no target)")
@@ -87,14 +104,25 @@ def bench_sweep_metrics(quick: bool):
     d = imu_arrays(N_SAMPLES)
     truth = np.column_stack([np.zeros(len(d)), d.pitch_rad, d.roll_rad])
     gv, av = variance_grid(10 if quick else 24)
-    sw.kalman_grid_metrics(d.t_s[:20], d.acc_m_s2[:20], d.gyro_rad_s[:20], gv[:4], av[:4],
-                           truth_ypr_rad=truth[:20])
-    t, times = median_time(lambda: sw.kalman_grid_metrics(d.t_s, d.acc_m_s2, d.gyro_rad_s, gv, av,
-                                                           truth_ypr_rad=truth), 1 if quick else 2,
-                           warmup=0)
-    return [make_row(
-        AREA, f"kalman_grid_metrics {N_PAIRS:,} pairs (projected)", value=t * N_PAIRS / len(gv),
-        unit="s", note=(f"imusim.analysis.sweep.kalman_grid_metrics on {len(gv):,} pairs x {N_SAMPLES:,} "
-                        "samples, both axes, error statistics and innovation likelihood; "
-                        f"time projected to {N_PAIRS:,} pairs"),
-        details={"times_s": times, "pairs": len(gv)})]
+    sw.kalman_grid_metrics(
+        d.t_s[:20], d.acc_m_s2[:20], d.gyro_rad_s[:20], gv[:4], av[:4], truth_ypr_rad=truth[:20]
+    )
+    t, times = median_time(
+        lambda: sw.kalman_grid_metrics(d.t_s, d.acc_m_s2, d.gyro_rad_s, gv, av, truth_ypr_rad=truth),
+        1 if quick else 2,
+        warmup=0,
+    )
+    return [
+        make_row(
+            AREA,
+            f"kalman_grid_metrics {N_PAIRS:,} pairs (projected)",
+            value=t * N_PAIRS / len(gv),
+            unit="s",
+            note=(
+                f"imusim.analysis.sweep.kalman_grid_metrics on {len(gv):,} pairs x {N_SAMPLES:,} "
+                "samples, both axes, error statistics and innovation likelihood; "
+                f"time projected to {N_PAIRS:,} pairs"
+            ),
+            details={"times_s": times, "pairs": len(gv)},
+        )
+    ]

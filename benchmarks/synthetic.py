@@ -40,8 +40,12 @@ class ImuArrays:
 
     def head(self, n: int) -> ImuArrays:
         """The first ``n`` samples (contiguous copies)."""
-        return ImuArrays(*(np.ascontiguousarray(a[:n]) for a in (
-            self.t_s, self.acc_m_s2, self.gyro_rad_s, self.pitch_rad, self.roll_rad)))
+        return ImuArrays(
+            *(
+                np.ascontiguousarray(a[:n])
+                for a in (self.t_s, self.acc_m_s2, self.gyro_rad_s, self.pitch_rad, self.roll_rad)
+            )
+        )
 
 
 def imu_arrays(n: int = 60_000, *, seed: int = 7) -> ImuArrays:
@@ -64,8 +68,14 @@ def imu_arrays(n: int = 60_000, *, seed: int = 7) -> ImuArrays:
     return ImuArrays(t, np.ascontiguousarray(acc), np.ascontiguousarray(gyro), pitch, roll)
 
 
-def write_razor_file(path, n_lines: int | None = None, *, min_bytes: int | None = None,
-                     chunk_lines: int = 200_000, seed: int = 3) -> tuple[int, int]:
+def write_razor_file(
+    path,
+    n_lines: int | None = None,
+    *,
+    min_bytes: int | None = None,
+    chunk_lines: int = 200_000,
+    seed: int = 3,
+) -> tuple[int, int]:
     """Write Razor lines at 100 Hz to ``path``: ``n_lines`` of them, or whole chunks until the
     file holds at least ``min_bytes``; returns (lines, bytes) written.
 

@@ -103,8 +103,7 @@ def _grid_block_init(st, b, gyro_var, acc_var, x0, P0):
 def _grid_lanes_step(st, dt, u_dt, z):
     """One predict/update of every lane of a block (rows 0 x, 1 P, 2 gyro_var, 3 acc_var)."""
     for j in range(st.shape[1]):
-        st[0, j], st[1, j] = _kalman1d_pair_step(st[0, j], st[1, j], u_dt, st[2, j] * dt, z,
-                                                 st[3, j])
+        st[0, j], st[1, j] = _kalman1d_pair_step(st[0, j], st[1, j], u_dt, st[2, j] * dt, z, st[3, j])
 
 
 @nb.njit(cache=True, parallel=True)

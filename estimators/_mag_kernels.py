@@ -13,17 +13,33 @@ _S00, _S01, _S10, _S11 = 0, 1, 2, 3  # low-pass states of the norm (S0*) and the
 _FIRST, _REF_NORM, _REF_DIP, _CAND_NORM, _CAND_DIP, _CAND_T, _UNDIST_T, _DISTURBED, _REJECT_T = range(4, 13)
 STATE_SIZE = 13
 # detector parameters: index -> meaning
-(P_B0, P_B1, P_B2, P_A1, P_A2, P_K_REF, P_NORM_TH, P_DIP_TH, P_MIN_UNDIST_T, P_NEW_T, P_NEW_FIRST_T,
- P_NEW_MIN_GYR, P_MAX_REJECT_T, P_REJECT_FACTOR) = range(14)
+(
+    P_B0,
+    P_B1,
+    P_B2,
+    P_A1,
+    P_A2,
+    P_K_REF,
+    P_NORM_TH,
+    P_DIP_TH,
+    P_MIN_UNDIST_T,
+    P_NEW_T,
+    P_NEW_FIRST_T,
+    P_NEW_MIN_GYR,
+    P_MAX_REJECT_T,
+    P_REJECT_FACTOR,
+) = range(14)
 PARAM_SIZE = 14
 
 
 @nb.njit(cache=True, inline="always")
 def _to_world(w, x, y, z, vx, vy, vz):
     """R(q) v: a sensor-frame vector in the world frame (q unit)."""
-    return ((1.0 - 2.0 * (y * y + z * z)) * vx + 2.0 * (x * y - w * z) * vy + 2.0 * (x * z + w * y) * vz,
-            2.0 * (x * y + w * z) * vx + (1.0 - 2.0 * (x * x + z * z)) * vy + 2.0 * (y * z - w * x) * vz,
-            2.0 * (x * z - w * y) * vx + 2.0 * (y * z + w * x) * vy + (1.0 - 2.0 * (x * x + y * y)) * vz)
+    return (
+        (1.0 - 2.0 * (y * y + z * z)) * vx + 2.0 * (x * y - w * z) * vy + 2.0 * (x * z + w * y) * vz,
+        2.0 * (x * y + w * z) * vx + (1.0 - 2.0 * (x * x + z * z)) * vy + 2.0 * (y * z - w * x) * vz,
+        2.0 * (x * z - w * y) * vx + 2.0 * (y * z + w * x) * vy + (1.0 - 2.0 * (x * x + y * y)) * vz,
+    )
 
 
 @nb.njit(cache=True, inline="always")
@@ -32,13 +48,39 @@ def _north_in_sensor(w, x, y, z):
     return 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)
 
 
-def detector_params(b_nd, a_nd, k_ref, norm_th, dip_th_rad, min_undisturbed_t_s, new_t_s, new_first_t_s,
-                    new_min_gyr_rad_s, max_reject_t_s, reject_factor) -> np.ndarray:
+def detector_params(
+    b_nd,
+    a_nd,
+    k_ref,
+    norm_th,
+    dip_th_rad,
+    min_undisturbed_t_s,
+    new_t_s,
+    new_first_t_s,
+    new_min_gyr_rad_s,
+    max_reject_t_s,
+    reject_factor,
+) -> np.ndarray:
     """(PARAM_SIZE,) float64 parameter vector of :func:`detector_step` (b_nd, a_nd: the (norm, dip)
     Butterworth low-pass, a_nd[0] = 1)."""
-    return np.array([b_nd[0], b_nd[1], b_nd[2], a_nd[1], a_nd[2], k_ref, norm_th, dip_th_rad,
-                     min_undisturbed_t_s, new_t_s, new_first_t_s, new_min_gyr_rad_s, max_reject_t_s,
-                     reject_factor])
+    return np.array(
+        [
+            b_nd[0],
+            b_nd[1],
+            b_nd[2],
+            a_nd[1],
+            a_nd[2],
+            k_ref,
+            norm_th,
+            dip_th_rad,
+            min_undisturbed_t_s,
+            new_t_s,
+            new_first_t_s,
+            new_min_gyr_rad_s,
+            max_reject_t_s,
+            reject_factor,
+        ]
+    )
 
 
 @nb.njit(cache=True)
@@ -87,8 +129,9 @@ def detector_step(st, p, ex, ey, ez, gyr_lp_norm, dt):
             st[_CAND_T] += dt
         st[_CAND_NORM] += k_ref * (yn - st[_CAND_NORM])
         st[_CAND_DIP] += k_ref * (yd - st[_CAND_DIP])
-        if st[_DISTURBED] != 0.0 and (st[_CAND_T] >= p[P_NEW_T] or (
-                st[_REF_NORM] == 0.0 and st[_CAND_T] >= p[P_NEW_FIRST_T])):
+        if st[_DISTURBED] != 0.0 and (
+            st[_CAND_T] >= p[P_NEW_T] or (st[_REF_NORM] == 0.0 and st[_CAND_T] >= p[P_NEW_FIRST_T])
+        ):
             st[_REF_NORM] = st[_CAND_NORM]
             st[_REF_DIP] = st[_CAND_DIP]
             st[_DISTURBED] = 0.0

@@ -43,7 +43,7 @@ def initial_quat_from_acc_mag(acc: np.ndarray, mag: np.ndarray) -> np.ndarray:
     no sample has a field."""
     q = initial_quat_from_acc(acc)
     for lo in range(0, len(mag), _SEARCH_ROWS):
-        nonzero = np.flatnonzero(np.any(mag[lo:lo + _SEARCH_ROWS] != 0.0, axis=1))
+        nonzero = np.flatnonzero(np.any(mag[lo : lo + _SEARCH_ROWS] != 0.0, axis=1))
         if len(nonzero):
             return rotate_about_world_z(q, heading_of_field_rad(q, mag[lo + nonzero[0]]))
     return q
@@ -60,8 +60,7 @@ def prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0):
     if len(t) == 0:
         raise ValueError("t_s: need at least one sample")
     start = initial_quat_from_acc_mag(acc, mag) if q0 is None else check_quaternion("q0", q0)
-    return (t, np.ascontiguousarray(acc), np.ascontiguousarray(gyro), mag,
-            np.ascontiguousarray(start))
+    return (t, np.ascontiguousarray(acc), np.ascontiguousarray(gyro), mag, np.ascontiguousarray(start))
 
 
 class LowPassNorm:

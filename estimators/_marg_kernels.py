@@ -72,10 +72,21 @@ def madgwick_marg_loop(dt_s, acc, gyro, mag, beta, state):
                 ez = 2.0 * bx * (w * y + x * z) + 2.0 * bz * (0.5 - x * x - y * y) - mz
                 # magnetometer part J_m^T f_m (Madgwick 2010, eq. 32)
                 g0 += (-2.0 * bz * y) * ex + (-2.0 * bx * z + 2.0 * bz * x) * ey + (2.0 * bx * y) * ez
-                g1 += (2.0 * bz * z) * ex + (2.0 * bx * y + 2.0 * bz * w) * ey + (2.0 * bx * z - 4.0 * bz * x) * ez
-                g2 += ((-4.0 * bx * y - 2.0 * bz * w) * ex + (2.0 * bx * x + 2.0 * bz * z) * ey
-                       + (2.0 * bx * w - 4.0 * bz * y) * ez)
-                g3 += (-4.0 * bx * z + 2.0 * bz * x) * ex + (-2.0 * bx * w + 2.0 * bz * y) * ey + (2.0 * bx * x) * ez
+                g1 += (
+                    (2.0 * bz * z) * ex
+                    + (2.0 * bx * y + 2.0 * bz * w) * ey
+                    + (2.0 * bx * z - 4.0 * bz * x) * ez
+                )
+                g2 += (
+                    (-4.0 * bx * y - 2.0 * bz * w) * ex
+                    + (2.0 * bx * x + 2.0 * bz * z) * ey
+                    + (2.0 * bx * w - 4.0 * bz * y) * ez
+                )
+                g3 += (
+                    (-4.0 * bx * z + 2.0 * bz * x) * ex
+                    + (-2.0 * bx * w + 2.0 * bz * y) * ey
+                    + (2.0 * bx * x) * ez
+                )
             gn = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3)
             if gn > 0.0:
                 dw -= beta * g0 / gn

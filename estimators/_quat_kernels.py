@@ -22,10 +22,12 @@ from ._mag_kernels import _north_in_sensor, _to_world, detector_init, detector_s
 
 @nb.njit(cache=True, inline="always")
 def _qmul(aw, ax, ay, az, bw, bx, by, bz):
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
 
 
 @nb.njit(cache=True, inline="always")
@@ -255,9 +257,24 @@ def mekf_initial_state(q0: np.ndarray, b0: np.ndarray, P0: np.ndarray) -> np.nda
 
 
 @nb.njit(cache=True)
-def mekf_loop(dt_s, acc, gyro, gyro_var, bias_var, acc_var, state0, guard_tol, guard_max,
-              guard_tau, guard_ref_tau, mag,
-              gyr_lp_norm, mag_var, det_params, mag_rejection):
+def mekf_loop(
+    dt_s,
+    acc,
+    gyro,
+    gyro_var,
+    bias_var,
+    acc_var,
+    state0,
+    guard_tol,
+    guard_max,
+    guard_tau,
+    guard_ref_tau,
+    mag,
+    gyr_lp_norm,
+    mag_var,
+    det_params,
+    mag_rejection,
+):
     """(N, 4) quaternions, (N, 3) biases, (N, 6) covariance diagonals, the consistency
     diagnostics: (N, 3, 3) posterior attitude-error covariance, (N, 3) accelerometer innovations
     and (N, 3, 3) their covariances S (NaN where no update), and the state after the last sample
@@ -269,7 +286,7 @@ def mekf_loop(dt_s, acc, gyro, gyro_var, bias_var, acc_var, state0, guard_tol, g
     scratch matrices below are rewritten before every use."""
     n = len(dt_s)
     use_mag = mag.shape[0] == n and n > 0
-    st = state0[45:45 + DETECTOR_STATE_SIZE].copy()
+    st = state0[45 : 45 + DETECTOR_STATE_SIZE].copy()
     Km = np.empty(6)
     d2 = state0[MEKF_D2]
     g_ref = state0[MEKF_G_REF]
@@ -428,5 +445,5 @@ def mekf_loop(dt_s, acc, gyro, gyro_var, bias_var, acc_var, state0, guard_tol, g
     state[7:43] = P.reshape(36)
     state[MEKF_G_REF] = g_ref
     state[MEKF_D2] = d2
-    state[45:45 + DETECTOR_STATE_SIZE] = st
+    state[45 : 45 + DETECTOR_STATE_SIZE] = st
     return out, bias, pdiag, p_att, innov, innov_cov, state

@@ -74,9 +74,9 @@ def _time_steps_of(t_s: np.ndarray, lo: int, hi: int, threshold_s: float | None)
     threshold) set to 0."""
     dt = np.zeros(hi - lo)
     if lo == 0:
-        np.subtract(t_s[1:hi], t_s[:hi - 1], out=dt[1:])  # (no full-size temporary)
+        np.subtract(t_s[1:hi], t_s[: hi - 1], out=dt[1:])  # (no full-size temporary)
     else:
-        np.subtract(t_s[lo:hi], t_s[lo - 1:hi - 1], out=dt)
+        np.subtract(t_s[lo:hi], t_s[lo - 1 : hi - 1], out=dt)
     if threshold_s is not None:
         dt[dt > threshold_s] = 0.0
     return dt
@@ -92,7 +92,7 @@ def nominal_step_s(t_s: np.ndarray, default: float | None = None) -> float:
     dt = np.diff(np.asarray(t_s, dtype=np.float64))
     n_low = n_pos = 0
     for lo in range(0, len(dt), _COUNT_ROWS):  # (bounded boolean temporaries)
-        block = dt[lo:lo + _COUNT_ROWS]
+        block = dt[lo : lo + _COUNT_ROWS]
         n_low += int(np.count_nonzero(block <= 0))
         n_pos += int(np.count_nonzero(block > 0))
     if n_pos == 0:

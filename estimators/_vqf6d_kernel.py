@@ -57,23 +57,33 @@ def _inv3(s00, s01, s02, s10, s11, s12, s20, s21, s22):
     c01 = s12 * s20 - s10 * s22
     c02 = s10 * s21 - s11 * s20
     r = 1.0 / (s00 * c00 + s01 * c01 + s02 * c02)
-    return (c00 * r, (s02 * s21 - s01 * s22) * r, (s01 * s12 - s02 * s11) * r,
-            c01 * r, (s00 * s22 - s02 * s20) * r, (s02 * s10 - s00 * s12) * r,
-            c02 * r, (s01 * s20 - s00 * s21) * r, (s00 * s11 - s01 * s10) * r)
+    return (
+        c00 * r,
+        (s02 * s21 - s01 * s22) * r,
+        (s01 * s12 - s02 * s11) * r,
+        c01 * r,
+        (s00 * s22 - s02 * s20) * r,
+        (s02 * s10 - s00 * s12) * r,
+        c02 * r,
+        (s01 * s20 - s00 * s21) * r,
+        (s00 * s11 - s01 * s10) * r,
+    )
 
 
 @njit(cache=True, inline="always")
 def _rows_bt(a0, a1, a2, b):
     """The row (a0, a1, a2) times b^T, b a 3x3 row-major 9-tuple."""
-    return (_dot3(a0, a1, a2, b[0], b[1], b[2]), _dot3(a0, a1, a2, b[3], b[4], b[5]),
-            _dot3(a0, a1, a2, b[6], b[7], b[8]))
+    return (
+        _dot3(a0, a1, a2, b[0], b[1], b[2]),
+        _dot3(a0, a1, a2, b[3], b[4], b[5]),
+        _dot3(a0, a1, a2, b[6], b[7], b[8]),
+    )
 
 
 @njit(cache=True, inline="always")
 def _mm_bt(a, b):
     """a @ b^T for 3x3 matrices as row-major 9-tuples."""
-    return (_rows_bt(a[0], a[1], a[2], b) + _rows_bt(a[3], a[4], a[5], b)
-            + _rows_bt(a[6], a[7], a[8], b))
+    return _rows_bt(a[0], a[1], a[2], b) + _rows_bt(a[3], a[4], a[5], b) + _rows_bt(a[6], a[7], a[8], b)
 
 
 @njit(cache=True, inline="always")
@@ -171,16 +181,35 @@ def initial_state(p0: float, bias0: np.ndarray) -> np.ndarray:
     [rad/s], P = p0 I [(rad/s)^2], the filters to be started on the first sample."""
     st = np.zeros(STATE_SIZE)
     st[_QG] = st[_QA] = 1.0
-    st[_B:_B + 3] = bias0
+    st[_B : _B + 3] = bias0
     st[_FIRST] = 1.0
-    st[_P:_P + 9] = (np.eye(3) * p0).ravel()
+    st[_P : _P + 9] = (np.eye(3) * p0).ravel()
     return st
 
 
 @njit(cache=True, error_model="numpy")
-def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest_bias,
-               p0, v, w_motion, w_vertical, w_rest, bias_clip, rest_min_t, rest_th_gyr2,
-               rest_th_acc2, state):
+def run_kernel(
+    dt,
+    acc,
+    gyr,
+    ts,
+    b_acc,
+    a_acc,
+    b_rest,
+    a_rest,
+    motion_bias,
+    rest_bias,
+    p0,
+    v,
+    w_motion,
+    w_vertical,
+    w_rest,
+    bias_clip,
+    rest_min_t,
+    rest_th_gyr2,
+    rest_th_acc2,
+    state,
+):
     """The filter over a block of samples, from the state ``state`` (updated in place).
 
     Parameters
@@ -218,12 +247,12 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
     br0, br1, br2, ar1, ar2 = b_rest[0], b_rest[1], b_rest[2], a_rest[1], a_rest[2]
     # filter groups, each x, s0, s1, y: the raw gyro and acc for rest detection (rest filter); the
     # acc in I; R row-major and R b_hat (tau_acc filter). The s0, s1 are views of the state.
-    rx, rs0, rs1, ry = np.empty(6), state[_RS0:_RS0 + 6], state[_RS1:_RS1 + 6], np.empty(6)
-    ix, is0, is1, iy = np.empty(3), state[_IS0:_IS0 + 3], state[_IS1:_IS1 + 3], np.empty(3)
-    hx, hs0, hs1, hy = np.empty(12), state[_HS0:_HS0 + 12], state[_HS1:_HS1 + 12], np.empty(12)
+    rx, rs0, rs1, ry = np.empty(6), state[_RS0 : _RS0 + 6], state[_RS1 : _RS1 + 6], np.empty(6)
+    ix, is0, is1, iy = np.empty(3), state[_IS0 : _IS0 + 3], state[_IS1 : _IS1 + 3], np.empty(3)
+    hx, hs0, hs1, hy = np.empty(12), state[_HS0 : _HS0 + 12], state[_HS1 : _HS1 + 12], np.empty(12)
     rt = np.empty((3, 3))  # R^T, filled by _rotmat_T
     hrt = hx[:9].reshape((3, 3)).T  # R^T whose R is hx[:9] row-major
-    P = state[_P:_P + 9].reshape((3, 3))
+    P = state[_P : _P + 9].reshape((3, 3))
 
     # sensor -> almost-inertial frame I (gyro strapdown); I -> earth E (inclination correction)
     qg0, qg1, qg2, qg3 = state[_QG], state[_QG + 1], state[_QG + 2], state[_QG + 3]
@@ -242,8 +271,9 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
         ang = wn * dt[k]
         if ang > 1e-15:
             s = np.sin(0.5 * ang) / wn
-            qg0, qg1, qg2, qg3 = _normalised(_qmul(qg0, qg1, qg2, qg3, np.cos(0.5 * ang),
-                                                    s * wx, s * wy, s * wz))
+            qg0, qg1, qg2, qg3 = _normalised(
+                _qmul(qg0, qg1, qg2, qg3, np.cos(0.5 * ang), s * wx, s * wy, s * wz)
+            )
 
         # --- 2. rest detection on the raw signals (sensor frame)
         if rest_bias:
@@ -256,7 +286,7 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
             g0, g1, g2 = ry[0], ry[1], ry[2]
             dg = (rx[0] - g0) ** 2 + (rx[1] - g1) ** 2 + (rx[2] - g2) ** 2
             da = (rx[3] - ry[3]) ** 2 + (rx[4] - ry[4]) ** 2 + (rx[5] - ry[5]) ** 2
-            gl = g0 ** 2 + g1 ** 2 + g2 ** 2
+            gl = g0**2 + g1**2 + g2**2
             if dg < rest_th_gyr2 and da < rest_th_acc2 and gl < rest_th_gyr2:
                 rest_time += dt[k]
             else:
@@ -315,9 +345,18 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
                     P[i, i] += v
             if is_rest:  # H = I: the low-passed gyro measures b
                 b0, b1, b2 = _kalman_update(
-                    P, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), w_rest, w_rest, w_rest,
-                    _clip(g0 - b0, bias_clip), _clip(g1 - b1, bias_clip),
-                    _clip(g2 - b2, bias_clip), b0, b1, b2)
+                    P,
+                    (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+                    w_rest,
+                    w_rest,
+                    w_rest,
+                    _clip(g0 - b0, bias_clip),
+                    _clip(g1 - b1, bias_clip),
+                    _clip(g2 - b2, bias_clip),
+                    b0,
+                    b1,
+                    b2,
+                )
                 b0, b1, b2 = _clip(b0, bias_clip), _clip(b1, bias_clip), _clip(b2, bias_clip)
             elif motion_bias and not first:  # the first correction is the initial levelling
                 hb0 = h00 * b0 + h01 * b1 + h02 * b2
@@ -326,10 +365,18 @@ def run_kernel(dt, acc, gyr, ts, b_acc, a_acc, b_rest, a_rest, motion_bias, rest
                 # measured R b: the negated correction rate plus the filtered R b_hat; the
                 # vertical is a pseudo-measurement: no bias about the earth vertical
                 b0, b1, b2 = _kalman_update(
-                    P, (h00, h01, h02, h10, h11, h12, h20, h21, h22), w_motion, w_motion,
+                    P,
+                    (h00, h01, h02, h10, h11, h12, h20, h21, h22),
+                    w_motion,
+                    w_motion,
                     w_vertical,
-                    _clip(-uy / ts + rbl0 - hb0, bias_clip), _clip(ux / ts + rbl1 - hb1, bias_clip),
-                    _clip(-hb2, bias_clip), b0, b1, b2)
+                    _clip(-uy / ts + rbl0 - hb0, bias_clip),
+                    _clip(ux / ts + rbl1 - hb1, bias_clip),
+                    _clip(-hb2, bias_clip),
+                    b0,
+                    b1,
+                    b2,
+                )
                 b0, b1, b2 = _clip(b0, bias_clip), _clip(b1, bias_clip), _clip(b2, bias_clip)
 
         _store_row(quat, bias_out, k, q0, q1, q2, q3, b0, b1, b2)

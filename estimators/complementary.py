@@ -43,8 +43,10 @@ def complementary_blocks(t_s, acc_m_s2, gyro_rad_s, *, alpha=0.98, tau_s=None, b
         tilts = tilt_from_acc(acc[lo:hi])
         if theta is None:
             theta = [float(z[0]) for z in tilts]
-        out = [first_order(a, a * (u * dt) + (1.0 - a) * z, x0)
-               for u, z, x0 in zip((gyro[lo:hi, 0], gyro[lo:hi, 1]), tilts, theta)]
+        out = [
+            first_order(a, a * (u * dt) + (1.0 - a) * z, x0)
+            for u, z, x0 in zip((gyro[lo:hi, 0], gyro[lo:hi, 1]), tilts, theta)
+        ]
         theta = [float(x[-1]) for x in out]
         yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=out[0], roll_rad=out[1], info={"alpha": a})
         del out, tilts  # (before the next block: one block's estimate at a time)

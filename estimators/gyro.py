@@ -46,8 +46,10 @@ def segment_mask(t_rel_s: np.ndarray, bias_segment_s) -> np.ndarray:
     if seg.shape == (2,):
         seg = seg[None, :]
     if seg.ndim != 2 or seg.shape[1] != 2 or not np.all(np.isfinite(seg)) or np.any(seg[:, 1] < seg[:, 0]):
-        raise ValueError(f"bias_segment_s must be [start, end] or a list of such pairs (s, end >= start), "
-                         f"got {bias_segment_s!r}")
+        raise ValueError(
+            f"bias_segment_s must be [start, end] or a list of such pairs (s, end >= start), "
+            f"got {bias_segment_s!r}"
+        )
     mask = np.zeros(len(t_rel_s), dtype=bool)
     for start, end in seg:
         mask |= (t_rel_s >= start) & (t_rel_s <= end)
@@ -97,12 +99,10 @@ def gyro_bias(t_s, gyro_rad_s, bias="none", bias_segment_s=None, bias_rad_s=None
         b = gyro_rad_s[mask].mean(axis=0)
         return GyroBias(b, None, {"mode": "segment", "bias_rad_s": b})
     slope, offset = np.polyfit(t_rel[mask], gyro_rad_s[mask], 1)  # each (3,)
-    return GyroBias(offset, slope, {"mode": "linear", "offset_rad_s": offset,
-                                    "slope_rad_s2": slope})
+    return GyroBias(offset, slope, {"mode": "linear", "offset_rad_s": offset, "slope_rad_s2": slope})
 
 
-def integrate_rate(rate: np.ndarray, dt_s: np.ndarray, rule: str = "rectangle", *,
-                   before=None) -> np.ndarray:
+def integrate_rate(rate: np.ndarray, dt_s: np.ndarray, rule: str = "rectangle", *, before=None) -> np.ndarray:
     """Cumulative integral of ``rate`` (N, ...) over the steps ``dt_s`` (N,), ``dt_s[0] = 0``.
 
     ``before``: ``(angle, rate)`` of the row before a block (its last integral and rate, each of
@@ -123,8 +123,17 @@ def integrate_rate(rate: np.ndarray, dt_s: np.ndarray, rule: str = "rectangle", 
     return np.cumsum(inc, axis=0)
 
 
-def gyro_blocks(t_s, acc_m_s2, gyro_rad_s, *, rule="rectangle", bias="none", bias_segment_s=None,
-                bias_rad_s=None, block_rows=None):
+def gyro_blocks(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    rule="rectangle",
+    bias="none",
+    bias_segment_s=None,
+    bias_rad_s=None,
+    block_rows=None,
+):
     """:func:`gyro` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
     numbers: each block continues the integral from the last angles and rate of the one before.
     Taken from the whole record before the first block: the bias fit (``segment``, ``linear``)
@@ -137,8 +146,13 @@ def gyro_blocks(t_s, acc_m_s2, gyro_rad_s, *, rule="rectangle", bias="none", bia
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
         rate = w[lo:hi] - model.at(t[lo:hi] - t0)
         angles = integrate_rate(rate, dt, rule, before=before)
-        yield AttitudeEstimate(t_s=t[lo:hi], yaw_rad=angles[:, 2], pitch_rad=angles[:, 0],
-                               roll_rad=angles[:, 1], info={"bias": model.info, "rule": rule})
+        yield AttitudeEstimate(
+            t_s=t[lo:hi],
+            yaw_rad=angles[:, 2],
+            pitch_rad=angles[:, 0],
+            roll_rad=angles[:, 1],
+            info={"bias": model.info, "rule": rule},
+        )
         if hi > lo:  # (an empty record is one empty block)
             before = (angles[-1].copy(), rate[-1].copy())
         del rate, angles  # (before the next block: one block's estimate at a time)
@@ -148,19 +162,35 @@ def gyro_blocks(t_s, acc_m_s2, gyro_rad_s, *, rule="rectangle", bias="none", bia
     "gyro",
     "Per-axis gyro integration (rectangle as the course, or trapezoid) with bias removal",
     params=(
-        Param("rule", "rectangle", "-", "rectangle: sum of w[k] dt[k], dt[0] = 0 (the course); trapezoid",
-              choices=RULES),
-        Param("bias", "none", "-", "none | segment: mean over bias_segment_s | constant: bias_rad_s | "
-              "linear: lab's eq. 4, a + b t fitted on bias_segment_s", choices=BIAS_MODES),
-        Param("bias_segment_s", None, "s", "still segment [start, end] (or list of pairs) from the first "
-              "timestamp"),
+        Param(
+            "rule",
+            "rectangle",
+            "-",
+            "rectangle: sum of w[k] dt[k], dt[0] = 0 (the course); trapezoid",
+            choices=RULES,
+        ),
+        Param(
+            "bias",
+            "none",
+            "-",
+            "none | segment: mean over bias_segment_s | constant: bias_rad_s | "
+            "linear: lab's eq. 4, a + b t fitted on bias_segment_s",
+            choices=BIAS_MODES,
+        ),
+        Param(
+            "bias_segment_s",
+            None,
+            "s",
+            "still segment [start, end] (or list of pairs) from the first timestamp",
+        ),
         Param("bias_rad_s", None, "rad/s", "given constant bias, 3 numbers (e.g. a static recording's mean)"),
     ),
     outputs=("yaw", "pitch", "roll"),
     blocks=gyro_blocks,
 )
-def gyro(t_s, acc_m_s2, gyro_rad_s, *, rule="rectangle", bias="none", bias_segment_s=None,
-         bias_rad_s=None) -> AttitudeEstimate:
+def gyro(
+    t_s, acc_m_s2, gyro_rad_s, *, rule="rectangle", bias="none", bias_segment_s=None, bias_rad_s=None
+) -> AttitudeEstimate:
     """Relative yaw, pitch, roll [rad] integrated from gyro_z, gyro_x, gyro_y.
 
     Parameters
@@ -174,5 +204,14 @@ def gyro(t_s, acc_m_s2, gyro_rad_s, *, rule="rectangle", bias="none", bias_segme
     AttitudeEstimate
         ``yaw_rad``, ``pitch_rad``, ``roll_rad`` (N,), 0 on the first sample; ``info['bias']``.
     """
-    return next(gyro_blocks(t_s, acc_m_s2, gyro_rad_s, rule=rule, bias=bias,
-                            bias_segment_s=bias_segment_s, bias_rad_s=bias_rad_s))
+    return next(
+        gyro_blocks(
+            t_s,
+            acc_m_s2,
+            gyro_rad_s,
+            rule=rule,
+            bias=bias,
+            bias_segment_s=bias_segment_s,
+            bias_rad_s=bias_rad_s,
+        )
+    )

@@ -40,12 +40,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._linear_kernels import (kalman1d_gains, kalman1d_grid_full, kalman1d_grid_stats,
-                                        kalman1d_states)
+from ._linear_kernels import kalman1d_gains, kalman1d_grid_full, kalman1d_grid_stats, kalman1d_states
 from ._params import ACC_VAR_ANGLE, GYRO_VAR
 from ._util import check_finite, check_positive, time_step_blocks_s, time_steps_s
-from .registry import (AttitudeEstimate, FilterDiagnostics, Param, register,
-                                 validate_inputs)
+from .registry import AttitudeEstimate, FilterDiagnostics, Param, register, validate_inputs
 from .tilt import tilt_from_acc
 
 _VARIANCE_PARAMS = (GYRO_VAR, ACC_VAR_ANGLE)
@@ -62,11 +60,13 @@ def angle_diagnostics(p_post_rad2, s_rad2, innovations_rad) -> FilterDiagnostics
     """
     n = len(p_post_rad2)
     eye = np.eye(2)
-    return FilterDiagnostics(att_frame="pitch_roll",
-                             att_cov=np.asarray(p_post_rad2)[:, None, None] * eye,
-                             innovation=np.column_stack(innovations_rad).reshape(n, 2),
-                             innovation_cov=np.asarray(s_rad2)[:, None, None] * eye,
-                             innovation_dof=2)
+    return FilterDiagnostics(
+        att_frame="pitch_roll",
+        att_cov=np.asarray(p_post_rad2)[:, None, None] * eye,
+        innovation=np.column_stack(innovations_rad).reshape(n, 2),
+        innovation_cov=np.asarray(s_rad2)[:, None, None] * eye,
+        innovation_dof=2,
+    )
 
 
 def _axes_blocks(t, acc, gyro, gyro_var, acc_var, x0, P0, block_rows):
@@ -93,15 +93,20 @@ def _axes_blocks(t, acc, gyro, gyro_var, acc_var, x0, P0, block_rows):
             out.append(x)
         # the kernel's predict: P_pred[k] = P[k-1] + gyro_var dt[k] (P[-1] = P0); S = P_pred + R
         p_pred = np.concatenate([[P_before], P[:-1]]) + gyro_var * dt
-        yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=out[0], roll_rad=out[1],
-                               info={"K": K, "P_rad2": P},
-                               diagnostics=angle_diagnostics(P, p_pred + acc_var, innov))
+        yield AttitudeEstimate(
+            t_s=t[lo:hi],
+            pitch_rad=out[0],
+            roll_rad=out[1],
+            info={"K": K, "P_rad2": P},
+            diagnostics=angle_diagnostics(P, p_pred + acc_var, innov),
+        )
         starts, P_before = (out[0][-1], out[1][-1]), P[-1]
         del K, P, out, innov, p_pred  # (before the next block: one block's estimate at a time)
 
 
-def kalman_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P0=None,
-                  block_rows=None):
+def kalman_blocks(
+    t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P0=None, block_rows=None
+):
     """:func:`kalman` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
     numbers, every field (angles, ``info``, ``diagnostics``) cut at the same rows: the angles and
     the variance go from a block's last row into the next. The inputs are checked whole, before
@@ -114,8 +119,9 @@ def kalman_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=
     yield from _axes_blocks(t, acc, gyro, gyro_var, acc_var, x0, P0, block_rows)
 
 
-def kalman_lab_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_angle0=0.0,
-                      est_var0=1.0, block_rows=None):
+def kalman_lab_blocks(
+    t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_angle0=0.0, est_var0=1.0, block_rows=None
+):
     """:func:`kalman_lab` in consecutive blocks of at most ``block_rows`` rows (None: one), the
     same numbers (as :func:`kalman_blocks`)."""
     t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
@@ -129,7 +135,8 @@ def kalman_lab_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2,
 @register(
     "kalman",
     "1-D Kalman filter per axis (filterpy semantics): predict with the gyro, update with the acc angle",
-    params=_VARIANCE_PARAMS + (
+    params=_VARIANCE_PARAMS
+    + (
         Param("x0", None, "rad", "initial angle (both axes); None: the first accelerometer angle"),
         Param("P0", None, "rad^2", "initial variance; None: acc_var"),
     ),
@@ -150,8 +157,7 @@ def kalman(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P
         ``pitch_rad``, ``roll_rad`` (N,); ``info['K']`` gains (N,), ``info['P_rad2']`` posterior
         variance; ``diagnostics`` (:func:`angle_diagnostics`): covariance and innovations.
     """
-    return next(kalman_blocks(t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, acc_var=acc_var,
-                              x0=x0, P0=P0))
+    return next(kalman_blocks(t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, acc_var=acc_var, x0=x0, P0=P0))
 
 
 @register(
@@ -166,8 +172,9 @@ def kalman(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P
     outputs=("pitch", "roll"),
     blocks=kalman_lab_blocks,
 )
-def kalman_lab(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_angle0=0.0,
-               est_var0=1.0) -> AttitudeEstimate:
+def kalman_lab(
+    t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_angle0=0.0, est_var0=1.0
+) -> AttitudeEstimate:
     """The lab's 1-D Kalman recursion (see the module docstring).
 
     Parameters
@@ -180,12 +187,22 @@ def kalman_lab(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_an
     AttitudeEstimate
         As :func:`kalman`: ``pitch_rad``, ``roll_rad`` (N,), ``info['K']``, ``info['P_rad2']``.
     """
-    return next(kalman_lab_blocks(t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, acc_var=acc_var,
-                                  est_angle0=est_angle0, est_var0=est_var0))
+    return next(
+        kalman_lab_blocks(
+            t_s,
+            acc_m_s2,
+            gyro_rad_s,
+            gyro_var=gyro_var,
+            acc_var=acc_var,
+            est_angle0=est_angle0,
+            est_var0=est_var0,
+        )
+    )
 
 
-def kalman1d_grid(t_s, gyro_rate_rad_s, acc_angle_rad, gyro_var, acc_var, *, x0=None, P0=None,
-                  truth_rad=None, mask=None):
+def kalman1d_grid(
+    t_s, gyro_rate_rad_s, acc_angle_rad, gyro_var, acc_var, *, x0=None, P0=None, truth_rad=None, mask=None
+):
     """The 1-D Kalman filter for G (gyro_var, acc_var) pairs at once, for variance sweeps.
 
     Parameters

@@ -35,8 +35,9 @@ from .registry import AttitudeEstimate, Param, register, validate_inputs
 from .tilt import tilt_from_acc
 
 
-def kalman2_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2,
-                   P0_bias=1e-3, block_rows=None):
+def kalman2_blocks(
+    t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2, P0_bias=1e-3, block_rows=None
+):
     """:func:`kalman2` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
     numbers, every field (angles, ``info``, ``diagnostics``) cut at the same rows. The inputs are
     checked whole, before the first block; the start (each axis's first accelerometer angle, bias
@@ -67,10 +68,13 @@ def kalman2_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, a
         # with the optimal gain k0 = P_pred / S: S = R / (1 - k0) and the posterior angle variance
         # (Joseph form) (1 - k0)^2 P_pred + k0^2 R = k0 R
         k0 = K[:, 0]
-        yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=angles[0], roll_rad=angles[1],
-                               info={"gyro_bias_rad_s": np.column_stack(biases), "K": K},
-                               diagnostics=angle_diagnostics(k0 * acc_var, acc_var / (1.0 - k0),
-                                                             innov))
+        yield AttitudeEstimate(
+            t_s=t[lo:hi],
+            pitch_rad=angles[0],
+            roll_rad=angles[1],
+            info={"gyro_bias_rad_s": np.column_stack(biases), "K": K},
+            diagnostics=angle_diagnostics(k0 * acc_var, acc_var / (1.0 - k0), innov),
+        )
         starts = [(a[-1], b[-1]) for a, b in zip(angles, biases)]
         del K, k0, angles, biases, innov  # (before the next block: one block's estimate at a time)
 
@@ -87,8 +91,9 @@ def kalman2_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, a
     outputs=("pitch", "roll"),
     blocks=kalman2_blocks,
 )
-def kalman2(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2,
-            P0_bias=1e-3) -> AttitudeEstimate:
+def kalman2(
+    t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2, P0_bias=1e-3
+) -> AttitudeEstimate:
     """Angle + bias Kalman pitch and roll.
 
     Parameters
@@ -104,5 +109,8 @@ def kalman2(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=
         estimates; ``info['K']`` (N, 2) gains; ``diagnostics``: the angle's posterior variance
         and the innovations with their variance (see the module docstring).
     """
-    return next(kalman2_blocks(t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, bias_var=bias_var,
-                               acc_var=acc_var, P0_bias=P0_bias))
+    return next(
+        kalman2_blocks(
+            t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, bias_var=bias_var, acc_var=acc_var, P0_bias=P0_bias
+        )
+    )

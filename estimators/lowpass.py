@@ -56,8 +56,10 @@ def butter_sos(order: int, cutoff_hz: float, rate_hz: float, *, lab_normalisatio
     cutoff_hz = check_positive("cutoff_hz", cutoff_hz)
     wn = cutoff_hz / (rate_hz * 2.0) if lab_normalisation else cutoff_hz / (rate_hz / 2.0)
     if not wn < 1.0:
-        raise ValueError(f"cutoff_hz = {cutoff_hz} Hz is at or above the Nyquist frequency "
-                         f"{rate_hz / 2:.3f} Hz of this stream")
+        raise ValueError(
+            f"cutoff_hz = {cutoff_hz} Hz is at or above the Nyquist frequency "
+            f"{rate_hz / 2:.3f} Hz of this stream"
+        )
     return signal.butter(int(order), wn, btype="low", output="sos"), wn
 
 
@@ -85,8 +87,18 @@ def steady_state(sos: np.ndarray, x0) -> np.ndarray:
     return zi.reshape(zi.shape + (1,) * x0.ndim) * x0
 
 
-def lowpass_blocks(t_s, acc_m_s2, gyro_rad_s, *, order=2, cutoff_hz=2.0, mode="causal",
-                   lab_normalisation=False, apply_to="acc", block_rows=None):
+def lowpass_blocks(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    order=2,
+    cutoff_hz=2.0,
+    mode="causal",
+    lab_normalisation=False,
+    apply_to="acc",
+    block_rows=None,
+):
     """:func:`lowpass` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
     numbers. Taken from the whole record before the first block: the sample rate (the median
     positive step) that sets the filter, and the starting state (steady state on the first
@@ -99,8 +111,13 @@ def lowpass_blocks(t_s, acc_m_s2, gyro_rad_s, *, order=2, cutoff_hz=2.0, mode="c
     rate_hz = nominal_rate_hz(t)
     sos, wn = butter_sos(order, cutoff_hz, rate_hz, lab_normalisation=bool(lab_normalisation))
     delay_s = low_frequency_group_delay_s(sos, rate_hz) if mode == "causal" else 0.0
-    info = {"delay_s": delay_s, "delay_samples": delay_s * rate_hz, "rate_hz": rate_hz, "wn": wn,
-            "effective_cutoff_hz": wn * rate_hz / 2.0}
+    info = {
+        "delay_s": delay_s,
+        "delay_samples": delay_s * rate_hz,
+        "rate_hz": rate_hz,
+        "wn": wn,
+        "effective_cutoff_hz": wn * rate_hz / 2.0,
+    }
     rows = row_blocks(len(t), block_rows)
     if mode == "zero_phase":
         if apply_to == "acc":
@@ -108,8 +125,9 @@ def lowpass_blocks(t_s, acc_m_s2, gyro_rad_s, *, order=2, cutoff_hz=2.0, mode="c
         else:
             pitch, roll = (butter_filter(a, sos, mode) for a in tilt_from_acc(acc))
         for lo, hi in rows:
-            yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=pitch[lo:hi], roll_rad=roll[lo:hi],
-                                   info=dict(info))
+            yield AttitudeEstimate(
+                t_s=t[lo:hi], pitch_rad=pitch[lo:hi], roll_rad=roll[lo:hi], info=dict(info)
+            )
         return
     state = None  # sosfilt's (acc: one, angles: one per angle), after the block before
     for lo, hi in rows:
@@ -126,8 +144,7 @@ def lowpass_blocks(t_s, acc_m_s2, gyro_rad_s, *, order=2, cutoff_hz=2.0, mode="c
             filtered = [signal.sosfilt(sos, a, axis=0, zi=zi) for a, zi in zip(angles, state)]
             (pitch, _), (roll, _) = filtered
             state = [zf for _, zf in filtered]
-        yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=pitch, roll_rad=roll,
-                               info=dict(info))
+        yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=pitch, roll_rad=roll, info=dict(info))
 
 
 @register(
@@ -136,18 +153,41 @@ def lowpass_blocks(t_s, acc_m_s2, gyro_rad_s, *, order=2, cutoff_hz=2.0, mode="c
     params=(
         Param("order", 2, "-", "Butterworth order"),
         Param("cutoff_hz", 2.0, "Hz", "cutoff frequency (-3 dB)"),
-        Param("mode", "causal", "-", "causal: sosfilt (delayed); zero_phase: sosfiltfilt (offline, no delay)",
-              choices=MODES),
-        Param("lab_normalisation", False, "-",
-              "use the lab's wn = f_cutoff / (f_sample * 2) (cutoff 4x too low) instead of f_c / (f_s / 2)"),
-        Param("apply_to", "acc", "-", "filter the specific force then take the tilt, or the tilt angles",
-              choices=TARGETS),
+        Param(
+            "mode",
+            "causal",
+            "-",
+            "causal: sosfilt (delayed); zero_phase: sosfiltfilt (offline, no delay)",
+            choices=MODES,
+        ),
+        Param(
+            "lab_normalisation",
+            False,
+            "-",
+            "use the lab's wn = f_cutoff / (f_sample * 2) (cutoff 4x too low) instead of f_c / (f_s / 2)",
+        ),
+        Param(
+            "apply_to",
+            "acc",
+            "-",
+            "filter the specific force then take the tilt, or the tilt angles",
+            choices=TARGETS,
+        ),
     ),
     outputs=("pitch", "roll"),
     blocks=lowpass_blocks,
 )
-def lowpass(t_s, acc_m_s2, gyro_rad_s, *, order=2, cutoff_hz=2.0, mode="causal",
-            lab_normalisation=False, apply_to="acc") -> AttitudeEstimate:
+def lowpass(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    order=2,
+    cutoff_hz=2.0,
+    mode="causal",
+    lab_normalisation=False,
+    apply_to="acc",
+) -> AttitudeEstimate:
     """Low-passed accelerometer pitch and roll.
 
     Parameters
@@ -163,5 +203,15 @@ def lowpass(t_s, acc_m_s2, gyro_rad_s, *, order=2, cutoff_hz=2.0, mode="causal",
         ``pitch_rad``, ``roll_rad`` (N,); ``info``: ``delay_s`` (low-frequency group delay, 0 for
         zero-phase), ``delay_samples``, ``rate_hz``, ``wn``, ``effective_cutoff_hz``.
     """
-    return next(lowpass_blocks(t_s, acc_m_s2, gyro_rad_s, order=order, cutoff_hz=cutoff_hz,
-                               mode=mode, lab_normalisation=lab_normalisation, apply_to=apply_to))
+    return next(
+        lowpass_blocks(
+            t_s,
+            acc_m_s2,
+            gyro_rad_s,
+            order=order,
+            cutoff_hz=cutoff_hz,
+            mode=mode,
+            lab_normalisation=lab_normalisation,
+            apply_to=apply_to,
+        )
+    )

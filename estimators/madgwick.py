@@ -52,7 +52,9 @@ def madgwick_blocks(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None, block_row
     "madgwick",
     "Madgwick gradient-descent filter (IMU form): gyro integration corrected toward the acc direction",
     params=(
-        Param("beta", 0.033, "rad/s", "gradient-step gain (Madgwick's IMU value 0.033; BROAD's baseline 0.12)"),
+        Param(
+            "beta", 0.033, "rad/s", "gradient-step gain (Madgwick's IMU value 0.033; BROAD's baseline 0.12)"
+        ),
         Q0,
     ),
     outputs=("quaternion",),

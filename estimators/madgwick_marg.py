@@ -61,8 +61,7 @@ from ._util import check_positive, time_step_blocks_s
 from .registry import AttitudeEstimate, Param, register
 
 
-def madgwick_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None, mag_uT=None,
-                         block_rows=None):
+def madgwick_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None, mag_uT=None, block_rows=None):
     """:func:`madgwick_marg` in consecutive blocks of at most ``block_rows`` rows (None: one), the
     same numbers: the filter's whole state, its quaternion in Madgwick's world, goes from a
     block's last row into the next. The inputs are checked whole and the start taken from the
@@ -72,8 +71,7 @@ def madgwick_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None, mag_
     state = madgwick_marg_state(start)
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
         q = madgwick_marg_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], beta, state)
-        yield AttitudeEstimate(t_s=t[lo:hi], q_world_sensor=q, info={"beta": beta},
-                               heading_meaningful=True)
+        yield AttitudeEstimate(t_s=t[lo:hi], q_world_sensor=q, info={"beta": beta}, heading_meaningful=True)
         del q  # (before the next block: one block's estimate at a time)
 
 

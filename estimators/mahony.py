@@ -35,8 +35,7 @@ from .registry import Param, register
 NO_MAG = np.zeros((0, 3))  # the magnetometer argument of the shared loop: none
 
 
-def mahony_blocks(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None,
-                  block_rows=None):
+def mahony_blocks(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None, block_rows=None):
     """:func:`mahony` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
     numbers: the filter's whole state, quaternion and bias, goes from a block's last row into the
     next. The inputs are checked whole, before the first block."""

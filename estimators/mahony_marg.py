@@ -53,8 +53,9 @@ from ._util import check_positive, optional_vector3, time_step_blocks_s
 from .registry import AttitudeEstimate, Param, register
 
 
-def mahony_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None,
-                       mag_uT=None, block_rows=None):
+def mahony_marg_blocks(
+    t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None, mag_uT=None, block_rows=None
+):
     """:func:`mahony_marg` in consecutive blocks of at most ``block_rows`` rows (None: one), the
     same numbers: the filter's whole state, quaternion and bias, goes from a block's last row into
     the next. The inputs are checked whole and the start taken from the whole record's first
@@ -66,8 +67,9 @@ def mahony_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, 
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
         q, bias = mahony_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], k_p, k_i, start, bias0)
         start, bias0 = q[-1].copy(), bias[-1].copy()
-        yield AttitudeEstimate(t_s=t[lo:hi], q_world_sensor=q, info={"gyro_bias_rad_s": bias},
-                               heading_meaningful=True)
+        yield AttitudeEstimate(
+            t_s=t[lo:hi], q_world_sensor=q, info={"gyro_bias_rad_s": bias}, heading_meaningful=True
+        )
         del q, bias  # (before the next block: one block's estimate at a time)
 
 
@@ -99,5 +101,4 @@ def mahony_marg(t_s, acc_m_s2, gyro_rad_s, *, k_p=1.0, k_i=0.3, q0=None, b0=None
         ``q_world_sensor`` (N, 4), heading from magnetic north (``heading_meaningful``);
         ``info['gyro_bias_rad_s']`` (N, 3).
     """
-    return next(mahony_marg_blocks(t_s, acc_m_s2, gyro_rad_s, k_p=k_p, k_i=k_i, q0=q0, b0=b0,
-                                   mag_uT=mag_uT))
+    return next(mahony_marg_blocks(t_s, acc_m_s2, gyro_rad_s, k_p=k_p, k_i=k_i, q0=q0, b0=b0, mag_uT=mag_uT))

@@ -81,14 +81,29 @@ NO_MAG = (np.zeros((0, 3)), np.zeros(0), 1.0, np.zeros(0), False)
 PARAMS = (
     GYRO_VAR,
     BIAS_VAR,
-    Param("acc_var", 1e-2, "rad^2", "variance of the normalised accelerometer direction, per axis "
-          "and sample (noise plus the non-gravity acceleration to ignore)"),
-    Param("acc_guard_tol", 0.01, "1", "specific-force guard: relative deviation of |acc| from g "
-          "(low-passed rms) at which R doubles; 0 switches the guard off"),
+    Param(
+        "acc_var",
+        1e-2,
+        "rad^2",
+        "variance of the normalised accelerometer direction, per axis "
+        "and sample (noise plus the non-gravity acceleration to ignore)",
+    ),
+    Param(
+        "acc_guard_tol",
+        0.01,
+        "1",
+        "specific-force guard: relative deviation of |acc| from g "
+        "(low-passed rms) at which R doubles; 0 switches the guard off",
+    ),
     Param("acc_guard_max", 100.0, "1", "largest factor by which the guard multiplies acc_var"),
     Param("acc_guard_tau_s", 1.0, "s", "time constant of the guard's low-pass on the deviation"),
-    Param("acc_guard_ref_tau_s", 10.0, "s", "time constant of the slow mean of |acc| the guard "
-          "compares |acc| with (learns the sensor's own reading of g)"),
+    Param(
+        "acc_guard_ref_tau_s",
+        10.0,
+        "s",
+        "time constant of the slow mean of |acc| the guard "
+        "compares |acc| with (learns the sensor's own reading of g)",
+    ),
     Param("P0_att", 1e-2, "rad^2", "initial attitude-error variance, per axis"),
     Param("P0_bias", 1e-4, "rad^2/s^2", "initial bias variance, per axis"),
     Q0,
@@ -96,10 +111,24 @@ PARAMS = (
 )
 
 
-def mekf_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2,
-                acc_guard_tol=0.01, acc_guard_max=100.0, acc_guard_tau_s=1.0,
-                acc_guard_ref_tau_s=10.0, P0_att=1e-2, P0_bias=1e-4, q0=None, b0=None,
-                block_rows=None):
+def mekf_blocks(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    gyro_var=1e-4,
+    bias_var=1e-8,
+    acc_var=1e-2,
+    acc_guard_tol=0.01,
+    acc_guard_max=100.0,
+    acc_guard_tau_s=1.0,
+    acc_guard_ref_tau_s=10.0,
+    P0_att=1e-2,
+    P0_bias=1e-4,
+    q0=None,
+    b0=None,
+    block_rows=None,
+):
     """:func:`mekf` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
     numbers: the filter's whole state (quaternion, bias, P, the guard's slow mean of |acc| and
     its low-passed deviation; :data:`imusim.estimators._quat_kernels.MEKF_Q` and the indices
@@ -108,29 +137,41 @@ def mekf_blocks(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_
     and the gap threshold of the time steps. The guard's slow mean starts at the first sample's
     |acc| inside the loop (a state of 0 means "not started"), so it needs nothing up front."""
     t, acc, gyro, start = prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0)
-    args = filter_args(gyro_var, bias_var, acc_var, acc_guard_tol, acc_guard_max, acc_guard_tau_s,
-                       acc_guard_ref_tau_s, P0_att, P0_bias, b0)
+    args = filter_args(
+        gyro_var,
+        bias_var,
+        acc_var,
+        acc_guard_tol,
+        acc_guard_max,
+        acc_guard_tau_s,
+        acc_guard_ref_tau_s,
+        P0_att,
+        P0_bias,
+        b0,
+    )
     state = mekf_initial_state(start, args[3], args[4])
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *args[:3], state, *args[5:],
-                                 *NO_MAG)
+        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *args[:3], state, *args[5:], *NO_MAG)
         yield mekf_estimate(t[lo:hi], *rows)
         del rows  # (before the next block: one block's estimate at a time)
 
 
-def mekf_estimate(t_s, q, bias, pdiag, p_att, innov, innov_cov, *,
-                  heading_meaningful: bool = False) -> AttitudeEstimate:
+def mekf_estimate(
+    t_s, q, bias, pdiag, p_att, innov, innov_cov, *, heading_meaningful: bool = False
+) -> AttitudeEstimate:
     """The AttitudeEstimate of :func:`imusim.estimators._quat_kernels.mekf_loop`'s rows (its
     outputs in order, without the state); shared with estimators/mekf_marg.py."""
     # consistency diagnostics: the unit-vector measurement has 2 degrees of freedom: y has no
     # component along h (to first order) and S's eigenvalue along h is the accelerometer's R alone
-    return AttitudeEstimate(t_s=t_s, q_world_sensor=q,
-                            info={"gyro_bias_rad_s": bias, "P_diag": pdiag},
-                            heading_meaningful=heading_meaningful,
-                            diagnostics=FilterDiagnostics(att_frame="sensor", att_cov=p_att,
-                                                          innovation=innov,
-                                                          innovation_cov=innov_cov,
-                                                          innovation_dof=2))
+    return AttitudeEstimate(
+        t_s=t_s,
+        q_world_sensor=q,
+        info={"gyro_bias_rad_s": bias, "P_diag": pdiag},
+        heading_meaningful=heading_meaningful,
+        diagnostics=FilterDiagnostics(
+            att_frame="sensor", att_cov=p_att, innovation=innov, innovation_cov=innov_cov, innovation_dof=2
+        ),
+    )
 
 
 @register(
@@ -140,9 +181,23 @@ def mekf_estimate(t_s, q, bias, pdiag, p_att, innov, innov_cov, *,
     outputs=("quaternion",),
     blocks=mekf_blocks,
 )
-def mekf(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2,
-         acc_guard_tol=0.01, acc_guard_max=100.0, acc_guard_tau_s=1.0, acc_guard_ref_tau_s=10.0,
-         P0_att=1e-2, P0_bias=1e-4, q0=None, b0=None):
+def mekf(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    gyro_var=1e-4,
+    bias_var=1e-8,
+    acc_var=1e-2,
+    acc_guard_tol=0.01,
+    acc_guard_max=100.0,
+    acc_guard_tau_s=1.0,
+    acc_guard_ref_tau_s=10.0,
+    P0_att=1e-2,
+    P0_bias=1e-4,
+    q0=None,
+    b0=None,
+):
     """MEKF attitude and gyro bias (6-axis).
 
     Parameters
@@ -158,15 +213,38 @@ def mekf(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-
         the error-state variances [rad^2, rad^2/s^2]; ``diagnostics``: the attitude-error
         covariance (N, 3, 3), the innovations (N, 3) and their covariances S (N, 3, 3).
     """
-    return next(mekf_blocks(t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, bias_var=bias_var,
-                            acc_var=acc_var, acc_guard_tol=acc_guard_tol,
-                            acc_guard_max=acc_guard_max, acc_guard_tau_s=acc_guard_tau_s,
-                            acc_guard_ref_tau_s=acc_guard_ref_tau_s, P0_att=P0_att,
-                            P0_bias=P0_bias, q0=q0, b0=b0))
+    return next(
+        mekf_blocks(
+            t_s,
+            acc_m_s2,
+            gyro_rad_s,
+            gyro_var=gyro_var,
+            bias_var=bias_var,
+            acc_var=acc_var,
+            acc_guard_tol=acc_guard_tol,
+            acc_guard_max=acc_guard_max,
+            acc_guard_tau_s=acc_guard_tau_s,
+            acc_guard_ref_tau_s=acc_guard_ref_tau_s,
+            P0_att=P0_att,
+            P0_bias=P0_bias,
+            q0=q0,
+            b0=b0,
+        )
+    )
 
 
-def filter_args(gyro_var, bias_var, acc_var, acc_guard_tol, acc_guard_max, acc_guard_tau_s,
-                acc_guard_ref_tau_s, P0_att, P0_bias, b0) -> tuple:
+def filter_args(
+    gyro_var,
+    bias_var,
+    acc_var,
+    acc_guard_tol,
+    acc_guard_max,
+    acc_guard_tau_s,
+    acc_guard_ref_tau_s,
+    P0_att,
+    P0_bias,
+    b0,
+) -> tuple:
     """The checked parameters as :func:`imusim.estimators._quat_kernels.mekf_loop` takes them, without q0:
     (gyro_var, bias_var, acc_var, b0 (3,), P0 (6, 6), guard_tol, guard_max, guard_tau,
     guard_ref_tau); ValueError naming a bad one. Shared with estimators/mekf_marg.py."""
@@ -179,7 +257,9 @@ def filter_args(gyro_var, bias_var, acc_var, acc_guard_tol, acc_guard_max, acc_g
         raise ValueError(f"acc_guard_max must be >= 1, got {acc_guard_max!r}")
     guard_tau = check_positive("acc_guard_tau_s", acc_guard_tau_s)
     guard_ref_tau = check_positive("acc_guard_ref_tau_s", acc_guard_ref_tau_s)
-    P0 = np.diag([check_positive("P0_att", P0_att, allow_zero=True)] * 3
-                 + [check_positive("P0_bias", P0_bias, allow_zero=True)] * 3)
+    P0 = np.diag(
+        [check_positive("P0_att", P0_att, allow_zero=True)] * 3
+        + [check_positive("P0_bias", P0_bias, allow_zero=True)] * 3
+    )
     bias0 = optional_vector3("b0", b0)
     return gyro_var, bias_var, acc_var, bias0, P0, guard_tol, guard_max, guard_tau, guard_ref_tau

@@ -63,24 +63,67 @@ from .registry import Param, register
 from .vqf6d import butterworth_tau
 from .vqf9d import DETECTOR_PARAMS, DetectorSettings
 
-PARAMS = tuple(Q0_MARG if p.name == "q0" else p for p in MEKF_PARAMS) + (
-    Param("mag_var", 1.0, "rad^2", "variance of the magnetometer heading, per sample (noise plus the "
-          "undetected disturbance); 1 rad^2 at 285 Hz is a time constant of ~6 s"),
-    Param("mag_rejection", True, "bool", "detect magnetic disturbances (norm and dip off the "
-          "reference) and skip the heading update during them"),
-    Param("gyro_filter_tau_s", 0.5, "s", "time constant of the gyro low-pass whose norm the "
-          "new-field acceptance compares with mag_new_min_gyr_deg_s"),
-) + DETECTOR_PARAMS
+PARAMS = (
+    tuple(Q0_MARG if p.name == "q0" else p for p in MEKF_PARAMS)
+    + (
+        Param(
+            "mag_var",
+            1.0,
+            "rad^2",
+            "variance of the magnetometer heading, per sample (noise plus the "
+            "undetected disturbance); 1 rad^2 at 285 Hz is a time constant of ~6 s",
+        ),
+        Param(
+            "mag_rejection",
+            True,
+            "bool",
+            "detect magnetic disturbances (norm and dip off the "
+            "reference) and skip the heading update during them",
+        ),
+        Param(
+            "gyro_filter_tau_s",
+            0.5,
+            "s",
+            "time constant of the gyro low-pass whose norm the "
+            "new-field acceptance compares with mag_new_min_gyr_deg_s",
+        ),
+    )
+    + DETECTOR_PARAMS
+)
 
 
-def mekf_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, gyro_var=1e-4, bias_var=1e-8,
-                     acc_var=1e-2, acc_guard_tol=0.01, acc_guard_max=100.0, acc_guard_tau_s=1.0,
-                     acc_guard_ref_tau_s=10.0, P0_att=1e-2, P0_bias=1e-4, q0=None, b0=None,
-                     mag_var=1.0, mag_rejection=True, gyro_filter_tau_s=0.5,
-                     mag_current_tau_s=0.05, mag_ref_tau_s=20.0, mag_norm_th=0.1,
-                     mag_dip_th_deg=10.0, mag_new_t_s=20.0, mag_new_first_t_s=5.0,
-                     mag_new_min_gyr_deg_s=20.0, mag_min_undisturbed_t_s=0.5,
-                     mag_max_reject_t_s=60.0, mag_reject_factor=2.0, block_rows=None):
+def mekf_marg_blocks(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    mag_uT=None,
+    gyro_var=1e-4,
+    bias_var=1e-8,
+    acc_var=1e-2,
+    acc_guard_tol=0.01,
+    acc_guard_max=100.0,
+    acc_guard_tau_s=1.0,
+    acc_guard_ref_tau_s=10.0,
+    P0_att=1e-2,
+    P0_bias=1e-4,
+    q0=None,
+    b0=None,
+    mag_var=1.0,
+    mag_rejection=True,
+    gyro_filter_tau_s=0.5,
+    mag_current_tau_s=0.05,
+    mag_ref_tau_s=20.0,
+    mag_norm_th=0.1,
+    mag_dip_th_deg=10.0,
+    mag_new_t_s=20.0,
+    mag_new_first_t_s=5.0,
+    mag_new_min_gyr_deg_s=20.0,
+    mag_min_undisturbed_t_s=0.5,
+    mag_max_reject_t_s=60.0,
+    mag_reject_factor=2.0,
+    block_rows=None,
+):
     """:func:`mekf_marg` in consecutive blocks of at most ``block_rows`` rows (None: one), the
     same numbers: the filter's whole state (as :func:`imusim.estimators.mekf.mekf_blocks`, plus
     the disturbance detector's) and the state of the gyro low-pass the detector reads go from a
@@ -89,13 +132,32 @@ def mekf_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, gyro_var=1e-4, b
     ``q0``), the nominal time step (median of the positive steps) that sets the detector's
     filters, the gyro low-pass's start (steady state on the first sample) and the gap threshold
     of the time steps."""
-    args = filter_args(gyro_var, bias_var, acc_var, acc_guard_tol, acc_guard_max, acc_guard_tau_s,
-                       acc_guard_ref_tau_s, P0_att, P0_bias, b0)
+    args = filter_args(
+        gyro_var,
+        bias_var,
+        acc_var,
+        acc_guard_tol,
+        acc_guard_max,
+        acc_guard_tau_s,
+        acc_guard_ref_tau_s,
+        P0_att,
+        P0_bias,
+        b0,
+    )
     r_mag = check_positive("mag_var", mag_var)
     gyr_tau = check_positive("gyro_filter_tau_s", gyro_filter_tau_s)
-    detector = DetectorSettings.checked(mag_current_tau_s, mag_ref_tau_s, mag_norm_th, mag_dip_th_deg,
-                                        mag_new_t_s, mag_new_first_t_s, mag_new_min_gyr_deg_s,
-                                        mag_min_undisturbed_t_s, mag_max_reject_t_s, mag_reject_factor)
+    detector = DetectorSettings.checked(
+        mag_current_tau_s,
+        mag_ref_tau_s,
+        mag_norm_th,
+        mag_dip_th_deg,
+        mag_new_t_s,
+        mag_new_first_t_s,
+        mag_new_min_gyr_deg_s,
+        mag_min_undisturbed_t_s,
+        mag_max_reject_t_s,
+        mag_reject_factor,
+    )
     t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
     ts = nominal_step_s(t, default=0.01)
     det, _ = detector.compile(ts, gyro[:0], gyr_tau)  # its parameter vector; the norm: below
@@ -103,9 +165,19 @@ def mekf_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, gyro_var=1e-4, b
     gyr_lp_norm = LowPassNorm(b_g, a_g, gyro[0])
     state = mekf_initial_state(start, args[3], args[4])
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *args[:3], state, *args[5:],
-                                 mag[lo:hi], gyr_lp_norm(gyro[lo:hi]), r_mag, det,
-                                 bool(mag_rejection))
+        *rows, state = mekf_loop(
+            dt,
+            acc[lo:hi],
+            gyro[lo:hi],
+            *args[:3],
+            state,
+            *args[5:],
+            mag[lo:hi],
+            gyr_lp_norm(gyro[lo:hi]),
+            r_mag,
+            det,
+            bool(mag_rejection),
+        )
         # the full attitude covariance (heading is observed here) and the accelerometer
         # innovations, as in mekf
         yield mekf_estimate(t[lo:hi], *rows, heading_meaningful=True)
@@ -121,13 +193,37 @@ def mekf_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, gyro_var=1e-4, b
     inputs=("gyro", "acc", "mag"),
     blocks=mekf_marg_blocks,
 )
-def mekf_marg(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2,
-              acc_guard_tol=0.01, acc_guard_max=100.0, acc_guard_tau_s=1.0, acc_guard_ref_tau_s=10.0,
-              P0_att=1e-2, P0_bias=1e-4, q0=None, b0=None, mag_var=1.0, mag_rejection=True,
-              gyro_filter_tau_s=0.5, mag_current_tau_s=0.05, mag_ref_tau_s=20.0, mag_norm_th=0.1,
-              mag_dip_th_deg=10.0, mag_new_t_s=20.0, mag_new_first_t_s=5.0,
-              mag_new_min_gyr_deg_s=20.0, mag_min_undisturbed_t_s=0.5, mag_max_reject_t_s=60.0,
-              mag_reject_factor=2.0):
+def mekf_marg(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    mag_uT=None,
+    gyro_var=1e-4,
+    bias_var=1e-8,
+    acc_var=1e-2,
+    acc_guard_tol=0.01,
+    acc_guard_max=100.0,
+    acc_guard_tau_s=1.0,
+    acc_guard_ref_tau_s=10.0,
+    P0_att=1e-2,
+    P0_bias=1e-4,
+    q0=None,
+    b0=None,
+    mag_var=1.0,
+    mag_rejection=True,
+    gyro_filter_tau_s=0.5,
+    mag_current_tau_s=0.05,
+    mag_ref_tau_s=20.0,
+    mag_norm_th=0.1,
+    mag_dip_th_deg=10.0,
+    mag_new_t_s=20.0,
+    mag_new_first_t_s=5.0,
+    mag_new_min_gyr_deg_s=20.0,
+    mag_min_undisturbed_t_s=0.5,
+    mag_max_reject_t_s=60.0,
+    mag_reject_factor=2.0,
+):
     """MEKF attitude and gyro bias with the magnetometer.
 
     Parameters
@@ -146,14 +242,35 @@ def mekf_marg(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, gyro_var=1e-4, bias_var
         ``info['gyro_bias_rad_s']`` (N, 3); ``info['P_diag']`` (N, 6); ``diagnostics`` as
         :func:`imusim.estimators.mekf.mekf`'s.
     """
-    return next(mekf_marg_blocks(
-        t_s, acc_m_s2, gyro_rad_s, mag_uT=mag_uT, gyro_var=gyro_var, bias_var=bias_var,
-        acc_var=acc_var, acc_guard_tol=acc_guard_tol, acc_guard_max=acc_guard_max,
-        acc_guard_tau_s=acc_guard_tau_s, acc_guard_ref_tau_s=acc_guard_ref_tau_s, P0_att=P0_att,
-        P0_bias=P0_bias, q0=q0, b0=b0, mag_var=mag_var, mag_rejection=mag_rejection,
-        gyro_filter_tau_s=gyro_filter_tau_s, mag_current_tau_s=mag_current_tau_s,
-        mag_ref_tau_s=mag_ref_tau_s, mag_norm_th=mag_norm_th, mag_dip_th_deg=mag_dip_th_deg,
-        mag_new_t_s=mag_new_t_s, mag_new_first_t_s=mag_new_first_t_s,
-        mag_new_min_gyr_deg_s=mag_new_min_gyr_deg_s,
-        mag_min_undisturbed_t_s=mag_min_undisturbed_t_s, mag_max_reject_t_s=mag_max_reject_t_s,
-        mag_reject_factor=mag_reject_factor))
+    return next(
+        mekf_marg_blocks(
+            t_s,
+            acc_m_s2,
+            gyro_rad_s,
+            mag_uT=mag_uT,
+            gyro_var=gyro_var,
+            bias_var=bias_var,
+            acc_var=acc_var,
+            acc_guard_tol=acc_guard_tol,
+            acc_guard_max=acc_guard_max,
+            acc_guard_tau_s=acc_guard_tau_s,
+            acc_guard_ref_tau_s=acc_guard_ref_tau_s,
+            P0_att=P0_att,
+            P0_bias=P0_bias,
+            q0=q0,
+            b0=b0,
+            mag_var=mag_var,
+            mag_rejection=mag_rejection,
+            gyro_filter_tau_s=gyro_filter_tau_s,
+            mag_current_tau_s=mag_current_tau_s,
+            mag_ref_tau_s=mag_ref_tau_s,
+            mag_norm_th=mag_norm_th,
+            mag_dip_th_deg=mag_dip_th_deg,
+            mag_new_t_s=mag_new_t_s,
+            mag_new_first_t_s=mag_new_first_t_s,
+            mag_new_min_gyr_deg_s=mag_new_min_gyr_deg_s,
+            mag_min_undisturbed_t_s=mag_min_undisturbed_t_s,
+            mag_max_reject_t_s=mag_max_reject_t_s,
+            mag_reject_factor=mag_reject_factor,
+        )
+    )

@@ -98,25 +98,29 @@ class AttitudeEstimate:
 
         n = len(self.t_s)
         z = np.zeros(n)
-        ypr = np.column_stack([
-            self.yaw_rad if self.yaw_rad is not None else z,
-            self.pitch_rad if self.pitch_rad is not None else z,
-            self.roll_rad if self.roll_rad is not None else z,
-        ])
+        ypr = np.column_stack(
+            [
+                self.yaw_rad if self.yaw_rad is not None else z,
+                self.pitch_rad if self.pitch_rad is not None else z,
+                self.roll_rad if self.roll_rad is not None else z,
+            ]
+        )
         return Rotation.from_euler("ZXY", ypr).as_quat(scalar_first=True)
 
     def ypr(self) -> np.ndarray:
         """(N, 3) [yaw, pitch, roll] rad; from the quaternion when only that is given, NaN columns
         for angles neither gives."""
-        if self.q_world_sensor is not None and (self.pitch_rad is None or self.roll_rad is None
-                                                or self.yaw_rad is None):
+        if self.q_world_sensor is not None and (
+            self.pitch_rad is None or self.roll_rad is None or self.yaw_rad is None
+        ):
             from scipy.spatial.transform import Rotation
 
             return Rotation.from_quat(self.q_world_sensor, scalar_first=True).as_euler("ZXY")
         n = len(self.t_s)
         nan = np.full(n, np.nan)
-        return np.column_stack([a if a is not None else nan
-                                for a in (self.yaw_rad, self.pitch_rad, self.roll_rad)])
+        return np.column_stack(
+            [a if a is not None else nan for a in (self.yaw_rad, self.pitch_rad, self.roll_rad)]
+        )
 
 
 SENSOR_INPUTS = ("gyro", "acc", "mag")
@@ -145,8 +149,10 @@ class EstimatorSpec:
     def _keywords(self, mag_uT, params: dict) -> dict:
         unknown = set(params) - {p.name for p in self.params}
         if unknown:
-            raise ValueError(f"estimator '{self.name}' has no parameter(s) {sorted(unknown)}; "
-                             f"valid: {[p.name for p in self.params]}")
+            raise ValueError(
+                f"estimator '{self.name}' has no parameter(s) {sorted(unknown)}; "
+                f"valid: {[p.name for p in self.params]}"
+            )
         kw = self.defaults()
         kw.update(params)
         if self.uses_mag:
@@ -158,8 +164,9 @@ class EstimatorSpec:
         estimator (which raises ValueError without it) and is ignored by the others."""
         return self.func(t_s, acc_m_s2, gyro_rad_s, **self._keywords(mag_uT, params))
 
-    def run_blocks(self, t_s, acc_m_s2, gyro_rad_s, mag_uT=None, *, block_rows: int,
-                   **params) -> Iterator[AttitudeEstimate]:
+    def run_blocks(
+        self, t_s, acc_m_s2, gyro_rad_s, mag_uT=None, *, block_rows: int, **params
+    ) -> Iterator[AttitudeEstimate]:
         """:meth:`run`'s estimate as consecutive blocks of at most ``block_rows`` rows (the same
         numbers: the estimator's state goes from one block into the next), so that a long record's
         estimate need not be held whole; one block, :meth:`run`'s, for an estimator without a
@@ -174,9 +181,14 @@ class EstimatorSpec:
 REGISTRY: dict[str, EstimatorSpec] = {}
 
 
-def register(name: str, summary: str, params: tuple[Param, ...] | list[Param],
-             outputs: tuple[str, ...], inputs: tuple[str, ...] = ("gyro", "acc"),
-             blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None):
+def register(
+    name: str,
+    summary: str,
+    params: tuple[Param, ...] | list[Param],
+    outputs: tuple[str, ...],
+    inputs: tuple[str, ...] = ("gyro", "acc"),
+    blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None,
+):
     """Decorator: add ``func`` to :data:`REGISTRY` under ``name``; ``inputs`` names the sensors it
     uses (a 9-axis estimator: ``("gyro", "acc", "mag")``, then ``func`` takes ``mag_uT=``);
     ``blocks`` is its block form (:attr:`EstimatorSpec.blocks`), if it has one."""
@@ -186,8 +198,9 @@ def register(name: str, summary: str, params: tuple[Param, ...] | list[Param],
             raise RuntimeError(f"estimator '{name}' registered twice")
         if not set(inputs) <= set(SENSOR_INPUTS):
             raise RuntimeError(f"estimator '{name}': inputs {inputs} not in {SENSOR_INPUTS}")
-        REGISTRY[name] = EstimatorSpec(name, func, summary, tuple(params), tuple(outputs),
-                                       tuple(inputs), blocks)
+        REGISTRY[name] = EstimatorSpec(
+            name, func, summary, tuple(params), tuple(outputs), tuple(inputs), blocks
+        )
         return func
 
     return deco
@@ -196,10 +209,14 @@ def register(name: str, summary: str, params: tuple[Param, ...] | list[Param],
 OUTPUT_NAMES = ("yaw", "pitch", "roll", "quaternion")
 
 
-def estimator(name: str, summary: str, params: tuple[Param, ...] | list[Param] = (),
-              outputs: tuple[str, ...] = ("yaw", "pitch", "roll"),
-              inputs: tuple[str, ...] = ("gyro", "acc"),
-              blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None):
+def estimator(
+    name: str,
+    summary: str,
+    params: tuple[Param, ...] | list[Param] = (),
+    outputs: tuple[str, ...] = ("yaw", "pitch", "roll"),
+    inputs: tuple[str, ...] = ("gyro", "acc"),
+    blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None,
+):
     """Decorator for a plugin: turn ``func`` into an :class:`EstimatorSpec`, registering nothing.
 
     Unlike :func:`register` (the built-ins' decorator, which adds to :data:`REGISTRY` and returns
@@ -280,13 +297,18 @@ def estimator(name: str, summary: str, params: tuple[Param, ...] | list[Param] =
         kinds = {q.name: q.kind for q in sig.parameters.values()}
         if inspect.Parameter.VAR_KEYWORD not in kinds.values():
             needed = [p.name for p in params] + (["mag_uT"] if "mag" in inputs else [])
-            missing = [n for n in needed
-                       if kinds.get(n) not in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
-                                               inspect.Parameter.KEYWORD_ONLY)]
+            missing = [
+                n
+                for n in needed
+                if kinds.get(n)
+                not in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+            ]
             if missing:
-                raise TypeError(f"estimator '{name}': {func.__name__}() lacks the keyword "
-                                f"parameter(s) {missing} (each Param, and mag_uT for a 9-axis "
-                                "estimator)")
+                raise TypeError(
+                    f"estimator '{name}': {func.__name__}() lacks the keyword "
+                    f"parameter(s) {missing} (each Param, and mag_uT for a 9-axis "
+                    "estimator)"
+                )
         if blocks is not None and not callable(blocks):
             raise TypeError(f"estimator '{name}': blocks must be a callable, got {blocks!r}")
         return EstimatorSpec(name, func, summary, params, outputs, inputs, blocks)
@@ -320,12 +342,12 @@ def validate_inputs(t_s, acc_m_s2, gyro_rad_s):
             raise ValueError(f"{name} must have shape ({len(t)}, 3), got {a.shape}")
     for name, a in (("t_s", t), ("acc_m_s2", acc), ("gyro_rad_s", gyro)):
         for lo in range(0, len(t), _CHECK_ROWS):  # blocks: no full-size temporaries
-            bad = ~np.isfinite(a[lo:lo + _CHECK_ROWS])
+            bad = ~np.isfinite(a[lo : lo + _CHECK_ROWS])
             if bad.any():
                 idx = lo + int(np.argmax(bad.reshape(len(bad), -1).any(axis=1)))
                 raise ValueError(f"{name} is not finite at sample {idx}")
     for lo in range(0, len(t) - 1, _CHECK_ROWS):
-        back = np.diff(t[lo:lo + _CHECK_ROWS + 1]) < 0
+        back = np.diff(t[lo : lo + _CHECK_ROWS + 1]) < 0
         if back.any():
             raise ValueError(f"t_s goes backwards at sample {lo + int(np.argmax(back)) + 1}")
     return t, acc, gyro
@@ -339,9 +361,11 @@ def validate_mag(mag_uT, n: int) -> np.ndarray:
     magnetometer sample here" and the estimators skip their magnetometer step on it.
     """
     if mag_uT is None:
-        raise ValueError("this is a 9-axis estimator: it needs magnetometer samples (mag_uT, (N, 3) "
-                         "uT) and this stream has none; use a 6-axis estimator or a source with a "
-                         "magnetometer")
+        raise ValueError(
+            "this is a 9-axis estimator: it needs magnetometer samples (mag_uT, (N, 3) "
+            "uT) and this stream has none; use a 6-axis estimator or a source with a "
+            "magnetometer"
+        )
     mag = np.asarray(mag_uT, dtype=np.float64)
     if mag.shape != (n, 3):
         raise ValueError(f"mag_uT must have shape ({n}, 3), got {mag.shape}")

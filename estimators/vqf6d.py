@@ -99,34 +99,66 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import butter
 
-from ._util import (check_finite, check_positive, nominal_step_s, optional_vector3,
-                    time_step_blocks_s)
+from ._util import check_finite, check_positive, nominal_step_s, optional_vector3, time_step_blocks_s
 from .registry import AttitudeEstimate, Param, register, validate_inputs
 
 _BIAS_V_REF_DEG_S = 0.1  # variance growth reference of the random walk [deg/s]
 
 PARAMS = (
-    Param("tau_acc_s", 3.0, "s", "time constant of the accelerometer low-pass in the almost-inertial "
-          "frame (trust in the accelerometer: larger = more gyro)"),
+    Param(
+        "tau_acc_s",
+        3.0,
+        "s",
+        "time constant of the accelerometer low-pass in the almost-inertial "
+        "frame (trust in the accelerometer: larger = more gyro)",
+    ),
     Param("motion_bias", True, "bool", "estimate the gyro bias during motion"),
     Param("rest_bias", True, "bool", "estimate the gyro bias during detected rest"),
-    Param("bias_sigma_init_deg_s", 0.5, "deg/s", "standard deviation of the initial bias estimate "
-          "(also the largest the uncertainty can grow to)"),
-    Param("bias_forgetting_time_s", 100.0, "s", "time over which the bias variance grows by "
-          "(0.1 deg/s)^2 (how fast the bias may change)"),
-    Param("bias_clip_deg_s", 6.0, "deg/s", "largest bias estimate and innovation per axis; must "
-          "exceed the gyro's turn-on bias (Razor ITG-3200: 4.3 deg/s on x)"),
+    Param(
+        "bias_sigma_init_deg_s",
+        0.5,
+        "deg/s",
+        "standard deviation of the initial bias estimate (also the largest the uncertainty can grow to)",
+    ),
+    Param(
+        "bias_forgetting_time_s",
+        100.0,
+        "s",
+        "time over which the bias variance grows by (0.1 deg/s)^2 (how fast the bias may change)",
+    ),
+    Param(
+        "bias_clip_deg_s",
+        6.0,
+        "deg/s",
+        "largest bias estimate and innovation per axis; must "
+        "exceed the gyro's turn-on bias (Razor ITG-3200: 4.3 deg/s on x)",
+    ),
     Param("bias_sigma_motion_deg_s", 0.1, "deg/s", "steady-state bias uncertainty reached in motion"),
-    Param("bias_vertical_forgetting", 1e-4, "1", "weight of the pseudo-measurement 'no bias about the "
-          "earth vertical' relative to the motion measurement, in (0, 1]"),
+    Param(
+        "bias_vertical_forgetting",
+        1e-4,
+        "1",
+        "weight of the pseudo-measurement 'no bias about the "
+        "earth vertical' relative to the motion measurement, in (0, 1]",
+    ),
     Param("bias_sigma_rest_deg_s", 0.03, "deg/s", "steady-state bias uncertainty reached at rest"),
     Param("rest_min_t_s", 1.5, "s", "time the rest criteria must hold before rest is detected"),
     Param("rest_filter_tau_s", 0.5, "s", "time constant of the rest detection low-pass filters"),
-    Param("rest_th_gyr_deg_s", 6.0, "deg/s", "rest threshold on the raw gyro (deviation and "
-          "magnitude); must exceed the gyro's bias magnitude or rest is never seen"),
+    Param(
+        "rest_th_gyr_deg_s",
+        6.0,
+        "deg/s",
+        "rest threshold on the raw gyro (deviation and "
+        "magnitude); must exceed the gyro's bias magnitude or rest is never seen",
+    ),
     Param("rest_th_acc_m_s2", 0.5, "m/s^2", "rest threshold on the accelerometer deviation"),
-    Param("latency_s", 0.0, "s", "sensor latency to compensate: the output is predicted this far ahead "
-          "with the bias-corrected gyro (0 = off)"),
+    Param(
+        "latency_s",
+        0.0,
+        "s",
+        "sensor latency to compensate: the output is predicted this far ahead "
+        "with the bias-corrected gyro (0 = off)",
+    ),
 )
 
 
@@ -137,8 +169,10 @@ def butterworth_tau(tau_s: float, ts_s: float, name: str = "tau_s") -> tuple[np.
     fc = math.sqrt(2.0) / (2.0 * math.pi * tau_s)
     nyq = 0.5 / ts_s
     if fc >= 0.99 * nyq:
-        raise ValueError(f"{name} = {tau_s} s is too short for the sampling time {ts_s} s "
-                         f"(needs >= {math.sqrt(2.0) / (2.0 * math.pi * 0.99 * nyq):.3g} s)")
+        raise ValueError(
+            f"{name} = {tau_s} s is too short for the sampling time {ts_s} s "
+            f"(needs >= {math.sqrt(2.0) / (2.0 * math.pi * 0.99 * nyq):.3g} s)"
+        )
     b, a = _butter_lowpass2(fc, 1.0 / ts_s)
     return np.array(b), np.array(a)
 
@@ -175,11 +209,27 @@ class Vqf6dSetup:
     latency_s: float
 
 
-def setup(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bias=True,
-          bias_sigma_init_deg_s=0.5, bias_forgetting_time_s=100.0, bias_clip_deg_s=6.0,
-          bias_sigma_motion_deg_s=0.1, bias_vertical_forgetting=1e-4, bias_sigma_rest_deg_s=0.03,
-          rest_min_t_s=1.5, rest_filter_tau_s=0.5, rest_th_gyr_deg_s=6.0, rest_th_acc_m_s2=0.5,
-          latency_s=0.0, bias0_rad_s=None) -> Vqf6dSetup:
+def setup(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    tau_acc_s=3.0,
+    motion_bias=True,
+    rest_bias=True,
+    bias_sigma_init_deg_s=0.5,
+    bias_forgetting_time_s=100.0,
+    bias_clip_deg_s=6.0,
+    bias_sigma_motion_deg_s=0.1,
+    bias_vertical_forgetting=1e-4,
+    bias_sigma_rest_deg_s=0.03,
+    rest_min_t_s=1.5,
+    rest_filter_tau_s=0.5,
+    rest_th_gyr_deg_s=6.0,
+    rest_th_acc_m_s2=0.5,
+    latency_s=0.0,
+    bias0_rad_s=None,
+) -> Vqf6dSetup:
     """Check the inputs and parameters of :func:`vqf6d` and compute what needs the whole record
     (the nominal sampling time, hence the filter coefficients); ValueError naming a bad one."""
     t, acc, gyr = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
@@ -212,11 +262,25 @@ def setup(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bi
     w_motion = p_m * p_m / v + p_m
     w_rest = p_r * p_r / v + p_r
     p0 = (sig_init * d2r) ** 2
-    args = (ts, b_acc, a_acc, b_rest, a_rest, bool(motion_bias), bool(rest_bias), p0, v,
-            w_motion, w_motion / f_vert, w_rest, clip * d2r, rest_min_t_s, (th_gyr * d2r) ** 2,
-            th_acc ** 2)
-    return Vqf6dSetup(t, np.ascontiguousarray(acc), np.ascontiguousarray(gyr), ts, args, p0,
-                      bias0, latency_s)
+    args = (
+        ts,
+        b_acc,
+        a_acc,
+        b_rest,
+        a_rest,
+        bool(motion_bias),
+        bool(rest_bias),
+        p0,
+        v,
+        w_motion,
+        w_motion / f_vert,
+        w_rest,
+        clip * d2r,
+        rest_min_t_s,
+        (th_gyr * d2r) ** 2,
+        th_acc**2,
+    )
+    return Vqf6dSetup(t, np.ascontiguousarray(acc), np.ascontiguousarray(gyr), ts, args, p0, bias0, latency_s)
 
 
 def run_blocks(run: Vqf6dSetup, block_rows: int | None):
@@ -228,16 +292,25 @@ def run_blocks(run: Vqf6dSetup, block_rows: int | None):
 
     t, acc, gyr = run.t_s, run.acc_m_s2, run.gyro_rad_s
     if len(t) == 0:
-        yield 0, 0, AttitudeEstimate(t, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 4)),
-                                     info={"gyro_bias_rad_s": np.zeros((0, 3)),
-                                           "rest": np.zeros(0, bool), "heading_free": True}), 0
+        yield (
+            0,
+            0,
+            AttitudeEstimate(
+                t,
+                np.zeros(0),
+                np.zeros(0),
+                np.zeros(0),
+                np.zeros((0, 4)),
+                info={"gyro_bias_rad_s": np.zeros((0, 3)), "rest": np.zeros(0, bool), "heading_free": True},
+            ),
+            0,
+        )
         return
     state = initial_state(run.p0, run.bias0_rad_s)
     for lo, hi, dt in time_step_blocks_s(t, block_rows):  # a gap held (0), like every estimator
         if lo == 0:
             dt[0] = run.ts_s  # the first sample's strapdown step and rest time
-        quat, bias, rest, ypr, n_gimbal = run_kernel(dt, acc[lo:hi], gyr[lo:hi], *run.kernel_args,
-                                                     state)
+        quat, bias, rest, ypr, n_gimbal = run_kernel(dt, acc[lo:hi], gyr[lo:hi], *run.kernel_args, state)
         del dt
         if run.latency_s != 0.0:  # predict ahead by the rotation vector (w - b) * latency; output only
             from scipy.spatial.transform import Rotation
@@ -247,16 +320,30 @@ def run_blocks(run: Vqf6dSetup, block_rows: int | None):
             quat = rot.as_quat(scalar_first=True)
             ypr = rot.as_euler("ZXY")
             n_gimbal = 0  # (scipy has warned)
-        yield lo, hi, AttitudeEstimate(t[lo:hi], ypr[:, 0], ypr[:, 1], ypr[:, 2], quat,
-                                       info={"gyro_bias_rad_s": bias, "rest": rest,
-                                             "heading_free": True}), n_gimbal
+        yield (
+            lo,
+            hi,
+            AttitudeEstimate(
+                t[lo:hi],
+                ypr[:, 0],
+                ypr[:, 1],
+                ypr[:, 2],
+                quat,
+                info={"gyro_bias_rad_s": bias, "rest": rest, "heading_free": True},
+            ),
+            n_gimbal,
+        )
         del quat, bias, rest, ypr  # (before the next block: one block's estimate at a time)
 
 
 def warn_gimbal_lock(stacklevel: int) -> None:
     """scipy's as_euler('ZXY') warning, which the kernels' angles (scipy's) share."""
-    warnings.warn("Gimbal lock detected. Setting third angle to zero since it is not possible "
-                  "to uniquely determine all angles.", UserWarning, stacklevel=stacklevel + 1)
+    warnings.warn(
+        "Gimbal lock detected. Setting third angle to zero since it is not possible "
+        "to uniquely determine all angles.",
+        UserWarning,
+        stacklevel=stacklevel + 1,
+    )
 
 
 def vqf6d_blocks(t_s, acc_m_s2, gyro_rad_s, *, block_rows=None, **params):
@@ -265,22 +352,42 @@ def vqf6d_blocks(t_s, acc_m_s2, gyro_rad_s, *, block_rows=None, **params):
     checked whole and the nominal sampling time taken from the whole record, before the first
     block. Parameters as :func:`vqf6d`; yields AttitudeEstimate blocks, in order."""
     warned = False
-    for _lo, _hi, est, n_gimbal in run_blocks(setup(t_s, acc_m_s2, gyro_rad_s, **params),
-                                              block_rows):
+    for _lo, _hi, est, n_gimbal in run_blocks(setup(t_s, acc_m_s2, gyro_rad_s, **params), block_rows):
         if n_gimbal and not warned:
             warn_gimbal_lock(stacklevel=2)
             warned = True
         yield est
 
 
-@register("vqf6d", "VQF-style 6-axis filter (Laidig & Seel 2023): strapdown gyro, accelerometer "
-          "low-pass in an almost-inertial frame, gyro bias estimation in motion and at rest",
-          PARAMS, ("yaw", "pitch", "roll", "quaternion"), blocks=vqf6d_blocks)
-def vqf6d(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bias=True,
-          bias_sigma_init_deg_s=0.5, bias_forgetting_time_s=100.0, bias_clip_deg_s=6.0,
-          bias_sigma_motion_deg_s=0.1, bias_vertical_forgetting=1e-4, bias_sigma_rest_deg_s=0.03,
-          rest_min_t_s=1.5, rest_filter_tau_s=0.5, rest_th_gyr_deg_s=6.0, rest_th_acc_m_s2=0.5,
-          latency_s=0.0, bias0_rad_s=None) -> AttitudeEstimate:
+@register(
+    "vqf6d",
+    "VQF-style 6-axis filter (Laidig & Seel 2023): strapdown gyro, accelerometer "
+    "low-pass in an almost-inertial frame, gyro bias estimation in motion and at rest",
+    PARAMS,
+    ("yaw", "pitch", "roll", "quaternion"),
+    blocks=vqf6d_blocks,
+)
+def vqf6d(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    tau_acc_s=3.0,
+    motion_bias=True,
+    rest_bias=True,
+    bias_sigma_init_deg_s=0.5,
+    bias_forgetting_time_s=100.0,
+    bias_clip_deg_s=6.0,
+    bias_sigma_motion_deg_s=0.1,
+    bias_vertical_forgetting=1e-4,
+    bias_sigma_rest_deg_s=0.03,
+    rest_min_t_s=1.5,
+    rest_filter_tau_s=0.5,
+    rest_th_gyr_deg_s=6.0,
+    rest_th_acc_m_s2=0.5,
+    latency_s=0.0,
+    bias0_rad_s=None,
+) -> AttitudeEstimate:
     """Estimate the attitude from gyro and accelerometer (batch form).
 
     Parameters
@@ -304,12 +411,25 @@ def vqf6d(t_s, acc_m_s2, gyro_rad_s, *, tau_acc_s=3.0, motion_bias=True, rest_bi
         yaw, pitch, roll (N,) [rad] intrinsic Z-X-Y; ``info['gyro_bias_rad_s']`` (N, 3) and
         ``info['rest']`` (N,) bool.
     """
-    return next(vqf6d_blocks(
-        t_s, acc_m_s2, gyro_rad_s, tau_acc_s=tau_acc_s, motion_bias=motion_bias,
-        rest_bias=rest_bias, bias_sigma_init_deg_s=bias_sigma_init_deg_s,
-        bias_forgetting_time_s=bias_forgetting_time_s, bias_clip_deg_s=bias_clip_deg_s,
-        bias_sigma_motion_deg_s=bias_sigma_motion_deg_s,
-        bias_vertical_forgetting=bias_vertical_forgetting,
-        bias_sigma_rest_deg_s=bias_sigma_rest_deg_s, rest_min_t_s=rest_min_t_s,
-        rest_filter_tau_s=rest_filter_tau_s, rest_th_gyr_deg_s=rest_th_gyr_deg_s,
-        rest_th_acc_m_s2=rest_th_acc_m_s2, latency_s=latency_s, bias0_rad_s=bias0_rad_s))
+    return next(
+        vqf6d_blocks(
+            t_s,
+            acc_m_s2,
+            gyro_rad_s,
+            tau_acc_s=tau_acc_s,
+            motion_bias=motion_bias,
+            rest_bias=rest_bias,
+            bias_sigma_init_deg_s=bias_sigma_init_deg_s,
+            bias_forgetting_time_s=bias_forgetting_time_s,
+            bias_clip_deg_s=bias_clip_deg_s,
+            bias_sigma_motion_deg_s=bias_sigma_motion_deg_s,
+            bias_vertical_forgetting=bias_vertical_forgetting,
+            bias_sigma_rest_deg_s=bias_sigma_rest_deg_s,
+            rest_min_t_s=rest_min_t_s,
+            rest_filter_tau_s=rest_filter_tau_s,
+            rest_th_gyr_deg_s=rest_th_gyr_deg_s,
+            rest_th_acc_m_s2=rest_th_acc_m_s2,
+            latency_s=latency_s,
+            bias0_rad_s=bias0_rad_s,
+        )
+    )

@@ -109,24 +109,48 @@ from ._util import check_positive
 from .registry import AttitudeEstimate, Param, register, validate_mag
 
 MAG_PARAMS = (
-    Param("tau_mag_s", 9.0, "s", "time constant of the heading correction from the magnetometer "
-          "(trust in the magnetometer: larger = more gyro)"),
-    Param("mag_rejection", True, "bool", "detect magnetic disturbances (norm and dip off the "
-          "reference) and stop the heading correction during them"),
+    Param(
+        "tau_mag_s",
+        9.0,
+        "s",
+        "time constant of the heading correction from the magnetometer "
+        "(trust in the magnetometer: larger = more gyro)",
+    ),
+    Param(
+        "mag_rejection",
+        True,
+        "bool",
+        "detect magnetic disturbances (norm and dip off the "
+        "reference) and stop the heading correction during them",
+    ),
     Param("mag_current_tau_s", 0.05, "s", "time constant of the low-pass on the field's norm and dip"),
     Param("mag_ref_tau_s", 20.0, "s", "time constant with which the accepted reference follows the field"),
-    Param("mag_norm_th", 0.1, "1", "relative deviation of the norm from the reference that counts "
-          "as disturbed"),
+    Param(
+        "mag_norm_th", 0.1, "1", "relative deviation of the norm from the reference that counts as disturbed"
+    ),
     Param("mag_dip_th_deg", 10.0, "deg", "deviation of the dip from the reference that counts as disturbed"),
     Param("mag_new_t_s", 20.0, "s", "rotation time after which a consistent new field is accepted"),
     Param("mag_new_first_t_s", 5.0, "s", "the same for the first reference"),
     Param("mag_new_min_gyr_deg_s", 20.0, "deg/s", "rotation rate needed for that time to count"),
-    Param("mag_min_undisturbed_t_s", 0.5, "s", "time the field must agree with the reference "
-          "before it is used again"),
-    Param("mag_max_reject_t_s", 60.0, "s", "longest full rejection; then the gain is divided by "
-          "mag_reject_factor"),
-    Param("mag_reject_factor", 2.0, "1", "gain divisor after the longest rejection, and the rate at "
-          "which undisturbed time pays rejection time back"),
+    Param(
+        "mag_min_undisturbed_t_s",
+        0.5,
+        "s",
+        "time the field must agree with the reference before it is used again",
+    ),
+    Param(
+        "mag_max_reject_t_s",
+        60.0,
+        "s",
+        "longest full rejection; then the gain is divided by mag_reject_factor",
+    ),
+    Param(
+        "mag_reject_factor",
+        2.0,
+        "1",
+        "gain divisor after the longest rejection, and the rate at "
+        "which undisturbed time pays rejection time back",
+    ),
 )
 SIX_AXIS_PARAMS = tuple(p for p in _vqf6d.PARAMS if p.name != "latency_s")
 DETECTOR_PARAMS = tuple(p for p in MAG_PARAMS if p.name != "tau_mag_s")  # shared with mekf_marg
@@ -149,9 +173,19 @@ class DetectorSettings:
     reject_factor: float
 
     @classmethod
-    def checked(cls, mag_current_tau_s, mag_ref_tau_s, mag_norm_th, mag_dip_th_deg, mag_new_t_s,
-                mag_new_first_t_s, mag_new_min_gyr_deg_s, mag_min_undisturbed_t_s,
-                mag_max_reject_t_s, mag_reject_factor) -> "DetectorSettings":
+    def checked(
+        cls,
+        mag_current_tau_s,
+        mag_ref_tau_s,
+        mag_norm_th,
+        mag_dip_th_deg,
+        mag_new_t_s,
+        mag_new_first_t_s,
+        mag_new_min_gyr_deg_s,
+        mag_min_undisturbed_t_s,
+        mag_max_reject_t_s,
+        mag_reject_factor,
+    ) -> "DetectorSettings":
         """From the parameters of :data:`DETECTOR_PARAMS`; ValueError naming a bad one."""
         return cls(
             check_positive("mag_current_tau_s", mag_current_tau_s),
@@ -163,7 +197,8 @@ class DetectorSettings:
             math.radians(check_positive("mag_new_min_gyr_deg_s", mag_new_min_gyr_deg_s, allow_zero=True)),
             check_positive("mag_min_undisturbed_t_s", mag_min_undisturbed_t_s, allow_zero=True),
             check_positive("mag_max_reject_t_s", mag_max_reject_t_s, allow_zero=True),
-            check_positive("mag_reject_factor", mag_reject_factor))
+            check_positive("mag_reject_factor", mag_reject_factor),
+        )
 
     def compile(self, ts_s: float, gyro_rad_s, gyro_filter_tau_s: float) -> tuple[np.ndarray, np.ndarray]:
         """The compiled loops' inputs at sampling time ``ts_s`` [s]: the parameter vector of
@@ -182,10 +217,19 @@ class DetectorSettings:
         from ._mag_kernels import detector_params
 
         b_nd, a_nd = _vqf6d.butterworth_tau(self.current_tau_s, ts_s, "mag_current_tau_s")
-        return detector_params(b_nd, a_nd, 1.0 - math.exp(-ts_s / self.ref_tau_s), self.norm_th,
-                               self.dip_th_rad, self.min_undisturbed_t_s, self.new_t_s,
-                               self.new_first_t_s, self.new_min_gyr_rad_s, self.max_reject_t_s,
-                               self.reject_factor)
+        return detector_params(
+            b_nd,
+            a_nd,
+            1.0 - math.exp(-ts_s / self.ref_tau_s),
+            self.norm_th,
+            self.dip_th_rad,
+            self.min_undisturbed_t_s,
+            self.new_t_s,
+            self.new_first_t_s,
+            self.new_min_gyr_rad_s,
+            self.max_reject_t_s,
+            self.reject_factor,
+        )
 
 
 class GyroNormFilter:
@@ -210,11 +254,27 @@ class GyroNormFilter:
         return np.linalg.norm(y, axis=1)
 
 
-def vqf9d_blocks(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, block_rows=None, tau_mag_s=9.0,
-                 mag_rejection=True, mag_current_tau_s=0.05, mag_ref_tau_s=20.0, mag_norm_th=0.1,
-                 mag_dip_th_deg=10.0, mag_new_t_s=20.0, mag_new_first_t_s=5.0,
-                 mag_new_min_gyr_deg_s=20.0, mag_min_undisturbed_t_s=0.5, mag_max_reject_t_s=60.0,
-                 mag_reject_factor=2.0, **six_axis):
+def vqf9d_blocks(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    mag_uT=None,
+    block_rows=None,
+    tau_mag_s=9.0,
+    mag_rejection=True,
+    mag_current_tau_s=0.05,
+    mag_ref_tau_s=20.0,
+    mag_norm_th=0.1,
+    mag_dip_th_deg=10.0,
+    mag_new_t_s=20.0,
+    mag_new_first_t_s=5.0,
+    mag_new_min_gyr_deg_s=20.0,
+    mag_min_undisturbed_t_s=0.5,
+    mag_max_reject_t_s=60.0,
+    mag_reject_factor=2.0,
+    **six_axis,
+):
     """:func:`vqf9d` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
     numbers: the 6-axis filter's state and the heading loop's (offset, initial averaging,
     disturbance detector) and the gyro low-pass of the new-field acceptance go from a block's
@@ -222,18 +282,38 @@ def vqf9d_blocks(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, block_rows=None, tau
     step, which sets every filter coefficient and gain) taken from the whole record, before the
     first block. Parameters as :func:`vqf9d`; yields AttitudeEstimate blocks, in order."""
     tau_mag = check_positive("tau_mag_s", tau_mag_s)
-    detector = DetectorSettings.checked(mag_current_tau_s, mag_ref_tau_s, mag_norm_th, mag_dip_th_deg,
-                                        mag_new_t_s, mag_new_first_t_s, mag_new_min_gyr_deg_s,
-                                        mag_min_undisturbed_t_s, mag_max_reject_t_s, mag_reject_factor)
+    detector = DetectorSettings.checked(
+        mag_current_tau_s,
+        mag_ref_tau_s,
+        mag_norm_th,
+        mag_dip_th_deg,
+        mag_new_t_s,
+        mag_new_first_t_s,
+        mag_new_min_gyr_deg_s,
+        mag_min_undisturbed_t_s,
+        mag_max_reject_t_s,
+        mag_reject_factor,
+    )
     run = _vqf6d.setup(t_s, acc_m_s2, gyro_rad_s, **six_axis)
     t = run.t_s
     mag = validate_mag(mag_uT, len(t))
     if len(t) == 0:
-        yield AttitudeEstimate(t, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 4)),
-                               info={"gyro_bias_rad_s": np.zeros((0, 3)), "rest": np.zeros(0, bool),
-                                     "heading_free": True, "delta_rad": np.zeros(0),
-                                     "q6d": np.zeros((0, 4)), "mag_disturbed": np.zeros(0, bool)},
-                               heading_meaningful=True)
+        yield AttitudeEstimate(
+            t,
+            np.zeros(0),
+            np.zeros(0),
+            np.zeros(0),
+            np.zeros((0, 4)),
+            info={
+                "gyro_bias_rad_s": np.zeros((0, 3)),
+                "rest": np.zeros(0, bool),
+                "heading_free": True,
+                "delta_rad": np.zeros(0),
+                "q6d": np.zeros((0, 4)),
+                "mag_disturbed": np.zeros(0, bool),
+            },
+            heading_meaningful=True,
+        )
         return
     from ._vqf9d_kernel import heading_kernel, initial_state
 
@@ -254,32 +334,67 @@ def vqf9d_blocks(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, block_rows=None, tau
         dt = np.empty(hi - lo)  # each sample's own step, no gap held (the counters' time)
         if lo == 0:
             dt[0] = ts
-            np.subtract(t[1:hi], t[:hi - 1], out=dt[1:])
+            np.subtract(t[1:hi], t[: hi - 1], out=dt[1:])
         else:
-            np.subtract(t[lo:hi], t[lo - 1:hi - 1], out=dt)
+            np.subtract(t[lo:hi], t[lo - 1 : hi - 1], out=dt)
         quat, delta, disturbed, ypr, n_gimbal = heading_kernel(
-            six.q_world_sensor, mag[lo:hi], gyro_filter.norm_of(run.gyro_rad_s[lo:hi]), dt, ts,
-            k_mag, tau_mag, det, bool(mag_rejection), state)
+            six.q_world_sensor,
+            mag[lo:hi],
+            gyro_filter.norm_of(run.gyro_rad_s[lo:hi]),
+            dt,
+            ts,
+            k_mag,
+            tau_mag,
+            det,
+            bool(mag_rejection),
+            state,
+        )
         del dt
         if n_gimbal and not warned:
             _vqf6d.warn_gimbal_lock(stacklevel=2)
             warned = True
-        info = {"gyro_bias_rad_s": six.info["gyro_bias_rad_s"], "rest": six.info["rest"],
-                "delta_rad": delta, "mag_disturbed": disturbed, "q6d": six.q_world_sensor}
-        yield AttitudeEstimate(six.t_s, ypr[:, 0], ypr[:, 1], ypr[:, 2], quat, info=info,
-                               heading_meaningful=True)
+        info = {
+            "gyro_bias_rad_s": six.info["gyro_bias_rad_s"],
+            "rest": six.info["rest"],
+            "delta_rad": delta,
+            "mag_disturbed": disturbed,
+            "q6d": six.q_world_sensor,
+        }
+        yield AttitudeEstimate(
+            six.t_s, ypr[:, 0], ypr[:, 1], ypr[:, 2], quat, info=info, heading_meaningful=True
+        )
         del six, quat, delta, disturbed, ypr, info  # (one block's estimate at a time)
 
 
-@register("vqf9d", "VQF-style 9-axis filter (Laidig & Seel 2023): vqf6d plus a heading-only "
-          "magnetometer correction with magnetic disturbance detection and rejection",
-          SIX_AXIS_PARAMS + MAG_PARAMS, ("yaw", "pitch", "roll", "quaternion"),
-          inputs=("gyro", "acc", "mag"), blocks=vqf9d_blocks)
-def vqf9d(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, tau_mag_s=9.0, mag_rejection=True,
-          mag_current_tau_s=0.05, mag_ref_tau_s=20.0, mag_norm_th=0.1, mag_dip_th_deg=10.0,
-          mag_new_t_s=20.0, mag_new_first_t_s=5.0, mag_new_min_gyr_deg_s=20.0,
-          mag_min_undisturbed_t_s=0.5, mag_max_reject_t_s=60.0, mag_reject_factor=2.0,
-          **six_axis) -> AttitudeEstimate:
+@register(
+    "vqf9d",
+    "VQF-style 9-axis filter (Laidig & Seel 2023): vqf6d plus a heading-only "
+    "magnetometer correction with magnetic disturbance detection and rejection",
+    SIX_AXIS_PARAMS + MAG_PARAMS,
+    ("yaw", "pitch", "roll", "quaternion"),
+    inputs=("gyro", "acc", "mag"),
+    blocks=vqf9d_blocks,
+)
+def vqf9d(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    *,
+    mag_uT=None,
+    tau_mag_s=9.0,
+    mag_rejection=True,
+    mag_current_tau_s=0.05,
+    mag_ref_tau_s=20.0,
+    mag_norm_th=0.1,
+    mag_dip_th_deg=10.0,
+    mag_new_t_s=20.0,
+    mag_new_first_t_s=5.0,
+    mag_new_min_gyr_deg_s=20.0,
+    mag_min_undisturbed_t_s=0.5,
+    mag_max_reject_t_s=60.0,
+    mag_reject_factor=2.0,
+    **six_axis,
+) -> AttitudeEstimate:
     """Estimate the attitude from gyro, accelerometer and magnetometer (batch form).
 
     Parameters
@@ -299,10 +414,24 @@ def vqf9d(t_s, acc_m_s2, gyro_rad_s, *, mag_uT=None, tau_mag_s=9.0, mag_rejectio
         ``rest`` (N,) bool, ``delta_rad`` (N,) heading offset of the 6-axis frame,
         ``mag_disturbed`` (N,) bool, ``q6d`` (N, 4) the 6-axis attitude.
     """
-    return next(vqf9d_blocks(
-        t_s, acc_m_s2, gyro_rad_s, mag_uT=mag_uT, tau_mag_s=tau_mag_s, mag_rejection=mag_rejection,
-        mag_current_tau_s=mag_current_tau_s, mag_ref_tau_s=mag_ref_tau_s, mag_norm_th=mag_norm_th,
-        mag_dip_th_deg=mag_dip_th_deg, mag_new_t_s=mag_new_t_s, mag_new_first_t_s=mag_new_first_t_s,
-        mag_new_min_gyr_deg_s=mag_new_min_gyr_deg_s,
-        mag_min_undisturbed_t_s=mag_min_undisturbed_t_s, mag_max_reject_t_s=mag_max_reject_t_s,
-        mag_reject_factor=mag_reject_factor, **six_axis))
+    return next(
+        vqf9d_blocks(
+            t_s,
+            acc_m_s2,
+            gyro_rad_s,
+            mag_uT=mag_uT,
+            tau_mag_s=tau_mag_s,
+            mag_rejection=mag_rejection,
+            mag_current_tau_s=mag_current_tau_s,
+            mag_ref_tau_s=mag_ref_tau_s,
+            mag_norm_th=mag_norm_th,
+            mag_dip_th_deg=mag_dip_th_deg,
+            mag_new_t_s=mag_new_t_s,
+            mag_new_first_t_s=mag_new_first_t_s,
+            mag_new_min_gyr_deg_s=mag_new_min_gyr_deg_s,
+            mag_min_undisturbed_t_s=mag_min_undisturbed_t_s,
+            mag_max_reject_t_s=mag_max_reject_t_s,
+            mag_reject_factor=mag_reject_factor,
+            **six_axis,
+        )
+    )

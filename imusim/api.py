@@ -92,9 +92,17 @@ def simulate(scenario, profile="ideal", *, seed: int = 0, duration_s: float | No
     return Run(stream, truth)
 
 
-def generate(scenario, profile="ideal", *, seed: int = 0, out_dir="out",
-             duration_s: float | None = None, force: bool = False, strict: bool = False,
-             format: str = "razor"):
+def generate(
+    scenario,
+    profile="ideal",
+    *,
+    seed: int = 0,
+    out_dir="out",
+    duration_s: float | None = None,
+    force: bool = False,
+    strict: bool = False,
+    format: str = "razor",
+):
     """Simulate and write ``OUT/NAME.txt`` (Razor; ``format="csv"``: ``NAME.imu.csv``, the float
     values), ``NAME.truth.csv`` and ``NAME.json``, exactly as ``imu-testbench generate`` does;
     returns the dataset's :class:`~imusim.formats.dataset.DatasetRef`. A flight's health is in
@@ -119,9 +127,17 @@ def read(path, *, truth=None, any_truth: bool = False, **options):
     return read_with_truth(path, truth=truth, any_truth=any_truth, required=False, **options)
 
 
-def sweep(estimator: EstimatorLike, stream: ImuStream, truth: GroundTruth | None, grid,
-          *, metric: str = "pitch_rmse", params: dict | None = None, window_s=None,
-          settle_s: float = 0.0):
+def sweep(
+    estimator: EstimatorLike,
+    stream: ImuStream,
+    truth: GroundTruth | None,
+    grid,
+    *,
+    metric: str = "pitch_rmse",
+    params: dict | None = None,
+    window_s=None,
+    settle_s: float = 0.0,
+):
     """Sweep one or two parameters of a registered estimator over a grid.
 
     Parameters
@@ -137,14 +153,24 @@ def sweep(estimator: EstimatorLike, stream: ImuStream, truth: GroundTruth | None
     spec = estimator if not isinstance(estimator, str) else get_spec(estimator)
     axes = [sw.parse_grid(g) for g in ([grid] if isinstance(grid, str) else grid)]
     fixed = dict(params or {})
-    values = sw.sweep_stream(spec, stream, truth, axes, metric=metric, fixed=fixed,
-                             window_s=window_s, settle_s=settle_s)
+    values = sw.sweep_stream(
+        spec, stream, truth, axes, metric=metric, fixed=fixed, window_s=window_s, settle_s=settle_s
+    )
     return sw.SweepResult(spec.name, axes, metric, values, fixed=fixed)
 
 
-def monte_carlo(dataset, estimator: str, *, runs: int, params: dict | None = None,
-                seed: int | None = None, jobs: int = 1, window_s=None, settle_s: float = 0.0,
-                heading_free: bool = False) -> dict:
+def monte_carlo(
+    dataset,
+    estimator: str,
+    *,
+    runs: int,
+    params: dict | None = None,
+    seed: int | None = None,
+    jobs: int = 1,
+    window_s=None,
+    settle_s: float = 0.0,
+    heading_free: bool = False,
+) -> dict:
     """Generate a dataset again with ``runs`` seeds and score ``estimator`` on every run.
 
     Parameters
@@ -165,10 +191,26 @@ def monte_carlo(dataset, estimator: str, *, runs: int, params: dict | None = Non
 
     plan = montecarlo.plan_runs(DatasetRef.beside(dataset), runs, seed=seed)
     with make_executor("process", jobs=jobs) as executor:
-        return montecarlo.score_runs(plan, estimator, dict(params or {}), window=window_s,
-                                     settle_s=settle_s, heading_free=heading_free,
-                                     executor=executor)
+        return montecarlo.score_runs(
+            plan,
+            estimator,
+            dict(params or {}),
+            window=window_s,
+            settle_s=settle_s,
+            heading_free=heading_free,
+            executor=executor,
+        )
 
 
-__all__ = ["Run", "evaluate", "generate", "load_profile", "load_scenario", "monte_carlo", "read",
-           "run_estimator", "simulate", "sweep"]
+__all__ = [
+    "Run",
+    "evaluate",
+    "generate",
+    "load_profile",
+    "load_scenario",
+    "monte_carlo",
+    "read",
+    "run_estimator",
+    "simulate",
+    "sweep",
+]

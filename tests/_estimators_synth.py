@@ -20,9 +20,11 @@ def body_rate_zxy(ypr: np.ndarray, ypr_dot: np.ndarray) -> np.ndarray:
     rx_T = Rotation.from_euler("X", ypr[:, 1:2]).inv()
     ry_T = Rotation.from_euler("Y", ypr[:, 2:3]).inv()
     z = np.zeros(n)
-    return (ry_T.apply(rx_T.apply(np.column_stack([z, z, ypr_dot[:, 0]])))
-            + ry_T.apply(np.column_stack([ypr_dot[:, 1], z, z]))
-            + np.column_stack([z, ypr_dot[:, 2], z]))
+    return (
+        ry_T.apply(rx_T.apply(np.column_stack([z, z, ypr_dot[:, 0]])))
+        + ry_T.apply(np.column_stack([ypr_dot[:, 1], z, z]))
+        + np.column_stack([z, ypr_dot[:, 2], z])
+    )
 
 
 def trajectory(t_s: np.ndarray, amp_rad=(0.8, 0.6, 0.9), freq_hz=(0.05, 0.11, 0.07), phase=(0.3, 0.0, 1.0)):
@@ -56,8 +58,10 @@ def inclination_error_rad(q_est: np.ndarray, q_true: np.ndarray) -> np.ndarray:
     2 arccos(min(1, sqrt(w_e^2 + z_e^2))); NaN where the truth is NaN."""
     ok = np.all(np.isfinite(q_true), axis=1)
     out = np.full(len(q_est), np.nan)
-    e = (Rotation.from_quat(q_est[ok], scalar_first=True)
-         * Rotation.from_quat(q_true[ok], scalar_first=True).inv()).as_quat(scalar_first=True)
+    e = (
+        Rotation.from_quat(q_est[ok], scalar_first=True)
+        * Rotation.from_quat(q_true[ok], scalar_first=True).inv()
+    ).as_quat(scalar_first=True)
     out[ok] = 2 * np.arccos(np.minimum(1.0, np.sqrt(e[:, 0] ** 2 + e[:, 3] ** 2)))
     return out
 

@@ -18,8 +18,10 @@ settings.load_profile("imu-testbench")
 def _real_file(key: str):
     path = razor_data_dir() / REAL_RAZOR_FILES[key]
     if not path.is_file():
-        pytest.skip(f"real Razor recording {path} not found (set {DATA_ENV_VAR} to the folder "
-                    "holding razor/ and broad/)")
+        pytest.skip(
+            f"real Razor recording {path} not found (set {DATA_ENV_VAR} to the folder "
+            "holding razor/ and broad/)"
+        )
     return path
 
 

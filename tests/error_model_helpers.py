@@ -10,17 +10,23 @@ from imusim.core.types import PhysicsChunk
 G_M_S2 = 9.81
 
 
-def still_chunk(duration_s: float, dt_s: float = 1e-3, t0_s: float = 0.0,
-                q_wxyz=(1.0, 0.0, 0.0, 0.0)) -> PhysicsChunk:
+def still_chunk(
+    duration_s: float, dt_s: float = 1e-3, t0_s: float = 0.0, q_wxyz=(1.0, 0.0, 0.0, 0.0)
+) -> PhysicsChunk:
     """A board at rest in attitude ``q_wxyz``: specific force R^T [0, 0, g], zero rate."""
     m = int(round(duration_s / dt_s))
     t = t0_s + np.arange(m) * dt_s
     rot = Rotation.from_quat(np.asarray(q_wxyz, dtype=float), scalar_first=True)
     f_sensor = rot.inv().apply([0.0, 0.0, G_M_S2])
-    return PhysicsChunk(t_s=t, acc_m_s2=np.tile(f_sensor, (m, 1)), gyro_rad_s=np.zeros((m, 3)),
-                        mag=np.zeros((m, 3)), q_world_sensor=np.tile(rot.as_quat(scalar_first=True),
-                                                                      (m, 1)),
-                        pos_world_m=np.zeros((m, 3)), dt_s=dt_s)
+    return PhysicsChunk(
+        t_s=t,
+        acc_m_s2=np.tile(f_sensor, (m, 1)),
+        gyro_rad_s=np.zeros((m, 3)),
+        mag=np.zeros((m, 3)),
+        q_world_sensor=np.tile(rot.as_quat(scalar_first=True), (m, 1)),
+        pos_world_m=np.zeros((m, 3)),
+        dt_s=dt_s,
+    )
 
 
 def rotating_chunk(duration_s: float, rate_rad_s=(0.3, -0.2, 0.5), dt_s: float = 1e-3) -> PhysicsChunk:
@@ -31,9 +37,15 @@ def rotating_chunk(duration_s: float, rate_rad_s=(0.3, -0.2, 0.5), dt_s: float =
     w = np.asarray(rate_rad_s, dtype=float)
     rot = Rotation.from_rotvec(np.outer(t, w))  # constant body rate: R(t) = exp(t [w]x)
     f_sensor = rot.inv().apply([0.0, 0.0, G_M_S2])
-    return PhysicsChunk(t_s=t, acc_m_s2=f_sensor, gyro_rad_s=np.tile(w, (m, 1)),
-                        mag=np.zeros((m, 3)), q_world_sensor=rot.as_quat(scalar_first=True),
-                        pos_world_m=np.zeros((m, 3)), dt_s=dt_s)
+    return PhysicsChunk(
+        t_s=t,
+        acc_m_s2=f_sensor,
+        gyro_rad_s=np.tile(w, (m, 1)),
+        mag=np.zeros((m, 3)),
+        q_world_sensor=rot.as_quat(scalar_first=True),
+        pos_world_m=np.zeros((m, 3)),
+        dt_s=dt_s,
+    )
 
 
 def pitch_hold_chunk(duration_s: float, pitch_rad: float, dt_s: float = 1e-3) -> PhysicsChunk:
@@ -51,9 +63,17 @@ def split(chunk: PhysicsChunk, sizes) -> list[PhysicsChunk]:
         if b <= i:
             continue
         sl = slice(i, b)
-        out.append(PhysicsChunk(chunk.t_s[sl], chunk.acc_m_s2[sl], chunk.gyro_rad_s[sl],
-                                chunk.mag[sl], chunk.q_world_sensor[sl], chunk.pos_world_m[sl],
-                                chunk.dt_s))
+        out.append(
+            PhysicsChunk(
+                chunk.t_s[sl],
+                chunk.acc_m_s2[sl],
+                chunk.gyro_rad_s[sl],
+                chunk.mag[sl],
+                chunk.q_world_sensor[sl],
+                chunk.pos_world_m[sl],
+                chunk.dt_s,
+            )
+        )
         i = b
     return out
 

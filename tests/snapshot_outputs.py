@@ -51,8 +51,7 @@ def _doc_sha(doc, work: Path) -> str:
 
 def _strip(doc):
     if isinstance(doc, dict):
-        return {k: _strip(v) for k, v in doc.items()
-                if k not in _VOLATILE_KEYS and not k.endswith("path")}
+        return {k: _strip(v) for k, v in doc.items() if k not in _VOLATILE_KEYS and not k.endswith("path")}
     if isinstance(doc, list):
         return [_strip(v) for v in doc]
     return doc
@@ -74,7 +73,9 @@ def snapshot(work: Path) -> dict:
     est_doc = json.loads(_cli("estimators", "--json"))
     est_names = sorted(e["name"] for e in est_doc) if isinstance(est_doc, list) else sorted(est_doc)
     # 9-axis estimators need a magnetometer, which the Razor's $SFIMU stream does not carry
-    nine_axis = {e["name"] for e in est_doc if "mag" in e.get("inputs", ())} if isinstance(est_doc, list) else set()
+    nine_axis = (
+        {e["name"] for e in est_doc if "mag" in e.get("inputs", ())} if isinstance(est_doc, list) else set()
+    )
     est_names = [e for e in est_names if e not in nine_axis]
     for est in est_names:
         doc = json.loads(_cli("score", gen / "pitch55.txt", "-e", est, "--json"))

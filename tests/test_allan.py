@@ -57,6 +57,7 @@ def test_one_simulated_hour_of_a_still_gyro_gives_the_density():
 # ---------------------------------------------------------------------------------------------
 # noise parameters, Kalibr's imu.yaml and the command
 
+
 def _white_rw_profile():
     """razor's white noise and integer counts plus a bias random walk on both triads."""
     from dataclasses import replace
@@ -64,8 +65,11 @@ def _white_rw_profile():
     from imusim.analysis.sweep import white_noise_only
 
     prof = white_noise_only(load_profile("razor"))
-    return replace(prof, gyro=replace(prof.gyro, bias_random_walk=np.full(3, 3e-5)),
-                   acc=replace(prof.acc, bias_random_walk=np.full(3, 3e-4)))
+    return replace(
+        prof,
+        gyro=replace(prof.gyro, bias_random_walk=np.full(3, 3e-5)),
+        acc=replace(prof.acc, bias_random_walk=np.full(3, 3e-4)),
+    )
 
 
 def test_two_simulated_hours_round_trip_the_noise_parameters():
@@ -79,15 +83,20 @@ def test_two_simulated_hours_round_trip_the_noise_parameters():
     dt = 0.005  # no internal low-pass in this profile: a coarse physics step is exact
     model = SensorModel(prof, seed=7200, physics_dt_s=dt)
     parts = [model.process(still_chunk(600.0, dt_s=dt, t0_s=600.0 * k))[0] for k in range(12)]
-    stream = ImuStream(t_s=np.concatenate([p.t_s for p in parts]),
-                       acc_m_s2=np.concatenate([p.acc_m_s2 for p in parts]),
-                       gyro_rad_s=np.concatenate([p.gyro_rad_s for p in parts]),
-                       acc_counts=None, gyro_counts=None, source="sim")
+    stream = ImuStream(
+        t_s=np.concatenate([p.t_s for p in parts]),
+        acc_m_s2=np.concatenate([p.acc_m_s2 for p in parts]),
+        gyro_rad_s=np.concatenate([p.gyro_rad_s for p in parts]),
+        acc_counts=None,
+        gyro_counts=None,
+        source="sim",
+    )
     assert stream.t_s[-1] - stream.t_s[0] == pytest.approx(7200.0, abs=1.0)
     r = allan_of_stream(stream)
     for fits, tri in ((r.gyro_fit, prof.gyro), (r.acc_fit, prof.acc)):
-        np.testing.assert_allclose([f.white_density for f in fits],
-                                   low_frequency_noise_density(tri, prof.rate_hz), rtol=0.05)
+        np.testing.assert_allclose(
+            [f.white_density for f in fits], low_frequency_noise_density(tri, prof.rate_hz), rtol=0.05
+        )
         np.testing.assert_allclose([f.random_walk for f in fits], tri.bias_random_walk, rtol=0.20)
         assert all(f.white_density_sigma < 0.01 * f.white_density for f in fits)
 
@@ -99,7 +108,7 @@ def test_fit_recovers_each_slope_of_a_synthetic_deviation():
     fs, n = 100.0, 10_000_000
     taus = octave_taus(n, 1 / fs)
     N, B, K = 2e-4, 1e-5, 3e-6
-    adev = np.sqrt(N ** 2 / taus + (0.664 * B) ** 2 + K ** 2 * taus / 3)
+    adev = np.sqrt(N**2 / taus + (0.664 * B) ** 2 + K**2 * taus / 3)
     f = fit_noise(taus, adev, n, fs)
     assert f.white_density == pytest.approx(N, rel=1e-3)
     assert f.bias_instability == pytest.approx(B, rel=0.01)

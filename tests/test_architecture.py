@@ -28,8 +28,9 @@ def _lint_imports(project: Path) -> subprocess.CompletedProcess:
     """Run import-linter on the tree at ``project`` (its pyproject.toml, its packages)."""
     env = dict(os.environ, PYTHONPATH=str(project))
     code = "import sys; from importlinter.cli import lint_imports; sys.exit(lint_imports(no_cache=True))"
-    return subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
-                          capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=project, env=env, capture_output=True, text=True, timeout=300
+    )
 
 
 def test_import_contracts_are_kept():
@@ -48,14 +49,17 @@ def _copy_tree(tmp_path: Path) -> Path:
     return project
 
 
-@pytest.mark.parametrize("module, line, contract", [
-    # the core may not reach up into the command line
-    ("imusim/core/types.py", "import imusim.cli", "imusim stages point one way"),
-    # the sensor model and the physics are independent siblings
-    ("imusim/sensor/error_model.py", "import imusim.sim.model", "imusim stages point one way"),
-    # estimators stay pure
-    ("imusim/estimators/tilt.py", "import imusim.core.types", "estimators are pure algorithms"),
-])
+@pytest.mark.parametrize(
+    "module, line, contract",
+    [
+        # the core may not reach up into the command line
+        ("imusim/core/types.py", "import imusim.cli", "imusim stages point one way"),
+        # the sensor model and the physics are independent siblings
+        ("imusim/sensor/error_model.py", "import imusim.sim.model", "imusim stages point one way"),
+        # estimators stay pure
+        ("imusim/estimators/tilt.py", "import imusim.core.types", "estimators are pure algorithms"),
+    ],
+)
 def test_breaking_a_contract_fails(tmp_path, module, line, contract):
     project = _copy_tree(tmp_path)
     target = project / module
@@ -77,17 +81,25 @@ def _terminal_uses(tree: ast.AST) -> list[str]:
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            found += [f"line {node.lineno}: import {a.name}" for a in node.names
-                      if a.name.split(".")[0] == "argparse"]
+            found += [
+                f"line {node.lineno}: import {a.name}"
+                for a in node.names
+                if a.name.split(".")[0] == "argparse"
+            ]
         elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "argparse":
             found.append(f"line {node.lineno}: from argparse import ...")
         elif isinstance(node, ast.Call):
             f = node.func
             if isinstance(f, ast.Name) and f.id == "print":
                 found.append(f"line {node.lineno}: print()")
-            elif (isinstance(f, ast.Attribute) and f.attr in ("write", "writelines")
-                  and isinstance(f.value, ast.Attribute) and f.value.attr in ("stdout", "stderr")
-                  and isinstance(f.value.value, ast.Name) and f.value.value.id == "sys"):
+            elif (
+                isinstance(f, ast.Attribute)
+                and f.attr in ("write", "writelines")
+                and isinstance(f.value, ast.Attribute)
+                and f.value.attr in ("stdout", "stderr")
+                and isinstance(f.value.value, ast.Name)
+                and f.value.value.id == "sys"
+            ):
                 found.append(f"line {node.lineno}: sys.{f.value.attr}.{f.attr}()")
     return found
 
@@ -110,10 +122,11 @@ def test_building_the_command_line_imports_no_numerical_stack():
     """Every command builds the parser of every command, so a command module's top-level
     imports are every command's start-up: scipy, numba and MuJoCo (about a second) come only
     with the command that runs (its ``run``), not with the parser."""
-    code = ("import sys; from imusim.cli import build_parser; build_parser(); "
-            "print(' '.join(m for m in ('scipy', 'numba', 'mujoco') if m in sys.modules))")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120)
+    code = (
+        "import sys; from imusim.cli import build_parser; build_parser(); "
+        "print(' '.join(m for m in ('scipy', 'numba', 'mujoco') if m in sys.modules))"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip() == "", f"building the parser imported {res.stdout.strip()}"
 
@@ -124,16 +137,24 @@ def _top_level_estimators_imports(tree: ast.AST) -> list[str]:
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             found += [a.name for a in node.names if a.name.split(".")[0] == "estimators"]
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
-                and node.module.split(".")[0] == "estimators":
+        elif (
+            isinstance(node, ast.ImportFrom)
+            and node.level == 0
+            and node.module
+            and node.module.split(".")[0] == "estimators"
+        ):
             found.append(node.module)
         elif isinstance(node, ast.Call) and node.args and _is_importer(node.func):
             # a module name handed to an importer: import_module("estimators.x"),
             # f"estimators.{x}", the benchmarks' require_module("estimators"), ...
             arg = node.args[0]
             head = arg.values[0] if isinstance(arg, ast.JoinedStr) and arg.values else arg
-            if isinstance(head, ast.Constant) and isinstance(head.value, str) \
-                    and _MODULE_NAME.fullmatch(head.value) and not head.value.endswith(".py"):
+            if (
+                isinstance(head, ast.Constant)
+                and isinstance(head.value, str)
+                and _MODULE_NAME.fullmatch(head.value)
+                and not head.value.endswith(".py")
+            ):
                 found.append(head.value)
     return found
 
@@ -162,7 +183,10 @@ def test_the_estimators_are_imported_as_imusim_estimators_only():
             if uses:
                 offenders[str(path.relative_to(ROOT))] = uses
     assert not offenders, offenders
-    assert _top_level_estimators_imports(ast.parse("import estimators.tilt\nfrom estimators "
-                                                   "import x\nimportlib.import_module(f'estimators.{n}')\nrequire_module('estimators')\n"
-                                                   "open('estimators.py')\n")) == \
-        ["estimators.tilt", "estimators", "estimators.", "estimators"]
+    assert _top_level_estimators_imports(
+        ast.parse(
+            "import estimators.tilt\nfrom estimators "
+            "import x\nimportlib.import_module(f'estimators.{n}')\nrequire_module('estimators')\n"
+            "open('estimators.py')\n"
+        )
+    ) == ["estimators.tilt", "estimators", "estimators.", "estimators"]

@@ -27,15 +27,19 @@ CLI = [sys.executable, "-m", "imusim"]
 
 
 def _cli(*args, cwd=None, **kw):
-    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          timeout=300, **kw)
+    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300, **kw)
 
 
 def _chunk(i: int, n: int = 50):
     t = (i * n + np.arange(n)) * 0.01
     counts = np.tile(np.array([[1, 2, 250]]), (n, 1))
-    stream = ImuStream(t_s=t, acc_m_s2=counts * 0.03928, gyro_rad_s=np.zeros((n, 3)),
-                       acc_counts=counts, gyro_counts=np.zeros((n, 3), dtype=np.int64))
+    stream = ImuStream(
+        t_s=t,
+        acc_m_s2=counts * 0.03928,
+        gyro_rad_s=np.zeros((n, 3)),
+        acc_counts=counts,
+        gyro_counts=np.zeros((n, 3), dtype=np.int64),
+    )
     truth = GroundTruth(t_s=t, q_world_sensor=np.tile([1.0, 0, 0, 0], (n, 1)))
     return stream, truth
 
@@ -99,8 +103,12 @@ _SLOW_WRITER = textwrap.dedent("""
 def test_datasetwriter_killed_mid_write_leaves_nothing_complete(tmp_path):
     out = tmp_path / "out"
     script = _SLOW_WRITER.format(tests=str(Path(__file__).parent))
-    proc = subprocess.Popen([sys.executable, "-c", script, str(out), "run"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script, str(out), "run"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         _wait_for_partial(out, proc, "run")
         time.sleep(0.2)
@@ -157,8 +165,9 @@ def test_metadata_records_sha256_and_size(tmp_path):
         assert info["bytes"] == (tmp_path / fname).stat().st_size
 
 
-@pytest.mark.parametrize("tamper", ["append", "flip", "truncate", "delete", "bad_json",
-                                    "bad_entry", "escape"])
+@pytest.mark.parametrize(
+    "tamper", ["append", "flip", "truncate", "delete", "bad_json", "bad_entry", "escape"]
+)
 def test_verify_reports_tampering(tmp_path, tamper):
     _write_dataset(tmp_path, "d")
     txt = tmp_path / "d.txt"
@@ -186,9 +195,15 @@ def test_verify_reports_tampering(tmp_path, tamper):
     assert problems, tamper
     r = _cli("verify", tmp_path)
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
-    expect = {"append": "sha256 differs", "flip": "sha256 differs", "truncate": "sha256 differs",
-              "delete": "missing", "bad_json": "unreadable metadata", "bad_entry": "no sha256",
-              "escape": "not a file name"}[tamper]
+    expect = {
+        "append": "sha256 differs",
+        "flip": "sha256 differs",
+        "truncate": "sha256 differs",
+        "delete": "missing",
+        "bad_json": "unreadable metadata",
+        "bad_entry": "no sha256",
+        "escape": "not a file name",
+    }[tamper]
     assert expect in r.stdout
     assert f"{tmp_path}: " in r.stderr and "problem(s) found" in r.stderr
 
@@ -237,10 +252,15 @@ def test_write_bytes_atomic(tmp_path, monkeypatch):
 
 # ----------------------------------------------------------------------------- generate
 
+
 def test_generate_killed_with_sigkill_leaves_nothing_complete(tmp_path):
     out = tmp_path / "out"
-    proc = subprocess.Popen([*CLI, "generate", "figure8", "--profile", "razor", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [*CLI, "generate", "figure8", "--profile", "razor", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         _wait_for_partial(out, proc, "figure8", timeout=240)
     finally:
@@ -282,8 +302,13 @@ def test_generate_on_a_full_disk_is_a_clean_error(tmp_path):
     """A write failing part-way (here: a file size limit, like a full disk) is reported with the
     file and leaves no partial or complete-looking files."""
     out = tmp_path / "out"
-    r = subprocess.run([*CLI, "generate", "hover", "--duration", "5", "--out", str(out)],
-                       capture_output=True, text=True, timeout=300, preexec_fn=_limit_file_size)
+    r = subprocess.run(
+        [*CLI, "generate", "hover", "--duration", "5", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=_limit_file_size,
+    )
     assert r.returncode == 1, r.stderr
     assert "Traceback" not in r.stderr
     assert "error:" in r.stderr and "File too large" in r.stderr and str(out) in r.stderr

@@ -14,16 +14,36 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-ROW_KEYS = {"area", "what", "value", "unit", "peer", "peer_value", "ratio", "ratio_meaning",
-            "target", "met", "status", "limited_by", "note", "quick", "details"}
+ROW_KEYS = {
+    "area",
+    "what",
+    "value",
+    "unit",
+    "peer",
+    "peer_value",
+    "ratio",
+    "ratio_meaning",
+    "target",
+    "met",
+    "status",
+    "limited_by",
+    "note",
+    "quick",
+    "details",
+}
 STATUSES = {"measured", "not available yet", "peer not installed", "error"}
 
 
 @pytest.mark.slow
 def test_quick_benchmark_runs_and_writes_json(tmp_path):
     out = tmp_path / "bench.json"
-    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--quick", "--json", str(out)],
-                          cwd=REPO, capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks", "--quick", "--json", str(out)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     doc = json.loads(out.read_text())
     assert doc["quick"] is True

@@ -63,8 +63,9 @@ def _per_sample(value, n: int) -> bool:
     return isinstance(value, np.ndarray) and value.ndim >= 1 and len(value) == n
 
 
-def assert_blocks_are_the_whole(parts: list[AttitudeEstimate], whole: AttitudeEstimate,
-                                block_rows: int) -> None:
+def assert_blocks_are_the_whole(
+    parts: list[AttitudeEstimate], whole: AttitudeEstimate, block_rows: int
+) -> None:
     n = len(whole.t_s)
     assert [len(p.t_s) for p in parts] == [min(block_rows, n - lo) for lo in range(0, n, block_rows)]
     ref = _arrays(whole)
@@ -163,5 +164,4 @@ def test_an_estimator_without_block_form_gives_one_block(real_pitch):
 def test_block_rows_below_one_is_refused(real_pitch, name):
     stream = read_razor(real_pitch)
     with pytest.raises(ValueError, match="block_rows must be >= 1"):
-        list(REGISTRY[name].run_blocks(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s,
-                                       block_rows=0))
+        list(REGISTRY[name].run_blocks(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, block_rows=0))

@@ -29,10 +29,17 @@ from imusim.formats.razor import read_razor
 from _cli import cli
 
 BLOCK_ROWS = (1, 100, 333)
-SIX_AXIS = (("mekf", {}), ("mekf", {"acc_guard_tol": 0.0, "b0": [0.01, -0.02, 0.005]}),
-            ("complementary", {}), ("complementary", {"tau_s": 0.5}))
-ALL = SIX_AXIS + (("mekf_marg", {}), ("mekf_marg", {"mag_new_min_gyr_deg_s": 0.0}),
-                  ("mekf_marg", {"mag_rejection": False}))
+SIX_AXIS = (
+    ("mekf", {}),
+    ("mekf", {"acc_guard_tol": 0.0, "b0": [0.01, -0.02, 0.005]}),
+    ("complementary", {}),
+    ("complementary", {"tau_s": 0.5}),
+)
+ALL = SIX_AXIS + (
+    ("mekf_marg", {}),
+    ("mekf_marg", {"mag_new_min_gyr_deg_s": 0.0}),
+    ("mekf_marg", {"mag_rejection": False}),
+)
 FLIGHT = "mag_ferrous_pass"
 ARRAY_FIELDS = ("t_s", "yaw_rad", "pitch_rad", "roll_rad", "q_world_sensor")
 
@@ -97,8 +104,7 @@ def assert_blocks_equal_whole(parts: list[AttitudeEstimate], whole: AttitudeEsti
         return
     d = whole.diagnostics
     for p in parts:
-        assert (p.diagnostics.att_frame, p.diagnostics.innovation_dof) == (d.att_frame,
-                                                                            d.innovation_dof)
+        assert (p.diagnostics.att_frame, p.diagnostics.innovation_dof) == (d.att_frame, d.innovation_dof)
     for name in ("att_cov", "innovation", "innovation_cov"):
         _concat_equal([getattr(p.diagnostics, name) for p in parts], getattr(d, name))
 
@@ -115,15 +121,13 @@ def _check(stream: ImuStream, name: str, params: dict, block_rows: int) -> None:
 
 @pytest.mark.parametrize("block_rows", BLOCK_ROWS)
 @pytest.mark.parametrize("name, params", SIX_AXIS)
-def test_blocks_on_the_razor_recording_are_the_one_run_estimate(pitch_stream, name, params,
-                                                                 block_rows):
+def test_blocks_on_the_razor_recording_are_the_one_run_estimate(pitch_stream, name, params, block_rows):
     _check(pitch_stream, name, params, block_rows)
 
 
 @pytest.mark.parametrize("block_rows", BLOCK_ROWS)
 @pytest.mark.parametrize("name, params", ALL)
-def test_blocks_on_a_broad_trial_are_the_one_run_estimate(rotation_trial, name, params,
-                                                          block_rows):
+def test_blocks_on_a_broad_trial_are_the_one_run_estimate(rotation_trial, name, params, block_rows):
     # blocks of one row: the trial's first 10 000 samples (35 s; the whole takes 10 s a run)
     stream = rotation_trial.slice(slice(0, 10_000)) if block_rows == 1 else rotation_trial
     _check(stream, name, params, block_rows)
@@ -131,8 +135,7 @@ def test_blocks_on_a_broad_trial_are_the_one_run_estimate(rotation_trial, name, 
 
 @pytest.mark.parametrize("block_rows", BLOCK_ROWS)
 @pytest.mark.parametrize("name, params", ALL)
-def test_blocks_on_a_generated_flight_are_the_one_run_estimate(flight_stream, name, params,
-                                                               block_rows):
+def test_blocks_on_a_generated_flight_are_the_one_run_estimate(flight_stream, name, params, block_rows):
     _check(flight_stream, name, params, block_rows)
 
 
@@ -143,15 +146,15 @@ def test_the_guard_states_must_be_carried(pitch_stream):
     from imusim.estimators._quat_common import prepare_inputs
 
     spec = REGISTRY["mekf"]
-    t, acc, gyro, start = prepare_inputs(pitch_stream.t_s, pitch_stream.acc_m_s2,
-                                         pitch_stream.gyro_rad_s, None)
+    t, acc, gyro, start = prepare_inputs(
+        pitch_stream.t_s, pitch_stream.acc_m_s2, pitch_stream.gyro_rad_s, None
+    )
     args = filter_args(**{k: v for k, v in spec.defaults().items() if k != "q0"})
     state = mekf_initial_state(start, args[3], args[4])
     qs = []
     for lo, hi, dt in time_step_blocks_s(t, 333):
         state[MEKF_G_REF] = state[MEKF_D2] = 0.0
-        q, *_, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *args[:3], state, *args[5:],
-                                 *NO_MAG)
+        q, *_, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *args[:3], state, *args[5:], *NO_MAG)
         qs.append(q)
     whole = spec.run(pitch_stream.t_s, pitch_stream.acc_m_s2, pitch_stream.gyro_rad_s)
     assert np.array_equal(qs[0], whole.q_world_sensor[:333])  # nothing restarted yet
@@ -168,8 +171,15 @@ def test_the_kernel_leaves_its_start_state_alone(pitch_stream):
     n = 200
     t = pitch_stream.t_s[:n]
     dt = np.concatenate([[0.0], np.diff(t)])
-    *_, after = mekf_loop(dt, pitch_stream.acc_m_s2[:n].copy(), pitch_stream.gyro_rad_s[:n].copy(),
-                          *args[:3], state, *args[5:], *NO_MAG)
+    *_, after = mekf_loop(
+        dt,
+        pitch_stream.acc_m_s2[:n].copy(),
+        pitch_stream.gyro_rad_s[:n].copy(),
+        *args[:3],
+        state,
+        *args[5:],
+        *NO_MAG,
+    )
     assert np.array_equal(state, before) and not np.array_equal(after, before)
 
 
@@ -184,10 +194,18 @@ def flight_9dof_file(tmp_path_factory):
 
 
 @pytest.mark.parametrize("block_rows", [100, 333])
-@pytest.mark.parametrize("name, params", [("mekf", ""), ("mekf_marg", "mag_new_min_gyr_deg_s=0"),
-                                          ("complementary", ""), ("complementary", "tau_s=0.5")])
-def test_estimate_csv_written_in_blocks_is_the_one_run_csv(real_pitch, flight_9dof_file, tmp_path,
-                                                           monkeypatch, name, params, block_rows):
+@pytest.mark.parametrize(
+    "name, params",
+    [
+        ("mekf", ""),
+        ("mekf_marg", "mag_new_min_gyr_deg_s=0"),
+        ("complementary", ""),
+        ("complementary", "tau_s=0.5"),
+    ],
+)
+def test_estimate_csv_written_in_blocks_is_the_one_run_csv(
+    real_pitch, flight_9dof_file, tmp_path, monkeypatch, name, params, block_rows
+):
     """``estimate -o`` (blocks of ``block_rows``) writes the bytes ``estimate`` prints to standard
     output (the one-run estimate): on the Razor recording, and for mekf_marg on the generated
     flight's 9-axis file."""
@@ -219,8 +237,10 @@ def test_the_detectors_gyro_low_pass_in_blocks_is_the_one_run_norm(rotation_tria
     detector = DetectorSettings.checked(0.05, 20.0, 0.1, 10.0, 20.0, 5.0, 20.0, 0.5, 60.0, 2.0)
     _, whole = detector.compile(ts, gyro, 0.5)
     low_pass = LowPassNorm(*butterworth_tau(0.5, ts), gyro[0])
-    parts = [low_pass(gyro[lo:lo + block_rows]) for lo in range(0, len(gyro), block_rows)]
+    parts = [low_pass(gyro[lo : lo + block_rows]) for lo in range(0, len(gyro), block_rows)]
     assert np.array_equal(np.concatenate(parts), whole)
-    restarted = [LowPassNorm(*butterworth_tau(0.5, ts), gyro[lo])(gyro[lo:lo + block_rows])
-                 for lo in range(0, len(gyro), block_rows)]
+    restarted = [
+        LowPassNorm(*butterworth_tau(0.5, ts), gyro[lo])(gyro[lo : lo + block_rows])
+        for lo in range(0, len(gyro), block_rows)
+    ]
     assert not np.array_equal(np.concatenate(restarted), whole)

@@ -29,12 +29,20 @@ def _write_synthetic_trial(path, n=1500, tilt_deg=3.0, nan_rows=slice(200, 220))
     quat = np.tile(q.as_quat(scalar_first=True), (n, 1))
     quat[nan_rows] = np.nan
     movement = np.zeros((n, 1), np.uint8)
-    movement[n // 2:] = 1
-    scipy.io.savemat(str(path), {
-        "imu_gyr": np.zeros((n, 3)), "imu_acc": acc, "imu_mag": np.tile([20.0, 0.0, -40.0], (n, 1)),
-        "opt_quat": quat, "opt_pos": np.zeros((n, 3)), "sampling_rate": np.array([[FS]]),
-        "movement": movement, "info": np.array(["synthetic test trial"]),
-    })
+    movement[n // 2 :] = 1
+    scipy.io.savemat(
+        str(path),
+        {
+            "imu_gyr": np.zeros((n, 3)),
+            "imu_acc": acc,
+            "imu_mag": np.tile([20.0, 0.0, -40.0], (n, 1)),
+            "opt_quat": quat,
+            "opt_pos": np.zeros((n, 3)),
+            "sampling_rate": np.array([[FS]]),
+            "movement": movement,
+            "info": np.array(["synthetic test trial"]),
+        },
+    )
 
 
 def test_reader_equals_mat_arrays(broad_dir):
@@ -148,8 +156,9 @@ def test_our_madgwick_matches_ahrs_on_broad(broad_dir):
         path = sorted(broad_dir.glob("*.mat"))[0]
     stream, truth = read_trial(path)
     ours = spec.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, beta=0.12).quaternion()
-    ref = ahrs.filters.Madgwick(gyr=stream.gyro_rad_s, acc=stream.acc_m_s2,
-                                frequency=stream.meta["rate_hz"], gain=0.12).Q
+    ref = ahrs.filters.Madgwick(
+        gyr=stream.gyro_rad_s, acc=stream.acc_m_s2, frequency=stream.meta["rate_hz"], gain=0.12
+    ).Q
     a = broad_rmse_deg(ours, truth.q_world_sensor, truth.valid)["inclination_rmse_deg"]
     b = broad_rmse_deg(ref, truth.q_world_sensor, truth.valid)["inclination_rmse_deg"]
     assert abs(a - b) <= 0.3, f"ours {a:.3f} deg vs ahrs {b:.3f} deg"
@@ -183,8 +192,12 @@ def test_nine_axis_estimator_on_a_trial_without_magnetometer_is_a_user_error(tmp
 
 
 def _four_trials(broad_dir):
-    names = ("02_undisturbed_slow_rotation_B", "07_undisturbed_fast_rotation_B",
-             "10_undisturbed_slow_translation_A", "24_disturbed_tapping_A")
+    names = (
+        "02_undisturbed_slow_rotation_B",
+        "07_undisturbed_fast_rotation_B",
+        "10_undisturbed_slow_translation_A",
+        "24_disturbed_tapping_A",
+    )
     paths = [broad_dir / f"{n}.mat" for n in names]
     missing = [p.name for p in paths if not p.is_file()]
     if missing:
@@ -201,8 +214,10 @@ def test_best_nine_axis_heading_at_most_vqf_packages(broad_dir):
     ref = []
     for stream, truth in trials:
         out = vqf.VQF(1.0 / stream.meta["rate_hz"]).updateBatch(
-            np.ascontiguousarray(stream.gyro_rad_s), np.ascontiguousarray(stream.acc_m_s2),
-            np.ascontiguousarray(stream.mag_uT))
+            np.ascontiguousarray(stream.gyro_rad_s),
+            np.ascontiguousarray(stream.acc_m_s2),
+            np.ascontiguousarray(stream.mag_uT),
+        )
         ref.append(broad_rmse_deg(out["quat9D"], truth.q_world_sensor, truth.valid)["heading_rmse_deg"])
     ours = {}
     for name in ("vqf9d", "mekf_marg"):

@@ -27,8 +27,9 @@ COMMANDS_DIR = Path(__file__).resolve().parents[1] / "imusim" / "cli"
 
 
 def cli(*args, cwd=None, env=None, timeout=300):
-    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          env=env, timeout=timeout)
+    return subprocess.run(
+        [*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd, env=env, timeout=timeout
+    )
 
 
 def assert_no_traceback(r):
@@ -67,8 +68,9 @@ COMMANDS = listed_commands()
 def test_every_command_module_is_listed():
     modules = {p.stem for p in COMMANDS_DIR.glob("*.py") if not p.stem.startswith("_")}
     assert len(COMMANDS) == len(modules), (COMMANDS, modules)
-    assert not any("unavailable" in line for line in cli("--help").stdout.splitlines()), \
+    assert not any("unavailable" in line for line in cli("--help").stdout.splitlines()), (
         "a command module fails to import"
+    )
 
 
 def test_top_level_usage():
@@ -101,16 +103,17 @@ def files(tmp_path_factory):
     f["folder"].mkdir()
     (d / "empty.txt").write_bytes(b"")
     f["empty"] = d / "empty.txt"
-    (d / "garbage.bin").write_bytes(bytes(np.random.default_rng(1).integers(0, 256, 5000,
-                                                                            dtype=np.uint8)))
+    (d / "garbage.bin").write_bytes(bytes(np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8)))
     f["garbage"] = d / "garbage.bin"
     real = razor_data_dir() / REAL_RAZOR_FILES["static"]
     lines = real.read_bytes().split(b"\r\n") if real.is_file() else None
     if lines is None:  # write our own lines
         from imusim.formats.razor import format_lines
+
         t = 1000 + np.arange(3000) / 100.0
-        lines = format_lines(t, np.tile([14, 10, 203], (3000, 1)),
-                             np.tile([61, 33, 3], (3000, 1))).split(b"\r\n")
+        lines = format_lines(t, np.tile([14, 10, 203], (3000, 1)), np.tile([61, 33, 3], (3000, 1))).split(
+            b"\r\n"
+        )
     good = b"\r\n".join(lines[:-1]) + b"\r\n"
     (d / "static.txt").write_bytes(good)
     f["good"] = d / "static.txt"
@@ -145,8 +148,11 @@ BAD = [
     ("estimate", ["{missing}", "-e", "madgwick"], ["missing.txt", "no such file"]),
     ("estimate", ["{folder}", "-e", "madgwick"], ["folder", "is a folder"]),
     ("estimate", ["{empty}", "-e", "madgwick"], ["empty.txt", "empty"]),
-    ("estimate", ["{garbage}", "-e", "madgwick"], ["garbage.bin", "unsupported recording",
-                                                   "supported formats: razor"]),
+    (
+        "estimate",
+        ["{garbage}", "-e", "madgwick"],
+        ["garbage.bin", "unsupported recording", "supported formats: razor"],
+    ),
     ("estimate", ["{corrupt}", "-e", "madgwick"], ["corrupt.txt:21:", "non-numeric"]),
     ("estimate", ["{good}", "-e", "madgwik"], ["did you mean 'madgwick'"]),
     ("estimate", ["{good}", "-e", "madgwick", "-p", "bta=0.1"], ["did you mean 'beta'"]),
@@ -167,8 +173,11 @@ BAD = [
     ("generate", ["hovr", "--out", "{dir}/g"], ["did you mean 'hover'"]),
     ("generate", ["hover", "--profile", "razr", "--out", "{dir}/g"], ["did you mean 'razor'"]),
     ("generate", ["hover", "--duration", "1", "--out", "{exists}"], ["exists.csv"]),
-    ("generate", ["{typo_toml}", "--out", "{dir}/g"], ["typo.toml", "duraton_s",
-                                                       "did you mean 'duration_s'"]),
+    (
+        "generate",
+        ["{typo_toml}", "--out", "{dir}/g"],
+        ["typo.toml", "duraton_s", "did you mean 'duration_s'"],
+    ),
     ("generate", ["{syntax_toml}", "--out", "{dir}/g"], ["syntax.toml"]),
     ("generate", ["{garbage_toml}", "--out", "{dir}/g"], ["garbage.toml"]),
     ("generate", ["{missing}", "--out", "{dir}/g"], ["missing.txt"]),
@@ -204,16 +213,15 @@ def test_bad_input_is_a_clean_error(files, command, args, fragments):
 
 # option values out of range or malformed: usage errors (exit 2), named in one clean line
 BAD_OPTION_VALUES = [
-    ("score", ["{good}", "-e", "madgwick", "--window", "5:1", "--truth", "{garbage}"],
-     ["--window"]),
-    ("score", ["{good}", "-e", "madgwick", "--settle", "nan", "--truth", "{garbage}"],
-     ["--settle"]),
-    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_var=abc", "--out", "{dir}/sw"],
-     ["--grid"]),
-    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_var=2:1:3:lin", "--out", "{dir}/sw"],
-     ["gyro_var"]),
-    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_vr=1:2:3:lin", "--out", "{dir}/sw"],
-     ["gyro_vr", "did you mean 'gyro_var'"]),
+    ("score", ["{good}", "-e", "madgwick", "--window", "5:1", "--truth", "{garbage}"], ["--window"]),
+    ("score", ["{good}", "-e", "madgwick", "--settle", "nan", "--truth", "{garbage}"], ["--settle"]),
+    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_var=abc", "--out", "{dir}/sw"], ["--grid"]),
+    ("sweep", ["{good}", "-e", "kalman", "--grid", "gyro_var=2:1:3:lin", "--out", "{dir}/sw"], ["gyro_var"]),
+    (
+        "sweep",
+        ["{good}", "-e", "kalman", "--grid", "gyro_vr=1:2:3:lin", "--out", "{dir}/sw"],
+        ["gyro_vr", "did you mean 'gyro_var'"],
+    ),
     ("generate", ["hover", "--duration", "-1", "--out", "{dir}/g"], ["--duration"]),
     ("generate", ["hover", "--duration", "nan", "--out", "{dir}/g"], ["--duration"]),
     ("generate", ["hover", "--seed", "-1", "--out", "{dir}/g"], ["--seed"]),
@@ -222,8 +230,9 @@ BAD_OPTION_VALUES = [
 ]
 
 
-@pytest.mark.parametrize("command,args,fragments", BAD_OPTION_VALUES,
-                         ids=[_id(i, c) for i, c in enumerate(BAD_OPTION_VALUES)])
+@pytest.mark.parametrize(
+    "command,args,fragments", BAD_OPTION_VALUES, ids=[_id(i, c) for i, c in enumerate(BAD_OPTION_VALUES)]
+)
 def test_bad_option_values_are_usage_errors(files, command, args, fragments):
     _needs(command)
     r = cli(command, *_fill(args, files), cwd=files["dir"])
@@ -306,19 +315,24 @@ _FAKE = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("what,message", [
-    ("enospc", "imu-testbench fake: error: /data/out/run.txt: No space left on device"),
-    ("eacces", "imu-testbench fake: error: /data/secret.txt: Permission denied"),
-    ("memory", "imu-testbench fake: error: out of memory"),
-    ("bug", "imu-testbench fake: error: internal error: KeyError: 'missing key' (this is a bug; "
-            "run again with --debug for the traceback)"),
-])
+@pytest.mark.parametrize(
+    "what,message",
+    [
+        ("enospc", "imu-testbench fake: error: /data/out/run.txt: No space left on device"),
+        ("eacces", "imu-testbench fake: error: /data/secret.txt: Permission denied"),
+        ("memory", "imu-testbench fake: error: out of memory"),
+        (
+            "bug",
+            "imu-testbench fake: error: internal error: KeyError: 'missing key' (this is a bug; "
+            "run again with --debug for the traceback)",
+        ),
+    ],
+)
 def test_unexpected_errors_have_no_traceback(what, message):
     r = subprocess.run([sys.executable, "-c", _FAKE, what, "fake"], capture_output=True, text=True)
     assert_no_traceback(r)
     assert r.returncode == 1 and r.stderr.strip() == message, r.stderr
-    r = subprocess.run([sys.executable, "-c", _FAKE, what, "--debug", "fake"], capture_output=True,
-                       text=True)
+    r = subprocess.run([sys.executable, "-c", _FAKE, what, "--debug", "fake"], capture_output=True, text=True)
     assert r.returncode == 1 and "Traceback" in r.stderr
 
 
@@ -326,8 +340,9 @@ def test_broken_pipe_is_quiet():
     r = subprocess.run([sys.executable, "-c", _FAKE, "pipe", "fake"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stderr == ""
     if "estimators" in COMMANDS:  # a real pipe closed early
-        p = subprocess.run(" ".join(CLI) + " estimators | head -c 10 > /dev/null", shell=True,
-                           capture_output=True, text=True)
+        p = subprocess.run(
+            " ".join(CLI) + " estimators | head -c 10 > /dev/null", shell=True, capture_output=True, text=True
+        )
         assert "Traceback" not in p.stderr and "Exception ignored" not in p.stderr, p.stderr
 
 
@@ -344,11 +359,13 @@ def test_broken_command_module_does_not_break_the_others(tmp_path):
         import imusim.cli as cli
         sys.exit(cli.main(sys.argv[1:]))
     """)
-    r = subprocess.run([sys.executable, "-c", script, "info", str(tmp_path / "x.txt")],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-c", script, "info", str(tmp_path / "x.txt")], capture_output=True, text=True
+    )
     assert r.returncode == 1 and "no such file" in r.stderr
-    r = subprocess.run([sys.executable, "-c", script, "verify", str(tmp_path)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-c", script, "verify", str(tmp_path)], capture_output=True, text=True
+    )
     assert_no_traceback(r)
     assert r.returncode == 1 and "internal error: SyntaxError" in r.stderr
     r = subprocess.run([sys.executable, "-c", script, "--help"], capture_output=True, text=True)
@@ -372,8 +389,7 @@ def test_sweep_metric_follows_the_grid_path_and_settle_is_checked(tmp_path):
     inclination; a negative --settle is a usage error there as in 'score'."""
     _needs("sweep")
     assert cli("generate", "pitch55", "--duration", "3", "--out", tmp_path / "d").returncode == 0
-    base = ["sweep", tmp_path / "d" / "pitch55.txt", "-e", "kalman", "--grid",
-            "gyro_var=1e-6:1e-2:3:log"]
+    base = ["sweep", tmp_path / "d" / "pitch55.txt", "-e", "kalman", "--grid", "gyro_var=1e-6:1e-2:3:log"]
     r = cli(*base, "--metric", "inclination_rmse", "--out", tmp_path / "sw_incl")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "sw_incl" / "sweep.csv").is_file()

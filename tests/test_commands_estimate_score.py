@@ -51,8 +51,13 @@ def test_estimate_csv_matches_the_tilt_equations_and_its_quaternion(real_pitch, 
     tab = np.genfromtxt(out, delimiter=",", skip_header=1)
     assert np.all(np.isnan(tab[:, 1]))  # tilt has no yaw: an empty field, not a number
     # the seed's equations on the raw counts (only the direction matters, so counts suffice)
-    raw = np.array([[int(v) for v in ln.replace("*", ",").split(",")[2:5]]
-                    for ln in real_pitch.read_text().splitlines()], dtype=float)
+    raw = np.array(
+        [
+            [int(v) for v in ln.replace("*", ",").split(",")[2:5]]
+            for ln in real_pitch.read_text().splitlines()
+        ],
+        dtype=float,
+    )
     pitch = np.degrees(np.arctan2(raw[:, 1], np.hypot(raw[:, 0], raw[:, 2])))
     roll = np.degrees(np.arctan2(-raw[:, 0], raw[:, 2]))
     assert np.max(np.abs(tab[:, 2] - pitch)) < 1e-6 and np.max(np.abs(tab[:, 3] - roll)) < 1e-6
@@ -106,8 +111,7 @@ def test_score_window_settle_and_errors(ideal_pitch, tmp_path):
     lone = tmp_path / "lone.txt"
     lone.write_bytes(ideal_pitch.read_bytes())
     assert cli("score", lone, "-e", "tilt")[0] == 1  # no truth beside it
-    assert cli("score", lone, "-e", "tilt", "--truth",
-               ideal_pitch.with_name("pitch55.truth.csv"))[0] == 0
+    assert cli("score", lone, "-e", "tilt", "--truth", ideal_pitch.with_name("pitch55.truth.csv"))[0] == 0
 
 
 def test_score_takes_any_file_of_the_dataset(ideal_pitch):
@@ -160,7 +164,8 @@ def test_razor_pitch55_kalman_beats_tilt_and_gyro(tmp_path):
         assert rc == 0
         return json.loads(text)["rmse_deg"]["pitch"]
 
-    kal = pitch_rmse("kalman", "-p", f"gyro_var={th['gyro_var_rad2_s']!r}",
-                     "-p", f"acc_var={th['acc_var_rad2']!r}")
+    kal = pitch_rmse(
+        "kalman", "-p", f"gyro_var={th['gyro_var_rad2_s']!r}", "-p", f"acc_var={th['acc_var_rad2']!r}"
+    )
     tilt, gyro = pitch_rmse("tilt"), pitch_rmse("gyro")
     assert kal < tilt and kal < gyro

@@ -25,8 +25,7 @@ SETTLE_S = 2.0
 def white_rw_profile():
     """razor's white noise (and integer counts) plus a gyro bias random walk, nothing else."""
     prof = white_noise_only(load_profile("razor"))
-    return replace(prof, name="razor-white+rw",
-                   gyro=replace(prof.gyro, bias_random_walk=np.full(3, 2e-4)))
+    return replace(prof, name="razor-white+rw", gyro=replace(prof.gyro, bias_random_walk=np.full(3, 2e-4)))
 
 
 @pytest.fixture(scope="module")
@@ -55,12 +54,12 @@ def test_theory_matches_the_1d_filter_theory_and_the_profile(white_rw_profile):
     r = theoretical_optimum(prof, "roll")
     assert th2.params["gyro_var"] == pytest.approx(0.5 * (p["gyro_var_rad2_s"] + r["gyro_var_rad2_s"]))
     assert th2.params["acc_var"] == pytest.approx(0.5 * (p["acc_var_rad2"] + r["acc_var_rad2"]))
-    assert th2.params["bias_var"] == pytest.approx(2e-4 ** 2)  # K^2, nominal counts per unit
+    assert th2.params["bias_var"] == pytest.approx(2e-4**2)  # K^2, nominal counts per unit
     thm = kt.recommend(prof, "mekf")
     assert thm.params["P0_att"] == thm.params["acc_var"]
     assert thm.params["gyro_var"] == pytest.approx(
-        np.mean(prof.gyro.noise_density ** 2) + (1 / 823.6268305005584) ** 2 / 12 / prof.rate_hz,
-        rel=1e-3)
+        np.mean(prof.gyro.noise_density**2) + (1 / 823.6268305005584) ** 2 / 12 / prof.rate_hz, rel=1e-3
+    )
     with pytest.raises(ValueError):
         kt.recommend(prof, "madgwick")
 
@@ -137,8 +136,9 @@ def test_why_inflate_q_table_has_one_row_per_error_source():
     """With one error source at a time on white noise: the turn-on bias (which the white-noise
     theory's P0_bias = 0 says is absent) needs far more Q than white noise alone, and every row
     needs at least as much Q as white noise does."""
-    rows = kt.inflation_table(load_profile("razor"), estimator="mekf", runs=1,
-                              factors=np.logspace(0, 6, 4), vibration=())
+    rows = kt.inflation_table(
+        load_profile("razor"), estimator="mekf", runs=1, factors=np.logspace(0, 6, 4), vibration=()
+    )
     assert [r.source for r in rows] == ["white noise", *kt.ERROR_SOURCES]
     by = {r.source: r for r in rows}
     assert by["turn-on bias"].nees_at_theory > 100 * by["white noise"].nees_at_theory
@@ -177,9 +177,15 @@ def test_why_inflate_q_vibration_rows_follow_the_accelerometer_physics():
       and with the theory's Q (P_ss << R) the NEES exceeds d^2 / acc_var.
     """
     prof = load_profile("razor")
-    rows = kt.inflation_table(prof, estimator="mekf", runs=1, sources=(),
-                              factors=np.logspace(0, 8, 9), vibration_duration_s=8.0,
-                              vibration_settle_s=5.0)
+    rows = kt.inflation_table(
+        prof,
+        estimator="mekf",
+        runs=1,
+        sources=(),
+        factors=np.logspace(0, 8, 9),
+        vibration_duration_s=8.0,
+        vibration_settle_s=5.0,
+    )
     assert [r.source for r in rows] == [kt.NO_VIBRATION, *(n for n, _ in kt.VIBRATION_CASES)]
     ref, balanced, chipped = rows
     assert ref.reference == balanced.reference == chipped.reference == kt.NO_VIBRATION
@@ -212,8 +218,7 @@ def test_score_reports_nees_and_nis(white_rw_profile, tmp_path):
 
     prof_path = tmp_path / "white_rw.toml"
     prof_path.write_text(profile_to_toml(white_rw_profile))
-    assert cli("generate", "static", "--profile", prof_path, "--duration", 10,
-               "--out", tmp_path)[0] == 0
+    assert cli("generate", "static", "--profile", prof_path, "--duration", 10, "--out", tmp_path)[0] == 0
     data = tmp_path / "static.txt"
     th = kt.recommend(white_rw_profile, "mekf").params
     params = [x for k, v in th.items() for x in ("-p", f"{k}={v!r}")]

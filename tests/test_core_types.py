@@ -7,8 +7,15 @@ import pytest
 
 from scipy.spatial.transform import Rotation, Slerp
 
-from imusim.core.rotations import (euler_zxy_from_quat, matrix_from_quat, quat_conjugate,
-                                   quat_from_euler_zxy, quat_from_matrix, quat_multiply, slerp_quat)
+from imusim.core.rotations import (
+    euler_zxy_from_quat,
+    matrix_from_quat,
+    quat_conjugate,
+    quat_from_euler_zxy,
+    quat_from_matrix,
+    quat_multiply,
+    slerp_quat,
+)
 from imusim.core.types import LINE_TRUNCATED, GroundTruth, ImuStream, PhysicsChunk
 
 
@@ -36,8 +43,7 @@ def test_euler_zxy_is_rz_rx_ry_and_round_trips():
     R = matrix_from_quat(q)
     for k in range(20):  # the conventions page: R = Rz(yaw) Rx(pitch) Ry(roll)
         np.testing.assert_allclose(R[k], _rz(yaw[k]) @ _rx(pitch[k]) @ _ry(roll[k]), atol=1e-12)
-    np.testing.assert_allclose(euler_zxy_from_quat(q), np.column_stack([yaw, pitch, roll]),
-                               atol=1e-12)
+    np.testing.assert_allclose(euler_zxy_from_quat(q), np.column_stack([yaw, pitch, roll]), atol=1e-12)
     q2 = quat_from_matrix(R)
     np.testing.assert_allclose(np.abs(np.sum(q2 * q, axis=1)), 1.0, atol=1e-12)  # q = -q
     assert euler_zxy_from_quat(np.zeros((0, 4))).shape == (0, 3)
@@ -48,10 +54,10 @@ def test_quat_product_conjugate_and_slerp_against_scipy():
     a = Rotation.random(30, rng=rng)
     b = Rotation.random(30, rng=rng)
     qa, qb = a.as_quat(scalar_first=True), b.as_quat(scalar_first=True)
-    np.testing.assert_allclose(quat_multiply(qa, qb), (a * b).as_quat(scalar_first=True),
-                               atol=1e-15)
-    np.testing.assert_allclose(quat_multiply(qa, quat_conjugate(qa)),
-                               np.tile([1.0, 0, 0, 0], (30, 1)), atol=1e-15)
+    np.testing.assert_allclose(quat_multiply(qa, qb), (a * b).as_quat(scalar_first=True), atol=1e-15)
+    np.testing.assert_allclose(
+        quat_multiply(qa, quat_conjugate(qa)), np.tile([1.0, 0, 0, 0], (30, 1)), atol=1e-15
+    )
     # unlike Rotation: a NaN row stays a NaN row, the others are untouched, no normalisation
     qa[3] = np.nan
     prod = quat_multiply(2.0 * qa, qb)
@@ -59,15 +65,21 @@ def test_quat_product_conjugate_and_slerp_against_scipy():
     np.testing.assert_allclose(np.linalg.norm(np.delete(prod, 3, axis=0), axis=1), 2.0)
     t = np.arange(30.0)
     tq = np.linspace(0.0, 29.0, 77)
-    np.testing.assert_allclose(slerp_quat(t, qb, tq), Slerp(t, b)(tq).as_quat(scalar_first=True),
-                               atol=1e-15)
+    np.testing.assert_allclose(slerp_quat(t, qb, tq), Slerp(t, b)(tq).as_quat(scalar_first=True), atol=1e-15)
 
 
 def _stream(n, t0=0.0, faults=True):
     rng = np.random.default_rng(int(t0) + n)
-    return ImuStream(t0 + np.arange(n) * 0.01, rng.normal(size=(n, 3)), rng.normal(size=(n, 3)),
-                     rng.integers(-9, 9, (n, 3)), rng.integers(-9, 9, (n, 3)), "s", {"x": n},
-                     rng.integers(0, 3, n).astype(np.uint8) if faults else None)
+    return ImuStream(
+        t0 + np.arange(n) * 0.01,
+        rng.normal(size=(n, 3)),
+        rng.normal(size=(n, 3)),
+        rng.integers(-9, 9, (n, 3)),
+        rng.integers(-9, 9, (n, 3)),
+        "s",
+        {"x": n},
+        rng.integers(0, 3, n).astype(np.uint8) if faults else None,
+    )
 
 
 def test_stream_concat_is_the_inverse_of_slicing():

@@ -25,26 +25,34 @@ def custom(tmp_path_factory):
     """pitch55 (3 s) generated with a copy of the razor profile named mpu6050, in its own file."""
     d = tmp_path_factory.mktemp("custom")
     text = (profiles_dir() / "razor.toml").read_text()
-    lines = [('name = "mpu6050"' if line.startswith("name") else line)
-             for line in text.splitlines()]
+    lines = [('name = "mpu6050"' if line.startswith("name") else line) for line in text.splitlines()]
     assert 'name = "mpu6050"' in lines
     prof = d / "profiles" / "mpu6050.toml"
     prof.parent.mkdir()
     prof.write_text("\n".join(lines) + "\n")
     assert load_profile(prof).name == "mpu6050"
-    assert cli("generate", "pitch55", "--profile", prof, "--seed", 3, "--duration", 3,
-               "--out", d / "data")[0] == 0
+    assert (
+        cli("generate", "pitch55", "--profile", prof, "--seed", 3, "--duration", 3, "--out", d / "data")[0]
+        == 0
+    )
     return d / "data" / "pitch55.txt", prof
 
 
 def test_names_and_paths():
     for f in ("d/x.txt", "d/x.json", "d/x.truth.csv"):
         ref = DatasetRef.beside(f)
-        assert (ref.name, ref.imu_path, ref.truth_path, ref.meta_path) == \
-            ("x", Path("d/x.txt"), Path("d/x.truth.csv"), Path("d/x.json"))
+        assert (ref.name, ref.imu_path, ref.truth_path, ref.meta_path) == (
+            "x",
+            Path("d/x.txt"),
+            Path("d/x.truth.csv"),
+            Path("d/x.json"),
+        )
     vn = DatasetRef.beside("d/rec.vn.csv")  # another format holds its own samples
-    assert (vn.name, vn.imu_path, vn.truth_path) == ("rec.vn", Path("d/rec.vn.csv"),
-                                                     Path("d/rec.vn.truth.csv"))
+    assert (vn.name, vn.imu_path, vn.truth_path) == (
+        "rec.vn",
+        Path("d/rec.vn.csv"),
+        Path("d/rec.vn.truth.csv"),
+    )
     assert dataset_name("d/plain") == "plain"
     with pytest.raises(UserError, match="NAME.txt, NAME.imu.csv or NAME.json"):
         DatasetRef.open("d/rec.vn.csv")

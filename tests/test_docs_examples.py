@@ -13,7 +13,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 PUBLIC_MODULES = [
-    "imusim", "imusim.api", "imusim.analysis.evaluate", "imusim.formats.recording",
+    "imusim",
+    "imusim.api",
+    "imusim.analysis.evaluate",
+    "imusim.formats.recording",
     "imusim.formats.csv_imu",
 ]
 
@@ -34,8 +37,9 @@ def _python_blocks(md: Path) -> list[str]:
     return re.findall(r"```python\n(.*?)```", md.read_text(), flags=re.S)
 
 
-_BLOCKS = [(page, i) for page in ("docs/api.md", "README.md")
-           for i in range(len(_python_blocks(ROOT / page)))]
+_BLOCKS = [
+    (page, i) for page in ("docs/api.md", "README.md") for i in range(len(_python_blocks(ROOT / page)))
+]
 
 
 @pytest.mark.parametrize("page, index", _BLOCKS)

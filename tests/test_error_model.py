@@ -10,8 +10,7 @@ from error_model_helpers import G_M_S2, rotating_chunk, run, split, still_chunk
 from imusim.core.types import LINE_BAD_CHECKSUM, LINE_OK, LINE_TRUNCATED
 from imusim.formats.razor import damage_lines
 from imusim.sensor.profile import load_profile, profile_from_dict
-from imusim.formats.razor import (ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT, format_lines,
-                          read_razor_bytes)
+from imusim.formats.razor import ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT, format_lines, read_razor_bytes
 from imusim.sensor.error_model import SensorModel
 
 DT = 1e-3
@@ -31,17 +30,38 @@ def everything_on():
         "bandwidth_hz": [40.0, 42.0, 45.0],
         "lowpass_order": 2,
     }
-    gyro = dict(tri, noise_density=0.002, bias=[0.07, 0.04, 0.001], bias_sigma=0.002,
-                bias_random_walk=1e-4, bias_instability=5e-4, counts_min=-32768, counts_max=32767,
-                g_sensitivity=[[1e-3, 0.0, 0.0], [0.0, 1e-3, 0.0], [0.0, 0.0, 1e-3]])
+    gyro = dict(
+        tri,
+        noise_density=0.002,
+        bias=[0.07, 0.04, 0.001],
+        bias_sigma=0.002,
+        bias_random_walk=1e-4,
+        bias_instability=5e-4,
+        counts_min=-32768,
+        counts_max=32767,
+        g_sensitivity=[[1e-3, 0.0, 0.0], [0.0, 1e-3, 0.0], [0.0, 0.0, 1e-3]],
+    )
     acc = dict(tri, counts_min=-240, counts_max=240)  # 1 g on z is about 257 counts
-    return profile_from_dict({
-        "name": "everything",
-        "clock": {"rate_hz": 101.49, "clock_error_ppm": 50.0, "clock_error_ppm_sigma": 20.0,
-                  "random_phase": True, "delay_spread_s": 0.0026, "stall_rate": 0.01,
-                  "stall_mean_s": 0.008, "min_gap_s": 1e-4, "drop_line_rate": 0.01,
-                  "corrupt_line_rate": 0.02, "truncate_fraction": 0.5},
-        "accelerometer": acc, "gyroscope": gyro})
+    return profile_from_dict(
+        {
+            "name": "everything",
+            "clock": {
+                "rate_hz": 101.49,
+                "clock_error_ppm": 50.0,
+                "clock_error_ppm_sigma": 20.0,
+                "random_phase": True,
+                "delay_spread_s": 0.0026,
+                "stall_rate": 0.01,
+                "stall_mean_s": 0.008,
+                "min_gap_s": 1e-4,
+                "drop_line_rate": 0.01,
+                "corrupt_line_rate": 0.02,
+                "truncate_fraction": 0.5,
+            },
+            "accelerometer": acc,
+            "gyroscope": gyro,
+        }
+    )
 
 
 def test_ideal_is_exact_up_to_rounding():
@@ -50,16 +70,14 @@ def test_ideal_is_exact_up_to_rounding():
     out = run(SensorModel(prof, seed=1, physics_dt_s=DT), [chunk])
     # counts are the rounded exact values at the course's sensitivities
     np.testing.assert_array_equal(out["acc_counts"], np.rint(out["acc_true"] / ACC_M_S2_PER_COUNT))
-    np.testing.assert_array_equal(out["gyro_counts"],
-                                  np.rint(out["gyro_true"] / GYRO_RAD_S_PER_COUNT))
+    np.testing.assert_array_equal(out["gyro_counts"], np.rint(out["gyro_true"] / GYRO_RAD_S_PER_COUNT))
     np.testing.assert_array_equal(out["acc_m_s2"], out["acc_counts"] * ACC_M_S2_PER_COUNT)
     np.testing.assert_array_equal(out["gyro_rad_s"], out["gyro_counts"] * GYRO_RAD_S_PER_COUNT)
     assert np.all(out["acc_bias"] == 0) and np.all(out["gyro_bias"] == 0)
     # sample instants k / rate from the first row, host time = start + instant
     k = np.arange(len(out["t_s"]))
     np.testing.assert_allclose(out["t_sample_s"], k / 101.5, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(out["t_us"] - out["t_us"][0],
-                                  np.round(k / 101.5 * 1e6).astype(np.int64))
+    np.testing.assert_array_equal(out["t_us"] - out["t_us"][0], np.round(k / 101.5 * 1e6).astype(np.int64))
     assert not out["faults"].any()
     # each sample's truth is the physics row at or before its instant
     rows = np.floor(out["t_sample_s"] / DT + 1e-6).astype(int)
@@ -87,10 +105,17 @@ def test_chunking_invariance(sizes):
 
 
 def _coloured_noise_profile():
-    return profile_from_dict({
-        "name": "coloured", "clock": {"rate_hz": 101.49},
-        "accelerometer": {"noise_density": 0.006, "noise_bandwidth_hz": [20.0, 47.5, 0.0],
-                          "quantize": False}})
+    return profile_from_dict(
+        {
+            "name": "coloured",
+            "clock": {"rate_hz": 101.49},
+            "accelerometer": {
+                "noise_density": 0.006,
+                "noise_bandwidth_hz": [20.0, 47.5, 0.0],
+                "quantize": False,
+            },
+        }
+    )
 
 
 def test_noise_bandwidth_is_a_first_order_noise_of_the_same_per_sample_std():
@@ -200,11 +225,18 @@ def test_clock_error_ppm_sets_the_period():
 
 def test_white_noise_and_bias_processes_have_the_configured_size():
     n_white, k_rw, b_gm, tau = 0.004, 2e-3, 0.01, 2.0
-    prof = profile_from_dict({
-        "clock": {"rate_hz": 100.0},
-        "gyroscope": {"noise_density": n_white, "quantize": False},
-        "accelerometer": {"bias_random_walk": k_rw, "bias_instability": b_gm,
-                          "bias_instability_tau_s": tau, "quantize": False}})
+    prof = profile_from_dict(
+        {
+            "clock": {"rate_hz": 100.0},
+            "gyroscope": {"noise_density": n_white, "quantize": False},
+            "accelerometer": {
+                "bias_random_walk": k_rw,
+                "bias_instability": b_gm,
+                "bias_instability_tau_s": tau,
+                "quantize": False,
+            },
+        }
+    )
     runs = [run(SensorModel(prof, s, DT), [still_chunk(20.0)]) for s in range(40)]
     # white: per-sample sigma N / sqrt(dt) = N * sqrt(fs)
     gyro = np.concatenate([r["gyro_rad_s"] for r in runs])
@@ -212,7 +244,7 @@ def test_white_noise_and_bias_processes_have_the_configured_size():
     # bias: random walk variance K^2 t plus Gauss-Markov variance B^2 at the end of 20 s
     b_end = np.array([r["acc_bias"][-1] for r in runs]).ravel()
     t_end = (len(runs[0]["t_s"])) / 100.0
-    expect = k_rw ** 2 * t_end + b_gm ** 2
+    expect = k_rw**2 * t_end + b_gm**2
     assert b_end.var() == pytest.approx(expect, rel=0.3)
     # the bias is what the stream shows (no noise on acc)
     r = runs[0]
@@ -233,15 +265,16 @@ def test_scale_misalignment_and_g_sensitivity():
     s = np.array([0.1, -0.05, 0.2])
     mis = np.array([[0.0, 0.01, 0.02], [-0.01, 0.0, 0.03], [0.02, -0.03, 0.0]])
     gs = np.array([[0.0, 0.0, 1e-3], [0.0, 2e-3, 0.0], [3e-3, 0.0, 0.0]])
-    prof = profile_from_dict({
-        "accelerometer": {"scale_factor": s.tolist(), "misalignment": mis.tolist(),
-                          "quantize": False},
-        "gyroscope": {"g_sensitivity": gs.tolist(), "quantize": False}})
+    prof = profile_from_dict(
+        {
+            "accelerometer": {"scale_factor": s.tolist(), "misalignment": mis.tolist(), "quantize": False},
+            "gyroscope": {"g_sensitivity": gs.tolist(), "quantize": False},
+        }
+    )
     out = run(SensorModel(prof, 0, DT), [rotating_chunk(2.0)])
     want = out["acc_true"] @ (np.eye(3) + np.diag(s) + mis).T
     np.testing.assert_allclose(out["acc_m_s2"], want, atol=1e-12)
-    np.testing.assert_allclose(out["gyro_rad_s"], out["gyro_true"] + out["acc_true"] @ gs.T,
-                               atol=1e-12)
+    np.testing.assert_allclose(out["gyro_rad_s"], out["gyro_true"] + out["acc_true"] @ gs.T, atol=1e-12)
 
 
 def test_saturation_clips_counts():
@@ -251,8 +284,7 @@ def test_saturation_clips_counts():
 
 
 def test_lowpass_delays_a_step_and_keeps_a_constant():
-    prof = profile_from_dict({"gyroscope": {"bandwidth_hz": 10.0, "lowpass_order": 1,
-                                            "quantize": False}})
+    prof = profile_from_dict({"gyroscope": {"bandwidth_hz": 10.0, "lowpass_order": 1, "quantize": False}})
     chunk = still_chunk(2.0)
     chunk.gyro_rad_s[:, 0] = np.where(chunk.t_s >= 1.0, 1.0, 0.0)
     chunk.gyro_rad_s[:, 1] = 0.5
@@ -278,8 +310,10 @@ def test_host_timestamps_never_go_backwards_and_keep_the_min_gap():
     out = run(SensorModel(prof, 11, DT), split(still_chunk(60.0), [333] * 200))
     d_us = np.diff(out["t_us"])
     assert d_us.min() >= 100  # min_gap_s = 1e-4
-    assert np.all(out["t_us"] >= np.round((out["t_sample_s"]) * 1e6) + out["t_us"][0]
-                  - np.round(out["t_sample_s"][0] * 1e6) - 3000)
+    assert np.all(
+        out["t_us"]
+        >= np.round((out["t_sample_s"]) * 1e6) + out["t_us"][0] - np.round(out["t_sample_s"][0] * 1e6) - 3000
+    )
     np.testing.assert_array_equal(np.round(out["t_s"] * 1e6).astype(np.int64), out["t_us"])
     # long gaps (stalls) are followed by short ones
     dt = d_us / 1e6
@@ -314,14 +348,17 @@ def test_gauss_markov_bias_starts_in_steady_state():
     default) a one-minute run had much less than the configured steady-state sigma B. A
     stationary process has variance B^2 at every sample, the first one included."""
     b_gm, tau = 0.01, 100.0
-    prof = profile_from_dict({"clock": {"rate_hz": 100.0},
-                              "gyroscope": {"bias_instability": b_gm,
-                                            "bias_instability_tau_s": tau, "quantize": False}})
+    prof = profile_from_dict(
+        {
+            "clock": {"rate_hz": 100.0},
+            "gyroscope": {"bias_instability": b_gm, "bias_instability_tau_s": tau, "quantize": False},
+        }
+    )
     first, last = [], []
     for seed in range(300):
         out = run(SensorModel(prof, seed, DT), [still_chunk(1.0)])
         first.append(out["gyro_bias"][0])
         last.append(out["gyro_bias"][-1])
     # 900 draws: the variance is known to about 5 % (1 sigma)
-    assert np.var(first) == pytest.approx(b_gm ** 2, rel=0.15)
-    assert np.var(last) == pytest.approx(b_gm ** 2, rel=0.15)
+    assert np.var(first) == pytest.approx(b_gm**2, rel=0.15)
+    assert np.var(last) == pytest.approx(b_gm**2, rel=0.15)

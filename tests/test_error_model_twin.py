@@ -38,8 +38,14 @@ def static_twin():
     model = SensorModel(load_profile("razor"), seed=2015, physics_dt_s=sim.dt_s)
     parts = [model.process(c)[0] for c in sim.chunks()]
     cat = lambda f: np.concatenate([getattr(p, f) for p in parts])  # noqa: E731
-    return ImuStream(cat("t_s"), cat("acc_m_s2"), cat("gyro_rad_s"), cat("acc_counts"),
-                     cat("gyro_counts"), "synthetic:static")
+    return ImuStream(
+        cat("t_s"),
+        cat("acc_m_s2"),
+        cat("gyro_rad_s"),
+        cat("acc_counts"),
+        cat("gyro_counts"),
+        "synthetic:static",
+    )
 
 
 def test_static_twin_statistics(static_twin, real_static):
@@ -60,7 +66,9 @@ def test_static_twin_statistics(static_twin, real_static):
 def test_static_twin_gyro_z_drift(static_twin, real_static):
     real = read_razor(real_static)
     real_deg = course_gyro_angle_deg(real, 2, 58.36)
-    assert real_deg == pytest.approx(2.670, abs=0.01)  # the fact in docs/conventions.md, "The real recordings"
+    assert real_deg == pytest.approx(
+        2.670, abs=0.01
+    )  # the fact in docs/conventions.md, "The real recordings"
     sim_deg = course_gyro_angle_deg(static_twin, 2, 58.36)
     assert sim_deg == pytest.approx(real_deg, rel=0.10)
 

@@ -48,15 +48,16 @@ def _nan_from(k_bad: int) -> EstimatorSpec:
 
     def level_blocks(t_s, acc_m_s2, gyro_rad_s, *, block_rows):
         for lo in range(0, len(t_s), block_rows):
-            t = np.asarray(t_s[lo:lo + block_rows])
+            t = np.asarray(t_s[lo : lo + block_rows])
             pitch = np.where(np.arange(lo, lo + len(t)) >= k_bad, np.nan, 0.0)
             yield AttitudeEstimate(t, pitch_rad=pitch, roll_rad=np.zeros(len(t)))
 
     def level(t_s, acc_m_s2, gyro_rad_s):
         return next(level_blocks(t_s, acc_m_s2, gyro_rad_s, block_rows=len(t_s)))
 
-    return EstimatorSpec("nan_late", level, "NaN from a given sample on", (), ("pitch", "roll"),
-                         blocks=level_blocks)
+    return EstimatorSpec(
+        "nan_late", level, "NaN from a given sample on", (), ("pitch", "roll"), blocks=level_blocks
+    )
 
 
 def test_a_guard_in_a_later_block_names_the_sample_of_the_whole(pitch_stream):
@@ -67,8 +68,9 @@ def test_a_guard_in_a_later_block_names_the_sample_of_the_whole(pitch_stream):
         next(blocks)
 
 
-def test_estimate_with_blocks_leaves_no_file_when_a_late_block_fails(real_pitch, tmp_path,
-                                                                     monkeypatch, capsys):
+def test_estimate_with_blocks_leaves_no_file_when_a_late_block_fails(
+    real_pitch, tmp_path, monkeypatch, capsys
+):
     import imusim.analysis.evaluate as evaluate
 
     monkeypatch.setattr(evaluate, "BLOCK_ROWS", 100)

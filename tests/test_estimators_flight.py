@@ -29,8 +29,10 @@ def _inclination(scenario: str, profile, name: str, **params) -> float:
 
 @pytest.fixture(scope="module")
 def figure8_ideal():
-    return {name: _inclination("figure8", "ideal", name, **p)
-            for name, p in [("madgwick", {"beta": 0.12}), ("vqf6d", {})]}
+    return {
+        name: _inclination("figure8", "ideal", name, **p)
+        for name, p in [("madgwick", {"beta": 0.12}), ("vqf6d", {})]
+    }
 
 
 def test_translation_fools_madgwick_not_vqf6d(figure8_ideal):
@@ -51,8 +53,13 @@ def test_accelerometer_bias_sets_an_inclination_floor():
     a_level = np.array([b[0], b[1], gain_z * 9.81 + b[2]])
     floor_deg = np.degrees(np.arctan2(np.hypot(a_level[0], a_level[1]), a_level[2]))
     assert 4.0 < floor_deg < 5.0  # the real static file: pitch 2.44, roll -3.75 deg
-    for name, params in (("tilt", {}), ("vqf6d", {}), ("madgwick", {"beta": 0.12}),
-                         ("mahony", {}), ("mekf", {})):
+    for name, params in (
+        ("tilt", {}),
+        ("vqf6d", {}),
+        ("madgwick", {"beta": 0.12}),
+        ("mahony", {}),
+        ("mekf", {}),
+    ):
         assert _inclination("static", prof, name, **params) == pytest.approx(floor_deg, abs=0.25)
 
 

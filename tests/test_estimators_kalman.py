@@ -33,8 +33,8 @@ def filterpy_1d(t, rate, z, gyro_var, acc_var, x0, P0):
 
 def jittery_times(n, seed=0):
     dt = np.random.default_rng(seed).uniform(0.002, 0.018, n)
-    dt[50:53] = 0.0          # duplicated timestamps
-    dt[300] = 2.5            # a gap
+    dt[50:53] = 0.0  # duplicated timestamps
+    dt[300] = 2.5  # a gap
     t = np.concatenate([[0.0], np.cumsum(dt[1:])])
     return t
 
@@ -59,8 +59,9 @@ def test_kalman_equals_filterpy_loop_synthetic(gyro_var, acc_var):
 
 def test_kalman_equals_filterpy_loop_on_real_pitch_recording():
     s = load_razor("pitch55")
-    est = estimators.get("kalman").run(s.t_s, s.acc_m_s2, s.gyro_rad_s, gyro_var=2e-4, acc_var=3e-3,
-                                       x0=-0.5, P0=1.0)
+    est = estimators.get("kalman").run(
+        s.t_s, s.acc_m_s2, s.gyro_rad_s, gyro_var=2e-4, acc_var=3e-3, x0=-0.5, P0=1.0
+    )
     pitch_z, _ = tilt_from_acc(s.acc_m_s2)
     ref = filterpy_1d(s.t_s, s.gyro_rad_s[:, 0], pitch_z, 2e-4, 3e-3, -0.5, 1.0)
     assert np.max(np.abs(est.pitch_rad - ref)) < 1e-9
@@ -85,8 +86,9 @@ def lab_loop(t, gyro, acc_angle, gyroVar, accVar, estAngle, estVar):
 def test_kalman_lab_equals_the_labs_loop():
     t = jittery_times(1200, seed=3)
     acc, gyro, _ = noisy_single_axis(t, "roll", seed=3)
-    est = estimators.get("kalman_lab").run(t, acc, gyro, gyro_var=0.02, acc_var=0.5,
-                                           est_angle0=-np.pi / 4, est_var0=0.1)
+    est = estimators.get("kalman_lab").run(
+        t, acc, gyro, gyro_var=0.02, acc_var=0.5, est_angle0=-np.pi / 4, est_var0=0.1
+    )
     _, roll_z = tilt_from_acc(acc)
     ref = lab_loop(t, gyro[:, 1], roll_z, 0.02, 0.5, -np.pi / 4, 0.1)
     assert np.max(np.abs(est.roll_rad - ref)) < 1e-9
@@ -109,7 +111,7 @@ def test_grid_full_and_stats_equal_single_pair_kalman():
     truth[~mask] = np.nan  # outside the mask the truth may be missing
     stats = kalman1d_grid(t, gyro[:, 0], pitch_z, q, r, truth_rad=truth, mask=mask)
     err = full[:, mask] - ang[mask]
-    assert np.allclose(stats[:, 0], np.sqrt(np.mean(err ** 2, axis=1)), rtol=1e-12, atol=1e-15)
+    assert np.allclose(stats[:, 0], np.sqrt(np.mean(err**2, axis=1)), rtol=1e-12, atol=1e-15)
     assert np.allclose(stats[:, 1], np.max(np.abs(err), axis=1), rtol=1e-12, atol=1e-15)
     assert np.allclose(stats[:, 2], np.mean(err, axis=1), rtol=1e-10, atol=1e-14)
 
@@ -142,8 +144,12 @@ def filterpy_2state(t, rate, z, gyro_var, bias_var, acc_var, P0_bias):
     for k in range(len(t)):
         dt = t[k] - prev
         prev = t[k]
-        kf.predict(u=np.array([[rate[k]]]), B=np.array([[dt], [0.0]]),
-                   F=np.array([[1.0, -dt], [0.0, 1.0]]), Q=np.diag([gyro_var * dt, bias_var * dt]))
+        kf.predict(
+            u=np.array([[rate[k]]]),
+            B=np.array([[dt], [0.0]]),
+            F=np.array([[1.0, -dt], [0.0, 1.0]]),
+            Q=np.diag([gyro_var * dt, bias_var * dt]),
+        )
         kf.update(np.array([[z[k]]]))
         out[k] = kf.x[:, 0]
     return out
@@ -152,8 +158,9 @@ def filterpy_2state(t, rate, z, gyro_var, bias_var, acc_var, P0_bias):
 def test_kalman2_equals_filterpy_and_finds_the_bias():
     t = jittery_times(4000, seed=5)
     acc, gyro, _ = noisy_single_axis(t, "pitch", seed=5)  # gyro bias 0.01 rad/s on every axis
-    est = estimators.get("kalman2").run(t, acc, gyro, gyro_var=1e-4, bias_var=1e-7, acc_var=1e-2,
-                                        P0_bias=1e-3)
+    est = estimators.get("kalman2").run(
+        t, acc, gyro, gyro_var=1e-4, bias_var=1e-7, acc_var=1e-2, P0_bias=1e-3
+    )
     pitch_z, _ = tilt_from_acc(acc)
     ref = filterpy_2state(t, gyro[:, 0], pitch_z, 1e-4, 1e-7, 1e-2, 1e-3)
     assert np.max(np.abs(est.pitch_rad - ref[:, 0])) < 1e-9

@@ -26,9 +26,20 @@ def plateau_deg(stream, angle_rad, start_s, end_s):
 
 # ---------------------------------------------------------------------------- registry, inputs
 
+
 def test_registry_lists_every_estimator_with_documented_params():
-    for name in ("tilt", "lowpass", "gyro", "kalman", "kalman_lab", "kalman2", "complementary",
-                 "madgwick", "mahony", "mekf"):
+    for name in (
+        "tilt",
+        "lowpass",
+        "gyro",
+        "kalman",
+        "kalman_lab",
+        "kalman2",
+        "complementary",
+        "madgwick",
+        "mahony",
+        "mekf",
+    ):
         spec = estimators.get(name)
         assert spec.summary
         for p in spec.params:
@@ -36,8 +47,21 @@ def test_registry_lists_every_estimator_with_documented_params():
         assert spec.func.__doc__ and "Returns" in spec.func.__doc__
 
 
-@pytest.mark.parametrize("name", ["tilt", "lowpass", "gyro", "kalman", "kalman_lab", "kalman2",
-                                  "complementary", "madgwick", "mahony", "mekf"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "tilt",
+        "lowpass",
+        "gyro",
+        "kalman",
+        "kalman_lab",
+        "kalman2",
+        "complementary",
+        "madgwick",
+        "mahony",
+        "mekf",
+    ],
+)
 def test_nan_input_rejected_with_sample_index(name):
     t = np.arange(50) * 0.01
     acc, gyro, _, _ = trajectory(t)
@@ -46,21 +70,34 @@ def test_nan_input_rejected_with_sample_index(name):
         estimators.get(name).run(t, acc, gyro)
 
 
-@pytest.mark.parametrize("name", ["tilt", "lowpass", "gyro", "kalman", "kalman_lab", "kalman2",
-                                  "complementary", "madgwick", "mahony", "mekf"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "tilt",
+        "lowpass",
+        "gyro",
+        "kalman",
+        "kalman_lab",
+        "kalman2",
+        "complementary",
+        "madgwick",
+        "mahony",
+        "mekf",
+    ],
+)
 def test_finite_output_on_hostile_timing_and_samples(name):
     """dt = 0 (first sample, duplicated stamps), a 5 s gap, saturated samples, pitch +-90 deg, free fall."""
     t = np.arange(400) * 0.01
-    t[100:103] = t[100]            # duplicated timestamps
-    t[200:] += 5.0                 # a gap of seconds
+    t[100:103] = t[100]  # duplicated timestamps
+    t[200:] += 5.0  # a gap of seconds
     ypr = np.zeros((400, 3))
     ypr[:, 1] = np.linspace(-np.pi / 2, np.pi / 2, 400)  # through +-90 deg pitch exactly at the ends
     ypr[:, 2] = 0.3
     acc = Rotation.from_euler("ZXY", ypr).inv().apply([0, 0, G_M_S2])
     gyro = body_rate_zxy(ypr, np.gradient(ypr, axis=0) / 0.01)
-    acc[300:305] = 156.8           # saturated at 16 g
-    gyro[300:305] = 34.9           # saturated at 2000 deg/s
-    acc[350] = 0.0                 # free fall
+    acc[300:305] = 156.8  # saturated at 16 g
+    gyro[300:305] = 34.9  # saturated at 2000 deg/s
+    acc[350] = 0.0  # free fall
     est = estimators.get(name).run(t, acc, gyro)
     for arr in (est.pitch_rad, est.roll_rad, est.yaw_rad, est.q_world_sensor):
         if arr is not None:
@@ -102,6 +139,7 @@ def test_bad_parameters_name_the_parameter():
 
 # ---------------------------------------------------------------------------- tilt
 
+
 def test_tilt_equals_truth_on_exact_specific_force():
     t = np.arange(3000) * 0.01
     acc, _, _, ypr = trajectory(t, amp_rad=(3.0, 1.4, 3.0))  # any yaw, pitch up to 80 deg, roll up to 172
@@ -115,7 +153,7 @@ def test_synthetic_body_rate_matches_rotation_derivative():
     _, gyro, q, _ = trajectory(t)
     rot = Rotation.from_quat(q, scalar_first=True)
     h = t[1] - t[0]
-    fd = (rot[:-2].inv() * rot[2:]).as_rotvec() / (2 * h)   # R^T dR/dt ~ [omega]x, central difference
+    fd = (rot[:-2].inv() * rot[2:]).as_rotvec() / (2 * h)  # R^T dR/dt ~ [omega]x, central difference
     assert np.max(np.abs(fd - gyro[1:-1])) < 1e-3 * np.max(np.abs(gyro))
 
 
@@ -133,6 +171,7 @@ def test_real_roll_plateaus():
 
 
 # ---------------------------------------------------------------------------- low-pass
+
 
 def test_lowpass_zero_phase_keeps_a_slow_tilt_and_causal_delay_matches_report():
     t = np.arange(6000) * 0.01
@@ -165,6 +204,7 @@ def test_lab_normalisation_puts_the_cutoff_4x_too_low():
 
 # ---------------------------------------------------------------------------- gyro integration
 
+
 def test_gyro_rules_on_a_single_axis_rotation():
     t = np.arange(2000) * 0.01
     acc, gyro, ang = single_axis(t, "pitch", amp_rad=0.7, freq_hz=0.2)
@@ -187,8 +227,9 @@ def test_gyro_bias_modes_remove_a_known_bias():
     b_const = np.array([0.02, -0.01, 0.005])
     b_drift = np.array([1e-4, 2e-4, -3e-4])
     biased = gyro + b_const + np.outer(t, b_drift)
-    est = estimators.get("gyro").run(t, acc, biased, bias="linear", bias_segment_s=[[20.5, 30.0]],
-                                     rule="trapezoid")
+    est = estimators.get("gyro").run(
+        t, acc, biased, bias="linear", bias_segment_s=[[20.5, 30.0]], rule="trapezoid"
+    )
     assert np.allclose(est.info["bias"]["offset_rad_s"], b_const, atol=1e-9)
     assert np.allclose(est.info["bias"]["slope_rad_s2"], b_drift, atol=1e-11)
     unbiased = estimators.get("gyro").run(t, acc, gyro, rule="trapezoid")
@@ -217,8 +258,9 @@ def test_real_yaw_hold_with_static_bias_removed():
     static = load_razor("static")
     s = load_razor("yaw90")
     bias = static.gyro_rad_s.mean(axis=0)
-    est = estimators.get("gyro").run(s.t_s, s.acc_m_s2, s.gyro_rad_s, rule="rectangle",
-                                     bias="constant", bias_rad_s=bias)
+    est = estimators.get("gyro").run(
+        s.t_s, s.acc_m_s2, s.gyro_rad_s, rule="rectangle", bias="constant", bias_rad_s=bias
+    )
     assert plateau_deg(s, est.yaw_rad, 6.6, 8.7) == pytest.approx(-90.31, abs=0.3)
 
 
@@ -227,11 +269,12 @@ def test_integrate_rate_trapezoid_is_exact_for_linear_rate():
     dt = np.diff(t, prepend=t[0])
     rate = 0.3 + 0.2 * t
     got = integrate_rate(rate, dt, "trapezoid")
-    exact = 0.3 * (t - t[0]) + 0.1 * (t ** 2 - t[0] ** 2)
+    exact = 0.3 * (t - t[0]) + 0.1 * (t**2 - t[0] ** 2)
     assert np.allclose(got, exact, atol=1e-12)
 
 
 # ---------------------------------------------------------------------------- complementary
+
 
 @pytest.mark.parametrize("kw", [{"alpha": 0.98}, {"tau_s": 0.5}])
 def test_complementary_converges_on_exact_data(kw):

@@ -112,7 +112,7 @@ def test_nine_axis_heading_converges_on_exact_data(name):
     est = estimators.get(name).run(t, acc, gyro, mag_uT=mag)
     assert est.heading_meaningful
     q_magnetic = Rotation.from_euler("z", np.arctan2(FIELD_ENU_UT[0], FIELD_ENU_UT[1])) * rot
-    err = (Rotation.from_quat(est.quaternion()[-500:], scalar_first=True) * q_magnetic[-500:].inv())
+    err = Rotation.from_quat(est.quaternion()[-500:], scalar_first=True) * q_magnetic[-500:].inv()
     assert np.degrees(err.magnitude().max()) < 1.0
 
 
@@ -154,7 +154,10 @@ def test_mekf_guard_lowers_the_tilt_from_a_translation():
     err = {}
     for label, kw in (("plain", {"acc_guard_tol": 0.0}), ("guard", {})):
         q = spec.run(t, acc, gyro, **kw).q_world_sensor
-        e = Rotation.from_quat(q[shake], scalar_first=True) * Rotation.from_quat(q_true[shake], scalar_first=True).inv()
+        e = (
+            Rotation.from_quat(q[shake], scalar_first=True)
+            * Rotation.from_quat(q_true[shake], scalar_first=True).inv()
+        )
         err[label] = np.degrees(np.max(np.arccos(np.clip(e.apply([0, 0, 1.0])[:, 2], -1, 1))))
     assert err["plain"] > 3.0  # the shaking tilts the plain filter (2 m/s^2 is 11.5 deg of direction)
     assert err["guard"] < 0.5 * err["plain"], err

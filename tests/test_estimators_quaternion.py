@@ -38,7 +38,10 @@ def run_ahrs(filt, t, acc, gyro):
 
 def ahrs_in_our_frame(q_ours, q_ahrs):
     """Apply the constant world-z rotation between the two starting attitudes (module docstring)."""
-    q_z = Rotation.from_quat(q_ours[0], scalar_first=True) * Rotation.from_quat(q_ahrs[0], scalar_first=True).inv()
+    q_z = (
+        Rotation.from_quat(q_ours[0], scalar_first=True)
+        * Rotation.from_quat(q_ahrs[0], scalar_first=True).inv()
+    )
     axis = q_z.as_rotvec()
     assert np.allclose(axis[:2], 0.0, atol=1e-12), "starts must differ by a rotation about world z only"
     q = (q_z * Rotation.from_quat(q_ahrs, scalar_first=True)).as_quat(scalar_first=True)
@@ -65,8 +68,20 @@ def test_mahony_equals_ahrs_on_real_recordings(recording, k_p, k_i):
     assert np.allclose(est.info["gyro_bias_rad_s"][-1], filt.b, atol=1e-9)  # bias is sensor-frame
 
 
-def mekf_reference(t, acc, gyro, gyro_var, bias_var, acc_var, P0_att, P0_bias, acc_guard_tol=0.0,
-                   acc_guard_max=100.0, acc_guard_tau_s=1.0, acc_guard_ref_tau_s=10.0):
+def mekf_reference(
+    t,
+    acc,
+    gyro,
+    gyro_var,
+    bias_var,
+    acc_var,
+    P0_att,
+    P0_bias,
+    acc_guard_tol=0.0,
+    acc_guard_max=100.0,
+    acc_guard_tau_s=1.0,
+    acc_guard_ref_tau_s=10.0,
+):
     """The same MEKF driven through filterpy's KalmanFilter (error state x = [dtheta, db]), with
     the nominal quaternion in scipy's Rotation; R = acc_var min(1 + LP(d^2) / tol^2, max) I per
     sample, d = (|acc| - g) / g, g = LP(|acc|) (the guard). Slow (Python per sample), for checking
@@ -97,7 +112,7 @@ def mekf_reference(t, acc, gyro, gyro_var, bias_var, acc_var, P0_att, P0_bias, a
             g += (1.0 - np.exp(-dt / acc_guard_ref_tau_s)) * (np.linalg.norm(acc[k]) - g)
             d = (np.linalg.norm(acc[k]) - g) / g
             d2 += (1.0 - np.exp(-dt / acc_guard_tau_s)) * (d * d - d2)
-            kf.R = acc_var * min(1.0 + d2 / acc_guard_tol ** 2, acc_guard_max) * np.eye(3)
+            kf.R = acc_var * min(1.0 + d2 / acc_guard_tol**2, acc_guard_max) * np.eye(3)
         kf.update((acc[k] / np.linalg.norm(acc[k]) - v).reshape(3, 1))  # y = z - h, as x = 0
         dx = kf.x[:, 0]
         rot = rot * Rotation.from_rotvec(dx[:3])
@@ -133,10 +148,14 @@ def test_quaternion_filters_converge_on_exact_data(name):
     t = np.arange(6000) * dt
     acc, _, q_true, _ = trajectory(t)
     _, gyro, _, _ = trajectory(t - dt / 2)  # mid-step rate: integration over (t[k-1], t[k]] exact to O(dt^3)
-    tol = {"madgwick": 1.1 * one_step_bound_rad(gyro, dt), "mahony": 1.1 * one_step_bound_rad(gyro, dt),
-           "mekf": np.radians(0.03)}[name]
-    wrong_start = (Rotation.from_quat(q_true[0], scalar_first=True)
-                   * Rotation.from_euler("XY", [0.25, -0.2])).as_quat(scalar_first=True)
+    tol = {
+        "madgwick": 1.1 * one_step_bound_rad(gyro, dt),
+        "mahony": 1.1 * one_step_bound_rad(gyro, dt),
+        "mekf": np.radians(0.03),
+    }[name]
+    wrong_start = (
+        Rotation.from_quat(q_true[0], scalar_first=True) * Rotation.from_euler("XY", [0.25, -0.2])
+    ).as_quat(scalar_first=True)
     assert inclination_error_rad(wrong_start[None], q_true[:1])[0] > np.radians(14)
     est = estimators.get(name).run(t, acc, gyro, q0=wrong_start)
     assert np.max(inclination_error_rad(est.q_world_sensor, q_true)[3000:]) < tol
@@ -152,7 +171,7 @@ def test_pure_gyro_integration_is_exact():
     _, gyro, _, _ = trajectory(t - dt / 2)
     for name, kw in (("madgwick", {"beta": 0.0}), ("mahony", {"k_p": 0.0, "k_i": 0.0})):
         q = estimators.get(name).run(t, acc, gyro, q0=q_true[0], **kw).q_world_sensor
-        err = (Rotation.from_quat(q, scalar_first=True) * Rotation.from_quat(q_true, scalar_first=True).inv())
+        err = Rotation.from_quat(q, scalar_first=True) * Rotation.from_quat(q_true, scalar_first=True).inv()
         assert np.max(err.magnitude()) < 1e-5, name
 
 
@@ -179,6 +198,7 @@ def test_pitch_90_and_static_level():
 
 # ---------------------------------------------------------------------------- BROAD
 
+
 def broad_trials():
     from imusim.core.paths import broad_data_dir
 
@@ -201,7 +221,7 @@ def load_trial(path):
 
 def inclination_rmse_deg(q_est, q_true, movement):
     e = inclination_error_rad(q_est, q_true)[movement]
-    return float(np.degrees(np.sqrt(np.nanmean(e ** 2))))
+    return float(np.degrees(np.sqrt(np.nanmean(e**2))))
 
 
 def test_madgwick_matches_ahrs_inclination_rmse_on_broad():
@@ -209,7 +229,8 @@ def test_madgwick_matches_ahrs_inclination_rmse_on_broad():
     ours = estimators.get("madgwick").run(t, acc, gyro, beta=0.12).q_world_sensor
     ref = ahrs_filters.Madgwick(gyr=gyro, acc=acc, frequency=rate, gain=0.12).Q
     assert inclination_rmse_deg(ours, q_true, movement) == pytest.approx(
-        inclination_rmse_deg(ref, q_true, movement), abs=0.3)
+        inclination_rmse_deg(ref, q_true, movement), abs=0.3
+    )
 
 
 def test_quaternion_filters_beat_broads_published_means():

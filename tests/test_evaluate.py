@@ -100,9 +100,14 @@ def test_to_dict_is_the_score_json_document(tmp_path):
 
     assert cli("generate", "pitch55", "--duration", 3, "--out", tmp_path)[0] == 0
     data = tmp_path / "pitch55.txt"
-    rc, text = cli("score", data, "-e", "kalman", "-p", "gyro_var=1e-6", "--settle", 0.5,
-                   "--json")
+    rc, text = cli("score", data, "-e", "kalman", "-p", "gyro_var=1e-6", "--settle", 0.5, "--json")
     assert rc == 0
-    ev = evaluate("kalman", read_imu_file(data), read_truth_csv(tmp_path / "pitch55.truth.csv"),
-                  params={"gyro_var": 1e-6}, settle_s=0.5, path=data)
+    ev = evaluate(
+        "kalman",
+        read_imu_file(data),
+        read_truth_csv(tmp_path / "pitch55.truth.csv"),
+        params={"gyro_var": 1e-6},
+        settle_s=0.5,
+        path=data,
+    )
     assert json.dumps(ev.to_dict(), indent=2, default=str) + "\n" == text

@@ -89,8 +89,10 @@ def test_bad_arguments():
 
 
 def test_dask_local_cluster_and_address_identical(reference):
-    pytest.importorskip("dask.distributed", reason="dask[distributed] not installed "
-                        "(optional extra: pip install 'imu-testbench[dask]')")
+    pytest.importorskip(
+        "dask.distributed",
+        reason="dask[distributed] not installed (optional extra: pip install 'imu-testbench[dask]')",
+    )
     from dask.distributed import LocalCluster
 
     with make_executor("dask", jobs=2) as ex:
@@ -99,8 +101,7 @@ def test_dask_local_cluster_and_address_identical(reference):
     assert ex.client is None  # closed with the context
 
     # An already running cluster, reached through its scheduler address (the real-cluster path).
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with make_executor("dask", scheduler=cluster.scheduler_address) as ex:
             assert ex.workers == 1
             assert ex.map(mini_monte_carlo, ITEMS) == reference
@@ -141,6 +142,5 @@ def test_start_launches_the_forkserver_before_the_first_map():
     import subprocess
     import sys
 
-    res = subprocess.run([sys.executable, "-c", _START_SCRIPT], capture_output=True, text=True,
-                         timeout=300)
+    res = subprocess.run([sys.executable, "-c", _START_SCRIPT], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]

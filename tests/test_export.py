@@ -40,21 +40,35 @@ def _synthetic(seed: int = 1, n: int = N):
     t_host = np.round((T0 + t_sample + rng.uniform(0, 2e-3, n)) * 1e6) / 1e6
     acc_counts = rng.integers(-400, 400, (n, 3))
     gyro_counts = rng.integers(-3000, 3000, (n, 3))
-    stream = ImuStream(t_host, acc_counts * ACC_M_S2_PER_COUNT, gyro_counts * GYRO_RAD_S_PER_COUNT,
-                       acc_counts, gyro_counts)
+    stream = ImuStream(
+        t_host, acc_counts * ACC_M_S2_PER_COUNT, gyro_counts * GYRO_RAD_S_PER_COUNT, acc_counts, gyro_counts
+    )
     q = Rotation.random(n, rng=rng).as_quat(scalar_first=True)
-    truth = GroundTruth(t_host, q, gyro_true_rad_s=rng.normal(size=(n, 3)),
-                        acc_true_m_s2=rng.normal(size=(n, 3)),
-                        gyro_bias_rad_s=rng.normal(0, 1e-3, (n, 3)),
-                        acc_bias_m_s2=rng.normal(0, 1e-2, (n, 3)), t_sample_s=t_sample)
+    truth = GroundTruth(
+        t_host,
+        q,
+        gyro_true_rad_s=rng.normal(size=(n, 3)),
+        acc_true_m_s2=rng.normal(size=(n, 3)),
+        gyro_bias_rad_s=rng.normal(0, 1e-3, (n, 3)),
+        acc_bias_m_s2=rng.normal(0, 1e-2, (n, 3)),
+        t_sample_s=t_sample,
+    )
     return stream, truth
 
 
 def _metadata(profile: str) -> dict:
     model = {"timestep_s": 0.001, "gravity_m_s2": [0.0, 0.0, -9.81], **MOUNT}
-    return {"scenario": {"name": "synthetic", "kind": "stand", "file": "synthetic.toml",
-                         "duration_s": N / RATE_HZ, "model": model},
-            "profile": profile, "seed": 5}
+    return {
+        "scenario": {
+            "name": "synthetic",
+            "kind": "stand",
+            "file": "synthetic.toml",
+            "duration_s": N / RATE_HZ,
+            "model": model,
+        },
+        "profile": profile,
+        "seed": 5,
+    }
 
 
 @pytest.fixture
@@ -112,8 +126,12 @@ def test_noise_files_carry_the_profile_in_kalibr_units(dataset, tmp_path):
     razor, prof = dataset
     out = tmp_path / "euroc"
     assert _export([razor, "--format", "euroc", "--out", out, "--profile", prof]) == 0
-    expected = {"gyroscope_noise_density": 3e-3, "gyroscope_random_walk": 4e-5,
-                "accelerometer_noise_density": 0.02, "accelerometer_random_walk": 3e-4}
+    expected = {
+        "gyroscope_noise_density": 3e-3,
+        "gyroscope_random_walk": 4e-5,
+        "accelerometer_noise_density": 0.02,
+        "accelerometer_random_walk": 3e-4,
+    }
     for name in ("mav0/imu0/sensor.yaml", "kalibr_imu.yaml", "kalibr_imu_chain.yaml"):
         text = (out / name).read_text()
         for key, value in expected.items():
@@ -137,17 +155,16 @@ def test_sample_clock_and_damaged_lines(tmp_path):
         w.append(stream, truth, razor_bytes=b"".join(lines))
         w.finish(_metadata("ideal"))
     out = tmp_path / "euroc"
-    assert _export([tmp_path / "damaged.json", "--format", "euroc", "--out", out,
-                    "--clock", "sample"]) == 0
+    assert _export([tmp_path / "damaged.json", "--format", "euroc", "--out", out, "--clock", "sample"]) == 0
     t_ns, gyro, _ = read_euroc_imu(out / "mav0/imu0/data.csv")
     keep = np.arange(N) != 10
     assert len(t_ns) == N - 1
     np.testing.assert_array_equal(gyro, stream.gyro_rad_s[keep])
-    expected = (int(round(stream.t_s[0] * 1e6)) * 1000
-                + np.round(np.arange(N) / RATE_HZ * 1e9).astype(np.int64))
+    expected = int(round(stream.t_s[0] * 1e6)) * 1000 + np.round(np.arange(N) / RATE_HZ * 1e9).astype(
+        np.int64
+    )
     np.testing.assert_array_equal(t_ns, expected[keep])
-    gt_t, _ = read_euroc_csv(out / "mav0/state_groundtruth_estimate0/data.csv", 16,
-                             finite=slice(3, 7))
+    gt_t, _ = read_euroc_csv(out / "mav0/state_groundtruth_estimate0/data.csv", 16, finite=slice(3, 7))
     assert len(gt_t) == N  # every truth row, also the one whose Razor line was damaged
     info = json.loads((out / "export_info.json").read_text())
     assert info["razor_lines_skipped"] == {"checksum": 1} and info["clock"] == "sample"
@@ -180,8 +197,9 @@ def test_user_errors(dataset, tmp_path, capsys):
 
 
 def test_ros2_bag_read_back_gives_the_same_messages(dataset, tmp_path, capsys):
-    pytest.importorskip("rosbags", reason="rosbags not installed (optional extra: "
-                        "pip install 'imu-testbench[ros2]')")
+    pytest.importorskip(
+        "rosbags", reason="rosbags not installed (optional extra: pip install 'imu-testbench[ros2]')"
+    )
     from imusim.formats.export.ros2 import read_bag
 
     razor, prof = dataset
@@ -203,10 +221,8 @@ def test_ros2_bag_read_back_gives_the_same_messages(dataset, tmp_path, capsys):
         assert [w.x, w.y, w.z] == original.gyro_rad_s[k].tolist()
         assert [a.x, a.y, a.z] == original.acc_m_s2[k].tolist()
     m = imu[0][1]
-    np.testing.assert_allclose(m.angular_velocity_covariance.reshape(3, 3), np.diag(gyro_var),
-                               rtol=1e-15)
-    np.testing.assert_allclose(m.linear_acceleration_covariance.reshape(3, 3), np.diag(acc_var),
-                               rtol=1e-15)
+    np.testing.assert_allclose(m.angular_velocity_covariance.reshape(3, 3), np.diag(gyro_var), rtol=1e-15)
+    np.testing.assert_allclose(m.linear_acceleration_covariance.reshape(3, 3), np.diag(acc_var), rtol=1e-15)
     assert m.orientation_covariance[0] == -1.0
 
     gt = msgs["/ground_truth"]
@@ -222,16 +238,17 @@ def test_ros2_bag_read_back_gives_the_same_messages(dataset, tmp_path, capsys):
     # existing bag: refused, then replaced with --force (mcap storage); a folder that is not a
     # bag is never deleted
     assert _export([razor, "--format", "ros2", "--out", bag, "--profile", prof]) == 1
-    assert _export([razor, "--format", "ros2", "--out", bag, "--profile", prof, "--force",
-                    "--storage", "mcap"]) == 0
+    assert (
+        _export([razor, "--format", "ros2", "--out", bag, "--profile", prof, "--force", "--storage", "mcap"])
+        == 0
+    )
     assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", "run_bag_0.mcap"]
     assert len(read_bag(bag)["/imu"]) == N
     other = tmp_path / "precious"
     other.mkdir()
     (other / "notes.txt").write_text("keep me")
     capsys.readouterr()
-    assert _export([razor, "--format", "ros2", "--out", other, "--profile", prof,
-                    "--force"]) == 1
+    assert _export([razor, "--format", "ros2", "--out", other, "--profile", prof, "--force"]) == 1
     assert "not a ROS 2 bag" in capsys.readouterr().err
     assert (other / "notes.txt").read_text() == "keep me"
 
@@ -245,8 +262,7 @@ def test_generated_flight_exports_position_and_velocity(tmp_path):
     generate(load_scenario("hover").with_duration(3.0), "ideal", out_dir=tmp_path / "ds")
     out = tmp_path / "euroc"
     assert _export([tmp_path / "ds" / "hover.txt", "--format", "euroc", "--out", out]) == 0
-    gt_t, gt = read_euroc_csv(out / "mav0/state_groundtruth_estimate0/data.csv", 16,
-                             finite=slice(3, 7))
+    gt_t, gt = read_euroc_csv(out / "mav0/state_groundtruth_estimate0/data.csv", 16, finite=slice(3, 7))
     truth = read_truth_csv(tmp_path / "ds" / "hover.truth.csv")
     np.testing.assert_array_equal(gt[:, 0:3], truth.pos_world_m)
     np.testing.assert_array_equal(gt[:, 7:10], truth.vel_world_m_s)

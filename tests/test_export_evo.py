@@ -28,12 +28,18 @@ def _evo_traj() -> str:
 def test_evo_full_check_passes_and_speeds_are_the_flights(tmp_path):
     evo_traj = _evo_traj()
     out = tmp_path / "out"
-    assert cli("generate", "figure8", "--profile", "razor", "--seed", "1", "--duration", "15",
-               "--out", out)[0] == 0
+    assert (
+        cli("generate", "figure8", "--profile", "razor", "--seed", "1", "--duration", "15", "--out", out)[0]
+        == 0
+    )
     assert cli("export", out / "figure8.txt", "--format", "euroc", "--out", tmp_path / "eu")[0] == 0
     gt = tmp_path / "eu" / "mav0" / "state_groundtruth_estimate0" / "data.csv"
-    proc = subprocess.run([evo_traj, "euroc", str(gt), "--full_check", "--no_warnings"],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [evo_traj, "euroc", str(gt), "--full_check", "--no_warnings"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     text = proc.stdout
     for check in ("SE(3) conform\tyes", "quaternions\tok", "timestamps\tok"):

@@ -17,7 +17,6 @@ from imusim.formats.razor import read_razor
 REAL_TILTS = ("imu_razor_data_pitch_55deg.txt@5.2-7.2", "imu_razor_data_roll_65deg.txt@3.9-4.45,12.0-12.7")
 
 
-
 _NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
 
 
@@ -29,6 +28,7 @@ def _assert_same_profile_text(written: str, shipped: str) -> None:
     a = [float(x) for x in _NUMBER.findall(written)]
     b = [float(x) for x in _NUMBER.findall(shipped)]
     np.testing.assert_allclose(a, b, rtol=1e-9, atol=0.0)
+
 
 def test_shipped_razor_profile_is_fit_profile_output(real_razor_files, tmp_path, capsys):
     d = real_razor_files["static"].parent
@@ -49,7 +49,7 @@ def test_shipped_razor_profile_is_fit_profile_output(real_razor_files, tmp_path,
 def test_rounding_is_removed_from_the_noise(real_static):
     fit = fit_static(read_razor(real_static))
     std = fit.gyro_std_counts.value
-    np.testing.assert_allclose(fit.gyro_sigma_counts.value ** 2 + 1 / 12, std ** 2, rtol=1e-12)
+    np.testing.assert_allclose(fit.gyro_sigma_counts.value**2 + 1 / 12, std**2, rtol=1e-12)
     assert fit.rate_hz.value == pytest.approx(101.49, abs=0.005)
 
 
@@ -96,8 +96,7 @@ def test_fit_recovers_the_razor_profile_from_synthetic_recordings(tmp_path):
     pitch = _generate("pitch55", tmp_path, 2)
     roll = _generate("roll65", tmp_path, 3)
     out = tmp_path / "refit.toml"
-    assert main(["fit-profile", str(static), "--tilt", str(pitch), "--tilt", str(roll),
-                 "-o", str(out)]) == 0
+    assert main(["fit-profile", str(static), "--tilt", str(pitch), "--tilt", str(roll), "-o", str(out)]) == 0
     ref, got = load_profile("razor"), load_profile(out)
     # the host-delay wander tilts the timestamps' line over a 58 s record (issue 19)
     from imusim.analysis.host_delay_fit import wander_slope_sigma
@@ -114,8 +113,14 @@ def test_fit_recovers_the_razor_profile_from_synthetic_recordings(tmp_path):
 
     stream = read_razor(static)
     host = fit_host(stream, fit_static(stream))
-    for key in ("sawtooth_step_mean_s", "sawtooth_step_shape", "sawtooth_drop_s",
-                "delay_spread_s", "wander_sigma_s", "wander_tau_s"):
+    for key in (
+        "sawtooth_step_mean_s",
+        "sawtooth_step_shape",
+        "sawtooth_drop_s",
+        "delay_spread_s",
+        "wander_sigma_s",
+        "wander_tau_s",
+    ):
         value, sigma = getattr(host, key)
         assert getattr(got.clock, key) == pytest.approx(value, rel=1e-6)  # TOML: 7 digits
         assert abs(value - getattr(ref.clock, key)) < 4 * sigma, key

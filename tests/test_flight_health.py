@@ -17,8 +17,8 @@ from imusim.sim.scenario import list_scenarios, load_scenario
 from imusim.sim.simulate import Simulation
 
 TILT_MAX_DEG = 40.0
-T_ROLL_S = 2.5       # the drift scenario's 40 deg roll
-SETTLE_S = 0.5       # an attitude step settles within this (test_scenarios, attitude_steps)
+T_ROLL_S = 2.5  # the drift scenario's 40 deg roll
+SETTLE_S = 0.5  # an attitude step settles within this (test_scenarios, attitude_steps)
 
 # The issue's failure: an attitude segment (horizontal position free) long enough to carry the
 # quadrotor far away, then a position hold that has to fly it back at the tilt limit.
@@ -97,7 +97,7 @@ def test_the_attitude_drift_of_the_issue_is_flagged(drift_health):
     assert h.tilt_clipped_s >= h.longest_saturated_s - h.motor_at_limit_s
     names = [p.name for p in h.problems(sc.health_limits)]
     assert names[:2] == ["longest_saturated_s", "position_error_max_m"]
-    assert load_scenario(sc.path).health_limits == HealthLimits()   # valid: 'scenarios' says ok
+    assert load_scenario(sc.path).health_limits == HealthLimits()  # valid: 'scenarios' says ok
 
 
 def test_a_move_asking_more_than_the_tilt_limit_gives_saturates(tmp_path):
@@ -105,18 +105,20 @@ def test_a_move_asking_more_than_the_tilt_limit_gives_saturates(tmp_path):
     # m/s^2. A min-jerk move of d in T peaks at 5.7735 d / T^2; one asking 12 m/s^2 cannot be
     # followed. The scenario checks refuse such a move (4 m/s^2), so it is set after loading.
     p = tmp_path / "fast.toml"
-    p.write_text('kind = "flight"\nduration_s = 12.0\n'
-                 '[[segment]]\ntype = "move"\nuntil_s = 3.0\npos_m = [0.0, 0.0, 2.0]\n'
-                 '[[segment]]\ntype = "hold"\nuntil_s = 4.0\n'
-                 '[[segment]]\ntype = "hold"\nuntil_s = 12.0\n')
+    p.write_text(
+        'kind = "flight"\nduration_s = 12.0\n'
+        '[[segment]]\ntype = "move"\nuntil_s = 3.0\npos_m = [0.0, 0.0, 2.0]\n'
+        '[[segment]]\ntype = "hold"\nuntil_s = 4.0\n'
+        '[[segment]]\ntype = "hold"\nuntil_s = 12.0\n'
+    )
     sc = load_scenario(p)
     t_move = 2.0
     dist = 12.0 * t_move**2 / 5.7735
     hold = sc.segments[2]
-    move = replace(hold, type="move", t_end_s=4.0 + t_move, pos_m=np.array([dist, 0.0, 2.0]),
-                   yaw_rad=0.0)
-    sc = replace(sc, segments=[*sc.segments[:2], move,
-                               replace(hold, t_start_s=4.0 + t_move, pos_m=move.pos_m)])
+    move = replace(hold, type="move", t_end_s=4.0 + t_move, pos_m=np.array([dist, 0.0, 2.0]), yaw_rad=0.0)
+    sc = replace(
+        sc, segments=[*sc.segments[:2], move, replace(hold, t_start_s=4.0 + t_move, pos_m=move.pos_m)]
+    )
     sim = _fly(sc)
     h = sim.flight_health()
     a_max = _g(sc) * math.tan(math.radians(TILT_MAX_DEG))
@@ -163,8 +165,10 @@ def test_health_limits_are_a_scenario_setting(tmp_path, drift_health):
     assert h.problems(sc.health_limits) == []
 
 
-@pytest.mark.parametrize("table, key", [("max_saturated_s = -1.0", "health.max_saturated_s"),
-                                        ("max_saturated = 1.0", "health.max_saturated")])
+@pytest.mark.parametrize(
+    "table, key",
+    [("max_saturated_s = -1.0", "health.max_saturated_s"), ("max_saturated = 1.0", "health.max_saturated")],
+)
 def test_bad_health_limits_name_the_key(tmp_path, table, key):
     p = tmp_path / "bad.toml"
     p.write_text(DRIFT + f"\n[health]\n{table}\n")

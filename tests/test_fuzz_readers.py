@@ -46,14 +46,25 @@ from hypothesis import strategies as st
 
 from imusim.core.errors import FormatError, UserError
 from imusim.core.paths import REAL_RAZOR_FILES, razor_data_dir
-from imusim.formats.razor import (ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT, format_lines,
-                          iter_razor_chunks, read_razor, ReadStats)
+from imusim.formats.razor import (
+    ACC_M_S2_PER_COUNT,
+    GYRO_RAD_S_PER_COUNT,
+    format_lines,
+    iter_razor_chunks,
+    read_razor,
+    ReadStats,
+)
 from imusim.formats.readers import read_imu_file
 from imusim.formats.vectornav import QUAT_NORM_TOL, format_vnqmr, read_vnqmr
 
 N_EXAMPLES = int(os.environ.get("IMU_FUZZ_EXAMPLES", "250"))
-FUZZ = settings(settings.default, max_examples=N_EXAMPLES, deadline=None, database=None,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+FUZZ = settings(
+    settings.default,
+    max_examples=N_EXAMPLES,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
 CASES: Counter = Counter()
 
 BOM = b"\xef\xbb\xbf"
@@ -100,10 +111,10 @@ def _checksum_wrong(text: str) -> bool | None:
     d, s = text.find("$"), text.rfind("*")
     if d < 0 or s < d:
         return None
-    tail = text[s + 1:]
+    tail = text[s + 1 :]
     if len(tail) != 2 or any(c not in HEX for c in tail):
         return True
-    return int(tail, 16) != _xor(text[d + 1:s])
+    return int(tail, 16) != _xor(text[d + 1 : s])
 
 
 @dataclass
@@ -192,7 +203,7 @@ def ref_file(data: bytes, ref_line, kind: str = "razor") -> tuple[list[Ref], int
     when its successor is read counts when the successor is read).
     """
     if data.startswith(BOM):
-        data = data[len(BOM):]
+        data = data[len(BOM) :]
     lines = data.split(b"\n")
     if lines[-1] == b"":
         lines.pop()
@@ -212,8 +223,11 @@ def ref_file(data: bytes, ref_line, kind: str = "razor") -> tuple[list[Ref], int
         else:
             if raw.endswith(b"\r"):
                 raw = raw[:-1]
-            out.append(Ref(False, reasons={"line_too_long"}) if kind == "razor"
-                       and len(raw) > MAX_LINE[kind] else ref_line(raw))
+            out.append(
+                Ref(False, reasons={"line_too_long"})
+                if kind == "razor" and len(raw) > MAX_LINE[kind]
+                else ref_line(raw)
+            )
         r = out[i]
         if not r.good:
             if strict_first is None:
@@ -255,14 +269,19 @@ _TMP_ROOT = tempfile.mkdtemp(prefix="imu-fuzz-")
 def _expected_values(kind: str, good: list[Ref]):
     if kind == "razor":
         c = np.array([r.values for r in good], dtype=np.int64).reshape(-1, 6)
-        return {"acc_counts": c[:, :3], "gyro_counts": c[:, 3:],
-                "acc_m_s2": c[:, :3].astype(np.int32) * ACC_M_S2_PER_COUNT,
-                "gyro_rad_s": c[:, 3:].astype(np.int32) * GYRO_RAD_S_PER_COUNT}
+        return {
+            "acc_counts": c[:, :3],
+            "gyro_counts": c[:, 3:],
+            "acc_m_s2": c[:, :3].astype(np.int32) * ACC_M_S2_PER_COUNT,
+            "gyro_rad_s": c[:, 3:].astype(np.int32) * GYRO_RAD_S_PER_COUNT,
+        }
     v = np.array([r.values for r in good], dtype=np.float64).reshape(-1, 13)
     acc, gyro = v[:, 7:10], v[:, 10:13]
     # VN-100 body (x fwd, y right, z down) -> sensor (x right, y fwd, z up): (y, x, -z)
-    return {"acc_m_s2": np.column_stack([acc[:, 1], acc[:, 0], -acc[:, 2]]),
-            "gyro_rad_s": np.column_stack([gyro[:, 1], gyro[:, 0], -gyro[:, 2]])}
+    return {
+        "acc_m_s2": np.column_stack([acc[:, 1], acc[:, 0], -acc[:, 2]]),
+        "gyro_rad_s": np.column_stack([gyro[:, 1], gyro[:, 0], -gyro[:, 2]]),
+    }
 
 
 def _assert_values(kind, stream, good: list[Ref]):
@@ -288,8 +307,7 @@ def _note(msg: str) -> None:
 
 def check_file(kind: str, data: bytes, reader, **kw) -> tuple[list[Ref], object]:
     """Run ``reader`` strict and lenient on ``data`` and hold it to the oracle."""
-    ref, strict_first = ref_file(data, ref_sfimu_line if kind == "razor" else ref_vnqmr_line,
-                                 kind)
+    ref, strict_first = ref_file(data, ref_sfimu_line if kind == "razor" else ref_vnqmr_line, kind)
     p = _tmpfile(data)
     bad = [i for i, r in enumerate(ref) if not r.good]
     good = [r for r in ref if r.good]
@@ -363,12 +381,13 @@ def sfimu_seed(draw) -> list[bytes]:
     if REAL and draw(st.booleans()):
         lines = draw(st.sampled_from(REAL))
         i = draw(st.integers(0, len(lines) - 1))
-        return lines[i:i + n]
+        return lines[i : i + n]
     t0 = draw(st.integers(0, 4_102_444_800_000_000))
     steps = draw(st.lists(st.integers(0, 50_000), min_size=n, max_size=n))
     t_us = t0 + np.cumsum(steps, dtype=np.int64) if n else np.zeros(0, dtype=np.int64)
-    c = np.array(draw(st.lists(st.tuples(*[counts_st] * 6), min_size=n, max_size=n)),
-                 dtype=np.int64).reshape(n, 6)
+    c = np.array(draw(st.lists(st.tuples(*[counts_st] * 6), min_size=n, max_size=n)), dtype=np.int64).reshape(
+        n, 6
+    )
     data = format_lines(t_us / 1e6, c[:, :3], c[:, 3:])
     return data.split(b"\r\n")[:-1]
 
@@ -389,17 +408,53 @@ def vnqmr_seed(draw) -> list[bytes]:
 
 # ----------------------------------------------------------------------------- damage
 
-_SPECIAL = [b"\x00", b"\xff", b"\xc3\xa9", b"\x80", b"\r", b"\t", b" ", b",", b"*", b"$", b".",
-            b"-", b"+", b"e", b"x", BOM, b"\x7f", b"0"]
+_SPECIAL = [
+    b"\x00",
+    b"\xff",
+    b"\xc3\xa9",
+    b"\x80",
+    b"\r",
+    b"\t",
+    b" ",
+    b",",
+    b"*",
+    b"$",
+    b".",
+    b"-",
+    b"+",
+    b"e",
+    b"x",
+    BOM,
+    b"\x7f",
+    b"0",
+]
 
 token_st = st.one_of(
     st.integers(-(10**25), 10**25).map(lambda v: str(v).encode()),
-    st.sampled_from([2**31 - 1, 2**31, -(2**31), -(2**31) + 1, 2**63, 10**10, -(10**10)])
-    .map(lambda v: str(v).encode()),
+    st.sampled_from([2**31 - 1, 2**31, -(2**31), -(2**31) + 1, 2**63, 10**10, -(10**10)]).map(
+        lambda v: str(v).encode()
+    ),
     st.tuples(st.integers(1, 25), st.integers(-999, 999)).map(lambda a: b"0" * a[0] + str(a[1]).encode()),
     st.text(alphabet="0123456789-+.eExX_ ,*$naif", max_size=8).map(str.encode),
-    st.sampled_from([b"", b"-", b"nan", b"inf", b"1e3", b"1_0", b" 5", b"5 ", b"0x1F", b"1.5",
-                     b"9" * 40, b"+7", b"-0", b"00", b"1e400"]),
+    st.sampled_from(
+        [
+            b"",
+            b"-",
+            b"nan",
+            b"inf",
+            b"1e3",
+            b"1_0",
+            b" 5",
+            b"5 ",
+            b"0x1F",
+            b"1.5",
+            b"9" * 40,
+            b"+7",
+            b"-0",
+            b"00",
+            b"1e400",
+        ]
+    ),
 )
 
 
@@ -408,16 +463,32 @@ def _refix_checksum(line: bytes) -> bytes:
     if d < 0 or s < d:
         return line
     x = 0
-    for b in line[d + 1:s]:
+    for b in line[d + 1 : s]:
         x ^= b
     return line[: s + 1] + b"%02X" % x
 
 
 @st.composite
 def damage(draw, line: bytes, prev_t: bytes | None) -> bytes:
-    kind = draw(st.sampled_from(["truncate", "checksum", "field", "delete", "insert", "byte",
-                                 "replace_byte", "time", "time_digits", "case", "blank",
-                                 "cut_start", "time_digit"]))
+    kind = draw(
+        st.sampled_from(
+            [
+                "truncate",
+                "checksum",
+                "field",
+                "delete",
+                "insert",
+                "byte",
+                "replace_byte",
+                "time",
+                "time_digits",
+                "case",
+                "blank",
+                "cut_start",
+                "time_digit",
+            ]
+        )
+    )
     fields = line.split(b",")
     if kind == "truncate":
         return line[: draw(st.integers(0, max(len(line) - 1, 0)))]
@@ -425,17 +496,21 @@ def damage(draw, line: bytes, prev_t: bytes | None) -> bytes:
         s = line.rfind(b"*")
         if s < 0:
             return line + b"*00"
-        new = draw(st.sampled_from([b"00", b"FF", b"7", b"", b"ABC", b"G1", b"zz", b"**"]
-                                   + [b"%02X" % v for v in range(0, 256, 37)]))
+        new = draw(
+            st.sampled_from(
+                [b"00", b"FF", b"7", b"", b"ABC", b"G1", b"zz", b"**"]
+                + [b"%02X" % v for v in range(0, 256, 37)]
+            )
+        )
         return line[: s + 1] + new
     if kind == "cut_start":  # the line's start lost (a pipe read twice, a cut file)
-        return line[draw(st.integers(1, max(len(line) - 1, 1))):]
+        return line[draw(st.integers(1, max(len(line) - 1, 1))) :]
     if kind == "time_digit":  # one digit of the timestamp changed: the checksum cannot see it
         ts = fields[0]
         digits = [i for i, c in enumerate(ts) if 48 <= c <= 57]
         if digits:
             i = draw(st.sampled_from(digits))
-            ts = ts[:i] + bytes([48 + draw(st.integers(0, 9))]) + ts[i + 1:]
+            ts = ts[:i] + bytes([48 + draw(st.integers(0, 9))]) + ts[i + 1 :]
         return b",".join([ts] + fields[1:])
     if kind == "case":
         return line.lower()  # lower-case hex checksum (and '$sfimu': a different sentence)
@@ -458,7 +533,7 @@ def damage(draw, line: bytes, prev_t: bytes | None) -> bytes:
     if kind in ("byte", "replace_byte"):
         i = draw(st.integers(0, len(line)))
         b = draw(st.sampled_from(_SPECIAL) | st.binary(min_size=1, max_size=2))
-        out = line[:i] + b + line[i + (kind == "replace_byte"):]
+        out = line[:i] + b + line[i + (kind == "replace_byte") :]
         return _refix_checksum(out) if draw(st.booleans()) else out
     if kind == "time":
         ts = fields[0]
@@ -474,10 +549,23 @@ def damage(draw, line: bytes, prev_t: bytes | None) -> bytes:
         return b",".join([ts] + fields[1:])
     # time_digits: the same time written with more, fewer or leading-zero digits
     ts = fields[0]
-    new = draw(st.sampled_from([b"%s0000000000000" % ts, b"00000000000000000000" + ts,
-                                ts.split(b".")[0], b"." + ts.split(b".")[-1], ts + b".",
-                                b"9" * 400, b"1" * 17, b"1" * 16 + b".5", b"+" + ts, b"-" + ts,
-                                ts.replace(b".", b",")]))
+    new = draw(
+        st.sampled_from(
+            [
+                b"%s0000000000000" % ts,
+                b"00000000000000000000" + ts,
+                ts.split(b".")[0],
+                b"." + ts.split(b".")[-1],
+                ts + b".",
+                b"9" * 400,
+                b"1" * 17,
+                b"1" * 16 + b".5",
+                b"+" + ts,
+                b"-" + ts,
+                ts.replace(b".", b","),
+            ]
+        )
+    )
     return b",".join([new] + fields[1:])
 
 
@@ -545,8 +633,10 @@ def test_fuzz_razor_block_boundaries(data, block):
 @FUZZ
 @given(damaged_file(vnqmr_seed()))
 @example(b"")
-@example(BOM + b"1.000000,$VNQMR,+0.000000,+0.000000,+0.000000,+1.000000,+0.1,+0.2,+0.3,"
-               b"+0.0,+0.0,-9.81,+0.01,+0.02,+0.03*00\r\n")
+@example(
+    BOM + b"1.000000,$VNQMR,+0.000000,+0.000000,+0.000000,+1.000000,+0.1,+0.2,+0.3,"
+    b"+0.0,+0.0,-9.81,+0.01,+0.02,+0.03*00\r\n"
+)
 def test_fuzz_vnqmr(data):
     CASES["vnqmr"] += 1
     check_file("vnqmr", data, read_vnqmr)
@@ -580,7 +670,7 @@ def _through_fifo(data: bytes, read):
         try:
             with open(fifo, "wb") as fh:  # blocks until the reader opens
                 for i in range(0, len(data), 97):  # in pieces, like a pipe
-                    fh.write(data[i:i + 97])
+                    fh.write(data[i : i + 97])
                     fh.flush()
         except BrokenPipeError:  # the reader stopped (strict mode), also seen on the close
             return
@@ -608,10 +698,8 @@ def _outcome(read, path):
     try:
         s = read(path)
     except UserError as exc:
-        return ("error", type(exc).__name__, getattr(exc, "line", None),
-                getattr(exc, "reason_code", None))
-    return ("ok", s.t_s.tolist(), s.acc_m_s2.tolist(), s.gyro_rad_s.tolist(),
-            s.meta.get("bad_lines"))
+        return ("error", type(exc).__name__, getattr(exc, "line", None), getattr(exc, "reason_code", None))
+    return ("ok", s.t_s.tolist(), s.acc_m_s2.tolist(), s.gyro_rad_s.tolist(), s.meta.get("bad_lines"))
 
 
 @settings(FUZZ, max_examples=max(10, N_EXAMPLES // 5))
@@ -630,15 +718,18 @@ def test_fuzz_pipe_reads_like_the_file(data, lenient):
     got = _through_fifo(data, lambda f: _outcome(read, f))
     assert got == want
     if not data.lstrip(BOM).startswith(b"$VNQMR") and b"$VNQMR" not in data[:1024]:
+
         def chunks(path):
             return [c.t_s for c in iter_razor_chunks(path, skip_bad_lines=True, block_bytes=61)]
+
         try:
             t_file = chunks(p)
         except UserError:
             return
         t_pipe = _through_fifo(data, chunks)
-        assert np.array_equal(np.concatenate(t_file or [np.zeros(0)]),
-                              np.concatenate(t_pipe or [np.zeros(0)]))
+        assert np.array_equal(
+            np.concatenate(t_file or [np.zeros(0)]), np.concatenate(t_pipe or [np.zeros(0)])
+        )
 
 
 def test_pipe_cut_first_line_is_not_accepted():
@@ -686,8 +777,7 @@ CATALOGUE = {
     "count 2^31": (_line("1.0", (1, 2, 2**31, 4, 5, 6)) + b"\n", {1: "out_of_range"}),
     "count 2^31-1": (_line("1.0", (1, 2, 2**31 - 1, -(2**31 - 1), 5, 6)) + b"\n", {}),
     "leading zeros": (_line("1.0", (1, 2, "0000000000000000003", "-007", 5, 6)) + b"\n", {}),
-    "huge count then junk": (_line("1.0", (1, 2, "99999999999x", 4, 5, 6)) + b"\n",
-                             {1: "non_numeric"}),
+    "huge count then junk": (_line("1.0", (1, 2, "99999999999x", 4, 5, 6)) + b"\n", {1: "non_numeric"}),
     "missing field": (_line("1.0", (1, 2, 3, 4, 5)) + b"\n", {1: "malformed"}),
     "extra field": (_line("1.0", (1, 2, 3, 4, 5, 6, 7)) + b"\n", {1: "malformed"}),
     "NUL byte": (GOOD[:20] + b"\x00" + GOOD[20:] + b"\r\n", {1: "bad_bytes"}),
@@ -699,26 +789,43 @@ CATALOGUE = {
     "blank line": (GOOD + b"\r\n\r\n" + GOOD2 + b"\r\n", {2: "empty_line"}),
     "repeated timestamp": (_line("5.0") + b"\n" + _line("5.0") + b"\n", {}),
     "backwards": (_line("5.0") + b"\n" + _line("4.999999") + b"\n", {2: "time_backwards"}),
-    "backwards vs last good": (_line("5.0") + b"\n" + _line("9.0", (1, 2)) + b"\n" + _line("6.0")
-                               + b"\n", {2: "malformed"}),
+    "backwards vs last good": (
+        _line("5.0") + b"\n" + _line("9.0", (1, 2)) + b"\n" + _line("6.0") + b"\n",
+        {2: "malformed"},
+    ),
     "dot without integer part": (_line(".5") + b"\n", {1: "bad_timestamp"}),
     "dot without fraction": (_line("5.") + b"\n", {1: "bad_timestamp"}),
     "400-digit timestamp": (_line("9" * 400) + b"\n", {1: "line_too_long"}),
     "line without an end, 1 MB": (b"1" * 10**6, {1: "line_too_long"}),
-    "cut first line (truncated timestamp)": (_line("506350.900936") + b"\n"
-                                             + _line("1426506350.910000") + b"\n"
-                                             + _line("1426506350.920000") + b"\n",
-                                             {1: "time_jump"}),
-    "damaged timestamp mid-file, forward": (b"".join(_line(t) + b"\n" for t in (
-        "1426506350.0", "1426506350.01", "1926506350.02", "1426506350.03")), {3: "time_jump"}),
-    "damaged last timestamp": (b"".join(_line(t) + b"\n" for t in (
-        "1426506350.0", "1426506350.01", "2426506350.02")), {3: "time_jump"}),
+    "cut first line (truncated timestamp)": (
+        _line("506350.900936")
+        + b"\n"
+        + _line("1426506350.910000")
+        + b"\n"
+        + _line("1426506350.920000")
+        + b"\n",
+        {1: "time_jump"},
+    ),
+    "damaged timestamp mid-file, forward": (
+        b"".join(
+            _line(t) + b"\n" for t in ("1426506350.0", "1426506350.01", "1926506350.02", "1426506350.03")
+        ),
+        {3: "time_jump"},
+    ),
+    "damaged last timestamp": (
+        b"".join(_line(t) + b"\n" for t in ("1426506350.0", "1426506350.01", "2426506350.02")),
+        {3: "time_jump"},
+    ),
     "20-digit timestamp": (_line("1.0000000000000000001") + b"\n" + _line("1.5") + b"\n", {}),
-    "long timestamp backwards": (_line("100.0") + b"\n" + _line("1.0000000000000000001") + b"\n",
-                                 {2: "time_backwards"}),
+    "long timestamp backwards": (
+        _line("100.0") + b"\n" + _line("1.0000000000000000001") + b"\n",
+        {2: "time_backwards"},
+    ),
     "sign on timestamp": (_line("+5.0") + b"\n", {1: "bad_timestamp"}),
-    "binary garbage": (bytes(range(256)) * 4, {1: "bad_bytes", 2: "bad_bytes", 3: "bad_bytes",
-                                               4: "bad_bytes", 5: "bad_bytes"}),
+    "binary garbage": (
+        bytes(range(256)) * 4,
+        {1: "bad_bytes", 2: "bad_bytes", 3: "bad_bytes", 4: "bad_bytes", 5: "bad_bytes"},
+    ),
 }
 
 
@@ -728,9 +835,9 @@ def test_catalogue(name):
     data, want = CATALOGUE[name]
     CASES["catalogue"] += 1
     ref, _ = ref_file(data, ref_sfimu_line)
-    assert {i + 1: r.reasons for i, r in enumerate(ref) if not r.good} == \
-        {k: ({v} if isinstance(v, str) else v) for k, v in want.items()}, \
-        "the oracle disagrees with the spec's reason"
+    assert {i + 1: r.reasons for i, r in enumerate(ref) if not r.good} == {
+        k: ({v} if isinstance(v, str) else v) for k, v in want.items()
+    }, "the oracle disagrees with the spec's reason"
     check_file("razor", data, read_razor)
     for block in (1, 5, 64):
         check_file("razor", data, read_razor, block_bytes=block)

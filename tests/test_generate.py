@@ -54,10 +54,10 @@ def test_ideal_counts_are_the_rounded_truth(pitch_dataset):
     prof = load_profile("ideal")
     stream = read_razor(pitch_dataset / "pitch55.txt")
     truth = read_truth_csv(pitch_dataset / "pitch55.truth.csv")
-    np.testing.assert_array_equal(stream.acc_counts,
-                                  np.round(truth.acc_true_m_s2 * prof.acc.counts_per_unit))
-    np.testing.assert_array_equal(stream.gyro_counts,
-                                  np.round(truth.gyro_true_rad_s * prof.gyro.counts_per_unit))
+    np.testing.assert_array_equal(stream.acc_counts, np.round(truth.acc_true_m_s2 * prof.acc.counts_per_unit))
+    np.testing.assert_array_equal(
+        stream.gyro_counts, np.round(truth.gyro_true_rad_s * prof.gyro.counts_per_unit)
+    )
     # the truth file's Euler columns are the quaternion's, and the exact specific force gives them
     a = truth.acc_true_m_s2
     pitch = np.arctan2(a[:, 1], np.hypot(a[:, 0], a[:, 2]))
@@ -95,8 +95,10 @@ def test_generate_errors_are_user_errors(tmp_path, capsys):
 
 def test_generate_runs_a_user_scenario_file(tmp_path):
     p = tmp_path / "tilt30.toml"
-    p.write_text('kind = "stand"\nduration_s = 3.0\n[[keyframe]]\nt_s = 0.5\n'
-                 '[[keyframe]]\nt_s = 2.0\nroll_deg = 30.0\n')
+    p.write_text(
+        'kind = "stand"\nduration_s = 3.0\n[[keyframe]]\nt_s = 0.5\n'
+        "[[keyframe]]\nt_s = 2.0\nroll_deg = 30.0\n"
+    )
     assert main(["generate", str(p), "--out", str(tmp_path / "o")]) == 0
     truth = read_truth_csv(tmp_path / "o" / "tilt30.truth.csv")
     roll = euler_zxy_from_quat(truth.q_world_sensor)[:, 2]
@@ -109,4 +111,4 @@ def test_flight_dataset(tmp_path):
     assert meta["scenario"]["controller_rate_hz"] == 500
     assert len(truth) == meta["samples"]
     up_z = 1 - 2 * (truth.q_world_sensor[:, 1] ** 2 + truth.q_world_sensor[:, 2] ** 2)
-    assert up_z.min() < -0.95          # the flip is in the dataset
+    assert up_z.min() < -0.95  # the flip is in the dataset

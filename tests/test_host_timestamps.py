@@ -88,8 +88,9 @@ def _window_mean(t, x, w):
     return x[m].mean(axis=0)
 
 
-@pytest.mark.parametrize("name,windows,axis", [("pitch55", (PITCH_PLATEAU_S,), 0),
-                                               ("roll65", ROLL_PLATEAUS_S, 1)])
+@pytest.mark.parametrize(
+    "name,windows,axis", [("pitch55", (PITCH_PLATEAU_S,), 0), ("roll65", ROLL_PLATEAUS_S, 1)]
+)
 def test_tilt_twins_keep_their_plateaus(name, windows, axis):
     on = load_profile("razor")
     off = on.switch_off("clock.host_delay")
@@ -133,14 +134,23 @@ def test_new_clock_keys_are_validated_and_round_trip():
     from imusim.core.errors import UserError
     from imusim.sensor.profile import profile_from_dict, profile_to_toml
 
-    for key, bad in (("wander_tau_s", 0.0), ("sawtooth_step_shape", -1.0),
-                     ("wander_sigma_s", -1e-3), ("sawtooth_drop_s", 1e-9)):
+    for key, bad in (
+        ("wander_tau_s", 0.0),
+        ("sawtooth_step_shape", -1.0),
+        ("wander_sigma_s", -1e-3),
+        ("sawtooth_drop_s", 1e-9),
+    ):
         with pytest.raises(UserError, match=f"clock.{key}"):
             profile_from_dict({"clock": {key: bad}})
     prof = load_profile("razor")
     back = profile_from_dict(tomllib.loads(profile_to_toml(prof)))
-    for key in ("wander_sigma_s", "wander_tau_s", "sawtooth_step_mean_s", "sawtooth_step_shape",
-                "sawtooth_drop_s"):
+    for key in (
+        "wander_sigma_s",
+        "wander_tau_s",
+        "sawtooth_step_mean_s",
+        "sawtooth_step_shape",
+        "sawtooth_drop_s",
+    ):
         assert getattr(back.clock, key) == getattr(prof.clock, key)
     assert prof.clock.wander_sigma_s > 0 and prof.clock.sawtooth_drop_s > 0
 
@@ -152,8 +162,14 @@ def test_fit_recovers_a_known_host_delay():
     from imusim.sensor.profile import ClockProfile, Profile
 
     base = load_profile("ideal")
-    truth = {"wander_sigma_s": 4e-3, "wander_tau_s": 3.0, "sawtooth_step_mean_s": 6e-4,
-             "sawtooth_step_shape": 3.0, "sawtooth_drop_s": 2e-3, "delay_spread_s": 2e-4}
+    truth = {
+        "wander_sigma_s": 4e-3,
+        "wander_tau_s": 3.0,
+        "sawtooth_step_mean_s": 6e-4,
+        "sawtooth_step_shape": 3.0,
+        "sawtooth_drop_s": 2e-3,
+        "delay_spread_s": 2e-4,
+    }
     clock = ClockProfile(rate_hz=101.5, **truth)
     prof: Profile = dataclasses.replace(base, clock=clock)
     t = _stamps(prof, 11, 6000) / 1e6

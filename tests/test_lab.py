@@ -38,7 +38,7 @@ def test_report_is_self_contained_with_all_figures(report):
     assert len(imgs) == len(pngs) >= 9
     for b64 in imgs:
         assert base64.b64decode(b64)[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "src=\"http" not in html and "<script" not in html  # nothing fetched from elsewhere
+    assert 'src="http' not in html and "<script" not in html  # nothing fetched from elsewhere
     for fig in ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8"):
         assert m[fig]["real"] is not None and m[fig]["twin"] is not None
     # the run time is reported (metrics.json) and measured by the benchmark, never asserted
@@ -142,6 +142,9 @@ def test_run_lab_as_a_library_without_the_recordings(report, tmp_path, monkeypat
     assert "--real DIR" in rep.html and "IMU_TESTBENCH_DATA" in rep.html
     assert "<nav><h2>Contents</h2>" in rep.html
     numbers = re.findall(r"<figcaption><b>Figure (\w+)\.</b>", rep.html)
-    assert numbers == [f.number for f in rep.figures] == \
-        ["1", "2", "3", "4", "5", "6", "7", "8", "9", "10a", "10b", "10c", "10d"]
+    assert (
+        numbers
+        == [f.number for f in rep.figures]
+        == ["1", "2", "3", "4", "5", "6", "7", "8", "9", "10a", "10b", "10c", "10d"]
+    )
     assert ".png" not in "".join(re.findall(r"<figcaption>(.*?)</figcaption>", rep.html))

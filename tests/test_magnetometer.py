@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -39,11 +38,13 @@ def _with_mag(base: str, **mag) -> "prof_mod.Profile":
 def _stand(tmp_path, name, keyframes, duration, dipoles=()):
     lines = ['kind = "stand"', f"duration_s = {duration}"]
     for t, y, p, r in keyframes:
-        lines += ["[[keyframe]]", f"t_s = {t}", f"yaw_deg = {y}", f"pitch_deg = {p}",
-                  f"roll_deg = {r}"]
+        lines += ["[[keyframe]]", f"t_s = {t}", f"yaw_deg = {y}", f"pitch_deg = {p}", f"roll_deg = {r}"]
     for pos, mom in dipoles:
-        lines += ["[[magnetic_dipole]]", f"pos_m = {[float(x) for x in pos]}",
-                  f"moment_A_m2 = {[float(x) for x in mom]}"]
+        lines += [
+            "[[magnetic_dipole]]",
+            f"pos_m = {[float(x) for x in pos]}",
+            f"moment_A_m2 = {[float(x) for x in mom]}",
+        ]
     path = tmp_path / f"{name}.toml"
     path.write_text("\n".join(lines) + "\n")
     return load_scenario(path)
@@ -58,8 +59,7 @@ def test_static_level_reads_the_configured_field(tmp_path):
     stream, truth = simulate_in_memory(sc, prof, seed=4)
     b_enu = field_enu_uT(**field)
     want = Rotation.from_euler("z", 30.0, degrees=True).inv().apply(b_enu)
-    np.testing.assert_allclose(truth.mag_uT, np.broadcast_to(want, truth.mag_uT.shape),
-                               atol=1e-9)
+    np.testing.assert_allclose(truth.mag_uT, np.broadcast_to(want, truth.mag_uT.shape), atol=1e-9)
     m = stream.mag_uT[1:]  # the first sample precedes the first conversion (register 0)
     distinct = m[np.r_[True, np.any(m[1:] != m[:-1], axis=1)]]
     sigma = noise * math.sqrt(75.0)
@@ -99,13 +99,14 @@ def _dipole_field_uT(x, p, m):
     r = np.asarray(x, float) - p
     d = np.linalg.norm(r, axis=-1, keepdims=True)
     n = r / d
-    return 1e-7 * (3 * n * np.sum(n * m, axis=-1, keepdims=True) - m) / d ** 3 * 1e6
+    return 1e-7 * (3 * n * np.sum(n * m, axis=-1, keepdims=True) - m) / d**3 * 1e6
 
 
 def test_dipole_disturbance_matches_the_analytic_field(tmp_path):
     pos, mom = np.array([0.35, 0.25, -0.15]), np.array([0.4, -1.5, 2.0])
-    sc = _stand(tmp_path, "dipole", [(0.5, 0.0, 0.0, 0.0), (3.0, 120.0, 40.0, -60.0)], 3.0,
-                dipoles=[(pos, mom)])
+    sc = _stand(
+        tmp_path, "dipole", [(0.5, 0.0, 0.0, 0.0), (3.0, 120.0, 40.0, -60.0)], 3.0, dipoles=[(pos, mom)]
+    )
     # conversions on every physics row and no rounding: the reading is the row's field exactly
     prof = _with_mag("ideal", rate_hz=1000.0, quantize=False)
     stream, truth = simulate_in_memory(sc, prof, seed=0)
@@ -118,6 +119,7 @@ def test_dipole_disturbance_matches_the_analytic_field(tmp_path):
     axis_pt = pos + 0.5 * mom / np.linalg.norm(mom)
     b = _dipole_field_uT(axis_pt[None], pos, mom)[0]
     from imusim.sim.magnetic import dipole_field_world_uT
+
     np.testing.assert_allclose(dipole_field_world_uT(axis_pt[None], Dipole(pos, mom))[0], b)
     np.testing.assert_allclose(np.linalg.norm(b), 1e-7 * 2 * np.linalg.norm(mom) / 0.125 * 1e6)
 
@@ -151,7 +153,7 @@ def test_nine_axis_file_round_trips_bit_for_bit(tmp_path):
     data = path.read_bytes()
     assert sniff_format(path) == "razor_ahrs"
     got = read_imu_file(path)
-    assert stream_frames(got) == data                    # bytes -> stream -> the same bytes
+    assert stream_frames(got) == data  # bytes -> stream -> the same bytes
     ref = read_razor(tmp_path / "m" / "pitch55.txt")
     np.testing.assert_array_equal(got.t_s, ref.t_s)
     np.testing.assert_array_equal(got.acc_counts, ref.acc_counts)
@@ -169,7 +171,7 @@ def test_nine_axis_file_round_trips_bit_for_bit(tmp_path):
 def test_reader_rejects_calibrated_angles_and_bad_frames():
     good = b"#A-R=1.00,2.00,250.00\r\n#M-R=100.00,-20.00,400.00\r\n#G-R=0.00,1.00,-1.00\r\n"
     s = read_razor_ahrs_bytes(good * 3)
-    assert s.t_s.tolist() == [0.0, 0.02, 0.04]           # the firmware's 20 ms raster
+    assert s.t_s.tolist() == [0.0, 0.02, 0.04]  # the firmware's 20 ms raster
     np.testing.assert_array_equal(s.acc_counts[0], [-2, -1, 250])
     np.testing.assert_array_equal(s.meta["mag_counts"][0], [-20, 100, -400])
     over = read_razor_ahrs_bytes(good.replace(b"100.00,", b"4096.00,"))
@@ -181,8 +183,7 @@ def test_reader_rejects_calibrated_angles_and_bad_frames():
     with pytest.raises(FormatError) as exc:
         read_razor_ahrs_bytes(good + good.split(b"\r\n", 1)[1], "x.txt")
     assert exc.value.line == 4
-    assert len(read_razor_ahrs_bytes(good + b"#A-R=1.00,2\r\n" + good,
-                                     skip_bad_lines=True)) == 2
+    assert len(read_razor_ahrs_bytes(good + b"#A-R=1.00,2\r\n" + good, skip_bad_lines=True)) == 2
 
 
 def test_profile_table_validation():
@@ -195,14 +196,14 @@ def test_profile_table_validation():
     p = load_profile("razor9")
     again = profile_from_dict(tomllib.loads(profile_to_toml(p)))
     np.testing.assert_array_equal(again.magnetometer.soft_iron, p.magnetometer.soft_iron)
-    np.testing.assert_array_equal(again.magnetometer.motor_uT_per_N,
-                                  p.magnetometer.motor_uT_per_N)
+    np.testing.assert_array_equal(again.magnetometer.motor_uT_per_N, p.magnetometer.motor_uT_per_N)
     assert load_profile("razor").magnetometer is None
 
 
 def test_default_field_is_the_wmm_at_odense_and_in_the_models():
-    b = field_enu_uT(prof_mod.ODENSE_INTENSITY_UT, prof_mod.ODENSE_INCLINATION_DEG,
-                     prof_mod.ODENSE_DECLINATION_DEG)
+    b = field_enu_uT(
+        prof_mod.ODENSE_INTENSITY_UT, prof_mod.ODENSE_INCLINATION_DEG, prof_mod.ODENSE_DECLINATION_DEG
+    )
     for kind in ("stand", "flight"):
         np.testing.assert_allclose(build_model(kind).opt.magnetic, b, atol=1e-5)
     pytest.importorskip("pygeomag", reason="pygeomag (World Magnetic Model) not installed")
@@ -227,8 +228,9 @@ def test_simulation_with_another_field_is_refused():
     from imusim.analysis.montecarlo import simulate_scenario
 
     _, truth = simulate_scenario("static", prof, seed=1, duration_s=0.2)
-    np.testing.assert_allclose(truth.mag_uT, np.broadcast_to(prof.magnetometer.field_enu_uT,
-                                                             truth.mag_uT.shape), atol=1e-9)
+    np.testing.assert_allclose(
+        truth.mag_uT, np.broadcast_to(prof.magnetometer.field_enu_uT, truth.mag_uT.shape), atol=1e-9
+    )
 
 
 def test_exports_carry_the_magnetometer(tmp_path):
@@ -250,8 +252,7 @@ def test_exports_carry_the_magnetometer(tmp_path):
     export_ros2(data, tmp_path / "bag")
     msgs = read_bag(tmp_path / "bag")[MAG_TOPIC]
     assert [t for t, _ in msgs] == t_ns.tolist()
-    got = np.array([[m.magnetic_field.x, m.magnetic_field.y, m.magnetic_field.z]
-                    for _, m in msgs])
+    got = np.array([[m.magnetic_field.x, m.magnetic_field.y, m.magnetic_field.z] for _, m in msgs])
     np.testing.assert_array_equal(got, nine.mag_uT * 1e-6)
     var = (0.0231e-6) ** 2 * 75.0  # razor9: noise density [T/sqrt(Hz)]^2 * rate
     np.testing.assert_allclose(msgs[0][1].magnetic_field_covariance[[0, 4, 8]], var)
@@ -259,8 +260,7 @@ def test_exports_carry_the_magnetometer(tmp_path):
     generate(sc, "razor", seed=3, out_dir=tmp_path / "plain")
     plain = prepare_export(DatasetRef.open(tmp_path / "plain" / "static.json"))
     assert plain.mag_uT is None
-    assert not any(MAG_CSV == p.relative_to(tmp_path / "pe")
-                   for p in export_euroc(plain, tmp_path / "pe"))
+    assert not any(MAG_CSV == p.relative_to(tmp_path / "pe") for p in export_euroc(plain, tmp_path / "pe"))
 
 
 def test_fit_profile_learns_the_magnetometer_from_a_tumble(tmp_path):
@@ -284,13 +284,23 @@ def test_fit_profile_learns_the_magnetometer_from_a_tumble(tmp_path):
     if not os.path.isfile(static):
         pytest.skip(f"real Razor recordings not found in {razor_data_dir()} (IMU_TESTBENCH_DATA)")
     out = tmp_path / "fitted.toml"
-    assert main(["fit-profile", static, "--mag", str(tmp_path / "mag_tumble.9dof.txt"),
-                 "-o", str(out)]) == 0
+    assert main(["fit-profile", static, "--mag", str(tmp_path / "mag_tumble.9dof.txt"), "-o", str(out)]) == 0
     np.testing.assert_allclose(load_profile(out).magnetometer.hard_iron_uT, mg.hard_iron_uT)
     # a recording turned about one axis (pitch55) identifies nothing: no table is written
     generate(load_scenario("pitch55"), "razor9", seed=5, out_dir=tmp_path)
-    assert main(["fit-profile", static, "--mag", str(tmp_path / "pitch55.9dof.txt"),
-                 "-o", str(tmp_path / "none.toml")]) == 0
+    assert (
+        main(
+            [
+                "fit-profile",
+                static,
+                "--mag",
+                str(tmp_path / "pitch55.9dof.txt"),
+                "-o",
+                str(tmp_path / "none.toml"),
+            ]
+        )
+        == 0
+    )
     assert load_profile(tmp_path / "none.toml").magnetometer is None
 
 
@@ -312,12 +322,15 @@ def test_firmware_compass_on_the_nine_axis_file_gives_the_magnetic_heading(tmp_p
     sc = _stand(tmp_path, "pose", [(0.0, yaw, pitch, roll)], 1.0)
     generate(sc, prof, seed=0, out_dir=tmp_path)
     lines = (tmp_path / "pose.9dof.txt").read_bytes().split(b"\r\n")
-    a = np.array([float(v) for v in lines[-4].split(b"=")[1].split(b",")])    # last frame
+    a = np.array([float(v) for v in lines[-4].split(b"=")[1].split(b",")])  # last frame
     m = np.array([float(v) for v in lines[-3].split(b"=")[1].split(b",")])
     fw_pitch = -math.atan2(a[0], math.hypot(a[1], a[2]))
     fw_roll = math.atan2(a[1], a[2])
-    mag_x = (m[0] * math.cos(fw_pitch) + m[1] * math.sin(fw_roll) * math.sin(fw_pitch)
-             + m[2] * math.cos(fw_roll) * math.sin(fw_pitch))
+    mag_x = (
+        m[0] * math.cos(fw_pitch)
+        + m[1] * math.sin(fw_roll) * math.sin(fw_pitch)
+        + m[2] * math.cos(fw_roll) * math.sin(fw_pitch)
+    )
     mag_y = m[1] * math.cos(fw_roll) - m[2] * math.sin(fw_roll)
     heading = math.degrees(math.atan2(-mag_y, mag_x))
     assert math.degrees(fw_pitch) == pytest.approx(pitch, abs=0.5)

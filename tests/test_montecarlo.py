@@ -21,9 +21,11 @@ def noisy_dataset(tmp_path_factory):
 
 
 def test_summarise_mean_and_sample_std():
-    runs = [{"a": 1.0, "b": {"x": 2.0, "y": None}, "s": "k"},
-            {"a": 3.0, "b": {"x": 6.0, "y": 1.0}, "s": "k"},
-            {"a": 5.0, "b": {"x": 4.0, "y": 2.0}, "s": "k"}]
+    runs = [
+        {"a": 1.0, "b": {"x": 2.0, "y": None}, "s": "k"},
+        {"a": 3.0, "b": {"x": 6.0, "y": 1.0}, "s": "k"},
+        {"a": 5.0, "b": {"x": 4.0, "y": 2.0}, "s": "k"},
+    ]
     mean, std = mc.summarise(runs)
     assert mean["a"] == 3.0 and std["a"] == pytest.approx(np.std([1, 3, 5], ddof=1))
     assert mean["b"]["x"] == 4.0 and std["b"]["x"] == pytest.approx(2.0)
@@ -48,8 +50,23 @@ def test_one_run_reproduces_the_generated_file(noisy_dataset):
 
 def test_score_runs_identical_for_jobs_1_and_2(noisy_dataset):
     path, prof = noisy_dataset
-    base = ["score", path, "-e", "kalman", "-p", "gyro_var=3e-8", "-p", "acc_var=3e-5",
-            "--runs", 3, "--seed", 11, "--profile", prof, "--json"]
+    base = [
+        "score",
+        path,
+        "-e",
+        "kalman",
+        "-p",
+        "gyro_var=3e-8",
+        "-p",
+        "acc_var=3e-5",
+        "--runs",
+        3,
+        "--seed",
+        11,
+        "--profile",
+        prof,
+        "--json",
+    ]
     rc1, out1 = cli(*base, "--jobs", 1)
     rc2, out2 = cli(*base, "--jobs", 2)
     assert rc1 == 0 and rc2 == 0
@@ -64,8 +81,20 @@ def test_score_runs_identical_for_jobs_1_and_2(noisy_dataset):
 
 def test_sweep_runs_identical_for_jobs_1_and_2(noisy_dataset, tmp_path):
     path, prof = noisy_dataset
-    base = ["sweep", path, "--grid", "gyro_var=1e-9:1e-5:5:log", "--grid",
-            "acc_var=1e-6:1e-3:4:log", "--runs", 2, "--seed", 5, "--profile", prof]
+    base = [
+        "sweep",
+        path,
+        "--grid",
+        "gyro_var=1e-9:1e-5:5:log",
+        "--grid",
+        "acc_var=1e-6:1e-3:4:log",
+        "--runs",
+        2,
+        "--seed",
+        5,
+        "--profile",
+        prof,
+    ]
     assert cli(*base, "--jobs", 1, "--out", tmp_path / "j1")[0] == 0
     assert cli(*base, "--jobs", 2, "--out", tmp_path / "j2")[0] == 0
     for name in ("sweep.csv", "sweep.json"):
@@ -83,8 +112,21 @@ def test_eight_runs_identical_on_process_pool_and_dask(noisy_dataset):
     a Dask LocalCluster (each run carries its own seed, nothing depends on the worker)."""
     pytest.importorskip("distributed", reason="dask.distributed not installed (extra 'dask')")
     path, prof = noisy_dataset
-    base = ["score", path, "-e", "madgwick", "--runs", 8, "--seed", 3, "--profile", prof,
-            "--json", "--jobs", 2]
+    base = [
+        "score",
+        path,
+        "-e",
+        "madgwick",
+        "--runs",
+        8,
+        "--seed",
+        3,
+        "--profile",
+        prof,
+        "--json",
+        "--jobs",
+        2,
+    ]
     rc_p, out_p = cli(*base, "--executor", "process")
     rc_d, out_d = cli(*base, "--executor", "dask")
     assert rc_p == 0 and rc_d == 0
@@ -143,8 +185,7 @@ def test_generate_runs_byte_identical_for_jobs_1_and_2(tmp_path):
     """``generate --runs``: the same files, byte for byte, in this process and on a pool of 2
     (which starts its forkserver before the command's own imports, and where this process runs
     some runs itself while the workers start); each run's seed is its own."""
-    base = ["generate", "pitch55", "--profile", "razor", "--duration", "3", "--runs", 5,
-            "--seed", 4]
+    base = ["generate", "pitch55", "--profile", "razor", "--duration", "3", "--runs", 5, "--seed", 4]
     out = {}
     for jobs in (1, 2):
         assert cli(*base, "--jobs", jobs, "--out", tmp_path / f"j{jobs}")[0] == 0

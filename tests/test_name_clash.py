@@ -15,12 +15,19 @@ def test_own_estimators_module_in_the_working_folder(tmp_path):
         "import estimators, imusim as im\n"
         "assert estimators.get('x') == 'mine: x', estimators.__file__\n"
         "run = im.simulate('static', 'ideal', duration_s=1.0)\n"
-        "print(im.evaluate('madgwick', run.stream, run.truth).score.n_samples)\n")
-    proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=300)
+        "print(im.evaluate('madgwick', run.stream, run.truth).score.n_samples)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr
     assert int(proc.stdout.split()[-1]) > 90
-    proc = subprocess.run([sys.executable, "-m", "imusim", "estimators"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "imusim", "estimators"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "madgwick" in proc.stdout

@@ -35,8 +35,13 @@ PLANTED = "planted0000000"  # the first "random" suffix the writer draws, in the
 def _chunk(i: int, n: int = 20, counts=(1, 2, 250)):
     t = 100.0 + (i * n + np.arange(n)) * 0.01
     c = np.tile(np.array([counts], dtype=np.int64), (n, 1))
-    stream = ImuStream(t_s=t, acc_m_s2=c * 0.03928, gyro_rad_s=np.zeros((n, 3)), acc_counts=c,
-                       gyro_counts=np.zeros((n, 3), dtype=np.int64))
+    stream = ImuStream(
+        t_s=t,
+        acc_m_s2=c * 0.03928,
+        gyro_rad_s=np.zeros((n, 3)),
+        acc_counts=c,
+        gyro_counts=np.zeros((n, 3), dtype=np.int64),
+    )
     truth = GroundTruth(t_s=t, q_world_sensor=np.tile([1.0, 0, 0, 0], (n, 1)))
     return stream, truth
 
@@ -73,8 +78,7 @@ def _plant(links: list[Path], outside: Path) -> dict[Path, bytes]:
 
 
 def _untouched(victims: dict[Path, bytes]) -> bool:
-    return all(v.is_file() and not v.is_symlink() and v.read_bytes() == b
-               for v, b in victims.items())
+    return all(v.is_file() and not v.is_symlink() and v.read_bytes() == b for v, b in victims.items())
 
 
 def _reset_suffix(monkeypatch) -> list[str]:
@@ -92,6 +96,7 @@ def _reset_suffix(monkeypatch) -> list[str]:
 
 
 # ------------------------------------------------------------------ 1. unsafe temporaries
+
 
 def test_temporaries_are_exclusive_unpredictable_and_private(tmp_path):
     fd1, t1 = atomic.create_temp(tmp_path / "x.csv")
@@ -175,8 +180,9 @@ def test_exports_never_follow_a_planted_link(tmp_path, monkeypatch):
     # EuRoC: a link at its first file (and that file's temporaries); ROS 2: a link at the bag
     euroc, bag, outside = tmp_path / "euroc", tmp_path / "bags" / "b", tmp_path / "elsewhere"
     first = "mav0/imu0/data.csv"
-    victims = _plant([euroc / first, euroc / "mav0/imu0" / f".data.csv.partial-{os.getpid()}"
-                      f"-{PLANTED}"], outside)
+    victims = _plant(
+        [euroc / first, euroc / "mav0/imu0" / f".data.csv.partial-{os.getpid()}-{PLANTED}"], outside
+    )
     target_dir = tmp_path / "elsewhere_dir"
     target_dir.mkdir()
     (target_dir / "keep").write_bytes(b"keep")
@@ -185,8 +191,10 @@ def test_exports_never_follow_a_planted_link(tmp_path, monkeypatch):
     drawn = _reset_suffix(monkeypatch)
     rc, _ = cli("export", src / "static.txt", "--format", "euroc", "--out", euroc, "--force")
     assert rc == 0 and _untouched(victims) and not (euroc / first).is_symlink()
-    assert drawn[0] == PLANTED and (euroc / "mav0/imu0" / f".data.csv.partial-{os.getpid()}"
-                                    f"-{PLANTED}").is_symlink()
+    assert (
+        drawn[0] == PLANTED
+        and (euroc / "mav0/imu0" / f".data.csv.partial-{os.getpid()}-{PLANTED}").is_symlink()
+    )
     rc, _ = cli("export", src / "static.txt", "--format", "ros2", "--out", bag, "--force")
     assert rc == 1 and bag.is_symlink() and sorted(os.listdir(target_dir)) == ["keep"]
 
@@ -194,13 +202,15 @@ def test_exports_never_follow_a_planted_link(tmp_path, monkeypatch):
 def test_every_writer_goes_through_core_atomic():
     """No module but imusim/core/atomic.py opens an output by name or renames one into place;
     the exceptions are inside folders the writer created private (0o700) or a mkstemp file."""
-    pattern = re.compile(r"open\([^)]*[\"'][wax]b?\+?[\"']|\.write_text\(|\.write_bytes\("
-                         r"|os\.replace\(|os\.rename\(|\.rename\(|savefig\([^b]")
+    pattern = re.compile(
+        r"open\([^)]*[\"'][wax]b?\+?[\"']|\.write_text\(|\.write_bytes\("
+        r"|os\.replace\(|os\.rename\(|\.rename\(|savefig\([^b]"
+    )
     allowed = {
         ("imusim/formats/export/ros2.py", "f.rename(tmp / new)"),  # inside the private folder
         ("imusim/formats/export/ros2.py", "meta.write_text(text)"),  # inside the private folder
         ("imusim/formats/export/ros2.py", "os.replace(tmp, bag_dir)"),  # the publishing rename
-        ("imusim/formats/export/ros2.py", "os.replace(bag_dir, private / \".old\")"),
+        ("imusim/formats/export/ros2.py", 'os.replace(bag_dir, private / ".old")'),
         ("imusim/viz/render.py", "Path(argv[1]).write_text(json.dumps(result))"),  # mkstemp file
     }
     found = set()
@@ -217,6 +227,7 @@ def test_every_writer_goes_through_core_atomic():
 
 # ------------------------------------------------------------------ 2. racing writers
 
+
 def _race_child(out: str, log: str, go) -> None:
     from imusim.cli import main
 
@@ -225,8 +236,7 @@ def _race_child(out: str, log: str, go) -> None:
         with open(log, "w") as err, open(os.devnull, "w") as null:
             sys.stdout, sys.stderr = null, err
             go.wait()
-            rc = main(["generate", "static", "--duration", "0.5", "--profile", "razor",
-                       "--out", out])
+            rc = main(["generate", "static", "--duration", "0.5", "--profile", "razor", "--out", out])
     finally:
         os._exit(rc)
 
@@ -251,11 +261,11 @@ def test_twenty_concurrent_generates_leave_one_complete_dataset(tmp_path):
         text = log.read_text()
         assert "Traceback" not in text
         if code:
-            assert ("another run is writing dataset 'static'" in text
-                    or "dataset 'static' exists" in text), text
+            assert "another run is writing dataset 'static'" in text or "dataset 'static' exists" in text, (
+                text
+            )
     assert verify_dir(out) == []
-    assert sorted(os.listdir(out)) == ["static.json", "static.json.sha256", "static.truth.csv",
-                                       "static.txt"]
+    assert sorted(os.listdir(out)) == ["static.json", "static.json.sha256", "static.truth.csv", "static.txt"]
 
 
 def test_lock_refuses_a_second_writer_and_is_removed(tmp_path):
@@ -271,13 +281,18 @@ def test_lock_refuses_a_second_writer_and_is_removed(tmp_path):
 
 # ------------------------------------------------------------------ 3. --force and non-regular
 
+
 def _non_regular_targets(tmp_path: Path) -> dict[str, Path]:
     (tmp_path / "folder").mkdir()
     os.mkfifo(tmp_path / "fifo")
     targets = {"a folder": tmp_path / "folder", "a FIFO": tmp_path / "fifo"}
-    for name, to in (("link_dev", "/dev/null"), ("link_stdout", "/proc/self/fd/1"),
-                     ("link_dir", tmp_path / "folder"), ("link_fifo", tmp_path / "fifo"),
-                     ("link_nothing", tmp_path / "nothing")):
+    for name, to in (
+        ("link_dev", "/dev/null"),
+        ("link_stdout", "/proc/self/fd/1"),
+        ("link_dir", tmp_path / "folder"),
+        ("link_fifo", tmp_path / "fifo"),
+        ("link_nothing", tmp_path / "nothing"),
+    ):
         (tmp_path / name).symlink_to(to)
         targets[name] = tmp_path / name
     return targets
@@ -312,16 +327,14 @@ def test_force_on_non_regular_targets_from_the_command_line(tmp_path):
     with pytest.raises(UserError, match="static.txt: is a symbolic link to a device"):
         cli("generate", "static", "--duration", "0.2", "--out", bad, "--force", "--debug")
     assert cli("generate", "static", "--duration", "0.2", "--out", bad, "--force")[0] == 1
-    assert (bad / "static.txt").is_symlink() and stat.S_ISFIFO(os.lstat(bad / "static.truth.csv")
-                                                             .st_mode)
+    assert (bad / "static.txt").is_symlink() and stat.S_ISFIFO(os.lstat(bad / "static.truth.csv").st_mode)
     (bad / "out.csv").symlink_to("/proc/self/fd/1")
     read_end, write_end = os.pipe()
     saved = os.dup(1)
     os.dup2(write_end, 1)  # standard output is a pipe, as in `imu-testbench ... | less`
     try:
         with pytest.raises(UserError, match="out.csv: is a symbolic link to a FIFO"):
-            cli("estimate", src / "static.txt", "-e", "madgwick", "-o", bad / "out.csv",
-                "--force", "--debug")
+            cli("estimate", src / "static.txt", "-e", "madgwick", "-o", bad / "out.csv", "--force", "--debug")
     finally:
         os.dup2(saved, 1)
         os.close(saved), os.close(write_end)
@@ -332,6 +345,7 @@ def test_force_on_non_regular_targets_from_the_command_line(tmp_path):
 
 # ------------------------------------------------------------------ 4. verify trusts nothing
 
+
 def _edit_meta(out: Path, edit) -> None:
     mp = out / "d.json"
     meta = json.loads(mp.read_text())
@@ -339,14 +353,17 @@ def _edit_meta(out: Path, edit) -> None:
     mp.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
 
 
-@pytest.mark.parametrize("tamper, expect", [
-    ("empty_files", "does not list d.txt"),
-    ("drop_truth", "does not list d.truth.csv"),
-    ("no_files_key", "lists no files"),
-    ("edit_seed", "the metadata changed after it was written"),
-    ("no_sum", "the metadata is not protected"),
-    ("sum_fifo", "d.json.sha256 is not a regular file"),
-])
+@pytest.mark.parametrize(
+    "tamper, expect",
+    [
+        ("empty_files", "does not list d.txt"),
+        ("drop_truth", "does not list d.truth.csv"),
+        ("no_files_key", "lists no files"),
+        ("edit_seed", "the metadata changed after it was written"),
+        ("no_sum", "the metadata is not protected"),
+        ("sum_fifo", "d.json.sha256 is not a regular file"),
+    ],
+)
 def test_verify_checks_the_metadata_itself(tmp_path, tamper, expect):
     _write_dataset(tmp_path, "d")
     _write_dataset(tmp_path, "other")
@@ -368,8 +385,7 @@ def test_verify_checks_the_metadata_itself(tmp_path, tamper, expect):
     assert any(expect in what for _, what in problems), problems
     if tamper in ("empty_files", "drop_truth", "no_files_key"):  # even with a fitting checksum
         body = (tmp_path / "d.json").read_bytes()
-        metadata_sum_path(tmp_path / "d.json").write_bytes(
-            atomic_sum_line(body))
+        metadata_sum_path(tmp_path / "d.json").write_bytes(atomic_sum_line(body))
         assert any(expect in what for _, what in verify_dir(tmp_path))
 
 
@@ -394,19 +410,22 @@ def test_verify_does_not_block_on_a_fifo(tmp_path):
 
 # ------------------------------------------------------------------ 5. what the reader rejects
 
+
 def test_profile_refuses_counts_ranges_the_format_cannot_hold(tmp_path):
-    for lo, hi, key in ((-2**40, 511, "counts_min"), (-512, 2**40, "counts_max"),
-                        (-2**31, 511, "counts_min")):
+    for lo, hi, key in (
+        (-(2**40), 511, "counts_min"),
+        (-512, 2**40, "counts_max"),
+        (-(2**31), 511, "counts_min"),
+    ):
         p = tmp_path / "wide.toml"
         p.write_text(f'name = "wide"\n[accelerometer]\ncounts_min = {lo}\ncounts_max = {hi}\n')
         with pytest.raises(UserError, match=f"accelerometer.{key}.*Razor format's count range"):
             load_profile(p)
-    p.write_text(f'name = "edge"\n[gyroscope]\ncounts_min = {-COUNTS_LIMIT}\n'
-                 f'counts_max = {COUNTS_LIMIT}\n')
+    p.write_text(f'name = "edge"\n[gyroscope]\ncounts_min = {-COUNTS_LIMIT}\ncounts_max = {COUNTS_LIMIT}\n')
     assert load_profile(p).gyro.counts_max == 2**31 - 1
 
 
-@pytest.mark.parametrize("counts", [(2**31, 0, 0), (0, -2**31, 0), (0, 0, -2**63)])
+@pytest.mark.parametrize("counts", [(2**31, 0, 0), (0, -(2**31), 0), (0, 0, -(2**63))])
 def test_writer_refuses_counts_beyond_the_format(tmp_path, counts):
     with pytest.raises(UserError, match=r"d\.txt: .*beyond what the Razor format holds"):
         with DatasetWriter(tmp_path, "d") as w:
@@ -425,10 +444,13 @@ def test_writer_refuses_non_finite_truth(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("profile", [
-    '[gyroscope]\nbias = [1e308, 0.0, 0.0]\nscale_factor = [1e308, 0.0, 0.0]\n',  # NaN counts
-    '[gyroscope]\nbias = [1e7, 0.0, 0.0]\n',  # 8.2e9 counts
-])
+@pytest.mark.parametrize(
+    "profile",
+    [
+        "[gyroscope]\nbias = [1e308, 0.0, 0.0]\nscale_factor = [1e308, 0.0, 0.0]\n",  # NaN counts
+        "[gyroscope]\nbias = [1e7, 0.0, 0.0]\n",  # 8.2e9 counts
+    ],
+)
 def test_generate_publishes_nothing_its_reader_rejects(tmp_path, profile, capsys):
     p = tmp_path / "absurd.toml"
     p.write_text('name = "absurd"\n' + profile)
@@ -439,20 +461,28 @@ def test_generate_publishes_nothing_its_reader_rejects(tmp_path, profile, capsys
         rc, _ = cli("generate", "static", "--duration", "0.2", "--profile", p, "--out", out)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 1 and len(err) == 1 and "warning" not in err[0], err  # the user error only
-    assert "internal error" not in err[0] and ("no integer count holds it" in err[0]
-                                               or "beyond what the Razor format holds" in err[0])
+    assert "internal error" not in err[0] and (
+        "no integer count holds it" in err[0] or "beyond what the Razor format holds" in err[0]
+    )
     assert not out.exists() or list(out.iterdir()) == []
 
 
 # ------------------------------------------------------------------ --duration past the end
 
+
 def test_duration_past_the_scenario_end_is_said(tmp_path, capsys):
     sc = tmp_path / "short.toml"
-    sc.write_text('kind = "stand"\ndescription = "0.2 s level"\nduration_s = 0.2\n\n[[keyframe]]\n'
-                  't_s = 0.0\nyaw_deg = 0.0\npitch_deg = 0.0\nroll_deg = 0.0\n')
+    sc.write_text(
+        'kind = "stand"\ndescription = "0.2 s level"\nduration_s = 0.2\n\n[[keyframe]]\n'
+        "t_s = 0.0\nyaw_deg = 0.0\npitch_deg = 0.0\nroll_deg = 0.0\n"
+    )
     rc, _ = cli("generate", sc, "--duration", "0.5", "--out", tmp_path / "a")
     err = capsys.readouterr().err
-    assert rc == 0 and "warning: --duration 0.5 s runs 0.3 s past the end of scenario 'short' " \
-        "(0.2 s); from t = 0.2 s on the board holds its last pose" in err
+    assert (
+        rc == 0
+        and "warning: --duration 0.5 s runs 0.3 s past the end of scenario 'short' "
+        "(0.2 s); from t = 0.2 s on the board holds its last pose"
+        in err
+    )
     rc, _ = cli("generate", sc, "--duration", "0.2", "--out", tmp_path / "b")
     assert rc == 0 and "warning" not in capsys.readouterr().err

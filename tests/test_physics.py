@@ -23,8 +23,10 @@ STAND = ("static", "pitch55", "roll65", "yaw90")
 
 @pytest.fixture(scope="module")
 def stand_runs():
-    return {name: run_all(load_scenario(name).with_duration(
-        min(load_scenario(name).duration_s, 20.0))) for name in STAND}
+    return {
+        name: run_all(load_scenario(name).with_duration(min(load_scenario(name).duration_s, 20.0)))
+        for name in STAND
+    }
 
 
 @pytest.fixture(scope="module")
@@ -70,8 +72,8 @@ def test_timestep_setting_sets_the_row_spacing():
 def test_free_fall_reads_zero_even_while_tumbling():
     _, lay, sens = _free_fall(ModelSettings(), [0.3, -0.7, 1.1])
     np.testing.assert_allclose(sens[:, lay["imu_acc"]], 0.0, atol=1e-9)
-    assert np.abs(sens[:, lay["imu_gyro"]]).max() > 0.5          # it really tumbles
-    assert sens[-1, lay["imu_pos"]][2] < 10.0 - 0.5               # and really falls
+    assert np.abs(sens[:, lay["imu_gyro"]]).max() > 0.5  # it really tumbles
+    assert sens[-1, lay["imu_pos"]][2] < 10.0 - 0.5  # and really falls
 
 
 def test_imu_offset_sees_the_lever_arm_in_free_fall():
@@ -79,7 +81,7 @@ def test_imu_offset_sees_the_lever_arm_in_free_fall():
     m, lay, sens = _free_fall(ModelSettings(imu_offset_m=tuple(r_body_m)), [0.5, 2.0, -1.0])
     dt = m.opt.timestep
     w = sens[:, lay["imu_gyro"]]
-    alpha = np.gradient(w, dt, axis=0)                   # torque-free: Euler's equations
+    alpha = np.gradient(w, dt, axis=0)  # torque-free: Euler's equations
     expect = np.cross(w, np.cross(w, r_body_m)) + np.cross(alpha, r_body_m)
     acc = sens[:, lay["imu_acc"]]
     assert np.abs(acc).max() > 0.1
@@ -104,7 +106,7 @@ def test_hover_specific_force_is_thrust_over_mass(hover_run):
     thrust_n = sum(extras[k] for k in ("thrust_fr", "thrust_fl", "thrust_bl", "thrust_br"))
     steady = chunk.t_s > 8.0
     vz = np.gradient(chunk.pos_world_m[:, 2], chunk.dt_s)
-    assert np.abs(vz[steady]).max() < 1e-3                  # it is a steady hover
+    assert np.abs(vz[steady]).max() < 1e-3  # it is a steady hover
     acc = chunk.acc_m_s2[steady]
     np.testing.assert_allclose(acc[:, 2], thrust_n[steady] / sim.mass_kg, atol=1e-6)
     np.testing.assert_allclose(acc[:, :2], 0.0, atol=1e-6)
@@ -125,7 +127,7 @@ def test_gyro_equals_rate_of_consecutive_physics_quaternions(name):
     w_fd = _rate_between(chunk.q_world_sensor, np.diff(chunk.t_s))
     # the integrator advances the pose with the velocity after the step: row k -> k+1 uses w[k+1]
     err = np.abs(w_fd - chunk.gyro_rad_s[1:]).max()
-    assert np.abs(chunk.gyro_rad_s).max() > 0.1          # it really turns
+    assert np.abs(chunk.gyro_rad_s).max() > 0.1  # it really turns
     # MuJoCo integrates the orientation exactly (quaternion exponential of w dt), so only
     # rounding remains (~1e-11 rad/s); a one-row misalignment of gyro and pose (w[k] instead of
     # w[k+1]) is dt * |angular acceleration|, 1.0e-3 rad/s on roll65, which 1e-3 would let pass
@@ -137,7 +139,7 @@ def test_noise_free_gyro_equals_rate_of_consecutive_truth_samples(name):
     sc = load_scenario(name)
     _, truth = simulate_in_memory(sc.with_duration(min(sc.duration_s, 20.0)), "ideal")
     dt_phys = truth.meta["physics_dt_s"]
-    t_row = np.floor(truth.t_sample_s / dt_phys + 1e-6) * dt_phys     # the row each sample took
+    t_row = np.floor(truth.t_sample_s / dt_phys + 1e-6) * dt_phys  # the row each sample took
     w_fd = _rate_between(truth.q_world_sensor, np.diff(t_row))
     w_mid = 0.5 * (truth.gyro_true_rad_s[:-1] + truth.gyro_true_rad_s[1:])
     assert np.abs(truth.gyro_true_rad_s).max() > 0.2

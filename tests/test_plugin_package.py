@@ -20,7 +20,6 @@ import os
 import subprocess
 import sys
 import sysconfig
-import textwrap
 from pathlib import Path
 
 import pytest
@@ -86,13 +85,27 @@ def venv(tmp_path_factory) -> Path:
     py = env_dir / "bin" / "python"
     purelib = _run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"])
     Path(purelib.stdout.strip(), "_dependencies.pth").write_text(sysconfig.get_path("purelib") + "\n")
-    res = _run([sys.executable, "-m", "pip", "--python", str(py), "install", "--quiet",
-                "--no-deps", "--ignore-installed", str(ROOT), str(pkg)])
+    res = _run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "--python",
+            str(py),
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--ignore-installed",
+            str(ROOT),
+            str(pkg),
+        ]
+    )
     if res.returncode != 0 and "hatchling" in res.stderr and "satisfies" in res.stderr:
         pytest.skip(f"pip cannot get the build backend hatchling (offline?): {res.stderr[-300:]}")
     assert res.returncode == 0, res.stderr
-    where = _run([str(py), "-c", "import imusim, myplugin; print(imusim.__file__); "
-                  "print(myplugin.__file__)"], cwd=tmp)
+    where = _run(
+        [str(py), "-c", "import imusim, myplugin; print(imusim.__file__); print(myplugin.__file__)"], cwd=tmp
+    )
     assert where.returncode == 0, where.stderr
     assert all(line.startswith(str(env_dir)) for line in where.stdout.split()), where.stdout
     return env_dir
@@ -112,23 +125,24 @@ def test_installed_command_lists_the_plugin(venv, tmp_path):
     res = _run([str(venv / "bin" / "imu-testbench"), "estimators"], cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     out = res.stdout
-    block = out[out.index("myfilter  [pitch, roll]"):]
+    block = out[out.index("myfilter  [pitch, roll]") :]
     assert "plugin (myplugin: myplugin:myfilter)" in block.splitlines()[0]
     assert "scaled accelerometer tilt" in block
     assert "-p gain = 1.0        [rad/rad]  scale of the tilt" in block
     assert "plainfilter  [yaw, pitch, roll, quaternion]" in out
     assert "madgwick  [quaternion]\n" in out  # the built-in is still listed as such
     # the clash and the broken entry point are reported, not silently dropped or shadowing
-    assert "name clash: 'madgwick' is a built-in and also the plugin 'madgwick = " \
-           "myplugin:myfilter' of distribution 'myplugin'" in res.stderr
+    assert (
+        "name clash: 'madgwick' is a built-in and also the plugin 'madgwick = "
+        "myplugin:myfilter' of distribution 'myplugin'" in res.stderr
+    )
     assert "plugin 'broken = myplugin:not_there'" in res.stderr
     assert "has no attribute 'not_there'" in res.stderr
 
 
 def test_installed_command_scores_with_the_plugin(venv, dataset, tmp_path):
     cli = str(venv / "bin" / "imu-testbench")
-    res = _run([cli, "score", str(dataset), "-e", "myfilter", "-p", "gain=2", "--json"],
-               cwd=tmp_path)
+    res = _run([cli, "score", str(dataset), "-e", "myfilter", "-p", "gain=2", "--json"], cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
     assert doc["estimator"] == "myfilter"
@@ -145,8 +159,12 @@ def test_installed_command_scores_with_the_plugin(venv, dataset, tmp_path):
     spec = importlib.util.spec_from_file_location("myplugin_here", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    here = evaluate(mod.plain, read_imu_file(dataset),
-                    read_truth_csv(dataset.with_name("pitch55.truth.csv")), params={"gain": 2.0})
+    here = evaluate(
+        mod.plain,
+        read_imu_file(dataset),
+        read_truth_csv(dataset.with_name("pitch55.truth.csv")),
+        params={"gain": 2.0},
+    )
     assert doc["rmse_deg"] == json.loads(json.dumps(here.score.to_dict()["rmse_deg"]))
 
     clash = _run([cli, "score", str(dataset), "-e", "madgwick"], cwd=tmp_path)

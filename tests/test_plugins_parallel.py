@@ -77,7 +77,7 @@ def _code(dataset: Path) -> str:
 def _result(stdout: str) -> dict:
     lines = [ln for ln in stdout.splitlines() if ln.startswith("RESULT ")]
     assert lines, f"no result printed:\n{stdout}"
-    return json.loads(lines[-1][len("RESULT "):])
+    return json.loads(lines[-1][len("RESULT ") :])
 
 
 @pytest.fixture(scope="module")
@@ -106,8 +106,7 @@ def expected(dataset) -> dict:
         stream, truth = montecarlo.simulate(plan.twin, seed)
         a = stream.acc_m_s2
         pitch = np.arctan2(a[:, 1], np.hypot(a[:, 0], a[:, 2]))
-        q = np.array([np.interp(stream.t_s, truth.t_s, truth.q_world_sensor[:, j])
-                      for j in range(4)]).T
+        q = np.array([np.interp(stream.t_s, truth.t_s, truth.q_world_sensor[:, j]) for j in range(4)]).T
         true_pitch = Rotation.from_quat(q, scalar_first=True).as_euler("ZXY")[:, 1]
         rmse[i] = [np.degrees(np.sqrt(np.mean((g * pitch - true_pitch) ** 2))) for g in gains]
     return {"per_run": rmse[:, -1].tolist(), "sweep": rmse.mean(axis=0).tolist()}
@@ -123,8 +122,9 @@ def _check(doc: dict, expected: dict) -> None:
 
 
 def test_python_on_standard_input(dataset, expected):
-    res = subprocess.run([sys.executable, "-"], input=_code(dataset), capture_output=True,
-                         text=True, env=_env(), timeout=300)
+    res = subprocess.run(
+        [sys.executable, "-"], input=_code(dataset), capture_output=True, text=True, env=_env(), timeout=300
+    )
     assert res.returncode == 0, res.stderr
     _check(_result(res.stdout), expected)
 
@@ -132,8 +132,9 @@ def test_python_on_standard_input(dataset, expected):
 def test_script_without_main_guard(dataset, expected, tmp_path):
     script = tmp_path / "my_study.py"
     script.write_text(_code(dataset) + "print('SCRIPT BODY RAN')\n")
-    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                         env=_env(), timeout=300, cwd=tmp_path)
+    res = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=_env(), timeout=300, cwd=tmp_path
+    )
     assert res.returncode == 0, res.stderr
     assert res.stdout.count("SCRIPT BODY RAN") == 1  # the workers did not run the script again
     _check(_result(res.stdout), expected)
@@ -144,10 +145,13 @@ def test_jupyter_kernel(dataset, expected, tmp_path):
     nbclient = pytest.importorskip("nbclient")
     pytest.importorskip("ipykernel")
     nb = nbformat.v4.new_notebook()
-    nb.cells = [nbformat.v4.new_code_cell(f"import sys; sys.path.insert(0, {str(ROOT)!r})"),
-                nbformat.v4.new_code_cell(_code(dataset))]
-    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
-                                     resources={"metadata": {"path": str(tmp_path)}})
+    nb.cells = [
+        nbformat.v4.new_code_cell(f"import sys; sys.path.insert(0, {str(ROOT)!r})"),
+        nbformat.v4.new_code_cell(_code(dataset)),
+    ]
+    client = nbclient.NotebookClient(
+        nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
     client.execute()
     text = "".join(o.get("text", "") for o in nb.cells[1].outputs if o.get("output_type") == "stream")
     _check(_result(text), expected)
@@ -156,16 +160,36 @@ def test_jupyter_kernel(dataset, expected, tmp_path):
 def test_module_reference_on_the_command_line_with_jobs(dataset, tmp_path, monkeypatch):
     """``score --runs 2 --jobs 2 -e mymod:function`` from the folder that holds mymod.py: the
     same numbers as the same runs in this process, and the estimator is named by the reference."""
-    (tmp_path / "mymod.py").write_text(textwrap.dedent("""
+    (tmp_path / "mymod.py").write_text(
+        textwrap.dedent("""
         import numpy as np
         from imusim.estimators.registry import AttitudeEstimate
         def level(t_s, acc_m_s2, gyro_rad_s):
             z = np.zeros(len(t_s))
             return AttitudeEstimate(np.asarray(t_s), pitch_rad=z, roll_rad=z)
-    """))
-    res = subprocess.run([sys.executable, "-m", "imusim", "score", str(dataset), "-e",
-                          "mymod:level", "--runs", "2", "--jobs", "2", "--json"],
-                         capture_output=True, text=True, env=_env(), cwd=tmp_path, timeout=300)
+    """)
+    )
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "imusim",
+            "score",
+            str(dataset),
+            "-e",
+            "mymod:level",
+            "--runs",
+            "2",
+            "--jobs",
+            "2",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
     assert doc["estimator"] == "mymod:level"
@@ -174,21 +198,23 @@ def test_module_reference_on_the_command_line_with_jobs(dataset, tmp_path, monke
     from imusim.formats.dataset import DatasetRef
 
     monkeypatch.syspath_prepend(str(tmp_path))
-    here = montecarlo.score_runs(montecarlo.plan_runs(DatasetRef.beside(dataset), 2),
-                                 "mymod:level", {})
+    here = montecarlo.score_runs(montecarlo.plan_runs(DatasetRef.beside(dataset), 2), "mymod:level", {})
     here = json.loads(montecarlo.dumps(here))
     assert doc["per_run"] == here["per_run"] and doc["mean"] == here["mean"]
     # "level" is wrong by exactly the true pitch: its RMSE is the truth's RMS pitch (> 0)
     assert doc["mean"]["rmse_deg"]["pitch"] > 1.0
 
 
-@pytest.mark.parametrize("ref, message", [
-    ("no_such_module_xyz:f", "no module named 'no_such_module_xyz'"),
-    ("json:no_such_function", "has no attribute 'no_such_function'"),
-    ("json.decoder:NaN", "is a float, not a function"),
-    ("json", "unknown estimator 'json'"),
-    ("madgwik", "did you mean 'madgwick'"),
-])
+@pytest.mark.parametrize(
+    "ref, message",
+    [
+        ("no_such_module_xyz:f", "no module named 'no_such_module_xyz'"),
+        ("json:no_such_function", "has no attribute 'no_such_function'"),
+        ("json.decoder:NaN", "is a float, not a function"),
+        ("json", "unknown estimator 'json'"),
+        ("madgwik", "did you mean 'madgwick'"),
+    ],
+)
 def test_reference_errors(ref, message):
     from imusim.analysis.evaluate import get_spec
 
@@ -203,7 +229,8 @@ def test_plain_function_parameters_are_coerced_like_builtins(tmp_path, monkeypat
     from imusim.analysis.params import parse_params
 
     (tmp_path / "plainmod.py").write_text(
-        "def f(t_s, acc_m_s2, gyro_rad_s, gain=1.5, steps=3):\n    return None\n")
+        "def f(t_s, acc_m_s2, gyro_rad_s, gain=1.5, steps=3):\n    return None\n"
+    )
     monkeypatch.chdir(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))
     spec = get_spec("plainmod:f")
@@ -219,7 +246,8 @@ def test_plain_function_parameters_are_coerced_like_builtins(tmp_path, monkeypat
 def test_sweep_of_a_module_estimator_labels_axes_with_its_param_units(dataset, tmp_path):
     """``sweep -e mod:spec --grid``: the axis is checked against the spec's Params and labelled
     with the Param's unit in sweep.csv and sweep.json."""
-    (tmp_path / "sweepmod.py").write_text(textwrap.dedent("""
+    (tmp_path / "sweepmod.py").write_text(
+        textwrap.dedent("""
         import numpy as np
         from imusim.estimators.registry import AttitudeEstimate, Param, estimator
         @estimator("offset", "tilt plus an offset", params=(Param("off", 0.0, "rad", "offset"),),
@@ -229,19 +257,54 @@ def test_sweep_of_a_module_estimator_labels_axes_with_its_param_units(dataset, t
             return AttitudeEstimate(np.asarray(t_s),
                                     pitch_rad=off + np.arctan2(a[:, 1], np.hypot(a[:, 0], a[:, 2])),
                                     roll_rad=np.arctan2(-a[:, 0], a[:, 2]))
-    """))
+    """)
+    )
     out = tmp_path / "sw"
-    res = subprocess.run([sys.executable, "-m", "imusim", "sweep", str(dataset), "-e",
-                          "sweepmod:offset", "--grid", "off=-0.02:0.02:3:lin", "--out", str(out)],
-                         capture_output=True, text=True, env=_env(), cwd=tmp_path, timeout=300)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "imusim",
+            "sweep",
+            str(dataset),
+            "-e",
+            "sweepmod:offset",
+            "--grid",
+            "off=-0.02:0.02:3:lin",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     header = (out / "sweep.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "off_rad"
     doc = json.loads((out / "sweep.json").read_text())
     assert doc["estimator"] == "sweepmod:offset"
-    bad = subprocess.run([sys.executable, "-m", "imusim", "sweep", str(dataset), "-e",
-                          "sweepmod:offset", "--grid", "of=0:1:3:lin", "--out", str(out)],
-                         capture_output=True, text=True, env=_env(), cwd=tmp_path, timeout=300)
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "imusim",
+            "sweep",
+            str(dataset),
+            "-e",
+            "sweepmod:offset",
+            "--grid",
+            "of=0:1:3:lin",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert bad.returncode == 2 and "has no parameter 'of' (did you mean 'off'?)" in bad.stderr
 
 
@@ -304,9 +367,26 @@ def test_pool_from_a_folder_with_a_users_estimators_py(dataset, tmp_path):
     launcher = tmp_path / "bin" / "imu_testbench_launcher.py"  # like a console script
     launcher.parent.mkdir()
     launcher.write_text("import sys\nfrom imusim.cli import main\nsys.exit(main())\n")
-    res = subprocess.run([sys.executable, str(launcher), "score", str(dataset), "-e", "tilt",
-                          "--runs", "2", "--jobs", "2", "--json"], capture_output=True,
-                         text=True, env=_env(), cwd=work, timeout=300)
+    res = subprocess.run(
+        [
+            sys.executable,
+            str(launcher),
+            "score",
+            str(dataset),
+            "-e",
+            "tilt",
+            "--runs",
+            "2",
+            "--jobs",
+            "2",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        cwd=work,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     assert "USER ESTIMATORS IMPORTED" not in res.stdout + res.stderr
     assert json.loads(res.stdout)["runs"] == 2

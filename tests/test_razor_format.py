@@ -13,8 +13,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from imusim.core.errors import FormatError, UserError
-from imusim.formats.razor import (ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT, checksum, format_lines,
-                          read_razor, read_razor_bytes)
+from imusim.formats.razor import (
+    ACC_M_S2_PER_COUNT,
+    GYRO_RAD_S_PER_COUNT,
+    checksum,
+    format_lines,
+    read_razor,
+    read_razor_bytes,
+)
 
 
 def course_parse(text: str):
@@ -22,8 +28,9 @@ def course_parse(text: str):
     rows = []
     for line in text.splitlines():
         csv = line.replace("*", ",").split(",")
-        rows.append((float(csv[0]), int(csv[2]), int(csv[3]), int(csv[4]),
-                     int(csv[5]), int(csv[6]), int(csv[7])))
+        rows.append(
+            (float(csv[0]), int(csv[2]), int(csv[3]), int(csv[4]), int(csv[5]), int(csv[6]), int(csv[7]))
+        )
     return rows
 
 
@@ -41,8 +48,12 @@ def test_checksum_is_xor_between_dollar_and_star():
 
 
 def test_real_recordings_read_clean(real_razor_files):
-    expected = {"static": (5924, 101.49), "pitch55": (1312, 101.50),
-                "roll65": (1764, 101.58), "yaw90": (1790, 101.59)}
+    expected = {
+        "static": (5924, 101.49),
+        "pitch55": (1312, 101.50),
+        "roll65": (1764, 101.58),
+        "yaw90": (1790, 101.59),
+    }
     for key, path in real_razor_files.items():
         s = read_razor(path)
         n, rate = expected[key]
@@ -54,8 +65,7 @@ def test_real_recordings_read_clean(real_razor_files):
 
 def test_static_mean_gyro(real_static):
     s = read_razor(real_static)
-    np.testing.assert_allclose(s.gyro_rad_s.mean(axis=0),
-                               [0.0752914, 0.0417172, 0.000808950], atol=1e-6)
+    np.testing.assert_allclose(s.gyro_rad_s.mean(axis=0), [0.0752914, 0.0417172, 0.000808950], atol=1e-6)
     # conversions are the course's
     np.testing.assert_allclose(s.acc_m_s2, s.acc_counts * 4 / 1000 * 9.82)
     np.testing.assert_allclose(s.gyro_rad_s, s.gyro_counts / 14.375 * math.pi / 180)
@@ -66,8 +76,7 @@ def test_reader_agrees_with_course_parser_on_real_files(real_razor_files):
         rows = course_parse(path.read_text())
         s = read_razor(path)
         assert np.array_equal(s.t_s, [r[0] for r in rows])
-        assert np.array_equal(np.column_stack([s.acc_counts, s.gyro_counts]),
-                              [r[1:] for r in rows])
+        assert np.array_equal(np.column_stack([s.acc_counts, s.gyro_counts]), [r[1:] for r in rows])
 
 
 def test_rewriting_real_file_gives_identical_bytes(real_razor_files):
@@ -77,8 +86,7 @@ def test_rewriting_real_file_gives_identical_bytes(real_razor_files):
 
 
 counts_st = st.integers(min_value=-32768, max_value=32767)
-sample_st = st.tuples(st.integers(min_value=0, max_value=4_102_444_800_000_000),
-                      *([counts_st] * 6))
+sample_st = st.tuples(st.integers(min_value=0, max_value=4_102_444_800_000_000), *([counts_st] * 6))
 
 
 @settings(max_examples=200, deadline=None)
@@ -224,8 +232,7 @@ def test_razor_bytes_damages_the_lines_its_stream_marks():
     faults = np.full(n, LINE_OK, np.uint8)
     faults[[5, 17]] = LINE_BAD_CHECKSUM
     faults[[9, 30, 31]] = LINE_TRUNCATED
-    s = ImuStream(t, acc * ACC_M_S2_PER_COUNT, gyro * GYRO_RAD_S_PER_COUNT, acc, gyro,
-                  line_faults=faults)
+    s = ImuStream(t, acc * ACC_M_S2_PER_COUNT, gyro * GYRO_RAD_S_PER_COUNT, acc, gyro, line_faults=faults)
     clean = razor_bytes(ImuStream(t, s.acc_m_s2, s.gyro_rad_s, acc, gyro))
     assert clean == format_lines(t, acc, gyro)  # no faults: the plain lines
     data = razor_bytes(s)

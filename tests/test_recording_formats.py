@@ -33,13 +33,19 @@ def _signals():
 
 # ----------------------------------------------------------------------------- CSV
 
+
 def test_csv_with_units_in_the_header(tmp_path):
     t, acc, gyro, _ = _signals()
     path = tmp_path / "own.csv"
     table = np.column_stack([(t - t[0]) * 1e3, acc / 9.80665, np.degrees(gyro)])
-    np.savetxt(path, table, delimiter=",", fmt="%.17g",
-               header="time [ms],ax [g],ay [g],az [g],gx [deg/s],gy [deg/s],gz [deg/s]",
-               comments="")
+    np.savetxt(
+        path,
+        table,
+        delimiter=",",
+        fmt="%.17g",
+        header="time [ms],ax [g],ay [g],az [g],gx [deg/s],gy [deg/s],gz [deg/s]",
+        comments="",
+    )
     rec = read_recording(path)
     assert rec.format == "csv" and rec.truth is None
     np.testing.assert_allclose(rec.stream.t_s, t - t[0], rtol=0, atol=1e-12)
@@ -50,8 +56,14 @@ def test_csv_with_units_in_the_header(tmp_path):
 def test_csv_units_by_option_and_quaternion_truth(tmp_path):
     t, acc, gyro, q = _signals()
     path = tmp_path / "own.csv"
-    np.savetxt(path, np.column_stack([t, acc, gyro, q]), delimiter=",", fmt="%.17g",
-               header="t,ax,ay,az,gx,gy,gz,qw,qx,qy,qz", comments="")
+    np.savetxt(
+        path,
+        np.column_stack([t, acc, gyro, q]),
+        delimiter=",",
+        fmt="%.17g",
+        header="t,ax,ay,az,gx,gy,gz,qw,qx,qy,qz",
+        comments="",
+    )
     rec = read_recording(path, units={"gyro": "deg/s"})
     np.testing.assert_allclose(rec.stream.gyro_rad_s, np.radians(gyro), rtol=1e-12)
     assert isinstance(rec.truth, GroundTruth)
@@ -106,20 +118,25 @@ def test_unsupported_file_lists_the_formats(tmp_path):
 
 # ----------------------------------------------------------------------------- EuRoC
 
+
 def _write_euroc(root: Path, t_ns, gyro, acc, tg_ns, pos, q, vel):
     imu = root / "mav0" / "imu0"
     gt = root / "mav0" / "state_groundtruth_estimate0"
     imu.mkdir(parents=True)
     gt.mkdir(parents=True)
     with open(imu / "data.csv", "w") as fh:
-        fh.write("#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
-                 "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\n")
+        fh.write(
+            "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+            "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\n"
+        )
         for k in range(len(t_ns)):
             fh.write(",".join([str(t_ns[k])] + [repr(float(v)) for v in (*gyro[k], *acc[k])]) + "\n")
     with open(gt / "data.csv", "w") as fh:
-        fh.write("#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "
-                 "q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1], "
-                 "b_w_RS_S_x, b_w_RS_S_y, b_w_RS_S_z, b_a_RS_S_x, b_a_RS_S_y, b_a_RS_S_z\n")
+        fh.write(
+            "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "
+            "q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1], "
+            "b_w_RS_S_x, b_w_RS_S_y, b_w_RS_S_z, b_a_RS_S_x, b_a_RS_S_y, b_a_RS_S_z\n"
+        )
         for k in range(len(tg_ns)):
             row = [*pos[k], *q[k], *vel[k], 0, 0, 0, 0, 0, 0]
             fh.write(",".join([str(tg_ns[k])] + [repr(float(v)) for v in row]) + "\n")
@@ -146,8 +163,10 @@ def test_euroc_folder_written_by_numpy(tmp_path):
 
 # ----------------------------------------------------------------------------- ROS 2
 
-def _write_bag(path: Path, imu_rows, truth_rows, *, truth_type="geometry_msgs/msg/PoseStamped",
-               extra_imu_topic=False):
+
+def _write_bag(
+    path: Path, imu_rows, truth_rows, *, truth_type="geometry_msgs/msg/PoseStamped", extra_imu_topic=False
+):
     rosbags = pytest.importorskip("rosbags", reason="rosbags is in the test extras")
     del rosbags
     from rosbags.rosbag2 import Writer
@@ -163,35 +182,45 @@ def _write_bag(path: Path, imu_rows, truth_rows, *, truth_type="geometry_msgs/ms
 
     with Writer(path, version=8) as w:
         imu_topics = ["/imu"] + (["/imu2"] if extra_imu_topic else [])
-        conns = {topic: w.add_connection(topic, "sensor_msgs/msg/Imu", typestore=ts)
-                 for topic in imu_topics}
+        conns = {topic: w.add_connection(topic, "sensor_msgs/msg/Imu", typestore=ts) for topic in imu_topics}
         tconn = w.add_connection("/truth", truth_type, typestore=ts)
         for t_ns, a, g in imu_rows:
             msg = T["sensor_msgs/msg/Imu"](
-                header=header(t_ns, "imu"), orientation=Quat(x=0.0, y=0.0, z=0.0, w=0.0),
+                header=header(t_ns, "imu"),
+                orientation=Quat(x=0.0, y=0.0, z=0.0, w=0.0),
                 orientation_covariance=np.array([-1.0] + [0.0] * 8),
                 angular_velocity=Vec(x=g[0], y=g[1], z=g[2]),
                 angular_velocity_covariance=np.zeros(9),
                 linear_acceleration=Vec(x=a[0], y=a[1], z=a[2]),
-                linear_acceleration_covariance=np.zeros(9))
-            for topic, conn in conns.items():
+                linear_acceleration_covariance=np.zeros(9),
+            )
+            for conn in conns.values():
                 w.write(conn, t_ns + 777, ts.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
         for t_ns, q in truth_rows:
             quat = Quat(x=q[1], y=q[2], z=q[3], w=q[0])
             if truth_type == "geometry_msgs/msg/PoseStamped":
-                msg = T[truth_type](header=header(t_ns, "world"), pose=T["geometry_msgs/msg/Pose"](
-                    position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0), orientation=quat))
+                msg = T[truth_type](
+                    header=header(t_ns, "world"),
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0), orientation=quat
+                    ),
+                )
             else:
                 pose = T["geometry_msgs/msg/PoseWithCovariance"](
                     pose=T["geometry_msgs/msg/Pose"](
-                        position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
-                        orientation=quat), covariance=np.zeros(36))
+                        position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0), orientation=quat
+                    ),
+                    covariance=np.zeros(36),
+                )
                 twist = T["geometry_msgs/msg/TwistWithCovariance"](
-                    twist=T["geometry_msgs/msg/Twist"](linear=Vec(x=0.0, y=0.0, z=0.0),
-                                                       angular=Vec(x=0.0, y=0.0, z=0.0)),
-                    covariance=np.zeros(36))
-                msg = T[truth_type](header=header(t_ns, "world"), child_frame_id="imu",
-                                    pose=pose, twist=twist)
+                    twist=T["geometry_msgs/msg/Twist"](
+                        linear=Vec(x=0.0, y=0.0, z=0.0), angular=Vec(x=0.0, y=0.0, z=0.0)
+                    ),
+                    covariance=np.zeros(36),
+                )
+                msg = T[truth_type](
+                    header=header(t_ns, "world"), child_frame_id="imu", pose=pose, twist=twist
+                )
             w.write(tconn, t_ns + 999, ts.serialize_cdr(msg, truth_type))
 
 
@@ -200,8 +229,12 @@ def test_ros2_bag_written_by_rosbags(tmp_path, truth_type):
     _, acc, gyro, q = _signals()
     t_ns = 1_700_000_000_000_000_000 + np.arange(N, dtype=np.int64) * 10_000_000
     bag = tmp_path / "bag"
-    _write_bag(bag, list(zip(t_ns.tolist(), acc, gyro)),
-               list(zip((t_ns[::5] + 3_000_000).tolist(), q[::5])), truth_type=truth_type)
+    _write_bag(
+        bag,
+        list(zip(t_ns.tolist(), acc, gyro)),
+        list(zip((t_ns[::5] + 3_000_000).tolist(), q[::5])),
+        truth_type=truth_type,
+    )
     rec = read_recording(bag)
     assert rec.format == "ros2"
     assert np.array_equal(rec.stream.acc_m_s2, acc)
@@ -222,6 +255,7 @@ def test_ros2_bag_with_two_imu_topics_asks_which(tmp_path):
 
 # ----------------------------------------------------------------------------- ULog
 
+
 def _ulog_bytes(t_us, gyro_frd, acc_frd, ta_us, q_ned_frd) -> bytes:
     """A ULog file packed after the format's specification (PX4 docs, "ULog File Format"):
     a 16-byte header, flag bits, format definitions, subscriptions, then data messages."""
@@ -231,8 +265,9 @@ def _ulog_bytes(t_us, gyro_frd, acc_frd, ta_us, q_ned_frd) -> bytes:
 
     out = [b"ULog\x01\x12\x35" + b"\x01" + struct.pack("<Q", int(t_us[0]))]
     out.append(msg(b"B", bytes(16) + bytes(24)))
-    out.append(msg(b"F", b"sensor_combined:uint64_t timestamp;float[3] gyro_rad;"
-                         b"float[3] accelerometer_m_s2;"))
+    out.append(
+        msg(b"F", b"sensor_combined:uint64_t timestamp;float[3] gyro_rad;float[3] accelerometer_m_s2;")
+    )
     out.append(msg(b"F", b"vehicle_attitude:uint64_t timestamp;float[4] q;"))
     out.append(msg(b"A", struct.pack("<BH", 0, 0) + b"sensor_combined"))
     out.append(msg(b"A", struct.pack("<BH", 0, 1) + b"vehicle_attitude"))
@@ -268,6 +303,7 @@ def test_ulog_packed_by_hand_maps_frd_ned_to_the_sensor_frame(tmp_path):
 
 # ----------------------------------------------------------------------------- commands
 
+
 def _cli(*argv):
     import io
     from contextlib import redirect_stderr, redirect_stdout
@@ -284,8 +320,10 @@ def _cli(*argv):
 def two_datasets(tmp_path_factory):
     root = tmp_path_factory.mktemp("two")
     for name in ("pitch55", "roll65"):
-        assert _cli("generate", name, "--profile", "razor", "--seed", "1", "--duration", "4",
-                    "--out", root)[0] == 0
+        assert (
+            _cli("generate", name, "--profile", "razor", "--seed", "1", "--duration", "4", "--out", root)[0]
+            == 0
+        )
     return root
 
 
@@ -310,16 +348,18 @@ def test_estimate_reads_a_pipe_once(two_datasets, tmp_path):
 
     data = (two_datasets / "pitch55.txt").read_bytes()
     out = tmp_path / "e.csv"
-    proc = subprocess.run([sys.executable, "-m", "imusim", "estimate", "/dev/stdin", "-e", "tilt",
-                           "-o", out], input=data, capture_output=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "imusim", "estimate", "/dev/stdin", "-e", "tilt", "-o", out],
+        input=data,
+        capture_output=True,
+    )
     assert proc.returncode == 0, proc.stderr
     n_lines = data.count(b"\n")
     assert len(out.read_text().splitlines()) == n_lines + 1  # header + every sample
 
 
 def test_a_euroc_export_is_scored_against_its_own_truth(two_datasets, tmp_path):
-    assert _cli("export", two_datasets / "pitch55.txt", "--format", "euroc", "--out",
-                tmp_path / "eu")[0] == 0
+    assert _cli("export", two_datasets / "pitch55.txt", "--format", "euroc", "--out", tmp_path / "eu")[0] == 0
     rc, euroc_doc, _ = _cli("score", tmp_path / "eu", "-e", "tilt", "--json")
     rc2, own_doc, _ = _cli("score", two_datasets / "pitch55.txt", "-e", "tilt", "--json")
     assert rc == 0 and rc2 == 0

@@ -12,8 +12,7 @@ from imusim.cli import main
 from imusim.core.errors import UserError
 from imusim.sim.model import build_model
 from imusim.core.paths import scenarios_dir
-from imusim.viz.render import (RenderRequest, airframe_qpos, gl_backend_available, render,
-                           resolve_source)
+from imusim.viz.render import RenderRequest, airframe_qpos, gl_backend_available, render, resolve_source
 from imusim.sim.scenario import load_scenario
 from imusim.sim.simulate import run_all
 
@@ -35,8 +34,10 @@ pos_m = [0.2, 0.1, 0.8]
 def gl():
     backend = gl_backend_available()
     if backend is None:
-        pytest.skip("no OpenGL backend for offscreen rendering (MUJOCO_GL=egl needs libegl1 and "
-                    "libgl1, MUJOCO_GL=osmesa needs libosmesa6)")
+        pytest.skip(
+            "no OpenGL backend for offscreen rendering (MUJOCO_GL=egl needs libegl1 and "
+            "libgl1, MUJOCO_GL=osmesa needs libosmesa6)"
+        )
     return backend
 
 
@@ -68,15 +69,22 @@ def test_stand_pose_is_the_gimbal_angles():
     sc = load_scenario("pitch55").with_duration(4.0)
     qpos, _ = airframe_qpos(sc, np.array([0.0, 4.0]))
     chunk, extras = run_all(sc)
-    np.testing.assert_array_equal(qpos[1], [extras["q_yaw"][-1], extras["q_pitch"][-1],
-                                            extras["q_roll"][-1]])
+    np.testing.assert_array_equal(qpos[1], [extras["q_yaw"][-1], extras["q_pitch"][-1], extras["q_roll"][-1]])
     assert np.degrees(qpos[1, 1]) < -30  # nose down at 4 s
 
 
 def test_dataset_source_reruns_its_scenario(tmp_path):
     sc = load_scenario("pitch55")
-    meta = {"scenario": {"name": "pitch55", "file": "pitch55.toml", "duration_s": 2.0,
-                         "model": sc.model.as_dict()}, "profile": "ideal", "seed": 0}
+    meta = {
+        "scenario": {
+            "name": "pitch55",
+            "file": "pitch55.toml",
+            "duration_s": 2.0,
+            "model": sc.model.as_dict(),
+        },
+        "profile": "ideal",
+        "seed": 0,
+    }
     for suffix in (".txt", ".truth.csv"):
         (tmp_path / f"run{suffix}").write_text("")
     (tmp_path / "run.json").write_text(json.dumps(meta))
@@ -88,12 +96,15 @@ def test_dataset_source_reruns_its_scenario(tmp_path):
         resolve_source(str(tmp_path / "run.json"))
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--out", "x.gif"], "a video needs one of .mp4"),
-    (["--out", "x.mp4", "--frame", "1"], "--frame writes a PNG"),
-    (["--out", "x.mp4", "--width", "641"], "--width must be an even number"),
-    (["--out", "x.mp4", "--fps", "0"], "--fps must be in"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--out", "x.gif"], "a video needs one of .mp4"),
+        (["--out", "x.mp4", "--frame", "1"], "--frame writes a PNG"),
+        (["--out", "x.mp4", "--width", "641"], "--width must be an even number"),
+        (["--out", "x.mp4", "--fps", "0"], "--fps must be in"),
+    ],
+)
 def test_bad_options_are_user_errors(args, message, capsys):
     assert main(["render", "pitch55", *args]) == 1
     assert message in capsys.readouterr().err
@@ -121,8 +132,10 @@ def test_frame_png(gl, tmp_path, capsys):
     import matplotlib.image
 
     out = tmp_path / "pitched.png"
-    assert main(["render", "pitch55", "--frame", "4.5", "--out", str(out),
-                 "--width", "160", "--height", "120"]) == 0
+    assert (
+        main(["render", "pitch55", "--frame", "4.5", "--out", str(out), "--width", "160", "--height", "120"])
+        == 0
+    )
     img = matplotlib.image.imread(out)
     assert img.shape[:2] == (120, 160)
     assert img.std() > 0.05  # not a blank image
@@ -131,12 +144,31 @@ def test_frame_png(gl, tmp_path, capsys):
 
 
 def test_video_has_one_frame_per_tick_and_shows_the_motion(gl, tmp_path):
-    imageio = pytest.importorskip("imageio.v2", reason="imageio not installed (optional extra "
-                                  "'video': pip install 'imu-testbench[video]')")
+    imageio = pytest.importorskip(
+        "imageio.v2",
+        reason="imageio not installed (optional extra 'video': pip install 'imu-testbench[video]')",
+    )
     pytest.importorskip("imageio_ffmpeg", reason="imageio-ffmpeg not installed (extra 'video')")
     out = tmp_path / "run.mp4"
-    assert main(["render", "pitch55", "--duration", "5", "--fps", "1", "--out", str(out),
-                 "--width", "96", "--height", "64"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                "pitch55",
+                "--duration",
+                "5",
+                "--fps",
+                "1",
+                "--out",
+                str(out),
+                "--width",
+                "96",
+                "--height",
+                "64",
+            ]
+        )
+        == 0
+    )
     with imageio.get_reader(out, format="FFMPEG") as reader:
         frames = [np.asarray(f, dtype=float) for f in reader]
     assert len(frames) == 6 and frames[0].shape == (64, 96, 3)

@@ -80,8 +80,13 @@ def test_estimate_from_stdin_pipe_keeps_every_sample(tmp_path):
     data = _razor_lines(t)
     out = tmp_path / "e.csv"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    res = subprocess.run([sys.executable, "-m", "imusim", "estimate", "/dev/stdin", "-e", "tilt",
-                          "-o", str(out)], input=data, capture_output=True, env=env, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-m", "imusim", "estimate", "/dev/stdin", "-e", "tilt", "-o", str(out)],
+        input=data,
+        capture_output=True,
+        env=env,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stderr
     assert len(out.read_text().splitlines()) == 1 + len(t)
 
@@ -111,14 +116,17 @@ def _set(text, row, column, value):
     text[row] = ",".join(cells)
 
 
-@pytest.mark.parametrize("column,value,what", [
-    ("qw", "inf", "not a finite number"),
-    ("acc_true_x_m_s2", "nan", "not a finite number"),
-    ("gyro_bias_z_rad_s", "-inf", "not a finite number"),
-    ("qx", "0.5", "quaternion norm"),
-    ("t_s", "0.5", "goes backwards"),
-    ("t_sample_s", "0.5", "goes backwards"),
-])
+@pytest.mark.parametrize(
+    "column,value,what",
+    [
+        ("qw", "inf", "not a finite number"),
+        ("acc_true_x_m_s2", "nan", "not a finite number"),
+        ("gyro_bias_z_rad_s", "-inf", "not a finite number"),
+        ("qx", "0.5", "quaternion norm"),
+        ("t_s", "0.5", "goes backwards"),
+        ("t_sample_s", "0.5", "goes backwards"),
+    ],
+)
 def test_truth_csv_every_value_checked(tmp_path, column, value, what):
     from imusim.core.errors import FormatError
     from imusim.formats.dataset import read_truth_csv
@@ -141,8 +149,9 @@ def test_non_finite_estimate_is_an_error_not_an_output(tmp_path):
     p = tmp_path / "r.txt"
     p.write_bytes(_razor_lines(t))
     out = tmp_path / "k.csv"
-    rc, _, err = _run_cli("estimate", p, "-e", "kalman", "-p", "gyro_var=1e308",
-                          "-p", "acc_var=1e308", "-o", out)
+    rc, _, err = _run_cli(
+        "estimate", p, "-e", "kalman", "-p", "gyro_var=1e308", "-p", "acc_var=1e308", "-o", out
+    )
     _assert_user_error(rc, err)
     assert "non-finite" in err and "kalman" in err and not out.exists()
 
@@ -364,8 +373,7 @@ def test_every_estimator_on_degenerate_inputs_gives_a_result_or_a_user_error():
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    stream = ImuStream(t, acc, gyro, mag_uT=np.tile([0.0, 20.0, -45.0],
-                                                                    (len(t), 1)))
+                    stream = ImuStream(t, acc, gyro, mag_uT=np.tile([0.0, 20.0, -45.0], (len(t), 1)))
                     est = run_estimator(spec, stream)
             except UserError:
                 continue
@@ -378,18 +386,24 @@ EXTREME_NUMBERS = [0, -1, 1e-300, 1e-12, 1e12, 1e300, -1e300]
 
 
 def _scenario_variants():
-    stand = ('kind = "stand"\nduration_s = {duration}\n[model]\ntimestep_s = {timestep}\n'
-             '[[keyframe]]\nt_s = 0\npitch_deg = 0\n[[keyframe]]\nt_s = 0.05\npitch_deg = 5\n')
-    flight = ('kind = "flight"\nduration_s = {duration}\n[model]\ntimestep_s = {timestep}\n'
-              '[controller]\nrate_hz = {rate}\n[[segment]]\ntype = "hold"\nuntil_s = 0.05\n')
+    stand = (
+        'kind = "stand"\nduration_s = {duration}\n[model]\ntimestep_s = {timestep}\n'
+        "[[keyframe]]\nt_s = 0\npitch_deg = 0\n[[keyframe]]\nt_s = 0.05\npitch_deg = 5\n"
+    )
+    flight = (
+        'kind = "flight"\nduration_s = {duration}\n[model]\ntimestep_s = {timestep}\n'
+        '[controller]\nrate_hz = {rate}\n[[segment]]\ntype = "hold"\nuntil_s = 0.05\n'
+    )
     for x in EXTREME_NUMBERS:
         yield "stand duration", stand.format(duration=x, timestep=0.001)
         yield "stand timestep", stand.format(duration=0.05, timestep=x)
         yield "flight timestep", flight.format(duration=0.05, timestep=x, rate=500)
         yield "flight controller rate", flight.format(duration=0.05, timestep=0.001, rate=x)
         for key in ("max_saturated_s", "max_position_error_m", "max_attitude_error_rms_deg"):
-            yield (f"flight health.{key}", flight.format(duration=0.05, timestep=0.001, rate=500)
-                   + f"[health]\n{key} = {x}\n")
+            yield (
+                f"flight health.{key}",
+                flight.format(duration=0.05, timestep=0.001, rate=500) + f"[health]\n{key} = {x}\n",
+            )
 
 
 def test_every_scenario_key_on_extreme_values_is_ok_or_a_user_error(tmp_path):
@@ -444,8 +458,12 @@ def test_every_profile_key_on_extreme_values_is_ok_or_a_user_error():
         for v in values:
             doc = {table: {key: v}}
             if key in ("counts_min", "counts_max"):
-                doc = {table: {"counts_min": -abs(v) if key == "counts_min" else -1,
-                               "counts_max": abs(v) + 1 if key == "counts_max" else 1}}
+                doc = {
+                    table: {
+                        "counts_min": -abs(v) if key == "counts_min" else -1,
+                        "counts_max": abs(v) + 1 if key == "counts_max" else 1,
+                    }
+                }
             try:
                 prof = profile_from_dict(doc)
                 simulate_in_memory(sc, prof)
@@ -480,10 +498,18 @@ def test_monte_carlo_mean_sample_count_is_not_printed_as_a_count():
     from imusim.cli.score import format_score
 
     angles = {"yaw": None, "pitch": 1.0, "roll": 1.0}
-    doc = {k: dict(angles) for k in ("rmse_deg", "max_abs_deg", "mean_deg", "std_deg",
-                                     "drift_deg_s", "lag_ms_by_angle")}
-    doc.update(inclination_rmse_deg=1.0, heading_rmse_deg=None, total_rmse_deg=None,
-               lag_ms=None, lag_angle="pitch", n_samples=4000.25)
+    doc = {
+        k: dict(angles)
+        for k in ("rmse_deg", "max_abs_deg", "mean_deg", "std_deg", "drift_deg_s", "lag_ms_by_angle")
+    }
+    doc.update(
+        inclination_rmse_deg=1.0,
+        heading_rmse_deg=None,
+        total_rmse_deg=None,
+        lag_ms=None,
+        lag_angle="pitch",
+        n_samples=4000.25,
+    )
     text = format_score(doc, doc)
     assert "samples scored: 4000.25" not in text and "mean" in text
     assert "not determinable" in text
@@ -494,6 +520,16 @@ def test_metric_typo_gets_did_you_mean(tmp_path):
     p = tmp_path / "r.txt"
     p.write_bytes(_razor_lines(t))
     _truth_file(tmp_path, 300)
-    rc, _, err = _run_cli("sweep", p, "-e", "kalman", "--metric", "pich_rmse", "--grid",
-                          "gyro_var=1e-4:1e-2:3:log", "--out", tmp_path / "sw")
+    rc, _, err = _run_cli(
+        "sweep",
+        p,
+        "-e",
+        "kalman",
+        "--metric",
+        "pich_rmse",
+        "--grid",
+        "gyro_var=1e-4:1e-2:3:log",
+        "--out",
+        tmp_path / "sw",
+    )
     assert rc == 2 and "did you mean 'pitch_rmse'" in err

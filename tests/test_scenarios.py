@@ -14,10 +14,27 @@ from imusim.sim.scenario import list_scenarios, load_scenario
 from imusim.sim.simulate import Simulation, run_all
 from imusim.core.rotations import euler_zxy_from_quat
 
-SHIPPED = {"static", "pitch55", "roll65", "yaw90", "hover", "attitude_steps", "figure8", "flip",
-           "mag_tumble", "mag_ferrous_pass", "mag_high_throttle",
-           "hover_vibration", "hover_bad_prop", "hover_bad_prop_soft", "figure8_vibration",
-           "razor_static_twin", "razor_pitch55_twin", "razor_roll65_twin", "razor_yaw90_twin"}
+SHIPPED = {
+    "static",
+    "pitch55",
+    "roll65",
+    "yaw90",
+    "hover",
+    "attitude_steps",
+    "figure8",
+    "flip",
+    "mag_tumble",
+    "mag_ferrous_pass",
+    "mag_high_throttle",
+    "hover_vibration",
+    "hover_bad_prop",
+    "hover_bad_prop_soft",
+    "figure8_vibration",
+    "razor_static_twin",
+    "razor_pitch55_twin",
+    "razor_roll65_twin",
+    "razor_yaw90_twin",
+}
 FLIGHT = ("hover", "attitude_steps", "figure8", "flip")
 
 
@@ -44,6 +61,7 @@ def _error(path) -> UserError:
 
 
 # ------------------------------------------------------------------ the shipped files
+
 
 def test_shipped_scenarios_are_listed(capsys):
     assert {p.stem for p in list_scenarios()} == SHIPPED
@@ -83,6 +101,7 @@ def test_roll65_starts_level_and_reaches_both_plateaus():
 
 # ------------------------------------------------------------------ flight tracking
 
+
 def test_figure8_position_rms_error_below_10_cm(flights):
     sim, chunk, _ = flights["figure8"]
     ref = sim.plan.reference(chunk.t_s)[:, 1:4]
@@ -90,7 +109,7 @@ def test_figure8_position_rms_error_below_10_cm(flights):
     seg = next(s for s in sim.scenario.segments if s.type == "figure8")
     on8 = (chunk.t_s >= seg.t_start_s) & (chunk.t_s < seg.t_end_s)
     span = chunk.pos_world_m[on8].max(0) - chunk.pos_world_m[on8].min(0)
-    assert np.allclose(span[:2], 2 * seg.half_size_m, rtol=0.05)   # it flies the whole eight
+    assert np.allclose(span[:2], 2 * seg.half_size_m, rtol=0.05)  # it flies the whole eight
     assert np.sqrt(np.mean(err**2)) < 0.1
     assert np.sqrt(np.mean(err[on8] ** 2)) < 0.1
 
@@ -105,14 +124,14 @@ def test_attitude_steps_settle_within_half_a_second(flights):
         err_deg = np.degrees((q_ref.inv() * q).magnitude())
         settled = (chunk.t_s >= seg.t_start_s + 0.5) & (chunk.t_s < seg.t_end_s)
         moving = (chunk.t_s >= seg.t_start_s) & (chunk.t_s < seg.t_start_s + 0.02)
-        assert err_deg[moving].max() > 15.0           # a real step (20 or 40 deg)
+        assert err_deg[moving].max() > 15.0  # a real step (20 or 40 deg)
         assert err_deg[settled].max() < 1.0, (seg.t_start_s, err_deg[settled].max())
 
 
 def test_no_flight_touches_the_ground_after_take_off(flights):
     for name, (sim, chunk, extras) in flights.items():
         touch = extras["feet_touch"]
-        assert touch[0] > 0.5 * sim.mass_kg * 9.0          # it starts on the floor
+        assert touch[0] > 0.5 * sim.mass_kg * 9.0  # it starts on the floor
         off = np.flatnonzero(touch == 0.0)[0]
         assert np.all(touch[off:] == 0.0), name
         climbed = chunk.t_s >= next(s.t_end_s for s in sim.scenario.segments if s.type == "move")
@@ -134,12 +153,12 @@ def _flip_checks(sim, chunk):
     window = (chunk.t_s >= t0 - 0.05) & (chunk.t_s < t1 + 0.5)
     turned_deg = np.degrees(chunk.gyro_rad_s[window, axis].sum() * chunk.dt_s)
     R = Rotation.from_quat(chunk.q_world_sensor, scalar_first=True)
-    up_z = R.apply([0.0, 0.0, 1.0])[:, 2]                 # body z seen in the world
+    up_z = R.apply([0.0, 0.0, 1.0])[:, 2]  # body z seen in the world
     assert abs(turned_deg - np.degrees(seg.angle_rad)) < 5.0
-    assert up_z[window].min() < -0.99                       # it was upside down
+    assert up_z[window].min() < -0.99  # it was upside down
     after = chunk.t_s >= t1 + 1.5
     tilt_deg = np.degrees(np.arccos(np.clip(up_z[after], -1, 1)))
-    assert tilt_deg.max() < 2.0                              # and is level again
+    assert tilt_deg.max() < 2.0  # and is level again
     end = chunk.t_s >= sim.scenario.segments[-1].t_end_s - 1.0
     assert np.abs(chunk.pos_world_m[end] - seg.pos_m).max() < 0.2
     return R
@@ -149,7 +168,7 @@ def test_flip_completes_a_full_roll_and_recovers_level(flights):
     sim, chunk, _ = flights["flip"]
     _flip_checks(sim, chunk)
     roll = euler_zxy_from_quat(chunk.q_world_sensor)[:, 2]
-    assert np.degrees(roll.max()) > 170 and np.degrees(roll.min()) < -170   # through +-180
+    assert np.degrees(roll.max()) > 170 and np.degrees(roll.min()) < -170  # through +-180
 
 
 def test_a_pitch_flip_passes_the_gimbal_lock(tmp_path):
@@ -175,7 +194,7 @@ def test_flight_plan_reference_is_continuous():
     sim = Simulation(load_scenario("figure8"))
     t = np.arange(0, 60, 0.002)
     ref = sim.plan.reference(t)
-    assert np.abs(np.diff(ref[:, 1:4], axis=0)).max() < 0.01    # no jumps in position
+    assert np.abs(np.diff(ref[:, 1:4], axis=0)).max() < 0.01  # no jumps in position
     assert isinstance(sim.plan, FlightPlan)
 
 
@@ -256,9 +275,10 @@ def test_impossible_moves_and_attitudes_are_rejected(tmp_path):
 
 
 def test_figure8_must_be_whole_laps(tmp_path):
-    text = FLIGHT_OK.replace('type = "hold"\nuntil_s = 10.0',
-                             'type = "figure8"\nuntil_s = 30.0\nhalf_size_m = [1.0, 0.5]\n'
-                             'period_s = 7.0\nramp_s = 3.0')
+    text = FLIGHT_OK.replace(
+        'type = "hold"\nuntil_s = 10.0',
+        'type = "figure8"\nuntil_s = 30.0\nhalf_size_m = [1.0, 0.5]\nperiod_s = 7.0\nramp_s = 3.0',
+    )
     err = _error(_write(tmp_path, text))
     assert err.key == "segment[1].period_s" and "whole number of laps" in str(err)
 
@@ -271,7 +291,7 @@ def test_unknown_scenario_name_suggests():
 def test_non_utf8_scenario_file_is_a_user_error(tmp_path, capsys):
     """Regression: a binary .toml used to escape as a UnicodeDecodeError traceback."""
     p = tmp_path / "binary.toml"
-    p.write_bytes(b"kind = \"stand\"\n\xff\xfe\x00\x80\n")
+    p.write_bytes(b'kind = "stand"\n\xff\xfe\x00\x80\n')
     err = _error(p)
     assert "binary.toml" in str(err) and "UTF-8" in str(err)
     assert main(["scenarios", str(p)]) == 1
@@ -279,12 +299,13 @@ def test_non_utf8_scenario_file_is_a_user_error(tmp_path, capsys):
 
 
 def _figure8_text(ramp_s: float, half=(2.0, 0.5), period=10.0) -> str:
-    dur = 6.0 + ramp_s + period          # one lap from 4 s, then 2 s to spare
-    return FLIGHT_OK.replace('type = "hold"\nuntil_s = 10.0',
-                             f'type = "figure8"\nuntil_s = {4.0 + ramp_s + period:g}\n'
-                             f'half_size_m = [{half[0]:g}, {half[1]:g}]\n'
-                             f'period_s = {period:g}\nramp_s = {ramp_s:g}').replace(
-        "duration_s = 10.0", f"duration_s = {dur:g}")
+    dur = 6.0 + ramp_s + period  # one lap from 4 s, then 2 s to spare
+    return FLIGHT_OK.replace(
+        'type = "hold"\nuntil_s = 10.0',
+        f'type = "figure8"\nuntil_s = {4.0 + ramp_s + period:g}\n'
+        f"half_size_m = [{half[0]:g}, {half[1]:g}]\n"
+        f"period_s = {period:g}\nramp_s = {ramp_s:g}",
+    ).replace("duration_s = 10.0", f"duration_s = {dur:g}")
 
 
 def test_figure8_ramp_acceleration_counts(tmp_path):

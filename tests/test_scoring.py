@@ -9,8 +9,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from imusim.estimators.registry import AttitudeEstimate
-from imusim.analysis.scoring import (broad_rmse_deg, estimate_lag_s, quat_errors_rad, score, truth_on_times,
-                            wrap_rad)
+from imusim.analysis.scoring import (
+    broad_rmse_deg,
+    estimate_lag_s,
+    quat_errors_rad,
+    score,
+    truth_on_times,
+    wrap_rad,
+)
 from imusim.core.types import GroundTruth
 
 FS = 100.0
@@ -90,8 +96,9 @@ def test_lag_recovered_from_delayed_copy(delay_ms):
     d = delay_ms / 1e3
     truth = _truth(t, ypr)
     pitch = 0.4 * np.sin(0.7 * (t - d) + 0.3) + 0.1 * np.sin(3.1 * (t - d))
-    truth_p = _truth(t, np.column_stack([ypr[:, 0], 0.4 * np.sin(0.7 * t + 0.3) + 0.1 * np.sin(3.1 * t),
-                                         ypr[:, 2]]))
+    truth_p = _truth(
+        t, np.column_stack([ypr[:, 0], 0.4 * np.sin(0.7 * t + 0.3) + 0.1 * np.sin(3.1 * t), ypr[:, 2]])
+    )
     est = AttitudeEstimate(t, pitch_rad=pitch, roll_rad=truth.roll_rad)
     lag = estimate_lag_s(t, pitch, truth_p.pitch_rad)
     assert lag * 1e3 == pytest.approx(delay_ms, abs=0.5)  # sub-sample (10 ms steps)
@@ -104,8 +111,12 @@ def test_lag_recovered_from_delayed_copy(delay_ms):
 def test_drift_slope():
     t, ypr = _motion()
     truth = _truth(t, ypr)
-    est = AttitudeEstimate(t, yaw_rad=ypr[:, 0] + np.radians(0.05) * t, pitch_rad=ypr[:, 1],
-                           roll_rad=ypr[:, 2] - np.radians(0.01) * t)
+    est = AttitudeEstimate(
+        t,
+        yaw_rad=ypr[:, 0] + np.radians(0.05) * t,
+        pitch_rad=ypr[:, 1],
+        roll_rad=ypr[:, 2] - np.radians(0.01) * t,
+    )
     s = score(est, truth)
     assert s.drift_deg_s["yaw"] == pytest.approx(0.05, rel=1e-9)
     assert s.drift_deg_s["roll"] == pytest.approx(-0.01, rel=1e-9)
@@ -116,7 +127,7 @@ def test_window_and_settling():
     t, ypr = _motion()  # 30 s
     truth = _truth(t, ypr)
     pitch = ypr[:, 1].copy()
-    pitch[t < 5.0] += np.radians(10.0)          # start-up transient
+    pitch[t < 5.0] += np.radians(10.0)  # start-up transient
     pitch[(t >= 20.0) & (t < 25.0)] += np.radians(1.0)
     est = AttitudeEstimate(t, pitch_rad=pitch, roll_rad=ypr[:, 2])
     assert score(est, truth).max_abs_deg["pitch"] == pytest.approx(10.0)
@@ -159,8 +170,17 @@ def test_missing_angles_are_none_and_json_clean():
     assert json.loads(text)["rmse_deg"]["roll"] is None
     assert d["rmse_deg"]["yaw"] is None and d["rmse_deg"]["pitch"] == pytest.approx(0.0, abs=1e-9)
     assert d["inclination_rmse_deg"] is None and d["total_rmse_deg"] is None
-    for key in ("rmse_deg", "max_abs_deg", "mean_deg", "std_deg", "inclination_rmse_deg",
-                "heading_rmse_deg", "total_rmse_deg", "lag_ms", "drift_deg_s"):
+    for key in (
+        "rmse_deg",
+        "max_abs_deg",
+        "mean_deg",
+        "std_deg",
+        "inclination_rmse_deg",
+        "heading_rmse_deg",
+        "total_rmse_deg",
+        "lag_ms",
+        "drift_deg_s",
+    ):
         assert key in d
     tilt_only = score(AttitudeEstimate(t, pitch_rad=ypr[:, 1], roll_rad=ypr[:, 2]), truth)
     assert tilt_only.inclination_rmse_deg == pytest.approx(0.0, abs=1e-6)  # yaw 0 is only heading
@@ -170,8 +190,10 @@ def test_missing_angles_are_none_and_json_clean():
 def test_heading_free_drops_yaw_and_heading():
     t, ypr = _motion(n=500)
     truth = _truth(t, ypr)
-    q = (Rotation.from_euler("z", 40, degrees=True)
-         * Rotation.from_quat(truth.q_world_sensor, scalar_first=True)).as_quat(scalar_first=True)
+    q = (
+        Rotation.from_euler("z", 40, degrees=True)
+        * Rotation.from_quat(truth.q_world_sensor, scalar_first=True)
+    ).as_quat(scalar_first=True)
     s = score(_est_from_quat(t, q), truth, heading_free=True)
     assert s.rmse_deg["yaw"] is None and s.heading_rmse_deg is None and s.total_rmse_deg is None
     assert s.inclination_rmse_deg == pytest.approx(0.0, abs=1e-6)

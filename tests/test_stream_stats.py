@@ -37,5 +37,4 @@ def test_median_with_long_gaps_odd_and_even(steps_s):
     summ = StreamSummary()
     summ.add(ImuStream(t[:2], z[:2], z[:2]))
     summ.add(ImuStream(t[2:], z[2:], z[2:]))
-    assert summ.as_dict()["dt_ms"]["median"] == pytest.approx(np.median(np.diff(t)) * 1e3,
-                                                              abs=1e-6)
+    assert summ.as_dict()["dt_ms"]["median"] == pytest.approx(np.median(np.diff(t)) * 1e3, abs=1e-6)

@@ -74,18 +74,18 @@ def test_theory_units_match_the_simulated_noise(white_profile):
     assert np.var(pitch) == pytest.approx(th["acc_var_rad2"], rel=0.1)
     dt = np.diff(stream.t_s)
     incr = stream.gyro_rad_s[1:, 0] * dt  # angle increment per step, the truth is still
-    assert np.mean(incr ** 2) / np.mean(dt) == pytest.approx(th["gyro_var_rad2_s"], rel=0.1)
+    assert np.mean(incr**2) / np.mean(dt) == pytest.approx(th["gyro_var_rad2_s"], rel=0.1)
 
 
 def test_white_noise_sweep_finds_the_theoretical_optimum(white_profile, tmp_path):
     """A long white-noise-only stand run: the likelihood sweep's best point is within a factor 3
     of the theory in each variance; the RMSE sweep (which only sees the ratio) in the ratio."""
-    assert cli("generate", "static", "--profile", white_profile, "--duration", 600,
-               "--out", tmp_path)[0] == 0
+    assert cli("generate", "static", "--profile", white_profile, "--duration", 600, "--out", tmp_path)[0] == 0
     data = tmp_path / "static.txt"
     grid = ["--grid", "gyro_var=1e-10:1e-5:21:log", "--grid", "acc_var=1e-6:1e-3:19:log"]
-    rc, text = cli("sweep", data, *grid, "--metric", "pitch_nll", "--profile", white_profile,
-                   "--out", tmp_path / "nll")
+    rc, text = cli(
+        "sweep", data, *grid, "--metric", "pitch_nll", "--profile", white_profile, "--out", tmp_path / "nll"
+    )
     assert rc == 0 and "best pitch_nll" in text
     doc = json.loads((tmp_path / "nll" / "sweep.json").read_text())
     r = doc["best_over_theory"]
@@ -95,8 +95,9 @@ def test_white_noise_sweep_finds_the_theoretical_optimum(white_profile, tmp_path
     assert len(rows) == 1 + 21 * 19 and rows[0].startswith("gyro_var_rad2_s,acc_var_rad2,")
     assert (tmp_path / "nll" / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
-    rc, text = cli("sweep", data, *grid, "--metric", "pitch_rmse", "--profile", white_profile,
-                   "--out", tmp_path / "rmse")
+    rc, text = cli(
+        "sweep", data, *grid, "--metric", "pitch_rmse", "--profile", white_profile, "--out", tmp_path / "rmse"
+    )
     doc = json.loads((tmp_path / "rmse" / "sweep.json").read_text())
     assert 1 / 3 < doc["best_over_theory"]["ratio"] < 3
     # the valley: its ratio range holds the theory's ratio, and the text says so
@@ -114,14 +115,35 @@ def test_white_noise_sweep_finds_the_theoretical_optimum(white_profile, tmp_path
 
 
 def test_sweep_runs_on_a_real_recording_without_truth(real_static, tmp_path):
-    rc, text = cli("sweep", real_static, "--grid", "gyro_var=1e-8:1e-2:7:log",
-                   "--grid", "acc_var=1e-5:1e-1:5:log", "--metric", "roll_nll", "--out", tmp_path)
+    rc, text = cli(
+        "sweep",
+        real_static,
+        "--grid",
+        "gyro_var=1e-8:1e-2:7:log",
+        "--grid",
+        "acc_var=1e-5:1e-1:5:log",
+        "--metric",
+        "roll_nll",
+        "--out",
+        tmp_path,
+    )
     assert rc == 0
     doc = json.loads((tmp_path / "sweep.json").read_text())
     assert doc["source"]["truth"] is None and math.isfinite(doc["best"]["roll_nll"])
     # metrics that need a truth are asked for: a clear error
-    assert cli("sweep", real_static, "--grid", "gyro_var=1e-8:1e-2:3:log", "--grid",
-               "acc_var=1e-5:1e-1:3:log", "--out", tmp_path / "x")[0] == 1
+    assert (
+        cli(
+            "sweep",
+            real_static,
+            "--grid",
+            "gyro_var=1e-8:1e-2:3:log",
+            "--grid",
+            "acc_var=1e-5:1e-1:3:log",
+            "--out",
+            tmp_path / "x",
+        )[0]
+        == 1
+    )
 
 
 def test_unknown_grid_parameter_suggests_the_nearest(tmp_path):
@@ -135,9 +157,20 @@ def test_unknown_grid_parameter_suggests_the_nearest(tmp_path):
     assert cli("generate", "static", "--duration", 1, "--out", data)[0] == 0
     err = io.StringIO()
     with redirect_stderr(err):
-        rc = main(["sweep", str(data / "static.txt"), "-e", "kalman", "--grid",
-                   "gyro_vr=1e-6:1e-2:3:log", "--grid", "acc_var=1e-4:1e-2:3:log",
-                   "--out", str(tmp_path / "sw")])
+        rc = main(
+            [
+                "sweep",
+                str(data / "static.txt"),
+                "-e",
+                "kalman",
+                "--grid",
+                "gyro_vr=1e-6:1e-2:3:log",
+                "--grid",
+                "acc_var=1e-4:1e-2:3:log",
+                "--out",
+                str(tmp_path / "sw"),
+            ]
+        )
     assert rc == 2  # a bad option value: usage error
     assert "gyro_vr" in err.getvalue() and "did you mean 'gyro_var'" in err.getvalue()
 
@@ -155,8 +188,10 @@ def test_valley_ratio_and_range_do_not_move_when_both_variances_scale(white_prof
     dt = float(np.median(np.diff(stream.t_s)))
     out = []
     for c in (1.0, 1e3):
-        axes = [sw.parse_grid(f"gyro_var={1e-10 * c:g}:{1e-5 * c:g}:16:log"),
-                sw.parse_grid(f"acc_var={1e-6 * c:g}:{1e-2 * c:g}:13:log")]
+        axes = [
+            sw.parse_grid(f"gyro_var={1e-10 * c:g}:{1e-5 * c:g}:16:log"),
+            sw.parse_grid(f"acc_var={1e-6 * c:g}:{1e-2 * c:g}:13:log"),
+        ]
         vals = sw.sweep_stream(spec, stream, truth, axes, metric="pitch_rmse")
         res = sw.SweepResult("kalman", axes, "pitch_rmse", vals)
         out.append(sw.valley(res, dt_s=dt))
@@ -172,8 +207,9 @@ def test_valley_ratio_and_range_do_not_move_when_both_variances_scale(white_prof
     assert a.ratio.lo / 3 < th["ratio_per_s"] < a.ratio.hi * 3
     # ratios that stop short of the valley: the best ratio is on the edge
     axes = [sw.parse_grid("gyro_var=1e-10:1e-9:3:log"), sw.parse_grid("acc_var=1e-2:1e-1:3:log")]
-    res = sw.SweepResult("kalman", axes, "pitch_rmse",
-                         sw.sweep_stream(spec, stream, truth, axes, metric="pitch_rmse"))
+    res = sw.SweepResult(
+        "kalman", axes, "pitch_rmse", sw.sweep_stream(spec, stream, truth, axes, metric="pitch_rmse")
+    )
     v = sw.valley(res, dt_s=dt)
     assert v.ratio.best_on_edge and any("WARNING" in s for s in sw.valley_lines(v, None, []))
     assert sw.valley(sw.SweepResult("kalman", axes, "pitch_nll", {"pitch_nll": vals["pitch_rmse"]})) is None
@@ -183,14 +219,13 @@ def test_minimum_range_and_a_sharp_run_is_flagged():
     x = np.logspace(-3, 0, 31)
     broad = 1.0 + (np.log10(x) + 1.5) ** 2  # minimum at 10^-1.5, within 5 % for +-0.22 decades
     mr = sw.minimum_range(x, broad)
-    assert mr.best == pytest.approx(10 ** -1.5) and mr.width_decades == pytest.approx(0.4, abs=0.01)
+    assert mr.best == pytest.approx(10**-1.5) and mr.width_decades == pytest.approx(0.4, abs=0.01)
     assert not mr.best_on_edge and sw.minimum_range(x, -np.log10(x)).best_on_edge
     lucky = broad.copy()
     lucky[5] = 0.5  # one run: a deep, one-point minimum
     axes = [sw.GridAxis("beta", 1e-3, 1.0, 31)]
     res = sw.SweepResult("madgwick", axes, "pitch_rmse", {"pitch_rmse": (2 * broad + lucky) / 3})
-    spread = sw.run_spread(res, [{"pitch_rmse": broad}, {"pitch_rmse": broad},
-                                 {"pitch_rmse": lucky}])
+    spread = sw.run_spread(res, [{"pitch_rmse": broad}, {"pitch_rmse": broad}, {"pitch_rmse": lucky}])
     assert spread.sharp_runs == [2] and spread.per_run[2].best == pytest.approx(x[5])
     assert any("run 2" in s and "sharper" in s for s in sw.valley_lines(None, spread, []))
 
@@ -202,15 +237,16 @@ def test_vectorised_consistency_metrics_equal_the_estimators_diagnostics(white_p
     from imusim.analysis import consistency as cs
 
     stream, truth = simulate(Twin("static", str(white_profile), 20.0), seed=2)
-    for name, axes in (("kalman", ["gyro_var=1e-8:1e-6:2:log", "acc_var=1e-5:1e-4:2:log"]),
-                       ("kalman2", ["gyro_var=1e-8:1e-6:2:log", "acc_var=1e-5:1e-4:2:log"])):
+    for name, axes in (
+        ("kalman", ["gyro_var=1e-8:1e-6:2:log", "acc_var=1e-5:1e-4:2:log"]),
+        ("kalman2", ["gyro_var=1e-8:1e-6:2:log", "acc_var=1e-5:1e-4:2:log"]),
+    ):
         spec = estimators.get(name)
         ax = [sw.parse_grid(a) for a in axes]
         vals = sw.sweep_stream(spec, stream, truth, ax, metric="nees_misfit", settle_s=1.0)
         for i, q in enumerate(ax[0].values()):
             for j, r in enumerate(ax[1].values()):
-                est = spec.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, gyro_var=q,
-                               acc_var=r)
+                est = spec.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, gyro_var=q, acc_var=r)
                 c = cs.consistency(est, truth, settle_s=1.0)
                 assert vals["nees"][i, j] == pytest.approx(c.nees.mean, rel=1e-9)
                 assert vals["nees_hits"][i, j] == pytest.approx(c.nees.hit_rate, rel=1e-9)
@@ -218,5 +254,6 @@ def test_vectorised_consistency_metrics_equal_the_estimators_diagnostics(white_p
                 assert vals["nis_hits"][i, j] == pytest.approx(c.nis.hit_rate, rel=1e-9)
                 assert vals["nees_misfit"][i, j] == pytest.approx(abs(np.log10(c.nees.mean / 2)))
     with pytest.raises(UserError, match="no covariance"):
-        sw.sweep_stream(estimators.get("madgwick"), stream, truth,
-                        [sw.parse_grid("beta=0.01:0.1:2:log")], metric="nis")
+        sw.sweep_stream(
+            estimators.get("madgwick"), stream, truth, [sw.parse_grid("beta=0.01:0.1:2:log")], metric="nis"
+        )

@@ -11,12 +11,12 @@ import json
 import numpy as np
 import pytest
 
-from imusim.analysis.twin_compare import (ALPHA, N_DRAWS, adev_edf, compare_streams,
-                                          draw_timing, holm_adjust)
+from imusim.analysis.twin_compare import ALPHA, N_DRAWS, adev_edf, compare_streams, draw_timing, holm_adjust
 from imusim.formats.razor import read_razor
 from imusim.pipeline.generate import simulate_in_memory
 from imusim.sensor.profile import load_profile
 from imusim.sim.scenario import load_scenario
+
 
 def _twin(profile, seed=1):
     stream, _ = simulate_in_memory(load_scenario("static"), profile, seed=seed)
@@ -45,8 +45,7 @@ def test_razor_twin_passes_on_eight_seeds(real_static, razor_draws):
         assert stat in names
 
 
-def test_white_accelerometer_noise_fails_on_the_accelerometer_allan_deviation(real_static,
-                                                                              razor_draws):
+def test_white_accelerometer_noise_fails_on_the_accelerometer_allan_deviation(real_static, razor_draws):
     # The razor profile before the fit of noise_bandwidth_hz: per-sample white accelerometer
     # noise. The real ADXL345 noise is low-passed (lag-1 autocorrelation 0.053 +- 0.008), so
     # its ADEV at the shortest tau is 2.5 % below a white twin's; seed 0 (the lab's) shows it.
@@ -94,8 +93,9 @@ def test_timing_model_off_fails_on_the_timestamps(real_static):
 def test_doubled_gyro_noise_fails_on_the_gyro_allan_deviation(real_static):
     real = read_razor(real_static)
     prof = load_profile("razor")
-    noisy = dataclasses.replace(prof, gyro=dataclasses.replace(
-        prof.gyro, noise_density=2.0 * prof.gyro.noise_density))
+    noisy = dataclasses.replace(
+        prof, gyro=dataclasses.replace(prof.gyro, noise_density=2.0 * prof.gyro.noise_density)
+    )
     cmp = compare_streams(real, _twin(noisy), None)
     assert {"adev gyro_x", "adev gyro_y", "adev gyro_z"} <= set(cmp.failed)
     assert not any(f.startswith("adev acc") for f in cmp.failed)
@@ -108,8 +108,7 @@ def test_edf_of_white_noise_matches_the_spread_of_allan_variances():
 
     rng = np.random.default_rng(5)
     n, m = 2000, np.array([4, 32])
-    avar = np.array([allan_deviation(rng.standard_normal(n), 1.0, m)[1] ** 2
-                     for _ in range(400)])
+    avar = np.array([allan_deviation(rng.standard_normal(n), 1.0, m)[1] ** 2 for _ in range(400)])
     edf_seen = 2.0 * avar.mean(axis=0) ** 2 / avar.var(axis=0)
     np.testing.assert_allclose(edf_seen, adev_edf(n + 1, m), rtol=0.2)
 
@@ -120,8 +119,7 @@ def test_compare_command(real_static, tmp_path, capsys):
 
     generate(load_scenario("static"), "razor", seed=2, out_dir=tmp_path)
     twin = tmp_path / "static.txt"
-    assert main(["compare", str(real_static), str(twin), "--json", "--out",
-                 str(tmp_path / "cmp")]) == 0
+    assert main(["compare", str(real_static), str(twin), "--json", "--out", str(tmp_path / "cmp")]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["passed"] is True and doc["failed"] == []
     assert (tmp_path / "cmp" / "twin_compare.png").read_bytes()[:4] == b"\x89PNG"

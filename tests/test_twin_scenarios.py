@@ -28,7 +28,8 @@ def test_shipped_twins_are_the_generated_ones():
         text, _ = lab.twin_scenario_toml(key, prof)
         assert path.read_text(encoding="utf-8") == text, (
             f"{path.name} is not the twin of {key}.toml for data/profiles/razor.toml (one of them "
-            f"changed since it was written): regenerate it with `{REGENERATE}`")
+            f"changed since it was written): regenerate it with `{REGENERATE}`"
+        )
         sc = load_scenario(path.stem)  # the name resolves, and the file is a valid scenario
         assert sc.duration_s == load_scenario(key).duration_s
         assert f"twin of the {key} recording for --profile razor" in sc.description
@@ -46,8 +47,7 @@ def test_twin_keyframes_are_the_true_angles_of_the_recorded_plateaus():
                 assert true_rad == 0.0  # level stays level
                 continue
             true_deg = math.degrees(true_rad)
-            shown = lab.acc_tilt_deg_of_true(prof, *((true_deg, 0.0) if j == 1 else
-                                                     (0.0, true_deg)))[j - 1]
+            shown = lab.acc_tilt_deg_of_true(prof, *((true_deg, 0.0) if j == 1 else (0.0, true_deg)))[j - 1]
             # the profile's static model reads the recorded angle (to the 1e-4 deg rounding)
             assert shown == pytest.approx(math.degrees(acc_rad), abs=1e-3)
             assert abs(true_deg) < abs(math.degrees(acc_rad))  # the razor exaggerates tilt
@@ -113,12 +113,14 @@ def _generated(tmp_path, scenario: str, seed: int):
     return read_imu_file(tmp_path / f"{scenario}.txt")
 
 
-@pytest.mark.parametrize("key, axis, windows", [
-    ("pitch55", "pitch", (lab.PITCH_PLATEAU_S,)),
-    ("roll65", "roll", lab.ROLL_PLATEAUS_S),
-])
-def test_generated_twin_reads_the_recorded_plateau_within_the_noise(tmp_path, key, axis,
-                                                                    windows):
+@pytest.mark.parametrize(
+    "key, axis, windows",
+    [
+        ("pitch55", "pitch", (lab.PITCH_PLATEAU_S,)),
+        ("roll65", "roll", lab.ROLL_PLATEAUS_S),
+    ],
+)
+def test_generated_twin_reads_the_recorded_plateau_within_the_noise(tmp_path, key, axis, windows):
     from imusim.core.paths import REAL_RAZOR_FILES, razor_data_dir
 
     real_path = razor_data_dir() / REAL_RAZOR_FILES[key]

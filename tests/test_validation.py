@@ -59,31 +59,47 @@ def _sub(text: str, old: str, new: str) -> str:
 
 PROFILE_CASES = {
     # name: (old, new, fragments of the error)
-    "unknown top-level key": ('[gyroscope]', '[gyro]', ["gyro", "did you mean 'gyroscope'"]),
-    "unknown key in a table": ("noise_density = [1.787", "noise_densty = [1.787",
-                               ["gyroscope.noise_densty", "did you mean 'noise_density'"]),
+    "unknown top-level key": ("[gyroscope]", "[gyro]", ["gyro", "did you mean 'gyroscope'"]),
+    "unknown key in a table": (
+        "noise_density = [1.787",
+        "noise_densty = [1.787",
+        ["gyroscope.noise_densty", "did you mean 'noise_density'"],
+    ),
     "unknown clock key": ("rate_hz = 101.49", "rate = 101.49", ["clock.rate", "rate_hz"]),
-    "wrong type (string)": ("noise_density = [1.787180e-04, 2.014968e-04, 1.735602e-04]",
-                            'noise_density = "small"', ["gyroscope.noise_density"]),
-    "wrong type (bool for number)": ("lowpass_order = 2  # Butterworth order\n\n[gyroscope]",
-                                     "lowpass_order = true\n\n[gyroscope]",
-                                     ["accelerometer.lowpass_order"]),
-    "NaN sigma": ("noise_density = [1.787180e-04, 2.014968e-04, 1.735602e-04]",
-                  "noise_density = [nan, 2.014968e-04, 1.735602e-04]", ["gyroscope.noise_density"]),
-    "negative sigma": ("noise_density = [1.787180e-04, 2.014968e-04, 1.735602e-04]",
-                       "noise_density = [-1.787180e-04, 2.014968e-04, 1.735602e-04]",
-                       ["gyroscope.noise_density"]),
-    "infinite sigma": ("noise_density = [1.787180e-04, 2.014968e-04, 1.735602e-04]",
-                       "noise_density = [inf, 2.014968e-04, 1.735602e-04]",
-                       ["gyroscope.noise_density"]),
+    "wrong type (string)": (
+        "noise_density = [1.787180e-04, 2.014968e-04, 1.735602e-04]",
+        'noise_density = "small"',
+        ["gyroscope.noise_density"],
+    ),
+    "wrong type (bool for number)": (
+        "lowpass_order = 2  # Butterworth order\n\n[gyroscope]",
+        "lowpass_order = true\n\n[gyroscope]",
+        ["accelerometer.lowpass_order"],
+    ),
+    "NaN sigma": (
+        "noise_density = [1.787180e-04, 2.014968e-04, 1.735602e-04]",
+        "noise_density = [nan, 2.014968e-04, 1.735602e-04]",
+        ["gyroscope.noise_density"],
+    ),
+    "negative sigma": (
+        "noise_density = [1.787180e-04, 2.014968e-04, 1.735602e-04]",
+        "noise_density = [-1.787180e-04, 2.014968e-04, 1.735602e-04]",
+        ["gyroscope.noise_density"],
+    ),
+    "infinite sigma": (
+        "noise_density = [1.787180e-04, 2.014968e-04, 1.735602e-04]",
+        "noise_density = [inf, 2.014968e-04, 1.735602e-04]",
+        ["gyroscope.noise_density"],
+    ),
     "negative rate": ("rate_hz = 101.49019416811969", "rate_hz = -100.0", ["clock.rate_hz"]),
     "zero rate": ("rate_hz = 101.49019416811969", "rate_hz = 0.0", ["clock.rate_hz"]),
-    "probability > 1": ("stall_rate = 0.0027013337835556307", "stall_rate = 1.5",
-                        ["clock.stall_rate"]),
-    "wrong vector length": ("bias_sigma = [0.0, 0.0, 0.0]  # rad/s",
-                            "bias_sigma = [0.0, 0.0]  # rad/s", ["gyroscope.bias_sigma"]),
-    "counts_max below counts_min": ("counts_max = 511", "counts_max = -600",
-                                    ["accelerometer.counts_max"]),
+    "probability > 1": ("stall_rate = 0.0027013337835556307", "stall_rate = 1.5", ["clock.stall_rate"]),
+    "wrong vector length": (
+        "bias_sigma = [0.0, 0.0, 0.0]  # rad/s",
+        "bias_sigma = [0.0, 0.0]  # rad/s",
+        ["gyroscope.bias_sigma"],
+    ),
+    "counts_max below counts_min": ("counts_max = 511", "counts_max = -600", ["accelerometer.counts_max"]),
 }
 
 
@@ -126,26 +142,49 @@ def _scenario_text(name: str) -> str:
 
 SCENARIO_CASES = {
     # name: (scenario, old, new, fragments)
-    "unknown key": ("hover", "duration_s = 30.0", "duraton_s = 30.0",
-                    ["duraton_s", "did you mean 'duration_s'"]),
-    "unknown segment key": ("hover", "pos_m = [0.0, 0.0, 1.5]", "position = [0.0, 0.0, 1.5]",
-                            ["segment[1].position"]),
-    "unknown segment type": ("hover", 'type = "move"', 'type = "mvoe"',
-                             ["segment[1].type", "did you mean 'move'"]),
+    "unknown key": (
+        "hover",
+        "duration_s = 30.0",
+        "duraton_s = 30.0",
+        ["duraton_s", "did you mean 'duration_s'"],
+    ),
+    "unknown segment key": (
+        "hover",
+        "pos_m = [0.0, 0.0, 1.5]",
+        "position = [0.0, 0.0, 1.5]",
+        ["segment[1].position"],
+    ),
+    "unknown segment type": (
+        "hover",
+        'type = "move"',
+        'type = "mvoe"',
+        ["segment[1].type", "did you mean 'move'"],
+    ),
     "wrong type": ("hover", "duration_s = 30.0", 'duration_s = "long"', ["duration_s"]),
     "negative duration": ("hover", "duration_s = 30.0", "duration_s = -5.0", ["duration_s"]),
     "NaN duration": ("hover", "duration_s = 30.0", "duration_s = nan", ["duration_s"]),
     "unknown kind": ("hover", 'kind = "flight"', 'kind = "fligth"', ["kind"]),
-    "flight path below the ground": ("hover", "pos_m = [0.0, 0.0, 1.5]", "pos_m = [0.0, 0.0, -1.0]",
-                                     ["segment[1].pos_m", "floor"]),
-    "move too fast": ("hover", "pos_m = [0.0, 0.0, 1.5]", "pos_m = [0.0, 0.0, 150.0]",
-                      ["segment[1]"]),
+    "flight path below the ground": (
+        "hover",
+        "pos_m = [0.0, 0.0, 1.5]",
+        "pos_m = [0.0, 0.0, -1.0]",
+        ["segment[1].pos_m", "floor"],
+    ),
+    "move too fast": ("hover", "pos_m = [0.0, 0.0, 1.5]", "pos_m = [0.0, 0.0, 150.0]", ["segment[1]"]),
     "segments out of order": ("hover", "until_s = 4.0", "until_s = 0.5", ["segment[1].until_s"]),
-    "stand angle beyond the joint range": ("pitch55", "pitch_deg = -55.85", "pitch_deg = -200.0",
-                                           ["keyframe[2].pitch_deg", "range"]),
+    "stand angle beyond the joint range": (
+        "pitch55",
+        "pitch_deg = -55.85",
+        "pitch_deg = -200.0",
+        ["keyframe[2].pitch_deg", "range"],
+    ),
     "stand keyframe times backwards": ("pitch55", "t_s = 5.2", "t_s = 1.0", ["keyframe[2].t_s"]),
-    "stand unknown keyframe key": ("pitch55", "pitch_deg = -55.85", "pich_deg = -55.85",
-                                   ["keyframe[2].pich_deg", "did you mean 'pitch_deg'"]),
+    "stand unknown keyframe key": (
+        "pitch55",
+        "pitch_deg = -55.85",
+        "pich_deg = -55.85",
+        ["keyframe[2].pich_deg", "did you mean 'pitch_deg'"],
+    ),
 }
 
 
@@ -272,9 +311,14 @@ def _two_samples_same_time(t, acc, gyro):
     return np.array([t[0], t[0]]), acc[:2], gyro[:2]
 
 
-CONDITIONS = {"saturated": _saturated, "dt=0": _dt_zero, "gap of 5 s": _gap,
-              "free fall (acc=0)": _free_fall, "one sample": _first_sample_only,
-              "two samples, dt=0": _two_samples_same_time}
+CONDITIONS = {
+    "saturated": _saturated,
+    "dt=0": _dt_zero,
+    "gap of 5 s": _gap,
+    "free fall (acc=0)": _free_fall,
+    "one sample": _first_sample_only,
+    "two samples, dt=0": _two_samples_same_time,
+}
 
 
 def _estimator_names():
@@ -340,6 +384,8 @@ def test_estimators_on_the_flip_are_finite(flip_run, estimator):
         from scipy.spatial.transform import Rotation
 
         mag = Rotation.from_quat(truth.q_world_sensor, scalar_first=True).inv().apply([0.9, 17.0, -46.6])
-    est = spec.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, **({"mag_uT": mag} if mag is not None else {}))
+    est = spec.run(
+        stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, **({"mag_uT": mag} if mag is not None else {})
+    )
     bad = _outputs_finite(spec, est)
     assert not bad, f"{estimator} gives non-finite {bad} on the flip"

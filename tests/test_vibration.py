@@ -60,34 +60,34 @@ def _peak_hz(x: np.ndarray, fs: float, f_near: float, width: float) -> float:
     f = np.fft.rfftfreq(nfft, 1.0 / fs)
     band = np.flatnonzero(np.abs(f - f_near) <= width)
     i = band[np.argmax(spec[band])]
-    a, b, c = np.log(spec[i - 1:i + 2])
+    a, b, c = np.log(spec[i - 1 : i + 2])
     return float(f[i] + 0.5 * (a - c) / (a - 2 * b + c) * (f[1] - f[0]))
 
 
 @pytest.mark.parametrize("blades", [2, 3])
 def test_rotor_lines_at_k_times_rotor_speed(tmp_path, blades):
-    vib = (f"imbalance_g_mm = [20, 0, 0, 0]\nblades = {blades}\n"
-           "blade_pass_ratio = [0.1, 0, 0, 0]")
+    vib = f"imbalance_g_mm = [20, 0, 0, 0]\nblades = {blades}\nblade_pass_ratio = [0.1, 0, 0, 0]"
     chunk, _ = run_all(_scenario(tmp_path, vib))
-    k = chunk.t_s >= 2.0                                  # airborne, settled
+    k = chunk.t_s >= 2.0  # airborne, settled
     w_fr = chunk.rotor_speed_rad_s[k, 0].mean() / (2 * np.pi)
-    assert 50 < w_fr < 80                                 # hover of the APC 10x4.7 model: ~64 Hz
+    assert 50 < w_fr < 80  # hover of the APC 10x4.7 model: ~64 Hz
     acc = chunk.acc_m_s2[k]
     # static imbalance: 1x in the rotor plane; blade pass: blades x 1 along the rotor axis
     f1 = _peak_hz(acc[:, 0], 1 / DT_16K, w_fr, 0.3 * w_fr)
     fb = _peak_hz(acc[:, 2], 1 / DT_16K, blades * w_fr, 0.3 * w_fr)
     assert f1 == pytest.approx(w_fr, rel=0.02)
-    assert fb == pytest.approx(blades * w_fr, rel=0.02)   # k = 2 for two blades
+    assert fb == pytest.approx(blades * w_fr, rel=0.02)  # k = 2 for two blades
 
 
 def _chip_profile(triad: dict, rate_hz: float) -> dict:
-    return {"clock": {"rate_hz": rate_hz},
-            "accelerometer": {"quantize": False, **triad},
-            "gyroscope": {"quantize": False, **triad}}
+    return {
+        "clock": {"rate_hz": rate_hz},
+        "accelerometer": {"quantize": False, **triad},
+        "gyroscope": {"quantize": False, **triad},
+    }
 
 
-def _tone_chunks(f_hz: float, amp: float, duration_s: float, dt: float, offset=0.0,
-                 chunk_rows: int = 40_000):
+def _tone_chunks(f_hz: float, amp: float, duration_s: float, dt: float, offset=0.0, chunk_rows: int = 40_000):
     n = int(round(duration_s / dt))
     t = np.arange(n) * dt
     x = offset + amp * np.sin(2 * np.pi * f_hz * t)
@@ -95,32 +95,35 @@ def _tone_chunks(f_hz: float, amp: float, duration_s: float, dt: float, offset=0
     q = np.tile([1.0, 0, 0, 0], (n, 1))
     for s in range(0, n, chunk_rows):
         sl = slice(s, s + chunk_rows)
-        yield PhysicsChunk(t[sl], sig[sl], sig[sl], np.zeros((len(t[sl]), 3)), q[sl],
-                           np.zeros((len(t[sl]), 3)), dt)
+        yield PhysicsChunk(
+            t[sl], sig[sl], sig[sl], np.zeros((len(t[sl]), 3)), q[sl], np.zeros((len(t[sl]), 3)), dt
+        )
 
 
 def _fit_amplitude(t: np.ndarray, y: np.ndarray, f_hz: float) -> float:
-    a = np.column_stack([np.sin(2 * np.pi * f_hz * t), np.cos(2 * np.pi * f_hz * t),
-                         np.ones_like(t)])
+    a = np.column_stack([np.sin(2 * np.pi * f_hz * t), np.cos(2 * np.pi * f_hz * t), np.ones_like(t)])
     coef = np.linalg.lstsq(a, y, rcond=None)[0]
     return float(np.hypot(coef[0], coef[1]))
 
 
-@pytest.mark.parametrize("chip", [
-    {"internal_rate_hz": 1000.0, "output_data_rate_hz": 1000.0, "bandwidth_hz": 42.0},  # ITG
-    {"internal_rate_hz": 3200.0, "output_data_rate_hz": 100.0, "bandwidth_hz": 50.0},   # ADXL
-])
+@pytest.mark.parametrize(
+    "chip",
+    [
+        {"internal_rate_hz": 1000.0, "output_data_rate_hz": 1000.0, "bandwidth_hz": 42.0},  # ITG
+        {"internal_rate_hz": 3200.0, "output_data_rate_hz": 100.0, "bandwidth_hz": 50.0},  # ADXL
+    ],
+)
 def test_image_tone_aliases_to_d_attenuated_by_the_chip_filter(chip):
     f_host, d = 101.49, 7.0
     odr = chip["output_data_rate_hz"]
-    f_out = min(odr, f_host)              # the first decimation below the tone
+    f_out = min(odr, f_host)  # the first decimation below the tone
     f_tone = f_out - d
     prof = profile_from_dict(_chip_profile({**chip, "lowpass_order": 2}, f_host))
     model = SensorModel(prof, seed=0, physics_dt_s=DT_16K, motion_band_hz=f_tone)
     parts = [model.process(c) for c in _tone_chunks(f_tone, 1.0, 12.0, DT_16K)]
     t = np.concatenate([tr.t_sample_s for _, tr in parts])
     y = np.concatenate([s.gyro_rad_s[:, 0] for s, _ in parts])
-    keep = t > 2.0                        # past the filter's start
+    keep = t > 2.0  # past the filter's start
     measured = _fit_amplitude(t[keep], y[keep], fold(fold(f_tone, odr), f_host))
     chip_path = model.chip["gyroscope"]
     h = abs(chip_path.frequency_response(f_tone)[0, 0])
@@ -130,14 +133,20 @@ def test_image_tone_aliases_to_d_attenuated_by_the_chip_filter(chip):
     hold = abs(np.sinc(f_reg / odr))
     expected = h * hold
     assert 20 * math.log10(measured / expected) == pytest.approx(0.0, abs=1.0)
-    assert h < 0.6                        # the filter does attenuate the image: a real test
+    assert h < 0.6  # the filter does attenuate the image: a real test
 
 
 def test_asymmetric_clipping_gives_the_analytic_mean_offset():
     # +-2 g ADXL345-like range, +1 g of gravity plus a 15 m/s^2 vibration: only the top clips
     lim = 20.1
-    tri = {"internal_rate_hz": 3200.0, "output_data_rate_hz": 100.0, "bandwidth_hz": 50.0,
-           "counts_per_unit": 512 / lim, "counts_min": -512, "counts_max": 512}
+    tri = {
+        "internal_rate_hz": 3200.0,
+        "output_data_rate_hz": 100.0,
+        "bandwidth_hz": 50.0,
+        "counts_per_unit": 512 / lim,
+        "counts_min": -512,
+        "counts_max": 512,
+    }
     prof = profile_from_dict(_chip_profile(tri, 101.49))
     b, amp, f = 9.81, 15.0, 311.3
     model = SensorModel(prof, seed=0, physics_dt_s=DT_16K, motion_band_hz=f)
@@ -148,14 +157,14 @@ def test_asymmetric_clipping_gives_the_analytic_mean_offset():
     offset = -(amp / math.pi) * (math.sqrt(1 - c * c) - c * math.acos(c))
     assert y.mean() - b == pytest.approx(offset, rel=0.05)
     assert model.clip_counts["accelerometer"][0] > 0
-    assert model.clip_counts["accelerometer"][1] == 0     # 0.2 x the amplitude: no clipping
+    assert model.clip_counts["accelerometer"][1] == 0  # 0.2 x the amplitude: no clipping
 
 
 def test_soft_mount_transmissibility_is_the_second_order_formula():
-    vib = VibrationSettings(mount="soft", mount_mass_kg=0.02, mount_stiffness_n_m=316.0,
-                            mount_damping_n_s_m=0.503)
-    st = ModelSettings(timestep_s=DT_16K, gravity_m_s2=(0, 0, 0), imu_offset_m=(0, 0.03, 0.02),
-                       vibration=vib)
+    vib = VibrationSettings(
+        mount="soft", mount_mass_kg=0.02, mount_stiffness_n_m=316.0, mount_damping_n_s_m=0.503
+    )
+    st = ModelSettings(timestep_s=DT_16K, gravity_m_s2=(0, 0, 0), imu_offset_m=(0, 0.03, 0.02), vibration=vib)
     m = build_model("flight", st)
     lay = SensorLayout.of(m)
     fn, zeta = vib.mount_natural_hz()[0], vib.mount_damping_ratio()[0]
@@ -183,12 +192,17 @@ def test_soft_mount_transmissibility_is_the_second_order_formula():
 
 def test_zero_vibration_settings_change_nothing(tmp_path):
     plain = tmp_path / "plain.toml"
-    plain.write_text('kind = "flight"\nduration_s = 1.0\n[[segment]]\ntype = "move"\n'
-                     'until_s = 1.0\npos_m = [0, 0, 0.5]\n')
+    plain.write_text(
+        'kind = "flight"\nduration_s = 1.0\n[[segment]]\ntype = "move"\nuntil_s = 1.0\npos_m = [0, 0, 0.5]\n'
+    )
     zero = tmp_path / "zero.toml"
-    zero.write_text(plain.read_text().replace(
-        "duration_s = 1.0\n", "duration_s = 1.0\n[model.vibration]\nimbalance_g_mm = 0\n"
-        "blade_pass_ratio = [0, 0, 0, 0]\nmount = \"rigid\"\n"))
+    zero.write_text(
+        plain.read_text().replace(
+            "duration_s = 1.0\n",
+            "duration_s = 1.0\n[model.vibration]\nimbalance_g_mm = 0\n"
+            'blade_pass_ratio = [0, 0, 0, 0]\nmount = "rigid"\n',
+        )
+    )
     a, b = Simulation(load_scenario(plain)), Simulation(load_scenario(zero))
     assert b.vibration is None and b.model.nbody == a.model.nbody
     rows_a = np.vstack([s for _, s in a.sensordata_blocks()])
@@ -199,10 +213,10 @@ def test_zero_vibration_settings_change_nothing(tmp_path):
 def test_settings_the_path_cannot_represent_are_refused(tmp_path):
     from imusim.pipeline.generate import generate
 
-    with pytest.raises(UserError, match="model.timestep_s"):   # 1 kHz cannot integrate ~200 Hz
+    with pytest.raises(UserError, match="model.timestep_s"):  # 1 kHz cannot integrate ~200 Hz
         Simulation(_scenario(tmp_path, "blade_pass_ratio = 0.05", dt=1e-3, name="coarse"))
     sc = _scenario(tmp_path, "imbalance_g_mm = 5", duration=1.6, dt=2.5e-4, name="r4k")
-    with pytest.raises(UserError, match="internal_rate_hz") as exc:   # 4 kHz is not n x 3200 Hz
+    with pytest.raises(UserError, match="internal_rate_hz") as exc:  # 4 kHz is not n x 3200 Hz
         generate(sc, "razor", out_dir=tmp_path / "out")
     assert "model.timestep_s" in str(exc.value)
     with pytest.raises(UserError, match="model.vibration.blade_pass_ratio"):
@@ -210,8 +224,9 @@ def test_settings_the_path_cannot_represent_are_refused(tmp_path):
     with pytest.raises(UserError, match="model.vibration.imbalence_g_mm"):
         _scenario(tmp_path, "imbalence_g_mm = 5", name="typo")
     stand = tmp_path / "stand.toml"
-    stand.write_text('kind = "stand"\nduration_s = 1\n[model.vibration]\nmount = "soft"\n'
-                     '[[keyframe]]\nt_s = 0\n')
+    stand.write_text(
+        'kind = "stand"\nduration_s = 1\n[model.vibration]\nmount = "soft"\n[[keyframe]]\nt_s = 0\n'
+    )
     with pytest.raises(UserError, match="model.vibration"):
         load_scenario(stand)
 
@@ -220,13 +235,17 @@ def test_spectrum_labels_a_folded_rotor_line():
     fs, n = 101.49, 4096
     t = np.arange(n) / fs
     f_rotor = 63.7
-    f_acc = fold(fold(f_rotor, 100.0), fs)          # ADXL345 register at 100 Hz, then the host
+    f_acc = fold(fold(f_rotor, 100.0), fs)  # ADXL345 register at 100 Hz, then the host
     acc = np.column_stack([3.0 * np.sin(2 * np.pi * f_acc * t), np.zeros(n), np.full(n, 9.81)])
     acc += 0.01 * np.random.default_rng(0).standard_normal((n, 3))
     gyro = 0.001 * np.random.default_rng(1).standard_normal((n, 3))
-    meta = {"vibration": {"rotor_speed_median_hz": [f_rotor] * 4, "blades": 2,
-                          "chip": {"accelerometer": {"output_data_rate_hz": 100.0,
-                                                     "clipped_internal_samples": [0, 0, 0]}}}}
+    meta = {
+        "vibration": {
+            "rotor_speed_median_hz": [f_rotor] * 4,
+            "blades": 2,
+            "chip": {"accelerometer": {"output_data_rate_hz": 100.0, "clipped_internal_samples": [0, 0, 0]}},
+        }
+    }
     spec = analyse(ImuStream(t, acc, gyro), meta)
     top = max((p for p in spec.peaks if p.channel == "acc_x"), key=lambda p: p.amplitude)
     assert top.label.startswith("1x") and top.f_hz == pytest.approx(f_acc, abs=0.1)
@@ -242,12 +261,15 @@ def test_spectrum_labels_a_folded_rotor_line():
 def test_vibration_runs_do_not_depend_on_the_chunking(tmp_path):
     from imusim.pipeline.generate import simulate_in_memory
 
-    sc = _scenario(tmp_path, "imbalance_g_mm = [30, 1, 2, 1]\nblade_pass_ratio = 0.05\n"
-                   'mount = "soft"\nmount_stiffness_n_m = 316\nmount_damping_n_s_m = 0.5',
-                   duration=1.7, name="chunks")
+    sc = _scenario(
+        tmp_path,
+        "imbalance_g_mm = [30, 1, 2, 1]\nblade_pass_ratio = 0.05\n"
+        'mount = "soft"\nmount_stiffness_n_m = 316\nmount_damping_n_s_m = 0.5',
+        duration=1.7,
+        name="chunks",
+    )
     a, ta = simulate_in_memory(sc, "razor", seed=3)
     b, tb = simulate_in_memory(sc, "razor", seed=3, chunk_steps=7_001)
     assert len(a) > 100
-    assert np.array_equal(a.acc_counts, b.acc_counts) and np.array_equal(a.gyro_counts,
-                                                                         b.gyro_counts)
+    assert np.array_equal(a.acc_counts, b.acc_counts) and np.array_equal(a.gyro_counts, b.gyro_counts)
     assert np.array_equal(ta.rotor_speed_rad_s, tb.rotor_speed_rad_s)

@@ -23,8 +23,9 @@ def _rotating_run(duration_s=90.0, bias=(0.0, 0.0, 0.0), lin_acc_world=None, see
     """Sensor turning about all axes; gyro = true rate + bias (+ noise), acc = R^T (g + a_lin)."""
     n = int(duration_s * FS)
     t = np.arange(n) / FS
-    w = np.column_stack([0.9 * np.sin(0.31 * t), 0.7 * np.cos(0.23 * t + 0.4),
-                         0.6 * np.sin(0.53 * t + 1.0)])  # rad/s, sensor frame
+    w = np.column_stack(
+        [0.9 * np.sin(0.31 * t), 0.7 * np.cos(0.23 * t + 0.4), 0.6 * np.sin(0.53 * t + 1.0)]
+    )  # rad/s, sensor frame
     rot = [Rotation.identity()]
     for k in range(1, n):  # exact for the piecewise-constant rate used by the filter
         rot.append(rot[-1] * Rotation.from_rotvec(w[k] / FS))
@@ -60,8 +61,9 @@ def test_still_sensor_is_levelled_and_exact():
     tilt = Rotation.from_euler("ZXY", [0.0, 0.3, -0.2])
     acc = np.tile(tilt.inv().apply([0.0, 0.0, G]), (n, 1))
     est = _run(t, acc, np.zeros((n, 3)))
-    inc = np.degrees(quat_errors_rad(est.q_world_sensor, np.tile(tilt.as_quat(scalar_first=True), (n, 1)))
-                     ["inclination"])
+    inc = np.degrees(
+        quat_errors_rad(est.q_world_sensor, np.tile(tilt.as_quat(scalar_first=True), (n, 1)))["inclination"]
+    )
     assert inc.max() < 1e-5
     assert np.allclose(est.pitch_rad, 0.3, atol=1e-9) and np.allclose(est.roll_rad, -0.2, atol=1e-9)
     assert np.abs(est.info["gyro_bias_rad_s"]).max() < 1e-12
@@ -75,7 +77,7 @@ def test_rest_bias_estimate_converges():
     gyr = bias + rng.normal(0, 0.003, (n, 3))
     acc = np.array([0.0, 0.0, G]) + rng.normal(0, 0.02, (n, 3))
     est = _run(t, acc, gyr)
-    assert est.info["rest"][int(5 * FS):].all()
+    assert est.info["rest"][int(5 * FS) :].all()
     err = np.degrees(est.info["gyro_bias_rad_s"][-1] - bias)
     assert np.abs(err).max() < 0.01  # deg/s
     no_bias = _run(t, acc, gyr, rest_bias=False, motion_bias=False)
@@ -89,7 +91,7 @@ def test_motion_bias_estimate_converges_and_removes_drift():
     # in motion the bias is learned slowly by design (steady-state sigma 0.1 deg/s): from 0.6 deg/s
     # to below 0.2 deg/s on every axis in 90 s (all three axes are observable while turning)
     b_err = np.degrees(est.info["gyro_bias_rad_s"] - bias)
-    assert np.abs(b_err[-int(10 * FS):]).max() < 0.2
+    assert np.abs(b_err[-int(10 * FS) :]).max() < 0.2
     assert np.all(np.abs(b_err[-1]) < 0.35 * np.degrees(np.abs(bias)))
     # without bias estimation the inclination error stays at about bias * tau_acc (1.6 deg here);
     # with it the error shrinks as the bias is learned (measured 0.49 deg over 60-90 s)
@@ -103,14 +105,18 @@ def test_motion_bias_estimate_converges_and_removes_drift():
 def test_linear_acceleration_is_averaged_out_in_the_inertial_frame():
     """Translation (2 m/s^2 horizontal shaking at 0.5 Hz) barely tilts the estimate, because the
     accelerometer is low-passed in the almost-inertial frame; a short tau trusts it too much."""
+
     def shake(t):
-        return np.column_stack([2.0 * np.sin(2 * np.pi * 0.5 * t), 1.5 * np.cos(2 * np.pi * 0.4 * t),
-                                np.zeros_like(t)])
+        return np.column_stack(
+            [2.0 * np.sin(2 * np.pi * 0.5 * t), 1.5 * np.cos(2 * np.pi * 0.4 * t), np.zeros_like(t)]
+        )
+
     t, acc, gyr, q_true = _rotating_run(duration_s=40, lin_acc_world=shake)
     raw_tilt_deg = np.degrees(np.arctan(2.0 / G))
     inc = broad_rmse_deg(_run(t, acc, gyr).q_world_sensor, q_true, t > 10)["inclination_rmse_deg"]
-    inc_short = broad_rmse_deg(_run(t, acc, gyr, tau_acc_s=0.3).q_world_sensor, q_true,
-                               t > 10)["inclination_rmse_deg"]
+    inc_short = broad_rmse_deg(_run(t, acc, gyr, tau_acc_s=0.3).q_world_sensor, q_true, t > 10)[
+        "inclination_rmse_deg"
+    ]
     assert inc < 0.15 * raw_tilt_deg
     assert inc < inc_short / 3
 
@@ -128,9 +134,14 @@ def test_latency_predicts_ahead():
 def test_bad_parameters_name_themselves():
     t = np.arange(10) / FS
     acc = np.tile([0.0, 0.0, G], (10, 1))
-    for name, value in (("tau_acc_s", 0.0), ("bias_clip_deg_s", -1.0), ("rest_min_t_s", -1.0),
-                        ("bias_vertical_forgetting", 2.0), ("latency_s", float("nan")),
-                        ("tau_acc_s", 1e-4)):
+    for name, value in (
+        ("tau_acc_s", 0.0),
+        ("bias_clip_deg_s", -1.0),
+        ("rest_min_t_s", -1.0),
+        ("bias_vertical_forgetting", 2.0),
+        ("latency_s", float("nan")),
+        ("tau_acc_s", 1e-4),
+    ):
         with pytest.raises(ValueError, match=name):
             _run(t, acc, np.zeros((10, 3)), **{name: value})
     with pytest.raises(ValueError, match="acc_m_s2"):
@@ -146,21 +157,25 @@ def test_broad_mean_inclination(broad_dir):
     vqf = pytest.importorskip("vqf", reason="vqf (bench extra) is not installed")
     files = sorted(broad_dir.glob("*.mat"))
     names = {f.stem for f in files}
-    expected = {"02_undisturbed_slow_rotation_B", "07_undisturbed_fast_rotation_B",
-                "10_undisturbed_slow_translation_A", "24_disturbed_tapping_A"}
+    expected = {
+        "02_undisturbed_slow_rotation_B",
+        "07_undisturbed_fast_rotation_B",
+        "10_undisturbed_slow_translation_A",
+        "24_disturbed_tapping_A",
+    }
     spec = estimators.get("vqf6d")
     ours, ref = [], []
     for f in files:
         s, tr = read_trial(f)
         ours.append(broad.score_trial(spec, s, tr).inclination_rmse_deg)
         # the reference with our defaults' bias clip and rest threshold (6 deg/s, see vqf6d)
-        ref_filter = vqf.VQF(1.0 / s.meta["rate_hz"],
-                             biasClip=spec.defaults()["bias_clip_deg_s"],
-                             restThGyr=spec.defaults()["rest_th_gyr_deg_s"])
-        out = ref_filter.updateBatch(np.ascontiguousarray(s.gyro_rad_s),
-                                     np.ascontiguousarray(s.acc_m_s2))
-        ref.append(broad_rmse_deg(out["quat6D"], tr.q_world_sensor, tr.valid)
-                   ["inclination_rmse_deg"])
+        ref_filter = vqf.VQF(
+            1.0 / s.meta["rate_hz"],
+            biasClip=spec.defaults()["bias_clip_deg_s"],
+            restThGyr=spec.defaults()["rest_th_gyr_deg_s"],
+        )
+        out = ref_filter.updateBatch(np.ascontiguousarray(s.gyro_rad_s), np.ascontiguousarray(s.acc_m_s2))
+        ref.append(broad_rmse_deg(out["quat6D"], tr.q_world_sensor, tr.valid)["inclination_rmse_deg"])
     np.testing.assert_allclose(ours, ref, atol=0.02, err_msg=f"ours {ours} vs vqf {ref}")
     if names == expected:  # the goal is stated for the four trials given
         assert float(np.mean(ours)) <= 1.0, ours

@@ -66,8 +66,11 @@ def octave_taus(n_samples: int, tau0_s: float, per_octave: int = 4) -> np.ndarra
     if n_samples < 3:
         return np.zeros(0)
     m_max = (n_samples - 1) // 2
-    m = np.unique(np.round(np.logspace(0, np.log2(m_max), int(np.log2(m_max) * per_octave) + 1,
-                                       base=2.0)).astype(np.int64))
+    m = np.unique(
+        np.round(np.logspace(0, np.log2(m_max), int(np.log2(m_max) * per_octave) + 1, base=2.0)).astype(
+            np.int64
+        )
+    )
     return m[(m >= 1) & (m <= m_max)] * tau0_s
 
 
@@ -181,8 +184,12 @@ class NoiseFit:
         white = self.white_density / np.sqrt(t)
         flat = np.full_like(t, FLICKER_FLOOR * self.bias_instability)
         walk = self.random_walk * np.sqrt(t / 3.0)
-        return {"white": white, "bias_instability": flat, "random_walk": walk,
-                "model": np.sqrt(white ** 2 + flat ** 2 + walk ** 2)}
+        return {
+            "white": white,
+            "bias_instability": flat,
+            "random_walk": walk,
+            "model": np.sqrt(white**2 + flat**2 + walk**2),
+        }
 
 
 def adev_relative_sigma(n_samples: int, taus_s, rate_hz: float) -> np.ndarray:
@@ -192,8 +199,16 @@ def adev_relative_sigma(n_samples: int, taus_s, rate_hz: float) -> np.ndarray:
     return 1.0 / np.sqrt(2.0 * k)
 
 
-def fit_noise(taus_s, adev, n_samples: int, rate_hz: float, *, per_octave: float = 4.0,
-              iterations: int = 5, min_tau_samples: float = 10.0) -> NoiseFit:
+def fit_noise(
+    taus_s,
+    adev,
+    n_samples: int,
+    rate_hz: float,
+    *,
+    per_octave: float = 4.0,
+    iterations: int = 5,
+    min_tau_samples: float = 10.0,
+) -> NoiseFit:
     """Fit N, B and K to one axis's Allan deviation (module docstring).
 
     Parameters
@@ -224,7 +239,7 @@ def fit_noise(taus_s, adev, n_samples: int, rate_hz: float, *, per_octave: float
         t, avar = t[above], avar[above]
     else:
         t, avar = t[:3], avar[:3]
-    A = np.column_stack([1.0 / t, np.full_like(t, FLICKER_FLOOR ** 2), t / 3.0])
+    A = np.column_stack([1.0 / t, np.full_like(t, FLICKER_FLOOR**2), t / 3.0])
     rel = 2.0 * adev_relative_sigma(n_samples, t, rate_hz)  # of AVAR: twice that of ADEV
     model = avar.copy()
     coef = np.zeros(3)
@@ -249,8 +264,14 @@ def fit_noise(taus_s, adev, n_samples: int, rate_hz: float, *, per_octave: float
     n, n_s = root(coef[0], sig[0])
     b, b_s = root(coef[1], sig[1])
     k, k_s = root(coef[2], sig[2])
-    return NoiseFit(white_density=n, white_density_sigma=n_s, bias_instability=b,
-                    bias_instability_sigma=b_s, random_walk=k, random_walk_sigma=k_s)
+    return NoiseFit(
+        white_density=n,
+        white_density_sigma=n_s,
+        bias_instability=b,
+        bias_instability_sigma=b_s,
+        random_walk=k,
+        random_walk_sigma=k_s,
+    )
 
 
 AXES = ("x", "y", "z")
@@ -283,20 +304,35 @@ class AllanResult:
 
     def to_dict(self) -> dict:
         def fits(fs, unit):
-            return {ax: {"white_density": f.white_density,
-                         "white_density_sigma": f.white_density_sigma,
-                         "bias_instability": f.bias_instability,
-                         "bias_instability_sigma": f.bias_instability_sigma,
-                         "random_walk": f.random_walk, "random_walk_sigma": f.random_walk_sigma}
-                    for ax, f in zip(AXES, fs)} | {"units": {
-                        "white_density": f"{unit}/sqrt(Hz)", "bias_instability": unit,
-                        "random_walk": f"{unit}/sqrt(s)"}}
+            return {
+                ax: {
+                    "white_density": f.white_density,
+                    "white_density_sigma": f.white_density_sigma,
+                    "bias_instability": f.bias_instability,
+                    "bias_instability_sigma": f.bias_instability_sigma,
+                    "random_walk": f.random_walk,
+                    "random_walk_sigma": f.random_walk_sigma,
+                }
+                for ax, f in zip(AXES, fs)
+            } | {
+                "units": {
+                    "white_density": f"{unit}/sqrt(Hz)",
+                    "bias_instability": unit,
+                    "random_walk": f"{unit}/sqrt(s)",
+                }
+            }
 
-        return {"source": self.source, "rate_hz": self.rate_hz, "n_samples": self.n_samples,
-                "duration_s": self.duration_s, "taus_s": self.taus_s,
-                "gyro_adev_rad_s": self.gyro_adev_rad_s, "acc_adev_m_s2": self.acc_adev_m_s2,
-                "gyroscope": fits(self.gyro_fit, "rad/s"),
-                "accelerometer": fits(self.acc_fit, "m/s^2")}
+        return {
+            "source": self.source,
+            "rate_hz": self.rate_hz,
+            "n_samples": self.n_samples,
+            "duration_s": self.duration_s,
+            "taus_s": self.taus_s,
+            "gyro_adev_rad_s": self.gyro_adev_rad_s,
+            "acc_adev_m_s2": self.acc_adev_m_s2,
+            "gyroscope": fits(self.gyro_fit, "rad/s"),
+            "accelerometer": fits(self.acc_fit, "m/s^2"),
+        }
 
 
 def allan_of_stream(stream, *, per_octave: int = 4) -> AllanResult:
@@ -318,14 +354,23 @@ def allan_of_stream(stream, *, per_octave: int = 4) -> AllanResult:
     if not span > 0:
         raise ValueError("the timestamps do not advance")
     rate = (n - 1) / span
-    taus, adev = allan_deviation(np.column_stack([stream.gyro_rad_s, stream.acc_m_s2]), rate,
-                                 octave_taus(n, 1.0 / rate, per_octave))
+    taus, adev = allan_deviation(
+        np.column_stack([stream.gyro_rad_s, stream.acc_m_s2]), rate, octave_taus(n, 1.0 / rate, per_octave)
+    )
     g, a = adev[:, :3], adev[:, 3:]
     gf = tuple(fit_noise(taus, g[:, i], n, rate, per_octave=per_octave) for i in range(3))
     af = tuple(fit_noise(taus, a[:, i], n, rate, per_octave=per_octave) for i in range(3))
-    return AllanResult(source=str(getattr(stream, "source", "")), rate_hz=rate, n_samples=n,
-                       duration_s=span, taus_s=taus, gyro_adev_rad_s=g, acc_adev_m_s2=a,
-                       gyro_fit=gf, acc_fit=af)
+    return AllanResult(
+        source=str(getattr(stream, "source", "")),
+        rate_hz=rate,
+        n_samples=n,
+        duration_s=span,
+        taus_s=taus,
+        gyro_adev_rad_s=g,
+        acc_adev_m_s2=a,
+        gyro_fit=gf,
+        acc_fit=af,
+    )
 
 
 def _num(x: float) -> str:
@@ -344,30 +389,44 @@ def kalibr_imu_yaml(result: AllanResult, rostopic: str = "/imu0") -> str:
     from types import SimpleNamespace
 
     def tri(fits):
-        return SimpleNamespace(noise_density=[f.white_density for f in fits],
-                               bias_random_walk=[f.random_walk for f in fits])
+        return SimpleNamespace(
+            noise_density=[f.white_density for f in fits], bias_random_walk=[f.random_walk for f in fits]
+        )
 
     prof = SimpleNamespace(gyro=tri(result.gyro_fit), acc=tri(result.acc_fit))
-    units = {"accelerometer_noise_density": "m/s^2/sqrt(Hz)",
-             "accelerometer_random_walk": "m/s^3/sqrt(Hz)",
-             "gyroscope_noise_density": "rad/s/sqrt(Hz)",
-             "gyroscope_random_walk": "rad/s^2/sqrt(Hz)"}
-    sig = {"accelerometer_noise_density": ("acc_fit", "white_density_sigma"),
-           "accelerometer_random_walk": ("acc_fit", "random_walk_sigma"),
-           "gyroscope_noise_density": ("gyro_fit", "white_density_sigma"),
-           "gyroscope_random_walk": ("gyro_fit", "random_walk_sigma")}
+    units = {
+        "accelerometer_noise_density": "m/s^2/sqrt(Hz)",
+        "accelerometer_random_walk": "m/s^3/sqrt(Hz)",
+        "gyroscope_noise_density": "rad/s/sqrt(Hz)",
+        "gyroscope_random_walk": "rad/s^2/sqrt(Hz)",
+    }
+    sig = {
+        "accelerometer_noise_density": ("acc_fit", "white_density_sigma"),
+        "accelerometer_random_walk": ("acc_fit", "random_walk_sigma"),
+        "gyroscope_noise_density": ("gyro_fit", "white_density_sigma"),
+        "gyroscope_random_walk": ("gyro_fit", "random_walk_sigma"),
+    }
     noise = kalibr_noise(prof)
-    lines = [f"# Kalibr IMU noise model from the Allan deviation of {result.source}",
-             f"# ({result.n_samples} samples, {result.duration_s:.1f} s, {result.rate_hz:.4f} Hz);"
-             " continuous-time densities, the largest of x, y, z.",
-             f"rostopic: {rostopic}", f"update_rate: {_num(result.rate_hz)}  # Hz"]
-    for key in ("accelerometer_noise_density", "accelerometer_random_walk",
-                "gyroscope_noise_density", "gyroscope_random_walk"):
+    lines = [
+        f"# Kalibr IMU noise model from the Allan deviation of {result.source}",
+        f"# ({result.n_samples} samples, {result.duration_s:.1f} s, {result.rate_hz:.4f} Hz);"
+        " continuous-time densities, the largest of x, y, z.",
+        f"rostopic: {rostopic}",
+        f"update_rate: {_num(result.rate_hz)}  # Hz",
+    ]
+    for key in (
+        "accelerometer_noise_density",
+        "accelerometer_random_walk",
+        "gyroscope_noise_density",
+        "gyroscope_random_walk",
+    ):
         value, axes = noise[key]
         attr, s_attr = sig[key]
         sigmas = [getattr(f, s_attr) for f in getattr(result, attr)]
-        lines.append(f"{key}: {_num(value)}  # [{units[key]}]; x, y, z = "
-                     + ", ".join(f"{_num(a)} +- {_num(s)}" for a, s in zip(axes, sigmas)))
+        lines.append(
+            f"{key}: {_num(value)}  # [{units[key]}]; x, y, z = "
+            + ", ".join(f"{_num(a)} +- {_num(s)}" for a, s in zip(axes, sigmas))
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -378,41 +437,66 @@ def profile_fragment(result: AllanResult) -> str:
     (the profile's ``bias_instability`` is a Gauss-Markov sigma with a correlation time, not the
     flicker floor B the Allan deviation gives).
     """
+
     def axes(vals):
         return "[" + ", ".join(_num(v) for v in vals) + "]"
 
-    out = [f"# Noise parameters from the Allan deviation of {result.source} "
-           f"({result.duration_s:.1f} s at {result.rate_hz:.4f} Hz); paste into a profile."]
-    for table, fits, u in (("accelerometer", result.acc_fit, "m/s^2"),
-                           ("gyroscope", result.gyro_fit, "rad/s")):
+    out = [
+        f"# Noise parameters from the Allan deviation of {result.source} "
+        f"({result.duration_s:.1f} s at {result.rate_hz:.4f} Hz); paste into a profile."
+    ]
+    for table, fits, u in (
+        ("accelerometer", result.acc_fit, "m/s^2"),
+        ("gyroscope", result.gyro_fit, "rad/s"),
+    ):
         out += ["", f"[{table}]"]
-        out.append(f"noise_density = {axes([f.white_density for f in fits])}  # {u}/sqrt(Hz); "
-                   "+- " + ", ".join(_num(f.white_density_sigma) for f in fits))
-        out.append(f"bias_random_walk = {axes([f.random_walk for f in fits])}  # {u}/sqrt(s); "
-                   "+- " + ", ".join(_num(f.random_walk_sigma) for f in fits))
-        out.append(f"# bias instability (flicker floor B, ADEV = 0.664 B) = "
-                   f"{axes([f.bias_instability for f in fits])} {u}; +- "
-                   + ", ".join(_num(f.bias_instability_sigma) for f in fits))
+        out.append(
+            f"noise_density = {axes([f.white_density for f in fits])}  # {u}/sqrt(Hz); "
+            "+- " + ", ".join(_num(f.white_density_sigma) for f in fits)
+        )
+        out.append(
+            f"bias_random_walk = {axes([f.random_walk for f in fits])}  # {u}/sqrt(s); "
+            "+- " + ", ".join(_num(f.random_walk_sigma) for f in fits)
+        )
+        out.append(
+            f"# bias instability (flicker floor B, ADEV = 0.664 B) = "
+            f"{axes([f.bias_instability for f in fits])} {u}; +- "
+            + ", ".join(_num(f.bias_instability_sigma) for f in fits)
+        )
     return "\n".join(out) + "\n"
 
 
 def format_fits(result: AllanResult) -> str:
     """Plain-text table of the six fits (for the ``allan`` command)."""
-    lines = [f"{result.source}: {result.n_samples} samples, {result.duration_s:.1f} s, "
-             f"{result.rate_hz:.4f} Hz; Allan deviation fits (1-sigma)",
-             f"{'channel':8s} {'noise density N':>26s} {'bias instability B':>24s} "
-             f"{'random walk K':>24s}"]
+    lines = [
+        f"{result.source}: {result.n_samples} samples, {result.duration_s:.1f} s, "
+        f"{result.rate_hz:.4f} Hz; Allan deviation fits (1-sigma)",
+        f"{'channel':8s} {'noise density N':>26s} {'bias instability B':>24s} {'random walk K':>24s}",
+    ]
     for name, fits, u in (("gyro", result.gyro_fit, "rad/s"), ("acc", result.acc_fit, "m/s^2")):
         for ax, f in zip(AXES, fits):
-            lines.append(f"{name + '_' + ax:8s} {f.white_density:11.4g} +- "
-                         f"{f.white_density_sigma:<9.2g}  {f.bias_instability:9.3g} +- "
-                         f"{f.bias_instability_sigma:<9.2g}  {f.random_walk:9.3g} +- "
-                         f"{f.random_walk_sigma:<9.2g}")
-        lines.append(f"{'':8s} {'[' + u + '/sqrt(Hz)]':>26s} {'[' + u + ']':>24s} "
-                     f"{'[' + u + '/sqrt(s)]':>24s}")
+            lines.append(
+                f"{name + '_' + ax:8s} {f.white_density:11.4g} +- "
+                f"{f.white_density_sigma:<9.2g}  {f.bias_instability:9.3g} +- "
+                f"{f.bias_instability_sigma:<9.2g}  {f.random_walk:9.3g} +- "
+                f"{f.random_walk_sigma:<9.2g}"
+            )
+        lines.append(
+            f"{'':8s} {'[' + u + '/sqrt(Hz)]':>26s} {'[' + u + ']':>24s} {'[' + u + '/sqrt(s)]':>24s}"
+        )
     return "\n".join(lines)
 
 
-__all__ = ["AllanResult", "format_fits", "NoiseFit", "adev_relative_sigma", "allan_deviation",
-           "allan_of_stream", "fit_noise", "kalibr_imu_yaml", "octave_taus", "profile_fragment",
-           "white_noise_density"]
+__all__ = [
+    "AllanResult",
+    "format_fits",
+    "NoiseFit",
+    "adev_relative_sigma",
+    "allan_deviation",
+    "allan_of_stream",
+    "fit_noise",
+    "kalibr_imu_yaml",
+    "octave_taus",
+    "profile_fragment",
+    "white_noise_density",
+]

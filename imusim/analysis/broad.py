@@ -14,6 +14,7 @@ import numpy as np
 from imusim.analysis.scoring import broad_rmse_deg, quat_errors_rad
 from imusim.core.types import GroundTruth, ImuStream
 
+
 @dataclass
 class TrialResult:
     """One trial scored the BROAD way.
@@ -39,9 +40,13 @@ class TrialResult:
     valid: np.ndarray
 
     def to_dict(self) -> dict:
-        return {"trial": self.trial, "inclination_rmse_deg": self.inclination_rmse_deg,
-                "total_rmse_deg": self.total_rmse_deg, "heading_rmse_deg": self.heading_rmse_deg,
-                "n_samples": self.n_samples}
+        return {
+            "trial": self.trial,
+            "inclination_rmse_deg": self.inclination_rmse_deg,
+            "total_rmse_deg": self.total_rmse_deg,
+            "heading_rmse_deg": self.heading_rmse_deg,
+            "n_samples": self.n_samples,
+        }
 
 
 def score_trial(spec, stream: ImuStream, truth: GroundTruth, params: dict | None = None) -> TrialResult:
@@ -62,10 +67,16 @@ def score_estimate(est, stream: ImuStream, truth: GroundTruth) -> TrialResult:
     inc = np.degrees(errs["inclination"])
     valid = np.ones(len(truth), bool) if truth.valid is None else truth.valid
     has_heading = bool(est.heading_meaningful)
-    return TrialResult(truth.meta.get("trial", stream.source),
-                       r["total_rmse_deg"] if has_heading else None,
-                       r["heading_rmse_deg"] if has_heading else None,
-                       r["inclination_rmse_deg"], r["n_samples"], stream.t_s, inc, valid)
+    return TrialResult(
+        truth.meta.get("trial", stream.source),
+        r["total_rmse_deg"] if has_heading else None,
+        r["heading_rmse_deg"] if has_heading else None,
+        r["inclination_rmse_deg"],
+        r["n_samples"],
+        stream.t_s,
+        inc,
+        valid,
+    )
 
 
 def mean_of(results: list[TrialResult], key: str) -> float | None:

@@ -96,9 +96,16 @@ def chi_square_stat(values, dof: int) -> ChiSquareStat | None:
 
 
 def _stat(dof: int, n: int, total: float, hits: int) -> ChiSquareStat:
-    return ChiSquareStat(dof=int(dof), n_samples=int(n), sum=total, hits=int(hits),
-                         mean=total / n, band_mean=list(chi2_band(dof, n)),
-                         band_sample=list(chi2_band(dof)), hit_rate=hits / n)
+    return ChiSquareStat(
+        dof=int(dof),
+        n_samples=int(n),
+        sum=total,
+        hits=int(hits),
+        mean=total / n,
+        band_mean=list(chi2_band(dof, n)),
+        band_sample=list(chi2_band(dof)),
+        hit_rate=hits / n,
+    )
 
 
 def pool(stats: list) -> ChiSquareStat | None:
@@ -109,13 +116,15 @@ def pool(stats: list) -> ChiSquareStat | None:
     dofs = {s.dof for s in stats}
     if len(dofs) != 1:
         raise ValueError(f"cannot pool statistics of different dof {sorted(dofs)}")
-    return _stat(stats[0].dof, sum(s.n_samples for s in stats), sum(s.sum for s in stats),
-                 sum(s.hits for s in stats))
+    return _stat(
+        stats[0].dof, sum(s.n_samples for s in stats), sum(s.sum for s in stats), sum(s.hits for s in stats)
+    )
 
 
 # ---------------------------------------------------------------------------------------------
 # per-sample statistics
 # ---------------------------------------------------------------------------------------------
+
 
 def _quadratic_form(e: np.ndarray, P: np.ndarray) -> np.ndarray:
     """(N,) ``e^T P^-1 e`` for (N, d) e and (N, d, d) P; NaN where not finite or singular."""
@@ -157,8 +166,9 @@ def _plane_basis(v: np.ndarray) -> np.ndarray:
     return np.stack([b1, b2], axis=2)
 
 
-def nees_samples(estimate, q_true: np.ndarray, ypr_true: np.ndarray, *,
-                 heading_free: bool = True) -> tuple[np.ndarray, int]:
+def nees_samples(
+    estimate, q_true: np.ndarray, ypr_true: np.ndarray, *, heading_free: bool = True
+) -> tuple[np.ndarray, int]:
     """Per-sample NEES of the attitude, (N,) (NaN where the truth is unknown), and its dof.
 
     Parameters
@@ -212,6 +222,7 @@ def nis_samples(estimate) -> tuple[np.ndarray, int]:
 # one run
 # ---------------------------------------------------------------------------------------------
 
+
 @dataclass
 class Consistency:
     """NEES (None without a truth) and NIS of one run; ``to_dict()`` for JSON."""
@@ -220,17 +231,20 @@ class Consistency:
     nis: ChiSquareStat | None
 
     def to_dict(self) -> dict:
-        return {"nees": None if self.nees is None else self.nees.to_dict(),
-                "nis": None if self.nis is None else self.nis.to_dict(),
-                "confidence": CONFIDENCE}
+        return {
+            "nees": None if self.nees is None else self.nees.to_dict(),
+            "nis": None if self.nis is None else self.nis.to_dict(),
+            "confidence": CONFIDENCE,
+        }
 
 
 def has_diagnostics(estimate) -> bool:
     return getattr(estimate, "diagnostics", None) is not None
 
 
-def consistency(estimate, truth=None, *, window_s=None, settle_s: float = 0.0,
-                heading_free: bool = True, prepared=None) -> Consistency:
+def consistency(
+    estimate, truth=None, *, window_s=None, settle_s: float = 0.0, heading_free: bool = True, prepared=None
+) -> Consistency:
     """NEES and NIS of ``estimate`` over the samples :func:`imusim.analysis.scoring.score` scores.
 
     Parameters
@@ -251,27 +265,35 @@ def consistency(estimate, truth=None, *, window_s=None, settle_s: float = 0.0,
     nis_mask[:1] = False  # the first innovation compares the start with itself
     nees_stat = None
     if truth is not None or prepared is not None:
-        q_true, usable, ypr_true = prepared if prepared is not None else \
-            truth_for_scoring(truth, t)
+        q_true, usable, ypr_true = prepared if prepared is not None else truth_for_scoring(truth, t)
         mask = scoring_mask(t, usable, window_s=window_s, settle_s=settle_s)
         nees, d_dof = nees_samples(estimate, q_true, ypr_true, heading_free=heading_free)
         nees_stat = chi_square_stat(nees[mask], d_dof)
     return Consistency(nees=nees_stat, nis=chi_square_stat(nis[nis_mask], m_dof))
 
 
-def score_consistency(estimate, truth, *, window_s=None, settle_s: float = 0.0,
-                      truth_offset_s: float | None = 0.0,
-                      max_truth_gap_s: float | None = None) -> dict:
+def score_consistency(
+    estimate,
+    truth,
+    *,
+    window_s=None,
+    settle_s: float = 0.0,
+    truth_offset_s: float | None = 0.0,
+    max_truth_gap_s: float | None = None,
+) -> dict:
     """``{"consistency": Consistency.to_dict()}`` for a Kalman-type estimate, ``{}`` otherwise
     (what ``score`` adds to its result), with the truth brought onto the estimate's times as
     ``score`` does (``truth_offset_s``, ``max_truth_gap_s``). An error-state filter is tested
     on its tilt (the 6-axis filters have no heading reference)."""
     if not has_diagnostics(estimate):
         return {}
-    prepared = truth_for_scoring(truth, np.asarray(estimate.t_s, dtype=np.float64),
-                                 offset_s=truth_offset_s or 0.0, max_gap_s=max_truth_gap_s)
-    c = consistency(estimate, window_s=window_s, settle_s=settle_s, heading_free=True,
-                    prepared=prepared)
+    prepared = truth_for_scoring(
+        truth,
+        np.asarray(estimate.t_s, dtype=np.float64),
+        offset_s=truth_offset_s or 0.0,
+        max_gap_s=max_truth_gap_s,
+    )
+    c = consistency(estimate, window_s=window_s, settle_s=settle_s, heading_free=True, prepared=prepared)
     return {"consistency": c.to_dict()}
 
 
@@ -282,14 +304,26 @@ def format_consistency(doc: dict) -> str:
         s = doc.get(key)
         if s is None:
             continue
-        lines.append(f"{label}: mean {s['mean']:.3g} (dof {s['dof']:g}; 95 % band of the mean "
-                     f"{s['band_mean'][0]:.3g}..{s['band_mean'][1]:.3g}), "
-                     f"{100 * s['hit_rate']:.1f} % of {s['n_samples']:.0f} samples inside the "
-                     f"per-sample band {s['band_sample'][0]:.3g}..{s['band_sample'][1]:.3g}")
+        lines.append(
+            f"{label}: mean {s['mean']:.3g} (dof {s['dof']:g}; 95 % band of the mean "
+            f"{s['band_mean'][0]:.3g}..{s['band_mean'][1]:.3g}), "
+            f"{100 * s['hit_rate']:.1f} % of {s['n_samples']:.0f} samples inside the "
+            f"per-sample band {s['band_sample'][0]:.3g}..{s['band_sample'][1]:.3g}"
+        )
     return "\n".join(lines)
 
 
-__all__ = ["ChiSquareStat", "Consistency", "chi2_band", "chi_square_stat", "consistency",
-           "format_consistency", "has_diagnostics", "nees_samples", "nis_samples", "pool",
-           "score_consistency",
-           "tilt_error_sensor"]
+__all__ = [
+    "ChiSquareStat",
+    "Consistency",
+    "chi2_band",
+    "chi_square_stat",
+    "consistency",
+    "format_consistency",
+    "has_diagnostics",
+    "nees_samples",
+    "nis_samples",
+    "pool",
+    "score_consistency",
+    "tilt_error_sensor",
+]

@@ -82,8 +82,10 @@ def get_spec(estimator: EstimatorLike) -> EstimatorSpec:
     if estimator in REGISTRY:
         return REGISTRY[estimator]
     known = plugins.known_names()
-    raise UserError(f"unknown estimator '{estimator}'{suggest(estimator, known)}; known: "
-                    f"{', '.join(known)} (or give your own as MODULE:FUNCTION)")
+    raise UserError(
+        f"unknown estimator '{estimator}'{suggest(estimator, known)}; known: "
+        f"{', '.join(known)} (or give your own as MODULE:FUNCTION)"
+    )
 
 
 def estimator_name(estimator: EstimatorLike) -> str:
@@ -108,8 +110,9 @@ def effective_params(estimator: EstimatorLike, params: dict | None = None) -> di
 BLOCK_ROWS = 1 << 18  # rows of a block of :func:`iter_estimate_blocks` (a quaternion block: 8 MB)
 
 
-def run_estimator(estimator: EstimatorLike, stream: ImuStream, params: dict | None = None, *,
-                  path=None) -> AttitudeEstimate:
+def run_estimator(
+    estimator: EstimatorLike, stream: ImuStream, params: dict | None = None, *, path=None
+) -> AttitudeEstimate:
     """The estimator on the stream's ``t_s``, ``acc_m_s2`` and ``gyro_rad_s``.
 
     Parameters
@@ -141,8 +144,14 @@ def run_estimator(estimator: EstimatorLike, stream: ImuStream, params: dict | No
     return est
 
 
-def iter_estimate_blocks(estimator: EstimatorLike, stream: ImuStream, params: dict | None = None,
-                         *, path=None, block_rows: int | None = None):
+def iter_estimate_blocks(
+    estimator: EstimatorLike,
+    stream: ImuStream,
+    params: dict | None = None,
+    *,
+    path=None,
+    block_rows: int | None = None,
+):
     """:func:`run_estimator`'s estimate as consecutive blocks of at most ``block_rows`` rows
     (default :data:`BLOCK_ROWS`), each
     an :class:`~imusim.estimators.registry.AttitudeEstimate` checked by the same guards as it
@@ -167,8 +176,9 @@ def iter_estimate_blocks(estimator: EstimatorLike, stream: ImuStream, params: di
     if isinstance(estimator, str):
         estimator = get_spec(estimator)
     gaps = find_gaps(stream.t_s)
-    yield from _guarded_blocks(estimator, stream, params, path,
-                               BLOCK_ROWS if block_rows is None else block_rows)
+    yield from _guarded_blocks(
+        estimator, stream, params, path, BLOCK_ROWS if block_rows is None else block_rows
+    )
     _warn_gaps(gaps, path)
 
 
@@ -184,12 +194,18 @@ def _guarded_blocks(estimator, stream: ImuStream, params, path, block_rows: int 
             # a 9-axis estimator gets the stream's magnetometer (an error names it when absent)
             mag = stream.mag_uT if estimator.uses_mag else None
             if block_rows is None:
-                yield estimator.run(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, mag_uT=mag,
-                                    **(params or {}))
+                yield estimator.run(
+                    stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, mag_uT=mag, **(params or {})
+                )
             else:
-                yield from estimator.run_blocks(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s,
-                                                mag_uT=mag, block_rows=block_rows,
-                                                **(params or {}))
+                yield from estimator.run_blocks(
+                    stream.t_s,
+                    stream.acc_m_s2,
+                    stream.gyro_rad_s,
+                    mag_uT=mag,
+                    block_rows=block_rows,
+                    **(params or {}),
+                )
         else:
             yield estimator(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, **(params or {}))
 
@@ -203,8 +219,7 @@ def _guarded_blocks(estimator, stream: ImuStream, params, path, block_rows: int 
         except ValueError as exc:
             raise UserError(f"estimator '{name}': {exc}", path=path) from None
         if not isinstance(est, AttitudeEstimate):
-            raise TypeError(f"estimator '{name}' returned {type(est).__name__}, not an "
-                            "AttitudeEstimate")
+            raise TypeError(f"estimator '{name}' returned {type(est).__name__}, not an AttitudeEstimate")
         check_estimate(est, name, path=path, first_sample=first)
         first += len(est.t_s)
         yield est
@@ -256,17 +271,31 @@ class Evaluation:
         """The ``imu-testbench score --json`` document: file, estimator, params, truth, then
         every metric of :meth:`Score.to_dict`, and for a Kalman-type filter its NEES and NIS
         (:func:`imusim.analysis.consistency.score_consistency`)."""
-        doc = {"file": self.file, "estimator": self.estimator, "params": self.params,
-               "truth": self.truth_source, **self.score.to_dict()}
+        doc = {
+            "file": self.file,
+            "estimator": self.estimator,
+            "params": self.params,
+            "truth": self.truth_source,
+            **self.score.to_dict(),
+        }
         if self.consistency is not None:
             doc["consistency"] = self.consistency
         return doc
 
 
-def evaluate(estimator: EstimatorLike, stream: ImuStream, truth: GroundTruth, *,
-             params: dict | None = None, window_s: tuple[float, float] | None = None,
-             settle_s: float = 0.0, heading_free: bool = False, truth_offset_s: float = 0.0,
-             max_truth_gap_s: float | None = None, path=None) -> Evaluation:
+def evaluate(
+    estimator: EstimatorLike,
+    stream: ImuStream,
+    truth: GroundTruth,
+    *,
+    params: dict | None = None,
+    window_s: tuple[float, float] | None = None,
+    settle_s: float = 0.0,
+    heading_free: bool = False,
+    truth_offset_s: float = 0.0,
+    max_truth_gap_s: float | None = None,
+    path=None,
+) -> Evaluation:
     """Run ``estimator`` on ``stream`` and score it against ``truth``.
 
     Parameters
@@ -306,18 +335,39 @@ def evaluate(estimator: EstimatorLike, stream: ImuStream, truth: GroundTruth, *,
     where = stream.source if path is None else path
     est = run_estimator(estimator, stream, params, path=where)
     try:
-        sc = score(est, truth, window_s=window_s, settle_s=settle_s, heading_free=heading_free,
-                   truth_offset_s=truth_offset_s, max_truth_gap_s=max_truth_gap_s)
+        sc = score(
+            est,
+            truth,
+            window_s=window_s,
+            settle_s=settle_s,
+            heading_free=heading_free,
+            truth_offset_s=truth_offset_s,
+            max_truth_gap_s=max_truth_gap_s,
+        )
     except ValueError as exc:
         raise UserError(str(exc), path=where) from None
     if sc.n_samples == 0:
-        raise UserError("no sample left to score (check --window, --settle and that the truth "
-                        "covers the recording's time span)", path=where)
+        raise UserError(
+            "no sample left to score (check --window, --settle and that the truth "
+            "covers the recording's time span)",
+            path=where,
+        )
     from imusim.analysis.consistency import score_consistency
 
-    extra = score_consistency(est, truth, window_s=window_s, settle_s=settle_s,
-                              truth_offset_s=truth_offset_s, max_truth_gap_s=max_truth_gap_s)
-    return Evaluation(estimator=estimator_name(estimator),
-                      params=effective_params(estimator, params), file=str(where),
-                      truth_source=truth.source, estimate=est, score=sc,
-                      consistency=extra.get("consistency"))
+    extra = score_consistency(
+        est,
+        truth,
+        window_s=window_s,
+        settle_s=settle_s,
+        truth_offset_s=truth_offset_s,
+        max_truth_gap_s=max_truth_gap_s,
+    )
+    return Evaluation(
+        estimator=estimator_name(estimator),
+        params=effective_params(estimator, params),
+        file=str(where),
+        truth_source=truth.source,
+        estimate=est,
+        score=sc,
+        consistency=extra.get("consistency"),
+    )

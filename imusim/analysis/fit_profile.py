@@ -61,8 +61,15 @@ from scipy.spatial.transform import Rotation
 from imusim.analysis.allan import white_noise_density
 from imusim.analysis.host_delay_fit import HostDelayFit, fit_host_delay
 from imusim.analysis.mag_calibration import MagCalibration, distinct_readings, fit_ellipsoid
-from imusim.sensor.profile import (G_SIM_M_S2, HMC5883L_RATES_HZ, ODENSE_INTENSITY_UT,
-                                   ClockProfile, MagnetometerProfile, Profile, TriadProfile)
+from imusim.sensor.profile import (
+    G_SIM_M_S2,
+    HMC5883L_RATES_HZ,
+    ODENSE_INTENSITY_UT,
+    ClockProfile,
+    MagnetometerProfile,
+    Profile,
+    TriadProfile,
+)
 from imusim.sensor.razor_counts import ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT
 from imusim.core.types import ImuStream
 
@@ -73,9 +80,13 @@ GYRO_COUNTS_PER_RAD_S = 1.0 / GYRO_RAD_S_PER_COUNT
 RAZOR_ASSUMED = {
     # ADXL345 full-resolution mode (4 mg/LSB) at +-2 g: 10-bit output (Razor AHRS firmware);
     # bandwidth = output data rate / 2 = 50 Hz at the 100 Hz ODR the ~101 Hz stream needs.
-    "acc_counts_min": -512, "acc_counts_max": 511, "acc_bandwidth_hz": 50.0,
+    "acc_counts_min": -512,
+    "acc_counts_max": 511,
+    "acc_bandwidth_hz": 50.0,
     # ITG-3200: FS_SEL = 3 (+-2000 deg/s, 16 bit), DLPF_CFG = 3 (42 Hz), as in the Razor firmware.
-    "gyro_counts_min": -32768, "gyro_counts_max": 32767, "gyro_bandwidth_hz": 42.0,
+    "gyro_counts_min": -32768,
+    "gyro_counts_max": 32767,
+    "gyro_bandwidth_hz": 42.0,
     "lowpass_order": 2,
     # The chips' sampling paths (docs/vibration.md). ITG-3200 datasheet, DLPF_FS register:
     # internal sampling 8 kHz with DLPF_CFG = 0 (256 Hz), 1 kHz with DLPF_CFG = 1..6 (188, 98, 42,
@@ -83,8 +94,10 @@ RAZOR_ASSUMED = {
     # unknown: 0 assumed. ADXL345 datasheet, Table 7: output data rates 100-3200 Hz all draw
     # 140 uA (the low-power mode is the one that "reduces the internal sampling rate"), so the
     # internal rate is taken as 3200 Hz, low-passed to ODR/2 and decimated to the 100 Hz ODR.
-    "acc_internal_rate_hz": 3200.0, "acc_output_data_rate_hz": 100.0,
-    "gyro_internal_rate_hz": 1000.0, "gyro_output_data_rate_hz": 1000.0,
+    "acc_internal_rate_hz": 3200.0,
+    "acc_output_data_rate_hz": 100.0,
+    "gyro_internal_rate_hz": 1000.0,
+    "gyro_output_data_rate_hz": 1000.0,
 }
 
 
@@ -115,10 +128,10 @@ class StaticFit:
     acc_std_counts: Fitted
     gyro_mean_counts: Fitted
     gyro_std_counts: Fitted
-    acc_sigma_counts: Fitted      # white noise before rounding
+    acc_sigma_counts: Fitted  # white noise before rounding
     gyro_sigma_counts: Fitted
     gyro_adev_1s_counts: np.ndarray  # Allan deviation at tau = 1 s (check of white noise)
-    acc_lag1: Fitted = None       # (3,) lag-1 autocorrelation of the noise, rounding removed
+    acc_lag1: Fitted = None  # (3,) lag-1 autocorrelation of the noise, rounding removed
     gyro_lag1: Fitted = None
 
 
@@ -129,23 +142,23 @@ class TiltObservation:
     file: str
     plateau_s: tuple[float, float]
     level_s: tuple  # (t0, t1[, t0, t1]) of the level reference(s) [s]
-    delta_counts: np.ndarray          # (3,) plateau mean - level mean
-    delta_sigma_counts: np.ndarray    # (3,)
-    plateau_counts: np.ndarray        # (3,)
-    u_level: np.ndarray               # (3,) true gravity direction at the level segment
-    u_plateau: np.ndarray             # (3,) at the plateau (from the gyro)
-    u_sigma: np.ndarray               # (3,) uncertainty of u_plateau from the gyro bias
-    gyro_angle_deg: float             # rotation angle level -> plateau from the gyro
-    acc_pitch_deg: float              # course formulas on the plateau mean
+    delta_counts: np.ndarray  # (3,) plateau mean - level mean
+    delta_sigma_counts: np.ndarray  # (3,)
+    plateau_counts: np.ndarray  # (3,)
+    u_level: np.ndarray  # (3,) true gravity direction at the level segment
+    u_plateau: np.ndarray  # (3,) at the plateau (from the gyro)
+    u_sigma: np.ndarray  # (3,) uncertainty of u_plateau from the gyro bias
+    gyro_angle_deg: float  # rotation angle level -> plateau from the gyro
+    acc_pitch_deg: float  # course formulas on the plateau mean
     acc_roll_deg: float
-    gyro_pitch_deg: float             # the same formulas on u_plateau (the true tilt)
+    gyro_pitch_deg: float  # the same formulas on u_plateau (the true tilt)
     gyro_roll_deg: float
 
 
 @dataclass
 class ScaleFit:
-    counts_per_g: Fitted              # (3,) k
-    scale_factor: Fitted              # (3,) k / (counts_per_unit g) - 1
+    counts_per_g: Fitted  # (3,) k
+    scale_factor: Fitted  # (3,) k / (counts_per_unit g) - 1
     observations: list = field(default_factory=list)
     magnitude_g: list = field(default_factory=list)  # |a| / g at each plateau with the fit
 
@@ -169,8 +182,7 @@ def fit_static(stream: ImuStream) -> StaticFit:
     t = stream.t_s
     span = float(t[-1] - t[0])
     if not span > 0 or np.count_nonzero(np.diff(t) > 0) < 2:
-        raise ValueError("the timestamps do not advance (all equal, or nearly): no sample rate "
-                         "to fit")
+        raise ValueError("the timestamps do not advance (all equal, or nearly): no sample rate to fit")
     rate = (n - 1) / span
     res = t - t[0] - np.arange(n) / rate
     rate_sigma = rate * math.sqrt(2.0) * float(np.std(res)) / span
@@ -192,25 +204,23 @@ def fit_static(stream: ImuStream) -> StaticFit:
     extra = dt[stall] - period
     stall_rate = n_stall / len(dt)
     stall_mean = float(extra.mean()) if n_stall else 0.0
-    stall_mean_sigma = (float(extra.std(ddof=1)) / math.sqrt(n_stall) if n_stall > 1
-                        else stall_mean)
+    stall_mean_sigma = float(extra.std(ddof=1)) / math.sqrt(n_stall) if n_stall > 1 else stall_mean
 
     acc = stream.acc_counts.astype(np.float64)
     gyro = stream.gyro_counts.astype(np.float64)
 
     def mean_std(c):
         m, s = c.mean(axis=0), c.std(axis=0, ddof=1)
-        return (Fitted(m, s / math.sqrt(n), "counts"),
-                Fitted(s, s / math.sqrt(2.0 * (n - 1)), "counts"))
+        return (Fitted(m, s / math.sqrt(n), "counts"), Fitted(s, s / math.sqrt(2.0 * (n - 1)), "counts"))
 
     def unrounded(std: Fitted) -> Fitted:
-        var = std.value ** 2 - 1.0 / 12.0
+        var = std.value**2 - 1.0 / 12.0
         if np.any(var <= 0):
-            raise ValueError("noise std below the rounding floor sqrt(1/12) count: cannot "
-                             "separate noise from quantisation")
+            raise ValueError(
+                "noise std below the rounding floor sqrt(1/12) count: cannot separate noise from quantisation"
+            )
         sig = np.sqrt(var)
-        return Fitted(sig, std.value / sig * std.sigma, "counts",
-                      "sqrt(std^2 - 1/12): rounding removed")
+        return Fitted(sig, std.value / sig * std.sigma, "counts", "sqrt(std^2 - 1/12): rounding removed")
 
     acc_mean, acc_std = mean_std(acc)
     gyro_mean, gyro_std = mean_std(gyro)
@@ -220,28 +230,37 @@ def fit_static(stream: ImuStream) -> StaticFit:
         # detrended (a slow drift would look like correlation); rounding is white, so it only
         # dilutes the correlation by sigma^2 / s^2
         k = np.arange(n, dtype=np.float64)
-        d = c - np.polynomial.polynomial.polyval(
-            k, np.polynomial.polynomial.polyfit(k, c, 1)).T
+        d = c - np.polynomial.polynomial.polyval(k, np.polynomial.polynomial.polyfit(k, c, 1)).T
         r = np.sum(d[1:] * d[:-1], axis=0) / np.sum(d * d, axis=0)
-        return Fitted(r * std.value ** 2 / sig.value ** 2,
-                      np.full(3, 1.0 / math.sqrt(n)) * std.value ** 2 / sig.value ** 2, "1",
-                      "lag-1 autocorrelation, rounding removed")
+        return Fitted(
+            r * std.value**2 / sig.value**2,
+            np.full(3, 1.0 / math.sqrt(n)) * std.value**2 / sig.value**2,
+            "1",
+            "lag-1 autocorrelation, rounding removed",
+        )
 
     adev1 = np.asarray(white_noise_density(gyro, rate, 1.0))
     return StaticFit(
-        n_samples=n, span_s=span,
+        n_samples=n,
+        span_s=span,
         rate_hz=Fitted(rate, rate_sigma, "Hz", "sigma from the timestamps' slow wander"),
-        dt_median_s=float(np.median(dt)), dt_std_s=float(np.std(dt)),
+        dt_median_s=float(np.median(dt)),
+        dt_std_s=float(np.std(dt)),
         delay_spread_s=Fitted(spread, spread_sigma, "s", "sqrt(6) * std(dt) without stalls"),
-        stall_rate=Fitted(stall_rate, math.sqrt(max(n_stall, 1)) / len(dt), "per line",
-                          f"{n_stall} intervals > T + spread"),
+        stall_rate=Fitted(
+            stall_rate, math.sqrt(max(n_stall, 1)) / len(dt), "per line", f"{n_stall} intervals > T + spread"
+        ),
         stall_mean_s=Fitted(stall_mean, stall_mean_sigma, "s"),
         min_gap_s=Fitted(float(dt.min()), 0.0, "s", "smallest interval seen (a bound)"),
-        acc_mean_counts=acc_mean, acc_std_counts=acc_std,
-        gyro_mean_counts=gyro_mean, gyro_std_counts=gyro_std,
-        acc_sigma_counts=acc_sig, gyro_sigma_counts=gyro_sig,
+        acc_mean_counts=acc_mean,
+        acc_std_counts=acc_std,
+        gyro_mean_counts=gyro_mean,
+        gyro_std_counts=gyro_std,
+        acc_sigma_counts=acc_sig,
+        gyro_sigma_counts=gyro_sig,
         gyro_adev_1s_counts=adev1,
-        acc_lag1=lag1(acc, acc_std, acc_sig), gyro_lag1=lag1(gyro, gyro_std, gyro_sig),
+        acc_lag1=lag1(acc, acc_std, acc_sig),
+        gyro_lag1=lag1(gyro, gyro_std, gyro_sig),
     )
 
 
@@ -257,8 +276,9 @@ def noise_bandwidth(lag1: Fitted | None, rate_hz: float) -> Fitted:
     if a >= 1.0:
         raise ValueError(f"lag-1 autocorrelation of the noise {a:.3f} >= 1: not a noise")
     f = -math.log(a) * rate_hz / (2.0 * math.pi)
-    return Fitted(f, a_sig / a * rate_hz / (2.0 * math.pi), "Hz",
-                  f"lag-1 autocorrelation {a:.3f} +- {a_sig:.3f}")
+    return Fitted(
+        f, a_sig / a * rate_hz / (2.0 * math.pi), "Hz", f"lag-1 autocorrelation {a:.3f} +- {a_sig:.3f}"
+    )
 
 
 def fit_host(stream: ImuStream, static: StaticFit) -> HostDelayFit:
@@ -274,8 +294,14 @@ def fit_host(stream: ImuStream, static: StaticFit) -> HostDelayFit:
 # ----------------------------------------------------------------------------- tilt
 
 
-def still_segments(stream: ImuStream, gyro_bias_counts, *, max_rate_deg_s: float = 8.0,
-                   min_duration_s: float = 0.3, smooth_s: float = 0.2) -> list[tuple[int, int]]:
+def still_segments(
+    stream: ImuStream,
+    gyro_bias_counts,
+    *,
+    max_rate_deg_s: float = 8.0,
+    min_duration_s: float = 0.3,
+    smooth_s: float = 0.2,
+) -> list[tuple[int, int]]:
     """Index ranges [a, b) where the smoothed angular-rate magnitude stays below a threshold.
 
     Parameters
@@ -297,8 +323,7 @@ def still_segments(stream: ImuStream, gyro_bias_counts, *, max_rate_deg_s: float
     starts = np.where(starts > 0, starts + trim, starts)
     ends = np.where(ends < len(still), ends - trim, ends)
     t = stream.t_s
-    return [(int(a), int(b)) for a, b in zip(starts, ends)
-            if b > a + 1 and t[b - 1] - t[a] >= min_duration_s]
+    return [(int(a), int(b)) for a, b in zip(starts, ends) if b > a + 1 and t[b - 1] - t[a] >= min_duration_s]
 
 
 def _rotation_between(stream: ImuStream, i_from: int, i_to: int, gyro_bias_counts) -> Rotation:
@@ -324,10 +349,15 @@ def _central_half(a: int, b: int) -> tuple[int, int]:
     return a + q, b - q
 
 
-def tilt_observations(stream: ImuStream, plateaus_s=None, *, name: str = "",
-                      level_max_tilt_deg: float = 12.0,
-                      plateau_min_tilt_deg: float = 25.0,
-                      level_min_duration_s: float = 0.7) -> list[TiltObservation]:
+def tilt_observations(
+    stream: ImuStream,
+    plateaus_s=None,
+    *,
+    name: str = "",
+    level_max_tilt_deg: float = 12.0,
+    plateau_min_tilt_deg: float = 25.0,
+    level_min_duration_s: float = 0.7,
+) -> list[TiltObservation]:
     """Plateaus of a tilt recording, each with its nearest still level segment.
 
     Parameters
@@ -353,15 +383,16 @@ def tilt_observations(stream: ImuStream, plateaus_s=None, *, name: str = "",
     gyro = stream.gyro_counts.astype(np.float64)
     # level references: still and nearly level (gyro median as a first bias guess)
     segs = still_segments(stream, np.median(gyro, axis=0))
-    levels = [(a, b) for a, b in segs
-              if max(abs(x) for x in tilt_deg(acc[a:b].mean(axis=0))) < level_max_tilt_deg]
+    levels = [
+        (a, b) for a, b in segs if max(abs(x) for x in tilt_deg(acc[a:b].mean(axis=0))) < level_max_tilt_deg
+    ]
     if not levels:
         raise ValueError(f"{name}: no still level segment to reference the plateaus to")
     long_levels = [(a, b) for a, b in levels if t_rel[b - 1] - t_rel[a] >= level_min_duration_s]
     # the central half only: slow motion at a segment's edges would bias the gyro-bias estimate
     levels = [_central_half(a, b) for a, b in (long_levels or levels)]
     if plateaus_s is None:
-        segs = still_segments(stream, gyro[levels[0][0]:levels[0][1]].mean(axis=0))
+        segs = still_segments(stream, gyro[levels[0][0] : levels[0][1]].mean(axis=0))
         windows = []
         for a, b in segs:
             if max(abs(x) for x in tilt_deg(acc[a:b].mean(axis=0))) > plateau_min_tilt_deg:
@@ -380,11 +411,11 @@ def tilt_observations(stream: ImuStream, plateaus_s=None, *, name: str = "",
         # the nearest level segment before and after the plateau (either may be missing)
         before = [s for s in levels if s[1] <= a]
         after = [s for s in levels if s[0] >= b]
-        refs = ([max(before, key=lambda s: s[1])] if before else []) + \
-               ([min(after, key=lambda s: s[0])] if after else [])
+        refs = ([max(before, key=lambda s: s[1])] if before else []) + (
+            [min(after, key=lambda s: s[0])] if after else []
+        )
         if not refs:
-            raise ValueError(f"{name}: no level segment before or after the plateau at "
-                             f"{t_rel[a]:.2f} s")
+            raise ValueError(f"{name}: no level segment before or after the plateau at {t_rel[a]:.2f} s")
         u_list, ang_var, lvl_means, lvl_var, angles = [], np.zeros(3), [], np.zeros(3), []
         for la, lb in refs:
             lmid = (la + lb) // 2
@@ -406,22 +437,35 @@ def tilt_observations(stream: ImuStream, plateaus_s=None, *, name: str = "",
         pse2 = acc[a:b].var(axis=0, ddof=1) / (b - a)
         gp, gr = tilt_deg(u_p)  # the same formulas on the gyro-predicted gravity direction
         ap, ar = tilt_deg(pm)
-        obs.append(TiltObservation(
-            file=name, plateau_s=(float(t_rel[a]), float(t_rel[b - 1])),
-            level_s=tuple(float(t_rel[x]) for la, lb in refs for x in (la, lb - 1)),
-            delta_counts=pm - lm, delta_sigma_counts=np.sqrt(pse2 + lvl_var), plateau_counts=pm,
-            u_level=e_z, u_plateau=u_p, u_sigma=u_sig, gyro_angle_deg=float(np.mean(angles)),
-            acc_pitch_deg=ap, acc_roll_deg=ar, gyro_pitch_deg=gp, gyro_roll_deg=gr))
+        obs.append(
+            TiltObservation(
+                file=name,
+                plateau_s=(float(t_rel[a]), float(t_rel[b - 1])),
+                level_s=tuple(float(t_rel[x]) for la, lb in refs for x in (la, lb - 1)),
+                delta_counts=pm - lm,
+                delta_sigma_counts=np.sqrt(pse2 + lvl_var),
+                plateau_counts=pm,
+                u_level=e_z,
+                u_plateau=u_p,
+                u_sigma=u_sig,
+                gyro_angle_deg=float(np.mean(angles)),
+                acc_pitch_deg=ap,
+                acc_roll_deg=ar,
+                gyro_pitch_deg=gp,
+                gyro_roll_deg=gr,
+            )
+        )
     return obs
 
 
-def fit_acc_scale(static: StaticFit, observations: list[TiltObservation],
-                  g_m_s2: float = G_SIM_M_S2) -> ScaleFit:
+def fit_acc_scale(
+    static: StaticFit, observations: list[TiltObservation], g_m_s2: float = G_SIM_M_S2
+) -> ScaleFit:
     """Per-axis accelerometer counts per g from tilt plateaus (see the module doc)."""
     if not observations:
         raise ValueError("no tilt plateau to fit the accelerometer scale")
-    du = np.array([o.u_plateau - o.u_level for o in observations])       # (P, 3)
-    dc = np.array([o.delta_counts for o in observations])                # (P, 3)
+    du = np.array([o.u_plateau - o.u_level for o in observations])  # (P, 3)
+    dc = np.array([o.delta_counts for o in observations])  # (P, 3)
     dc_sig = np.array([o.delta_sigma_counts for o in observations])
     u_sig = np.array([o.u_sigma for o in observations])
     k = np.empty(3)
@@ -433,17 +477,17 @@ def fit_acc_scale(static: StaticFit, observations: list[TiltObservation],
             raise ValueError(f"the plateaus do not tilt axis {'xyz'[ax]} enough to fit its scale")
         k[ax] = float(np.sum(x * y)) / sxx
         # propagated: counts noise and gyro-angle uncertainty of each plateau
-        var_prop = float(np.sum(x * x * (dc_sig[:, ax] ** 2 + (k[ax] * u_sig[:, ax]) ** 2))) \
-            / sxx ** 2
+        var_prop = float(np.sum(x * x * (dc_sig[:, ax] ** 2 + (k[ax] * u_sig[:, ax]) ** 2))) / sxx**2
         # and the scatter about the line when there are more plateaus than one
         dof = int(np.sum(np.abs(x) > 0.1)) - 1
         var_res = float(np.sum((y - k[ax] * x) ** 2)) / dof / sxx if dof > 0 else 0.0
         k_sig[ax] = math.sqrt(var_prop + var_res)
     nominal = ACC_COUNTS_PER_M_S2 * g_m_s2
-    fit = ScaleFit(counts_per_g=Fitted(k, k_sig, "counts/g", f"g = {g_m_s2} m/s^2"),
-                   scale_factor=Fitted(k / nominal - 1.0, k_sig / nominal, "1",
-                                       f"relative to {nominal:.2f} counts/g"),
-                   observations=list(observations))
+    fit = ScaleFit(
+        counts_per_g=Fitted(k, k_sig, "counts/g", f"g = {g_m_s2} m/s^2"),
+        scale_factor=Fitted(k / nominal - 1.0, k_sig / nominal, "1", f"relative to {nominal:.2f} counts/g"),
+        observations=list(observations),
+    )
     bias = acc_bias_counts(static, k)
     fit.magnitude_g = [float(np.linalg.norm((o.plateau_counts - bias) / k)) for o in observations]
     return fit
@@ -472,10 +516,15 @@ def implied_true_pitch_deg(acc_pitch_deg: float, counts_per_g, bias_counts) -> f
 # ----------------------------------------------------------------------------- profile
 
 
-def build_profile(static: StaticFit, scale: ScaleFit | None, *, name: str = "razor",
-                  g_m_s2: float = G_SIM_M_S2,
-                  assumed: dict = RAZOR_ASSUMED,
-                  host: HostDelayFit | None = None) -> tuple[Profile, dict[str, str]]:
+def build_profile(
+    static: StaticFit,
+    scale: ScaleFit | None,
+    *,
+    name: str = "razor",
+    g_m_s2: float = G_SIM_M_S2,
+    assumed: dict = RAZOR_ASSUMED,
+    host: HostDelayFit | None = None,
+) -> tuple[Profile, dict[str, str]]:
     """The fitted :class:`Profile` and a ``"table.key" -> "fit: ... +- ..."`` comment map
     (with ``host``, the clock's host delay from :func:`fit_host`)."""
     rate = float(static.rate_hz.value)
@@ -497,27 +546,45 @@ def build_profile(static: StaticFit, scale: ScaleFit | None, *, name: str = "raz
     clock_keys = {"delay_spread_s": float(static.delay_spread_s.value)}
     clock_keys.update(_host_clock_keys(host))  # the host fit's jitter replaces the i.i.d. one
     clock = ClockProfile(
-        rate_hz=rate, clock_error_ppm=0.0, clock_error_ppm_sigma=0.0, random_phase=True,
-        stall_rate=float(static.stall_rate.value), stall_mean_s=float(static.stall_mean_s.value),
-        min_gap_s=float(static.min_gap_s.value), **clock_keys)
+        rate_hz=rate,
+        clock_error_ppm=0.0,
+        clock_error_ppm_sigma=0.0,
+        random_phase=True,
+        stall_rate=float(static.stall_rate.value),
+        stall_mean_s=float(static.stall_mean_s.value),
+        min_gap_s=float(static.min_gap_s.value),
+        **clock_keys,
+    )
     order = int(assumed["lowpass_order"])
     acc = TriadProfile(
-        unit="m/s^2", counts_per_unit=np.full(3, ACC_COUNTS_PER_M_S2), noise_density=acc_nd,
-        bias=acc_bias_c / ACC_COUNTS_PER_M_S2, scale_factor=sf,
-        bandwidth_hz=np.full(3, float(assumed["acc_bandwidth_hz"])), lowpass_order=order,
-        quantize=True, counts_min=int(assumed["acc_counts_min"]),
+        unit="m/s^2",
+        counts_per_unit=np.full(3, ACC_COUNTS_PER_M_S2),
+        noise_density=acc_nd,
+        bias=acc_bias_c / ACC_COUNTS_PER_M_S2,
+        scale_factor=sf,
+        bandwidth_hz=np.full(3, float(assumed["acc_bandwidth_hz"])),
+        lowpass_order=order,
+        quantize=True,
+        counts_min=int(assumed["acc_counts_min"]),
         counts_max=int(assumed["acc_counts_max"]),
         internal_rate_hz=float(assumed.get("acc_internal_rate_hz", 0.0)),
         output_data_rate_hz=float(assumed.get("acc_output_data_rate_hz", 0.0)),
-        noise_bandwidth_hz=np.full(3, float(acc_nbw.value)))
+        noise_bandwidth_hz=np.full(3, float(acc_nbw.value)),
+    )
     gyro = TriadProfile(
-        unit="rad/s", counts_per_unit=np.full(3, GYRO_COUNTS_PER_RAD_S), noise_density=gyro_nd,
-        bias=gyro_b, bandwidth_hz=np.full(3, float(assumed["gyro_bandwidth_hz"])),
-        lowpass_order=order, quantize=True, counts_min=int(assumed["gyro_counts_min"]),
+        unit="rad/s",
+        counts_per_unit=np.full(3, GYRO_COUNTS_PER_RAD_S),
+        noise_density=gyro_nd,
+        bias=gyro_b,
+        bandwidth_hz=np.full(3, float(assumed["gyro_bandwidth_hz"])),
+        lowpass_order=order,
+        quantize=True,
+        counts_min=int(assumed["gyro_counts_min"]),
         counts_max=int(assumed["gyro_counts_max"]),
         internal_rate_hz=float(assumed.get("gyro_internal_rate_hz", 0.0)),
         output_data_rate_hz=float(assumed.get("gyro_output_data_rate_hz", 0.0)),
-        noise_bandwidth_hz=np.full(3, float(gyro_nbw.value)))
+        noise_bandwidth_hz=np.full(3, float(gyro_nbw.value)),
+    )
 
     def pm(v, s, fmt="{:.4g}"):
         v, s = np.atleast_1d(v), np.atleast_1d(s)
@@ -528,7 +595,7 @@ def build_profile(static: StaticFit, scale: ScaleFit | None, *, name: str = "raz
         rate_sigma = math.hypot(rate_sigma, rate * host.rate_rel_sigma)
     comments = {
         "clock.rate_hz": f"fit {pm(rate, rate_sigma, '{:.3f}')}"
-                         + ("" if host is None else " (with the host-delay wander)"),
+        + ("" if host is None else " (with the host-delay wander)"),
         "clock.delay_spread_s": f"fit {pm(static.delay_spread_s.value, static.delay_spread_s.sigma)}",
         "clock.stall_rate": f"fit {pm(static.stall_rate.value, static.stall_rate.sigma)}",
         "clock.stall_mean_s": f"fit {pm(static.stall_mean_s.value, static.stall_mean_s.sigma)}",
@@ -536,10 +603,12 @@ def build_profile(static: StaticFit, scale: ScaleFit | None, *, name: str = "raz
         "clock.clock_error_ppm": "not separable from rate_hz with one host clock",
         "accelerometer.noise_density": f"fit {pm(acc_nd, acc_nd_sig)}",
         "accelerometer.bias": f"fit {pm(acc_bias_c / ACC_COUNTS_PER_M_S2, acc_bias_c_sig / ACC_COUNTS_PER_M_S2)}"
-                              " (static board taken as level)",
-        "accelerometer.scale_factor": ("not fitted (no --tilt)" if scale is None else
-                                       f"fit {pm(sf, k_sig / nominal_k)}; "
-                                       f"counts per g {pm(k, k_sig, '{:.1f}')}"),
+        " (static board taken as level)",
+        "accelerometer.scale_factor": (
+            "not fitted (no --tilt)"
+            if scale is None
+            else f"fit {pm(sf, k_sig / nominal_k)}; counts per g {pm(k, k_sig, '{:.1f}')}"
+        ),
         "accelerometer.counts_min": "assumed: ADXL345 full-res +-2 g",
         "accelerometer.bandwidth_hz": "assumed: ODR 100 Hz / 2",
         "gyroscope.noise_density": f"fit {pm(gyro_nd, gyro_nd_sig)}",
@@ -556,9 +625,14 @@ def build_profile(static: StaticFit, scale: ScaleFit | None, *, name: str = "raz
         "accelerometer.bias_random_walk": "not identifiable from 58 s",
     }
     comments.update(_host_comments(host, pm))
-    prof = Profile(name=name, clock=clock, acc=acc, gyro=gyro,
-                   description="SparkFun 9DOF Razor (ADXL345 + ITG-3200), SDU firmware, fitted "
-                               "to the 2015 course recordings")
+    prof = Profile(
+        name=name,
+        clock=clock,
+        acc=acc,
+        gyro=gyro,
+        description="SparkFun 9DOF Razor (ADXL345 + ITG-3200), SDU firmware, fitted "
+        "to the 2015 course recordings",
+    )
     return prof, comments
 
 
@@ -568,8 +642,14 @@ def _nbw_comment(fit: Fitted, pm) -> str:
     return f"fit {pm(fit.value, fit.sigma)} from the {fit.note} (pooled over the axes)"
 
 
-_HOST_KEYS = ("wander_sigma_s", "wander_tau_s", "sawtooth_step_mean_s", "sawtooth_step_shape",
-              "sawtooth_drop_s", "delay_spread_s")
+_HOST_KEYS = (
+    "wander_sigma_s",
+    "wander_tau_s",
+    "sawtooth_step_mean_s",
+    "sawtooth_step_shape",
+    "sawtooth_drop_s",
+    "delay_spread_s",
+)
 
 
 def _host_clock_keys(host: HostDelayFit | None) -> dict:
@@ -586,73 +666,104 @@ def _host_comments(host: HostDelayFit | None, pm) -> dict[str, str]:
 
 def host_report_lines(host: HostDelayFit) -> list[str]:
     """The host-delay fit, every value with its 1-sigma, and the interval quantiles it matches."""
-    out = ["host delay (wander: REML on 0.5 s block means; sawtooth: interval quantiles):",
-           f"  mean rate, relative 1-sigma from the wander over this record: "
-           f"{host.rate_rel_sigma * 1e6:.0f} ppm"]
+    out = [
+        "host delay (wander: REML on 0.5 s block means; sawtooth: interval quantiles):",
+        f"  mean rate, relative 1-sigma from the wander over this record: "
+        f"{host.rate_rel_sigma * 1e6:.0f} ppm",
+    ]
     for k in _HOST_KEYS:
         v, e = getattr(host, k)
         out.append(f"  {k:<21}{v:.4g} +- {e:.2g}")
-    out.append("  dt quantiles real / model [ms]: " + ", ".join(
-        f"{a * 1e3:.2f}/{b * 1e3:.2f}" for a, b in zip(host.dt_quantiles_real_s,
-                                                       host.dt_quantiles_model_s)))
+    out.append(
+        "  dt quantiles real / model [ms]: "
+        + ", ".join(
+            f"{a * 1e3:.2f}/{b * 1e3:.2f}"
+            for a, b in zip(host.dt_quantiles_real_s, host.dt_quantiles_model_s)
+        )
+    )
     return out
 
 
-def report_lines(static: StaticFit, scale: ScaleFit | None, static_name: str,
-                 g_m_s2: float = G_SIM_M_S2) -> list[str]:
+def report_lines(
+    static: StaticFit, scale: ScaleFit | None, static_name: str, g_m_s2: float = G_SIM_M_S2
+) -> list[str]:
     """Human-readable fit report: every fitted value with its 1-sigma uncertainty."""
     ax = "xyz"
-    out = [f"static: {static_name}: {static.n_samples} samples over {static.span_s:.3f} s",
-           f"  rate_hz          {static.rate_hz.value:.4f} +- {static.rate_hz.sigma:.4f} Hz",
-           f"  dt median / std  {static.dt_median_s * 1e3:.3f} / {static.dt_std_s * 1e3:.3f} ms",
-           f"  delay_spread_s   {static.delay_spread_s.value * 1e3:.3f} +- "
-           f"{static.delay_spread_s.sigma * 1e3:.3f} ms",
-           f"  stall_rate       {static.stall_rate.value:.2e} +- {static.stall_rate.sigma:.2e} "
-           f"per line ({static.stall_rate.note})",
-           f"  stall_mean_s     {static.stall_mean_s.value * 1e3:.3f} +- "
-           f"{static.stall_mean_s.sigma * 1e3:.3f} ms",
-           f"  min_gap_s        {static.min_gap_s.value * 1e3:.3f} ms (smallest interval)"]
+    out = [
+        f"static: {static_name}: {static.n_samples} samples over {static.span_s:.3f} s",
+        f"  rate_hz          {static.rate_hz.value:.4f} +- {static.rate_hz.sigma:.4f} Hz",
+        f"  dt median / std  {static.dt_median_s * 1e3:.3f} / {static.dt_std_s * 1e3:.3f} ms",
+        f"  delay_spread_s   {static.delay_spread_s.value * 1e3:.3f} +- "
+        f"{static.delay_spread_s.sigma * 1e3:.3f} ms",
+        f"  stall_rate       {static.stall_rate.value:.2e} +- {static.stall_rate.sigma:.2e} "
+        f"per line ({static.stall_rate.note})",
+        f"  stall_mean_s     {static.stall_mean_s.value * 1e3:.3f} +- "
+        f"{static.stall_mean_s.sigma * 1e3:.3f} ms",
+        f"  min_gap_s        {static.min_gap_s.value * 1e3:.3f} ms (smallest interval)",
+    ]
     rate = float(static.rate_hz.value)
     for label, mean, std, sig, cpu, unit in (
-            ("acc", static.acc_mean_counts, static.acc_std_counts, static.acc_sigma_counts,
-             ACC_COUNTS_PER_M_S2, "m/s^2"),
-            ("gyro", static.gyro_mean_counts, static.gyro_std_counts, static.gyro_sigma_counts,
-             GYRO_COUNTS_PER_RAD_S, "rad/s")):
+        (
+            "acc",
+            static.acc_mean_counts,
+            static.acc_std_counts,
+            static.acc_sigma_counts,
+            ACC_COUNTS_PER_M_S2,
+            "m/s^2",
+        ),
+        (
+            "gyro",
+            static.gyro_mean_counts,
+            static.gyro_std_counts,
+            static.gyro_sigma_counts,
+            GYRO_COUNTS_PER_RAD_S,
+            "rad/s",
+        ),
+    ):
         for i in range(3):
             nd = sig.value[i] / cpu / math.sqrt(rate)
             nd_s = sig.sigma[i] / cpu / math.sqrt(rate)
-            out.append(f"  {label}_{ax[i]:<4} mean {mean.value[i]:9.3f} +- {mean.sigma[i]:.3f} "
-                       f"counts, std {std.value[i]:.3f} +- {std.sigma[i]:.3f}, unrounded "
-                       f"{sig.value[i]:.3f} +- {sig.sigma[i]:.3f} counts -> noise density "
-                       f"{nd:.4e} +- {nd_s:.1e} {unit}/sqrt(Hz)")
+            out.append(
+                f"  {label}_{ax[i]:<4} mean {mean.value[i]:9.3f} +- {mean.sigma[i]:.3f} "
+                f"counts, std {std.value[i]:.3f} +- {std.sigma[i]:.3f}, unrounded "
+                f"{sig.value[i]:.3f} +- {sig.sigma[i]:.3f} counts -> noise density "
+                f"{nd:.4e} +- {nd_s:.1e} {unit}/sqrt(Hz)"
+            )
     for label, lag in (("acc", static.acc_lag1), ("gyro", static.gyro_lag1)):
         if lag is not None:
             nbw = noise_bandwidth(lag, rate)
-            out.append(f"  {label} noise lag-1 autocorrelation (rounding removed) "
-                       + ", ".join(f"{v:.3f}" for v in lag.value)
-                       + f" +- {float(np.mean(lag.sigma)):.3f} -> noise bandwidth "
-                       + (f"{nbw.value:.1f} +- {nbw.sigma:.1f} Hz" if nbw.value else "0 (white)"))
-    out.append("  gyro Allan deviation at 1 s (quantisation included): "
-               + ", ".join(f"{v:.3f}" for v in static.gyro_adev_1s_counts) + " counts")
+            out.append(
+                f"  {label} noise lag-1 autocorrelation (rounding removed) "
+                + ", ".join(f"{v:.3f}" for v in lag.value)
+                + f" +- {float(np.mean(lag.sigma)):.3f} -> noise bandwidth "
+                + (f"{nbw.value:.1f} +- {nbw.sigma:.1f} Hz" if nbw.value else "0 (white)")
+            )
+    out.append(
+        "  gyro Allan deviation at 1 s (quantisation included): "
+        + ", ".join(f"{v:.3f}" for v in static.gyro_adev_1s_counts)
+        + " counts"
+    )
     if scale is None:
         return out
     out.append("tilt plateaus (level reference taken as level; gyro gives the true tilt):")
     for o, mag in zip(scale.observations, scale.magnitude_g):
-        lv = ", ".join(f"{o.level_s[i]:.2f}-{o.level_s[i + 1]:.2f}"
-                       for i in range(0, len(o.level_s), 2))
-        out.append(f"  {o.file} plateau {o.plateau_s[0]:.2f}-{o.plateau_s[1]:.2f} s (level "
-                   f"{lv} s): acc pitch/roll "
-                   f"{o.acc_pitch_deg:.2f}/{o.acc_roll_deg:.2f} deg, gyro-integrated "
-                   f"{o.gyro_pitch_deg:.2f}/{o.gyro_roll_deg:.2f} deg "
-                   f"(rotation {o.gyro_angle_deg:.2f} deg), |a|/g with the fit {mag:.4f}")
+        lv = ", ".join(f"{o.level_s[i]:.2f}-{o.level_s[i + 1]:.2f}" for i in range(0, len(o.level_s), 2))
+        out.append(
+            f"  {o.file} plateau {o.plateau_s[0]:.2f}-{o.plateau_s[1]:.2f} s (level "
+            f"{lv} s): acc pitch/roll "
+            f"{o.acc_pitch_deg:.2f}/{o.acc_roll_deg:.2f} deg, gyro-integrated "
+            f"{o.gyro_pitch_deg:.2f}/{o.gyro_roll_deg:.2f} deg "
+            f"(rotation {o.gyro_angle_deg:.2f} deg), |a|/g with the fit {mag:.4f}"
+        )
     k = scale.counts_per_g
     sf = scale.scale_factor
     for i in range(3):
-        out.append(f"  acc_{ax[i]} counts per g {k.value[i]:.2f} +- {k.sigma[i]:.2f}, "
-                   f"scale_factor {sf.value[i]:+.4f} +- {sf.sigma[i]:.4f} ({sf.note})")
+        out.append(
+            f"  acc_{ax[i]} counts per g {k.value[i]:.2f} +- {k.sigma[i]:.2f}, "
+            f"scale_factor {sf.value[i]:+.4f} +- {sf.sigma[i]:.4f} ({sf.note})"
+        )
     bias = acc_bias_counts(static, k.value)
-    out.append("  acc bias (static taken level) " + ", ".join(f"{b:.2f}" for b in bias)
-               + " counts")
+    out.append("  acc bias (static taken level) " + ", ".join(f"{b:.2f}" for b in bias) + " counts")
     out.append(f"  y/z counts-per-g ratio {k.value[1] / k.value[2]:.4f}")
     return out
 
@@ -698,7 +809,7 @@ def fit_magnetometer(stream: ImuStream, intensity_uT: float = ODENSE_INTENSITY_U
     per_s = (len(distinct_readings(stream.mag_uT)) - 1) / max(stream.duration_s, 1e-9)
     rate = min(HMC5883L_RATES_HZ, key=lambda r: abs(math.log(r / max(per_s, 1e-9))))
     k = float(stream.meta.get("mag_counts_per_uT", 10.9))
-    var = max(cal.residual_rms_uT ** 2 - 1.0 / (12.0 * k * k), 0.0)
+    var = max(cal.residual_rms_uT**2 - 1.0 / (12.0 * k * k), 0.0)
     return MagFit(cal, float(rate), float(per_s), math.sqrt(var) / math.sqrt(rate), k)
 
 
@@ -706,15 +817,21 @@ def magnetometer_profile(fit: MagFit) -> tuple[MagnetometerProfile, dict[str, st
     """The fitted :class:`MagnetometerProfile` (field at the default site, given intensity) and
     its ``"magnetometer.key"`` comments."""
     cal = fit.calibration
-    prof = MagnetometerProfile(intensity_uT=cal.intensity_uT, hard_iron_uT=cal.hard_iron_uT,
-                               soft_iron=cal.soft_iron,
-                               noise_density=np.full(3, fit.noise_density),
-                               counts_per_uT=fit.counts_per_uT, rate_hz=fit.rate_hz)
+    prof = MagnetometerProfile(
+        intensity_uT=cal.intensity_uT,
+        hard_iron_uT=cal.hard_iron_uT,
+        soft_iron=cal.soft_iron,
+        noise_density=np.full(3, fit.noise_density),
+        counts_per_uT=fit.counts_per_uT,
+        rate_hz=fit.rate_hz,
+    )
     comments = {
         "magnetometer.intensity_uT": "given (the ellipsoid cannot separate it from the gain)",
-        "magnetometer.hard_iron_uT": (f"fit (ellipsoid, {cal.n_samples} readings, coverage "
-                                      f"{cal.coverage:.3f}, residual "
-                                      f"{cal.residual_rms_uT:.3f} uT)"),
+        "magnetometer.hard_iron_uT": (
+            f"fit (ellipsoid, {cal.n_samples} readings, coverage "
+            f"{cal.coverage:.3f}, residual "
+            f"{cal.residual_rms_uT:.3f} uT)"
+        ),
         "magnetometer.soft_iron": "fit (ellipsoid; symmetric: a rotation is not identifiable)",
         "magnetometer.noise_density": "fit: upper bound from the radial residual",
         "magnetometer.rate_hz": f"fit: {fit.distinct_per_s:.2f} distinct readings per s",
@@ -726,20 +843,24 @@ def magnetometer_profile(fit: MagFit) -> tuple[MagnetometerProfile, dict[str, st
 def magnetometer_report_lines(fit: MagFit, name: str) -> list[str]:
     """Human-readable report of :func:`fit_magnetometer`."""
     cal = fit.calibration
-    out = [f"magnetometer: {name}: {cal.n_samples} distinct readings, coverage "
-           f"{cal.coverage:.3f} (>= 0.05 identifies; 1/3 = full sphere)"]
+    out = [
+        f"magnetometer: {name}: {cal.n_samples} distinct readings, coverage "
+        f"{cal.coverage:.3f} (>= 0.05 identifies; 1/3 = full sphere)"
+    ]
     if not cal.identified:
-        out.append("  not identified: the recording does not turn the board through enough "
-                   "attitudes (tumble it about all three axes); no [magnetometer] written")
+        out.append(
+            "  not identified: the recording does not turn the board through enough "
+            "attitudes (tumble it about all three axes); no [magnetometer] written"
+        )
         return out
-    out += [f"  hard iron        {', '.join(f'{v:.3f}' for v in cal.hard_iron_uT)} uT",
-            "  soft iron        " + "; ".join(", ".join(f"{v:.4f}" for v in row)
-                                          for row in cal.soft_iron),
-            f"  intensity        {cal.intensity_uT:.3f} uT (given)",
-            f"  residual         {cal.residual_rms_uT:.3f} uT RMS",
-            f"  rate             {fit.distinct_per_s:.2f} distinct readings/s -> "
-            f"{fit.rate_hz:g} Hz",
-            f"  noise density    {fit.noise_density:.4f} uT/sqrt(Hz) (upper bound)"]
+    out += [
+        f"  hard iron        {', '.join(f'{v:.3f}' for v in cal.hard_iron_uT)} uT",
+        "  soft iron        " + "; ".join(", ".join(f"{v:.4f}" for v in row) for row in cal.soft_iron),
+        f"  intensity        {cal.intensity_uT:.3f} uT (given)",
+        f"  residual         {cal.residual_rms_uT:.3f} uT RMS",
+        f"  rate             {fit.distinct_per_s:.2f} distinct readings/s -> {fit.rate_hz:g} Hz",
+        f"  noise density    {fit.noise_density:.4f} uT/sqrt(Hz) (upper bound)",
+    ]
     return out
 
 
@@ -761,10 +882,28 @@ def parse_tilt_arg(text: str) -> tuple[Path, list[tuple[float, float]] | None]:
     return Path(path), out
 
 
-__all__ = ["Fitted", "G_SIM_M_S2", "MagFit", "RAZOR_ASSUMED", "ScaleFit", "StaticFit",
-           "TiltObservation", "acc_bias_counts", "build_profile", "fit_acc_scale", "fit_host",
-           "noise_bandwidth",
-           "fit_magnetometer", "fit_static", "host_report_lines", "magnetometer_profile",
-           "magnetometer_report_lines",
-           "implied_true_pitch_deg", "parse_tilt_arg", "report_lines", "still_segments",
-           "tilt_deg", "tilt_observations"]
+__all__ = [
+    "Fitted",
+    "G_SIM_M_S2",
+    "MagFit",
+    "RAZOR_ASSUMED",
+    "ScaleFit",
+    "StaticFit",
+    "TiltObservation",
+    "acc_bias_counts",
+    "build_profile",
+    "fit_acc_scale",
+    "fit_host",
+    "noise_bandwidth",
+    "fit_magnetometer",
+    "fit_static",
+    "host_report_lines",
+    "magnetometer_profile",
+    "magnetometer_report_lines",
+    "implied_true_pitch_deg",
+    "parse_tilt_arg",
+    "report_lines",
+    "still_segments",
+    "tilt_deg",
+    "tilt_observations",
+]

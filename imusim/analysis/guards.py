@@ -51,10 +51,12 @@ class GapReport:
     threshold_s: float
 
     def message(self) -> str:
-        return (f"{self.count} gap(s) in time longer than {self.threshold_s:g} s (longest "
-                f"{self.longest_s:.6g} s, first before sample {self.first_index}, t = "
-                f"{self.first_t_s:.6f} s): angles just after a gap are unreliable (what each "
-                "estimator does at a gap: docs/robustness.md)")
+        return (
+            f"{self.count} gap(s) in time longer than {self.threshold_s:g} s (longest "
+            f"{self.longest_s:.6g} s, first before sample {self.first_index}, t = "
+            f"{self.first_t_s:.6f} s): angles just after a gap are unreliable (what each "
+            "estimator does at a gap: docs/robustness.md)"
+        )
 
 
 def find_gaps(t_s) -> GapReport:
@@ -67,7 +69,7 @@ def find_gaps(t_s) -> GapReport:
         return GapReport(0, 0.0, None, None, thr)
     n, longest, first = 0, 0.0, None
     for lo in range(0, len(t) - 1, _BLOCK_ROWS):  # blocks: no full-size temporaries
-        dt = np.diff(t[lo:lo + _BLOCK_ROWS + 1])
+        dt = np.diff(t[lo : lo + _BLOCK_ROWS + 1])
         gap = dt > thr
         k = int(np.count_nonzero(gap))
         if k and first is None:
@@ -82,8 +84,7 @@ def check_estimate(est, name: str, *, path=None, first_sample: int = 0) -> None:
     :class:`~imusim.estimators.registry.AttitudeEstimate`) is finite and its quaternion a unit one;
     ``first_sample``: the index of its first row in the whole estimate (a block of one), so that
     the message names the sample of the whole."""
-    fields = [("t_s", est.t_s)] + [(f"{a}_rad", getattr(est, f"{a}_rad"))
-                                   for a in ("yaw", "pitch", "roll")]
+    fields = [("t_s", est.t_s)] + [(f"{a}_rad", getattr(est, f"{a}_rad")) for a in ("yaw", "pitch", "roll")]
     fields.append(("q_world_sensor", est.q_world_sensor))
     for field_name, values in fields:
         if values is None:
@@ -93,18 +94,24 @@ def check_estimate(est, name: str, *, path=None, first_sample: int = 0) -> None:
             continue
         a = a.reshape(len(a), -1)
         for lo in range(0, len(a), _BLOCK_ROWS):  # blocks: no full-size temporaries
-            blk = a[lo:lo + _BLOCK_ROWS]
+            blk = a[lo : lo + _BLOCK_ROWS]
             bad = ~np.isfinite(blk).all(axis=1)
             if bad.any():
                 k = first_sample + lo + int(np.argmax(bad))
-                raise UserError(f"estimator '{name}' returned a non-finite {field_name} at sample "
-                                f"{k}: its settings (e.g. a variance near the float range) or its "
-                                "input drive it out of range; no output written", path=path)
+                raise UserError(
+                    f"estimator '{name}' returned a non-finite {field_name} at sample "
+                    f"{k}: its settings (e.g. a variance near the float range) or its "
+                    "input drive it out of range; no output written",
+                    path=path,
+                )
             if field_name == "q_world_sensor":
                 norm = np.sqrt(np.einsum("ij,ij->i", blk, blk))
                 off = np.abs(norm - 1.0) > _QUAT_NORM_TOL
                 if off.any():
                     k = int(np.argmax(off))
-                    raise UserError(f"estimator '{name}' returned a quaternion of norm "
-                                    f"{norm[k]:.6g} at sample {first_sample + lo + k} (a unit "
-                                    "quaternion is expected)", path=path)
+                    raise UserError(
+                        f"estimator '{name}' returned a quaternion of norm "
+                        f"{norm[k]:.6g} at sample {first_sample + lo + k} (a unit "
+                        "quaternion is expected)",
+                        path=path,
+                    )

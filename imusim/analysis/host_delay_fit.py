@@ -55,8 +55,8 @@ class HostDelayFit:
 
     wander_sigma_s: tuple[float, float]
     wander_tau_s: tuple[float, float]
-    block_noise_s: float             # white part of the block means (nuisance of the REML fit)
-    rate_rel_sigma: float            # 1-sigma of the mean rate, relative, that the wander causes
+    block_noise_s: float  # white part of the block means (nuisance of the REML fit)
+    rate_rel_sigma: float  # 1-sigma of the mean rate, relative, that the wander causes
     sawtooth_step_mean_s: tuple[float, float]
     sawtooth_step_shape: tuple[float, float]
     sawtooth_drop_s: tuple[float, float]
@@ -99,16 +99,20 @@ def fit_wander(t_s: np.ndarray, period_s: float) -> tuple[tuple, tuple, float]:
     res = line_residual_s(t_s)
     nb = len(res) // WANDER_BLOCK
     if nb < 8:
-        raise ValueError(f"too short for the wander fit ({len(res)} lines, need "
-                         f"{8 * WANDER_BLOCK})")
+        raise ValueError(f"too short for the wander fit ({len(res)} lines, need {8 * WANDER_BLOCK})")
     y = res[: nb * WANDER_BLOCK].reshape(nb, WANDER_BLOCK).mean(axis=1)
     tc = (np.arange(nb) + 0.5) * WANDER_BLOCK * period_s
     x = np.column_stack([np.ones(nb), tc - tc.mean()])
     lag = np.abs(tc[:, None] - tc[None, :])
     s0 = max(float(np.std(y)), 1e-6)
     start = np.log([s0, 0.2 * tc[-1], 0.1 * s0])
-    opt = optimize.minimize(_reml_nll, start, args=(y, x, lag), method="Nelder-Mead",
-                            options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 2000})
+    opt = optimize.minimize(
+        _reml_nll,
+        start,
+        args=(y, x, lag),
+        method="Nelder-Mead",
+        options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 2000},
+    )
     p = opt.x
     hess = _num_hessian(lambda q: _reml_nll(q, y, x, lag), p)
     try:
@@ -144,7 +148,7 @@ def wander_slope_sigma(sigma_s: float, tau_s: float, span_s: float, n_blocks: in
     seen over ``span_s``: the relative error of a mean rate taken from such a record."""
     tc = np.linspace(0.0, span_s, n_blocks)
     lh = math.sqrt(3.0) * np.abs(tc[:, None] - tc[None, :]) / tau_s
-    cov = sigma_s ** 2 * (1.0 + lh) * np.exp(-lh)
+    cov = sigma_s**2 * (1.0 + lh) * np.exp(-lh)
     x = tc - tc.mean()
     return float(math.sqrt(x @ cov @ x) / (x @ x))
 
@@ -195,14 +199,20 @@ def _fit_sawtooth_to(q_real, sim, start):
     best = None
     for shape in _START_SHAPES:
         z0 = np.log([start[0], shape, start[2], start[3]])
-        opt = optimize.minimize(cost, z0, method="Nelder-Mead",
-                                options={"xatol": 2e-3, "fatol": 1e-7, "maxiter": 600,
-                                         "initial_simplex": simplex(z0)})
+        opt = optimize.minimize(
+            cost,
+            z0,
+            method="Nelder-Mead",
+            options={"xatol": 2e-3, "fatol": 1e-7, "maxiter": 600, "initial_simplex": simplex(z0)},
+        )
         if best is None or opt.fun < best.fun:
             best = opt
-    best = optimize.minimize(cost, best.x, method="Nelder-Mead",
-                             options={"xatol": 1e-3, "fatol": 1e-8, "maxiter": 600,
-                                      "initial_simplex": simplex(best.x)})
+    best = optimize.minimize(
+        cost,
+        best.x,
+        method="Nelder-Mead",
+        options={"xatol": 1e-3, "fatol": 1e-8, "maxiter": 600, "initial_simplex": simplex(best.x)},
+    )
     return np.array(unpack(best.x))
 
 
@@ -258,14 +268,27 @@ def fit_host_delay(t_s: np.ndarray, *, exclude: np.ndarray | None = None) -> Hos
     q_boot = np.quantile(core[idx], DT_QUANTILES, axis=1).T
     err = _sandwich_sigma(sim, best, np.cov(q_boot, rowvar=False), len(core))
     return HostDelayFit(
-        wander_sigma_s=wander_sigma, wander_tau_s=wander_tau, block_noise_s=nug,
+        wander_sigma_s=wander_sigma,
+        wander_tau_s=wander_tau,
+        block_noise_s=nug,
         rate_rel_sigma=rate_rel_sigma,
         sawtooth_step_mean_s=(float(best[0]), float(err[0])),
         sawtooth_step_shape=(float(best[1]), float(err[1])),
         sawtooth_drop_s=(float(best[2]), float(err[2])),
         delay_spread_s=(float(best[3]), float(err[3])),
-        dt_quantiles_real_s=q_real, dt_quantiles_model_s=sim.quantiles(*best))
+        dt_quantiles_real_s=q_real,
+        dt_quantiles_model_s=sim.quantiles(*best),
+    )
 
 
-__all__ = ["BOOTSTRAP_BLOCK", "BOOTSTRAP_REPS", "DT_QUANTILES", "HostDelayFit", "WANDER_BLOCK",
-           "fit_host_delay", "fit_wander", "line_residual_s", "wander_slope_sigma"]
+__all__ = [
+    "BOOTSTRAP_BLOCK",
+    "BOOTSTRAP_REPS",
+    "DT_QUANTILES",
+    "HostDelayFit",
+    "WANDER_BLOCK",
+    "fit_host_delay",
+    "fit_wander",
+    "line_residual_s",
+    "wander_slope_sigma",
+]

@@ -81,10 +81,17 @@ class FilterTheory:
     discretisation: str = field(default="Q_k = diag(gyro_var dt, bias_var dt) (first order)")
 
     def to_dict(self) -> dict:
-        return {"estimator": self.estimator, "params": dict(self.params),
-                "units": dict(self.units), "parts": dict(self.parts), "rate_hz": self.rate_hz,
-                "acc_norm_m_s2": self.acc_norm_m_s2, "neglected_rel": self.neglected_rel,
-                "axes": self.axes, "discretisation": self.discretisation}
+        return {
+            "estimator": self.estimator,
+            "params": dict(self.params),
+            "units": dict(self.units),
+            "parts": dict(self.parts),
+            "rate_hz": self.rate_hz,
+            "acc_norm_m_s2": self.acc_norm_m_s2,
+            "neglected_rel": self.neglected_rel,
+            "axes": self.axes,
+            "discretisation": self.discretisation,
+        }
 
 
 def _file_scale(tri, per_count: float) -> np.ndarray:
@@ -112,20 +119,18 @@ def sensor_terms(profile, *, g_m_s2: float = 9.81, rate_hz: float | None = None)
     f_norm = (g_m_s2 * (1.0 + float(acc.scale_factor[2])) + float(acc.bias[2])) * float(as_[2])
     zero = np.zeros(3)
     return {
-        "dt_s": dt, "acc_norm_m_s2": f_norm,
+        "dt_s": dt,
+        "acc_norm_m_s2": f_norm,
         "gyro_white_rad2_s": (gyro.noise_density * gs) ** 2,
-        "gyro_quant_rad2_s": (np.full(3, GYRO_RAD_S_PER_COUNT ** 2 / 12.0 * dt)
-                              if gyro.quantize else zero),
+        "gyro_quant_rad2_s": (np.full(3, GYRO_RAD_S_PER_COUNT**2 / 12.0 * dt) if gyro.quantize else zero),
         "bias_rw_rad2_s3": (gyro.bias_random_walk * gs) ** 2,
         "gyro_turn_on_rad2_s2": ((gyro.bias * gs) ** 2 + (gyro.bias_sigma * gs) ** 2),
-        "acc_white_rad2": (acc.noise_density * as_) ** 2 / dt / f_norm ** 2,
-        "acc_quant_rad2": (np.full(3, ACC_M_S2_PER_COUNT ** 2 / 12.0 / f_norm ** 2)
-                           if acc.quantize else zero),
+        "acc_white_rad2": (acc.noise_density * as_) ** 2 / dt / f_norm**2,
+        "acc_quant_rad2": (np.full(3, ACC_M_S2_PER_COUNT**2 / 12.0 / f_norm**2) if acc.quantize else zero),
     }
 
 
-def recommend(profile, estimator: str, *, g_m_s2: float = 9.81,
-              rate_hz: float | None = None) -> FilterTheory:
+def recommend(profile, estimator: str, *, g_m_s2: float = 9.81, rate_hz: float | None = None) -> FilterTheory:
     """Q and R (and the start) that ``profile`` implies for ``estimator``.
 
     Parameters
@@ -160,8 +165,7 @@ def recommend(profile, estimator: str, *, g_m_s2: float = 9.81,
     gyro_var, acc_var = gw + gq, aw + aq
     dt = s["dt_s"]
     neglected = bias_var * dt * dt / (3.0 * gyro_var) if gyro_var > 0 else math.inf
-    parts = {"gyro_white_rad2_s": gw, "gyro_quant_rad2_s": gq, "acc_white_rad2": aw,
-             "acc_quant_rad2": aq}
+    parts = {"gyro_white_rad2_s": gw, "gyro_quant_rad2_s": gq, "acc_white_rad2": aw, "acc_quant_rad2": aq}
     if estimator in ("kalman", "kalman_lab"):
         params = {"gyro_var": gyro_var, "acc_var": acc_var}
         units = {"gyro_var": "rad^2/s", "acc_var": "rad^2"}
@@ -170,23 +174,43 @@ def recommend(profile, estimator: str, *, g_m_s2: float = 9.81,
             params["P0"] = acc_var
             units["P0"] = "rad^2"
     elif estimator == "kalman2":
-        params = {"gyro_var": gyro_var, "bias_var": bias_var, "acc_var": acc_var,
-                  "P0_bias": p0_bias}
-        units = {"gyro_var": "rad^2/s", "bias_var": "rad^2/s^3", "acc_var": "rad^2",
-                 "P0_bias": "rad^2/s^2"}
+        params = {"gyro_var": gyro_var, "bias_var": bias_var, "acc_var": acc_var, "P0_bias": p0_bias}
+        units = {"gyro_var": "rad^2/s", "bias_var": "rad^2/s^3", "acc_var": "rad^2", "P0_bias": "rad^2/s^2"}
         disc = "Q_k = diag(gyro_var dt, bias_var dt) per axis (first order)"
     else:
         # the theory's R is the sensor's white noise: the guard that inflates R under non-gravity
         # specific force would read that noise as motion, so the theory's filter runs without it
-        params = {"gyro_var": gyro_var, "bias_var": bias_var, "acc_var": acc_var,
-                  "P0_att": acc_var, "P0_bias": p0_bias, "acc_guard_tol": 0.0}
-        units = {"gyro_var": "rad^2/s", "bias_var": "rad^2/s^3", "acc_var": "rad^2",
-                 "P0_att": "rad^2", "P0_bias": "rad^2/s^2", "acc_guard_tol": "-"}
-        disc = ("Q_k = diag(gyro_var dt I3, bias_var dt I3) (first order); R = acc_var I3, the "
-                "non-gravity guard off (acc_guard_tol = 0)")
-    return FilterTheory(estimator=estimator, params=params, units=units, parts=parts,
-                        rate_hz=1.0 / dt, acc_norm_m_s2=float(s["acc_norm_m_s2"]),
-                        neglected_rel=float(neglected), axes=axes, discretisation=disc)
+        params = {
+            "gyro_var": gyro_var,
+            "bias_var": bias_var,
+            "acc_var": acc_var,
+            "P0_att": acc_var,
+            "P0_bias": p0_bias,
+            "acc_guard_tol": 0.0,
+        }
+        units = {
+            "gyro_var": "rad^2/s",
+            "bias_var": "rad^2/s^3",
+            "acc_var": "rad^2",
+            "P0_att": "rad^2",
+            "P0_bias": "rad^2/s^2",
+            "acc_guard_tol": "-",
+        }
+        disc = (
+            "Q_k = diag(gyro_var dt I3, bias_var dt I3) (first order); R = acc_var I3, the "
+            "non-gravity guard off (acc_guard_tol = 0)"
+        )
+    return FilterTheory(
+        estimator=estimator,
+        params=params,
+        units=units,
+        parts=parts,
+        rate_hz=1.0 / dt,
+        acc_norm_m_s2=float(s["acc_norm_m_s2"]),
+        neglected_rel=float(neglected),
+        axes=axes,
+        discretisation=disc,
+    )
 
 
 __all__ = ["FilterTheory", "THEORY_ESTIMATORS", "recommend", "sensor_terms"]
@@ -198,8 +222,14 @@ __all__ = ["FilterTheory", "THEORY_ESTIMATORS", "recommend", "sensor_terms"]
 
 # Datasheet cross-axis sensitivities (the razor profile fits none): ADXL345 +-1 %, ITG-3200 +-2 %
 DATASHEET_MISALIGNMENT = {"accelerometer": 0.01, "gyroscope": 0.02}
-ERROR_SOURCES = ("turn-on bias", "scale factor", "misalignment", "quantisation", "noise bandwidth",
-                 "timing jitter")
+ERROR_SOURCES = (
+    "turn-on bias",
+    "scale factor",
+    "misalignment",
+    "quantisation",
+    "noise bandwidth",
+    "timing jitter",
+)
 
 
 def _off_diagonal(x: float) -> np.ndarray:
@@ -217,34 +247,53 @@ def source_profiles(profile) -> dict:
     white = white_noise_only(profile).switch_off("gyroscope.quantize", "accelerometer.quantize")
 
     def with_triads(name, **fields):
-        acc = replace(white.acc, **{k: getattr(profile.acc, k) for k in fields.get("acc", ())},
-                      **fields.get("acc_set", {}))
-        gyro = replace(white.gyro, **{k: getattr(profile.gyro, k) for k in fields.get("gyro", ())},
-                       **fields.get("gyro_set", {}))
+        acc = replace(
+            white.acc,
+            **{k: getattr(profile.acc, k) for k in fields.get("acc", ())},
+            **fields.get("acc_set", {}),
+        )
+        gyro = replace(
+            white.gyro,
+            **{k: getattr(profile.gyro, k) for k in fields.get("gyro", ())},
+            **fields.get("gyro_set", {}),
+        )
         return replace(white, name=f"{white.name}+{name}", acc=acc, gyro=gyro)
 
-    mis = {t: (getattr(profile, a).misalignment if np.any(getattr(profile, a).misalignment)
-               else _off_diagonal(DATASHEET_MISALIGNMENT[t]))
-           for t, a in (("accelerometer", "acc"), ("gyroscope", "gyro"))}
+    mis = {
+        t: (
+            getattr(profile, a).misalignment
+            if np.any(getattr(profile, a).misalignment)
+            else _off_diagonal(DATASHEET_MISALIGNMENT[t])
+        )
+        for t, a in (("accelerometer", "acc"), ("gyroscope", "gyro"))
+    }
     clock_keys = ("delay_spread_s", "stall_rate", "stall_mean_s", "min_gap_s")
     return {
         "white noise": white,
         "turn-on bias": with_triads("bias", acc=("bias", "bias_sigma"), gyro=("bias", "bias_sigma")),
         "scale factor": with_triads("scale", acc=("scale_factor",), gyro=("scale_factor",)),
-        "misalignment": with_triads("misalignment", acc_set={"misalignment": mis["accelerometer"]},
-                                    gyro_set={"misalignment": mis["gyroscope"]}),
-        "quantisation": with_triads("quantisation", acc_set={"quantize": True},
-                                    gyro_set={"quantize": True}),
-        "noise bandwidth": with_triads("noise-bandwidth", acc=("noise_bandwidth_hz",),
-                                       gyro=("noise_bandwidth_hz",)),
-        "timing jitter": replace(white, name=f"{white.name}+jitter", clock=replace(
-            white.clock, **{k: getattr(profile.clock, k) for k in clock_keys})),
+        "misalignment": with_triads(
+            "misalignment",
+            acc_set={"misalignment": mis["accelerometer"]},
+            gyro_set={"misalignment": mis["gyroscope"]},
+        ),
+        "quantisation": with_triads("quantisation", acc_set={"quantize": True}, gyro_set={"quantize": True}),
+        "noise bandwidth": with_triads(
+            "noise-bandwidth", acc=("noise_bandwidth_hz",), gyro=("noise_bandwidth_hz",)
+        ),
+        "timing jitter": replace(
+            white,
+            name=f"{white.name}+jitter",
+            clock=replace(white.clock, **{k: getattr(profile.clock, k) for k in clock_keys}),
+        ),
     }
 
 
 #: (row name, flight scenario): rotor vibration on and off on the same flight, same seeds
-VIBRATION_CASES = (("rotor vibration, balanced props", "hover_vibration"),
-                   ("rotor vibration, chipped prop", "hover_bad_prop"))
+VIBRATION_CASES = (
+    ("rotor vibration, balanced props", "hover_vibration"),
+    ("rotor vibration, chipped prop", "hover_bad_prop"),
+)
 #: the vibration rows' reference: the same flight without ``[model.vibration]``
 NO_VIBRATION = "no vibration (flight)"
 
@@ -259,10 +308,13 @@ def vibration_profile(profile):
 
     from imusim.analysis.sweep import white_noise_only
 
-    keep = ("accelerometer.bandwidth_hz", "gyroscope.bandwidth_hz", "accelerometer.counts_min",
-            "gyroscope.counts_min")
-    out = white_noise_only(profile, keep=keep).switch_off("gyroscope.quantize",
-                                                          "accelerometer.quantize")
+    keep = (
+        "accelerometer.bandwidth_hz",
+        "gyroscope.bandwidth_hz",
+        "accelerometer.counts_min",
+        "gyroscope.counts_min",
+    )
+    out = white_noise_only(profile, keep=keep).switch_off("gyroscope.quantize", "accelerometer.quantize")
     return replace(out, name=f"{profile.name}-white+chip")
 
 
@@ -311,13 +363,23 @@ class InflationRow:
     acc_tilt_offset_deg: float | None = None
 
 
-def inflation_table(profile, *, estimator: str = "mekf", scenario: str = "roll65",
-                    duration_s: float | None = None, runs: int = 8, base_seed: int = 0,
-                    factors=None, settle_s: float = 2.0, sources=None,
-                    vibration=VIBRATION_CASES, vibration_runs: int | None = None,
-                    vibration_duration_s: float = 12.0,
-                    vibration_settle_s: float = 6.0) -> list[InflationRow]:
-    """"Why inflate Q": for each of :func:`source_profiles`, Monte Carlo runs of ``scenario``
+def inflation_table(
+    profile,
+    *,
+    estimator: str = "mekf",
+    scenario: str = "roll65",
+    duration_s: float | None = None,
+    runs: int = 8,
+    base_seed: int = 0,
+    factors=None,
+    settle_s: float = 2.0,
+    sources=None,
+    vibration=VIBRATION_CASES,
+    vibration_runs: int | None = None,
+    vibration_duration_s: float = 12.0,
+    vibration_settle_s: float = 6.0,
+) -> list[InflationRow]:
+    """ "Why inflate Q": for each of :func:`source_profiles`, Monte Carlo runs of ``scenario``
     and the factor on the white-noise theory's Q at which the pooled mean NEES equals its dof;
     then rotor vibration on its flights.
 
@@ -369,14 +431,22 @@ def inflation_table(profile, *, estimator: str = "mekf", scenario: str = "roll65
     for name, prof in profiles.items():
         if sources is not None and name not in sources:
             continue
-        runs_data = [_simulate_in_memory(scenario, prof, base_seed + i, duration_s)
-                     for i in range(runs)]
-        rows.append(_scanned_row(name, where, "white noise", runs_data, spec, theory, fs,
-                                 settle_s, scan_r=False))
+        runs_data = [_simulate_in_memory(scenario, prof, base_seed + i, duration_s) for i in range(runs)]
+        rows.append(
+            _scanned_row(name, where, "white noise", runs_data, spec, theory, fs, settle_s, scan_r=False)
+        )
     if vibration:
-        rows += _vibration_rows(profile, vibration, spec, estimator, fs,
-                                runs if vibration_runs is None else vibration_runs, base_seed,
-                                vibration_duration_s, vibration_settle_s)
+        rows += _vibration_rows(
+            profile,
+            vibration,
+            spec,
+            estimator,
+            fs,
+            runs if vibration_runs is None else vibration_runs,
+            base_seed,
+            vibration_duration_s,
+            vibration_settle_s,
+        )
     return rows
 
 
@@ -410,22 +480,33 @@ def _nees_scan(runs_data, spec, params0: dict, keys: tuple, fs, settle_s: float)
     return np.asarray(means), float(hit0), dof
 
 
-def _scanned_row(name, where, reference, runs_data, spec, theory, fs, settle_s, *, scan_r,
-                 **extra) -> InflationRow:
-    means, hit0, dof = _nees_scan(runs_data, spec, theory, ("gyro_var", "bias_var"), fs,
-                                  settle_s)
-    factor, at = _crossing(fs[:len(means)], means, dof)
+def _scanned_row(
+    name, where, reference, runs_data, spec, theory, fs, settle_s, *, scan_r, **extra
+) -> InflationRow:
+    means, hit0, dof = _nees_scan(runs_data, spec, theory, ("gyro_var", "bias_var"), fs, settle_s)
+    factor, at = _crossing(fs[: len(means)], means, dof)
     r_factor = r_at = None
     if scan_r:
         r_means, _, _ = _nees_scan(runs_data, spec, theory, ("acc_var",), fs, settle_s)
-        r_factor, r_at = _crossing(fs[:len(r_means)], r_means, dof)
-    return InflationRow(source=name, nees_at_theory=float(means[0]), hit_rate_at_theory=hit0,
-                        q_factor=factor, nees_at_factor=at, dof=dof, scenario=where,
-                        reference=reference, r_factor=r_factor, nees_at_r_factor=r_at, **extra)
+        r_factor, r_at = _crossing(fs[: len(r_means)], r_means, dof)
+    return InflationRow(
+        source=name,
+        nees_at_theory=float(means[0]),
+        hit_rate_at_theory=hit0,
+        q_factor=factor,
+        nees_at_factor=at,
+        dof=dof,
+        scenario=where,
+        reference=reference,
+        r_factor=r_factor,
+        nees_at_r_factor=r_at,
+        **extra,
+    )
 
 
-def _vibration_rows(profile, cases, spec, estimator, fs, runs, base_seed, duration_s,
-                    settle_s) -> list[InflationRow]:
+def _vibration_rows(
+    profile, cases, spec, estimator, fs, runs, base_seed, duration_s, settle_s
+) -> list[InflationRow]:
     from dataclasses import replace
 
     from imusim.sim.model import VibrationSettings
@@ -435,14 +516,23 @@ def _vibration_rows(profile, cases, spec, estimator, fs, runs, base_seed, durati
     theory = recommend(prof, estimator).params
 
     def flight(sc, without=""):
-        return (f"{sc.name} flight{without}, {sc.duration_s:g} s, "
-                f"{1 / sc.model.timestep_s / 1000:g} kHz physics, {prof.rate_hz:g} Hz")
+        return (
+            f"{sc.name} flight{without}, {sc.duration_s:g} s, "
+            f"{1 / sc.model.timestep_s / 1000:g} kHz physics, {prof.rate_hz:g} Hz"
+        )
 
     def physics_key(sc):
         # what the flight's physics depends on, its name and file left out
-        return (sc.kind, sc.duration_s, repr(sc.model.as_dict()), repr(sc.segments),
-                repr(sc.start_xy_m.tolist()), sc.start_yaw_rad, sc.controller_rate_hz,
-                repr([d.as_dict() for d in sc.dipoles]))
+        return (
+            sc.kind,
+            sc.duration_s,
+            repr(sc.model.as_dict()),
+            repr(sc.segments),
+            repr(sc.start_xy_m.tolist()),
+            sc.start_yaw_rad,
+            sc.controller_rate_hz,
+            repr([d.as_dict() for d in sc.dipoles]),
+        )
 
     rows, refs = [], {}
     for name, scn in cases:
@@ -456,13 +546,36 @@ def _vibration_rows(profile, cases, spec, estimator, fs, runs, base_seed, durati
             off = [_simulate_in_memory(sc_off, prof, base_seed + i, None) for i in range(runs)]
             ref_name = NO_VIBRATION if not refs else f"{NO_VIBRATION}, {sc_on.name}"
             refs[key] = (ref_name, off)
-            rows.append(_scanned_row(ref_name, flight(sc_on, " without vibration"), ref_name,
-                                     off, spec, theory, fs, settle_s, scan_r=True))
+            rows.append(
+                _scanned_row(
+                    ref_name,
+                    flight(sc_on, " without vibration"),
+                    ref_name,
+                    off,
+                    spec,
+                    theory,
+                    fs,
+                    settle_s,
+                    scan_r=True,
+                )
+            )
         ref_name, off = refs[key]
         ratio, tilt = _vibration_in_stream(on[0][0], off[0][0], prof, settle_s)
-        rows.append(_scanned_row(name, flight(sc_on), ref_name, on, spec, theory, fs, settle_s,
-                                 scan_r=True, acc_vibration_var_ratio=ratio,
-                                 acc_tilt_offset_deg=tilt))
+        rows.append(
+            _scanned_row(
+                name,
+                flight(sc_on),
+                ref_name,
+                on,
+                spec,
+                theory,
+                fs,
+                settle_s,
+                scan_r=True,
+                acc_vibration_var_ratio=ratio,
+                acc_tilt_offset_deg=tilt,
+            )
+        )
     return rows
 
 
@@ -470,8 +583,7 @@ def acc_tilt_rad(acc_m_s2: np.ndarray) -> np.ndarray:
     """(N, 2) roll and pitch [rad] of the accelerometer's direction (sensor frame, z up at rest):
     the tilt the filters' normalised measurement sees."""
     a = np.asarray(acc_m_s2, dtype=np.float64)
-    return np.stack([np.arctan2(a[:, 1], a[:, 2]),
-                     np.arctan2(-a[:, 0], np.hypot(a[:, 1], a[:, 2]))], axis=1)
+    return np.stack([np.arctan2(a[:, 1], a[:, 2]), np.arctan2(-a[:, 0], np.hypot(a[:, 1], a[:, 2]))], axis=1)
 
 
 def _vibration_in_stream(s_on, s_off, prof, settle_s: float) -> tuple[float, float]:
@@ -482,7 +594,7 @@ def _vibration_in_stream(s_on, s_off, prof, settle_s: float) -> tuple[float, flo
         raise ValueError("the runs with and without vibration must share their sample instants")
     scored = s_on.t_s - s_on.t_s[0] >= settle_s
     d = (s_on.acc_m_s2 - s_off.acc_m_s2)[scored]
-    white = prof.acc.noise_density ** 2 * s_on.rate_hz
+    white = prof.acc.noise_density**2 * s_on.rate_hz
     ratio = float(np.max(d[:, :2].var(axis=0) / white[:2]))
     dtilt = (acc_tilt_rad(s_on.acc_m_s2) - acc_tilt_rad(s_off.acc_m_s2))[scored].mean(axis=0)
     return ratio, float(np.degrees(np.hypot(*dtilt)))
@@ -503,8 +615,7 @@ def _simulate_in_memory(scenario, profile, seed: int, duration_s):
 
     run = ImuStream.concat([s for s, _ in parts], source=f"memory:{profile.name}:seed{seed}")
     # the values as the error model made them: no counts, which a Razor file would round to
-    stream = ImuStream(t_s=run.t_s, acc_m_s2=run.acc_m_s2, gyro_rad_s=run.gyro_rad_s,
-                       source=run.source)
+    stream = ImuStream(t_s=run.t_s, acc_m_s2=run.acc_m_s2, gyro_rad_s=run.gyro_rad_s, source=run.source)
     truth = GroundTruth.concat([t for _, t in parts], source=stream.source)
     return stream, truth
 
@@ -540,33 +651,50 @@ def inflation_cells(rows: list[InflationRow]) -> list[dict]:
     out = []
     for r in rows:
         ref = q_of.get(r.reference, math.nan)
-        rel = (f"{r.q_factor / ref:.3g}" if math.isfinite(r.q_factor) and math.isfinite(ref)
-               and ref > 0 else "-")
-        vib = ("-" if r.acc_vibration_var_ratio is None else
-               f"acc variance x{r.acc_vibration_var_ratio:.3g} the white noise's, mean tilt "
-               f"{r.acc_tilt_offset_deg:.2g} deg")
-        out.append({"source": r.source, "scenario": r.scenario,
-                    "nees": f"{r.nees_at_theory:.3g} (dof {r.dof})",
-                    "band": f"{100 * r.hit_rate_at_theory:.0f} %",
-                    "q": factor(r.q_factor, r.nees_at_factor), "relative": rel,
-                    "r": factor(r.r_factor, r.nees_at_r_factor), "vibration": vib})
+        rel = (
+            f"{r.q_factor / ref:.3g}" if math.isfinite(r.q_factor) and math.isfinite(ref) and ref > 0 else "-"
+        )
+        vib = (
+            "-"
+            if r.acc_vibration_var_ratio is None
+            else f"acc variance x{r.acc_vibration_var_ratio:.3g} the white noise's, mean tilt "
+            f"{r.acc_tilt_offset_deg:.2g} deg"
+        )
+        out.append(
+            {
+                "source": r.source,
+                "scenario": r.scenario,
+                "nees": f"{r.nees_at_theory:.3g} (dof {r.dof})",
+                "band": f"{100 * r.hit_rate_at_theory:.0f} %",
+                "q": factor(r.q_factor, r.nees_at_factor),
+                "relative": rel,
+                "r": factor(r.r_factor, r.nees_at_r_factor),
+                "vibration": vib,
+            }
+        )
     return out
 
 
 #: the columns of :func:`inflation_cells`, with their headings
-INFLATION_COLUMNS = (("source", "error source (alone, on white noise)"), ("scenario", "scenario"),
-                     ("nees", "mean NEES with the theory's Q"), ("band", "in 95 % band"),
-                     ("q", "Q factor for mean NEES = dof"),
-                     ("relative", "relative to white noise on the same scenario"),
-                     ("r", "R factor for mean NEES = dof (Q of the theory)"),
-                     ("vibration", "what vibration adds to the accelerometer"))
+INFLATION_COLUMNS = (
+    ("source", "error source (alone, on white noise)"),
+    ("scenario", "scenario"),
+    ("nees", "mean NEES with the theory's Q"),
+    ("band", "in 95 % band"),
+    ("q", "Q factor for mean NEES = dof"),
+    ("relative", "relative to white noise on the same scenario"),
+    ("r", "R factor for mean NEES = dof (Q of the theory)"),
+    ("vibration", "what vibration adds to the accelerometer"),
+)
 
 
 def format_inflation(rows: list[InflationRow]) -> str:
     """The table as Markdown (for docs and the README); ``relative`` divides by the row's
     reference (white noise on the same scenario)."""
-    lines = ["| " + " | ".join(h for _, h in INFLATION_COLUMNS) + " |",
-             "|---|---|" + "---:|" * (len(INFLATION_COLUMNS) - 3) + "---|"]
+    lines = [
+        "| " + " | ".join(h for _, h in INFLATION_COLUMNS) + " |",
+        "|---|---|" + "---:|" * (len(INFLATION_COLUMNS) - 3) + "---|",
+    ]
     for c in inflation_cells(rows):
         lines.append("| " + " | ".join(c[k] for k, _ in INFLATION_COLUMNS) + " |")
     return "\n".join(lines)

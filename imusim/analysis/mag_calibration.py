@@ -76,8 +76,7 @@ class MagCalibration:
 
     def correct(self, mag_uT: np.ndarray) -> np.ndarray:
         """(N, 3) readings [uT] -> (N, 3) field ``S^-1 (m - h)`` [uT]."""
-        return (np.asarray(mag_uT, dtype=np.float64) - self.hard_iron_uT) @ \
-            np.linalg.inv(self.soft_iron).T
+        return (np.asarray(mag_uT, dtype=np.float64) - self.hard_iron_uT) @ np.linalg.inv(self.soft_iron).T
 
 
 def distinct_readings(mag_uT: np.ndarray) -> np.ndarray:
@@ -139,26 +138,29 @@ def fit_ellipsoid(mag_uT: np.ndarray, intensity_uT: float | None = None) -> MagC
 def _fit(m: np.ndarray, intensity_uT: float | None) -> MagCalibration:
     """One least-squares ellipsoid fit of distinct readings ``m`` (N, 3) [uT]."""
     if len(m) < MIN_SAMPLES:
-        raise ValueError(f"{len(m)} distinct magnetometer readings; the fit needs at least "
-                         f"{MIN_SAMPLES} in many attitudes (a tumble)")
+        raise ValueError(
+            f"{len(m)} distinct magnetometer readings; the fit needs at least "
+            f"{MIN_SAMPLES} in many attitudes (a tumble)"
+        )
     # centre and scale for conditioning; undone below
     c0 = m.mean(axis=0)
     s0 = float(np.sqrt(np.mean(np.sum((m - c0) ** 2, axis=1))))
     x, y, z = ((m - c0) / s0).T
-    design = np.column_stack([x * x, y * y, z * z, 2 * x * y, 2 * x * z, 2 * y * z,
-                              2 * x, 2 * y, 2 * z])
+    design = np.column_stack([x * x, y * y, z * z, 2 * x * y, 2 * x * z, 2 * y * z, 2 * x, 2 * y, 2 * z])
     coef, *_ = np.linalg.lstsq(design, np.ones(len(m)), rcond=None)
     a, b, c, d, e, f, g, h, i = coef
     q = np.array([[a, d, e], [d, b, f], [e, f, c]])
     v = np.array([g, h, i])
     if not np.all(np.linalg.eigvalsh(q) > 0):
-        raise ValueError("the readings do not lie on an ellipsoid (fitted quadric not positive "
-                         "definite): too little rotation, or strong disturbances")
+        raise ValueError(
+            "the readings do not lie on an ellipsoid (fitted quadric not positive "
+            "definite): too little rotation, or strong disturbances"
+        )
     centre_n = -np.linalg.solve(q, v)
     k = 1.0 + centre_n @ q @ centre_n
     if not k > 0:
         raise ValueError("degenerate ellipsoid fit")
-    q_over_k = q / k / s0 ** 2           # (m - h)^T (Q/k) (m - h) = 1 in uT
+    q_over_k = q / k / s0**2  # (m - h)^T (Q/k) (m - h) = 1 in uT
     hard = c0 + s0 * centre_n
     w, vec = np.linalg.eigh(q_over_k)
     if intensity_uT is None:
@@ -166,7 +168,7 @@ def _fit(m: np.ndarray, intensity_uT: float | None) -> MagCalibration:
         f_uT = float(np.prod(w) ** (-1.0 / 6.0))
     else:
         f_uT = float(intensity_uT)
-    a_eig = f_uT ** 2 * w                # eigenvalues of A = S^-T S^-1
+    a_eig = f_uT**2 * w  # eigenvalues of A = S^-T S^-1
     soft = (vec * (1.0 / np.sqrt(a_eig))) @ vec.T
     cal = MagCalibration(hard, soft, f_uT, intensity_uT is not None, 0.0, 0.0, len(m))
     b = cal.correct(m)

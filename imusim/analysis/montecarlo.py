@@ -52,11 +52,20 @@ def _physics_chunks(scenario, duration_s: float | None = None, magnetic_field_en
 
     sc = _load(scenario, duration_s)
     # everything the physics depends on (a Scenario object may differ from its file)
-    key = (str(sc.path), sc.kind, sc.duration_s, repr(sc.model.as_dict()),
-           repr(sc.key_t_s.tolist()), repr(sc.key_ypr_rad.tolist()), repr(sc.segments),
-           repr(sc.start_xy_m.tolist()), sc.start_yaw_rad, sc.controller_rate_hz,
-           repr([d.as_dict() for d in sc.dipoles]),
-           None if magnetic_field_enu_uT is None else tuple(magnetic_field_enu_uT))
+    key = (
+        str(sc.path),
+        sc.kind,
+        sc.duration_s,
+        repr(sc.model.as_dict()),
+        repr(sc.key_t_s.tolist()),
+        repr(sc.key_ypr_rad.tolist()),
+        repr(sc.segments),
+        repr(sc.start_xy_m.tolist()),
+        sc.start_yaw_rad,
+        sc.controller_rate_hz,
+        repr([d.as_dict() for d in sc.dipoles]),
+        None if magnetic_field_enu_uT is None else tuple(magnetic_field_enu_uT),
+    )
     if key not in _PHYSICS:
         sim = simulation_for(sc, magnetic_field_enu_uT=magnetic_field_enu_uT)
         _PHYSICS.clear()  # keep one scenario: the runs of a command share it
@@ -64,8 +73,7 @@ def _physics_chunks(scenario, duration_s: float | None = None, magnetic_field_en
     return _PHYSICS[key]
 
 
-def simulate_scenario(scenario, profile, seed: int, duration_s: float | None = None,
-                      format: str = "razor"):
+def simulate_scenario(scenario, profile, seed: int, duration_s: float | None = None, format: str = "razor"):
     """One run: (ImuStream as read back from its file's bytes, GroundTruth).
 
     ``scenario``: name, path or :class:`~imusim.sim.scenario.Scenario`; ``profile``: name, path or
@@ -114,6 +122,7 @@ def simulate(twin: Twin, seed: int):
 # Summaries and output
 # ---------------------------------------------------------------------------------------------
 
+
 def _leaf_stats(values: list):
     if any(v is None or isinstance(v, bool) for v in values):
         return None, None
@@ -149,6 +158,7 @@ def summarise(results: list[dict]) -> tuple[dict, dict]:
 
 def dumps(doc) -> str:
     """JSON text with sorted keys, 2-space indent, NaN as null: equal results, equal bytes."""
+
     def clean(v):
         if isinstance(v, dict):
             return {str(k): clean(x) for k, x in v.items()}
@@ -163,6 +173,7 @@ def dumps(doc) -> str:
         if isinstance(v, Path):
             return str(v)
         return v
+
     return json.dumps(clean(doc), indent=2, sort_keys=True, allow_nan=False) + "\n"
 
 
@@ -205,8 +216,7 @@ class RunPlan:
         return len(self.seeds)
 
 
-def plan_runs(dataset: DatasetRef, runs: int, *, seed: int | None = None,
-              profile=None) -> RunPlan:
+def plan_runs(dataset: DatasetRef, runs: int, *, seed: int | None = None, profile=None) -> RunPlan:
     """Check everything a Monte Carlo of ``dataset`` needs before any run starts.
 
     Parameters
@@ -235,6 +245,7 @@ def _map(executor: Executor | None, fn, items, on_done=None) -> list:
 # score --runs
 # ---------------------------------------------------------------------------------------------
 
+
 def score_task(item) -> dict:
     """One Monte Carlo run of ``score``: item = (twin, seed, estimator, params, window, settle,
     heading_free) -> the Score dict. ``estimator`` is an EstimatorSpec or a callable (see
@@ -244,8 +255,9 @@ def score_task(item) -> dict:
 
     twin, seed, estimator, params, window, settle_s, heading_free = item
     stream, truth = simulate(twin, seed)
-    ev = evaluate(estimator, stream, truth, params=params, window_s=window, settle_s=settle_s,
-                  heading_free=heading_free)
+    ev = evaluate(
+        estimator, stream, truth, params=params, window_s=window, settle_s=settle_s, heading_free=heading_free
+    )
     doc = ev.score.to_dict()
     if ev.consistency is not None:
         doc["consistency"] = ev.consistency
@@ -259,8 +271,16 @@ def _resolved(estimator):
     return get_spec(estimator) if isinstance(estimator, str) else estimator
 
 
-def score_runs(plan: RunPlan, estimator, params: dict, *, window=None, settle_s=0.0,
-               heading_free=False, executor: Executor | None = None) -> dict:
+def score_runs(
+    plan: RunPlan,
+    estimator,
+    params: dict,
+    *,
+    window=None,
+    settle_s=0.0,
+    heading_free=False,
+    executor: Executor | None = None,
+) -> dict:
     """``score --runs N``: per-run scores of ``estimator``, their mean and std.
 
     ``estimator``: a name, ``module:function`` reference, EstimatorSpec or callable, as for
@@ -272,13 +292,21 @@ def score_runs(plan: RunPlan, estimator, params: dict, *, window=None, settle_s=
     items = [(plan.twin, s, est, params, window, settle_s, heading_free) for s in plan.seeds]
     results = _map(executor, score_task, items)
     mean, std = summarise(results)
-    return {"runs": plan.runs, "base_seed": plan.base_seed, "seeds": list(plan.seeds),
-            **plan.twin.describe(), "mean": mean, "std": std, "per_run": results}
+    return {
+        "runs": plan.runs,
+        "base_seed": plan.base_seed,
+        "seeds": list(plan.seeds),
+        **plan.twin.describe(),
+        "mean": mean,
+        "std": std,
+        "per_run": results,
+    }
 
 
 # ---------------------------------------------------------------------------------------------
 # sweep --runs
 # ---------------------------------------------------------------------------------------------
+
 
 def sweep_task(item) -> dict:
     """One Monte Carlo run of a sweep: item = (twin, seed, spec, axes, metric, fixed, window,
@@ -287,13 +315,24 @@ def sweep_task(item) -> dict:
 
     twin, seed, spec, axes, metric, fixed, window, settle_s = item
     stream, truth = simulate(twin, seed)
-    return sweep_stream(spec, stream, truth, axes, metric=metric, fixed=fixed,
-                        window_s=window, settle_s=settle_s)
+    return sweep_stream(
+        spec, stream, truth, axes, metric=metric, fixed=fixed, window_s=window, settle_s=settle_s
+    )
 
 
-def sweep_runs(plan: RunPlan, estimator, axes, *, metric: str, fixed: dict,
-               window=None, settle_s=0.0, executor: Executor | None = None, on_done=None,
-               per_run=False):
+def sweep_runs(
+    plan: RunPlan,
+    estimator,
+    axes,
+    *,
+    metric: str,
+    fixed: dict,
+    window=None,
+    settle_s=0.0,
+    executor: Executor | None = None,
+    on_done=None,
+    per_run=False,
+):
     """Mean and std (ddof = 1) over the runs of every metric grid: (mean dict, std dict or None)
     and, with ``per_run``, the list of each run's dict as a third element.
 
@@ -307,14 +346,18 @@ def sweep_runs(plan: RunPlan, estimator, axes, *, metric: str, fixed: dict,
     items = [(plan.twin, s, spec, axes, metric, fixed, window, settle_s) for s in plan.seeds]
     results = _map(executor, sweep_task, items, on_done=on_done)
     mean = {k: np.mean(np.stack([r[k] for r in results]), axis=0) for k in results[0]}
-    std = ({k: np.std(np.stack([r[k] for r in results]), axis=0, ddof=1) for k in results[0]}
-           if len(results) > 1 else None)
+    std = (
+        {k: np.std(np.stack([r[k] for r in results]), axis=0, ddof=1) for k in results[0]}
+        if len(results) > 1
+        else None
+    )
     return (mean, std, results) if per_run else (mean, std)
 
 
 # ---------------------------------------------------------------------------------------------
 # generate --runs
 # ---------------------------------------------------------------------------------------------
+
 
 def generate_task(item) -> dict:
     """One dataset of ``generate --runs``: item = (twin, seed, out_dir, name, force, strict) ->
@@ -331,12 +374,28 @@ def generate_task(item) -> dict:
         sc = sc.with_duration(twin.duration_s)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", QuantizationWarning)
-        return generate(sc, twin.profile, seed=seed, out_dir=out_dir, name=name, force=force,
-                        format=twin.format, strict=strict)
+        return generate(
+            sc,
+            twin.profile,
+            seed=seed,
+            out_dir=out_dir,
+            name=name,
+            force=force,
+            format=twin.format,
+            strict=strict,
+        )
 
 
-def generate_runs(twin: Twin, base_seed: int, runs: int, out_dir, *, force=False,
-                  executor: Executor | None = None, strict: bool = False) -> list[dict]:
+def generate_runs(
+    twin: Twin,
+    base_seed: int,
+    runs: int,
+    out_dir,
+    *,
+    force=False,
+    executor: Executor | None = None,
+    strict: bool = False,
+) -> list[dict]:
     """N datasets ``SCENARIO_run000`` ... in ``out_dir``, one per seed of ``base_seed``, in
     ``twin.format`` (a :class:`~imusim.pipeline.generate.QuantizationWarning` once, here, when
     the Razor format rounds a ``quantize = false`` profile).
@@ -353,6 +412,5 @@ def generate_runs(twin: Twin, base_seed: int, runs: int, out_dir, *, force=False
     warn_quantization(load_profile(twin.profile), twin.format)
     stem = Path(twin.scenario).stem
     seeds = seeds_for_runs(base_seed, runs)
-    items = [(twin, s, str(out_dir), f"{stem}_run{i:03d}", force, strict)
-             for i, s in enumerate(seeds)]
+    items = [(twin, s, str(out_dir), f"{stem}_run{i:03d}", force, strict) for i, s in enumerate(seeds)]
     return _map(executor, generate_task, items)

@@ -67,8 +67,9 @@ def parse_params(items: Iterable[str] | None, spec=None) -> dict:
         if spec is not None:
             if key not in params:
                 valid = ", ".join(params) or "(none)"
-                raise UserError(f"estimator '{spec.name}' has no parameter '{key}'"
-                                f"{suggest(key, params)}; valid: {valid}")
+                raise UserError(
+                    f"estimator '{spec.name}' has no parameter '{key}'{suggest(key, params)}; valid: {valid}"
+                )
             value = _coerce(spec.name, params[key], value, raw)
         if key in out:
             raise UserError(f"parameter '{key}' given twice")

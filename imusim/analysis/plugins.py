@@ -106,15 +106,20 @@ def spec_from_function(func, name: str | None = None) -> EstimatorSpec:
         sig = inspect.signature(func)
     except (TypeError, ValueError):  # some builtins have none: take them as they are
         return EstimatorSpec(label, func, _summary(func), (), OUTPUT_NAMES)
-    positional = [p for p in sig.parameters.values()
-                  if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    positional = [
+        p for p in sig.parameters.values() if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+    ]
     takes_var = any(p.kind == p.VAR_POSITIONAL for p in sig.parameters.values())
     if len(positional) < _N_SIGNAL_ARGS and not takes_var:
-        raise UserError(f"estimator '{label}' takes {len(positional)} positional argument(s); an "
-                        "estimator is f(t_s, acc_m_s2, gyro_rad_s, **params) -> AttitudeEstimate")
-    tunable = [p for p in list(sig.parameters.values())[_N_SIGNAL_ARGS:]
-               if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.default is not p.empty
-               and p.name != _MAG]
+        raise UserError(
+            f"estimator '{label}' takes {len(positional)} positional argument(s); an "
+            "estimator is f(t_s, acc_m_s2, gyro_rad_s, **params) -> AttitudeEstimate"
+        )
+    tunable = [
+        p
+        for p in list(sig.parameters.values())[_N_SIGNAL_ARGS:]
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.default is not p.empty and p.name != _MAG
+    ]
     params = tuple(Param(p.name, p.default, "-", "") for p in tunable)
     inputs = ("gyro", "acc", "mag") if _MAG in sig.parameters else ("gyro", "acc")
     return EstimatorSpec(label, func, _summary(func), params, OUTPUT_NAMES, inputs)
@@ -148,30 +153,37 @@ def _import_target(ref: str):
     """The object ``module:attr`` points to (an EstimatorSpec or a callable)."""
     modname, _, attr = ref.partition(":")
     if not modname or not attr or ":" in attr:
-        raise UserError(f"estimator '{ref}': a reference is MODULE:FUNCTION, e.g. "
-                        "mypackage.filters:myfilter")
+        raise UserError(f"estimator '{ref}': a reference is MODULE:FUNCTION, e.g. mypackage.filters:myfilter")
     _current_folder_on_path()
     try:
         module = importlib.import_module(modname)
     except ModuleNotFoundError as exc:
         if exc.name and (modname == exc.name or modname.startswith(exc.name + ".")):
-            raise UserError(f"estimator '{ref}': no module named '{exc.name}' (is it installed, "
-                            "or its folder the current one or on PYTHONPATH?)") from None
+            raise UserError(
+                f"estimator '{ref}': no module named '{exc.name}' (is it installed, "
+                "or its folder the current one or on PYTHONPATH?)"
+            ) from None
         raise UserError(f"estimator '{ref}': importing module '{modname}' failed: {exc}") from None
     except Exception as exc:  # noqa: BLE001 - the user's module failed: say so, without a traceback
-        raise UserError(f"estimator '{ref}': importing module '{modname}' failed: "
-                        f"{type(exc).__name__}: {exc}") from None
+        raise UserError(
+            f"estimator '{ref}': importing module '{modname}' failed: {type(exc).__name__}: {exc}"
+        ) from None
     obj = module
     for part in attr.split("."):
         try:
             obj = getattr(obj, part)
         except AttributeError:
-            names = [n for n in dir(obj) if not n.startswith("_")
-                     and (callable(getattr(obj, n, None))
-                          or isinstance(getattr(obj, n, None), EstimatorSpec))]
-            raise UserError(f"estimator '{ref}': {type(obj).__name__} '{getattr(obj, '__name__', modname)}' "
-                            f"has no attribute '{part}'{suggest(part, names)}; its functions: "
-                            f"{', '.join(names) or '(none)'}") from None
+            names = [
+                n
+                for n in dir(obj)
+                if not n.startswith("_")
+                and (callable(getattr(obj, n, None)) or isinstance(getattr(obj, n, None), EstimatorSpec))
+            ]
+            raise UserError(
+                f"estimator '{ref}': {type(obj).__name__} '{getattr(obj, '__name__', modname)}' "
+                f"has no attribute '{part}'{suggest(part, names)}; its functions: "
+                f"{', '.join(names) or '(none)'}"
+            ) from None
     if not isinstance(obj, EstimatorSpec) and not callable(obj):
         raise UserError(f"estimator '{ref}' is {_a(obj)}, not a function or an EstimatorSpec")
     return obj
@@ -242,12 +254,15 @@ def load_plugin(name: str) -> EstimatorSpec | None:
     if not found:
         return None
     if name in REGISTRY:
-        raise UserError(f"estimator name clash: '{name}' is a built-in and also the "
-                        f"{found[0].describe()}; rename the plugin's entry point, or name it "
-                        f"as -e {found[0].value}")
+        raise UserError(
+            f"estimator name clash: '{name}' is a built-in and also the "
+            f"{found[0].describe()}; rename the plugin's entry point, or name it "
+            f"as -e {found[0].value}"
+        )
     if len(found) > 1:
-        raise UserError(f"estimator '{name}' is declared by several plugins: "
-                        + "; ".join(p.describe() for p in found))
+        raise UserError(
+            f"estimator '{name}' is declared by several plugins: " + "; ".join(p.describe() for p in found)
+        )
     plugin = found[0]
     try:
         return as_spec(_import_target(plugin.value), name)

@@ -48,6 +48,7 @@ ANGLES = ("yaw", "pitch", "roll")  # column order of every (N, 3) Euler array he
 # Elementary error functions
 # ---------------------------------------------------------------------------------------------
 
+
 def wrap_rad(d: np.ndarray) -> np.ndarray:
     """Wrap angle differences [rad] into (-pi, pi] with ``atan2(sin d, cos d)``; NaN stays NaN."""
     d = np.asarray(d, dtype=np.float64)
@@ -69,11 +70,14 @@ def quat_errors_rad(q_est: np.ndarray, q_true: np.ndarray) -> dict[str, np.ndarr
     q_est = np.asarray(q_est, dtype=np.float64)
     q_true = np.asarray(q_true, dtype=np.float64)
     if q_est.shape != q_true.shape or q_est.ndim != 2 or q_est.shape[1] != 4:
-        raise ValueError(f"q_est and q_true must both have shape (N, 4), got {q_est.shape} and "
-                         f"{q_true.shape}")
+        raise ValueError(
+            f"q_est and q_true must both have shape (N, 4), got {q_est.shape} and {q_true.shape}"
+        )
     with np.errstate(invalid="ignore", divide="ignore"):
-        qe = quat_multiply(q_est / np.linalg.norm(q_est, axis=1, keepdims=True),
-                           quat_conjugate(q_true / np.linalg.norm(q_true, axis=1, keepdims=True)))
+        qe = quat_multiply(
+            q_est / np.linalg.norm(q_est, axis=1, keepdims=True),
+            quat_conjugate(q_true / np.linalg.norm(q_true, axis=1, keepdims=True)),
+        )
         w = qe[:, 0]
         z = qe[:, 3]
         total = 2.0 * np.arccos(np.minimum(1.0, np.abs(w)))
@@ -93,8 +97,10 @@ def rms(x: np.ndarray) -> float:
 # Time alignment
 # ---------------------------------------------------------------------------------------------
 
-def truth_on_times(truth: GroundTruth, t_s: np.ndarray, *, offset_s: float = 0.0,
-                   max_gap_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+
+def truth_on_times(
+    truth: GroundTruth, t_s: np.ndarray, *, offset_s: float = 0.0, max_gap_s: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The truth's attitude and ``valid`` mask on other sample times.
 
     Identical time bases are used as they are. Otherwise the attitude is interpolated with
@@ -149,9 +155,9 @@ def truth_on_times(truth: GroundTruth, t_s: np.ndarray, *, offset_s: float = 0.0
     return q_out, v_out
 
 
-def truth_for_scoring(truth: GroundTruth, t_s: np.ndarray, *, offset_s: float = 0.0,
-                      max_gap_s: float | None = None
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def truth_for_scoring(
+    truth: GroundTruth, t_s: np.ndarray, *, offset_s: float = 0.0, max_gap_s: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The truth prepared for scoring on the times ``t_s``: what :func:`score` and the sweeps
     (:func:`imusim.analysis.sweep.sweep_stream`) share.
 
@@ -212,8 +218,9 @@ def _close_gaps(t_s: np.ndarray, max_step_s: float):
     return axis, inside_gap
 
 
-def estimate_lag_s(t_s: np.ndarray, est: np.ndarray, true: np.ndarray, mask: np.ndarray | None = None,
-                   max_lag_s: float = 2.0) -> float:
+def estimate_lag_s(
+    t_s: np.ndarray, est: np.ndarray, true: np.ndarray, mask: np.ndarray | None = None, max_lag_s: float = 2.0
+) -> float:
     """Delay of ``est`` behind ``true`` [s] by cross-correlation, sub-sample by a parabola.
 
     Both signals are brought onto a uniform grid (the median step of ``t_s``), their means over the
@@ -275,7 +282,7 @@ def estimate_lag_s(t_s: np.ndarray, est: np.ndarray, true: np.ndarray, mask: np.
     # Pearson correlation per lag L over a fixed interior window I = [k_max, n - k_max):
     # r(L) = sum_I e[i] g[i-L] / sqrt(sum_I e[i]^2 * sum_I g[i-L]^2); the fixed window and the
     # normalisation keep the edges of a finite record from pulling the peak.
-    e_in = e[k_max: n - k_max]
+    e_in = e[k_max : n - k_max]
     xc = correlate(g, e_in, mode="valid", method="fft")  # xc[m] = sum_j g[j+m] e_in[j], L = k_max - m
     g2 = np.concatenate([[0.0], np.cumsum(g * g)])
     m = np.arange(len(xc))
@@ -314,6 +321,7 @@ def drift_slope(t_s: np.ndarray, err: np.ndarray) -> float:
 # ---------------------------------------------------------------------------------------------
 # The score
 # ---------------------------------------------------------------------------------------------
+
 
 def _none_if_nan(x):
     if x is None:
@@ -363,6 +371,7 @@ class Score:
 
     def to_dict(self) -> dict:
         """Plain dict (floats, None, lists); NaN never appears."""
+
         def clean(v):
             if isinstance(v, dict):
                 return {k: clean(x) for k, x in v.items()}
@@ -373,6 +382,7 @@ class Score:
             if isinstance(v, np.integer):
                 return int(v)
             return v
+
         return clean(asdict(self))
 
 
@@ -383,9 +393,17 @@ def estimated_angles(estimate: AttitudeEstimate) -> tuple[str, ...]:
     return tuple(a for a in ANGLES if getattr(estimate, f"{a}_rad") is not None)
 
 
-def score(estimate: AttitudeEstimate, truth: GroundTruth, *, window_s: tuple[float, float] | None = None,
-          settle_s: float = 0.0, heading_free: bool = False, max_lag_s: float = 2.0,
-          truth_offset_s: float = 0.0, max_truth_gap_s: float | None = None) -> Score:
+def score(
+    estimate: AttitudeEstimate,
+    truth: GroundTruth,
+    *,
+    window_s: tuple[float, float] | None = None,
+    settle_s: float = 0.0,
+    heading_free: bool = False,
+    max_lag_s: float = 2.0,
+    truth_offset_s: float = 0.0,
+    max_truth_gap_s: float | None = None,
+) -> Score:
     """Score an estimate against the truth.
 
     Parameters
@@ -414,17 +432,19 @@ def score(estimate: AttitudeEstimate, truth: GroundTruth, *, window_s: tuple[flo
     window = check_scoring_args(window_s, settle_s)
     t = np.asarray(estimate.t_s, dtype=np.float64)
     n = len(t)
-    q_true, usable, ypr_true = truth_for_scoring(truth, t, offset_s=truth_offset_s,
-                                                 max_gap_s=max_truth_gap_s)
+    q_true, usable, ypr_true = truth_for_scoring(truth, t, offset_s=truth_offset_s, max_gap_s=max_truth_gap_s)
     mask = scoring_mask(t, usable, window_s=window, settle_s=settle_s)
     extra = {}
     if truth_offset_s != 0.0 or not (len(truth.t_s) == n and np.array_equal(truth.t_s, t)):
         gaps = np.diff(truth.t_s)
         extra["truth_alignment"] = {
-            "interpolated": True, "method": "slerp", "offset_s": float(truth_offset_s),
+            "interpolated": True,
+            "method": "slerp",
+            "offset_s": float(truth_offset_s),
             "max_gap_s": max_truth_gap_s,
             "largest_truth_gap_s": float(gaps.max()) if len(gaps) else None,
-            "samples_without_truth": int(n - usable.sum())}
+            "samples_without_truth": int(n - usable.sum()),
+        }
 
     angles = _scored_angles(estimate, heading_free)
     ypr_est = estimate.ypr()
@@ -441,8 +461,9 @@ def score(estimate: AttitudeEstimate, truth: GroundTruth, *, window_s: tuple[flo
             std[name] = float(np.std(d_deg))
         drift[name] = _none_if_nan(drift_slope(t[mask], np.degrees(d)))
         # unwrap both angles over the finite samples before correlating (yaw crosses +-180)
-        lag[name] = _none_if_nan(1e3 * estimate_lag_s(t, _unwrap_nan(ypr_est[:, j]),
-                                                      _unwrap_nan(ypr_true[:, j]), mask, max_lag_s))
+        lag[name] = _none_if_nan(
+            1e3 * estimate_lag_s(t, _unwrap_nan(ypr_est[:, j]), _unwrap_nan(ypr_true[:, j]), mask, max_lag_s)
+        )
 
     # dominant angle: the estimated one whose truth varies most over the scored samples
     lag_angle = None
@@ -463,11 +484,20 @@ def score(estimate: AttitudeEstimate, truth: GroundTruth, *, window_s: tuple[flo
             head = _quat_rmse_deg(errs, "heading", mask)
             tot = _quat_rmse_deg(errs, "total", mask)
     return Score(
-        n_samples=int(mask.sum()), rmse_deg=rmse, max_abs_deg=mx, mean_deg=mean, std_deg=std,
-        inclination_rmse_deg=inc, heading_rmse_deg=head, total_rmse_deg=tot,
-        lag_ms=None if lag_angle is None else lag[lag_angle], lag_angle=lag_angle,
-        lag_ms_by_angle=lag, drift_deg_s=drift,
-        window_s=None if window is None else list(window), settle_s=float(settle_s),
+        n_samples=int(mask.sum()),
+        rmse_deg=rmse,
+        max_abs_deg=mx,
+        mean_deg=mean,
+        std_deg=std,
+        inclination_rmse_deg=inc,
+        heading_rmse_deg=head,
+        total_rmse_deg=tot,
+        lag_ms=None if lag_angle is None else lag[lag_angle],
+        lag_angle=lag_angle,
+        lag_ms_by_angle=lag,
+        drift_deg_s=drift,
+        window_s=None if window is None else list(window),
+        settle_s=float(settle_s),
         extra=extra,
     )
 
@@ -497,7 +527,7 @@ def _angle_errors(ypr_est, ypr_true, mask, j: int):
 
 
 def _rmse_deg(d_deg) -> float | None:
-    return _none_if_nan(np.sqrt(np.mean(d_deg ** 2)))
+    return _none_if_nan(np.sqrt(np.mean(d_deg**2)))
 
 
 def _quat_rmse_deg(errs: dict, kind: str, mask) -> float | None:
@@ -519,8 +549,9 @@ def heading_free_rmse_deg(estimate: AttitudeEstimate, q_true, ypr_true, mask) ->
             if len(d_deg):
                 out[name] = _rmse_deg(d_deg)
     if "pitch" in angles and "roll" in angles and len(estimate.t_s):
-        out["inclination"] = _quat_rmse_deg(quat_errors_rad(estimate.quaternion(), q_true),
-                                            "inclination", mask)
+        out["inclination"] = _quat_rmse_deg(
+            quat_errors_rad(estimate.quaternion(), q_true), "inclination", mask
+        )
     return out
 
 
@@ -533,8 +564,9 @@ def _unwrap_nan(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def broad_rmse_deg(q_est: np.ndarray, q_true: np.ndarray, valid: np.ndarray | None = None, *,
-                   errs: dict | None = None) -> dict:
+def broad_rmse_deg(
+    q_est: np.ndarray, q_true: np.ndarray, valid: np.ndarray | None = None, *, errs: dict | None = None
+) -> dict:
     """BROAD's three RMSE [deg] over the valid samples (NaN truth rows skipped).
 
     Parameters
@@ -556,7 +588,9 @@ def broad_rmse_deg(q_est: np.ndarray, q_true: np.ndarray, valid: np.ndarray | No
         if valid.shape != m.shape:
             raise ValueError(f"valid must have shape {m.shape}, got {valid.shape}")
         m &= valid
-    out = {f"{k}_rmse_deg": _none_if_nan(np.degrees(rms(errs[k][m])))
-           for k in ("total", "heading", "inclination")}
+    out = {
+        f"{k}_rmse_deg": _none_if_nan(np.degrees(rms(errs[k][m])))
+        for k in ("total", "heading", "inclination")
+    }
     out["n_samples"] = int(m.sum())
     return out

@@ -106,16 +106,28 @@ class Spectrum:
     def as_dict(self) -> dict:
         """JSON-ready summary (no arrays of the PSD itself)."""
         return {
-            "rate_hz": self.rate_hz, "duration_s": self.duration_s,
+            "rate_hz": self.rate_hz,
+            "duration_s": self.duration_s,
             "resolution_hz": float(self.freqs_hz[1] - self.freqs_hz[0]),
             "rotor_hz": None if self.rotor_hz is None else self.rotor_hz.tolist(),
-            "rotor_lines": [{"rotor": r.rotor, "k": r.k, "f_hz": r.f_hz,
-                             "folded_hz": r.folded_hz} for r in self.rotor_lines],
-            "peaks": [{"channel": p.channel, "f_hz": p.f_hz, "amplitude": p.amplitude,
-                       "unit": UNITS[p.channel[:-2]], "label": p.label} for p in self.peaks],
+            "rotor_lines": [
+                {"rotor": r.rotor, "k": r.k, "f_hz": r.f_hz, "folded_hz": r.folded_hz}
+                for r in self.rotor_lines
+            ],
+            "peaks": [
+                {
+                    "channel": p.channel,
+                    "f_hz": p.f_hz,
+                    "amplitude": p.amplitude,
+                    "unit": UNITS[p.channel[:-2]],
+                    "label": p.label,
+                }
+                for p in self.peaks
+            ],
             "vibe_m_s2": dict(zip("xyz", self.vibe_m_s2.tolist())),
             "vibe_max_m_s2": dict(zip("xyz", self.vibe_max_m_s2.tolist())),
-            "clip_samples": self.clip_samples, "clip_internal_samples": self.clip_internal,
+            "clip_samples": self.clip_samples,
+            "clip_internal_samples": self.clip_internal,
         }
 
 
@@ -175,8 +187,14 @@ def _full_scale(meta: dict):
     return out or None
 
 
-def analyse(stream: ImuStream, meta: dict | None = None, *, nperseg: int | None = None,
-            n_peaks: int = 6, spectrogram: bool | None = None) -> Spectrum:
+def analyse(
+    stream: ImuStream,
+    meta: dict | None = None,
+    *,
+    nperseg: int | None = None,
+    n_peaks: int = 6,
+    spectrogram: bool | None = None,
+) -> Spectrum:
     """Welch PSD, labelled peaks and vibration metrics of ``stream``.
 
     Parameters
@@ -208,8 +226,9 @@ def analyse(stream: ImuStream, meta: dict | None = None, *, nperseg: int | None 
     psd = {}
     freqs = None
     for ch in CHANNELS:
-        freqs, psd[ch] = signal.welch(data[ch], fs=rate, window="hann", nperseg=nperseg,
-                                      detrend="constant", scaling="density")
+        freqs, psd[ch] = signal.welch(
+            data[ch], fs=rate, window="hann", nperseg=nperseg, detrend="constant", scaling="density"
+        )
     df = float(freqs[1] - freqs[0])
     vib = meta.get("vibration") if isinstance(meta.get("vibration"), dict) else None
     rotor_hz, lines = None, []
@@ -235,14 +254,14 @@ def analyse(stream: ImuStream, meta: dict | None = None, *, nperseg: int | None 
             f = float(freqs[i])
             label = ""
             near = [ln for ln in lines if abs(ln.folded_hz[ch[:-2]] - f) <= 2 * df]
-            if near:   # the nearest order; every rotor whose line of that order is this close
+            if near:  # the nearest order; every rotor whose line of that order is this close
                 k = min(near, key=lambda ln: abs(ln.folded_hz[ch[:-2]] - f)).k
                 same = [ln for ln in near if ln.k == k]
                 rotors = ",".join(ln.rotor for ln in same)
                 f_src = np.mean([ln.f_hz for ln in same])
                 label = f"{k}x {rotors} (from {f_src:.1f} Hz)"
             # a density integrates to the power: a Hann line spans +-2 bins, sine power A^2 / 2
-            amp = math.sqrt(2.0 * p[max(i - 2, 0):i + 3].sum() * df)
+            amp = math.sqrt(2.0 * p[max(i - 2, 0) : i + 3].sum() * df)
             peaks.append(Peak(ch, f, amp, label))
     levels = vibe_levels(stream.acc_m_s2, rate)
     fs = _full_scale(meta)
@@ -255,20 +274,33 @@ def analyse(stream: ImuStream, meta: dict | None = None, *, nperseg: int | None 
                 clip[short] = ((counts <= lo) | (counts >= hi)).sum(axis=0).tolist()
     clip_int = None
     if vib and vib.get("chip"):
-        clip_int = {short: vib["chip"][table]["clipped_internal_samples"]
-                    for short, table in _TABLES.items() if table in vib["chip"]}
+        clip_int = {
+            short: vib["chip"][table]["clipped_internal_samples"]
+            for short, table in _TABLES.items()
+            if table in vib["chip"]
+        }
     duration = stream.duration_s
     spec = None
     if spectrogram if spectrogram is not None else duration >= SPECTROGRAM_MIN_S:
-        seg = min(n, max(64, int(round(rate))))          # 1 s windows
-        f2, t2, sxx = signal.spectrogram(stream.acc_m_s2.T, fs=rate, window="hann",
-                                         nperseg=seg, noverlap=seg // 2, scaling="density")
+        seg = min(n, max(64, int(round(rate))))  # 1 s windows
+        f2, t2, sxx = signal.spectrogram(
+            stream.acc_m_s2.T, fs=rate, window="hann", nperseg=seg, noverlap=seg // 2, scaling="density"
+        )
         spec = (t2, f2, sxx)
-    return Spectrum(rate_hz=float(rate), duration_s=float(duration), freqs_hz=freqs, psd=psd,
-                    peaks=peaks, rotor_hz=rotor_hz, rotor_lines=lines,
-                    vibe_m_s2=levels.mean(axis=0), vibe_max_m_s2=levels.max(axis=0),
-                    clip_samples=clip, clip_internal=clip_int, spectrogram=spec)
+    return Spectrum(
+        rate_hz=float(rate),
+        duration_s=float(duration),
+        freqs_hz=freqs,
+        psd=psd,
+        peaks=peaks,
+        rotor_hz=rotor_hz,
+        rotor_lines=lines,
+        vibe_m_s2=levels.mean(axis=0),
+        vibe_max_m_s2=levels.max(axis=0),
+        clip_samples=clip,
+        clip_internal=clip_int,
+        spectrogram=spec,
+    )
 
 
-__all__ = ["CHANNELS", "Peak", "RotorLine", "Spectrum", "analyse", "dataset_meta", "fold",
-           "vibe_levels"]
+__all__ = ["CHANNELS", "Peak", "RotorLine", "Spectrum", "analyse", "dataset_meta", "fold", "vibe_levels"]

@@ -65,8 +65,7 @@ class StreamSummary:
             h = np.bincount(short, minlength=len(self._dt_hist))
             h[: len(self._dt_hist)] += self._dt_hist
             self._dt_hist = h
-        mean, m2 = self._merge(self._dt_n, np.array([self._dt_mean]), np.array([self._dt_m2]),
-                               dt[:, None])
+        mean, m2 = self._merge(self._dt_n, np.array([self._dt_mean]), np.array([self._dt_m2]), dt[:, None])
         self._dt_mean, self._dt_m2 = float(mean[0]), float(m2[0])
         self._dt_n += len(dt)
         self._dt_min = min(self._dt_min, float(dt.min()))
@@ -103,8 +102,9 @@ class StreamSummary:
         self._mean_si, self._m2_si = self._merge(self.samples, self._mean_si, self._m2_si, si)
         if s.acc_counts is not None and s.gyro_counts is not None and self.has_counts:
             c = np.column_stack([s.acc_counts, s.gyro_counts]).astype(np.float64)
-            self._mean_counts, self._m2_counts = self._merge(self.samples, self._mean_counts,
-                                                             self._m2_counts, c)
+            self._mean_counts, self._m2_counts = self._merge(
+                self.samples, self._mean_counts, self._m2_counts, c
+            )
         else:
             self.has_counts = False
         self.samples += len(s)
@@ -116,8 +116,10 @@ class StreamSummary:
         ddof = max(self.samples - 1, 1)
 
         def chans(mean, m2):
-            return {c: {"mean": float(mean[i]), "std": float(np.sqrt(m2[i] / ddof))}
-                    for i, c in enumerate(CHANNELS)}
+            return {
+                c: {"mean": float(mean[i]), "std": float(np.sqrt(m2[i] / ddof))}
+                for i, c in enumerate(CHANNELS)
+            }
 
         out = {
             "samples": self.samples,
@@ -164,8 +166,13 @@ class RazorFileSummary:
     def as_dict(self) -> dict:
         """``file``, the keys of :meth:`StreamSummary.as_dict`, then the line counts (the JSON of
         ``imu-testbench info --json``)."""
-        return {"file": self.file, **self.stream.as_dict(), "lines": self.lines,
-                "bad_lines": self.bad_lines, "bad_lines_by_reason": dict(self.bad_lines_by_reason)}
+        return {
+            "file": self.file,
+            **self.stream.as_dict(),
+            "lines": self.lines,
+            "bad_lines": self.bad_lines,
+            "bad_lines_by_reason": dict(self.bad_lines_by_reason),
+        }
 
 
 def summarise_razor_file(path, skip_bad_lines: bool = False) -> RazorFileSummary:
@@ -190,8 +197,7 @@ def summarise_razor_file(path, skip_bad_lines: bool = False) -> RazorFileSummary
     for chunk in iter_razor_chunks(path, skip_bad_lines=skip_bad_lines, stats=stats):
         summary.add(chunk)
     if summary.samples == 0:
-        raise UserError(f"no valid $SFIMU line ({stats.bad_total} bad lines: {dict(stats.bad)})",
-                        path=path)
+        raise UserError(f"no valid $SFIMU line ({stats.bad_total} bad lines: {dict(stats.bad)})", path=path)
     return RazorFileSummary(str(path), summary, stats.lines, stats.bad_total, dict(stats.bad))
 
 

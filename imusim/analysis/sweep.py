@@ -72,20 +72,32 @@ VARIANCE_ESTIMATORS = ("kalman", "kalman_lab")
 AXIS_CHANNEL = {"pitch": 0, "roll": 1}  # gyro_x drives pitch, gyro_y drives roll
 ACC_ANGLE_AXIS = {"pitch": 1, "roll": 0}  # the accelerometer axis whose noise moves the angle
 LAB_SETTINGS = ((1.0, 1.0), (0.1, 1.0), (1.0, 0.1), (0.01, 1.0))  # the lab's (gyro_var, acc_var)
-KALMAN_METRICS = tuple(f"{a}_{s}" for a in ("pitch", "roll", "tilt") for s in ("rmse", "max", "mean",
-                                                                               "nll")
-                       if not (a == "tilt" and s in ("max", "mean")))
+KALMAN_METRICS = tuple(
+    f"{a}_{s}"
+    for a in ("pitch", "roll", "tilt")
+    for s in ("rmse", "max", "mean", "nll")
+    if not (a == "tilt" and s in ("max", "mean"))
+)
 GENERIC_METRICS = ("pitch_rmse", "roll_rmse", "tilt_rmse", "inclination_rmse")
 # the consistency of a Kalman-type filter (imusim.analysis.consistency): mean NEES / NIS, the
 # fraction of samples in the per-sample 95 % band, and |log10(mean / dof)| (0 when consistent)
 CONSISTENCY_METRICS = ("nees", "nees_hits", "nees_misfit", "nis", "nis_hits", "nis_misfit")
-METRIC_UNITS = {"rmse": "deg", "max": "deg", "mean": "deg", "nll": "nats/sample", "nees": "1",
-                "nis": "1", "hits": "1", "misfit": "decades"}
+METRIC_UNITS = {
+    "rmse": "deg",
+    "max": "deg",
+    "mean": "deg",
+    "nll": "nats/sample",
+    "nees": "1",
+    "nis": "1",
+    "hits": "1",
+    "misfit": "decades",
+}
 
 
 # ---------------------------------------------------------------------------------------------
 # Grid axes
 # ---------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class GridAxis:
@@ -128,8 +140,9 @@ def parse_grid(text: str) -> GridAxis:
         lo, hi = float(parts[0]), float(parts[1])
         n = int(parts[2])
     except ValueError:
-        raise UserError(f"grid '{name}': LO and HI must be numbers and N a whole number, "
-                        f"got {rest!r}") from None
+        raise UserError(
+            f"grid '{name}': LO and HI must be numbers and N a whole number, got {rest!r}"
+        ) from None
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
         raise UserError(f"grid '{name}': need finite LO <= HI, got {lo:g}:{hi:g}")
     if n < 1 or (n == 1 and lo != hi):
@@ -142,6 +155,7 @@ def parse_grid(text: str) -> GridAxis:
 # ---------------------------------------------------------------------------------------------
 # Kalman theory
 # ---------------------------------------------------------------------------------------------
+
 
 def steady_state(gyro_var, acc_var, dt_s) -> dict:
     """Steady state of the 1-D Kalman filter (see the module docstring); arrays broadcast.
@@ -163,12 +177,18 @@ def steady_state(gyro_var, acc_var, dt_s) -> dict:
     K = p_pred / (p_pred + R)
     with np.errstate(divide="ignore"):
         tau = dt_s * (1.0 - K) / K
-    return {"K": K, "tau_s": tau, "cutoff_hz": 1.0 / (2.0 * np.pi * tau),
-            "P_post_rad2": (1.0 - K) * p_pred, "ratio_per_s": np.asarray(gyro_var) / R}
+    return {
+        "K": K,
+        "tau_s": tau,
+        "cutoff_hz": 1.0 / (2.0 * np.pi * tau),
+        "P_post_rad2": (1.0 - K) * p_pred,
+        "ratio_per_s": np.asarray(gyro_var) / R,
+    }
 
 
-def theoretical_optimum(profile, axis: str = "pitch", *, g_m_s2: float = 9.81,
-                        rate_hz: float | None = None) -> dict:
+def theoretical_optimum(
+    profile, axis: str = "pitch", *, g_m_s2: float = 9.81, rate_hz: float | None = None
+) -> dict:
     """The Kalman variances a sensor profile implies (module docstring, exact for white noise).
 
     Parameters
@@ -199,29 +219,61 @@ def theoretical_optimum(profile, axis: str = "pitch", *, g_m_s2: float = 9.81,
     g_file = float(gyro.counts_per_unit[gi]) * GYRO_RAD_S_PER_COUNT
     a_file = float(acc.counts_per_unit[ai]) * ACC_M_S2_PER_COUNT
     gyro_white = (float(gyro.noise_density[gi]) * g_file) ** 2
-    gyro_quant = GYRO_RAD_S_PER_COUNT ** 2 / 12.0 * dt if gyro.quantize else 0.0
+    gyro_quant = GYRO_RAD_S_PER_COUNT**2 / 12.0 * dt if gyro.quantize else 0.0
     # the z reading at rest, in the file's units: gain and turn-on bias of the z axis
-    f_norm = (g_m_s2 * (1.0 + float(acc.scale_factor[2])) + float(acc.bias[2])) \
-        * float(acc.counts_per_unit[2]) * ACC_M_S2_PER_COUNT
-    acc_white = (float(acc.noise_density[ai]) * a_file) ** 2 / dt / f_norm ** 2
-    acc_quant = (ACC_M_S2_PER_COUNT ** 2 / 12.0) / f_norm ** 2 if acc.quantize else 0.0
+    f_norm = (
+        (g_m_s2 * (1.0 + float(acc.scale_factor[2])) + float(acc.bias[2]))
+        * float(acc.counts_per_unit[2])
+        * ACC_M_S2_PER_COUNT
+    )
+    acc_white = (float(acc.noise_density[ai]) * a_file) ** 2 / dt / f_norm**2
+    acc_quant = (ACC_M_S2_PER_COUNT**2 / 12.0) / f_norm**2 if acc.quantize else 0.0
     gv, av = gyro_white + gyro_quant, acc_white + acc_quant
-    out = {"axis": axis, "rate_hz": fs, "gyro_var_rad2_s": gv, "acc_var_rad2": av,
-           "ratio_per_s": gv / av if av > 0 else math.inf,
-           "gyro_white_rad2_s": gyro_white, "gyro_quant_rad2_s": gyro_quant,
-           "acc_white_rad2": acc_white, "acc_quant_rad2": acc_quant, "acc_norm_m_s2": f_norm}
+    out = {
+        "axis": axis,
+        "rate_hz": fs,
+        "gyro_var_rad2_s": gv,
+        "acc_var_rad2": av,
+        "ratio_per_s": gv / av if av > 0 else math.inf,
+        "gyro_white_rad2_s": gyro_white,
+        "gyro_quant_rad2_s": gyro_quant,
+        "acc_white_rad2": acc_white,
+        "acc_quant_rad2": acc_quant,
+        "acc_norm_m_s2": f_norm,
+    }
     if gv > 0 and av > 0:
         ss = steady_state(gv, av, dt)
-        out.update(K=float(ss["K"]), tau_s=float(ss["tau_s"]),
-                   rmse_deg=math.degrees(math.sqrt(float(ss["P_post_rad2"]))))
+        out.update(
+            K=float(ss["K"]),
+            tau_s=float(ss["tau_s"]),
+            rmse_deg=math.degrees(math.sqrt(float(ss["P_post_rad2"]))),
+        )
     return out
 
 
-_NOT_WHITE = ("bias", "bias_sigma", "bias_random_walk", "bias_instability", "scale_factor",
-              "misalignment", "bandwidth_hz", "noise_bandwidth_hz", "counts_min")
-_CLOCK_EFFECTS = ("clock_error_ppm", "clock_error_ppm_sigma", "random_phase", "delay_spread_s",
-                  "stall_rate", "stall_mean_s", "min_gap_s", "drop_line_rate", "corrupt_line_rate",
-                  "host_delay")
+_NOT_WHITE = (
+    "bias",
+    "bias_sigma",
+    "bias_random_walk",
+    "bias_instability",
+    "scale_factor",
+    "misalignment",
+    "bandwidth_hz",
+    "noise_bandwidth_hz",
+    "counts_min",
+)
+_CLOCK_EFFECTS = (
+    "clock_error_ppm",
+    "clock_error_ppm_sigma",
+    "random_phase",
+    "delay_spread_s",
+    "stall_rate",
+    "stall_mean_s",
+    "min_gap_s",
+    "drop_line_rate",
+    "corrupt_line_rate",
+    "host_delay",
+)
 
 
 def white_noise_only(profile, keep: tuple[str, ...] = ()):
@@ -236,9 +288,12 @@ def white_noise_only(profile, keep: tuple[str, ...] = ()):
     from dataclasses import replace
 
     out = profile.switch_off(*[e for e in effects if e not in keep])
-    return replace(out, name=f"{profile.name}-white" + "".join(f"+{k}" for k in keep),
-                   description=f"{profile.name} with every effect off except white noise"
-                               + (f" and {', '.join(keep)}" if keep else ""))
+    return replace(
+        out,
+        name=f"{profile.name}-white" + "".join(f"+{k}" for k in keep),
+        description=f"{profile.name} with every effect off except white noise"
+        + (f" and {', '.join(keep)}" if keep else ""),
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -249,8 +304,7 @@ _NLL_LANES = 16  # pairs side by side per prange iteration (as estimators._linea
 
 
 @nb.njit(cache=True, parallel=True)
-def _innovation_nll_axes(dt_s, u_dt, z, x0, gyro_var, acc_var, P0, mask, want, truth, truth_mask,
-                         band):
+def _innovation_nll_axes(dt_s, u_dt, z, x0, gyro_var, acc_var, P0, mask, want, truth, truth_mask, band):
     """Mean innovation negative log-likelihood per axis and pair, (A, G) (same arithmetic as
     kalman), for A axes sharing the time steps, the variances and P0: ``u_dt``, ``z`` (A, N),
     ``x0`` (A,); and, with ``want``, the consistency of each pair (4, G): mean NIS, NIS hit rate
@@ -342,10 +396,21 @@ def _innovation_nll_axes(dt_s, u_dt, z, x0, gyro_var, acc_var, P0, mask, want, t
     return out, cons
 
 
-def kalman_grid_metrics(t_s, acc_m_s2, gyro_rad_s, gyro_vars, acc_vars, *, truth_ypr_rad=None,
-                        mask=None, x0=None, P0=None, chunk: int = 256,
-                        progress: Callable[[int], None] | None = None,
-                        consistency: bool = False) -> dict:
+def kalman_grid_metrics(
+    t_s,
+    acc_m_s2,
+    gyro_rad_s,
+    gyro_vars,
+    acc_vars,
+    *,
+    truth_ypr_rad=None,
+    mask=None,
+    x0=None,
+    P0=None,
+    chunk: int = 256,
+    progress: Callable[[int], None] | None = None,
+    consistency: bool = False,
+) -> dict:
     """Every :data:`KALMAN_METRICS` entry for G (gyro_var, acc_var) pairs.
 
     Parameters
@@ -382,16 +447,17 @@ def kalman_grid_metrics(t_s, acc_m_s2, gyro_rad_s, gyro_vars, acc_vars, *, truth
     pitch_z, roll_z = tilt_from_acc(np.asarray(acc_m_s2, dtype=np.float64))
     zs = {"pitch": np.ascontiguousarray(pitch_z), "roll": np.ascontiguousarray(roll_z)}
     dt = time_steps_s(t)
-    us = {axis: np.ascontiguousarray(gyro_rad_s[:, ch], dtype=np.float64)
-          for axis, ch in AXIS_CHANNEL.items()}
+    us = {
+        axis: np.ascontiguousarray(gyro_rad_s[:, ch], dtype=np.float64) for axis, ch in AXIS_CHANNEL.items()
+    }
     u_dt = np.stack([us[axis] * dt for axis in AXIS_CHANNEL])
     z_axes = np.stack([zs[axis] for axis in AXIS_CHANNEL])
     starts = np.array([float(zs[axis][0]) if x0 is None else float(x0) for axis in AXIS_CHANNEL])
-    out = {k: np.full(G, np.nan) for k in KALMAN_METRICS
-           + (CONSISTENCY_METRICS if consistency else ())}
+    out = {k: np.full(G, np.nan) for k in KALMAN_METRICS + (CONSISTENCY_METRICS if consistency else ())}
     if truth_ypr_rad is not None:
-        truth_axes = np.ascontiguousarray(np.stack([truth_ypr_rad[:, 1 + (axis == "roll")]
-                                                    for axis in AXIS_CHANNEL]))
+        truth_axes = np.ascontiguousarray(
+            np.stack([truth_ypr_rad[:, 1 + (axis == "roll")] for axis in AXIS_CHANNEL])
+        )
         truth_mask = m & np.all(np.isfinite(truth_axes), axis=0)
     else:
         truth_axes = np.zeros((len(AXIS_CHANNEL), n))
@@ -409,14 +475,24 @@ def kalman_grid_metrics(t_s, acc_m_s2, gyro_rad_s, gyro_vars, acc_vars, *, truth
         p0 = r.copy() if P0 is None else np.full(len(r), float(P0))
         for axis in AXIS_CHANNEL:
             if truth_ypr_rad is not None:
-                st = kalman1d_grid(t, us[axis], zs[axis], q, r, x0=x0, P0=p0,
-                                   truth_rad=truth_ypr_rad[:, 1 + (axis == "roll")], mask=m)
+                st = kalman1d_grid(
+                    t,
+                    us[axis],
+                    zs[axis],
+                    q,
+                    r,
+                    x0=x0,
+                    P0=p0,
+                    truth_rad=truth_ypr_rad[:, 1 + (axis == "roll")],
+                    mask=m,
+                )
                 out[f"{axis}_rmse"][sl] = np.degrees(st[:, 0])
                 out[f"{axis}_max"][sl] = np.degrees(st[:, 1])
                 out[f"{axis}_mean"][sl] = np.degrees(st[:, 2])
         # both axes in one call: they share the variance recursion and its log(S)
-        nll, cons = _innovation_nll_axes(dt, u_dt, z_axes, starts, q, r, p0, m, consistency,
-                                         truth_axes, truth_mask, band)
+        nll, cons = _innovation_nll_axes(
+            dt, u_dt, z_axes, starts, q, r, p0, m, consistency, truth_axes, truth_mask, band
+        )
         for i, axis in enumerate(AXIS_CHANNEL):
             out[f"{axis}_nll"][sl] = nll[i]
         if consistency:
@@ -439,9 +515,18 @@ def _misfits(out: dict, dof: int) -> None:
             out[f"{key}_misfit"] = np.abs(np.log10(out[key] / dof))
 
 
-def generic_grid_metrics(spec, stream, truth, points: list[dict], fixed: dict, *, window_s=None,
-                         settle_s: float = 0.0, progress=None, consistency: str | None = None
-                         ) -> dict:
+def generic_grid_metrics(
+    spec,
+    stream,
+    truth,
+    points: list[dict],
+    fixed: dict,
+    *,
+    window_s=None,
+    settle_s: float = 0.0,
+    progress=None,
+    consistency: str | None = None,
+) -> dict:
     """:data:`GENERIC_METRICS` for any estimator, one run per point (a loop, not vectorised).
 
     The numbers of :func:`imusim.analysis.scoring.score` (``heading_free=True``), with the truth brought
@@ -455,8 +540,10 @@ def generic_grid_metrics(spec, stream, truth, points: list[dict], fixed: dict, *
     from imusim.analysis.evaluate import run_estimator
 
     prepared = None  # (times, q_true, ypr_true, mask) of the last estimate's times
-    out = {k: np.full(len(points), np.nan) for k in GENERIC_METRICS
-           + (CONSISTENCY_METRICS if consistency else ())}
+    out = {
+        k: np.full(len(points), np.nan)
+        for k in GENERIC_METRICS + (CONSISTENCY_METRICS if consistency else ())
+    }
     for i, pt in enumerate(points):
         try:
             est = run_estimator(spec, stream, {**fixed, **pt})
@@ -466,8 +553,12 @@ def generic_grid_metrics(spec, stream, truth, points: list[dict], fixed: dict, *
         t_est = np.asarray(est.t_s, dtype=np.float64)
         if prepared is None or not np.array_equal(t_est, prepared[0]):
             q_true, usable, ypr_true = scoring.truth_for_scoring(truth, t_est)
-            prepared = (t_est, q_true, ypr_true,
-                        scoring.scoring_mask(t_est, usable, window_s=window, settle_s=settle_s))
+            prepared = (
+                t_est,
+                q_true,
+                ypr_true,
+                scoring.scoring_mask(t_est, usable, window_s=window, settle_s=settle_s),
+            )
         _, q_true, ypr_true, mask = prepared
         sc = scoring.heading_free_rmse_deg(est, q_true, ypr_true, mask)
         p, r = sc["pitch"], sc["roll"]
@@ -476,8 +567,10 @@ def generic_grid_metrics(spec, stream, truth, points: list[dict], fixed: dict, *
         out["inclination_rmse"][i] = np.nan if sc["inclination"] is None else sc["inclination"]
         if consistency and (cs.has_diagnostics(est) or consistency == "required"):
             if not cs.has_diagnostics(est):
-                raise UserError(f"estimator '{spec.name}' gives no covariance: no NEES/NIS "
-                                f"metrics (Kalman-type estimators have them)")
+                raise UserError(
+                    f"estimator '{spec.name}' gives no covariance: no NEES/NIS "
+                    f"metrics (Kalman-type estimators have them)"
+                )
             nees, d_dof = cs.nees_samples(est, q_true, ypr_true)
             nis, m_dof = cs.nis_samples(est)
             nis_mask = mask.copy()
@@ -486,8 +579,7 @@ def generic_grid_metrics(spec, stream, truth, points: list[dict], fixed: dict, *
                 st = cs.chi_square_stat(vals_[mk], dof)
                 if st is not None:
                     out[key][i], out[f"{key}_hits"][i] = st.mean, st.hit_rate
-                    out[f"{key}_misfit"][i] = abs(math.log10(st.mean / dof)) if st.mean > 0 \
-                        else math.inf
+                    out[f"{key}_misfit"][i] = abs(math.log10(st.mean / dof)) if st.mean > 0 else math.inf
         if progress is not None:
             progress(i + 1)
     out["tilt_rmse"] = np.sqrt(0.5 * (out["pitch_rmse"] ** 2 + out["roll_rmse"] ** 2))
@@ -521,8 +613,7 @@ class SweepResult:
         """The grid point with the smallest finite ``metric``: ``{axis: value, ..., metric: v}``."""
         v = np.asarray(self.values[self.metric], dtype=np.float64)
         if not np.any(np.isfinite(v)):
-            raise UserError(f"metric '{self.metric}' is not finite anywhere on the grid (is a "
-                            "truth needed?)")
+            raise UserError(f"metric '{self.metric}' is not finite anywhere on the grid (is a truth needed?)")
         idx = np.unravel_index(int(np.nanargmin(v)), v.shape)
         out = {ax.name: float(ax.values()[i]) for ax, i in zip(self.axes, idx)}
         out["index"] = [int(i) for i in idx]
@@ -545,13 +636,18 @@ class SweepResult:
 
     def column_names(self, units: dict) -> list[str]:
         """CSV header matching :meth:`rows`: ``gyro_var_rad2_s``, ..., ``pitch_rmse_deg``, ..."""
+
         def unit_tag(u: str) -> str:
             return "" if u == "1" else u.replace("^", "").replace("/", "_").replace(" ", "")
 
-        head = [f"{a.name}_{unit_tag(units[a.name])}" if units.get(a.name) not in (None, "", "-")
-                else a.name for a in self.axes]
-        met = [f"{k}_{unit_tag(METRIC_UNITS.get(k.rsplit('_', 1)[-1], ''))}".rstrip("_")
-               for k in sorted(self.values)]
+        head = [
+            f"{a.name}_{unit_tag(units[a.name])}" if units.get(a.name) not in (None, "", "-") else a.name
+            for a in self.axes
+        ]
+        met = [
+            f"{k}_{unit_tag(METRIC_UNITS.get(k.rsplit('_', 1)[-1], ''))}".rstrip("_")
+            for k in sorted(self.values)
+        ]
         if self.std is not None:
             met += [f"{m}_std" for m in met]
         return head + met
@@ -563,9 +659,19 @@ def is_variance_grid(estimator: str, axes: list) -> bool:
     return estimator in VARIANCE_ESTIMATORS and names == ["acc_var", "gyro_var"]
 
 
-def sweep_stream(spec, stream, truth, axes: list, *, metric: str, fixed: dict | None = None,
-                 window_s=None, settle_s: float = 0.0, progress=None,
-                 consistency: bool | None = None) -> dict:
+def sweep_stream(
+    spec,
+    stream,
+    truth,
+    axes: list,
+    *,
+    metric: str,
+    fixed: dict | None = None,
+    window_s=None,
+    settle_s: float = 0.0,
+    progress=None,
+    consistency: bool | None = None,
+) -> dict:
     """All metrics over the grid for one stream: dict name -> array of the grid's shape.
 
     ``truth`` may be None for the ``*_nll`` metrics of the Kalman sweep. ``consistency``: also
@@ -581,17 +687,35 @@ def sweep_stream(spec, stream, truth, axes: list, *, metric: str, fixed: dict | 
     if is_variance_grid(spec.name, axes):
         by_name = {a.name: g.ravel() for a, g in zip(axes, grids)}
         x0, P0 = _kalman_start(spec, fixed)
-        vals = kalman_grid_metrics(t, stream.acc_m_s2, stream.gyro_rad_s, by_name["gyro_var"],
-                                   by_name["acc_var"], truth_ypr_rad=ypr, mask=mask, x0=x0, P0=P0,
-                                   progress=progress, consistency=want)
+        vals = kalman_grid_metrics(
+            t,
+            stream.acc_m_s2,
+            stream.gyro_rad_s,
+            by_name["gyro_var"],
+            by_name["acc_var"],
+            truth_ypr_rad=ypr,
+            mask=mask,
+            x0=x0,
+            P0=P0,
+            progress=progress,
+            consistency=want,
+        )
     else:
         if truth is None:
             raise UserError(f"sweeping '{spec.name}' needs a ground truth")
-        points = [{a.name: float(g.ravel()[i]) for a, g in zip(axes, grids)}
-                  for i in range(grids[0].size)]
+        points = [{a.name: float(g.ravel()[i]) for a, g in zip(axes, grids)} for i in range(grids[0].size)]
         mode = None if not want else ("required" if metric in CONSISTENCY_METRICS else "if_any")
-        vals = generic_grid_metrics(spec, stream, truth, points, fixed, window_s=window_s,
-                                    settle_s=settle_s, progress=progress, consistency=mode)
+        vals = generic_grid_metrics(
+            spec,
+            stream,
+            truth,
+            points,
+            fixed,
+            window_s=window_s,
+            settle_s=settle_s,
+            progress=progress,
+            consistency=mode,
+        )
     _check_metric(metric, vals, spec)
     # metrics that need a truth are NaN everywhere without one: leave them out
     return {k: v.reshape(shape) for k, v in vals.items() if k == metric or np.any(np.isfinite(v))}
@@ -616,19 +740,23 @@ def _truth_and_mask(stream, truth, *, window_s=None, settle_s: float = 0.0):
 def _kalman_start(spec, fixed: dict):
     """(x0, P0) of :func:`kalman_grid_metrics` for the estimator's fixed parameters."""
     if spec.name == "kalman_lab":
-        return (float(fixed.get("est_angle0", spec.defaults()["est_angle0"])),
-                float(fixed.get("est_var0", spec.defaults()["est_var0"])))
+        return (
+            float(fixed.get("est_angle0", spec.defaults()["est_angle0"])),
+            float(fixed.get("est_var0", spec.defaults()["est_var0"])),
+        )
     return fixed.get("x0"), fixed.get("P0")
 
 
 def _check_metric(metric: str, vals: dict, spec) -> None:
     if metric not in vals:
-        raise UserError(f"metric '{metric}' is not computed for '{spec.name}'; choose one of "
-                        f"{', '.join(sorted(vals))}")
+        raise UserError(
+            f"metric '{metric}' is not computed for '{spec.name}'; choose one of {', '.join(sorted(vals))}"
+        )
 
 
-def lab_settings_metrics(result: SweepResult, stream, truth, spec, *, window_s=None,
-                         settle_s: float = 0.0) -> list[dict]:
+def lab_settings_metrics(
+    result: SweepResult, stream, truth, spec, *, window_s=None, settle_s: float = 0.0
+) -> list[dict]:
     """The sweep's metrics at the lab's four settings (computed exactly, not read off the grid):
     one :func:`kalman_grid_metrics` call for the four pairs (each pair's numbers are those of a
     call with that pair alone)."""
@@ -636,24 +764,50 @@ def lab_settings_metrics(result: SweepResult, stream, truth, spec, *, window_s=N
         out = []
         for qi, ri in LAB_SETTINGS:
             ax = [GridAxis("gyro_var", qi, qi, 1, "lin"), GridAxis("acc_var", ri, ri, 1, "lin")]
-            vals = sweep_stream(spec, stream, truth, ax, metric=result.metric, fixed=result.fixed,
-                                window_s=window_s, settle_s=settle_s)
-            out.append({"gyro_var": float(qi), "acc_var": float(ri),
-                        **{k: float(v.ravel()[0]) for k, v in vals.items()
-                           if np.isfinite(v.ravel()[0])}})
+            vals = sweep_stream(
+                spec,
+                stream,
+                truth,
+                ax,
+                metric=result.metric,
+                fixed=result.fixed,
+                window_s=window_s,
+                settle_s=settle_s,
+            )
+            out.append(
+                {
+                    "gyro_var": float(qi),
+                    "acc_var": float(ri),
+                    **{k: float(v.ravel()[0]) for k, v in vals.items() if np.isfinite(v.ravel()[0])},
+                }
+            )
         return out
     fixed = dict(result.fixed or {})
     ypr, mask = _truth_and_mask(stream, truth, window_s=window_s, settle_s=settle_s)
     x0, P0 = _kalman_start(spec, fixed)
     q = np.array([qi for qi, _ in LAB_SETTINGS], dtype=np.float64)
     r = np.array([ri for _, ri in LAB_SETTINGS], dtype=np.float64)
-    vals = kalman_grid_metrics(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, q, r,
-                               truth_ypr_rad=ypr, mask=mask, x0=x0, P0=P0,
-                               consistency=result.metric in CONSISTENCY_METRICS)
+    vals = kalman_grid_metrics(
+        stream.t_s,
+        stream.acc_m_s2,
+        stream.gyro_rad_s,
+        q,
+        r,
+        truth_ypr_rad=ypr,
+        mask=mask,
+        x0=x0,
+        P0=P0,
+        consistency=result.metric in CONSISTENCY_METRICS,
+    )
     _check_metric(result.metric, vals, spec)
-    return [{"gyro_var": float(qi), "acc_var": float(ri),
-             **{k: float(v[i]) for k, v in vals.items() if np.isfinite(v[i])}}
-            for i, (qi, ri) in enumerate(LAB_SETTINGS)]
+    return [
+        {
+            "gyro_var": float(qi),
+            "acc_var": float(ri),
+            **{k: float(v[i]) for k, v in vals.items() if np.isfinite(v[i])},
+        }
+        for i, (qi, ri) in enumerate(LAB_SETTINGS)
+    ]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -737,8 +891,7 @@ def valley_abscissa(result: SweepResult) -> np.ndarray | None:
         num = "gyro_var" if "gyro_var" in names else names[0]
         den = names[1] if names[0] == num else names[0]
         return grids[names.index(num)] / grids[names.index(den)]
-    if len(names) == 1 and names[0] in ("gyro_var", "acc_var") and \
-            {"gyro_var", "acc_var"} <= pnames:
+    if len(names) == 1 and names[0] in ("gyro_var", "acc_var") and {"gyro_var", "acc_var"} <= pnames:
         other = "acc_var" if names[0] == "gyro_var" else "gyro_var"
         if fixed.get(other) is None or not float(fixed[other]) > 0:
             return None
@@ -770,10 +923,17 @@ def minimum_range(x, values, *, tolerance: float = VALLEY_TOLERANCE) -> MinimumR
         b += 1
     lo, hi = float(xs[a]), float(xs[b])
     width = math.log10(hi / lo) if lo > 0 and hi > 0 else hi - lo
-    return MinimumRange(best=float(xs[i]), lo=lo, hi=hi, best_value=fmin, tolerance=tolerance,
-                        best_on_edge=len(xs) > 1 and i in (0, len(xs) - 1),
-                        range_on_edge=len(xs) > 1 and (a == 0 or b == len(xs) - 1),
-                        width_decades=float(width), n_points=int(np.count_nonzero(v <= limit)))
+    return MinimumRange(
+        best=float(xs[i]),
+        lo=lo,
+        hi=hi,
+        best_value=fmin,
+        tolerance=tolerance,
+        best_on_edge=len(xs) > 1 and i in (0, len(xs) - 1),
+        range_on_edge=len(xs) > 1 and (a == 0 or b == len(xs) - 1),
+        width_decades=float(width),
+        n_points=int(np.count_nonzero(v <= limit)),
+    )
 
 
 @dataclass(frozen=True)
@@ -803,18 +963,25 @@ class Valley:
     dt_s: float | None = None
 
     def to_dict(self) -> dict:
-        return {"numerator": self.numerator, "denominator": self.denominator, "unit": self.unit,
-                **{f"ratio_{k}": v for k, v in self.ratio.to_dict().items()},
-                "tau_s": self.tau_s, "tau_lo_s": self.tau_lo_s, "tau_hi_s": self.tau_hi_s,
-                "dt_s": self.dt_s}
+        return {
+            "numerator": self.numerator,
+            "denominator": self.denominator,
+            "unit": self.unit,
+            **{f"ratio_{k}": v for k, v in self.ratio.to_dict().items()},
+            "tau_s": self.tau_s,
+            "tau_lo_s": self.tau_lo_s,
+            "tau_hi_s": self.tau_hi_s,
+            "dt_s": self.dt_s,
+        }
 
 
 def _tau_s(ratio_per_s: float, dt_s: float) -> float:
     return float(steady_state(ratio_per_s, 1.0, dt_s)["tau_s"])
 
 
-def valley(result: SweepResult, *, dt_s: float | None = None, values: dict | None = None,
-           units: dict | None = None) -> Valley | None:
+def valley(
+    result: SweepResult, *, dt_s: float | None = None, values: dict | None = None, units: dict | None = None
+) -> Valley | None:
     """The sweep as a valley over ``gyro_var / acc_var`` (or the ratio of two swept
     variances), or None when the sweep is not one (other parameters, a likelihood metric).
 
@@ -842,14 +1009,21 @@ def valley(result: SweepResult, *, dt_s: float | None = None, values: dict | Non
     if mr is None:
         return None
     u = units or {p.name: p.unit for p in spec.params}
-    unit = "1/s" if (num, den) == ("gyro_var", "acc_var") and u.get(num) == "rad^2/s" \
-        and u.get(den) == "rad^2" else f"({u.get(num, '-')})/({u.get(den, '-')})"
+    unit = (
+        "1/s"
+        if (num, den) == ("gyro_var", "acc_var") and u.get(num) == "rad^2/s" and u.get(den) == "rad^2"
+        else f"({u.get(num, '-')})/({u.get(den, '-')})"
+    )
     out = Valley(numerator=num, denominator=den, unit=unit, ratio=mr, dt_s=dt_s)
     if dt_s and unit == "1/s" and mr.best > 0:
         from dataclasses import replace
 
-        out = replace(out, tau_s=_tau_s(mr.best, dt_s), tau_lo_s=_tau_s(mr.hi, dt_s),
-                      tau_hi_s=_tau_s(mr.lo, dt_s) if mr.lo > 0 else math.inf)
+        out = replace(
+            out,
+            tau_s=_tau_s(mr.best, dt_s),
+            tau_lo_s=_tau_s(mr.hi, dt_s),
+            tau_hi_s=_tau_s(mr.lo, dt_s) if mr.lo > 0 else math.inf,
+        )
     return out
 
 
@@ -881,13 +1055,17 @@ class RunSpread:
     sharp_runs: list
 
     def to_dict(self) -> dict:
-        return {"abscissa": self.abscissa, "per_run": [m.to_dict() for m in self.per_run],
-                "mean": self.mean.to_dict(), "best_log10_std": self.best_log10_std,
-                "sharp_runs": list(self.sharp_runs), "sharp_factor": SHARP_FACTOR}
+        return {
+            "abscissa": self.abscissa,
+            "per_run": [m.to_dict() for m in self.per_run],
+            "mean": self.mean.to_dict(),
+            "best_log10_std": self.best_log10_std,
+            "sharp_runs": list(self.sharp_runs),
+            "sharp_factor": SHARP_FACTOR,
+        }
 
 
-def run_spread(result: SweepResult, per_run: list[dict], *, dt_s: float | None = None
-               ) -> RunSpread | None:
+def run_spread(result: SweepResult, per_run: list[dict], *, dt_s: float | None = None) -> RunSpread | None:
     """:class:`RunSpread` of a Monte Carlo sweep from each run's metric grids.
 
     The abscissa: the valley's ratio (:func:`valley`), else the single swept parameter of a 1-D
@@ -909,49 +1087,60 @@ def run_spread(result: SweepResult, per_run: list[dict], *, dt_s: float | None =
         return None
     bests = np.array([p.best for p in per])
     spread = float(np.std(np.log10(bests), ddof=1)) if len(per) > 1 and np.all(bests > 0) else None
-    sharp = [i for i, p in enumerate(per)
-             if p.width_decades * SHARP_FACTOR < mean.width_decades]
-    return RunSpread(abscissa=name, per_run=per, mean=mean, best_log10_std=spread,
-                     sharp_runs=sharp)
+    sharp = [i for i, p in enumerate(per) if p.width_decades * SHARP_FACTOR < mean.width_decades]
+    return RunSpread(abscissa=name, per_run=per, mean=mean, best_log10_std=spread, sharp_runs=sharp)
 
 
 def _sharp_line(mr: MinimumRange) -> list[str]:
     if mr.n_points > 1 or mr.best_on_edge:
         return []
-    return [f"WARNING: a sharp minimum (one grid point within {100 * mr.tolerance:.0f} %): errors "
-            "may cancel there by luck (a bias against a scale error); check it with --runs on a "
-            "profile that draws them per run (bias_sigma), and tune on the mean"]
+    return [
+        f"WARNING: a sharp minimum (one grid point within {100 * mr.tolerance:.0f} %): errors "
+        "may cancel there by luck (a bias against a scale error); check it with --runs on a "
+        "profile that draws them per run (bias_sigma), and tune on the mean"
+    ]
 
 
-def valley_lines(v: Valley | None, spread: RunSpread | None, edge: list[str],
-                 curve: MinimumRange | None = None, axis: str | None = None) -> list[str]:
+def valley_lines(
+    v: Valley | None,
+    spread: RunSpread | None,
+    edge: list[str],
+    curve: MinimumRange | None = None,
+    axis: str | None = None,
+) -> list[str]:
     """Text lines of the valley (or of a 1-D ``curve``'s minimum over ``axis``), the edge flag
     and the run spread (for the ``sweep`` command)."""
     out = []
     if curve is not None and v is None:
-        out.append(f"minimum: best {axis} = {curve.best:.4g}, within "
-                   f"{100 * curve.tolerance:.0f} % of the minimum ({curve.best_value:.4g}) for "
-                   f"{curve.lo:.4g} .. {curve.hi:.4g} ({curve.n_points} grid points)")
+        out.append(
+            f"minimum: best {axis} = {curve.best:.4g}, within "
+            f"{100 * curve.tolerance:.0f} % of the minimum ({curve.best_value:.4g}) for "
+            f"{curve.lo:.4g} .. {curve.hi:.4g} ({curve.n_points} grid points)"
+        )
         out += _sharp_line(curve)
     if v is not None:
         r = v.ratio
-        line = (f"valley: best {v.numerator}/{v.denominator} = {r.best:.4g} {v.unit}, within "
-                f"{100 * r.tolerance:.0f} % of the minimum ({r.best_value:.4g}) for "
-                f"{r.lo:.4g} .. {r.hi:.4g} {v.unit} ({r.n_points} grid points)")
+        line = (
+            f"valley: best {v.numerator}/{v.denominator} = {r.best:.4g} {v.unit}, within "
+            f"{100 * r.tolerance:.0f} % of the minimum ({r.best_value:.4g}) for "
+            f"{r.lo:.4g} .. {r.hi:.4g} {v.unit} ({r.n_points} grid points)"
+        )
         if v.tau_s is not None:
-            line += (f"; time constant tau = {v.tau_s:.4g} s ({v.tau_lo_s:.4g} .. "
-                     f"{v.tau_hi_s:.4g} s)")
+            line += f"; time constant tau = {v.tau_s:.4g} s ({v.tau_lo_s:.4g} .. {v.tau_hi_s:.4g} s)"
         out.append(line)
         out += _sharp_line(r)
         if r.best_on_edge:
-            out.append("WARNING: the best ratio is at the edge of the ratios the grid reaches: "
-                       "the minimum may lie outside it; widen the grid")
+            out.append(
+                "WARNING: the best ratio is at the edge of the ratios the grid reaches: "
+                "the minimum may lie outside it; widen the grid"
+            )
         elif r.range_on_edge:
-            out.append("note: the 5 % range reaches the edge of the grid's ratios: that end is "
-                       "a bound")
+            out.append("note: the 5 % range reaches the edge of the grid's ratios: that end is a bound")
     if edge and v is None:
-        out.append(f"WARNING: the best point is on the grid's edge ({', '.join(edge)}): the "
-                   "minimum may lie outside the grid")
+        out.append(
+            f"WARNING: the best point is on the grid's edge ({', '.join(edge)}): the "
+            "minimum may lie outside the grid"
+        )
     if spread is not None:
         bests = ", ".join(f"{p.best:.3g}" for p in spread.per_run)
         line = f"runs: best {spread.abscissa} per run {bests}"
@@ -960,10 +1149,12 @@ def valley_lines(v: Valley | None, spread: RunSpread | None, edge: list[str],
         out.append(line)
         for i in spread.sharp_runs:
             p = spread.per_run[i]
-            out.append(f"WARNING: run {i}'s minimum ({p.best_value:.4g} at {p.best:.3g}) is much "
-                       f"sharper than the mean curve's ({p.width_decades:.2f} against "
-                       f"{spread.mean.width_decades:.2f} decades within 5 %): a minimum one run "
-                       "finds by luck; tune on the mean")
+            out.append(
+                f"WARNING: run {i}'s minimum ({p.best_value:.4g} at {p.best:.3g}) is much "
+                f"sharper than the mean curve's ({p.width_decades:.2f} against "
+                f"{spread.mean.width_decades:.2f} decades within 5 %): a minimum one run "
+                "finds by luck; tune on the mean"
+            )
     return out
 
 
@@ -980,24 +1171,29 @@ class SweepSummary:
     axis: str | None = None
 
     def to_dict(self) -> dict:
-        return {"valley": None if self.valley is None else self.valley.to_dict(),
-                "minimum": None if self.curve is None else self.curve.to_dict(),
-                "best_on_edge": list(self.best_on_edge),
-                "runs_spread": None if self.spread is None else self.spread.to_dict(),
-                "theory_qr": self.theory_qr}
+        return {
+            "valley": None if self.valley is None else self.valley.to_dict(),
+            "minimum": None if self.curve is None else self.curve.to_dict(),
+            "best_on_edge": list(self.best_on_edge),
+            "runs_spread": None if self.spread is None else self.spread.to_dict(),
+            "theory_qr": self.theory_qr,
+        }
 
     def lines(self) -> list[str]:
         out = valley_lines(self.valley, self.spread, self.best_on_edge, self.curve, self.axis)
         if self.theory_qr is not None:
             p = self.theory_qr["params"]
             u = self.theory_qr["units"]
-            out.append(f"theory ({self.theory_qr['estimator']}, {self.theory_qr['discretisation']}): "
-                       + ", ".join(f"{k} = {v:.4g} {u[k]}" for k, v in p.items()))
+            out.append(
+                f"theory ({self.theory_qr['estimator']}, {self.theory_qr['discretisation']}): "
+                + ", ".join(f"{k} = {v:.4g} {u[k]}" for k, v in p.items())
+            )
         return out
 
 
-def summarise_sweep(result: SweepResult, *, dt_s: float | None, per_run: list | None = None,
-                    profile=None) -> SweepSummary:
+def summarise_sweep(
+    result: SweepResult, *, dt_s: float | None, per_run: list | None = None, profile=None
+) -> SweepSummary:
     """:class:`SweepSummary` of a finished sweep; ``per_run``: each run's metric grids (Monte
     Carlo); ``profile``: the sensor profile for the kalman2 / mekf theory (None: none)."""
     from imusim.analysis.kalman_theory import recommend
@@ -1010,6 +1206,11 @@ def summarise_sweep(result: SweepResult, *, dt_s: float | None, per_run: list | 
     curve = None
     if v is None and len(result.axes) == 1 and valley_metric(result.metric):
         curve = minimum_range(result.axes[0].values(), result.values[result.metric])
-    return SweepSummary(valley=v, best_on_edge=best_on_edge(result), spread=spread,
-                        theory_qr=theory, curve=curve,
-                        axis=result.axes[0].name if len(result.axes) == 1 else None)
+    return SweepSummary(
+        valley=v,
+        best_on_edge=best_on_edge(result),
+        spread=spread,
+        theory_qr=theory,
+        curve=curve,
+        axis=result.axes[0].name if len(result.axes) == 1 else None,
+    )

@@ -63,10 +63,14 @@ def timestamp_stats(t_s: np.ndarray) -> TimestampStats:
     w = wander_s(t)
     dt = np.diff(t)
     return TimestampStats(
-        residual_std_s=float(np.std(res)), residual_min_s=float(res.min()),
-        residual_max_s=float(res.max()), wander_min_s=float(w.min()),
+        residual_std_s=float(np.std(res)),
+        residual_min_s=float(res.min()),
+        residual_max_s=float(res.max()),
+        wander_min_s=float(w.min()),
         wander_max_s=float(w.max()),
-        dt_percentiles_s=np.percentile(dt, DT_PERCENTILES), dt_mean_s=float(dt.mean()))
+        dt_percentiles_s=np.percentile(dt, DT_PERCENTILES),
+        dt_mean_s=float(dt.mean()),
+    )
 
 
 __all__ = ["DT_PERCENTILES", "TimestampStats", "WANDER_CUTOFF_HZ", "timestamp_stats", "wander_s"]

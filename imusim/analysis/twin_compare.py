@@ -92,11 +92,11 @@ class StatisticTest:
 class AdevCurve:
     """Overlapping ADEV of one channel of one stream, with chi-squared bands."""
 
-    taus_s: np.ndarray   # (T,)
-    adev: np.ndarray     # (T,) [unit]
-    lower: np.ndarray    # (T,) band at 1 - alpha
-    upper: np.ndarray    # (T,)
-    edf: np.ndarray      # (T,)
+    taus_s: np.ndarray  # (T,)
+    adev: np.ndarray  # (T,) [unit]
+    lower: np.ndarray  # (T,) band at 1 - alpha
+    upper: np.ndarray  # (T,)
+    edf: np.ndarray  # (T,)
 
 
 @dataclass
@@ -165,19 +165,23 @@ def _adev_test(name, unit, real: AdevCurve, twin: AdevCurve, alpha) -> Statistic
     p = float(min(1.0, p_each[worst] * len(p_each)))
     at_1s = int(np.argmin(np.abs(np.log(real.taus_s))))  # the white-noise density read-out
     return StatisticTest(
-        statistic=f"adev {name}", unit=unit, real=float(real.adev[at_1s]),
+        statistic=f"adev {name}",
+        unit=unit,
+        real=float(real.adev[at_1s]),
         twin=float(twin.adev[at_1s]),
         test=f"values at tau {real.taus_s[at_1s]:.3g} s; F test of the AVAR ratio per tau, "
-             f"Bonferroni over {len(p_each)} taus (smallest p at tau "
-             f"{real.taus_s[worst]:.3g} s, ratio of ADEVs {math.sqrt(ratio[worst]):.3g})",
-        p_value=p, band=None, passed=p >= alpha)
+        f"Bonferroni over {len(p_each)} taus (smallest p at tau "
+        f"{real.taus_s[worst]:.3g} s, ratio of ADEVs {math.sqrt(ratio[worst]):.3g})",
+        p_value=p,
+        band=None,
+        passed=p >= alpha,
+    )
 
 
 # ----------------------------------------------------------------------------- timestamps
 
 
-def draw_timing(profile: Profile, n_lines: int, n_draws: int = N_DRAWS,
-                first_seed: int = 1000) -> np.ndarray:
+def draw_timing(profile: Profile, n_lines: int, n_draws: int = N_DRAWS, first_seed: int = 1000) -> np.ndarray:
     """(n_draws, 2) [residual std, wander range] [s] of ``profile``'s host timestamps over
     ``n_lines`` lines, for seeds ``first_seed ...`` (the clock model only, as ``generate``
     draws it)."""
@@ -199,9 +203,15 @@ def _mc_test(name, real_value, twin_value, draws, alpha) -> StatisticTest:
     p = min(1.0, 2.0 * min(lo, hi) / (n + 1))
     band = tuple(float(v) for v in np.quantile(draws, [alpha / 2.0, 1.0 - alpha / 2.0]))
     return StatisticTest(
-        statistic=name, unit="s", real=float(real_value), twin=float(twin_value),
+        statistic=name,
+        unit="s",
+        real=float(real_value),
+        twin=float(twin_value),
         test=f"Monte-Carlo rank of the real value among {n} clock draws of the twin's profile",
-        p_value=p, band=band, passed=p >= alpha)
+        p_value=p,
+        band=band,
+        passed=p >= alpha,
+    )
 
 
 def holm_adjust(p) -> np.ndarray:
@@ -223,15 +233,27 @@ def _family_adjust(tests: list, alpha: float) -> list:
     out = list(tests)
     for i, pa in zip(idx, adj):
         t = tests[i]
-        out[i] = replace(t, p_value=float(pa), p_row=t.p_value, passed=bool(pa >= alpha),
-                         test=t.test + f"; Holm over {len(idx)} tested rows")
+        out[i] = replace(
+            t,
+            p_value=float(pa),
+            p_row=t.p_value,
+            passed=bool(pa >= alpha),
+            test=t.test + f"; Holm over {len(idx)} tested rows",
+        )
     return out
 
 
-def compare_streams(real: ImuStream, twin: ImuStream, twin_profile: Profile | None = None, *,
-                    alpha: float = ALPHA, n_draws: int = N_DRAWS,
-                    timing_draws: np.ndarray | None = None,
-                    real_name: str = "real", twin_name: str = "twin") -> TwinComparison:
+def compare_streams(
+    real: ImuStream,
+    twin: ImuStream,
+    twin_profile: Profile | None = None,
+    *,
+    alpha: float = ALPHA,
+    n_draws: int = N_DRAWS,
+    timing_draws: np.ndarray | None = None,
+    real_name: str = "real",
+    twin_name: str = "twin",
+) -> TwinComparison:
     """Compare ``twin`` with ``real`` (see the module doc).
 
     Parameters
@@ -272,47 +294,107 @@ def compare_streams(real: ImuStream, twin: ImuStream, twin_profile: Profile | No
     rt, tt = timestamp_stats(real.t_s), timestamp_stats(twin.t_s)
     draws = np.zeros((0, 2))
     if twin_profile is not None:
-        draws = (draw_timing(twin_profile, len(real), n_draws) if timing_draws is None
-                 else np.asarray(timing_draws, dtype=float))
-        tests.append(_mc_test("residual std", rt.residual_std_s, tt.residual_std_s,
-                              draws[:, 0], alpha))
-        tests.append(_mc_test("wander range", rt.wander_range_s, tt.wander_range_s,
-                              draws[:, 1], alpha))
+        draws = (
+            draw_timing(twin_profile, len(real), n_draws)
+            if timing_draws is None
+            else np.asarray(timing_draws, dtype=float)
+        )
+        tests.append(_mc_test("residual std", rt.residual_std_s, tt.residual_std_s, draws[:, 0], alpha))
+        tests.append(_mc_test("wander range", rt.wander_range_s, tt.wander_range_s, draws[:, 1], alpha))
     else:
-        for name, rv, tv, rel in (("residual std", rt.residual_std_s, tt.residual_std_s, 0.2),
-                                  ("wander range", rt.wander_range_s, tt.wander_range_s, 0.3)):
+        for name, rv, tv, rel in (
+            ("residual std", rt.residual_std_s, tt.residual_std_s, 0.2),
+            ("wander range", rt.wander_range_s, tt.wander_range_s, 0.3),
+        ):
             band = (rv * (1.0 - rel), rv * (1.0 + rel))
-            tests.append(StatisticTest(name, "s", rv, tv, f"band: within {rel:.0%} of real",
-                                       None, band, band[0] <= tv <= band[1]))
+            tests.append(
+                StatisticTest(
+                    name, "s", rv, tv, f"band: within {rel:.0%} of real", None, band, band[0] <= tv <= band[1]
+                )
+            )
     for p, rv, tv in zip(DT_PERCENTILES, rt.dt_percentiles_s, tt.dt_percentiles_s):
         band = (rv - DT_PERCENTILE_BAND_S, rv + DT_PERCENTILE_BAND_S)
-        tests.append(StatisticTest(f"dt p{p}", "s", float(rv), float(tv),
-                                   f"band: within {DT_PERCENTILE_BAND_S * 1e3:.1f} ms of real",
-                                   None, band, bool(band[0] <= tv <= band[1])))
+        tests.append(
+            StatisticTest(
+                f"dt p{p}",
+                "s",
+                float(rv),
+                float(tv),
+                f"band: within {DT_PERCENTILE_BAND_S * 1e3:.1f} ms of real",
+                None,
+                band,
+                bool(band[0] <= tv <= band[1]),
+            )
+        )
     tests = _family_adjust(tests, alpha)
     real_dt, twin_dt = np.diff(real.t_s), np.diff(twin.t_s)
     ks = stats.ks_2samp(real_dt, twin_dt)
-    tests.append(StatisticTest("dt distribution (KS)", "1", float(ks.statistic),
-                               float(ks.statistic),
-                               "two-sample Kolmogorov-Smirnov, statistic D (reported only)",
-                               float(ks.pvalue), None, bool(ks.pvalue >= alpha), gating=False))
-    return TwinComparison(tests=tests, real_adev=real_adev, twin_adev=twin_adev, real_time=rt,
-                          twin_time=tt, timing_draws=draws, real_dt_s=real_dt,
-                          twin_dt_s=twin_dt, real_name=real_name, twin_name=twin_name)
+    tests.append(
+        StatisticTest(
+            "dt distribution (KS)",
+            "1",
+            float(ks.statistic),
+            float(ks.statistic),
+            "two-sample Kolmogorov-Smirnov, statistic D (reported only)",
+            float(ks.pvalue),
+            None,
+            bool(ks.pvalue >= alpha),
+            gating=False,
+        )
+    )
+    return TwinComparison(
+        tests=tests,
+        real_adev=real_adev,
+        twin_adev=twin_adev,
+        real_time=rt,
+        twin_time=tt,
+        timing_draws=draws,
+        real_dt_s=real_dt,
+        twin_dt_s=twin_dt,
+        real_name=real_name,
+        twin_name=twin_name,
+    )
 
 
 def comparison_dict(cmp: TwinComparison) -> dict:
     """JSON-ready form of a comparison (the rows and the verdict)."""
     rows = []
     for t in cmp.tests:
-        rows.append({"statistic": t.statistic, "unit": t.unit, "real": t.real, "twin": t.twin,
-                     "test": t.test, "p_value": t.p_value, "p_row": t.p_row,
-                     "band": None if t.band is None else list(t.band), "passed": t.passed,
-                     "gating": t.gating})
-    return {"real": cmp.real_name, "twin": cmp.twin_name, "passed": cmp.passed,
-            "failed": cmp.failed, "tests": rows}
+        rows.append(
+            {
+                "statistic": t.statistic,
+                "unit": t.unit,
+                "real": t.real,
+                "twin": t.twin,
+                "test": t.test,
+                "p_value": t.p_value,
+                "p_row": t.p_row,
+                "band": None if t.band is None else list(t.band),
+                "passed": t.passed,
+                "gating": t.gating,
+            }
+        )
+    return {
+        "real": cmp.real_name,
+        "twin": cmp.twin_name,
+        "passed": cmp.passed,
+        "failed": cmp.failed,
+        "tests": rows,
+    }
 
 
-__all__ = ["ALPHA", "AdevCurve", "CHANNELS", "DT_PERCENTILE_BAND_S", "N_DRAWS", "StatisticTest",
-           "TwinComparison", "adev_band", "adev_edf", "compare_streams", "comparison_dict",
-           "draw_timing", "holm_adjust"]
+__all__ = [
+    "ALPHA",
+    "AdevCurve",
+    "CHANNELS",
+    "DT_PERCENTILE_BAND_S",
+    "N_DRAWS",
+    "StatisticTest",
+    "TwinComparison",
+    "adev_band",
+    "adev_edf",
+    "compare_streams",
+    "comparison_dict",
+    "draw_timing",
+    "holm_adjust",
+]

@@ -26,7 +26,7 @@ from imusim.core.errors import UserError
 from imusim.core.types import GroundTruth, ImuStream
 
 MOUNT_SCENARIOS = {"rigid": "hover_bad_prop", "soft": "hover_bad_prop_soft"}
-WIDE_RANGE_COUNTS = 4096            # +-16 g at the Razor format's 4 mg per count
+WIDE_RANGE_COUNTS = 4096  # +-16 g at the Razor format's 4 mg per count
 
 
 @dataclass
@@ -65,8 +65,7 @@ class StudyCase:
 def _run_sensor(chunks, profile, seed: int, sim) -> tuple[ImuStream, GroundTruth, list]:
     from imusim.sensor.error_model import SensorModel
 
-    model = SensorModel(profile, seed=seed, physics_dt_s=sim.dt_s,
-                        motion_band_hz=sim.motion_band_hz)
+    model = SensorModel(profile, seed=seed, physics_dt_s=sim.dt_s, motion_band_hz=sim.motion_band_hz)
     parts = [model.process(c) for c in chunks]
     run = ImuStream.concat([s for s, _ in parts])
     acc = (run.acc_m_s2 - model.acc_turn_on_bias_m_s2) / (1 + profile.acc.scale_factor)
@@ -89,9 +88,16 @@ def _inclination(spec, stream: ImuStream, truth: GroundTruth, settle_s: float):
     return None if v is None or not math.isfinite(v) else float(v)
 
 
-def run_study(imbalances_g_mm=(0.0, 10.0, 20.0, 40.0, 80.0), mounts=("rigid", "soft"), *,
-              profile="razor", estimators=None, duration_s: float = 14.0, settle_s: float = 6.0,
-              seed: int = 1) -> list[StudyCase]:
+def run_study(
+    imbalances_g_mm=(0.0, 10.0, 20.0, 40.0, 80.0),
+    mounts=("rigid", "soft"),
+    *,
+    profile="razor",
+    estimators=None,
+    duration_s: float = 14.0,
+    settle_s: float = 6.0,
+    seed: int = 1,
+) -> list[StudyCase]:
     """Run the study (see the module docstring); returns one :class:`StudyCase` per case.
 
     Parameters
@@ -114,8 +120,7 @@ def run_study(imbalances_g_mm=(0.0, 10.0, 20.0, 40.0, 80.0), mounts=("rigid", "s
     from imusim.sim.simulate import Simulation
 
     prof = load_profile(profile)
-    acc_wide = dataclasses.replace(prof.acc, counts_min=-WIDE_RANGE_COUNTS,
-                                   counts_max=WIDE_RANGE_COUNTS - 1)
+    acc_wide = dataclasses.replace(prof.acc, counts_min=-WIDE_RANGE_COUNTS, counts_max=WIDE_RANGE_COUNTS - 1)
     prof_wide = dataclasses.replace(prof, acc=acc_wide)
     names = list(estimators) if estimators else sorted(est_pkg.REGISTRY)
     cases = []
@@ -124,8 +129,7 @@ def run_study(imbalances_g_mm=(0.0, 10.0, 20.0, 40.0, 80.0), mounts=("rigid", "s
         for u in imbalances_g_mm:
             vib = base.model.vibration
             imb = (float(u),) + tuple(vib.imbalance_g_mm[1:])
-            model = dataclasses.replace(base.model,
-                                        vibration=dataclasses.replace(vib, imbalance_g_mm=imb))
+            model = dataclasses.replace(base.model, vibration=dataclasses.replace(vib, imbalance_g_mm=imb))
             sc = dataclasses.replace(base, model=model)
             sim = Simulation(sc, prefetch=False)
             chunks = list(sim.chunks())
@@ -133,18 +137,21 @@ def run_study(imbalances_g_mm=(0.0, 10.0, 20.0, 40.0, 80.0), mounts=("rigid", "s
             stream_w, truth_w, _ = _run_sensor(chunks, prof_wide, seed, sim)
             scored = stream.t_s - stream.t_s[0] >= settle_s
             case = StudyCase(
-                mount=mount, imbalance_g_mm=float(u),
+                mount=mount,
+                imbalance_g_mm=float(u),
                 vibe_m_s2=vibe_levels(stream.acc_m_s2, stream.rate_hz)[scored].mean(axis=0),
                 clipped_internal=np.asarray(clipped),
-                clipped_pct=100.0 * np.asarray(clipped) / max(
-                    1.0, sim.n_steps * sim.dt_s * prof.acc.internal_rate_hz),
-                acc_mean_offset_m_s2=(stream.acc_m_s2[scored].mean(axis=0)
-                                      - stream_w.acc_m_s2[scored].mean(axis=0)))
+                clipped_pct=100.0
+                * np.asarray(clipped)
+                / max(1.0, sim.n_steps * sim.dt_s * prof.acc.internal_rate_hz),
+                acc_mean_offset_m_s2=(
+                    stream.acc_m_s2[scored].mean(axis=0) - stream_w.acc_m_s2[scored].mean(axis=0)
+                ),
+            )
             for name in names:
                 spec = est_pkg.get(name)
                 case.inclination_rmse_deg[name] = _inclination(spec, stream, truth, settle_s)
-                case.inclination_rmse_wide_deg[name] = _inclination(spec, stream_w, truth_w,
-                                                                    settle_s)
+                case.inclination_rmse_wide_deg[name] = _inclination(spec, stream_w, truth_w, settle_s)
             cases.append(case)
     return cases
 
@@ -156,20 +163,27 @@ def study_table(cases: list[StudyCase]) -> str:
     def fmt(v):
         return "-" if v is None else f"{v:.2f}"
 
-    head = ("| mount | imbalance [g mm] | VIBE x/y/z [m/s^2] | clipped [% of internal] | "
-            + " | ".join(names) + " |")
+    head = (
+        "| mount | imbalance [g mm] | VIBE x/y/z [m/s^2] | clipped [% of internal] | "
+        + " | ".join(names)
+        + " |"
+    )
     sep = "|" + "---|" * (4 + len(names))
-    lines = ["Inclination RMSE [deg] with the ADXL345's +-2 g range (chip clips at 3200 Hz):", "",
-             head, sep]
+    lines = ["Inclination RMSE [deg] with the ADXL345's +-2 g range (chip clips at 3200 Hz):", "", head, sep]
     for c in cases:
         vib = "/".join(f"{v:.1f}" for v in c.vibe_m_s2)
-        lines.append(f"| {c.mount} | {c.imbalance_g_mm:g} | {vib} | "
-                     f"{_clip_pct(c)} | "
-                     + " | ".join(fmt(c.inclination_rmse_deg[n]) for n in names) + " |")
-    lines += ["", "What clipping does: inclination RMSE with +-2 g minus with +-16 g (same "
-              "physics, same seed) [deg]; mean accelerometer offset clipping adds [m/s^2]:", "",
-              "| mount | imbalance [g mm] | acc offset x/y/z [m/s^2] | " + " | ".join(names)
-              + " |", "|" + "---|" * (3 + len(names))]
+        lines.append(
+            f"| {c.mount} | {c.imbalance_g_mm:g} | {vib} | "
+            f"{_clip_pct(c)} | " + " | ".join(fmt(c.inclination_rmse_deg[n]) for n in names) + " |"
+        )
+    lines += [
+        "",
+        "What clipping does: inclination RMSE with +-2 g minus with +-16 g (same "
+        "physics, same seed) [deg]; mean accelerometer offset clipping adds [m/s^2]:",
+        "",
+        "| mount | imbalance [g mm] | acc offset x/y/z [m/s^2] | " + " | ".join(names) + " |",
+        "|" + "---|" * (3 + len(names)),
+    ]
     for c in cases:
         diffs = []
         for n in names:

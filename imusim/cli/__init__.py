@@ -67,8 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     for mod in _command_modules():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
         parser._command_parsers[mod.NAME] = p
-        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                       help="show tracebacks on errors")
+        p.add_argument(
+            "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks on errors"
+        )
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
@@ -80,8 +81,10 @@ def _error(command: str, message: str) -> None:
 
 def _warning_line(command: str):
     """The library's warnings (a gap in time, ...) as one line on stderr, without a source line."""
+
     def show(message, category, filename, lineno, file=None, line=None):
         print(f"imu-testbench {command}: warning: {message}", file=sys.stderr)
+
     return show
 
 
@@ -128,8 +131,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - a bug: say so, without a traceback
         if args.debug:
             raise
-        _error(args.command, f"internal error: {type(exc).__name__}: {exc} "
-               "(this is a bug; run again with --debug for the traceback)")
+        _error(
+            args.command,
+            f"internal error: {type(exc).__name__}: {exc} "
+            "(this is a bug; run again with --debug for the traceback)",
+        )
         return 1
 
 

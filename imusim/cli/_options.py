@@ -18,23 +18,39 @@ from imusim.core.executors import KINDS, Executor, make_executor
 
 def add_param_argument(parser: argparse.ArgumentParser) -> None:
     """Add the repeatable ``-p/--param KEY=VALUE`` option (stored as a list in ``args.param``)."""
-    parser.add_argument("-p", "--param", action="append", default=[], metavar="KEY=VALUE",
-                        help="estimator parameter (repeatable); see 'imu-testbench estimators'")
+    parser.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="estimator parameter (repeatable); see 'imu-testbench estimators'",
+    )
 
 
-def add_executor_arguments(parser: argparse.ArgumentParser, *,
-                           default_jobs_help: str = "all cores") -> None:
+def add_executor_arguments(parser: argparse.ArgumentParser, *, default_jobs_help: str = "all cores") -> None:
     """Add ``--executor``, ``--jobs`` and ``--scheduler``; read them back with
     :func:`executor_from_args`."""
-    parser.add_argument("--executor", choices=KINDS, default="process",
-                        help="where the runs go: a local process pool (default) or "
-                             "dask.distributed")
-    parser.add_argument("--jobs", type=int, default=None,
-                        help=f"parallel workers (default: {default_jobs_help}); 1 runs in this "
-                             "process; with --scheduler the cluster's size is used instead")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --executor "
-                             "dask; default: start a LocalCluster of --jobs processes)")
+    parser.add_argument(
+        "--executor",
+        choices=KINDS,
+        default="process",
+        help="where the runs go: a local process pool (default) or dask.distributed",
+    )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help=f"parallel workers (default: {default_jobs_help}); 1 runs in this "
+        "process; with --scheduler the cluster's size is used instead",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --executor "
+        "dask; default: start a LocalCluster of --jobs processes)",
+    )
 
 
 def executor_from_args(args: argparse.Namespace) -> Executor:

@@ -23,8 +23,12 @@ OUTPUTS = ("allan.png", "imu.yaml", "noise.toml", "allan.json")
 
 def add_arguments(p) -> None:
     p.add_argument("file", help="IMU file of a still sensor (Razor $SFIMU or VectorNav $VNQMR)")
-    p.add_argument("--out", metavar="DIR", default=None,
-                   help="write allan.png, imu.yaml (Kalibr), noise.toml (profile keys), allan.json")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="write allan.png, imu.yaml (Kalibr), noise.toml (profile keys), allan.json",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs in DIR")
     p.add_argument("--skip-bad-lines", action="store_true", help="skip malformed input lines")
@@ -50,11 +54,11 @@ def run(args) -> int:
     if out is not None:
         from imusim.viz.allan import allan_figure
 
-        write_bytes_atomic(out / "allan.png", allan_figure(result, title=Path(args.file).name),
-                           force=args.force)
+        write_bytes_atomic(
+            out / "allan.png", allan_figure(result, title=Path(args.file).name), force=args.force
+        )
         write_bytes_atomic(out / "imu.yaml", al.kalibr_imu_yaml(result).encode(), force=args.force)
-        write_bytes_atomic(out / "noise.toml", al.profile_fragment(result).encode(),
-                           force=args.force)
+        write_bytes_atomic(out / "noise.toml", al.profile_fragment(result).encode(), force=args.force)
         write_bytes_atomic(out / "allan.json", dumps(doc).encode(), force=args.force)
     if args.json:
         sys.stdout.write(dumps(doc))

@@ -22,16 +22,29 @@ DESCRIPTION = (
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("dir", nargs="?", default=None, metavar="DIR",
-                        help="folder of BROAD .mat trials (default: $IMU_TESTBENCH_DATA/broad, "
-                             "else ../shared/data/broad)")
-    parser.add_argument("--estimator", "-e", required=True, metavar="NAME",
-                        help="estimator name (see 'imu-testbench estimators'), or your own as "
-                             "MODULE:FUNCTION (docs/plugins.md)")
+    parser.add_argument(
+        "dir",
+        nargs="?",
+        default=None,
+        metavar="DIR",
+        help="folder of BROAD .mat trials (default: $IMU_TESTBENCH_DATA/broad, else ../shared/data/broad)",
+    )
+    parser.add_argument(
+        "--estimator",
+        "-e",
+        required=True,
+        metavar="NAME",
+        help="estimator name (see 'imu-testbench estimators'), or your own as "
+        "MODULE:FUNCTION (docs/plugins.md)",
+    )
     add_param_argument(parser)
     parser.add_argument("--json", action="store_true", help="print JSON instead of the table")
-    parser.add_argument("--out", metavar="DIR", default=None,
-                        help="write one PNG per trial (inclination error vs time) into DIR")
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="write one PNG per trial (inclination error vs time) into DIR",
+    )
 
 
 def _fmt(x) -> str:
@@ -42,16 +55,26 @@ def format_table(name: str, params: dict, results, means: dict) -> str:
     """The stdout table (plain text)."""
     width = max([len("mean")] + [len(r.trial) for r in results])
     head = f"{'trial':<{width}}  {'incl [deg]':>10}  {'head [deg]':>10}  {'total [deg]':>11}  {'samples':>7}"
-    lines = [f"estimator {name}" + (f" ({', '.join(f'{k}={v}' for k, v in params.items())})"
-                                    if params else " (defaults)"), head, "-" * len(head)]
+    lines = [
+        f"estimator {name}"
+        + (f" ({', '.join(f'{k}={v}' for k, v in params.items())})" if params else " (defaults)"),
+        head,
+        "-" * len(head),
+    ]
     for r in results:
-        lines.append(f"{r.trial:<{width}}  {_fmt(r.inclination_rmse_deg):>10}  "
-                     f"{_fmt(r.heading_rmse_deg):>10}  {_fmt(r.total_rmse_deg):>11}  {r.n_samples:>7}")
+        lines.append(
+            f"{r.trial:<{width}}  {_fmt(r.inclination_rmse_deg):>10}  "
+            f"{_fmt(r.heading_rmse_deg):>10}  {_fmt(r.total_rmse_deg):>11}  {r.n_samples:>7}"
+        )
     lines.append("-" * len(head))
-    lines.append(f"{'mean':<{width}}  {_fmt(means['inclination_rmse_deg']):>10}  "
-                 f"{_fmt(means['heading_rmse_deg']):>10}  {_fmt(means['total_rmse_deg']):>11}")
-    lines.append("RMSE over the movement samples (BROAD's definitions); heading and total only for "
-                 "estimators with a magnetometer ('-': the heading is free).")
+    lines.append(
+        f"{'mean':<{width}}  {_fmt(means['inclination_rmse_deg']):>10}  "
+        f"{_fmt(means['heading_rmse_deg']):>10}  {_fmt(means['total_rmse_deg']):>11}"
+    )
+    lines.append(
+        "RMSE over the movement samples (BROAD's definitions); heading and total only for "
+        "estimators with a magnetometer ('-': the heading is free)."
+    )
     return "\n".join(lines)
 
 
@@ -81,14 +104,21 @@ def run(args) -> int:
         res = broad.score_estimate(run_estimator(spec, stream, params, path=f), stream, truth)
         results.append(res)
         if out_dir is not None:  # an existing figure is replaced
-            write_bytes_atomic(out_dir / f"{res.trial}_inclination.png",
-                               inclination_figure(res, spec.name), force=True)
+            write_bytes_atomic(
+                out_dir / f"{res.trial}_inclination.png", inclination_figure(res, spec.name), force=True
+            )
 
-    means = {k: broad.mean_of(results, k)
-             for k in ("inclination_rmse_deg", "heading_rmse_deg", "total_rmse_deg")}
+    means = {
+        k: broad.mean_of(results, k) for k in ("inclination_rmse_deg", "heading_rmse_deg", "total_rmse_deg")
+    }
     if args.json:
-        doc = {"estimator": spec.name, "params": {**spec.defaults(), **params},
-               "dir": str(folder), "trials": [r.to_dict() for r in results], "mean": means}
+        doc = {
+            "estimator": spec.name,
+            "params": {**spec.defaults(), **params},
+            "dir": str(folder),
+            "trials": [r.to_dict() for r in results],
+            "mean": means,
+        }
         if out_dir is not None:
             doc["plots"] = [str(out_dir / f"{r.trial}_inclination.png") for r in results]
         json.dump(doc, sys.stdout, indent=2)

@@ -16,18 +16,22 @@ DESCRIPTION = (
     "percentiles 5/25/50/75/95) and a pass/fail test for each, the tested rows' p-values "
     "Holm-adjusted together (family-wise level 0.05; docs/timing.md). The twin's "
     "profile (for the Monte-Carlo timing tests) is the one in TWIN's .json, or --profile. "
-    "Exit code 0 whether it passes or not; the verdict is printed.")
+    "Exit code 0 whether it passes or not; the verdict is printed."
+)
 
 
 def add_arguments(p):
     p.add_argument("real", help="real recording (Razor or any readable IMU file)")
     p.add_argument("twin", help="twin recording (a generated dataset's .txt)")
-    p.add_argument("--profile", default=None,
-                   help="the twin's sensor profile (default: from TWIN's .json; none: the "
-                        "timing rows use fixed bands)")
+    p.add_argument(
+        "--profile",
+        default=None,
+        help="the twin's sensor profile (default: from TWIN's .json; none: the timing rows use fixed bands)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help="write DIR/twin_compare.png and DIR/twin_compare.json")
+    p.add_argument(
+        "--out", default=None, metavar="DIR", help="write DIR/twin_compare.png and DIR/twin_compare.json"
+    )
     p.add_argument("--force", action="store_true", help="overwrite files in --out")
 
 
@@ -62,8 +66,9 @@ def run(args) -> int:
     twin = read_imu_file(args.twin)
     profile = _twin_profile(Path(args.twin), args.profile)
     try:
-        cmp = compare_streams(real, twin, profile, real_name=Path(args.real).name,
-                              twin_name=Path(args.twin).name)
+        cmp = compare_streams(
+            real, twin, profile, real_name=Path(args.real).name, twin_name=Path(args.twin).name
+        )
     except ValueError as exc:
         raise UserError(str(exc)) from None
     doc = comparison_dict(cmp)
@@ -72,20 +77,24 @@ def run(args) -> int:
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        write_bytes_atomic(out / "twin_compare.json",
-                           (json.dumps(doc, indent=2) + "\n").encode(), force=args.force)
-        write_bytes_atomic(out / "twin_compare.png",
-                           twin_compare_figure(cmp, real.t_s, twin.t_s), force=args.force)
+        write_bytes_atomic(
+            out / "twin_compare.json", (json.dumps(doc, indent=2) + "\n").encode(), force=args.force
+        )
+        write_bytes_atomic(
+            out / "twin_compare.png", twin_compare_figure(cmp, real.t_s, twin.t_s), force=args.force
+        )
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0
     print(f"{'statistic':<22} {'real':>11} {'twin':>11}  {'p / band':<24} verdict")
     for t in cmp.tests:
         scale, unit = (1e3, "ms") if t.unit == "s" else (1.0, t.unit)
-        crit = (f"p = {t.p_value:.3g}" if t.band is None else
-                f"[{t.band[0] * scale:.3g}, {t.band[1] * scale:.3g}] {unit}")
+        crit = (
+            f"p = {t.p_value:.3g}"
+            if t.band is None
+            else f"[{t.band[0] * scale:.3g}, {t.band[1] * scale:.3g}] {unit}"
+        )
         verdict = ("pass" if t.passed else "FAIL") + ("" if t.gating else " (reported only)")
-        print(f"{t.statistic:<22} {t.real * scale:>11.4g} {t.twin * scale:>11.4g}  "
-              f"{crit:<24} {verdict}")
+        print(f"{t.statistic:<22} {t.real * scale:>11.4g} {t.twin * scale:>11.4g}  {crit:<24} {verdict}")
     print("PASS" if cmp.passed else "FAIL: " + ", ".join(cmp.failed))
     return 0

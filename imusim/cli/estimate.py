@@ -21,18 +21,30 @@ HELP = "run an estimator on an IMU file; write t, yaw, pitch, roll [deg] and the
 
 
 def add_arguments(p) -> None:
-    p.add_argument("file", help="a recording in any supported format (Razor, VectorNav, CSV, "
-                                "EuRoC, ROS 2 bag, ULog, BROAD), or /dev/stdin for a pipe")
-    p.add_argument("--estimator", "-e", required=True, metavar="NAME",
-                   help="estimator name (see 'imu-testbench estimators'), or your own as "
-                        "MODULE:FUNCTION (docs/plugins.md)")
+    p.add_argument(
+        "file",
+        help="a recording in any supported format (Razor, VectorNav, CSV, "
+        "EuRoC, ROS 2 bag, ULog, BROAD), or /dev/stdin for a pipe",
+    )
+    p.add_argument(
+        "--estimator",
+        "-e",
+        required=True,
+        metavar="NAME",
+        help="estimator name (see 'imu-testbench estimators'), or your own as "
+        "MODULE:FUNCTION (docs/plugins.md)",
+    )
     add_param_argument(p)
-    p.add_argument("-o", "--out", metavar="OUT.csv", default=None,
-                   help="write the CSV here (default: standard output)")
-    p.add_argument("--plot", metavar="PNG", default=None,
-                   help="draw the estimated angles [deg] against time into this PNG")
-    p.add_argument("--force", action="store_true",
-                   help="overwrite OUT.csv (and the PNG) if it exists")
+    p.add_argument(
+        "-o", "--out", metavar="OUT.csv", default=None, help="write the CSV here (default: standard output)"
+    )
+    p.add_argument(
+        "--plot",
+        metavar="PNG",
+        default=None,
+        help="draw the estimated angles [deg] against time into this PNG",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite OUT.csv (and the PNG) if it exists")
     p.add_argument("--skip-bad-lines", action="store_true", help="skip malformed input lines")
 
 
@@ -47,12 +59,14 @@ def run(args) -> int:
     for out in (args.out, args.plot):  # before the work: an existing (or non-replaceable) output
         if out:
             check_replaceable(out, force=args.force)
-    stream = read_recording(args.file, skip_bad_lines=args.skip_bad_lines,
-                            keep_counts=False).stream
+    stream = read_recording(args.file, skip_bad_lines=args.skip_bad_lines, keep_counts=False).stream
     if args.out and not args.plot and spec.blocks is not None:  # written as the blocks come
         n = len(stream)
-        write_bytes_atomic(args.out, iter_estimates_csv(
-            iter_estimate_blocks(spec, stream, params, path=args.file)), force=args.force)
+        write_bytes_atomic(
+            args.out,
+            iter_estimates_csv(iter_estimate_blocks(spec, stream, params, path=args.file)),
+            force=args.force,
+        )
         print(f"wrote {args.out} ({n} samples, estimator {spec.name})", file=sys.stderr)
         return 0
     est = run_estimator(spec, stream, params, path=args.file)
@@ -67,8 +81,8 @@ def run(args) -> int:
     if args.plot:
         from imusim.viz.estimate import estimate_png
 
-        write_bytes_atomic(args.plot, estimate_png(est, title=f"{spec.name} on "
-                                                              f"{Path(args.file).name}"),
-                           force=args.force)
+        write_bytes_atomic(
+            args.plot, estimate_png(est, title=f"{spec.name} on {Path(args.file).name}"), force=args.force
+        )
         print(f"wrote {args.plot}", file=sys.stderr)
     return 0

@@ -17,8 +17,9 @@ HELP = "list the attitude estimators (built-in and plugins) with their parameter
 
 
 def add_arguments(p) -> None:
-    p.add_argument("name", nargs="?", default=None,
-                   help="show only this estimator (a name, or MODULE:FUNCTION)")
+    p.add_argument(
+        "name", nargs="?", default=None, help="show only this estimator (a name, or MODULE:FUNCTION)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -26,11 +27,20 @@ def _entry(spec, source: str) -> dict:
     """One estimator's dict; ``source`` only for one that is not built in (the built-ins' JSON
     stays what it was before plugins existed)."""
     entry = {
-        "name": spec.name, "summary": spec.summary, "outputs": list(spec.outputs),
+        "name": spec.name,
+        "summary": spec.summary,
+        "outputs": list(spec.outputs),
         "inputs": list(spec.inputs),
-        "params": [{"name": p.name, "default": p.default, "unit": p.unit,
-                    "description": p.description,
-                    "choices": None if p.choices is None else list(p.choices)} for p in spec.params],
+        "params": [
+            {
+                "name": p.name,
+                "default": p.default,
+                "unit": p.unit,
+                "description": p.description,
+                "choices": None if p.choices is None else list(p.choices),
+            }
+            for p in spec.params
+        ],
     }
     if source != "built-in":
         entry["source"] = source
@@ -46,13 +56,15 @@ def describe(name: str | None = None) -> tuple[list[dict], list[str]]:
 
     if name:
         spec = get_spec(name)
-        source = "built-in" if REGISTRY.get(name) is spec else (
-            "module" if plugins.is_reference(name) else "plugin")
+        source = (
+            "built-in"
+            if REGISTRY.get(name) is spec
+            else ("module" if plugins.is_reference(name) else "plugin")
+        )
         return [_entry(spec, source)], []
     items = [_entry(REGISTRY[k], "built-in") for k in sorted(REGISTRY)]
     loaded, problems = plugins.plugin_specs()
-    items += [_entry(spec, f"plugin ({plugin.distribution}: {plugin.value})")
-              for plugin, spec in loaded]
+    items += [_entry(spec, f"plugin ({plugin.distribution}: {plugin.value})") for plugin, spec in loaded]
     return items, problems
 
 

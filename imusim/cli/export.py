@@ -22,19 +22,40 @@ def add_arguments(p):
     from imusim.formats.export import CLOCKS, STORAGES
 
     p.add_argument("dataset", help="the dataset's NAME.txt, NAME.imu.csv or NAME.json")
-    p.add_argument("--format", required=True, choices=("euroc", "ros2"), dest="fmt",
-                   help="euroc: EuRoC/ASL folder; ros2: ROS 2 bag (rosbags)")
-    p.add_argument("--out", required=True, metavar="DIR",
-                   help="euroc: folder receiving mav0/; ros2: the bag folder to create")
+    p.add_argument(
+        "--format",
+        required=True,
+        choices=("euroc", "ros2"),
+        dest="fmt",
+        help="euroc: EuRoC/ASL folder; ros2: ROS 2 bag (rosbags)",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="euroc: folder receiving mav0/; ros2: the bag folder to create",
+    )
     p.add_argument("--force", action="store_true", help="overwrite existing export files")
-    p.add_argument("--clock", choices=CLOCKS, default="host",
-                   help="timestamps: host = the Razor file's (with jitter, default); sample = the "
-                        "simulator's sampling instants, starting at the first host timestamp")
-    p.add_argument("--profile", default=None, metavar="NAME|FILE",
-                   help="sensor profile for the noise values (default: the one recorded in "
-                        "NAME.json; needed when that was a custom .toml)")
-    p.add_argument("--storage", choices=STORAGES, default="sqlite3",
-                   help="ros2 only: bag storage plugin (default sqlite3)")
+    p.add_argument(
+        "--clock",
+        choices=CLOCKS,
+        default="host",
+        help="timestamps: host = the Razor file's (with jitter, default); sample = the "
+        "simulator's sampling instants, starting at the first host timestamp",
+    )
+    p.add_argument(
+        "--profile",
+        default=None,
+        metavar="NAME|FILE",
+        help="sensor profile for the noise values (default: the one recorded in "
+        "NAME.json; needed when that was a custom .toml)",
+    )
+    p.add_argument(
+        "--storage",
+        choices=STORAGES,
+        default="sqlite3",
+        help="ros2 only: bag storage plugin (default sqlite3)",
+    )
 
 
 def run(args) -> int:
@@ -45,8 +66,10 @@ def run(args) -> int:
     data = prepare_export(ref, clock=args.clock, profile=args.profile)
     if args.fmt == "euroc":
         written = export_euroc(data, args.out, force=args.force)
-        where = (f"{args.out}/ ({len(written)} files: mav0/imu0, "
-                 "mav0/state_groundtruth_estimate0, Kalibr/OpenVINS/allan_variance_ros configs)")
+        where = (
+            f"{args.out}/ ({len(written)} files: mav0/imu0, "
+            "mav0/state_groundtruth_estimate0, Kalibr/OpenVINS/allan_variance_ros configs)"
+        )
     else:
         from imusim.formats.export.ros2 import export_ros2
 
@@ -56,6 +79,8 @@ def run(args) -> int:
     skipped = sum(data.info["razor_lines_skipped"].values())
     note = f", {skipped} damaged Razor lines skipped" if skipped else ""
     unknown = "; unknown (nan): position, velocity" if data.info["unknown"] else ""
-    print(f"{ref.name}: {len(data.t_ns)} IMU samples, {len(data.truth_t_ns)} truth rows "
-          f"({args.clock} clock{note}{unknown}) -> {where}")
+    print(
+        f"{ref.name}: {len(data.t_ns)} IMU samples, {len(data.truth_t_ns)} truth rows "
+        f"({args.clock} clock{note}{unknown}) -> {where}"
+    )
     return 0

@@ -9,8 +9,10 @@ from imusim.cli._options import add_executor_arguments, executor_from_args
 from imusim.core.errors import UsageError
 
 NAME = "generate"
-HELP = ("simulate a scenario and write NAME.txt (Razor; or NAME.imu.csv, --format csv), "
-        "NAME.truth.csv and NAME.json")
+HELP = (
+    "simulate a scenario and write NAME.txt (Razor; or NAME.imu.csv, --format csv), "
+    "NAME.truth.csv and NAME.json"
+)
 DESCRIPTION = (
     "Simulate SCENARIO (a name from 'imu-testbench scenarios' or a .toml file) in MuJoCo, pass "
     "the exact IMU signals through a sensor profile and write DIR/SCENARIO.txt (Razor $SFIMU "
@@ -22,33 +24,55 @@ DESCRIPTION = (
     "the profile says quantize = false, every value a decimal that reads back bit-exact; every "
     "command that reads recordings reads it. "
     "A second run writing the same dataset at the same time is refused (a lock in DIR). A "
-    "scenario with kind = \"replay\" runs your own MJCF model instead: [model] names the file, "
+    'scenario with kind = "replay" runs your own MJCF model instead: [model] names the file, '
     "the body carrying the IMU and its pose, [replay] the recorded (CSV) or scripted control "
     "sequence of its actuators (docs/any_model.md). A flight records its flight health "
     "(controller saturation, tracking error) in the metadata and warns when it is beyond the "
-    "scenario's limits (data/scenarios/README.md, \"Flight health\"); --strict makes that an "
+    'scenario\'s limits (data/scenarios/README.md, "Flight health"); --strict makes that an '
     "error."
 )
 
 
 def add_arguments(p):
-    p.add_argument("scenario", help="scenario name or path of a scenario .toml (kind = \"replay\": "
-                   "a user's MJCF model, docs/any_model.md)")
-    p.add_argument("--profile", default="ideal",
-                   help="sensor profile: ideal, razor or a profile .toml (default: ideal)")
+    p.add_argument(
+        "scenario",
+        help='scenario name or path of a scenario .toml (kind = "replay": '
+        "a user's MJCF model, docs/any_model.md)",
+    )
+    p.add_argument(
+        "--profile", default="ideal", help="sensor profile: ideal, razor or a profile .toml (default: ideal)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor errors (default: 0)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="simulated seconds (default: the scenario's duration)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: the scenario's duration)",
+    )
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
     p.add_argument("--force", action="store_true", help="overwrite an existing dataset")
-    p.add_argument("--format", choices=("razor", "csv"), default="razor", dest="fmt",
-                   help="samples file: razor = NAME.txt, $SFIMU integer counts (default); csv = "
-                        "NAME.imu.csv, float values in SI units, unrounded with quantize = false")
-    p.add_argument("--runs", type=int, default=None, metavar="N",
-                   help="Monte Carlo: N datasets SCENARIO_run000... with seeds drawn from --seed")
-    p.add_argument("--strict", action="store_true",
-                   help="a flight beyond its health limits (saturated controller, large "
-                   "tracking error) is an error: exit 1, nothing written")
+    p.add_argument(
+        "--format",
+        choices=("razor", "csv"),
+        default="razor",
+        dest="fmt",
+        help="samples file: razor = NAME.txt, $SFIMU integer counts (default); csv = "
+        "NAME.imu.csv, float values in SI units, unrounded with quantize = false",
+    )
+    p.add_argument(
+        "--runs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="Monte Carlo: N datasets SCENARIO_run000... with seeds drawn from --seed",
+    )
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="a flight beyond its health limits (saturated controller, large "
+        "tracking error) is an error: exit 1, nothing written",
+    )
     add_executor_arguments(p)
 
 
@@ -69,22 +93,37 @@ def run(args) -> int:
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.with_duration(args.duration)
-    with tqdm(total=scenario.n_steps, unit="step", unit_scale=True, disable=not sys.stderr.isatty(),
-              desc=scenario.name, leave=False) as bar:
-        meta = generate(scenario, args.profile, seed=args.seed, out_dir=args.out,
-                        force=args.force, progress=bar.update, strict=args.strict,
-                        format=args.fmt)
+    with tqdm(
+        total=scenario.n_steps,
+        unit="step",
+        unit_scale=True,
+        disable=not sys.stderr.isatty(),
+        desc=scenario.name,
+        leave=False,
+    ) as bar:
+        meta = generate(
+            scenario,
+            args.profile,
+            seed=args.seed,
+            out_dir=args.out,
+            force=args.force,
+            progress=bar.update,
+            strict=args.strict,
+            format=args.fmt,
+        )
     _warn_flight_health([meta])
     files = ", ".join(meta["files"])
-    print(f"{scenario.name}: {meta['samples']} samples ({scenario.duration_s:g} s, profile "
-          f"{meta['profile']}, seed {meta['seed']}) -> {args.out}/ ({files}, {scenario.name}.json)")
+    print(
+        f"{scenario.name}: {meta['samples']} samples ({scenario.duration_s:g} s, profile "
+        f"{meta['profile']}, seed {meta['seed']}) -> {args.out}/ ({files}, {scenario.name}.json)"
+    )
     return 0
 
 
 def _run_many(args) -> int:
     """``--runs N``: the process pool's forkserver starts first, so that its imports run beside
     this process's own (the scenario, the pipeline: about a second each), not after them."""
-    if args.runs < 1:   # before the pool starts
+    if args.runs < 1:  # before the pool starts
         raise UsageError(f"--runs must be >= 1, got {args.runs}")
     with executor_from_args(args) as executor:
         executor.start()
@@ -94,9 +133,15 @@ def _run_many(args) -> int:
 
         if args.duration is not None:
             _warn_past_the_end(load_scenario(args.scenario), args.duration)
-        metas = generate_runs(Twin(args.scenario, args.profile, args.duration, args.fmt),
-                              args.seed, args.runs, args.out, force=args.force,
-                              executor=executor, strict=args.strict)
+        metas = generate_runs(
+            Twin(args.scenario, args.profile, args.duration, args.fmt),
+            args.seed,
+            args.runs,
+            args.out,
+            force=args.force,
+            executor=executor,
+            strict=args.strict,
+        )
     _warn_flight_health(metas)
     print(f"{len(metas)} datasets -> {args.out}/")
     return 0
@@ -107,11 +152,17 @@ def _warn_past_the_end(scenario, duration_s: float) -> None:
     own = scenario.duration_s
     if duration_s <= own:
         return
-    rest = ("the board holds its last pose" if scenario.kind == "stand"
-            else "the quadrotor hovers at its last target")
-    print(f"imu-testbench generate: warning: --duration {duration_s:g} s runs "
-          f"{duration_s - own:g} s past the end of scenario '{scenario.name}' ({own:g} s); from "
-          f"t = {own:g} s on {rest} (nothing more is scripted)", file=sys.stderr)
+    rest = (
+        "the board holds its last pose"
+        if scenario.kind == "stand"
+        else "the quadrotor hovers at its last target"
+    )
+    print(
+        f"imu-testbench generate: warning: --duration {duration_s:g} s runs "
+        f"{duration_s - own:g} s past the end of scenario '{scenario.name}' ({own:g} s); from "
+        f"t = {own:g} s on {rest} (nothing more is scripted)",
+        file=sys.stderr,
+    )
 
 
 def _warn_flight_health(metas: list[dict]) -> None:
@@ -124,6 +175,9 @@ def _warn_flight_health(metas: list[dict]) -> None:
             verdicts.setdefault(tuple(health["problems"]), []).append(meta["scenario"]["name"])
     for problems, names in verdicts.items():
         runs = "" if len(metas) == 1 else f" ({len(names)} of {len(metas)} runs)"
-        print(f"imu-testbench generate: warning: scenario '{names[0]}'{runs}: flight health: "
-              f"{'; '.join(problems)}; the data do not show the planned flight (see "
-              "flight_health in the metadata; --strict makes this an error)", file=sys.stderr)
+        print(
+            f"imu-testbench generate: warning: scenario '{names[0]}'{runs}: flight health: "
+            f"{'; '.join(problems)}; the data do not show the planned flight (see "
+            "flight_health in the metadata; --strict makes this an error)",
+            file=sys.stderr,
+        )

@@ -5,16 +5,24 @@ from __future__ import annotations
 import json
 
 NAME = "info"
-HELP = ("summarise a recording (Razor $SFIMU, a generated NAME.imu.csv, any supported format): "
-        "samples, rate, timing, channel statistics, bad lines")
+HELP = (
+    "summarise a recording (Razor $SFIMU, a generated NAME.imu.csv, any supported format): "
+    "samples, rate, timing, channel statistics, bad lines"
+)
 
 
 def add_arguments(p):
-    p.add_argument("file", help="Razor $SFIMU text file, a generated dataset's file (NAME.txt, "
-                                "NAME.imu.csv, NAME.json) or any supported recording")
+    p.add_argument(
+        "file",
+        help="Razor $SFIMU text file, a generated dataset's file (NAME.txt, "
+        "NAME.imu.csv, NAME.json) or any supported recording",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--skip-bad-lines", action="store_true",
-                   help="skip malformed lines and count them by reason (default: stop at the first)")
+    p.add_argument(
+        "--skip-bad-lines",
+        action="store_true",
+        help="skip malformed lines and count them by reason (default: stop at the first)",
+    )
 
 
 def run(args) -> int:
@@ -27,21 +35,26 @@ def run(args) -> int:
         return 0
     dt = info["dt_ms"]
     print(f"file          {info['file']}")
-    print(f"samples       {info['samples']}   (lines {info['lines']}, bad {info['bad_lines']}"
-          + (f": {info['bad_lines_by_reason']}" if info["bad_lines"] else "") + ")")
+    print(
+        f"samples       {info['samples']}   (lines {info['lines']}, bad {info['bad_lines']}"
+        + (f": {info['bad_lines_by_reason']}" if info["bad_lines"] else "")
+        + ")"
+    )
     print(f"duration      {info['duration_s']:.3f} s")
     print(f"mean rate     {info['rate_hz']:.2f} Hz   ((N-1)/span)")
-    print(f"dt [ms]       median {dt['median']:.3f}  std {dt['std']:.3f}  "
-          f"min {dt['min']:.3f}  max {dt['max']:.3f}")
-    print(f"{'channel':8s} {'mean counts':>12s} {'std counts':>11s} {'mean SI':>12s} "
-          f"{'std SI':>11s}  unit")
+    print(
+        f"dt [ms]       median {dt['median']:.3f}  std {dt['std']:.3f}  "
+        f"min {dt['min']:.3f}  max {dt['max']:.3f}"
+    )
+    print(f"{'channel':8s} {'mean counts':>12s} {'std counts':>11s} {'mean SI':>12s} {'std SI':>11s}  unit")
     for c in CHANNELS:
         unit = "m/s^2" if c.startswith("acc") else "rad/s"
         cnt = info["counts"][c] if info["counts"] else {"mean": float("nan"), "std": float("nan")}
         si = info["si"][c]
-        print(f"{c:8s} {cnt['mean']:12.4f} {cnt['std']:11.4f} {si['mean']:12.6f} "
-              f"{si['std']:11.6f}  {unit}")
+        print(f"{c:8s} {cnt['mean']:12.4f} {cnt['std']:11.4f} {si['mean']:12.6f} {si['std']:11.6f}  {unit}")
     g = info["gyro_integrated_deg"]
-    print(f"gyro integrated to the end, no bias removed [deg]: "
-          f"x {g['x']:+.3f}  y {g['y']:+.3f}  z {g['z']:+.3f}")
+    print(
+        f"gyro integrated to the end, no bias removed [deg]: "
+        f"x {g['x']:+.3f}  y {g['y']:+.3f}  z {g['z']:+.3f}"
+    )
     return 0

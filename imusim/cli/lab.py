@@ -20,12 +20,15 @@ HELP = "reproduce the SDU IMU lab (figures 1-8, the Kalman question) on the real
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--real", default=None, metavar="DIR",
-                   help="folder of the four real Razor recordings (default: "
-                        "$IMU_TESTBENCH_DATA/razor, else ../shared/data/razor); figures without "
-                        "them show the twins only")
-    p.add_argument("--out", default="lab_report", metavar="DIR",
-                   help="output folder (default: ./lab_report)")
+    p.add_argument(
+        "--real",
+        default=None,
+        metavar="DIR",
+        help="folder of the four real Razor recordings (default: "
+        "$IMU_TESTBENCH_DATA/razor, else ../shared/data/razor); figures without "
+        "them show the twins only",
+    )
+    p.add_argument("--out", default="lab_report", metavar="DIR", help="output folder (default: ./lab_report)")
     p.add_argument("--profile", default="razor", help="sensor profile of the twins (default razor)")
     p.add_argument("--seed", type=int, default=0, help="seed of the twins' sensor errors (default 0)")
     p.add_argument("--force", action="store_true", help="overwrite an existing report")
@@ -46,24 +49,32 @@ def run(args) -> int:
     def note(msg):
         print(f"[{time.perf_counter() - t0:5.1f} s] {msg}", file=sys.stderr)
 
-    result = run_lab(out, real_dir=args.real, profile=args.profile, seed=args.seed,
-                     force=args.force, progress=note)
+    result = run_lab(
+        out, real_dir=args.real, profile=args.profile, seed=args.seed, force=args.force, progress=note
+    )
     rep = report.build(result)
     note(f"{len(rep.figures)} figures drawn")
     for f in rep.figures:
         write_bytes_atomic(out / f.file, f.png, force=args.force)
     elapsed = time.perf_counter() - t0
-    write_bytes_atomic(out / "metrics.json", dumps(result.metrics(runtime_s=elapsed)).encode(),
-                       force=args.force)
+    write_bytes_atomic(
+        out / "metrics.json", dumps(result.metrics(runtime_s=elapsed)).encode(), force=args.force
+    )
     write_bytes_atomic(out / "report.html", rep.html.encode("utf-8"), force=args.force)
     q = result.question.real or result.question.twin
     worst = max(q.settings, key=lambda s: s.tau_s)
-    print(f"wrote {out}/report.html, metrics.json and {len(rep.figures)} PNGs in {elapsed:.1f} s "
-          f"(real recordings: {len(result.real_found)} of 4)")
-    print(f"Kalman question: plateau offset = gyro bias x tau; at ({worst.gyro_var:g}, "
-          f"{worst.acc_var:g}) tau = {worst.tau_s:.2f} s, offset measured "
-          f"{worst.lab_offset_from_acc_deg:.2f} deg, predicted {worst.predicted_offset_b_tau_deg:.2f} deg")
+    print(
+        f"wrote {out}/report.html, metrics.json and {len(rep.figures)} PNGs in {elapsed:.1f} s "
+        f"(real recordings: {len(result.real_found)} of 4)"
+    )
+    print(
+        f"Kalman question: plateau offset = gyro bias x tau; at ({worst.gyro_var:g}, "
+        f"{worst.acc_var:g}) tau = {worst.tau_s:.2f} s, offset measured "
+        f"{worst.lab_offset_from_acc_deg:.2f} deg, predicted {worst.predicted_offset_b_tau_deg:.2f} deg"
+    )
     for s in result.sweep_best_point_shift:
-        print(f"sweep best point, {s.label}: gyro_var/acc_var = {s.best_ratio_per_s:.3g} 1/s "
-              f"({s.best_ratio_over_theory:.3g} x theory), pitch RMSE {s.best['pitch_rmse']:.3f} deg")
+        print(
+            f"sweep best point, {s.label}: gyro_var/acc_var = {s.best_ratio_per_s:.3g} 1/s "
+            f"({s.best_ratio_over_theory:.3g} x theory), pitch RMSE {s.best['pitch_rmse']:.3f} deg"
+        )
     return 0

@@ -12,16 +12,25 @@ DESCRIPTION = (
     "Draw the ground-truth attitude against time: yaw, pitch, roll [deg] (intrinsic Z-X-Y) and the "
     "quaternion [w x y z]. SOURCE is a dataset (its NAME.txt, NAME.json or NAME.truth.csv: the "
     "truth file is read) or a scenario (a shipped name or a .toml: simulated noise-free, nothing "
-    "written but the PNG).")
+    "written but the PNG)."
+)
 
 
 def add_arguments(p):
-    p.add_argument("source", metavar="DATASET_OR_SCENARIO",
-                   help="a dataset's NAME.txt / NAME.json / NAME.truth.csv, or a scenario name or .toml")
-    p.add_argument("--out", default=None, metavar="PNG",
-                   help="PNG to write (default: ./<name>_truth.png)")
-    p.add_argument("--window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
-                   help="show only this time window [s] (e.g. a flip)")
+    p.add_argument(
+        "source",
+        metavar="DATASET_OR_SCENARIO",
+        help="a dataset's NAME.txt / NAME.json / NAME.truth.csv, or a scenario name or .toml",
+    )
+    p.add_argument("--out", default=None, metavar="PNG", help="PNG to write (default: ./<name>_truth.png)")
+    p.add_argument(
+        "--window",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("T0", "T1"),
+        help="show only this time window [s] (e.g. a flip)",
+    )
     p.add_argument("--force", action="store_true", help="overwrite the PNG")
 
 

@@ -14,38 +14,74 @@ DESCRIPTION = (
 
 
 def add_arguments(p):
-    p.add_argument("source", metavar="SCENARIO_OR_DATASET",
-                   help="scenario name or .toml, or a dataset's NAME.txt / NAME.json")
-    p.add_argument("--out", required=True,
-                   help="output .mp4 (or .mkv/.mov/.avi); .png with --frame")
+    p.add_argument(
+        "source",
+        metavar="SCENARIO_OR_DATASET",
+        help="scenario name or .toml, or a dataset's NAME.txt / NAME.json",
+    )
+    p.add_argument("--out", required=True, help="output .mp4 (or .mkv/.mov/.avi); .png with --frame")
     p.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
     p.add_argument("--width", type=int, default=640, help="image width [px], even (default 640)")
     p.add_argument("--height", type=int, default=480, help="image height [px], even (default 480)")
-    p.add_argument("--frame", type=float, default=None, metavar="T",
-                   help="write only the frame at simulated time T [s] as a PNG")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="simulated seconds (default: the scenario's or dataset's)")
-    p.add_argument("--distance", type=float, default=None, metavar="M",
-                   help="camera distance [m] (default 1.3 flight, 1.6 stand)")
-    p.add_argument("--azimuth", type=float, default=60.0, metavar="DEG",
-                   help="camera azimuth [deg] (MuJoCo's: 90 looks along +y, north; default 60)")
-    p.add_argument("--elevation", type=float, default=-15.0, metavar="DEG",
-                   help="camera elevation [deg] (negative looks down; default -15)")
+    p.add_argument(
+        "--frame",
+        type=float,
+        default=None,
+        metavar="T",
+        help="write only the frame at simulated time T [s] as a PNG",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: the scenario's or dataset's)",
+    )
+    p.add_argument(
+        "--distance",
+        type=float,
+        default=None,
+        metavar="M",
+        help="camera distance [m] (default 1.3 flight, 1.6 stand)",
+    )
+    p.add_argument(
+        "--azimuth",
+        type=float,
+        default=60.0,
+        metavar="DEG",
+        help="camera azimuth [deg] (MuJoCo's: 90 looks along +y, north; default 60)",
+    )
+    p.add_argument(
+        "--elevation",
+        type=float,
+        default=-15.0,
+        metavar="DEG",
+        help="camera elevation [deg] (negative looks down; default -15)",
+    )
 
 
 def run(args) -> int:
     from imusim.viz.render import RenderRequest, render
 
-    req = RenderRequest(source=args.source, out=args.out, fps=args.fps, width=args.width,
-                        height=args.height, frame_t_s=args.frame, distance_m=args.distance,
-                        azimuth_deg=args.azimuth, elevation_deg=args.elevation,
-                        duration_s=args.duration)
+    req = RenderRequest(
+        source=args.source,
+        out=args.out,
+        fps=args.fps,
+        width=args.width,
+        height=args.height,
+        frame_t_s=args.frame,
+        distance_m=args.distance,
+        azimuth_deg=args.azimuth,
+        elevation_deg=args.elevation,
+        duration_s=args.duration,
+    )
     res = render(req)
     t0, t1 = res["t_s"]
     if args.frame is not None:
         what = f"frame at t = {t0:.3f} s"
     else:
         what = f"{res['frames']} frames, t = {t0:.2f}..{t1:.2f} s at {args.fps:g} fps"
-    print(f"{res['scenario']}: {what} ({args.width}x{args.height}, MUJOCO_GL={res['backend']}) "
-          f"-> {res['out']}")
+    print(
+        f"{res['scenario']}: {what} ({args.width}x{args.height}, MUJOCO_GL={res['backend']}) -> {res['out']}"
+    )
     return 0

@@ -17,48 +17,101 @@ import sys
 from imusim.core.errors import UsageError, UserError
 
 from imusim.analysis.params import parse_params
-from imusim.cli._options import (add_executor_arguments, add_param_argument, check_settle,
-                                 executor_from_args, parse_window)
+from imusim.cli._options import (
+    add_executor_arguments,
+    add_param_argument,
+    check_settle,
+    executor_from_args,
+    parse_window,
+)
 
 NAME = "score"
 HELP = "score an estimator on an IMU file against its ground truth (RMSE, max, bias, lag, drift)"
 
 
 def add_arguments(p) -> None:
-    p.add_argument("file", help="a recording in any supported format (Razor, VectorNav, CSV, "
-                                "EuRoC, ROS 2 bag, ULog, BROAD) or a dataset's NAME.json or "
-                                "NAME.truth.csv")
-    p.add_argument("--estimator", "-e", required=True, metavar="NAME",
-                   help="estimator name (see 'imu-testbench estimators'), or your own as "
-                        "MODULE:FUNCTION (docs/plugins.md)")
+    p.add_argument(
+        "file",
+        help="a recording in any supported format (Razor, VectorNav, CSV, "
+        "EuRoC, ROS 2 bag, ULog, BROAD) or a dataset's NAME.json or "
+        "NAME.truth.csv",
+    )
+    p.add_argument(
+        "--estimator",
+        "-e",
+        required=True,
+        metavar="NAME",
+        help="estimator name (see 'imu-testbench estimators'), or your own as "
+        "MODULE:FUNCTION (docs/plugins.md)",
+    )
     add_param_argument(p)
-    p.add_argument("--truth", metavar="TRUTH.csv", default=None,
-                   help="ground-truth CSV (default: the truth the recording carries, else "
-                        "NAME.truth.csv beside FILE); refused if it belongs to another dataset")
-    p.add_argument("--any-truth", action="store_true",
-                   help="score against --truth even if its metadata names another dataset")
-    p.add_argument("--window", metavar="A:B", default=None,
-                   help="score only A <= t - t0 <= B [s from the first sample]")
-    p.add_argument("--settle", type=float, default=0.0, metavar="S",
-                   help="leave out the first S seconds (filter settling) [s], default 0")
-    p.add_argument("--truth-offset", type=float, default=0.0, metavar="S",
-                   help="a truth on another clock: its row stamped T describes sample time T + S [s]")
-    p.add_argument("--max-truth-gap", type=float, default=None, metavar="S",
-                   help="do not interpolate the truth across gaps longer than S seconds")
-    p.add_argument("--heading-free", action="store_true",
-                   help="the estimator has no heading reference: leave yaw and heading out")
+    p.add_argument(
+        "--truth",
+        metavar="TRUTH.csv",
+        default=None,
+        help="ground-truth CSV (default: the truth the recording carries, else "
+        "NAME.truth.csv beside FILE); refused if it belongs to another dataset",
+    )
+    p.add_argument(
+        "--any-truth",
+        action="store_true",
+        help="score against --truth even if its metadata names another dataset",
+    )
+    p.add_argument(
+        "--window", metavar="A:B", default=None, help="score only A <= t - t0 <= B [s from the first sample]"
+    )
+    p.add_argument(
+        "--settle",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="leave out the first S seconds (filter settling) [s], default 0",
+    )
+    p.add_argument(
+        "--truth-offset",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="a truth on another clock: its row stamped T describes sample time T + S [s]",
+    )
+    p.add_argument(
+        "--max-truth-gap",
+        type=float,
+        default=None,
+        metavar="S",
+        help="do not interpolate the truth across gaps longer than S seconds",
+    )
+    p.add_argument(
+        "--heading-free",
+        action="store_true",
+        help="the estimator has no heading reference: leave yaw and heading out",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--plot", metavar="PNG", default=None,
-                   help="draw estimate and truth per angle, the error over time and its "
-                        "distribution [deg] into this PNG")
+    p.add_argument(
+        "--plot",
+        metavar="PNG",
+        default=None,
+        help="draw estimate and truth per angle, the error over time and its "
+        "distribution [deg] into this PNG",
+    )
     p.add_argument("--force", action="store_true", help="overwrite the --plot PNG if it exists")
-    p.add_argument("--runs", type=int, default=None, metavar="N",
-                   help="Monte Carlo: generate the dataset again with N seeds (scenario and profile "
-                        "from FILE's .json) and report mean and std of every metric")
-    p.add_argument("--seed", type=int, default=None,
-                   help="with --runs: base seed of the N run seeds (default: the dataset's seed)")
-    p.add_argument("--profile", default=None,
-                   help="with --runs: sensor profile (default: the one in FILE's .json)")
+    p.add_argument(
+        "--runs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="Monte Carlo: generate the dataset again with N seeds (scenario and profile "
+        "from FILE's .json) and report mean and std of every metric",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="with --runs: base seed of the N run seeds (default: the dataset's seed)",
+    )
+    p.add_argument(
+        "--profile", default=None, help="with --runs: sensor profile (default: the one in FILE's .json)"
+    )
     add_executor_arguments(p)
 
 
@@ -68,6 +121,7 @@ def _fmt(x, spec=".3f") -> str:
 
 def format_score(doc: dict, std: dict | None = None) -> str:
     """Plain-text table of one score dict (``std``: a matching dict of standard deviations)."""
+
     def cell(key, angle, spec=".3f"):
         v = doc[key][angle] if angle else doc[key]
         s = None if std is None else (std[key][angle] if angle else std[key])
@@ -75,20 +129,29 @@ def format_score(doc: dict, std: dict | None = None) -> str:
         return txt if s is None else f"{txt} +- {_fmt(s, spec)}"
 
     w = 22 if std is not None else 10
-    lines = [f"{'angle':6s} {'RMSE [deg]':>{w}} {'max [deg]':>{w}} {'mean [deg]':>{w}} "
-             f"{'std [deg]':>{w}} {'drift [deg/s]':>{w}} {'lag [ms]':>{w}}"]
+    lines = [
+        f"{'angle':6s} {'RMSE [deg]':>{w}} {'max [deg]':>{w}} {'mean [deg]':>{w}} "
+        f"{'std [deg]':>{w}} {'drift [deg/s]':>{w}} {'lag [ms]':>{w}}"
+    ]
     for a in ("yaw", "pitch", "roll"):
         if doc["rmse_deg"][a] is None:
             continue
-        lines.append(f"{a:6s} {cell('rmse_deg', a):>{w}} {cell('max_abs_deg', a):>{w}} "
-                     f"{cell('mean_deg', a):>{w}} {cell('std_deg', a):>{w}} "
-                     f"{cell('drift_deg_s', a, '.5f'):>{w}} {cell('lag_ms_by_angle', a, '.1f'):>{w}}")
-    lines.append(f"quaternion RMSE [deg]: inclination {cell('inclination_rmse_deg', None)}  "
-                 f"heading {cell('heading_rmse_deg', None)}  total {cell('total_rmse_deg', None)}")
-    lag = cell('lag_ms', None, '.1f') if doc["lag_ms"] is not None else "not determinable"
+        lines.append(
+            f"{a:6s} {cell('rmse_deg', a):>{w}} {cell('max_abs_deg', a):>{w}} "
+            f"{cell('mean_deg', a):>{w}} {cell('std_deg', a):>{w}} "
+            f"{cell('drift_deg_s', a, '.5f'):>{w}} {cell('lag_ms_by_angle', a, '.1f'):>{w}}"
+        )
+    lines.append(
+        f"quaternion RMSE [deg]: inclination {cell('inclination_rmse_deg', None)}  "
+        f"heading {cell('heading_rmse_deg', None)}  total {cell('total_rmse_deg', None)}"
+    )
+    lag = cell("lag_ms", None, ".1f") if doc["lag_ms"] is not None else "not determinable"
     n = doc["n_samples"]
-    scored = (f"samples scored: {n}" if std is None or float(n).is_integer()
-              else f"samples scored per run (mean): {n:.2f}")
+    scored = (
+        f"samples scored: {n}"
+        if std is None or float(n).is_integer()
+        else f"samples scored per run (mean): {n:.2f}"
+    )
     lines.append(f"lag [ms] ({doc['lag_angle']}): {lag}   {scored}")
     return "\n".join(lines)
 
@@ -107,17 +170,28 @@ def run(args) -> int:
 
         plan = montecarlo.plan_runs(dataset, args.runs, seed=args.seed, profile=args.profile)
         with executor_from_args(args) as executor:
-            doc = montecarlo.score_runs(plan, spec.name, params, window=window,
-                                        settle_s=args.settle, heading_free=args.heading_free,
-                                        executor=executor)
-        head = {"file": str(dataset.imu_path), "estimator": spec.name,
-                "params": {**spec.defaults(), **params}}
+            doc = montecarlo.score_runs(
+                plan,
+                spec.name,
+                params,
+                window=window,
+                settle_s=args.settle,
+                heading_free=args.heading_free,
+                executor=executor,
+            )
+        head = {
+            "file": str(dataset.imu_path),
+            "estimator": spec.name,
+            "params": {**spec.defaults(), **params},
+        }
         doc = {**head, **doc}
         if args.json:
             sys.stdout.write(montecarlo.dumps(doc))
         else:
-            print(f"{spec.name} on {dataset.imu_path}: {doc['runs']} runs (scenario {doc['scenario']}, "
-                  f"profile {doc['profile']}, base seed {doc['base_seed']}): mean +- std over runs")
+            print(
+                f"{spec.name} on {dataset.imu_path}: {doc['runs']} runs (scenario {doc['scenario']}, "
+                f"profile {doc['profile']}, base seed {doc['base_seed']}): mean +- std over runs"
+            )
             print(format_score(doc["mean"], doc["std"]))
             _print_consistency(doc["mean"])
         return 0
@@ -133,10 +207,18 @@ def run(args) -> int:
             raise UsageError(f"--{name.replace('_', '-')} must be a finite number of seconds")
     if args.max_truth_gap is not None and args.max_truth_gap <= 0:
         raise UsageError("--max-truth-gap must be positive")
-    result = evaluate(spec, rec.stream, rec.truth, params=params, window_s=window,
-                      settle_s=args.settle, heading_free=args.heading_free,
-                      truth_offset_s=args.truth_offset, max_truth_gap_s=args.max_truth_gap,
-                      path=dataset.imu_path)
+    result = evaluate(
+        spec,
+        rec.stream,
+        rec.truth,
+        params=params,
+        window_s=window,
+        settle_s=args.settle,
+        heading_free=args.heading_free,
+        truth_offset_s=args.truth_offset,
+        max_truth_gap_s=args.max_truth_gap,
+        path=dataset.imu_path,
+    )
     if args.json:
         print(json.dumps(result.to_dict(), indent=2, default=str))
     else:
@@ -151,9 +233,11 @@ def run(args) -> int:
         est = result.estimate
         q_true, usable, _ = truth_for_scoring(rec.truth, est.t_s)
         valid = scoring_mask(est.t_s, usable, window_s=window, settle_s=args.settle)
-        write_bytes_atomic(args.plot, score_png(est, q_true, valid,
-                                                title=f"{spec.name} on {dataset.imu_path.name}"),
-                           force=args.force)
+        write_bytes_atomic(
+            args.plot,
+            score_png(est, q_true, valid, title=f"{spec.name} on {dataset.imu_path.name}"),
+            force=args.force,
+        )
         print(f"wrote {args.plot}", file=sys.stderr if args.json else sys.stdout)
     return 0
 

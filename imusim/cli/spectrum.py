@@ -10,8 +10,10 @@ HELP = "Welch PSD per axis, rotor-harmonic peaks, vibration level and clip count
 
 
 def add_arguments(p):
-    p.add_argument("file", help="IMU file (Razor $SFIMU; a dataset's NAME.txt adds rotor speeds "
-                                "and the range from NAME.json)")
+    p.add_argument(
+        "file",
+        help="IMU file (Razor $SFIMU; a dataset's NAME.txt adds rotor speeds and the range from NAME.json)",
+    )
     p.add_argument("--out", metavar="PNG", help="write the PSD (and spectrogram) figure here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--force", action="store_true", help="overwrite --out")
@@ -38,20 +40,26 @@ def run(args) -> int:
         print(json.dumps(doc, indent=2))
         return 0
     print(f"file        {args.file}")
-    print(f"samples     {len(stream)} at {spec.rate_hz:.2f} Hz, {spec.duration_s:.1f} s; "
-          f"Welch resolution {doc['resolution_hz']:.3f} Hz")
+    print(
+        f"samples     {len(stream)} at {spec.rate_hz:.2f} Hz, {spec.duration_s:.1f} s; "
+        f"Welch resolution {doc['resolution_hz']:.3f} Hz"
+    )
     if spec.rotor_hz is not None:
         print("rotors      " + ", ".join(f"{f:.2f}" for f in spec.rotor_hz) + " Hz (median)")
         for line in spec.rotor_lines:
-            print(f"  {line.k}x {line.rotor} {line.f_hz:8.2f} Hz -> acc {line.folded_hz['acc']:6.2f} Hz, "
-                  f"gyro {line.folded_hz['gyro']:6.2f} Hz in this stream")
+            print(
+                f"  {line.k}x {line.rotor} {line.f_hz:8.2f} Hz -> acc {line.folded_hz['acc']:6.2f} Hz, "
+                f"gyro {line.folded_hz['gyro']:6.2f} Hz in this stream"
+            )
     print("peaks       channel   f [Hz]    amplitude")
     for p in spec.peaks:
         unit = "m/s^2" if p.channel.startswith("acc") else "rad/s"
         print(f"            {p.channel:7s} {p.f_hz:8.2f}  {p.amplitude:10.4g} {unit:5s}  {p.label}")
     v, vm = spec.vibe_m_s2, spec.vibe_max_m_s2
-    print(f"vibration   ArduPilot VIBE [m/s^2] mean x {v[0]:.3f} y {v[1]:.3f} z {v[2]:.3f}; "
-          f"max x {vm[0]:.3f} y {vm[1]:.3f} z {vm[2]:.3f} (< 15 good, > 30 bad)")
+    print(
+        f"vibration   ArduPilot VIBE [m/s^2] mean x {v[0]:.3f} y {v[1]:.3f} z {v[2]:.3f}; "
+        f"max x {vm[0]:.3f} y {vm[1]:.3f} z {vm[2]:.3f} (< 15 good, > 30 bad)"
+    )
     if spec.clip_samples is not None:
         print(f"clipping    output samples at full scale: {spec.clip_samples}")
     if spec.clip_internal is not None:

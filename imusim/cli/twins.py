@@ -14,7 +14,8 @@ DESCRIPTION = (
     "Write the stand scenarios that are the twins of the static, pitch55, roll65 and yaw90 "
     "recordings for a sensor profile: the nominal scenarios' plateau angles (what the recording's "
     "accelerometer showed) mapped to the true angles at which the profile's accelerometer (scale "
-    "errors, biases) shows them. The shipped razor twins are its output for --profile razor.")
+    "errors, biases) shows them. The shipped razor twins are its output for --profile razor."
+)
 
 
 def add_arguments(p):

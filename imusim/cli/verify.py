@@ -6,8 +6,10 @@ from __future__ import annotations
 from imusim.core.errors import UserError
 
 NAME = "verify"
-HELP = ("check every dataset in a folder: the sha256s in its metadata, that the metadata lists "
-        "the dataset's files and is unchanged (NAME.json.sha256)")
+HELP = (
+    "check every dataset in a folder: the sha256s in its metadata, that the metadata lists "
+    "the dataset's files and is unchanged (NAME.json.sha256)"
+)
 
 
 def add_arguments(p):

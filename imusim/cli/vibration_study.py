@@ -5,13 +5,21 @@ from __future__ import annotations
 import json
 
 NAME = "vibration-study"
-HELP = ("each estimator's inclination error against a bad prop's imbalance, rigid and soft IMU "
-        "mount, with and without the accelerometer's clipping (docs/vibration.md)")
+HELP = (
+    "each estimator's inclination error against a bad prop's imbalance, rigid and soft IMU "
+    "mount, with and without the accelerometer's clipping (docs/vibration.md)"
+)
 
 
 def add_arguments(p):
-    p.add_argument("--imbalance", type=float, nargs="+", default=[0.0, 10.0, 20.0, 40.0, 80.0],
-                   metavar="G_MM", help="front-right rotor static imbalances [g mm]")
+    p.add_argument(
+        "--imbalance",
+        type=float,
+        nargs="+",
+        default=[0.0, 10.0, 20.0, 40.0, 80.0],
+        metavar="G_MM",
+        help="front-right rotor static imbalances [g mm]",
+    )
     p.add_argument("--mount", choices=("rigid", "soft"), nargs="+", default=["rigid", "soft"])
     p.add_argument("--estimator", nargs="+", default=None, help="registered names (default all)")
     p.add_argument("--duration", type=float, default=14.0, help="simulated seconds per case")
@@ -27,17 +35,28 @@ def run(args) -> int:
         raise UsageError(f"--duration must be in [8, 600] s, got {args.duration}")
     if any(not 0 <= u <= 200 for u in args.imbalance):
         raise UsageError("--imbalance values must be in [0, 200] g mm")
-    cases = run_study(args.imbalance, args.mount, profile=args.profile,
-                      estimators=args.estimator, duration_s=args.duration)
+    cases = run_study(
+        args.imbalance, args.mount, profile=args.profile, estimators=args.estimator, duration_s=args.duration
+    )
     if args.json:
-        print(json.dumps([{"mount": c.mount, "imbalance_g_mm": c.imbalance_g_mm,
-                           "vibe_m_s2": c.vibe_m_s2.tolist(),
-                           "clipped_internal": c.clipped_internal.tolist(),
-                           "clipped_pct": c.clipped_pct.tolist(),
-                           "acc_mean_offset_m_s2": c.acc_mean_offset_m_s2.tolist(),
-                           "inclination_rmse_deg": c.inclination_rmse_deg,
-                           "inclination_rmse_wide_deg": c.inclination_rmse_wide_deg}
-                          for c in cases], indent=2))
+        print(
+            json.dumps(
+                [
+                    {
+                        "mount": c.mount,
+                        "imbalance_g_mm": c.imbalance_g_mm,
+                        "vibe_m_s2": c.vibe_m_s2.tolist(),
+                        "clipped_internal": c.clipped_internal.tolist(),
+                        "clipped_pct": c.clipped_pct.tolist(),
+                        "acc_mean_offset_m_s2": c.acc_mean_offset_m_s2.tolist(),
+                        "inclination_rmse_deg": c.inclination_rmse_deg,
+                        "inclination_rmse_wide_deg": c.inclination_rmse_wide_deg,
+                    }
+                    for c in cases
+                ],
+                indent=2,
+            )
+        )
         return 0
     print(study_table(cases))
     return 0

@@ -16,12 +16,19 @@ DESCRIPTION = (
 
 
 def add_arguments(p):
-    p.add_argument("source", metavar="SCENARIO",
-                   help="scenario name or .toml, or a dataset's NAME.txt / NAME.json")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="simulated seconds (default: the scenario's)")
-    p.add_argument("--fps", type=float, default=60.0,
-                   help="replay frames per second of simulated time (default 60)")
+    p.add_argument(
+        "source", metavar="SCENARIO", help="scenario name or .toml, or a dataset's NAME.txt / NAME.json"
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: the scenario's)",
+    )
+    p.add_argument(
+        "--fps", type=float, default=60.0, help="replay frames per second of simulated time (default 60)"
+    )
 
 
 def has_screen() -> bool:
@@ -31,9 +38,11 @@ def has_screen() -> bool:
 
 def run(args) -> int:
     if not has_screen():
-        raise UserError("no screen: DISPLAY and WAYLAND_DISPLAY are not set, so MuJoCo's viewer "
-                        "cannot open a window; use 'imu-testbench render SCENARIO --out run.mp4' "
-                        "(or --frame T --out frame.png) instead")
+        raise UserError(
+            "no screen: DISPLAY and WAYLAND_DISPLAY are not set, so MuJoCo's viewer "
+            "cannot open a window; use 'imu-testbench render SCENARIO --out run.mp4' "
+            "(or --frame T --out frame.png) instead"
+        )
     if not (0 < args.fps <= 240):
         raise UsageError(f"--fps must be in (0, 240], got {args.fps}")
     import time

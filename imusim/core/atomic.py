@@ -115,14 +115,19 @@ def check_replaceable(path, *, force: bool) -> bool:
         try:
             target = os.stat(path)
         except OSError:
-            raise UserError("is a symbolic link to nothing; not replacing it (remove it "
-                            "first)", path=path) from None
+            raise UserError(
+                "is a symbolic link to nothing; not replacing it (remove it first)", path=path
+            ) from None
         if stat.S_ISREG(target.st_mode):
             return True
-        raise UserError(f"is a symbolic link to {_kind(target.st_mode)}; only a regular file "
-                        "(or a link to one) is replaced by --force", path=path)
-    raise UserError(f"is {_kind(st.st_mode)}; only a regular file (or a link to one) is "
-                    "replaced by --force", path=path)
+        raise UserError(
+            f"is a symbolic link to {_kind(target.st_mode)}; only a regular file "
+            "(or a link to one) is replaced by --force",
+            path=path,
+        )
+    raise UserError(
+        f"is {_kind(st.st_mode)}; only a regular file (or a link to one) is replaced by --force", path=path
+    )
 
 
 def partial_prefix(path) -> str:
@@ -194,8 +199,10 @@ class AtomicFile:
             os.fsync(self.fd)
             os.fchmod(self.fd, final_mode())
             if not _same_file(self.fd, self.tmp):
-                raise UserError(f"the temporary file {self.tmp.name} was replaced while writing; "
-                                "not publishing it", path=self.path)
+                raise UserError(
+                    f"the temporary file {self.tmp.name} was replaced while writing; not publishing it",
+                    path=self.path,
+                )
             os.close(self.fd)
             self._closed = True
             if replace or not _link_no_clobber(self.tmp, self.path):
@@ -244,11 +251,16 @@ def _link_no_clobber(tmp: Path, path: Path) -> bool:
     try:
         os.link(tmp, path, follow_symlinks=False)
     except FileExistsError:
-        raise UserError("exists (it appeared while writing); use --force to overwrite",
-                        path=path) from None
+        raise UserError("exists (it appeared while writing); use --force to overwrite", path=path) from None
     except OSError as exc:
-        if exc.errno in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EXDEV,
-                         errno.EMLINK, errno.ENOSYS):
+        if exc.errno in (
+            errno.EPERM,
+            errno.ENOTSUP,
+            errno.EOPNOTSUPP,
+            errno.EXDEV,
+            errno.EMLINK,
+            errno.ENOSYS,
+        ):
             check_replaceable(path, force=False)
             return False
         raise
@@ -276,10 +288,9 @@ def write_bytes_atomic(path, data, *, force: bool = False) -> Path:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UserError(f"cannot create the folder: {exc.strerror or exc}",
-                        path=path.parent) from exc
+        raise UserError(f"cannot create the folder: {exc.strerror or exc}", path=path.parent) from exc
     with AtomicFile(path) as out:
-        for block in ((data,) if isinstance(data, (bytes, bytearray, memoryview)) else data):
+        for block in (data,) if isinstance(data, (bytes, bytearray, memoryview)) else data:
             out.write(block)
         if force:
             check_replaceable(path, force=True)  # something else may have appeared meanwhile
@@ -344,10 +355,12 @@ class OutputLock:
                 fd = os.open(self.path, flags, 0o600)
             except OSError as exc:
                 if exc.errno == errno.ELOOP:
-                    raise UserError("the lock file is a symbolic link; not following it (remove "
-                                    "it)", path=self.path) from None
-                raise UserError(f"cannot create the lock file: {exc.strerror or exc}",
-                                path=self.path) from None
+                    raise UserError(
+                        "the lock file is a symbolic link; not following it (remove it)", path=self.path
+                    ) from None
+                raise UserError(
+                    f"cannot create the lock file: {exc.strerror or exc}", path=self.path
+                ) from None
             if not stat.S_ISREG(os.fstat(fd).st_mode):
                 os.close(fd)
                 raise UserError("the lock file is not a regular file (remove it)", path=self.path)
@@ -355,9 +368,11 @@ class OutputLock:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 os.close(fd)
-                raise UserError(f"another run is writing {self.what} now (it holds "
-                                f"{self.path.name}); wait for it to finish or write elsewhere",
-                                path=self.path.parent) from None
+                raise UserError(
+                    f"another run is writing {self.what} now (it holds "
+                    f"{self.path.name}); wait for it to finish or write elsewhere",
+                    path=self.path.parent,
+                ) from None
             if _same_file(fd, self.path):
                 self.fd = fd
                 return self

@@ -15,8 +15,9 @@ class UserError(Exception):
 
     exit_code = 1
 
-    def __init__(self, message: str, *, path: object | None = None, line: int | None = None,
-                 key: str | None = None):
+    def __init__(
+        self, message: str, *, path: object | None = None, line: int | None = None, key: str | None = None
+    ):
         self.path = None if path is None else str(path)
         self.line = line
         self.key = key
@@ -51,8 +52,15 @@ def from_os_error(exc: OSError, path: object | None = None) -> UserError:
 class FormatError(UserError):
     """A malformed line in a data file. ``reason_code`` is a short machine-readable category."""
 
-    def __init__(self, message: str, *, path: object | None = None, line: int | None = None,
-                 reason_code: str = "malformed", text: str | None = None):
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: object | None = None,
+        line: int | None = None,
+        reason_code: str = "malformed",
+        text: str | None = None,
+    ):
         self.reason_code = reason_code
         self.text = text
         if text is not None:
@@ -69,8 +77,12 @@ def _kind(mode: int) -> str | None:
     """'FIFO', 'character device', 'socket' or 'block device' for a non-regular file, else None."""
     import stat
 
-    for test, name in ((stat.S_ISFIFO, "FIFO"), (stat.S_ISCHR, "character device"),
-                       (stat.S_ISSOCK, "socket"), (stat.S_ISBLK, "block device")):
+    for test, name in (
+        (stat.S_ISFIFO, "FIFO"),
+        (stat.S_ISCHR, "character device"),
+        (stat.S_ISSOCK, "socket"),
+        (stat.S_ISBLK, "block device"),
+    ):
         if test(mode):
             return name
     return None
@@ -103,8 +115,7 @@ def open_input(path, what: str = "file", *, regular: bool = False):
         raise UserError(f"is a folder, not a {what}", path=path)
     kind = _kind(st.st_mode)
     if kind is not None and regular:
-        raise UserError(f"is a {kind}, not a regular file (a {what} must be a regular file)",
-                        path=path)
+        raise UserError(f"is a {kind}, not a regular file (a {what} must be a regular file)", path=path)
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
@@ -114,8 +125,7 @@ def open_input(path, what: str = "file", *, regular: bool = False):
             # a FIFO opened before its writer reads as empty: wait (bounded) for the writer
             ready, _, _ = select.select([fd], [], [], FIFO_WAIT_S)
             if not ready:
-                raise UserError(f"is a FIFO with no writer: nothing arrived in {FIFO_WAIT_S:g} s",
-                                path=path)
+                raise UserError(f"is a FIFO with no writer: nothing arrived in {FIFO_WAIT_S:g} s", path=path)
         os.set_blocking(fd, True)
         return os.fdopen(fd, "rb")
     except BaseException:
@@ -145,5 +155,8 @@ def check_keys(mapping: dict, allowed: Iterable[str], *, path: object, prefix: s
     allowed = list(allowed)
     for k in mapping:
         if k not in allowed:
-            raise UserError(f"unknown key{suggest(k, allowed)}; valid keys: {', '.join(allowed)}",
-                            path=path, key=prefix + k)
+            raise UserError(
+                f"unknown key{suggest(k, allowed)}; valid keys: {', '.join(allowed)}",
+                path=path,
+                key=prefix + k,
+            )

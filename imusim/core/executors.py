@@ -83,9 +83,19 @@ from typing import Any
 from imusim.core.errors import UserError
 
 KINDS = ("process", "dask")
-_FORKSERVER_PRELOAD = ["numpy", "scipy.signal", "scipy.spatial.transform", "mujoco", "numba",
-                       "imusim.formats.razor", "imusim.sensor.profile", "imusim.sim.model", "imusim.sim.simulate",
-                       "imusim.sensor.error_model", "imusim.analysis._warmup"]  # a missing module is skipped
+_FORKSERVER_PRELOAD = [
+    "numpy",
+    "scipy.signal",
+    "scipy.spatial.transform",
+    "mujoco",
+    "numba",
+    "imusim.formats.razor",
+    "imusim.sensor.profile",
+    "imusim.sim.model",
+    "imusim.sim.simulate",
+    "imusim.sensor.error_model",
+    "imusim.analysis._warmup",
+]  # a missing module is skipped
 _VERSIONED_MODULES = ("imusim", "numpy", "scipy", "mujoco")
 
 
@@ -123,8 +133,9 @@ class Executor:
     def __init__(self) -> None:
         self.workers = 1
 
-    def map(self, fn: Callable[[Any], Any], items: Iterable[Any], *,
-            on_done: Callable[[int], None] | None = None) -> list:
+    def map(
+        self, fn: Callable[[Any], Any], items: Iterable[Any], *, on_done: Callable[[int], None] | None = None
+    ) -> list:
         """Apply ``fn`` to every item; results in the order of ``items``.
 
         Parameters
@@ -251,8 +262,10 @@ def _pickled_task(fn, item) -> bytes:
     try:
         return cloudpickle.dumps((fn, item), protocol=pickle.HIGHEST_PROTOCOL)
     except (pickle.PicklingError, TypeError, AttributeError) as exc:
-        raise UserError(f"cannot send the task to worker processes ({type(exc).__name__}: "
-                        f"{exc}); run it in this process (--jobs 1 / jobs=1)") from None
+        raise UserError(
+            f"cannot send the task to worker processes ({type(exc).__name__}: "
+            f"{exc}); run it in this process (--jobs 1 / jobs=1)"
+        ) from None
 
 
 def _run_pickled(blob: bytes):
@@ -279,8 +292,9 @@ class _PoolStart:
     its item, so where it runs changes no number.
     """
 
-    def __init__(self, pool: ProcessPoolExecutor, blobs: list[bytes], workers: int, *,
-                 take_over: bool = True) -> None:
+    def __init__(
+        self, pool: ProcessPoolExecutor, blobs: list[bytes], workers: int, *, take_over: bool = True
+    ) -> None:
         self._pool = pool
         self._blobs = blobs
         # the first tasks always go to the pool; a pool already started gets them all
@@ -291,8 +305,7 @@ class _PoolStart:
         self._first_result = threading.Event()
         self._stop = threading.Event()
         self._failure: list[BaseException] = []
-        self._thread = threading.Thread(target=self._submit_all, name="imusim-pool-start",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._submit_all, name="imusim-pool-start", daemon=True)
         self._thread.start()
 
     def _note(self, fut) -> None:  # in the pool's thread; a cancelled future is not a result
@@ -427,23 +440,27 @@ class DaskExecutor(Executor):
 
     kind = "dask"
 
-    def __init__(self, jobs: int, scheduler: str | None = None,
-                 connect_timeout_s: float = 30.0) -> None:
+    def __init__(self, jobs: int, scheduler: str | None = None, connect_timeout_s: float = 30.0) -> None:
         super().__init__()
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
-            raise UserError("--executor dask needs the optional dependency: "
-                            "pip install 'imu-testbench[dask]'") from None
+            raise UserError(
+                "--executor dask needs the optional dependency: pip install 'imu-testbench[dask]'"
+            ) from None
         import logging
 
         self.scheduler = scheduler
         self._cluster = None
         try:
             if scheduler is None:
-                self._cluster = LocalCluster(n_workers=jobs, threads_per_worker=1,
-                                             processes=True, dashboard_address=None,
-                                             silence_logs=logging.WARNING)
+                self._cluster = LocalCluster(
+                    n_workers=jobs,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.WARNING,
+                )
                 self.client = Client(self._cluster)
             else:
                 self.client = Client(scheduler, timeout=connect_timeout_s)
@@ -460,10 +477,11 @@ class DaskExecutor(Executor):
             theirs = self.client.run(_versions)
         except Exception as exc:  # noqa: BLE001 - e.g. workers that cannot import imusim
             self.close()
-            raise UserError(f"the Dask workers cannot run imusim ({type(exc).__name__}: {exc}); "
-                            "install the same imu-testbench on every worker") from None
-        bad = {addr: {k: v for k, v in vers.items() if v != mine.get(k)}
-               for addr, vers in theirs.items()}
+            raise UserError(
+                f"the Dask workers cannot run imusim ({type(exc).__name__}: {exc}); "
+                "install the same imu-testbench on every worker"
+            ) from None
+        bad = {addr: {k: v for k, v in vers.items() if v != mine.get(k)} for addr, vers in theirs.items()}
         bad = {a: d for a, d in bad.items() if d}
         if bad:
             self.close()
@@ -500,8 +518,7 @@ class DaskExecutor(Executor):
         self._close_cluster()
 
 
-def make_executor(kind: str = "process", jobs: int | None = None,
-                  scheduler: str | None = None) -> Executor:
+def make_executor(kind: str = "process", jobs: int | None = None, scheduler: str | None = None) -> Executor:
     """Build an executor; use it as a context manager.
 
     Parameters
@@ -551,5 +568,13 @@ def seeds_for_runs(base_seed: int, runs: int) -> Sequence[int]:
     return [int(((hi << np.uint64(32)) | lo) & np.uint64(2**63 - 1)) for hi, lo in pairs]
 
 
-__all__ = ["DaskExecutor", "Executor", "KINDS", "ProcessExecutor", "SerialExecutor",
-           "available_cores", "make_executor", "seeds_for_runs"]
+__all__ = [
+    "DaskExecutor",
+    "Executor",
+    "KINDS",
+    "ProcessExecutor",
+    "SerialExecutor",
+    "available_cores",
+    "make_executor",
+    "seeds_for_runs",
+]

@@ -43,7 +43,7 @@ def _format(table, decimals, out):
                 out[pos + 2] = 102
                 pos += 3
                 continue
-            scaled = np.rint(x * 10.0 ** d)
+            scaled = np.rint(x * 10.0**d)
             neg = scaled < 0
             v = np.int64(-scaled if neg else scaled)
             if neg:

@@ -70,12 +70,15 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     b = np.asarray(b, dtype=np.float64)
     w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
     w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ], axis=-1)
+    return np.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        axis=-1,
+    )
 
 
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
@@ -106,6 +109,16 @@ def slerp_quat(t_known_s: np.ndarray, q_known_wxyz: np.ndarray, t_s: np.ndarray)
     return quat_from_rotation(Slerp(t_known_s, rotation_from_quat(q_known_wxyz))(t_s))
 
 
-__all__ = ["EULER_SEQ", "euler_zxy_from_quat", "matrix_from_quat", "quat_conjugate",
-           "quat_from_euler_zxy", "quat_from_matrix", "quat_from_rotation", "quat_multiply",
-           "rotation_from_euler_zxy", "rotation_from_quat", "slerp_quat"]
+__all__ = [
+    "EULER_SEQ",
+    "euler_zxy_from_quat",
+    "matrix_from_quat",
+    "quat_conjugate",
+    "quat_from_euler_zxy",
+    "quat_from_matrix",
+    "quat_from_rotation",
+    "quat_multiply",
+    "rotation_from_euler_zxy",
+    "rotation_from_quat",
+    "slerp_quat",
+]

@@ -95,8 +95,7 @@ class ImuStream:
         if self.mag_uT is not None:
             self.mag_uT = _as_float_array("mag_uT", self.mag_uT, (3,))
         n = len(self.t_s)
-        for name in ("acc_m_s2", "gyro_rad_s", "acc_counts", "gyro_counts", "line_faults",
-                     "mag_uT"):
+        for name in ("acc_m_s2", "gyro_rad_s", "acc_counts", "gyro_counts", "line_faults", "mag_uT"):
             arr = getattr(self, name)
             if arr is not None and len(arr) != n:
                 raise ValueError(f"{name} has {len(arr)} rows, t_s has {n}")
@@ -116,17 +115,26 @@ class ImuStream:
 
     def slice(self, sl: slice | np.ndarray) -> "ImuStream":
         return ImuStream(
-            self.t_s[sl], self.acc_m_s2[sl], self.gyro_rad_s[sl],
+            self.t_s[sl],
+            self.acc_m_s2[sl],
+            self.gyro_rad_s[sl],
             None if self.acc_counts is None else self.acc_counts[sl],
             None if self.gyro_counts is None else self.gyro_counts[sl],
-            self.source, dict(self.meta),
+            self.source,
+            dict(self.meta),
             None if self.line_faults is None else self.line_faults[sl],
             None if self.mag_uT is None else self.mag_uT[sl],
         )
 
     @classmethod
-    def concat(cls, parts: list["ImuStream"], *, source: str | None = None,
-               meta: dict | None = None, meta_arrays: tuple[str, ...] = ()) -> "ImuStream":
+    def concat(
+        cls,
+        parts: list["ImuStream"],
+        *,
+        source: str | None = None,
+        meta: dict | None = None,
+        meta_arrays: tuple[str, ...] = (),
+    ) -> "ImuStream":
         """Consecutive streams (e.g. the chunks of one run) as one.
 
         Parameters
@@ -151,10 +159,17 @@ class ImuStream:
         meta = {} if meta is None else meta
         for key in meta_arrays:
             meta[key] = np.concatenate([p.meta[key] for p in parts])
-        return cls(_cat(parts, "t_s"), _cat(parts, "acc_m_s2"), _cat(parts, "gyro_rad_s"),
-                   _cat(parts, "acc_counts"), _cat(parts, "gyro_counts"),
-                   parts[0].source if source is None else source,
-                   meta, _cat(parts, "line_faults"), _cat(parts, "mag_uT"))
+        return cls(
+            _cat(parts, "t_s"),
+            _cat(parts, "acc_m_s2"),
+            _cat(parts, "gyro_rad_s"),
+            _cat(parts, "acc_counts"),
+            _cat(parts, "gyro_counts"),
+            parts[0].source if source is None else source,
+            meta,
+            _cat(parts, "line_faults"),
+            _cat(parts, "mag_uT"),
+        )
 
 
 @dataclass
@@ -211,8 +226,9 @@ class GroundTruth:
         return len(self.t_s)
 
     @classmethod
-    def concat(cls, parts: list["GroundTruth"], *, source: str | None = None,
-               meta: dict | None = None) -> "GroundTruth":
+    def concat(
+        cls, parts: list["GroundTruth"], *, source: str | None = None, meta: dict | None = None
+    ) -> "GroundTruth":
         """Consecutive truths (e.g. the chunks of one run) as one.
 
         Parameters
@@ -230,17 +246,22 @@ class GroundTruth:
         """
         if not parts:
             raise ValueError("GroundTruth.concat needs at least one part")
-        return cls(_cat(parts, "t_s"), _cat(parts, "q_world_sensor"),
-                   gyro_true_rad_s=_cat(parts, "gyro_true_rad_s"),
-                   acc_true_m_s2=_cat(parts, "acc_true_m_s2"),
-                   gyro_bias_rad_s=_cat(parts, "gyro_bias_rad_s"),
-                   acc_bias_m_s2=_cat(parts, "acc_bias_m_s2"),
-                   t_sample_s=_cat(parts, "t_sample_s"), valid=_cat(parts, "valid"),
-                   source=parts[0].source if source is None else source,
-                   meta={} if meta is None else meta,
-                   pos_world_m=_cat(parts, "pos_world_m"),
-                   vel_world_m_s=_cat(parts, "vel_world_m_s"), mag_uT=_cat(parts, "mag_uT"),
-                   rotor_speed_rad_s=_cat(parts, "rotor_speed_rad_s"))
+        return cls(
+            _cat(parts, "t_s"),
+            _cat(parts, "q_world_sensor"),
+            gyro_true_rad_s=_cat(parts, "gyro_true_rad_s"),
+            acc_true_m_s2=_cat(parts, "acc_true_m_s2"),
+            gyro_bias_rad_s=_cat(parts, "gyro_bias_rad_s"),
+            acc_bias_m_s2=_cat(parts, "acc_bias_m_s2"),
+            t_sample_s=_cat(parts, "t_sample_s"),
+            valid=_cat(parts, "valid"),
+            source=parts[0].source if source is None else source,
+            meta={} if meta is None else meta,
+            pos_world_m=_cat(parts, "pos_world_m"),
+            vel_world_m_s=_cat(parts, "vel_world_m_s"),
+            mag_uT=_cat(parts, "mag_uT"),
+            rotor_speed_rad_s=_cat(parts, "rotor_speed_rad_s"),
+        )
 
     @property
     def ypr_rad(self) -> np.ndarray:
@@ -309,7 +330,16 @@ class PhysicsChunk:
         if any part lacks it)."""
         if not parts:
             raise ValueError("PhysicsChunk.concat needs at least one part")
-        return cls(_cat(parts, "t_s"), _cat(parts, "acc_m_s2"), _cat(parts, "gyro_rad_s"),
-                   _cat(parts, "mag"), _cat(parts, "q_world_sensor"), _cat(parts, "pos_world_m"),
-                   parts[0].dt_s, _cat(parts, "vel_world_m_s"), _cat(parts, "rotor_thrust_N"),
-                   _cat(parts, "mag_anomaly_uT"), _cat(parts, "rotor_speed_rad_s"))
+        return cls(
+            _cat(parts, "t_s"),
+            _cat(parts, "acc_m_s2"),
+            _cat(parts, "gyro_rad_s"),
+            _cat(parts, "mag"),
+            _cat(parts, "q_world_sensor"),
+            _cat(parts, "pos_world_m"),
+            parts[0].dt_s,
+            _cat(parts, "vel_world_m_s"),
+            _cat(parts, "rotor_thrust_N"),
+            _cat(parts, "mag_anomaly_uT"),
+            _cat(parts, "rotor_speed_rad_s"),
+        )

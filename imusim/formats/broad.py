@@ -42,8 +42,10 @@ def list_trials(directory: str | Path) -> list[Path]:
     """
     d = Path(directory)
     if not d.is_dir():
-        raise UserError("BROAD folder not found (give DIR, or set IMU_TESTBENCH_DATA to the folder "
-                        "holding broad/)", path=d)
+        raise UserError(
+            "BROAD folder not found (give DIR, or set IMU_TESTBENCH_DATA to the folder holding broad/)",
+            path=d,
+        )
     files = sorted(p for p in d.glob("*.mat") if p.is_file())
     if not files:
         raise UserError("no BROAD trial (*.mat) in this folder", path=d)

@@ -44,12 +44,27 @@ from imusim.core.types import GroundTruth, ImuStream
 # scale to SI per unit spelling, per quantity
 _UNITS: dict[str, dict[str, float]] = {
     "time": {"s": 1.0, "sec": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9},
-    "acc": {"m/s^2": 1.0, "m/s2": 1.0, "ms^-2": 1.0, "m s^-2": 1.0, "m_s2": 1.0, "mps2": 1.0,
-            "g": 9.80665, "mg": 9.80665e-3},
-    "gyro": {"rad/s": 1.0, "rad_s": 1.0, "rads^-1": 1.0, "rad s^-1": 1.0, "rps": 1.0,
-             "deg/s": np.pi / 180.0, "deg_s": np.pi / 180.0, "dps": np.pi / 180.0},
-    "mag": {"ut": 1.0, "nt": 1e-3, "mt": 1e3, "t": 1e6, "g": 100.0, "gauss": 100.0,
-            "mg": 0.1},
+    "acc": {
+        "m/s^2": 1.0,
+        "m/s2": 1.0,
+        "ms^-2": 1.0,
+        "m s^-2": 1.0,
+        "m_s2": 1.0,
+        "mps2": 1.0,
+        "g": 9.80665,
+        "mg": 9.80665e-3,
+    },
+    "gyro": {
+        "rad/s": 1.0,
+        "rad_s": 1.0,
+        "rads^-1": 1.0,
+        "rad s^-1": 1.0,
+        "rps": 1.0,
+        "deg/s": np.pi / 180.0,
+        "deg_s": np.pi / 180.0,
+        "dps": np.pi / 180.0,
+    },
+    "mag": {"ut": 1.0, "nt": 1e-3, "mt": 1e3, "t": 1e6, "g": 100.0, "gauss": 100.0, "mg": 0.1},
 }
 _SI_UNIT = {"time": "s", "acc": "m/s^2", "gyro": "rad/s", "mag": "uT"}
 
@@ -68,7 +83,7 @@ _SUFFIX_UNITS = {  # unit words that may end a column name: acc_x_m_s2, gyro_x_d
     "mag": ("ut", "nt", "mt", "t", "g", "gauss", "mg"),
 }
 
-WRITE_HEADER = ("t_s,acc_x_m_s2,acc_y_m_s2,acc_z_m_s2,gyro_x_rad_s,gyro_y_rad_s,gyro_z_rad_s")
+WRITE_HEADER = "t_s,acc_x_m_s2,acc_y_m_s2,acc_z_m_s2,gyro_x_rad_s,gyro_y_rad_s,gyro_z_rad_s"
 
 
 def _norm(name: str) -> str:
@@ -86,7 +101,7 @@ def _split_unit(header_field: str) -> tuple[str, str | None]:
 @dataclass(frozen=True)
 class _Column:
     quantity: str  # time, acc, gyro, mag, quat
-    axis: int      # 0..2 (quat: 0..3 for w x y z), time: 0
+    axis: int  # 0..2 (quat: 0..3 for w x y z), time: 0
     unit: str | None
 
 
@@ -99,8 +114,11 @@ def _classify(header_field: str) -> _Column | None:
                 stem = name[: -len(suf) - 1]
                 col = _classify_stem(stem, quantity)
                 if col is not None:
-                    return _Column(col.quantity, col.axis, suf.replace("_", "/", 1)
-                                   if quantity in ("acc", "gyro") else suf)
+                    return _Column(
+                        col.quantity,
+                        col.axis,
+                        suf.replace("_", "/", 1) if quantity in ("acc", "gyro") else suf,
+                    )
     return _classify_stem(name, None, unit)
 
 
@@ -131,8 +149,11 @@ def _scale(quantity: str, unit: str | None, path, column: str) -> float:
         return table.get(key, 1.0)
     if key in {k.replace(" ", "") for k in table}:
         return next(v for k, v in table.items() if k.replace(" ", "") == key)
-    raise UserError(f"column '{column}': unknown {quantity} unit '{unit}' (known: "
-                    f"{', '.join(sorted(table))})", path=path, line=1)
+    raise UserError(
+        f"column '{column}': unknown {quantity} unit '{unit}' (known: {', '.join(sorted(table))})",
+        path=path,
+        line=1,
+    )
 
 
 def looks_like_csv(head: bytes) -> bool:
@@ -144,8 +165,9 @@ def looks_like_csv(head: bytes) -> bool:
     return {"time", "acc", "gyro"} <= kinds
 
 
-def read_csv_imu(path, text: bytes | None = None, *, units: dict[str, str] | None = None,
-                 supported: str = "") -> tuple[ImuStream, GroundTruth | None]:
+def read_csv_imu(
+    path, text: bytes | None = None, *, units: dict[str, str] | None = None, supported: str = ""
+) -> tuple[ImuStream, GroundTruth | None]:
     """Read a generic IMU CSV into a stream (and the truth, when it has quaternion columns).
 
     Parameters
@@ -195,13 +217,19 @@ def read_csv_imu(path, text: bytes | None = None, *, units: dict[str, str] | Non
         for axis in range(n):
             if (quantity, axis) not in found:
                 label = quantity if quantity == "time" else f"{quantity} {_AXES[axis]}"
-                examples = "/".join(_NAMES[quantity][:3]) if quantity == "time" else "/".join(
-                    f"{s}_{_AXES[axis]}" for s in _NAMES[quantity][:3])
+                examples = (
+                    "/".join(_NAMES[quantity][:3])
+                    if quantity == "time"
+                    else "/".join(f"{s}_{_AXES[axis]}" for s in _NAMES[quantity][:3])
+                )
                 missing.append(f"{label} (e.g. {examples})")
     if missing:
         more = f"; supported formats: {supported}" if supported else ""
-        raise UserError(f"not an IMU CSV: no column for {', '.join(missing)} in the header "
-                        f"{ascii(header[:120])}{more}", path=path, line=1)
+        raise UserError(
+            f"not an IMU CSV: no column for {', '.join(missing)} in the header {ascii(header[:120])}{more}",
+            path=path,
+            line=1,
+        )
     n_fields = len(fields)
     table = _parse_rows(path, rest, n_fields)
 
@@ -217,8 +245,7 @@ def read_csv_imu(path, text: bytes | None = None, *, units: dict[str, str] | Non
         return table[:, idx] * scale
 
     t_s = take("time", 1)[:, 0]
-    stream = ImuStream(t_s, take("acc", 3), take("gyro", 3), source=str(path),
-                       meta={"format": "csv"})
+    stream = ImuStream(t_s, take("acc", 3), take("gyro", 3), source=str(path), meta={"format": "csv"})
     mag = take("mag", 3)
     if mag is not None:
         if hasattr(stream, "mag_uT"):
@@ -231,8 +258,9 @@ def read_csv_imu(path, text: bytes | None = None, *, units: dict[str, str] | Non
         norm = np.linalg.norm(quat, axis=1)
         bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
         if len(bad):
-            raise UserError(f"quaternion norm {norm[bad[0]]:.6g}, expected 1", path=path,
-                            line=int(bad[0]) + 2)
+            raise UserError(
+                f"quaternion norm {norm[bad[0]]:.6g}, expected 1", path=path, line=int(bad[0]) + 2
+            )
         truth = GroundTruth(t_s.copy(), quat / norm[:, None], source=str(path))
     _check_time(path, t_s)
     return stream, truth
@@ -251,8 +279,12 @@ def _parse_rows(path: Path, rest: bytes, n_fields: int) -> np.ndarray:
         bad = ~np.isfinite(table)
         if bad.any():
             row, col = np.argwhere(bad)[0]
-            raise FormatError(f"field {col + 1} is not a finite number", path=path,
-                              line=_data_line(text, row), reason_code="non-finite")
+            raise FormatError(
+                f"field {col + 1} is not a finite number",
+                path=path,
+                line=_data_line(text, row),
+                reason_code="non-finite",
+            )
         return table
     for lineno, line in enumerate(text.split("\n"), start=2):
         line = line.rstrip("\r")
@@ -260,14 +292,16 @@ def _parse_rows(path: Path, rest: bytes, n_fields: int) -> np.ndarray:
             continue
         parts = line.split(",")
         if len(parts) != n_fields:
-            raise FormatError(f"{len(parts)} fields, the header has {n_fields}", path=path,
-                              line=lineno, text=line)
+            raise FormatError(
+                f"{len(parts)} fields, the header has {n_fields}", path=path, line=lineno, text=line
+            )
         for j, p in enumerate(parts):
             try:
                 float(p)
             except ValueError:
-                raise FormatError(f"field {j + 1} is not a number", path=path, line=lineno,
-                                  text=line) from None
+                raise FormatError(
+                    f"field {j + 1} is not a number", path=path, line=lineno, text=line
+                ) from None
     raise UserError("cannot read the rows", path=path, line=2)  # pragma: no cover
 
 
@@ -285,19 +319,20 @@ def _data_line(text: str, row: int) -> int:
 def _check_time(path: Path, t_s: np.ndarray) -> None:
     back = np.flatnonzero(np.diff(t_s) < 0)
     if len(back):
-        raise UserError(f"time goes backwards ({t_s[back[0]]!r} then {t_s[back[0] + 1]!r})",
-                        path=path, line=int(back[0]) + 3)
+        raise UserError(
+            f"time goes backwards ({t_s[back[0]]!r} then {t_s[back[0] + 1]!r})",
+            path=path,
+            line=int(back[0]) + 3,
+        )
 
 
 def csv_header(*, mag: bool = False, quat: bool = False) -> str:
     """The header line :func:`format_csv_rows` writes under (no line end): SI units declared by
     the column names, with ``mag_{x,y,z}_uT`` and ``qw,qx,qy,qz`` when asked."""
-    return WRITE_HEADER + (",mag_x_uT,mag_y_uT,mag_z_uT" if mag else "") + (
-        ",qw,qx,qy,qz" if quat else "")
+    return WRITE_HEADER + (",mag_x_uT,mag_y_uT,mag_z_uT" if mag else "") + (",qw,qx,qy,qz" if quat else "")
 
 
-def format_csv_rows(stream: ImuStream, truth: GroundTruth | None = None, *,
-                    mag: bool | None = None) -> bytes:
+def format_csv_rows(stream: ImuStream, truth: GroundTruth | None = None, *, mag: bool | None = None) -> bytes:
     """The rows of :func:`format_csv` without the header (a chunk of a file written in chunks).
 
     Every value is ``repr(float)``: the shortest decimal that reads back to the same double, so
@@ -337,5 +372,4 @@ def format_csv(stream: ImuStream, truth: GroundTruth | None = None) -> bytes:
     return (header + "\n").encode("ascii") + format_csv_rows(stream, truth, mag=mag)
 
 
-__all__ = ["WRITE_HEADER", "csv_header", "format_csv", "format_csv_rows", "looks_like_csv",
-           "read_csv_imu"]
+__all__ = ["WRITE_HEADER", "csv_header", "format_csv", "format_csv_rows", "looks_like_csv", "read_csv_imu"]

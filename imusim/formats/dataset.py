@@ -45,8 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from imusim.formats.razor import razor_bytes as format_razor_bytes
-from imusim.core.atomic import (PARTIAL_TAG, AtomicFile, OutputLock, check_replaceable,
-                                remove_stale_partials)
+from imusim.core.atomic import PARTIAL_TAG, AtomicFile, OutputLock, check_replaceable, remove_stale_partials
 from imusim.core.errors import FormatError, UserError, open_input
 from imusim.core.fastfmt import format_fixed
 from imusim.core.rotations import euler_zxy_from_quat
@@ -66,8 +65,7 @@ TRUTH_COLUMNS = (
 )
 # digits after the point per column: microsecond host times, nanosecond sample times, and far
 # below every tolerance the tests and estimators need for the physical values
-_TRUTH_DECIMALS = [6, 9] + [10] * 4 + [8] * 3 + [10] * 3 + [9] * 3 + [10] * 3 + [9] * 3 \
-    + [9] * 3 + [9] * 3
+_TRUTH_DECIMALS = [6, 9] + [10] * 4 + [8] * 3 + [10] * 3 + [9] * 3 + [10] * 3 + [9] * 3 + [9] * 3 + [9] * 3
 
 #: rotor speeds, appended only by runs with rotor vibration (docs/vibration.md)
 ROTOR_SPEED_COLUMNS = [f"rotor_speed_{r}_rad_s" for r in ("fr", "fl", "bl", "br")]
@@ -80,10 +78,8 @@ assert len(_TRUTH_DECIMALS) == len(TRUTH_COLUMNS)
 #: the formats of a generated dataset's samples file, by ``generate --format`` name (each is
 #: also the :func:`dataset_paths` key of its samples file)
 OUTPUT_FORMATS = {
-    "razor": "NAME.txt, SparkFun Razor $SFIMU text: integer counts (and NAME.9dof.txt with a "
-             "magnetometer)",
-    "csv": "NAME.imu.csv, generic CSV with a units header: the error model's float values, "
-           "bit-exact",
+    "razor": "NAME.txt, SparkFun Razor $SFIMU text: integer counts (and NAME.9dof.txt with a magnetometer)",
+    "csv": "NAME.imu.csv, generic CSV with a units header: the error model's float values, bit-exact",
 }
 
 
@@ -92,16 +88,19 @@ def dataset_paths(out_dir, name: str) -> dict[str, Path]:
     ``truth``, ``meta`` and ``ahrs`` (``NAME.9dof.txt``); a dataset has one of the two samples
     files."""
     out_dir = Path(out_dir)
-    return {"razor": out_dir / f"{name}.txt", "csv": out_dir / f"{name}.imu.csv",
-            "truth": out_dir / f"{name}.truth.csv", "meta": out_dir / f"{name}.json",
-            "ahrs": out_dir / f"{name}.9dof.txt"}
+    return {
+        "razor": out_dir / f"{name}.txt",
+        "csv": out_dir / f"{name}.imu.csv",
+        "truth": out_dir / f"{name}.truth.csv",
+        "meta": out_dir / f"{name}.json",
+        "ahrs": out_dir / f"{name}.9dof.txt",
+    }
 
 
 def check_output_format(fmt: str) -> str:
     """``fmt`` if it is one of :data:`OUTPUT_FORMATS`, else a :class:`UserError` listing them."""
     if not isinstance(fmt, str) or fmt not in OUTPUT_FORMATS:
-        raise UserError(f"unknown dataset format {fmt!r}; choose one of "
-                        f"{', '.join(OUTPUT_FORMATS)}")
+        raise UserError(f"unknown dataset format {fmt!r}; choose one of {', '.join(OUTPUT_FORMATS)}")
     return fmt
 
 
@@ -123,12 +122,20 @@ def format_truth_rows(truth: GroundTruth) -> bytes:
 
     ypr_deg = np.degrees(euler_zxy_from_quat(truth.q_world_sensor))
     t_sample = truth.t_s if truth.t_sample_s is None else truth.t_sample_s
-    table = np.column_stack([
-        truth.t_s, t_sample, truth.q_world_sensor, ypr_deg,
-        col3(truth.gyro_true_rad_s), col3(truth.acc_true_m_s2),
-        col3(truth.gyro_bias_rad_s), col3(truth.acc_bias_m_s2),
-        col3(truth.pos_world_m, unknown), col3(truth.vel_world_m_s, unknown),
-    ])
+    table = np.column_stack(
+        [
+            truth.t_s,
+            t_sample,
+            truth.q_world_sensor,
+            ypr_deg,
+            col3(truth.gyro_true_rad_s),
+            col3(truth.acc_true_m_s2),
+            col3(truth.gyro_bias_rad_s),
+            col3(truth.acc_bias_m_s2),
+            col3(truth.pos_world_m, unknown),
+            col3(truth.vel_world_m_s, unknown),
+        ]
+    )
     if truth.rotor_speed_rad_s is not None:
         table = np.column_stack([table, np.asarray(truth.rotor_speed_rad_s, dtype=np.float64)])
         return format_fixed(table, _TRUTH_DECIMALS + _ROTOR_DECIMALS)
@@ -194,13 +201,17 @@ def read_truth_csv(path) -> GroundTruth:
         source=str(path),
         pos_world_m=triad("pos", "m"),
         vel_world_m_s=triad("vel", "m_s"),
-        rotor_speed_rad_s=(np.column_stack([col[c] for c in ROTOR_SPEED_COLUMNS])
-                           if all(c in col for c in ROTOR_SPEED_COLUMNS) else None),
+        rotor_speed_rad_s=(
+            np.column_stack([col[c] for c in ROTOR_SPEED_COLUMNS])
+            if all(c in col for c in ROTOR_SPEED_COLUMNS)
+            else None
+        ),
     )
 
 
 def _check_truth_values(path: Path, header: list[str], table: np.ndarray, rows: list[str]) -> None:
     """:class:`FormatError` naming the first row (file line) whose values are not a truth's."""
+
     def fail(row: int, reason: str, code: str):
         raise FormatError(reason, path=path, line=row + 2, reason_code=code, text=rows[row])
 
@@ -230,14 +241,24 @@ def _raise_first_bad_truth_line(path: Path, rows: list[str], n_columns: int) -> 
     for no, text in enumerate(rows, start=2):
         cells = text.split(",")
         if len(cells) != n_columns:
-            raise FormatError(f"{len(cells)} fields, the header names {n_columns}", path=path,
-                              line=no, reason_code="malformed", text=text)
+            raise FormatError(
+                f"{len(cells)} fields, the header names {n_columns}",
+                path=path,
+                line=no,
+                reason_code="malformed",
+                text=text,
+            )
         for name_i, cell in enumerate(cells):
             try:
                 float(cell)
             except ValueError:
-                raise FormatError(f"field {name_i + 1} is not a number", path=path, line=no,
-                                  reason_code="non_numeric", text=text) from None
+                raise FormatError(
+                    f"field {name_i + 1} is not a number",
+                    path=path,
+                    line=no,
+                    reason_code="non_numeric",
+                    text=text,
+                ) from None
     raise UserError("unreadable truth file", path=path)
 
 
@@ -270,8 +291,11 @@ RAZOR_COUNT_LIMIT = COUNTS_LIMIT
 
 def _check_counts(stream: ImuStream, path: Path) -> None:
     """Refuse counts the Razor reader would reject (beyond +-(2^31 - 1), e.g. NaN cast to int64)."""
-    for what, counts in (("accelerometer", stream.acc_counts), ("gyro", stream.gyro_counts),
-                         ("magnetometer", stream.meta.get("mag_counts"))):
+    for what, counts in (
+        ("accelerometer", stream.acc_counts),
+        ("gyro", stream.gyro_counts),
+        ("magnetometer", stream.meta.get("mag_counts")),
+    ):
         if counts is None or not len(counts):
             continue
         c = np.asarray(counts)
@@ -281,36 +305,56 @@ def _check_counts(stream: ImuStream, path: Path) -> None:
         if np.any(bad):
             k = int(np.argmax(bad.reshape(len(c), -1).any(axis=1)))
             when = f"{float(stream.t_s[k]):.6f}" if k < len(stream.t_s) else "?"
-            raise UserError(f"the sensor model produced {what} count(s) {c[k].tolist()} at t = "
-                            f"{when} s, beyond what the Razor format holds "
-                            f"(|count| <= {RAZOR_COUNT_LIMIT}); check the profile's gains, "
-                            "biases and noise (nothing was written)", path=path)
+            raise UserError(
+                f"the sensor model produced {what} count(s) {c[k].tolist()} at t = "
+                f"{when} s, beyond what the Razor format holds "
+                f"(|count| <= {RAZOR_COUNT_LIMIT}); check the profile's gains, "
+                "biases and noise (nothing was written)",
+                path=path,
+            )
 
 
 def _check_values(stream: ImuStream, path: Path) -> None:
     """Refuse non-finite sample values (the CSV reader would reject them): an absurd profile."""
-    for what, values in (("accelerometer", stream.acc_m_s2), ("gyro", stream.gyro_rad_s),
-                         ("magnetometer", stream.mag_uT), ("time", stream.t_s)):
+    for what, values in (
+        ("accelerometer", stream.acc_m_s2),
+        ("gyro", stream.gyro_rad_s),
+        ("magnetometer", stream.mag_uT),
+        ("time", stream.t_s),
+    ):
         if values is None or not len(values):
             continue
         ok = np.isfinite(values) if values.ndim == 1 else np.isfinite(values).all(axis=1)
         if not np.all(ok):
             k = int(np.argmin(ok))
-            why = ("a magnetometer overflow (the CSV has no overflow marker; the razor format "
-                   "writes the overflow count)" if what == "magnetometer" else
-                   "check the profile's gains, biases and noise")
-            raise UserError(f"the sensor model produced {what} value(s) "
-                            f"{np.asarray(values[k]).tolist()} at row {k} of a chunk, not finite: "
-                            f"{why} (nothing was written)", path=path)
+            why = (
+                "a magnetometer overflow (the CSV has no overflow marker; the razor format "
+                "writes the overflow count)"
+                if what == "magnetometer"
+                else "check the profile's gains, biases and noise"
+            )
+            raise UserError(
+                f"the sensor model produced {what} value(s) "
+                f"{np.asarray(values[k]).tolist()} at row {k} of a chunk, not finite: "
+                f"{why} (nothing was written)",
+                path=path,
+            )
 
 
 def _check_truth(truth: GroundTruth, path: Path) -> None:
     """Refuse a truth chunk with a non-finite value (an absurd profile, a diverged simulation)."""
-    columns = {"t_s": truth.t_s, "t_sample_s": truth.t_sample_s, "q": truth.q_world_sensor,
-               "gyro_true": truth.gyro_true_rad_s, "acc_true": truth.acc_true_m_s2,
-               "gyro_bias": truth.gyro_bias_rad_s, "acc_bias": truth.acc_bias_m_s2,
-               "pos": truth.pos_world_m, "vel": truth.vel_world_m_s,
-               "rotor_speed": truth.rotor_speed_rad_s}
+    columns = {
+        "t_s": truth.t_s,
+        "t_sample_s": truth.t_sample_s,
+        "q": truth.q_world_sensor,
+        "gyro_true": truth.gyro_true_rad_s,
+        "acc_true": truth.acc_true_m_s2,
+        "gyro_bias": truth.gyro_bias_rad_s,
+        "acc_bias": truth.acc_bias_m_s2,
+        "pos": truth.pos_world_m,
+        "vel": truth.vel_world_m_s,
+        "rotor_speed": truth.rotor_speed_rad_s,
+    }
     for what, a in columns.items():
         if a is None:
             continue
@@ -318,9 +362,12 @@ def _check_truth(truth: GroundTruth, path: Path) -> None:
         ok = np.isfinite(a) if a.ndim == 1 else np.isfinite(a).all(axis=1)
         if not np.all(ok):
             k = int(np.argmin(ok))
-            raise UserError(f"the truth's {what} is not finite at row {k} of a chunk (t = "
-                            f"{float(truth.t_s[k]):.6f} s); check the profile and the scenario "
-                            "(nothing was written)", path=path)
+            raise UserError(
+                f"the truth's {what} is not finite at row {k} of a chunk (t = "
+                f"{float(truth.t_s[k]):.6f} s); check the profile and the scenario "
+                "(nothing was written)",
+                path=path,
+            )
 
 
 class DatasetWriter:
@@ -345,13 +392,20 @@ class DatasetWriter:
         the lock, a chunk holds values the files cannot (:meth:`append`), a write fails.
     """
 
-    def __init__(self, out_dir, name: str, *, force: bool = False, nine_axis: bool = False,
-                 rotor_speeds: bool = False, format: str = "razor"):
+    def __init__(
+        self,
+        out_dir,
+        name: str,
+        *,
+        force: bool = False,
+        nine_axis: bool = False,
+        rotor_speeds: bool = False,
+        format: str = "razor",
+    ):
         self.paths = dataset_paths(out_dir, name)
         self.format = check_output_format(format)
         self._mag = nine_axis
-        self._data_keys = (format, "truth") + (
-            ("ahrs",) if nine_axis and format == "razor" else ())
+        self._data_keys = (format, "truth") + (("ahrs",) if nine_axis and format == "razor" else ())
         self.name = name
         out = Path(out_dir)
         if out.exists() and not out.is_dir():
@@ -388,8 +442,11 @@ class DatasetWriter:
     def _check_targets(self, how: str) -> None:
         existing = [p for p in self._outputs() if os.path.lexists(p)]
         if existing and not self.force:
-            raise UserError(f"dataset '{self.name}' {how} ({', '.join(p.name for p in existing)})"
-                            "; use --force to overwrite", path=self.paths["meta"].parent)
+            raise UserError(
+                f"dataset '{self.name}' {how} ({', '.join(p.name for p in existing)})"
+                "; use --force to overwrite",
+                path=self.paths["meta"].parent,
+            )
         for p in existing:
             check_replaceable(p, force=True)
 
@@ -445,9 +502,10 @@ class DatasetWriter:
         meta = dict(metadata)
         meta["format"] = self.format
         meta["samples"] = self.samples
-        meta["files"] = {self.paths[k].name: {"sha256": self._hash[k].hexdigest(),
-                                              "bytes": self._files[k].bytes}
-                         for k in self._data_keys}
+        meta["files"] = {
+            self.paths[k].name: {"sha256": self._hash[k].hexdigest(), "bytes": self._files[k].bytes}
+            for k in self._data_keys
+        }
         body = (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode()
         for path, data in ((meta_path, body), (sum_path, _metadata_sum_line(meta_path, body))):
             with AtomicFile(path) as f:
@@ -492,8 +550,12 @@ def _is_dataset_meta(mp: Path, meta) -> bool:
     name = mp.name[: -len(".json")]
     if isinstance(meta, dict) and "files" in meta:
         return True
-    beside = [metadata_sum_path(mp), mp.with_name(f"{name}.txt"),
-              mp.with_name(f"{name}.imu.csv"), mp.with_name(f"{name}.truth.csv")]
+    beside = [
+        metadata_sum_path(mp),
+        mp.with_name(f"{name}.txt"),
+        mp.with_name(f"{name}.imu.csv"),
+        mp.with_name(f"{name}.truth.csv"),
+    ]
     return any(os.path.lexists(p) for p in beside)
 
 
@@ -503,8 +565,13 @@ def _verify_one(out_dir: Path, mp: Path, meta, data: bytes, listed: set[str]) ->
     sum_path = metadata_sum_path(mp)
     why = _problem_reading(sum_path)
     if why is not None:
-        problems.append((mp.name, f"the metadata is not protected: {sum_path.name} is {why} "
-                         "(regenerate the dataset with 'imu-testbench generate')"))
+        problems.append(
+            (
+                mp.name,
+                f"the metadata is not protected: {sum_path.name} is {why} "
+                "(regenerate the dataset with 'imu-testbench generate')",
+            )
+        )
     else:
         try:
             recorded = sum_path.read_bytes().split()
@@ -512,8 +579,12 @@ def _verify_one(out_dir: Path, mp: Path, meta, data: bytes, listed: set[str]) ->
             recorded = []
             problems.append((sum_path.name, f"cannot read: {exc.strerror}"))
         if recorded and recorded != _metadata_sum_line(mp, data).split():
-            problems.append((mp.name, f"the metadata changed after it was written (its sha256 "
-                             f"differs from {sum_path.name})"))
+            problems.append(
+                (
+                    mp.name,
+                    f"the metadata changed after it was written (its sha256 differs from {sum_path.name})",
+                )
+            )
     files = meta.get("files") if isinstance(meta, dict) else None
     if not isinstance(files, dict):
         problems.append((mp.name, "the metadata lists no files"))
@@ -525,8 +596,13 @@ def _verify_one(out_dir: Path, mp: Path, meta, data: bytes, listed: set[str]) ->
     samples = samples_path(out_dir, name, fmt).name
     for required in (samples, f"{name}.truth.csv"):
         if required not in files:
-            problems.append((mp.name, f"does not list {required} (every {fmt} dataset has "
-                             f"{samples} and {name}.truth.csv with their sha256)"))
+            problems.append(
+                (
+                    mp.name,
+                    f"does not list {required} (every {fmt} dataset has "
+                    f"{samples} and {name}.truth.csv with their sha256)",
+                )
+            )
     nine_axis = f"{name}.9dof.txt"
     if nine_axis not in files and os.path.lexists(out_dir / nine_axis):
         problems.append((mp.name, f"does not list {nine_axis}, which is beside it"))
@@ -602,12 +678,12 @@ def verify_dir(out_dir) -> list[tuple[str, str]]:
         for samples in sorted(out_dir.glob(f"*{suffix}")):
             name = samples.name[: -len(suffix)]
             truth = out_dir / f"{name}.truth.csv"
-            if (truth.is_file() and samples.name not in listed
-                    and not (out_dir / f"{name}.json").exists()):
+            if truth.is_file() and samples.name not in listed and not (out_dir / f"{name}.json").exists():
                 problems.append((samples.name, f"incomplete dataset: no {name}.json metadata"))
     if found == 0:
         problems.append((str(out_dir), "no dataset metadata (*.json with 'files') found"))
     return problems
+
 
 # ---------------------------------------------------------------------------------------------
 # A dataset read back: its files, metadata, scenario, profile and truth
@@ -765,15 +841,17 @@ class DatasetRef:
         """
         p = Path(path)
         if not p.name.endswith(DATASET_SUFFIXES):
-            raise UserError("a dataset is given by its NAME.txt, NAME.imu.csv or NAME.json path",
-                            path=p)
+            raise UserError("a dataset is given by its NAME.txt, NAME.imu.csv or NAME.json path", path=p)
         if not p.exists():
             raise UserError("no such file", path=p)
         ref = cls.beside(p)
         for f in (ref.meta_path, ref.imu_path, ref.truth_path):
             if not f.is_file():
-                raise UserError(f"dataset '{ref.name}' has no {f.name} (expected beside "
-                                f"{p.name}; write datasets with 'imu-testbench generate')", path=f)
+                raise UserError(
+                    f"dataset '{ref.name}' has no {f.name} (expected beside "
+                    f"{p.name}; write datasets with 'imu-testbench generate')",
+                    path=f,
+                )
         ref.meta  # noqa: B018 - unreadable metadata is an error here, not later
         return ref
 
@@ -803,8 +881,11 @@ class DatasetRef:
 
     def _read_meta(self) -> dict:
         if not self.has_meta:
-            raise UserError(f"dataset '{self.name}' has no metadata {self.meta_path.name} (write "
-                            "datasets with 'imu-testbench generate')", path=self.meta_path)
+            raise UserError(
+                f"dataset '{self.name}' has no metadata {self.meta_path.name} (write "
+                "datasets with 'imu-testbench generate')",
+                path=self.meta_path,
+            )
         try:
             doc = json.loads(self.meta_path.read_text(encoding="utf-8"))
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -825,8 +906,9 @@ class DatasetRef:
         for k in keys:
             if not isinstance(v, dict) or k not in v:
                 if required:
-                    raise UserError("missing in the dataset metadata", path=self.meta_path,
-                                    key=".".join(keys))
+                    raise UserError(
+                        "missing in the dataset metadata", path=self.meta_path, key=".".join(keys)
+                    )
                 return default
             v = v[k]
         return v
@@ -866,10 +948,12 @@ class DatasetRef:
         d = self.meta_value("scenario", "duration_s")
         if d is None:
             return None
-        if isinstance(d, bool) or not isinstance(d, (int, float)) or not (
-                math.isfinite(d) and d > 0):
-            raise UserError(f"must be a positive number of seconds, got {d!r}",
-                            path=self.meta_path, key="scenario.duration_s")
+        if isinstance(d, bool) or not isinstance(d, (int, float)) or not (math.isfinite(d) and d > 0):
+            raise UserError(
+                f"must be a positive number of seconds, got {d!r}",
+                path=self.meta_path,
+                key="scenario.duration_s",
+            )
         return float(d)
 
     def load_scenario(self):
@@ -890,16 +974,22 @@ class DatasetRef:
         except UserError:
             if source != name:
                 raise
-            raise UserError(f"scenario '{name}' is neither shipped nor beside the dataset",
-                            path=self.meta_path, key="scenario") from None
+            raise UserError(
+                f"scenario '{name}' is neither shipped nor beside the dataset",
+                path=self.meta_path,
+                key="scenario",
+            ) from None
         duration = self.duration_s()
         if duration is not None:
             sc = sc.with_duration(duration)
         recorded = self.meta_value("scenario", "model")
         if isinstance(recorded, dict) and recorded != sc.model.as_dict():
-            raise UserError(f"the model settings of scenario {sc.path} ({sc.model.as_dict()}) "
-                            f"differ from those the dataset was generated with ({recorded})",
-                            path=self.meta_path, key="scenario.model")
+            raise UserError(
+                f"the model settings of scenario {sc.path} ({sc.model.as_dict()}) "
+                f"differ from those the dataset was generated with ({recorded})",
+                path=self.meta_path,
+                key="scenario.model",
+            )
         return sc
 
     def profile_source(self, override=None, *, required: bool = True) -> str | None:
@@ -930,21 +1020,31 @@ class DatasetRef:
         try:
             return load_profile(source)
         except UserError as exc:
-            raise UserError(f"cannot load the dataset's profile '{source}' ({exc}); give the "
-                            "profile file with --profile FILE", path=self.meta_path,
-                            key="profile") from None
+            raise UserError(
+                f"cannot load the dataset's profile '{source}' ({exc}); give the "
+                "profile file with --profile FILE",
+                path=self.meta_path,
+                key="profile",
+            ) from None
 
     def twin(self, profile=None) -> Twin:
         """What to simulate to run the dataset again, checked: its scenario
         (:meth:`load_scenario`), the profile of :meth:`profile_source`, the recorded duration."""
         if not self.has_meta:
-            raise UserError(f"running a dataset again needs its metadata {self.meta_path.name} "
-                            "beside it (written by 'imu-testbench generate'); real recordings "
-                            "cannot be run again", path=self.imu_path)
+            raise UserError(
+                f"running a dataset again needs its metadata {self.meta_path.name} "
+                "beside it (written by 'imu-testbench generate'); real recordings "
+                "cannot be run again",
+                path=self.imu_path,
+            )
         self.load_scenario()
         self.load_profile(profile)
-        return Twin(scenario=self.scenario_source(), profile=self.profile_source(profile),
-                    duration_s=self.duration_s(), format=self.output_format())
+        return Twin(
+            scenario=self.scenario_source(),
+            profile=self.profile_source(profile),
+            duration_s=self.duration_s(),
+            format=self.output_format(),
+        )
 
     def find_truth(self, truth=None, *, required: bool = True) -> Path | None:
         """The truth CSV: ``truth`` if given, else ``NAME.truth.csv`` beside the dataset.
@@ -957,9 +1057,12 @@ class DatasetRef:
             return self.truth_path
         if not required:
             return None
-        raise UserError(f"no ground truth beside it (looked for {self.truth_path.name}); give "
-                        "--truth TRUTH.csv (real recordings have none: score a twin made with "
-                        "'imu-testbench generate')", path=self.imu_path)
+        raise UserError(
+            f"no ground truth beside it (looked for {self.truth_path.name}); give "
+            "--truth TRUTH.csv (real recordings have none: score a twin made with "
+            "'imu-testbench generate')",
+            path=self.imu_path,
+        )
 
     # ------------------------------------------------------------------ data
     def load(self) -> LoadedDataset:
@@ -987,15 +1090,23 @@ class DatasetRef:
             rows = np.arange(len(t_us))
         else:
             if np.any(np.diff(truth_t_us) <= 0):
-                raise UserError("truth timestamps repeat; cannot match samples to truth rows",
-                                path=self.truth_path)
+                raise UserError(
+                    "truth timestamps repeat; cannot match samples to truth rows", path=self.truth_path
+                )
             rows = np.searchsorted(truth_t_us, t_us)
             rows_c = np.minimum(rows, len(truth_t_us) - 1)
             bad = truth_t_us[rows_c] != t_us
             if np.any(bad):
                 k = int(np.argmax(bad))
-                raise UserError(f"sample at t = {stream.t_s[k]:.6f} s has no truth row",
-                                path=self.truth_path)
+                raise UserError(f"sample at t = {stream.t_s[k]:.6f} s has no truth row", path=self.truth_path)
             rows = rows_c
-        return LoadedDataset(stream, truth, rows, t_us, truth_t_us, truth.pos_world_m,
-                             truth.vel_world_m_s, dict(stream.meta.get("bad_lines", {})))
+        return LoadedDataset(
+            stream,
+            truth,
+            rows,
+            t_us,
+            truth_t_us,
+            truth.pos_world_m,
+            truth.vel_world_m_s,
+            dict(stream.meta.get("bad_lines", {})),
+        )

@@ -21,10 +21,16 @@ def _block(estimate, lo: int, hi: int):
     """Rows [lo, hi) of the estimate: an estimate of the same type on its arrays' slices."""
     part = type(estimate)(
         t_s=np.asarray(estimate.t_s)[lo:hi],
-        **{f"{a}_rad": None if getattr(estimate, f"{a}_rad") is None
-           else np.asarray(getattr(estimate, f"{a}_rad"))[lo:hi] for a in ("yaw", "pitch", "roll")},
-        q_world_sensor=None if estimate.q_world_sensor is None
-        else np.asarray(estimate.q_world_sensor)[lo:hi])
+        **{
+            f"{a}_rad": None
+            if getattr(estimate, f"{a}_rad") is None
+            else np.asarray(getattr(estimate, f"{a}_rad"))[lo:hi]
+            for a in ("yaw", "pitch", "roll")
+        },
+        q_world_sensor=None
+        if estimate.q_world_sensor is None
+        else np.asarray(estimate.q_world_sensor)[lo:hi],
+    )
     return part
 
 
@@ -44,8 +50,7 @@ def iter_estimates_csv(estimates: Iterable, *, block_rows: int = BLOCK_ROWS) -> 
     for estimate in estimates:
         if row is None:
             given = estimate.q_world_sensor is not None
-            present = [given or getattr(estimate, f"{a}_rad") is not None
-                       for a in ("yaw", "pitch", "roll")]
+            present = [given or getattr(estimate, f"{a}_rad") is not None for a in ("yaw", "pitch", "roll")]
             fmts = ["%.6f"] + ["%.6f" if p else "" for p in present] + ["%.9f"] * 4
             row = ",".join(fmts) + "\n"
         n = len(estimate.t_s)

@@ -29,8 +29,7 @@ GT_CSV = Path("state_groundtruth_estimate0") / "data.csv"
 
 def ns_to_s(t_ns: np.ndarray) -> np.ndarray:
     """(N,) int64 nanoseconds -> (N,) float64 seconds, each correctly rounded (int / int)."""
-    return np.array([n / 1_000_000_000 for n in np.asarray(t_ns, dtype=np.int64).tolist()],
-                    dtype=np.float64)
+    return np.array([n / 1_000_000_000 for n in np.asarray(t_ns, dtype=np.int64).tolist()], dtype=np.float64)
 
 
 def read_euroc_csv(path, ncols: int, *, finite: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
@@ -48,18 +47,16 @@ def read_euroc_csv(path, ncols: int, *, finite: slice = slice(None)) -> tuple[np
     t_ns, vals = [], []
     with open(path, encoding="ascii", errors="replace") as fh:
         if not fh.readline().startswith("#timestamp"):
-            raise UserError("not a EuRoC file (header must start with #timestamp)",
-                            path=path, line=1)
+            raise UserError("not a EuRoC file (header must start with #timestamp)", path=path, line=1)
         for lineno, line in enumerate(fh, start=2):
             if not line.strip():
                 continue
             fields = line.split(",")
             if len(fields) < ncols + 1:
-                raise UserError(f"{len(fields)} fields, expected {ncols + 1}", path=path,
-                                line=lineno)
+                raise UserError(f"{len(fields)} fields, expected {ncols + 1}", path=path, line=lineno)
             try:
                 t_ns.append(int(fields[0]))
-                row = [float(v) for v in fields[1:ncols + 1]]
+                row = [float(v) for v in fields[1 : ncols + 1]]
             except ValueError:
                 raise UserError("a field is not a number", path=path, line=lineno) from None
             if not all(np.isfinite(row[finite])):
@@ -111,8 +108,9 @@ def read_euroc(path) -> tuple[ImuStream, GroundTruth | None]:
     if root is None:
         raise UserError(f"no {IMU_CSV} below it: not a EuRoC folder", path=path)
     t_ns, gyro, acc = read_euroc_imu(root / IMU_CSV)
-    stream = ImuStream(ns_to_s(t_ns), acc, gyro, source=str(root / IMU_CSV),
-                       meta={"format": "euroc", "t_ns": t_ns})
+    stream = ImuStream(
+        ns_to_s(t_ns), acc, gyro, source=str(root / IMU_CSV), meta={"format": "euroc", "t_ns": t_ns}
+    )
     gt_path = root / GT_CSV
     truth = None
     if gt_path.is_file():
@@ -121,13 +119,27 @@ def read_euroc(path) -> tuple[ImuStream, GroundTruth | None]:
         norm = np.linalg.norm(q, axis=1)
         bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
         if len(bad):
-            raise UserError(f"quaternion norm {norm[bad[0]]:.6g}, expected 1", path=gt_path,
-                            line=int(bad[0]) + 2)
-        truth = GroundTruth(ns_to_s(tg_ns), q / norm[:, None], source=str(gt_path),
-                            meta={"format": "euroc", "t_ns": tg_ns},
-                            pos_world_m=v[:, 0:3], vel_world_m_s=v[:, 7:10])
+            raise UserError(
+                f"quaternion norm {norm[bad[0]]:.6g}, expected 1", path=gt_path, line=int(bad[0]) + 2
+            )
+        truth = GroundTruth(
+            ns_to_s(tg_ns),
+            q / norm[:, None],
+            source=str(gt_path),
+            meta={"format": "euroc", "t_ns": tg_ns},
+            pos_world_m=v[:, 0:3],
+            vel_world_m_s=v[:, 7:10],
+        )
     return stream, truth
 
 
-__all__ = ["GT_CSV", "IMU_CSV", "euroc_root", "ns_to_s", "read_euroc", "read_euroc_csv",
-           "read_euroc_imu", "read_euroc_mag"]
+__all__ = [
+    "GT_CSV",
+    "IMU_CSV",
+    "euroc_root",
+    "ns_to_s",
+    "read_euroc",
+    "read_euroc_csv",
+    "read_euroc_imu",
+    "read_euroc_mag",
+]

@@ -175,8 +175,15 @@ def _check_line(buf, s, e, cnt):
     dollar = i
     if e - i < 7:
         return 1, 0.0, -1
-    if (buf[i] != 36 or buf[i + 1] != 83 or buf[i + 2] != 70 or buf[i + 3] != 73
-            or buf[i + 4] != 77 or buf[i + 5] != 85 or buf[i + 6] != 44):  # $SFIMU,
+    if (
+        buf[i] != 36
+        or buf[i + 1] != 83
+        or buf[i + 2] != 70
+        or buf[i + 3] != 73
+        or buf[i + 4] != 77
+        or buf[i + 5] != 85
+        or buf[i + 6] != 44
+    ):  # $SFIMU,
         return 1, 0.0, -1
     i += 7
     for f in range(6):
@@ -235,8 +242,7 @@ _IPOW10 = np.array([10**k for k in range(9)], dtype=np.uint64)
 @intrinsic
 def _load8_raw(typingctx, arr, idx):
     """buf[idx:idx+8] as one little-endian uint64 (unaligned load, no bounds check)."""
-    if not (isinstance(arr, types.Array) and arr.dtype == types.uint8
-            and isinstance(idx, types.Integer)):
+    if not (isinstance(arr, types.Array) and arr.dtype == types.uint8 and isinstance(idx, types.Integer)):
         return None
     sig = types.uint64(arr, idx)
 
@@ -328,8 +334,24 @@ def _count_field(buf, i, lim, x, last):
 
 
 @numba.njit(cache=True, nogil=True)
-def _scan_lines(buf, pos, lim, strict, line_no, n_out, t_out, cnt_out, acc_out,
-                gyro_out, line_out, pos_out, acc_k, gyro_k, bad_counts, info):
+def _scan_lines(
+    buf,
+    pos,
+    lim,
+    strict,
+    line_no,
+    n_out,
+    t_out,
+    cnt_out,
+    acc_out,
+    gyro_out,
+    line_out,
+    pos_out,
+    acc_k,
+    gyro_k,
+    bad_counts,
+    info,
+):
     """Scan the lines of ``buf[pos:lim]`` (``lim`` just after an LF, or the end of the data at
     the end of the file) in one pass, writing good lines at ``n_out`` of the output arrays.
 
@@ -466,8 +488,9 @@ def _move(t, cnt, acc, gyro, line_out, pos_out, src, dst):
 
 
 @numba.njit(cache=True, nogil=True)
-def _judge_times(t, cnt, acc, gyro, line_out, pos_out, w, r0, n, state, strict, max_end_jump,
-                 bad_counts, info):
+def _judge_times(
+    t, cnt, acc, gyro, line_out, pos_out, w, r0, n, state, strict, max_end_jump, bad_counts, info
+):
     """Judge the timestamps of the good lines in slots [r0, n) against their neighbours, and
     compact the kept ones: returns (w, bad) with slots [0, w) final.
 
@@ -591,7 +614,7 @@ def _iter_spans(fh, block_bytes: int) -> Iterator[tuple[np.ndarray | None, int, 
             bigger = np.empty(held + block_bytes, dtype=np.uint8)
             bigger[:held] = buf[:held]
             buf = bigger
-        got = fh.readinto(memoryview(buf)[held:held + block_bytes])
+        got = fh.readinto(memoryview(buf)[held : held + block_bytes])
         if not got:
             if skipping is not None:
                 yield None, skipping, 0
@@ -610,7 +633,7 @@ def _iter_spans(fh, block_bytes: int) -> Iterator[tuple[np.ndarray | None, int, 
             skipping = None
             first = False
             held = filled - end - 1
-            buf[:held] = buf[end + 1:filled]
+            buf[:held] = buf[end + 1 : filled]
             filled, lo = held, 0
         cut = _last_lf(buf, lo, filled)
         if cut < 0:
@@ -670,17 +693,22 @@ class _Out:
 
     def stream(self, source: str, lo: int, hi: int) -> ImuStream:
         c = self.counts[lo:hi]
-        return ImuStream(t_s=self.t[lo:hi], acc_m_s2=self.acc[lo:hi], gyro_rad_s=self.gyro[lo:hi],
-                         acc_counts=c[:, :3], gyro_counts=c[:, 3:], source=source,
-                         meta={"format": "razor_sfimu"})
+        return ImuStream(
+            t_s=self.t[lo:hi],
+            acc_m_s2=self.acc[lo:hi],
+            gyro_rad_s=self.gyro[lo:hi],
+            acc_counts=c[:, :3],
+            gyro_counts=c[:, 3:],
+            source=source,
+            meta={"format": "razor_sfimu"},
+        )
 
 
 class _Scanner:
     """One read's state across blocks: the timestamps' judgement (last kept timestamp, the line
     waiting for its neighbour), line count, bad-line bookkeeping."""
 
-    def __init__(self, path: Path, skip_bad_lines: bool, acc_k: float, gyro_k: float,
-                 stats: ReadStats):
+    def __init__(self, path: Path, skip_bad_lines: bool, acc_k: float, gyro_k: float, stats: ReadStats):
         self.path = path
         self.strict = not skip_bad_lines
         self.acc_k = float(acc_k)
@@ -705,15 +733,29 @@ class _Scanner:
         r0 = out.n
         while True:
             why, pos, self.line_no, out.n = _scan_lines(
-                buf, pos, stop, self.strict, self.line_no, out.n, out.t, out.counts, out.acc,
-                out.gyro, out.line, out.pos, self.acc_k, self.gyro_k, self.bad_counts, info)
+                buf,
+                pos,
+                stop,
+                self.strict,
+                self.line_no,
+                out.n,
+                out.t,
+                out.counts,
+                out.acc,
+                out.gyro,
+                out.line,
+                out.pos,
+                self.acc_k,
+                self.gyro_k,
+                self.bad_counts,
+                info,
+            )
             if why == _DONE:
                 break
             if why == _FULL:
                 out.grow()
             elif why == _BAD:
-                code, line, s, e, aux = (int(info[k]) for k in (_I_CODE, _I_LINE, _I_START,
-                                                                 _I_END, _I_AUX))
+                code, line, s, e, aux = (int(info[k]) for k in (_I_CODE, _I_LINE, _I_START, _I_END, _I_AUX))
                 self._judge(buf, out, r0)  # an earlier line's timestamp may be the first error
                 self._raise(code, line, _line_text(buf[s:e].tobytes()), aux)
             else:  # _LONG_T
@@ -722,23 +764,38 @@ class _Scanner:
         if self.waiting:  # its bytes do not outlive this block
             p = int(out.pos[out.w])
             if p >= 0:
-                self.waiting_text = _line_text(
-                    buf[p:p + MAX_LINE_BYTES + 2].tobytes().split(b"\n", 1)[0])
+                self.waiting_text = _line_text(buf[p : p + MAX_LINE_BYTES + 2].tobytes().split(b"\n", 1)[0])
                 out.pos[out.w] = -1
         self._update_stats()
 
     def _judge(self, buf, out: _Out, r0: int) -> None:
-        w, bad = _judge_times(out.t, out.counts, out.acc, out.gyro, out.line, out.pos, out.w, r0,
-                              out.n, self.judge_state, self.strict, MAX_END_JUMP_S,
-                              self.bad_counts, self.info)
+        w, bad = _judge_times(
+            out.t,
+            out.counts,
+            out.acc,
+            out.gyro,
+            out.line,
+            out.pos,
+            out.w,
+            r0,
+            out.n,
+            self.judge_state,
+            self.strict,
+            MAX_END_JUMP_S,
+            self.bad_counts,
+            self.info,
+        )
         self.kept += w - out.w
         out.w = w
         out.n = w + int(self.waiting)
         if bad:
             slot, code = int(self.info[_I_AUX]), int(self.info[_I_CODE])
             p = int(out.pos[slot])
-            text = self.waiting_text if p < 0 else _line_text(
-                buf[p:p + MAX_LINE_BYTES + 2].tobytes().split(b"\n", 1)[0])
+            text = (
+                self.waiting_text
+                if p < 0
+                else _line_text(buf[p : p + MAX_LINE_BYTES + 2].tobytes().split(b"\n", 1)[0])
+            )
             self._raise(code, int(out.line[slot]), text)
 
     def finish(self, out: _Out | None) -> None:
@@ -780,8 +837,7 @@ class _Scanner:
                 st.bad[REASONS[int(code)][0]] += int(delta[code])
             self._counted = self.bad_counts.copy()
         if self.info[_I_FIRST_LINE]:
-            st.first_bad = (int(self.info[_I_FIRST_LINE]),
-                            REASONS[int(self.info[_I_FIRST_CODE])][1])
+            st.first_bad = (int(self.info[_I_FIRST_LINE]), REASONS[int(self.info[_I_FIRST_CODE])][1])
 
     def _long_timestamp(self, buf, out: _Out) -> None:
         """A valid line whose timestamp has more digits than a double holds exactly: Python's
@@ -801,8 +857,7 @@ class _Scanner:
         reason = REASONS[code][1]
         if code == 3 and aux >= 0:
             reason += f" (computed {aux:02X})"
-        raise FormatError(reason, path=self.path, line=line, reason_code=REASONS[code][0],
-                          text=text)
+        raise FormatError(reason, path=self.path, line=line, reason_code=REASONS[code][0], text=text)
 
 
 def _file_size(fh) -> int:
@@ -812,17 +867,35 @@ def _file_size(fh) -> int:
         return 0
 
 
-def _read(path: Path, skip_bad_lines: bool, acc_k: float, gyro_k: float, block_bytes: int,
-          stats: ReadStats, whole: bool) -> Iterator[ImuStream]:
+def _read(
+    path: Path,
+    skip_bad_lines: bool,
+    acc_k: float,
+    gyro_k: float,
+    block_bytes: int,
+    stats: ReadStats,
+    whole: bool,
+) -> Iterator[ImuStream]:
     """:func:`_read_fh` on the opened file ``path``."""
     with _open_checked(path) as fh:
-        yield from _read_fh(fh, path, _file_size(fh), skip_bad_lines, acc_k, gyro_k,
-                            block_bytes, stats, whole)
+        yield from _read_fh(
+            fh, path, _file_size(fh), skip_bad_lines, acc_k, gyro_k, block_bytes, stats, whole
+        )
 
 
-def _read_fh(fh, name, size: int, skip_bad_lines: bool, acc_k: float, gyro_k: float,
-             block_bytes: int, stats: ReadStats, whole: bool,
-             keep_counts: bool = True, reuse_block: bool = False) -> Iterator[ImuStream]:
+def _read_fh(
+    fh,
+    name,
+    size: int,
+    skip_bad_lines: bool,
+    acc_k: float,
+    gyro_k: float,
+    block_bytes: int,
+    stats: ReadStats,
+    whole: bool,
+    keep_counts: bool = True,
+    reuse_block: bool = False,
+) -> Iterator[ImuStream]:
     """The reading loop over an open binary file ``fh`` (anything with ``readinto``: a file, a
     pipe) of ``size`` bytes (0 if unknown), errors naming ``name``: a stream per block with good
     lines (``whole=False``), or the whole file as one stream (``whole=True``: the blocks gathered
@@ -832,8 +905,9 @@ def _read_fh(fh, name, size: int, skip_bad_lines: bool, acc_k: float, gyro_k: fl
     each at once; its memory is then one block's, not one per block held by the allocator)."""
     if whole:
         gathered = _Gather(size, keep_counts)
-        for part in _read_fh(fh, name, size, skip_bad_lines, acc_k, gyro_k, block_bytes, stats,
-                             False, reuse_block=True):
+        for part in _read_fh(
+            fh, name, size, skip_bad_lines, acc_k, gyro_k, block_bytes, stats, False, reuse_block=True
+        ):
             gathered.add(part)
             del part  # (a view of the block's arrays, which the next block overwrites)
         if gathered.n:
@@ -905,44 +979,68 @@ class _Gather:
     def stream(self, source: str) -> ImuStream:
         n = self.n
         c = None if self.counts is None else self.counts[:n]
-        return ImuStream(t_s=self.t[:n], acc_m_s2=self.acc[:n], gyro_rad_s=self.gyro[:n],
-                         acc_counts=None if c is None else c[:, :3],
-                         gyro_counts=None if c is None else c[:, 3:], source=source,
-                         meta={"format": "razor_sfimu"})
+        return ImuStream(
+            t_s=self.t[:n],
+            acc_m_s2=self.acc[:n],
+            gyro_rad_s=self.gyro[:n],
+            acc_counts=None if c is None else c[:, :3],
+            gyro_counts=None if c is None else c[:, 3:],
+            source=source,
+            meta={"format": "razor_sfimu"},
+        )
 
 
-def iter_razor_chunks(path, *, skip_bad_lines: bool = False,
-                      acc_m_s2_per_count: float = ACC_M_S2_PER_COUNT,
-                      gyro_rad_s_per_count: float = GYRO_RAD_S_PER_COUNT,
-                      block_bytes: int = _BLOCK_BYTES,
-                      stats: ReadStats | None = None) -> Iterator[ImuStream]:
+def iter_razor_chunks(
+    path,
+    *,
+    skip_bad_lines: bool = False,
+    acc_m_s2_per_count: float = ACC_M_S2_PER_COUNT,
+    gyro_rad_s_per_count: float = GYRO_RAD_S_PER_COUNT,
+    block_bytes: int = _BLOCK_BYTES,
+    stats: ReadStats | None = None,
+) -> Iterator[ImuStream]:
     """Stream a Razor file as consecutive :class:`ImuStream` blocks (bounded memory).
 
     ``stats`` (if given) is filled in as blocks are read. Raises :class:`FormatError` on the first
     bad line unless ``skip_bad_lines``; :class:`UserError` for a missing or empty file.
     """
     stats = stats if stats is not None else ReadStats()
-    yield from _read(Path(path), skip_bad_lines, acc_m_s2_per_count, gyro_rad_s_per_count,
-                     block_bytes, stats, whole=False)
+    yield from _read(
+        Path(path), skip_bad_lines, acc_m_s2_per_count, gyro_rad_s_per_count, block_bytes, stats, whole=False
+    )
 
 
-def read_razor(path, *, skip_bad_lines: bool = False,
-               acc_m_s2_per_count: float = ACC_M_S2_PER_COUNT,
-               gyro_rad_s_per_count: float = GYRO_RAD_S_PER_COUNT,
-               block_bytes: int = _BLOCK_BYTES) -> ImuStream:
+def read_razor(
+    path,
+    *,
+    skip_bad_lines: bool = False,
+    acc_m_s2_per_count: float = ACC_M_S2_PER_COUNT,
+    gyro_rad_s_per_count: float = GYRO_RAD_S_PER_COUNT,
+    block_bytes: int = _BLOCK_BYTES,
+) -> ImuStream:
     """Read a whole Razor ``$SFIMU`` file into one :class:`ImuStream`.
 
     ``stream.meta['bad_lines']`` maps reason -> count (empty in strict mode, which raises on the
     first bad line instead), ``stream.meta['lines']`` is the number of lines read.
     """
     stats = ReadStats()
-    parts = list(_read(Path(path), skip_bad_lines, acc_m_s2_per_count, gyro_rad_s_per_count,
-                       block_bytes, stats, whole=True))
+    parts = list(
+        _read(
+            Path(path),
+            skip_bad_lines,
+            acc_m_s2_per_count,
+            gyro_rad_s_per_count,
+            block_bytes,
+            stats,
+            whole=True,
+        )
+    )
     return _whole_stream(parts, stats, path, acc_m_s2_per_count, gyro_rad_s_per_count)
 
 
-def judge_timestamps(t_s, line_nos, *, strict: bool = False, at_end: bool = True
-                     ) -> tuple[np.ndarray, Counter, tuple[int, str] | None]:
+def judge_timestamps(
+    t_s, line_nos, *, strict: bool = False, at_end: bool = True
+) -> tuple[np.ndarray, Counter, tuple[int, str] | None]:
     """The neighbour judgement of :func:`_judge_times` (and the end-of-file rule) for another
     reader's lines.
 
@@ -973,9 +1071,22 @@ def judge_timestamps(t_s, line_nos, *, strict: bool = False, at_end: bool = True
     state = np.array([-np.inf, 0.0])
     bad_counts = np.zeros(16, dtype=np.int64)
     info = np.zeros(8, dtype=np.int64)
-    w, stop = _judge_times(t, np.zeros((n, 6), np.int32), np.zeros((n, 3)), np.zeros((n, 3)),
-                           line_out, index, 0, 0, n, state, strict, MAX_END_JUMP_S, bad_counts,
-                           info)
+    w, stop = _judge_times(
+        t,
+        np.zeros((n, 6), np.int32),
+        np.zeros((n, 3)),
+        np.zeros((n, 3)),
+        line_out,
+        index,
+        0,
+        0,
+        n,
+        state,
+        strict,
+        MAX_END_JUMP_S,
+        bad_counts,
+        info,
+    )
     if not stop and state[1]:
         if at_end and state[0] > -np.inf and t[w] - state[0] > MAX_END_JUMP_S:
             bad_counts[10] += 1
@@ -990,36 +1101,56 @@ def judge_timestamps(t_s, line_nos, *, strict: bool = False, at_end: bool = True
     return index[:w].copy(), bad, first
 
 
-def read_razor_fh(fh, name, *, size: int = 0, skip_bad_lines: bool = False,
-                  acc_m_s2_per_count: float = ACC_M_S2_PER_COUNT,
-                  gyro_rad_s_per_count: float = GYRO_RAD_S_PER_COUNT,
-                  block_bytes: int = _BLOCK_BYTES, keep_counts: bool = True) -> ImuStream:
+def read_razor_fh(
+    fh,
+    name,
+    *,
+    size: int = 0,
+    skip_bad_lines: bool = False,
+    acc_m_s2_per_count: float = ACC_M_S2_PER_COUNT,
+    gyro_rad_s_per_count: float = GYRO_RAD_S_PER_COUNT,
+    block_bytes: int = _BLOCK_BYTES,
+    keep_counts: bool = True,
+) -> ImuStream:
     """:func:`read_razor` on an open binary file ``fh`` (read once, front to back: a pipe
     works); errors name ``name``; ``size`` [bytes] (0 if unknown) sizes the output arrays;
     ``keep_counts=False`` leaves the raw counts out (less memory: t, acc, gyro only)."""
     stats = ReadStats()
-    parts = list(_read_fh(fh, name, size, skip_bad_lines, acc_m_s2_per_count,
-                          gyro_rad_s_per_count, block_bytes, stats, whole=True,
-                          keep_counts=keep_counts))
+    parts = list(
+        _read_fh(
+            fh,
+            name,
+            size,
+            skip_bad_lines,
+            acc_m_s2_per_count,
+            gyro_rad_s_per_count,
+            block_bytes,
+            stats,
+            whole=True,
+            keep_counts=keep_counts,
+        )
+    )
     return _whole_stream(parts, stats, name, acc_m_s2_per_count, gyro_rad_s_per_count)
 
 
-def _whole_stream(parts: list[ImuStream], stats: ReadStats, name, acc_k: float,
-                  gyro_k: float) -> ImuStream:
+def _whole_stream(parts: list[ImuStream], stats: ReadStats, name, acc_k: float, gyro_k: float) -> ImuStream:
     """The one stream of a whole read (``parts``), with the read's line bookkeeping in its meta;
     :class:`UserError` naming ``name`` if no line was good."""
     if not parts:
         first = stats.first_bad
         detail = f"; first bad line {first[0]}: {first[1]}" if first else ""
-        raise UserError(f"no valid $SFIMU line ({stats.bad_total} bad lines: "
-                        f"{dict(stats.bad)}){detail}", path=name)
+        raise UserError(
+            f"no valid $SFIMU line ({stats.bad_total} bad lines: {dict(stats.bad)}){detail}", path=name
+        )
     stream = parts[0]
-    stream.meta.update({
-        "lines": stats.lines,
-        "bad_lines": dict(stats.bad),
-        "acc_m_s2_per_count": acc_k,
-        "gyro_rad_s_per_count": gyro_k,
-    })
+    stream.meta.update(
+        {
+            "lines": stats.lines,
+            "bad_lines": dict(stats.bad),
+            "acc_m_s2_per_count": acc_k,
+            "gyro_rad_s_per_count": gyro_k,
+        }
+    )
     return stream
 
 
@@ -1097,10 +1228,10 @@ def damage_line(line: bytes, code: int) -> bytes:
     if code == LINE_OK:
         return line
     body = line.rstrip(b"\r\n")
-    ending = line[len(body):]
+    ending = line[len(body) :]
     if code == LINE_BAD_CHECKSUM:
         star = body.rindex(b"*")
-        cs = int(body[star + 1:], 16) ^ _CHECKSUM_FLIP
+        cs = int(body[star + 1 :], 16) ^ _CHECKSUM_FLIP
         return body[: star + 1] + b"%02X" % cs + ending
     if code == LINE_TRUNCATED:
         start = body.index(b"$SFIMU,") + len(b"$SFIMU,")
@@ -1137,22 +1268,49 @@ def razor_bytes(stream: ImuStream) -> bytes:
     return data
 
 
-def read_razor_bytes(data: bytes, name: str = "<bytes>", *, skip_bad_lines: bool = False,
-                     acc_m_s2_per_count: float = ACC_M_S2_PER_COUNT,
-                     gyro_rad_s_per_count: float = GYRO_RAD_S_PER_COUNT,
-                     block_bytes: int = _BLOCK_BYTES) -> ImuStream:
+def read_razor_bytes(
+    data: bytes,
+    name: str = "<bytes>",
+    *,
+    skip_bad_lines: bool = False,
+    acc_m_s2_per_count: float = ACC_M_S2_PER_COUNT,
+    gyro_rad_s_per_count: float = GYRO_RAD_S_PER_COUNT,
+    block_bytes: int = _BLOCK_BYTES,
+) -> ImuStream:
     """Read Razor lines from memory (tests, pipes). Same rules as :func:`read_razor`; errors
     name ``name``."""
     stats = ReadStats()
-    parts = list(_read_fh(io.BytesIO(data), name, len(data), skip_bad_lines, acc_m_s2_per_count,
-                          gyro_rad_s_per_count, block_bytes, stats, whole=True))
+    parts = list(
+        _read_fh(
+            io.BytesIO(data),
+            name,
+            len(data),
+            skip_bad_lines,
+            acc_m_s2_per_count,
+            gyro_rad_s_per_count,
+            block_bytes,
+            stats,
+            whole=True,
+        )
+    )
     s = _whole_stream(parts, stats, name, acc_m_s2_per_count, gyro_rad_s_per_count)
     s.source = name
     return s
 
 
 __all__ = [
-    "ACC_M_S2_PER_COUNT", "GYRO_RAD_S_PER_COUNT", "REASONS", "ReadStats", "checksum",
-    "damage_line", "damage_lines", "format_lines", "iter_razor_chunks", "razor_bytes", "read_razor",
-    "read_razor_bytes", "read_razor_fh", "write_razor",
+    "ACC_M_S2_PER_COUNT",
+    "GYRO_RAD_S_PER_COUNT",
+    "REASONS",
+    "ReadStats",
+    "checksum",
+    "damage_line",
+    "damage_lines",
+    "format_lines",
+    "iter_razor_chunks",
+    "razor_bytes",
+    "read_razor",
+    "read_razor_bytes",
+    "read_razor_fh",
+    "write_razor",
 ]

@@ -62,8 +62,7 @@ MARKERS = (b"#A-R=", b"#A-C=", b"#YPR=")
 _PERM = [1, 0, 2]
 _SIGN = {"A": np.array([-1, -1, 1]), "M": np.array([1, 1, -1]), "G": np.array([1, 1, -1])}
 _NUM = rb"(-?\d+\.\d\d)"
-_LINE = re.compile(rb"^(?:(\d+\.\d{6}),)?#([AMG])-([RC])=" + _NUM + b"," + _NUM + b"," + _NUM
-                   + b"$")
+_LINE = re.compile(rb"^(?:(\d+\.\d{6}),)?#([AMG])-([RC])=" + _NUM + b"," + _NUM + b"," + _NUM + b"$")
 
 
 def to_firmware_axes(sensor: str, counts_sensor: np.ndarray) -> np.ndarray:
@@ -96,9 +95,10 @@ def format_frames(t_us: np.ndarray | None, acc_counts, mag_counts, gyro_counts) 
         prefixes = [b"%d.%06d," % (s, u) for s, u in zip(sec.tolist(), usec.tolist())]
     out = []
     for p, (ax, ay, az), (mx, my, mz), (gx, gy, gz) in zip(prefixes, a, m, g):
-        out.append(b"%s#A-R=%d.00,%d.00,%d.00\r\n%s#M-R=%d.00,%d.00,%d.00\r\n"
-                   b"%s#G-R=%d.00,%d.00,%d.00\r\n"
-                   % (p, ax, ay, az, p, mx, my, mz, p, gx, gy, gz))
+        out.append(
+            b"%s#A-R=%d.00,%d.00,%d.00\r\n%s#M-R=%d.00,%d.00,%d.00\r\n"
+            b"%s#G-R=%d.00,%d.00,%d.00\r\n" % (p, ax, ay, az, p, mx, my, mz, p, gx, gy, gz)
+        )
     return b"".join(out)
 
 
@@ -113,8 +113,9 @@ def stream_frames(stream: ImuStream) -> bytes:
     return format_frames(t_us, stream.acc_counts, stream.meta["mag_counts"], stream.gyro_counts)
 
 
-def read_razor_ahrs(path, *, skip_bad_lines: bool = False,
-                    mag_counts_per_uT: float = MAG_COUNTS_PER_UT) -> ImuStream:
+def read_razor_ahrs(
+    path, *, skip_bad_lines: bool = False, mag_counts_per_uT: float = MAG_COUNTS_PER_UT
+) -> ImuStream:
     """Read a Razor AHRS ``#osrt`` text recording (with or without host-time prefixes).
 
     Parameters
@@ -141,12 +142,18 @@ def read_razor_ahrs(path, *, skip_bad_lines: bool = False,
     """
     with open_input(path, "Razor AHRS file") as fh:
         data = fh.read()
-    return read_razor_ahrs_bytes(data, str(path), skip_bad_lines=skip_bad_lines,
-                                 mag_counts_per_uT=mag_counts_per_uT)
+    return read_razor_ahrs_bytes(
+        data, str(path), skip_bad_lines=skip_bad_lines, mag_counts_per_uT=mag_counts_per_uT
+    )
 
 
-def read_razor_ahrs_bytes(data: bytes, name: str = "<bytes>", *, skip_bad_lines: bool = False,
-                          mag_counts_per_uT: float = MAG_COUNTS_PER_UT) -> ImuStream:
+def read_razor_ahrs_bytes(
+    data: bytes,
+    name: str = "<bytes>",
+    *,
+    skip_bad_lines: bool = False,
+    mag_counts_per_uT: float = MAG_COUNTS_PER_UT,
+) -> ImuStream:
     """:func:`read_razor_ahrs` on bytes in memory; errors name ``name``."""
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
@@ -159,13 +166,21 @@ def read_razor_ahrs_bytes(data: bytes, name: str = "<bytes>", *, skip_bad_lines:
         if not line:
             continue
         if b"#YPR=" in line:
-            raise UserError("angle output (#YPR=, the firmware's own attitude), not sensor data: "
-                            "record with the firmware's #osrt mode", path=name, line=no)
+            raise UserError(
+                "angle output (#YPR=, the firmware's own attitude), not sensor data: "
+                "record with the firmware's #osrt mode",
+                path=name,
+                line=no,
+            )
         mt = _LINE.match(line)
         if mt and mt.group(3) == b"C":
-            raise UserError("calibrated output (#osct): its units depend on the calibration "
-                            "constants compiled into that board's firmware; record the raw "
-                            "#osrt mode instead", path=name, line=no)
+            raise UserError(
+                "calibrated output (#osct): its units depend on the calibration "
+                "constants compiled into that board's firmware; record the raw "
+                "#osrt mode instead",
+                path=name,
+                line=no,
+            )
         expected = "AMG"[len(pending)]
         problem = None
         if mt is None:
@@ -180,14 +195,18 @@ def read_razor_ahrs_bytes(data: bytes, name: str = "<bytes>", *, skip_bad_lines:
             problem = ("the three lines of a frame must carry the same host time", "malformed")
         if problem is not None:
             if not skip_bad_lines:
-                raise FormatError(problem[0], path=name, line=no, reason_code=problem[1],
-                                  text=line.decode("ascii", errors="replace"))
+                raise FormatError(
+                    problem[0],
+                    path=name,
+                    line=no,
+                    reason_code=problem[1],
+                    text=line.decode("ascii", errors="replace"),
+                )
             bad += 1 + len(pending)
             pending = []
             continue
         timed = mt.group(1) is not None
-        pending.append((mt.group(1), mt.group(2).decode(),
-                        [int(v[:-3]) for v in mt.group(4, 5, 6)]))
+        pending.append((mt.group(1), mt.group(2).decode(), [int(v[:-3]) for v in mt.group(4, 5, 6)]))
         if len(pending) == 3:
             frames_t.append(pending[0][0])
             for _, sensor, v in pending:
@@ -199,8 +218,7 @@ def read_razor_ahrs_bytes(data: bytes, name: str = "<bytes>", *, skip_bad_lines:
         bad += len(pending)
     n = len(frames_t)
     if n == 0:
-        raise UserError("no complete Razor AHRS #osrt frame (#A-R=, #M-R=, #G-R= lines)",
-                        path=name)
+        raise UserError("no complete Razor AHRS #osrt frame (#A-R=, #M-R=, #G-R= lines)", path=name)
     if timed:
         t_s = np.array([float(t) for t in frames_t])
         if np.any(np.diff(t_s) < 0):
@@ -215,14 +233,28 @@ def read_razor_ahrs_bytes(data: bytes, name: str = "<bytes>", *, skip_bad_lines:
     mag_uT = mag / mag_counts_per_uT
     over = (mag_fw == MAG_OVERFLOW)[:, _PERM]  # in the sensor frame's column order
     mag_uT[over] = np.nan
-    meta = {"format": "razor_ahrs_osrt", "mag_counts": mag, "mag_counts_per_uT": mag_counts_per_uT,
-            "mag_overflows": int(over.sum()), "bad_lines": bad, "host_times": bool(timed),
-            "acc_m_s2_per_count": ACC_M_S2_PER_COUNT, "gyro_rad_s_per_count": GYRO_RAD_S_PER_COUNT}
+    meta = {
+        "format": "razor_ahrs_osrt",
+        "mag_counts": mag,
+        "mag_counts_per_uT": mag_counts_per_uT,
+        "mag_overflows": int(over.sum()),
+        "bad_lines": bad,
+        "host_times": bool(timed),
+        "acc_m_s2_per_count": ACC_M_S2_PER_COUNT,
+        "gyro_rad_s_per_count": GYRO_RAD_S_PER_COUNT,
+    }
     if timed:
         meta["t_us"] = np.array([int(t.replace(b".", b"")) for t in frames_t], dtype=np.int64)
-    return ImuStream(t_s=t_s, acc_m_s2=acc * ACC_M_S2_PER_COUNT,
-                     gyro_rad_s=gyro * GYRO_RAD_S_PER_COUNT, acc_counts=acc, gyro_counts=gyro,
-                     source=str(name), meta=meta, mag_uT=mag_uT)
+    return ImuStream(
+        t_s=t_s,
+        acc_m_s2=acc * ACC_M_S2_PER_COUNT,
+        gyro_rad_s=gyro * GYRO_RAD_S_PER_COUNT,
+        acc_counts=acc,
+        gyro_counts=gyro,
+        source=str(name),
+        meta=meta,
+        mag_uT=mag_uT,
+    )
 
 
 def write_razor_ahrs(path, stream: ImuStream, *, force: bool = False) -> None:
@@ -232,6 +264,16 @@ def write_razor_ahrs(path, stream: ImuStream, *, force: bool = False) -> None:
     write_bytes_atomic(Path(path), stream_frames(stream), force=force)
 
 
-__all__ = ["FRAME_PERIOD_S", "MAG_COUNTS_PER_UT", "MAG_OVERFLOW", "MARKERS", "format_frames",
-           "from_firmware_axes", "read_razor_ahrs", "read_razor_ahrs_bytes", "stream_frames",
-           "to_firmware_axes", "write_razor_ahrs"]
+__all__ = [
+    "FRAME_PERIOD_S",
+    "MAG_COUNTS_PER_UT",
+    "MAG_OVERFLOW",
+    "MARKERS",
+    "format_frames",
+    "from_firmware_axes",
+    "read_razor_ahrs",
+    "read_razor_ahrs_bytes",
+    "stream_frames",
+    "to_firmware_axes",
+    "write_razor_ahrs",
+]

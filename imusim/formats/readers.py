@@ -75,23 +75,22 @@ def sniff_format(path) -> str:
         return sniff_bytes(_read_head(fh, SNIFF_BYTES))
 
 
-def read_text_imu(fmt: str, fh, head: bytes, path, *, skip_bad_lines: bool = False,
-                  keep_counts: bool = True) -> ImuStream:
+def read_text_imu(
+    fmt: str, fh, head: bytes, path, *, skip_bad_lines: bool = False, keep_counts: bool = True
+) -> ImuStream:
     """Read the text format ``fmt`` from ``fh``, whose first bytes ``head`` were already read."""
     src = PrefixedInput(head, fh)
     if fmt == "vnqmr":
         return read_vnqmr_fh(io.BufferedReader(src), path, skip_bad_lines=skip_bad_lines)
     if fmt == "razor_ahrs":
         if not os.path.isfile(path):
-            raise UserError("a Razor AHRS recording cannot be read from a pipe: give its path",
-                            path=path)
+            raise UserError("a Razor AHRS recording cannot be read from a pipe: give its path", path=path)
         return read_razor_ahrs(path, skip_bad_lines=skip_bad_lines)
     try:
         size = os.fstat(fh.fileno()).st_size
     except OSError:
         size = 0
-    return read_razor_fh(src, path, size=size, skip_bad_lines=skip_bad_lines,
-                         keep_counts=keep_counts)
+    return read_razor_fh(src, path, size=size, skip_bad_lines=skip_bad_lines, keep_counts=keep_counts)
 
 
 def read_imu_file(path, *, skip_bad_lines: bool = False, keep_counts: bool = True) -> ImuStream:
@@ -100,5 +99,6 @@ def read_imu_file(path, *, skip_bad_lines: bool = False, keep_counts: bool = Tru
     ``keep_counts=False``: no raw counts (t, acc, gyro only: 56 bytes a sample)."""
     with open_input(path, "IMU file") as fh:
         head = _read_head(fh, SNIFF_BYTES)
-        return read_text_imu(sniff_bytes(head), fh, head, path, skip_bad_lines=skip_bad_lines,
-                             keep_counts=keep_counts)
+        return read_text_imu(
+            sniff_bytes(head), fh, head, path, skip_bad_lines=skip_bad_lines, keep_counts=keep_counts
+        )

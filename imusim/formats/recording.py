@@ -92,8 +92,11 @@ def detect_format(path, head: bytes | None = None) -> str:
             return "ros2"
         if euroc_root(p) is not None:
             return "euroc"
-        raise UserError("is a folder, but neither a ROS 2 bag (metadata.yaml) nor a EuRoC folder "
-                        f"(mav0/imu0/data.csv); supported formats: {supported_formats()}", path=p)
+        raise UserError(
+            "is a folder, but neither a ROS 2 bag (metadata.yaml) nor a EuRoC folder "
+            f"(mav0/imu0/data.csv); supported formats: {supported_formats()}",
+            path=p,
+        )
     if euroc_root(p) is not None:
         return "euroc"
     if head is None:
@@ -116,13 +119,23 @@ def detect_format(path, head: bytes | None = None) -> str:
     if not head.strip():
         raise UserError("is empty: no samples", path=p)
     first = head.split(b"\n", 1)[0][:32]
-    raise UserError(f"unsupported recording (first line {ascii(first.decode('latin-1'))}); "
-                    f"supported formats: {supported_formats()}", path=p)
+    raise UserError(
+        f"unsupported recording (first line {ascii(first.decode('latin-1'))}); "
+        f"supported formats: {supported_formats()}",
+        path=p,
+    )
 
 
-def read_recording(path, *, format: str | None = None, skip_bad_lines: bool = False,
-                   keep_counts: bool = True, units: dict[str, str] | None = None,
-                   imu_topic: str | None = None, truth_topic: str | None = None) -> Recording:
+def read_recording(
+    path,
+    *,
+    format: str | None = None,
+    skip_bad_lines: bool = False,
+    keep_counts: bool = True,
+    units: dict[str, str] | None = None,
+    imu_topic: str | None = None,
+    truth_topic: str | None = None,
+) -> Recording:
     """Read any supported recording.
 
     Parameters
@@ -157,23 +170,24 @@ def read_recording(path, *, format: str | None = None, skip_bad_lines: bool = Fa
     if not p.exists():
         raise UserError("no such file", path=p)
     if p.is_dir() or euroc_like(p):
-        return _read_by_path(p, format or detect_format(p), units=units, imu_topic=imu_topic,
-                             truth_topic=truth_topic)
+        return _read_by_path(
+            p, format or detect_format(p), units=units, imu_topic=imu_topic, truth_topic=truth_topic
+        )
     # one handle, read once: a pipe or /dev/stdin loses nothing to the sniffing
     with open_input(p, "recording") as fh:
         head = _read_head(fh, _SNIFF_BYTES)
         fmt = format or detect_format(p, head)
         if fmt in ("razor", "vnqmr", "razor_ahrs"):
             text_fmt = sniff_bytes(head) if format is None else fmt
-            stream = read_text_imu(text_fmt, fh, head, p, skip_bad_lines=skip_bad_lines,
-                                   keep_counts=keep_counts)
+            stream = read_text_imu(
+                text_fmt, fh, head, p, skip_bad_lines=skip_bad_lines, keep_counts=keep_counts
+            )
             stream.meta.setdefault("format", fmt)
             return Recording(stream, None, fmt, p)
         if fmt == "csv":
             from imusim.formats.csv_imu import read_csv_imu
 
-            stream, truth = read_csv_imu(p, head + fh.read(), units=units,
-                                         supported=supported_formats())
+            stream, truth = read_csv_imu(p, head + fh.read(), units=units, supported=supported_formats())
             return Recording(stream, truth, fmt, p)
     if not p.is_file():
         raise UserError(f"a {fmt} recording cannot be read from a pipe: give its path", path=p)
@@ -184,19 +198,24 @@ def _read_by_path(p: Path, fmt: str, *, units=None, imu_topic=None, truth_topic=
     """The formats whose readers open the path themselves (folders, binary files)."""
     if fmt == "ros2":
         from imusim.formats.ros2 import read_ros2
+
         stream, truth = read_ros2(p, imu_topic=imu_topic, truth_topic=truth_topic)
     elif fmt == "euroc":
         from imusim.formats.euroc import read_euroc
+
         stream, truth = read_euroc(p)
     elif fmt == "ulog":
         from imusim.formats.ulog import read_ulog
+
         stream, truth = read_ulog(p)
     elif fmt == "broad":
         from imusim.formats.broad import read_trial
+
         stream, truth = read_trial(p)
     else:
-        raise UserError(f"format '{fmt}' is not read from a folder; supported formats: "
-                        f"{supported_formats()}", path=p)
+        raise UserError(
+            f"format '{fmt}' is not read from a folder; supported formats: {supported_formats()}", path=p
+        )
     stream.meta.setdefault("format", fmt)
     return Recording(stream, truth, fmt, p)
 
@@ -235,30 +254,30 @@ def check_truth_belongs(imu_path, truth_path) -> None:
         return
     checks = []
     if imu_ref.has_meta:
-        checks.append((imu_ref.meta_value("files", imu_ref.truth_path.name, default=None),
-                       Path(truth_path)))
+        checks.append((imu_ref.meta_value("files", imu_ref.truth_path.name, default=None), Path(truth_path)))
     if truth_ref.has_meta:
-        checks.append((truth_ref.meta_value("files", truth_ref.imu_path.name, default=None),
-                       Path(imu_path)))
+        checks.append((truth_ref.meta_value("files", truth_ref.imu_path.name, default=None), Path(imu_path)))
     for want, path in checks:
         sha = want.get("sha256") if isinstance(want, dict) else want
         if isinstance(sha, str) and path.is_file() and _sha256(path) != sha:
             raise UserError(
                 f"the truth belongs to dataset '{truth_ref.name}' "
                 f"({_describe(truth_ref)}), the samples to dataset '{imu_ref.name}' "
-                f"({_describe(imu_ref)}); give --any-truth to score them anyway", path=truth_path)
+                f"({_describe(imu_ref)}); give --any-truth to score them anyway",
+                path=truth_path,
+            )
 
 
 def _describe(ref) -> str:
     if not ref.has_meta:
         return "no metadata"
-    scen = ref.meta_value("scenario", "name", default=None) or ref.meta_value("scenario",
-                                                                               default="?")
+    scen = ref.meta_value("scenario", "name", default=None) or ref.meta_value("scenario", default="?")
     return f"scenario {scen if isinstance(scen, str) else '?'}, seed {ref.meta_value('seed')}"
 
 
-def read_with_truth(path, *, truth=None, any_truth: bool = False, required: bool = True,
-                    **options) -> Recording:
+def read_with_truth(
+    path, *, truth=None, any_truth: bool = False, required: bool = True, **options
+) -> Recording:
     """A recording and its truth, by the one rule: the truth the format carries, else ``truth``
     (a truth CSV), else the dataset's ``NAME.truth.csv`` beside the file.
 

@@ -34,8 +34,9 @@ def _reader(path):
     try:
         from rosbags.highlevel import AnyReader
     except ImportError:
-        raise UserError("reading a ROS 2 bag needs rosbags: pip install 'imu-testbench[ros2]'",
-                        path=path) from None
+        raise UserError(
+            "reading a ROS 2 bag needs rosbags: pip install 'imu-testbench[ros2]'", path=path
+        ) from None
     return AnyReader([Path(path)])
 
 
@@ -50,13 +51,15 @@ def _choose(path, kind: str, candidates: list[str], wanted: str | None, option: 
             raise UserError(f"no {kind} topic '{wanted}' (candidates: {listing})", path=path)
         return wanted
     if len(candidates) > 1:
-        raise UserError(f"{len(candidates)} {kind} topics: {', '.join(candidates)}; choose one "
-                        f"with {option}", path=path)
+        raise UserError(
+            f"{len(candidates)} {kind} topics: {', '.join(candidates)}; choose one with {option}", path=path
+        )
     return candidates[0] if candidates else None
 
 
-def read_ros2(path, *, imu_topic: str | None = None, truth_topic: str | None = None
-              ) -> tuple[ImuStream, GroundTruth | None]:
+def read_ros2(
+    path, *, imu_topic: str | None = None, truth_topic: str | None = None
+) -> tuple[ImuStream, GroundTruth | None]:
     """Read the IMU stream and, where the bag has one, the orientation truth.
 
     Parameters
@@ -81,12 +84,13 @@ def read_ros2(path, *, imu_topic: str | None = None, truth_topic: str | None = N
             by_type.setdefault(conn.msgtype, [])
             if conn.topic not in by_type[conn.msgtype]:
                 by_type[conn.msgtype].append(conn.topic)
-        imu = _choose(path, "IMU (sensor_msgs/msg/Imu)", by_type.get(IMU_TYPE, []), imu_topic,
-                      "--imu-topic")
+        imu = _choose(path, "IMU (sensor_msgs/msg/Imu)", by_type.get(IMU_TYPE, []), imu_topic, "--imu-topic")
         if imu is None:
-            raise UserError("no sensor_msgs/msg/Imu topic in the bag (topics: "
-                            f"{', '.join(sorted(t for ts in by_type.values() for t in ts))})",
-                            path=path)
+            raise UserError(
+                "no sensor_msgs/msg/Imu topic in the bag (topics: "
+                f"{', '.join(sorted(t for ts in by_type.values() for t in ts))})",
+                path=path,
+            )
         t_ns, acc, gyro = [], [], []
         truth_rows: dict[str, list] = {}
         for conn, _, raw in reader.messages():
@@ -103,14 +107,19 @@ def read_ros2(path, *, imu_topic: str | None = None, truth_topic: str | None = N
                 truth_rows.setdefault(conn.topic, []).append((_stamp_ns(msg), q))
     if not t_ns:
         raise UserError(f"topic {imu} has no messages", path=path)
-    truth_candidates = [t for t in truth_rows if not (t == imu and truth_topic is None
-                                                      and len(truth_rows) > 1)]
+    truth_candidates = [
+        t for t in truth_rows if not (t == imu and truth_topic is None and len(truth_rows) > 1)
+    ]
     chosen = _choose(path, "orientation", truth_candidates, truth_topic, "--truth-topic")
     order = np.argsort(np.asarray(t_ns, dtype=np.int64), kind="stable")
     t_arr = np.asarray(t_ns, dtype=np.int64)[order]
-    stream = ImuStream(ns_to_s(t_arr), np.asarray(acc, float)[order], np.asarray(gyro, float)[order],
-                       source=f"{path}:{imu}", meta={"format": "ros2", "t_ns": t_arr,
-                                                     "topic": imu})
+    stream = ImuStream(
+        ns_to_s(t_arr),
+        np.asarray(acc, float)[order],
+        np.asarray(gyro, float)[order],
+        source=f"{path}:{imu}",
+        meta={"format": "ros2", "t_ns": t_arr, "topic": imu},
+    )
     truth = None
     if chosen is not None:
         rows = sorted(truth_rows[chosen], key=lambda r: r[0])
@@ -119,8 +128,12 @@ def read_ros2(path, *, imu_topic: str | None = None, truth_topic: str | None = N
         norm = np.linalg.norm(q, axis=1)
         if np.any(~np.isfinite(norm)) or np.any(np.abs(norm - 1.0) > 1e-3):
             raise UserError(f"topic {chosen}: an orientation is not a unit quaternion", path=path)
-        truth = GroundTruth(ns_to_s(tq), q / norm[:, None], source=f"{path}:{chosen}",
-                            meta={"format": "ros2", "t_ns": tq, "topic": chosen})
+        truth = GroundTruth(
+            ns_to_s(tq),
+            q / norm[:, None],
+            source=f"{path}:{chosen}",
+            meta={"format": "ros2", "t_ns": tq, "topic": chosen},
+        )
     return stream, truth
 
 

@@ -42,23 +42,28 @@ def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
     try:
         from pyulog import ULog
     except ImportError:
-        raise UserError("reading a PX4 ULog needs pyulog: pip install 'imu-testbench[ulog]'",
-                        path=path) from None
+        raise UserError(
+            "reading a PX4 ULog needs pyulog: pip install 'imu-testbench[ulog]'", path=path
+        ) from None
     try:
         log = ULog(str(path), ["sensor_combined", "vehicle_attitude"])
     except Exception as exc:  # noqa: BLE001 - pyulog raises bare exceptions on damaged files
         raise UserError(f"not a readable ULog ({type(exc).__name__}: {exc})", path=path) from None
     topics = {d.name: d for d in log.data_list if d.multi_id == 0}
     if "sensor_combined" not in topics:
-        raise UserError("the log has no sensor_combined topic (topics: "
-                        f"{', '.join(sorted(d.name for d in log.data_list)) or 'none'})", path=path)
+        raise UserError(
+            "the log has no sensor_combined topic (topics: "
+            f"{', '.join(sorted(d.name for d in log.data_list)) or 'none'})",
+            path=path,
+        )
     sc = topics["sensor_combined"].data
     t_us = np.asarray(sc["timestamp"], dtype=np.int64)
     gyro_frd = np.column_stack([sc[f"gyro_rad[{i}]"] for i in range(3)]).astype(np.float64)
     acc_frd = np.column_stack([sc[f"accelerometer_m_s2[{i}]"] for i in range(3)]).astype(np.float64)
     M = M_FRD_TO_SENSOR
-    stream = ImuStream(t_us * 1e-6, acc_frd @ M.T, gyro_frd @ M.T, source=str(path),
-                       meta={"format": "ulog", "t_us": t_us})
+    stream = ImuStream(
+        t_us * 1e-6, acc_frd @ M.T, gyro_frd @ M.T, source=str(path), meta={"format": "ulog", "t_us": t_us}
+    )
     truth = None
     if "vehicle_attitude" in topics:
         va = topics["vehicle_attitude"].data
@@ -66,8 +71,12 @@ def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
         R = matrix_from_quat(q_ned_frd)
         R_enu = M @ R @ M
         q = quat_from_matrix(R_enu)
-        truth = GroundTruth(np.asarray(va["timestamp"], dtype=np.int64) * 1e-6, q,
-                            source=f"{path}:vehicle_attitude", meta={"format": "ulog"})
+        truth = GroundTruth(
+            np.asarray(va["timestamp"], dtype=np.int64) * 1e-6,
+            q,
+            source=f"{path}:vehicle_attitude",
+            meta={"format": "ulog"},
+        )
     for name, arr in (("sensor_combined", np.column_stack([acc_frd, gyro_frd])),):
         bad = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
         if len(bad):

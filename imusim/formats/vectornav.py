@@ -58,19 +58,25 @@ def _parse_line(line: str):
     dollar, star = line.find("$"), line.rfind("*")
     if dollar < 0 or star < dollar:
         return None, "malformed", "not a $VNQMR sentence (expected t,$VNQMR,...*CS)"
-    cs = line[star + 1:]
+    cs = line[star + 1 :]
     if len(cs) != 2:
         return None, "malformed", "checksum must be two hex digits"
     if not _HEX.fullmatch(cs):
         return None, "checksum", "checksum is not hex"
-    got = checksum(line[dollar + 1:star].encode("ascii"))
+    got = checksum(line[dollar + 1 : star].encode("ascii"))
     if got != int(cs, 16):
         return None, "checksum", f"checksum mismatch (computed {got:02X})"
     csv = line.replace("*", ",").split(",")
     if len(csv) != 16 or csv[1] != "$VNQMR" or line.count("*") != 1:
-        return None, "malformed", (f"expected t,$VNQMR and 13 values, got {len(csv) - 3} values"
-                                   if len(csv) >= 3 and csv[1] == "$VNQMR"
-                                   else "not a $VNQMR sentence (expected t,$VNQMR,...*CS)")
+        return (
+            None,
+            "malformed",
+            (
+                f"expected t,$VNQMR and 13 values, got {len(csv) - 3} values"
+                if len(csv) >= 3 and csv[1] == "$VNQMR"
+                else "not a $VNQMR sentence (expected t,$VNQMR,...*CS)"
+            ),
+        )
     t = _number(csv[0])
     if t is None:
         return None, "bad_timestamp", "bad timestamp (expected decimal seconds)"
@@ -149,8 +155,7 @@ def read_vnqmr_fh(fh, name, *, skip_bad_lines: bool = False) -> ImuStream:
         if not skip_bad_lines:
             row_text.append(line)
     if rows:
-        rows, time_bad = _judge(rows, row_lines, row_text, path, strict=not skip_bad_lines,
-                                at_end=True)
+        rows, time_bad = _judge(rows, row_lines, row_text, path, strict=not skip_bad_lines, at_end=True)
         for code, k in time_bad.items():
             bad[code] = bad.get(code, 0) + k
     if n_lines == 0:
@@ -164,27 +169,36 @@ def read_vnqmr_fh(fh, name, *, skip_bad_lines: bool = False) -> ImuStream:
     R_enu_sensor = AXIS_SWAP @ R_ned_body @ AXIS_SWAP
     q = quat_from_matrix(R_enu_sensor)
     return ImuStream(
-        t_s=a[:, 0], acc_m_s2=_swap(acc), gyro_rad_s=_swap(gyro), source=str(path),
-        meta={"format": "vectornav_vnqmr", "bad_lines": bad, "lines": n_lines,
-              "q_world_sensor_device": q, "mag_gauss": _swap(mag)},
+        t_s=a[:, 0],
+        acc_m_s2=_swap(acc),
+        gyro_rad_s=_swap(gyro),
+        source=str(path),
+        meta={
+            "format": "vectornav_vnqmr",
+            "bad_lines": bad,
+            "lines": n_lines,
+            "q_world_sensor_device": q,
+            "mag_gauss": _swap(mag),
+        },
     )
 
 
-_TIME_MESSAGES = {"time_backwards": "timestamp goes backwards",
-                  "time_jump": "timestamp out of line with its neighbours (a damaged or cut "
-                               "timestamp)"}
+_TIME_MESSAGES = {
+    "time_backwards": "timestamp goes backwards",
+    "time_jump": "timestamp out of line with its neighbours (a damaged or cut timestamp)",
+}
 
 
 def _judge(rows, row_lines, row_text, path, *, strict: bool, at_end: bool):
     """The rows whose timestamps agree with their neighbours (the timestamp is outside the
     checksum; the Razor reader's rule, :func:`imusim.formats.razor.judge_timestamps`) and the
     bad-line counts by reason; strict mode raises on the first bad one."""
-    keep, time_bad, first = judge_timestamps([r[0] for r in rows], row_lines, strict=strict,
-                                             at_end=at_end)
+    keep, time_bad, first = judge_timestamps([r[0] for r in rows], row_lines, strict=strict, at_end=at_end)
     if strict and first is not None:
         line, code = first
-        raise FormatError(_TIME_MESSAGES[code], path=path, line=line, reason_code=code,
-                          text=row_text[row_lines.index(line)])
+        raise FormatError(
+            _TIME_MESSAGES[code], path=path, line=line, reason_code=code, text=row_text[row_lines.index(line)]
+        )
     return [rows[i] for i in keep.tolist()], time_bad
 
 

@@ -37,9 +37,22 @@ import numpy as np
 
 from imusim.core.errors import UserError
 from imusim.core.paths import REAL_RAZOR_FILES
-from imusim.lab.results import (DriftFigure, DriftVariant, GyroYaw, KalmanFigure, KalmanQuestion,
-                                KalmanSetting, LowpassFigure, LowpassFilter, MappedKeyframe,
-                                Plateau, QuestionSetting, StaticNoise, SweepShift, TiltFigure)
+from imusim.lab.results import (
+    DriftFigure,
+    DriftVariant,
+    GyroYaw,
+    KalmanFigure,
+    KalmanQuestion,
+    KalmanSetting,
+    LowpassFigure,
+    LowpassFilter,
+    MappedKeyframe,
+    Plateau,
+    QuestionSetting,
+    StaticNoise,
+    SweepShift,
+    TiltFigure,
+)
 
 KEYS = ("static", "pitch55", "roll65", "yaw90")
 LAB_EST_ANGLE0 = -math.pi / 4  # the course template's start guess
@@ -100,6 +113,7 @@ def _memo_key(name: str, params: dict) -> tuple:
 # Real recordings and twins
 # ---------------------------------------------------------------------------------------------
 
+
 def find_real(directory) -> dict:
     """{key: ImuStream} of the four recordings found in ``directory`` (missing ones left out)."""
     from imusim.formats.readers import read_imu_file
@@ -118,8 +132,7 @@ def acc_tilt_deg_of_true(profile, pitch_deg: float, roll_deg: float, g_m_s2: flo
     from imusim.estimators.tilt import tilt_from_acc
     from imusim.core.rotations import rotation_from_euler_zxy
 
-    f = rotation_from_euler_zxy([0.0, pitch_deg, roll_deg], degrees=True).inv().apply(
-        [0.0, 0.0, g_m_s2])
+    f = rotation_from_euler_zxy([0.0, pitch_deg, roll_deg], degrees=True).inv().apply([0.0, 0.0, g_m_s2])
     f = profile.acc.gain_matrix @ f + profile.acc.bias
     p, r = tilt_from_acc(f)
     return math.degrees(float(p)), math.degrees(float(r))
@@ -141,10 +154,13 @@ def true_angle_for_acc(profile, axis: str, acc_deg: float) -> float:
 
     lo, hi = f(-89.0), f(89.0)
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo * hi > 0:
-        raise UserError(f"its accelerometer shows {axis} {acc_deg:g} deg at no true {axis} "
-                        "between -89 and 89 deg (static model with its biases and scale "
-                        "factors): no twin of that plateau", path=profile.path or profile.name,
-                        key="accelerometer")
+        raise UserError(
+            f"its accelerometer shows {axis} {acc_deg:g} deg at no true {axis} "
+            "between -89 and 89 deg (static model with its biases and scale "
+            "factors): no twin of that plateau",
+            path=profile.path or profile.name,
+            key="accelerometer",
+        )
     return float(brentq(f, -89.0, 89.0, xtol=1e-9))
 
 
@@ -176,8 +192,10 @@ def _twin_description(key: str, profile_name: str, mapped: list[MappedKeyframe])
     acc = ", ".join(f"{a:+.2f}" for _, a in pairs)
     true = ", ".join(f"{t:+.2f}" for t in pairs.values())
     plural = "s" if len(pairs) > 1 else ""
-    return (f"{head}: its accelerometer reads the recording's {axis} plateau{plural} {acc} deg "
-            f"(true {true} deg; timing of {key})")
+    return (
+        f"{head}: its accelerometer reads the recording's {axis} plateau{plural} {acc} deg "
+        f"(true {true} deg; timing of {key})"
+    )
 
 
 def twin_scenario_toml(key: str, profile) -> tuple[str, list[MappedKeyframe]]:
@@ -199,8 +217,9 @@ def twin_scenario_toml(key: str, profile) -> tuple[str, list[MappedKeyframe]]:
             name = f"{axis}_deg"
             if name in kf and kf[name] != 0.0:
                 true = true_angle_for_acc(profile, axis, float(kf[name]))
-                mapped.append(MappedKeyframe(t_s=kf["t_s"], axis=axis, acc_deg=float(kf[name]),
-                                             true_deg=true))
+                mapped.append(
+                    MappedKeyframe(t_s=kf["t_s"], axis=axis, acc_deg=float(kf[name]), true_deg=true)
+                )
                 kf[name] = round(true, 4)
     doc["description"] = _twin_description(key, profile.name, mapped)
     name = twin_scenario_name(profile.name, key)
@@ -210,26 +229,29 @@ def twin_scenario_toml(key: str, profile) -> tuple[str, list[MappedKeyframe]]:
     shipped = path is not None and path == (profiles_dir() / path.name).resolve()
     prof_ref = f"data/profiles/{path.name}" if shipped else (path.name if path else profile.name)
     prof_arg = profile.name if shipped else (path.name if path else "FILE")
-    lines = [f"# {name}: twin of the {key} recording ({REAL_RAZOR_FILES[key]}) for the sensor "
-             f"profile '{profile.name}'.",
-             f"# Generated from data/scenarios/{src.name} and {prof_ref} by",
-             f"#   imu-testbench twins --profile {prof_arg} --out DIR",
-             ("# (do not edit: tests/test_twin_scenarios.py checks the shipped ones)." if shipped
-              else "# (run it again after changing the profile)."),
-             f"# {src.name} is the nominal motion: its true angles are the plateaus the "
-             "recording's",
-             "# accelerometer showed. Here each non-zero pitch or roll keyframe is the true angle "
-             "at which",
-             "# the profile's static accelerometer model (f = (I + S + M) R^T [0, 0, g] + b, then "
-             "the tilt",
-             "# equations) shows that plateau; level keyframes stay level (the fit took the "
-             "static board as level)."]
+    lines = [
+        f"# {name}: twin of the {key} recording ({REAL_RAZOR_FILES[key]}) for the sensor "
+        f"profile '{profile.name}'.",
+        f"# Generated from data/scenarios/{src.name} and {prof_ref} by",
+        f"#   imu-testbench twins --profile {prof_arg} --out DIR",
+        (
+            "# (do not edit: tests/test_twin_scenarios.py checks the shipped ones)."
+            if shipped
+            else "# (run it again after changing the profile)."
+        ),
+        f"# {src.name} is the nominal motion: its true angles are the plateaus the recording's",
+        "# accelerometer showed. Here each non-zero pitch or roll keyframe is the true angle at which",
+        "# the profile's static accelerometer model (f = (I + S + M) R^T [0, 0, g] + b, then the tilt",
+        "# equations) shows that plateau; level keyframes stay level (the fit took the "
+        "static board as level).",
+    ]
     seen = set()
     for m in mapped:
         if (m.axis, m.acc_deg) not in seen:
             seen.add((m.axis, m.acc_deg))
-            lines.append(f"#   {m.axis} {m.acc_deg:+.2f} deg read by the accelerometer <- true "
-                         f"{m.true_deg:+.4f} deg")
+            lines.append(
+                f"#   {m.axis} {m.acc_deg:+.2f} deg read by the accelerometer <- true {m.true_deg:+.4f} deg"
+            )
     if not mapped:
         lines.append("#   nothing to map: the same keyframes as the nominal scenario.")
     tables = {k: v for k, v in doc.items() if isinstance(v, dict)}
@@ -252,8 +274,10 @@ def write_twin_scenarios(profile, out_dir, *, force: bool = False) -> list[Path]
     from imusim.core.atomic import check_replaceable, write_bytes_atomic
 
     out_dir = Path(out_dir)
-    texts = {out_dir / f"{twin_scenario_name(profile.name, k)}.toml": twin_scenario_toml(k, profile)[0]
-             for k in KEYS}
+    texts = {
+        out_dir / f"{twin_scenario_name(profile.name, k)}.toml": twin_scenario_toml(k, profile)[0]
+        for k in KEYS
+    }
     for path in texts:
         check_replaceable(path, force=force)
     for path, text in texts.items():
@@ -276,8 +300,7 @@ def twin_scenarios(profile, out_dir) -> tuple[dict, dict]:
         if shipped.is_file() and shipped.read_text(encoding="utf-8") == text:
             paths[key] = shipped
         else:
-            paths[key] = write_bytes_atomic(Path(out_dir) / f"{key}.toml", text.encode(),
-                                            force=True)
+            paths[key] = write_bytes_atomic(Path(out_dir) / f"{key}.toml", text.encode(), force=True)
     return paths, mapping
 
 
@@ -292,8 +315,9 @@ def scenario_label(path: Path) -> str:
     return f"twins/{path.name}"
 
 
-def make_twins(profile_name: str, seed: int, out_dir, *, force: bool = False,
-               progress=None) -> tuple[dict, dict, dict]:
+def make_twins(
+    profile_name: str, seed: int, out_dir, *, force: bool = False, progress=None
+) -> tuple[dict, dict, dict]:
     """Generate the four twins' datasets into ``out_dir`` from their scenarios
     (:func:`twin_scenarios`: the shipped ones for the razor profile) and read them back:
     ({key: (ImuStream, GroundTruth)}, {key: mapped keyframes}, {key: scenario Path})."""
@@ -308,8 +332,7 @@ def make_twins(profile_name: str, seed: int, out_dir, *, force: bool = False,
     scenarios, mapping = twin_scenarios(profile, out_dir)
     twins = {}
     for key in KEYS:
-        generate(load_scenario(scenarios[key]), profile, seed=seed, out_dir=out_dir, name=key,
-                 force=force)
+        generate(load_scenario(scenarios[key]), profile, seed=seed, out_dir=out_dir, name=key, force=force)
         files = dataset_paths(out_dir, key)
         twins[key] = (read_imu_file(files["razor"]), read_truth_csv(files["truth"]))
         if progress is not None:
@@ -320,6 +343,7 @@ def make_twins(profile_name: str, seed: int, out_dir, *, force: bool = False,
 # ---------------------------------------------------------------------------------------------
 # The eight figures
 # ---------------------------------------------------------------------------------------------
+
 
 def _run(name: str, run: Run, **params):
     """Estimator ``name`` on the run's stream, computed once per (name, params) and Run."""
@@ -335,8 +359,9 @@ def _gyro_bias_removed(stream, bias_rad_s):
     """The stream's samples with a constant gyro bias [rad/s] subtracted (a new ImuStream)."""
     from imusim.core.types import ImuStream
 
-    return ImuStream(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s - np.asarray(bias_rad_s),
-                     source=stream.source)
+    return ImuStream(
+        stream.t_s, stream.acc_m_s2, stream.gyro_rad_s - np.asarray(bias_rad_s), source=stream.source
+    )
 
 
 def _window_mean(t, x, window) -> float:
@@ -370,11 +395,18 @@ def fig_static_noise(run: Run) -> StaticNoise:
     est = _run("tilt", run)
     p, r = np.degrees(est.pitch_rad), np.degrees(est.roll_rad)
     tp, tr = _truth_axis(run, 1), _truth_axis(run, 2)
-    return StaticNoise(pitch_mean_deg=float(p.mean()), pitch_std_deg=float(p.std()),
-                       roll_mean_deg=float(r.mean()), roll_std_deg=float(r.std()),
-                       truth_pitch_deg=None if tp is None else float(np.mean(tp)),
-                       truth_roll_deg=None if tr is None else float(np.mean(tr)),
-                       t_s=run.t, pitch_series_deg=p, roll_series_deg=r, truth_pitch_series_deg=tp)
+    return StaticNoise(
+        pitch_mean_deg=float(p.mean()),
+        pitch_std_deg=float(p.std()),
+        roll_mean_deg=float(r.mean()),
+        roll_std_deg=float(r.std()),
+        truth_pitch_deg=None if tp is None else float(np.mean(tp)),
+        truth_roll_deg=None if tr is None else float(np.mean(tr)),
+        t_s=run.t,
+        pitch_series_deg=p,
+        roll_series_deg=r,
+        truth_pitch_series_deg=tp,
+    )
 
 
 def fig_lowpass(run: Run) -> LowpassFigure:
@@ -392,12 +424,19 @@ def fig_lowpass(run: Run) -> LowpassFigure:
             est = _run("lowpass", run, order=2, cutoff_hz=fc, lab_normalisation=lab)
             y = np.degrees(est.pitch_rad)
             lag = estimate_lag_s(run.stream.t_s, y, ref)
-            rows.append(LowpassFilter(
-                name=f"{fc:g}Hz_{'lab' if lab else 'correct'}", cutoff_hz=fc,
-                lab_normalisation=lab, effective_cutoff_hz=est.info["effective_cutoff_hz"],
-                group_delay_ms=1e3 * est.info["delay_s"], lag_ms=1e3 * lag,
-                lag_reference="truth" if truth is not None else "unfiltered accelerometer",
-                rmse_vs_truth_deg=None if truth is None else _rms(y - truth), pitch_deg=y))
+            rows.append(
+                LowpassFilter(
+                    name=f"{fc:g}Hz_{'lab' if lab else 'correct'}",
+                    cutoff_hz=fc,
+                    lab_normalisation=lab,
+                    effective_cutoff_hz=est.info["effective_cutoff_hz"],
+                    group_delay_ms=1e3 * est.info["delay_s"],
+                    lag_ms=1e3 * lag,
+                    lag_reference="truth" if truth is not None else "unfiltered accelerometer",
+                    rmse_vs_truth_deg=None if truth is None else _rms(y - truth),
+                    pitch_deg=y,
+                )
+            )
     return LowpassFigure(filters=rows, t_s=run.t, raw_deg=raw, truth_deg=truth)
 
 
@@ -410,8 +449,14 @@ def fig_gyro_yaw(run: Run, static_run: Run | None) -> GyroYaw:
     (the mean rate of the static recording of the same kind) removed."""
     raw = np.degrees(_run("gyro", run).yaw_rad)
     truth = _truth_axis(run, 0)
-    out = GyroYaw(hold_window_s=list(YAW_HOLD_S), raw_hold_deg=_window_mean(run.t, raw, YAW_HOLD_S),
-                  raw_end_deg=float(raw[-1]), t_s=run.t, raw_deg=raw, truth_deg=truth)
+    out = GyroYaw(
+        hold_window_s=list(YAW_HOLD_S),
+        raw_hold_deg=_window_mean(run.t, raw, YAW_HOLD_S),
+        raw_end_deg=float(raw[-1]),
+        t_s=run.t,
+        raw_deg=raw,
+        truth_deg=truth,
+    )
     b = _static_bias(static_run)
     if b is not None:
         fixed = np.degrees(_run("gyro", run, bias="constant", bias_rad_s=b.tolist()).yaw_rad)
@@ -428,16 +473,26 @@ def fig_drift(run: Run, remove_bias: bool) -> DriftFigure:
     """Figures 6 (no bias removed) and 7 (bias removed: the recording's own mean rate, and the
     lab's linear model fitted over the whole recording): integrated gyro on the static file."""
     span = [0.0, float(run.t[-1])]
-    variants = ({"none": {}} if not remove_bias else
-                {"mean": {"bias": "segment", "bias_segment_s": span},
-                 "linear": {"bias": "linear", "bias_segment_s": span}})
+    variants = (
+        {"none": {}}
+        if not remove_bias
+        else {
+            "mean": {"bias": "segment", "bias_segment_s": span},
+            "linear": {"bias": "linear", "bias_segment_s": span},
+        }
+    )
     out = []
     for name, kw in variants.items():
         est = _run("gyro", run, **kw)
         d = np.degrees(np.column_stack([est.pitch_rad, est.roll_rad, est.yaw_rad]))  # x, y, z
-        out.append(DriftVariant(name=name, end_deg=tuple(float(v) for v in d[-1]),
-                                maxabs_deg=tuple(float(np.max(np.abs(d[:, i]))) for i in range(3)),
-                                angles_deg=d))
+        out.append(
+            DriftVariant(
+                name=name,
+                end_deg=tuple(float(v) for v in d[-1]),
+                maxabs_deg=tuple(float(np.max(np.abs(d[:, i]))) for i in range(3)),
+                angles_deg=d,
+            )
+        )
     bias = None if remove_bias else np.mean(run.stream.gyro_rad_s, axis=0).tolist()
     return DriftFigure(variants=out, bias_rad_s=bias, t_s=run.t)
 
@@ -449,8 +504,7 @@ def lab_kalman_outputs(run: Run, *, bias_rad_s=None, settings=None) -> dict:
     Computed once per (bias, settings) and Run (figure 8 and the question share it); each call
     returns a new dict of the same arrays.
     """
-    key = ("lab_kalman",) + _memo_key("kalman_lab", {"bias_rad_s": bias_rad_s,
-                                                     "settings": settings})
+    key = ("lab_kalman",) + _memo_key("kalman_lab", {"bias_rad_s": bias_rad_s, "settings": settings})
     if key not in run.memo:
         run.memo[key] = _lab_kalman_outputs(run, bias_rad_s, settings)
     return dict(run.memo[key])
@@ -463,9 +517,11 @@ def _lab_kalman_outputs(run: Run, bias_rad_s, settings) -> dict:
     s = run.stream if bias_rad_s is None else _gyro_bias_removed(run.stream, bias_rad_s)
     out = {}
     for q, r in settings or LAB_SETTINGS:
-        est = run_estimator("kalman_lab", s, {"gyro_var": q, "acc_var": r,
-                                              "est_angle0": LAB_EST_ANGLE0,
-                                              "est_var0": LAB_EST_VAR0})
+        est = run_estimator(
+            "kalman_lab",
+            s,
+            {"gyro_var": q, "acc_var": r, "est_angle0": LAB_EST_ANGLE0, "est_var0": LAB_EST_VAR0},
+        )
         out[(q, r)] = np.degrees(est.pitch_rad)
     return out
 
@@ -482,17 +538,31 @@ def fig_kalman(run: Run) -> KalmanFigure:
     rows = []
     for (q, r), y in outs.items():
         ss = steady_state(q, r, dt)
-        rows.append(KalmanSetting(gyro_var=q, acc_var=r, K=float(ss["K"]), tau_s=float(ss["tau_s"]),
-                                  plateau_deg=_window_mean(run.t, y, PITCH_PLATEAU_S),
-                                  rmse_vs_truth_deg=None if truth is None else _rms(y - truth),
-                                  pitch_deg=y))
-    return KalmanFigure(settings=rows, acc_plateau_deg=_window_mean(run.t, acc, PITCH_PLATEAU_S),
-                        t_s=run.t, acc_deg=acc, gyro_deg=gyro, truth_deg=truth)
+        rows.append(
+            KalmanSetting(
+                gyro_var=q,
+                acc_var=r,
+                K=float(ss["K"]),
+                tau_s=float(ss["tau_s"]),
+                plateau_deg=_window_mean(run.t, y, PITCH_PLATEAU_S),
+                rmse_vs_truth_deg=None if truth is None else _rms(y - truth),
+                pitch_deg=y,
+            )
+        )
+    return KalmanFigure(
+        settings=rows,
+        acc_plateau_deg=_window_mean(run.t, acc, PITCH_PLATEAU_S),
+        t_s=run.t,
+        acc_deg=acc,
+        gyro_deg=gyro,
+        truth_deg=truth,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
 # The open question
 # ---------------------------------------------------------------------------------------------
+
 
 def _accumulated_variant(t_s, gyro, z, q, r, x0, P0):
     """The lab's recursion if ``gyroVarAcc += gyroVar * T`` is added to ``predVar`` and never
@@ -546,21 +616,39 @@ def kalman_question(pitch_run: Run, static_run: Run | None) -> KalmanQuestion:
         tau = float(ss["tau_s"])
         y_lab = lab[(q, r)]
         y_fix = lab_nobias[(q, r)]
-        y_ok = np.degrees(run_estimator("kalman", s_nobias,
-                                        {"gyro_var": q, "acc_var": r}).pitch_rad)
-        y_small = np.degrees(run_estimator(
-            "kalman_lab", s, {"gyro_var": q / 10, "acc_var": r / 10,
-                              "est_angle0": LAB_EST_ANGLE0, "est_var0": LAB_EST_VAR0}).pitch_rad)
-        y_start = np.degrees(run_estimator(
-            "kalman_lab", s, {"gyro_var": q, "acc_var": r, "est_angle0": math.radians(acc[0]),
-                              "est_var0": LAB_EST_VAR0}).pitch_rad)
-        y_accum = np.degrees(_accumulated_variant(s.t_s, s.gyro_rad_s[:, 0],
-                                                  np.radians(acc), q, r, LAB_EST_ANGLE0,
-                                                  LAB_EST_VAR0))
+        y_ok = np.degrees(run_estimator("kalman", s_nobias, {"gyro_var": q, "acc_var": r}).pitch_rad)
+        y_small = np.degrees(
+            run_estimator(
+                "kalman_lab",
+                s,
+                {
+                    "gyro_var": q / 10,
+                    "acc_var": r / 10,
+                    "est_angle0": LAB_EST_ANGLE0,
+                    "est_var0": LAB_EST_VAR0,
+                },
+            ).pitch_rad
+        )
+        y_start = np.degrees(
+            run_estimator(
+                "kalman_lab",
+                s,
+                {"gyro_var": q, "acc_var": r, "est_angle0": math.radians(acc[0]), "est_var0": LAB_EST_VAR0},
+            ).pitch_rad
+        )
+        y_accum = np.degrees(
+            _accumulated_variant(
+                s.t_s, s.gyro_rad_s[:, 0], np.radians(acc), q, r, LAB_EST_ANGLE0, LAB_EST_VAR0
+            )
+        )
         after = t > 2.0  # after the start transient
         lab_plateau = _window_mean(t, y_lab, PITCH_PLATEAU_S)
         row = QuestionSetting(
-            gyro_var=q, acc_var=r, ratio_per_s=q / r, K=float(ss["K"]), tau_s=tau,
+            gyro_var=q,
+            acc_var=r,
+            ratio_per_s=q / r,
+            K=float(ss["K"]),
+            tau_s=tau,
             cutoff_hz=float(ss["cutoff_hz"]),
             lab_plateau_deg=lab_plateau,
             lab_offset_from_acc_deg=lab_plateau - acc_plateau,
@@ -572,17 +660,28 @@ def kalman_question(pitch_run: Run, static_run: Run | None) -> KalmanQuestion:
             start_settle_s=_settle_time(t, y_lab - y_start, tol_deg=0.1),
             same_ratio_10x_smaller_maxdiff_deg=float(np.max(np.abs(y_small - y_lab)[after])),
             accumulated_gyroVarAcc_maxdiff_from_acc_deg=float(np.max(np.abs(y_accum - acc)[t > 5.0])),
-            lab_deg=y_lab, lab_nobias_deg=y_fix, correct_deg=y_ok, same_ratio_deg=y_small)
+            lab_deg=y_lab,
+            lab_nobias_deg=y_fix,
+            correct_deg=y_ok,
+            same_ratio_deg=y_small,
+        )
         if truth is not None:
             row.lab_rmse_vs_truth_deg = _rms(y_lab - truth)
             row.debiased_rmse_vs_truth_deg = _rms(y_fix - truth)
             row.correct_rmse_vs_truth_deg = _rms(y_ok - truth)
         rows.append(row)
-    return KalmanQuestion(gyro_x_bias_rad_s=bx, bias_source=bias_source, dt_s=dt,
-                          acc_plateau_deg=acc_plateau, truth_plateau_deg=truth_plateau,
-                          settings=rows,
-                          acc_rmse_vs_truth_deg=None if truth is None else _rms(acc - truth),
-                          t_s=t, acc_deg=acc, truth_deg=truth)
+    return KalmanQuestion(
+        gyro_x_bias_rad_s=bx,
+        bias_source=bias_source,
+        dt_s=dt,
+        acc_plateau_deg=acc_plateau,
+        truth_plateau_deg=truth_plateau,
+        settings=rows,
+        acc_rmse_vs_truth_deg=None if truth is None else _rms(acc - truth),
+        t_s=t,
+        acc_deg=acc,
+        truth_deg=truth,
+    )
 
 
 def _rms(x) -> float:
@@ -610,8 +709,9 @@ SWEEP_VARIANTS = (
 )
 
 
-def best_point_shift(profile_name: str, seed: int, twin_scenario,
-                     metric: str = "pitch_rmse") -> list[SweepShift]:
+def best_point_shift(
+    profile_name: str, seed: int, twin_scenario, metric: str = "pitch_rmse"
+) -> list[SweepShift]:
     """Sweep the Kalman variances on the pitch twin under profile variants (white noise only,
     + gyro bias, + accelerometer scale/bias, the full profile): the best point of each, the
     theory, and the grids (for the figures)."""
@@ -619,8 +719,14 @@ def best_point_shift(profile_name: str, seed: int, twin_scenario,
 
     from imusim.analysis.montecarlo import simulate_scenario
     from imusim.sensor.profile import load_profile
-    from imusim.analysis.sweep import (SweepResult, parse_grid, steady_state, sweep_stream,
-                              theoretical_optimum, white_noise_only)
+    from imusim.analysis.sweep import (
+        SweepResult,
+        parse_grid,
+        steady_state,
+        sweep_stream,
+        theoretical_optimum,
+        white_noise_only,
+    )
 
     prof = load_profile(profile_name)
     axes = [parse_grid(g) for g in SWEEP_GRID]
@@ -640,14 +746,21 @@ def best_point_shift(profile_name: str, seed: int, twin_scenario,
         acc = np.degrees(_run("tilt", run).pitch_rad)
         true_pitch = _truth_axis(run, 1)
         peak = float(np.max(np.abs(truth.gyro_true_rad_s[:, 0])))
-        out.append(SweepShift(
-            label=label, profile=p.name, result=res, theory=th,
-            gyro_bias_x_rad_s=float(p.gyro.bias[0]),
-            acc_plateau_error_deg=_window_mean(t_rel, acc - true_pitch, PITCH_PLATEAU_S),
-            peak_rate_deg_s=math.degrees(peak),
-            rect_rule_error_deg=math.degrees(peak * dt / 2.0),
-            best={k: v for k, v in best.items() if k != "index"},
-            best_ratio_per_s=best["gyro_var"] / best["acc_var"],
-            best_ratio_over_theory=(best["gyro_var"] / best["acc_var"]) / th["ratio_per_s"],
-            best_tau_s=float(ss["tau_s"]), theory_tau_s=th["tau_s"]))
+        out.append(
+            SweepShift(
+                label=label,
+                profile=p.name,
+                result=res,
+                theory=th,
+                gyro_bias_x_rad_s=float(p.gyro.bias[0]),
+                acc_plateau_error_deg=_window_mean(t_rel, acc - true_pitch, PITCH_PLATEAU_S),
+                peak_rate_deg_s=math.degrees(peak),
+                rect_rule_error_deg=math.degrees(peak * dt / 2.0),
+                best={k: v for k, v in best.items() if k != "index"},
+                best_ratio_per_s=best["gyro_var"] / best["acc_var"],
+                best_ratio_over_theory=(best["gyro_var"] / best["acc_var"]) / th["ratio_per_s"],
+                best_tau_s=float(ss["tau_s"]),
+                theory_tau_s=th["tau_s"],
+            )
+        )
     return out

@@ -66,6 +66,7 @@ class Pair(Generic[T]):
 # Figures 1-8
 # ---------------------------------------------------------------------------------------------
 
+
 @dataclass(kw_only=True)
 class Plateau:
     """Mean angle over one still window [deg]."""
@@ -208,6 +209,7 @@ class KalmanFigure:
 # The open question, the sweeps, the twins
 # ---------------------------------------------------------------------------------------------
 
+
 @dataclass(kw_only=True)
 class QuestionSetting:
     """One lab setting examined for the question (see :func:`imusim.lab.analyses.kalman_question`)."""
@@ -331,11 +333,21 @@ class LabResult:
             cmp = self.twin_versus_real
             out["twin_versus_real"] = {
                 "passed": bool(cmp.passed),
-                "tests": [{"statistic": t.statistic, "unit": t.unit, "real": t.real,
-                           "twin": t.twin, "test": t.test, "p_value": t.p_value,
-                           "band": None if t.band is None else list(t.band),
-                           "passed": bool(t.passed), "gating": bool(t.gating)}
-                          for t in cmp.tests]}
+                "tests": [
+                    {
+                        "statistic": t.statistic,
+                        "unit": t.unit,
+                        "real": t.real,
+                        "twin": t.twin,
+                        "test": t.test,
+                        "p_value": t.p_value,
+                        "band": None if t.band is None else list(t.band),
+                        "passed": bool(t.passed),
+                        "gating": bool(t.gating),
+                    }
+                    for t in cmp.tests
+                ],
+            }
         if self.q_inflation:
             out["q_inflation"] = [metrics_of(r) for r in self.q_inflation]
         if runtime_s is not None:

@@ -14,8 +14,9 @@ from imusim.lab import analyses as lab
 from imusim.lab.results import LabResult, Pair, TwinsInfo
 
 
-def run_lab(out_dir, *, real_dir=None, profile: str = "razor", seed: int = 0,
-            force: bool = False, progress=None) -> LabResult:
+def run_lab(
+    out_dir, *, real_dir=None, profile: str = "razor", seed: int = 0, force: bool = False, progress=None
+) -> LabResult:
     """Run the lab.
 
     Parameters
@@ -52,19 +53,22 @@ def run_lab(out_dir, *, real_dir=None, profile: str = "razor", seed: int = 0,
     if real_dir and not real:
         raise UserError("no Razor recording found there", path=real_path)
 
-    twins, mapping, scenarios = lab.make_twins(profile, seed, out_dir / "twins", force=force,
-                                               progress=lambda k: note(f"twin {k} generated"))
+    twins, mapping, scenarios = lab.make_twins(
+        profile, seed, out_dir / "twins", force=force, progress=lambda k: note(f"twin {k} generated")
+    )
     R = {k: lab.Run(k, "real", s) for k, s in real.items()}
     T = {k: lab.Run(k, "twin", s, t) for k, (s, t) in twins.items()}
 
     def both(fn, key, *args, static=False) -> Pair:
         """fn on the real recording (None if absent) and on the twin; ``static``: pass the
         static recording of the same kind as the last argument."""
+
         def one(runs):
             if key not in runs:
                 return None
             extra = (runs.get("static"),) if static else ()
             return fn(runs[key], *args, *extra)
+
         return Pair(real=one(R), twin=one(T))
 
     figures = dict(
@@ -88,19 +92,29 @@ def run_lab(out_dir, *, real_dir=None, profile: str = "razor", seed: int = 0,
     prof = load_profile(profile)
     cmp = None
     if "static" in R:
-        cmp = compare_streams(R["static"].stream, T["static"].stream, prof,
-                              real_name="real static", twin_name="twin static")
+        cmp = compare_streams(
+            R["static"].stream, T["static"].stream, prof, real_name="real static", twin_name="twin static"
+        )
         note("twin versus real compared")
     inflation = inflation_table(prof, base_seed=seed)
     note("why-inflate-Q table computed")
-    return LabResult(**figures, twins=TwinsInfo(
-                         profile=profile, seed=seed, keyframes_mapped=mapping,
-                         scenarios={k: lab.scenario_label(p) for k, p in scenarios.items()}),
-                     real_dir=str(real_path), real_found=sorted(R), sweep_best_point_shift=shift,
-                     real_missing=[k for k in lab.KEYS if k not in R], twin_versus_real=cmp,
-                     twin_static_t_s=T["static"].stream.t_s,
-                     real_static_t_s=R["static"].stream.t_s if "static" in R else None,
-                     q_inflation=inflation)
+    return LabResult(
+        **figures,
+        twins=TwinsInfo(
+            profile=profile,
+            seed=seed,
+            keyframes_mapped=mapping,
+            scenarios={k: lab.scenario_label(p) for k, p in scenarios.items()},
+        ),
+        real_dir=str(real_path),
+        real_found=sorted(R),
+        sweep_best_point_shift=shift,
+        real_missing=[k for k in lab.KEYS if k not in R],
+        twin_versus_real=cmp,
+        twin_static_t_s=T["static"].stream.t_s,
+        real_static_t_s=R["static"].stream.t_s if "static" in R else None,
+        q_inflation=inflation,
+    )
 
 
 __all__ = ["run_lab"]

@@ -30,9 +30,14 @@ def package_versions() -> dict[str, str]:
     import numba
     import scipy
 
-    return {"python": platform.python_version(), "imu-testbench": __version__,
-            "mujoco": mujoco.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
-            "numba": numba.__version__}
+    return {
+        "python": platform.python_version(),
+        "imu-testbench": __version__,
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "numba": numba.__version__,
+    }
 
 
 # Bytes a sample takes in the files: a Razor line (< 60) and a truth row (< 400), rounded up;
@@ -62,9 +67,12 @@ def check_free_space(scenario: Scenario, profile: Profile, out_dir, format: str 
         return  # unknown: the writer reports a full disk when it happens
     need = expected_bytes(scenario, profile, format)
     if need > free:
-        raise UserError(f"the run would write about {need / 1e9:.3g} GB "
-                        f"({scenario.duration_s:g} s at {profile.rate_hz:g} Hz); only "
-                        f"{free / 1e9:.3g} GB free (shorten --duration)", path=out_dir)
+        raise UserError(
+            f"the run would write about {need / 1e9:.3g} GB "
+            f"({scenario.duration_s:g} s at {profile.rate_hz:g} Hz); only "
+            f"{free / 1e9:.3g} GB free (shorten --duration)",
+            path=out_dir,
+        )
 
 
 class QuantizationWarning(UserWarning):
@@ -80,17 +88,24 @@ def quantization_note(profile: Profile, format: str = "razor") -> str | None:
     """
     if format != "razor":
         return None
-    triads = [(what, tri) for what, tri in (("accelerometer", profile.acc),
-                                            ("gyroscope", profile.gyro),
-                                            ("magnetometer", profile.magnetometer))
-              if tri is not None and not tri.quantize]
+    triads = [
+        (what, tri)
+        for what, tri in (
+            ("accelerometer", profile.acc),
+            ("gyroscope", profile.gyro),
+            ("magnetometer", profile.magnetometer),
+        )
+        if tri is not None and not tri.quantize
+    ]
     if not triads:
         return None
     where = "" if profile.path is None else f" ({profile.path})"
-    return (f"profile '{profile.name}'{where} sets quantize = false for the "
-            f"{' and '.join(w for w, _ in triads)}, but the Razor format holds integer counts: "
-            "the written file is rounded to counts anyway; write the csv format (--format csv) "
-            "for the unrounded values")
+    return (
+        f"profile '{profile.name}'{where} sets quantize = false for the "
+        f"{' and '.join(w for w, _ in triads)}, but the Razor format holds integer counts: "
+        "the written file is rounded to counts anyway; write the csv format (--format csv) "
+        "for the unrounded values"
+    )
 
 
 def warn_quantization(profile: Profile, format: str = "razor", stacklevel: int = 3) -> None:
@@ -101,10 +116,19 @@ def warn_quantization(profile: Profile, format: str = "razor", stacklevel: int =
         warnings.warn(note, QuantizationWarning, stacklevel=stacklevel)
 
 
-def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int = 0,
-             out_dir: str | Path = "out", name: str | None = None, force: bool = False,
-             chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None,
-             strict: bool = False, format: str = "razor") -> dict:
+def generate(
+    scenario: Scenario,
+    profile: Profile | str = "ideal",
+    *,
+    seed: int = 0,
+    out_dir: str | Path = "out",
+    name: str | None = None,
+    force: bool = False,
+    chunk_steps: int = DEFAULT_CHUNK_STEPS,
+    progress=None,
+    strict: bool = False,
+    format: str = "razor",
+) -> dict:
     """Simulate ``scenario``, apply the sensor ``profile`` and write the dataset.
 
     Parameters
@@ -147,8 +171,14 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
     model = _sensor_model(scenario, profile, seed, sim)
     name = name or scenario.name
     rotors = RotorSpeedStats() if sim.vibration is not None else None
-    with DatasetWriter(out_dir, name, force=force, nine_axis=profile.magnetometer is not None,
-                       rotor_speeds=rotors is not None, format=format) as writer:
+    with DatasetWriter(
+        out_dir,
+        name,
+        force=force,
+        nine_axis=profile.magnetometer is not None,
+        rotor_speeds=rotors is not None,
+        format=format,
+    ) as writer:
         for chunk in sim.chunks():
             stream, truth = model.process(chunk)
             if rotors is not None:
@@ -158,12 +188,16 @@ def generate(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int 
             if progress is not None:
                 progress(len(chunk))
         meta = {
-            "scenario": {"name": scenario.name, "kind": scenario.kind,
-                         "file": scenario.path.name, "path": str(scenario.path.resolve()),
-                         "description": scenario.description,
-                         "duration_s": scenario.duration_s, "model": scenario.model.as_dict()},
-            "physics": {"timestep_s": sim.dt_s, "steps": sim.n_steps,
-                        "mass_kg": sim.mass_kg},
+            "scenario": {
+                "name": scenario.name,
+                "kind": scenario.kind,
+                "file": scenario.path.name,
+                "path": str(scenario.path.resolve()),
+                "description": scenario.description,
+                "duration_s": scenario.duration_s,
+                "model": scenario.model.as_dict(),
+            },
+            "physics": {"timestep_s": sim.dt_s, "steps": sim.n_steps, "mass_kg": sim.mass_kg},
             "seed": int(seed),
             "versions": package_versions(),
             **profile_metadata(profile, model, format),
@@ -190,10 +224,13 @@ def check_flight_health(scenario: Scenario, sim: Simulation, strict: bool) -> di
     :class:`FlightHealthError` naming each statistic beyond its limit instead."""
     doc = sim.flight_health().as_dict(scenario.health_limits)
     if strict and not doc["ok"]:
-        raise FlightHealthError(f"flight health of scenario '{scenario.name}': "
-                                f"{'; '.join(doc['problems'])}; the flight is not the one "
-                                "planned, nothing was written (limits: [health] in the "
-                                "scenario, data/scenarios/README.md)", path=scenario.path)
+        raise FlightHealthError(
+            f"flight health of scenario '{scenario.name}': "
+            f"{'; '.join(doc['problems'])}; the flight is not the one "
+            "planned, nothing was written (limits: [health] in the "
+            "scenario, data/scenarios/README.md)",
+            path=scenario.path,
+        )
     return doc
 
 
@@ -211,10 +248,16 @@ def profile_metadata(profile: Profile, model: SensorModel, format: str = "razor"
     if profile.magnetometer is not None:
         mg = profile.magnetometer
         meta["magnetometer"] = {
-            "field_enu_uT": mg.field_enu_uT.tolist(), "field_source": mg.field_source,
-            "counts_per_uT": mg.counts_per_uT, "rate_hz": mg.rate_hz,
-            "file_format": ("Razor AHRS v1.4.2 #osrt text, host-time prefixed" if format == "razor"
-                            else "columns mag_x_uT, mag_y_uT, mag_z_uT of the samples CSV")}
+            "field_enu_uT": mg.field_enu_uT.tolist(),
+            "field_source": mg.field_source,
+            "counts_per_uT": mg.counts_per_uT,
+            "rate_hz": mg.rate_hz,
+            "file_format": (
+                "Razor AHRS v1.4.2 #osrt text, host-time prefixed"
+                if format == "razor"
+                else "columns mag_x_uT, mag_y_uT, mag_z_uT of the samples CSV"
+            ),
+        }
     return meta
 
 
@@ -227,8 +270,7 @@ def _simulation(scenario: Scenario, profile: Profile, chunk_steps: int) -> Simul
 def _sensor_model(scenario: Scenario, profile: Profile, seed: int, sim: Simulation) -> SensorModel:
     """The run's sensor model; a chip path the physics cannot feed is the scenario's error."""
     try:
-        return SensorModel(profile, seed=seed, physics_dt_s=sim.dt_s,
-                           motion_band_hz=sim.motion_band_hz)
+        return SensorModel(profile, seed=seed, physics_dt_s=sim.dt_s, motion_band_hz=sim.motion_band_hz)
     except ValueError as exc:
         # a chip path or a low-pass the physics rate cannot carry: the scenario's timestep
         if "internal_rate_hz" not in str(exc) and "Nyquist" not in str(exc):
@@ -276,13 +318,20 @@ def vibration_metadata(sim: Simulation, model: SensorModel, rotors: RotorSpeedSt
     vib = sim.vibration
     k_q = float(abs(sim.model.actuator_gear[0, 5])) * vib.thrust_coeff
     med = rotors.median_rad_s()
-    chips = {name: {"internal_rate_hz": c.internal_rate_hz,
-                    "output_data_rate_hz": c.internal_rate_hz / c.r,
-                    "clipped_internal_samples": c.clipped.tolist()}
-             for name, c in model.chip.items() if c is not None}
+    chips = {
+        name: {
+            "internal_rate_hz": c.internal_rate_hz,
+            "output_data_rate_hz": c.internal_rate_hz / c.r,
+            "clipped_internal_samples": c.clipped.tolist(),
+        }
+        for name, c in model.chip.items()
+        if c is not None
+    }
     return {
-        "thrust_coeff_n_rad2_s2": vib.thrust_coeff, "torque_coeff_nm_rad2_s2": k_q,
-        "blades": vib.blades, "band_hz": vib.band_hz,
+        "thrust_coeff_n_rad2_s2": vib.thrust_coeff,
+        "torque_coeff_nm_rad2_s2": k_q,
+        "blades": vib.blades,
+        "band_hz": vib.band_hz,
         "rotor_speed_median_rad_s": med.tolist(),
         "rotor_speed_median_hz": (med / (2 * np.pi)).tolist(),
         "rotor_speed_mean_rad_s": (rotors.sum_rad_s / max(rotors.n, 1)).tolist(),
@@ -292,8 +341,13 @@ def vibration_metadata(sim: Simulation, model: SensorModel, rotors: RotorSpeedSt
     }
 
 
-def simulate_in_memory(scenario: Scenario, profile: Profile | str = "ideal", *, seed: int = 0,
-                       chunk_steps: int = DEFAULT_CHUNK_STEPS):
+def simulate_in_memory(
+    scenario: Scenario,
+    profile: Profile | str = "ideal",
+    *,
+    seed: int = 0,
+    chunk_steps: int = DEFAULT_CHUNK_STEPS,
+):
     """Run the pipeline without writing files and return the whole run (for short runs).
 
     Returns
@@ -310,10 +364,14 @@ def simulate_in_memory(scenario: Scenario, profile: Profile | str = "ideal", *, 
     model = _sensor_model(scenario, profile, seed, sim)
     parts = [model.process(c) for c in sim.chunks()]
     source = f"synthetic:{scenario.name}"
-    stream = ImuStream.concat([s for s, _ in parts], source=source,
-                              meta_arrays=(() if profile.magnetometer is None
-                                           else ("mag_counts", "t_us")))
-    truth = GroundTruth.concat([t for _, t in parts], source=source,
-                               meta={"physics_dt_s": sim.dt_s,
-                                     "clip_counts": model.clip_counts})
+    stream = ImuStream.concat(
+        [s for s, _ in parts],
+        source=source,
+        meta_arrays=(() if profile.magnetometer is None else ("mag_counts", "t_us")),
+    )
+    truth = GroundTruth.concat(
+        [t for _, t in parts],
+        source=source,
+        meta={"physics_dt_s": sim.dt_s, "clip_counts": model.clip_counts},
+    )
     return stream, truth

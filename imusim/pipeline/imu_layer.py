@@ -96,33 +96,45 @@ class ImuLayer:
     (41, 0.0)
     """
 
-    def __init__(self, model: mujoco.MjModel, profile: Profile | str = "ideal", seed: int = 0,
-                 *, sensors: ImuSensors | None = None, site: str | None = None,
-                 chunk_rows: int = DEFAULT_CHUNK_ROWS,
-                 start_unix_s: float = DEFAULT_START_UNIX_S, model_file=None,
-                 keep: bool = True) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        profile: Profile | str = "ideal",
+        seed: int = 0,
+        *,
+        sensors: ImuSensors | None = None,
+        site: str | None = None,
+        chunk_rows: int = DEFAULT_CHUNK_ROWS,
+        start_unix_s: float = DEFAULT_START_UNIX_S,
+        model_file=None,
+        keep: bool = True,
+    ) -> None:
         if int(chunk_rows) < 1:
             raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
         self.model = model
         self.profile = load_profile(profile)
         self.seed = int(seed)
         self.model_file = None if model_file is None else Path(model_file)
-        self.sensors = sensors if sensors is not None else find_imu(model, site,
-                                                                    source=self.model_file)
+        self.sensors = sensors if sensors is not None else find_imu(model, site, source=self.model_file)
         self.dt_s = float(model.opt.timestep)
         mg = self.profile.magnetometer
         if mg is not None:
             if self.sensors.mag is None or self.sensors.quat is None:
-                raise UserError(f"profile '{self.profile.name}' has a magnetometer: site "
-                                f"'{self.sensors.site}' needs a magnetometer and a framequat "
-                                "sensor", path=self.model_file)
+                raise UserError(
+                    f"profile '{self.profile.name}' has a magnetometer: site "
+                    f"'{self.sensors.site}' needs a magnetometer and a framequat "
+                    "sensor",
+                    path=self.model_file,
+                )
             model.opt.magnetic[:] = mg.field_enu_uT
         try:
-            self.sensor_model = SensorModel(self.profile, seed=self.seed,
-                                            physics_dt_s=self.dt_s, start_unix_s=start_unix_s)
+            self.sensor_model = SensorModel(
+                self.profile, seed=self.seed, physics_dt_s=self.dt_s, start_unix_s=start_unix_s
+            )
         except ValueError as exc:  # e.g. a low-pass the physics rate cannot carry
-            raise UserError(f"{exc} (the model's timestep is {self.dt_s:g} s)",
-                            path=self.model_file) from None
+            raise UserError(
+                f"{exc} (the model's timestep is {self.dt_s:g} s)", path=self.model_file
+            ) from None
         self.chunk_rows = int(chunk_rows)
         self.keep = bool(keep)
         self._buf = np.empty((self.chunk_rows, model.nsensordata))
@@ -130,8 +142,8 @@ class ImuLayer:
         self._data: mujoco.MjData | None = None
         self._sensordata: np.ndarray | None = None
         self._n_buf = 0
-        self._rows = 0            # rows handed to the sensor model
-        self._k0: int | None = None   # first row's index on the grid k dt, or None off-grid
+        self._rows = 0  # rows handed to the sensor model
+        self._k0: int | None = None  # first row's index on the grid k dt, or None off-grid
         self._t_first = 0.0
         self._parts: list[tuple[ImuStream, GroundTruth]] = []
 
@@ -156,9 +168,11 @@ class ImuLayer:
         bad = np.abs(t_s - want) > _GAP_TOL * self.dt_s
         if np.any(bad):
             i = int(np.argmax(bad))
-            raise UserError(f"row {self._rows + self._n_buf + i} is at t = {t_s[i]:.9g} s, the "
-                            f"run's next physics step is at {want[i]:.9g} s (timestep "
-                            f"{self.dt_s:g} s): rows must be consecutive steps, one per mj_step")
+            raise UserError(
+                f"row {self._rows + self._n_buf + i} is at t = {t_s[i]:.9g} s, the "
+                f"run's next physics step is at {want[i]:.9g} s (timestep "
+                f"{self.dt_s:g} s): rows must be consecutive steps, one per mj_step"
+            )
 
     # ------------------------------------------------------------------ online
     def step(self, data: mujoco.MjData) -> tuple[ImuStream, GroundTruth] | None:
@@ -194,7 +208,7 @@ class ImuLayer:
         if n == 0:
             return None
         self._n_buf = 0
-        self._check_times(self._t_buf[:n] - self.dt_s)   # the time after a step, less dt
+        self._check_times(self._t_buf[:n] - self.dt_s)  # the time after a step, less dt
         return self._process(self._buf[:n])
 
     # ------------------------------------------------------------------ offline
@@ -210,16 +224,16 @@ class ImuLayer:
         """
         sens = np.asarray(sensordata, dtype=np.float64)
         if sens.ndim != 2 or sens.shape[1] != self.model.nsensordata:
-            raise UserError(f"sensordata must have shape (M, {self.model.nsensordata}) for this "
-                            f"model, got {sens.shape}")
+            raise UserError(
+                f"sensordata must have shape (M, {self.model.nsensordata}) for this model, got {sens.shape}"
+            )
         if len(sens) == 0:
             return self.sensor_model.process(self.sensors.chunk(np.zeros(0), sens, self.dt_s))
         t = np.asarray(t_s, dtype=np.float64)
         if t.ndim == 0:
             t = float(t) + np.arange(len(sens)) * self.dt_s
         if t.shape != (len(sens),) or not np.all(np.isfinite(t)):
-            raise UserError(f"t_s must be one time or {len(sens)} finite times, got shape "
-                            f"{t.shape}")
+            raise UserError(f"t_s must be one time or {len(sens)} finite times, got shape {t.shape}")
         self.flush()  # rows the online path buffered come first
         self._check_times(t)
         return self._process(sens)
@@ -237,13 +251,14 @@ class ImuLayer:
         sens = np.asarray(sensordata, dtype=np.float64)
         if st.ndim == 3 and sens.ndim == 3:
             if st.shape[0] != 1 or sens.shape[0] != 1:
-                raise UserError(f"one rollout per layer (a layer is one run), got "
-                                f"{st.shape[0]} rollouts")
+                raise UserError(f"one rollout per layer (a layer is one run), got {st.shape[0]} rollouts")
             st, sens = st[0], sens[0]
         nstate = mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         if st.ndim != 2 or st.shape[1] != nstate or len(st) != len(sens):
-            raise UserError(f"state must be rollout's (nstep, {nstate}) full-physics state, "
-                            f"matching sensordata's {len(sens)} rows; got {st.shape}")
+            raise UserError(
+                f"state must be rollout's (nstep, {nstate}) full-physics state, "
+                f"matching sensordata's {len(sens)} rows; got {st.shape}"
+            )
         return self.from_sensordata(st[:, 0] - self.dt_s, sens)
 
     def from_qpos(self, t_s, qpos, qvel, ctrl=None, act=None) -> tuple[ImuStream, GroundTruth]:
@@ -310,12 +325,15 @@ class ImuLayer:
         source = f"synthetic:{self.profile.name}"
         if not self._parts:  # no sample yet: the sensor model's empty stream and truth
             return self.sensor_model.process(
-                self.sensors.chunk(np.zeros(0), np.zeros((0, self.model.nsensordata)), self.dt_s))
+                self.sensors.chunk(np.zeros(0), np.zeros((0, self.model.nsensordata)), self.dt_s)
+            )
         per_row = ("t_us",) if self.profile.magnetometer is None else ("t_us", "mag_counts")
         stream = ImuStream.concat([s for s, _ in self._parts], source=source, meta_arrays=per_row)
-        truth = GroundTruth.concat([t for _, t in self._parts], source=source,
-                                   meta={"physics_dt_s": self.dt_s,
-                                         "clip_counts": self.sensor_model.clip_counts})
+        truth = GroundTruth.concat(
+            [t for _, t in self._parts],
+            source=source,
+            meta={"physics_dt_s": self.dt_s, "clip_counts": self.sensor_model.clip_counts},
+        )
         return stream, truth
 
     # ------------------------------------------------------------------ dataset
@@ -325,16 +343,21 @@ class ImuLayer:
         m, sid = self.model, self.sensors.site_id
         body = m.body(int(m.site_bodyid[sid])).name
         ypr = np.degrees(euler_zxy_from_quat(m.site_quat[sid][None])[0])
-        return {"file": None if self.model_file is None else self.model_file.name,
-                "path": None if self.model_file is None else str(self.model_file.resolve()),
-                "sha256": None if self.model_file is None else file_sha256(self.model_file),
-                "body": body, "site": self.sensors.site,
-                "imu_offset_m": [float(x) for x in m.site_pos[sid]],
-                "imu_rotation_deg": [float(x) for x in ypr],
-                "timestep_s": self.dt_s, "gravity_m_s2": [float(x) for x in m.opt.gravity]}
+        return {
+            "file": None if self.model_file is None else self.model_file.name,
+            "path": None if self.model_file is None else str(self.model_file.resolve()),
+            "sha256": None if self.model_file is None else file_sha256(self.model_file),
+            "body": body,
+            "site": self.sensors.site,
+            "imu_offset_m": [float(x) for x in m.site_pos[sid]],
+            "imu_rotation_deg": [float(x) for x in ypr],
+            "timestep_s": self.dt_s,
+            "gravity_m_s2": [float(x) for x in m.opt.gravity],
+        }
 
-    def write_dataset(self, out_dir, name: str, *, force: bool = False,
-                      description: str = "", format: str = "razor") -> dict:
+    def write_dataset(
+        self, out_dir, name: str, *, force: bool = False, description: str = "", format: str = "razor"
+    ) -> dict:
         """Write the run as ``generate`` does: ``NAME.txt`` (Razor), ``NAME.truth.csv``,
         ``NAME.json`` (and ``NAME.9dof.txt`` with a magnetometer profile); ``format="csv"``
         writes ``NAME.imu.csv`` (the float values) instead of the Razor files. Razor with a
@@ -356,25 +379,37 @@ class ImuLayer:
         check_output_format(format)
         self.flush()
         if not self._parts:
-            raise UserError(f"dataset '{name}': the layer has no samples yet (step the model "
-                            "and call layer.step(data), or give rows to from_sensordata)")
+            raise UserError(
+                f"dataset '{name}': the layer has no samples yet (step the model "
+                "and call layer.step(data), or give rows to from_sensordata)"
+            )
         if self.sensors.quat is None:
-            raise UserError(f"dataset '{name}': site '{self.sensors.site}' has no framequat "
-                            "sensor, so the truth attitude is unknown; add one (attach_imu on "
-                            "the model's MjSpec adds it)", path=self.model_file)
+            raise UserError(
+                f"dataset '{name}': site '{self.sensors.site}' has no framequat "
+                "sensor, so the truth attitude is unknown; add one (attach_imu on "
+                "the model's MjSpec adds it)",
+                path=self.model_file,
+            )
         warn_quantization(self.profile, format)
         mg = self.profile.magnetometer
-        with DatasetWriter(out_dir, name, force=force, nine_axis=mg is not None,
-                           format=format) as writer:
+        with DatasetWriter(out_dir, name, force=force, nine_axis=mg is not None, format=format) as writer:
             for stream, truth in self._parts:
                 writer.append(stream, truth)
             meta = {
-                "scenario": {"name": name, "kind": "model", "file": None, "path": None,
-                             "description": description,
-                             "duration_s": self.rows * self.dt_s,
-                             "model": self.model_metadata()},
-                "physics": {"timestep_s": self.dt_s, "steps": self.rows,
-                            "mass_kg": float(np.sum(self.model.body_mass))},
+                "scenario": {
+                    "name": name,
+                    "kind": "model",
+                    "file": None,
+                    "path": None,
+                    "description": description,
+                    "duration_s": self.rows * self.dt_s,
+                    "model": self.model_metadata(),
+                },
+                "physics": {
+                    "timestep_s": self.dt_s,
+                    "steps": self.rows,
+                    "mass_kg": float(np.sum(self.model.body_mass)),
+                },
                 "seed": self.seed,
                 "versions": package_versions(),
                 **profile_metadata(self.profile, self.sensor_model, format),

@@ -65,11 +65,14 @@ class ChipPath:
     def __init__(self, tri: TriadProfile, physics_dt_s: float, bias0) -> None:
         m = rows_per_internal_sample(tri.internal_rate_hz, physics_dt_s)
         if m is None:
-            raise ValueError(f"the physics rate {1 / physics_dt_s:g} Hz is not a whole multiple "
-                             f"of the internal rate {tri.internal_rate_hz:g} Hz")
+            raise ValueError(
+                f"the physics rate {1 / physics_dt_s:g} Hz is not a whole multiple "
+                f"of the internal rate {tri.internal_rate_hz:g} Hz"
+            )
         self.m = m
-        self.r = 1 if tri.output_data_rate_hz <= 0 else \
-            int(round(tri.internal_rate_hz / tri.output_data_rate_hz))
+        self.r = (
+            1 if tri.output_data_rate_hz <= 0 else int(round(tri.internal_rate_hz / tri.output_data_rate_hz))
+        )
         # m == 1: the filter of the physics-rate path, bit for bit
         fs = 1.0 / physics_dt_s if m == 1 else float(tri.internal_rate_hz)
         self.internal_rate_hz = fs
@@ -79,8 +82,9 @@ class ChipPath:
                 self.sos.append(None)
                 continue
             if bw >= fs / 2:
-                raise ValueError(f"bandwidth {bw:g} Hz is not below the internal Nyquist "
-                                 f"frequency {fs / 2:g} Hz")
+                raise ValueError(
+                    f"bandwidth {bw:g} Hz is not below the internal Nyquist frequency {fs / 2:g} Hz"
+                )
             self.sos.append(signal.butter(tri.lowpass_order, float(bw), fs=fs, output="sos"))
         self.zi: list = [None, None, None]
         self.gain = tri.gain_matrix

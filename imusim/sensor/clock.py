@@ -64,8 +64,10 @@ def _wander_run(f, ell, state, e):  # pragma: no cover - compiled
     out = np.empty(n)
     d, v = state[0], state[1]
     for k in range(n):
-        d, v = (f[0, 0] * d + f[0, 1] * v + ell[0, 0] * e[k, 0] + ell[0, 1] * e[k, 1],
-                f[1, 0] * d + f[1, 1] * v + ell[1, 0] * e[k, 0] + ell[1, 1] * e[k, 1])
+        d, v = (
+            f[0, 0] * d + f[0, 1] * v + ell[0, 0] * e[k, 0] + ell[0, 1] * e[k, 1],
+            f[1, 0] * d + f[1, 1] * v + ell[1, 0] * e[k, 0] + ell[1, 1] * e[k, 1],
+        )
         out[k] = d
     state[0], state[1] = d, v
     return out
@@ -75,8 +77,7 @@ def wander_discretisation(sigma_s: float, tau_s: float, period_s: float):
     """Exact per-line transition ``F`` (2, 2) and noise factor ``L`` (2, 2) of the Matern 3/2
     wander, and its stationary covariance ``P`` (2, 2) (state: delay [s], its rate [1])."""
     # cached: Monte-Carlo clock draws of one profile repeat the same matrix exponential
-    return tuple(m.copy() for m in _wander_discretisation(float(sigma_s), float(tau_s),
-                                                          float(period_s)))
+    return tuple(m.copy() for m in _wander_discretisation(float(sigma_s), float(tau_s), float(period_s)))
 
 
 @functools.lru_cache(maxsize=64)
@@ -84,7 +85,7 @@ def _wander_discretisation(sigma_s: float, tau_s: float, period_s: float):
     lam = math.sqrt(3.0) / tau_s
     a = np.array([[0.0, 1.0], [-lam * lam, -2.0 * lam]])
     f = linalg.expm(a * period_s)
-    p = np.diag([sigma_s ** 2, (lam * sigma_s) ** 2])
+    p = np.diag([sigma_s**2, (lam * sigma_s) ** 2])
     q = p - f @ p @ f.T
     q = 0.5 * (q + q.T)
     return f, linalg.cholesky(q, lower=True), p
@@ -109,8 +110,7 @@ class HostDelay:
         self.sawtooth_on = clock.sawtooth_drop_s > 0 and clock.sawtooth_step_mean_s > 0
         self._rng_w, self._rng_s = rng_wander, rng_sawtooth
         if self.wander_on:
-            self._f, self._ell, p = wander_discretisation(clock.wander_sigma_s,
-                                                          clock.wander_tau_s, period_s)
+            self._f, self._ell, p = wander_discretisation(clock.wander_sigma_s, clock.wander_tau_s, period_s)
             self._state = np.sqrt(np.diag(p)) * rng_wander.standard_normal(2)
         if self.sawtooth_on:
             self._shape = clock.sawtooth_step_shape
@@ -130,8 +130,7 @@ class HostDelay:
         if n == 0:
             return out
         if self.wander_on:
-            out += _wander_run(self._f, self._ell, self._state,
-                               self._rng_w.standard_normal((n, 2)))
+            out += _wander_run(self._f, self._ell, self._state, self._rng_w.standard_normal((n, 2)))
         if self.sawtooth_on:
             r_ns = np.rint(self._rng_s.gamma(self._shape, self._scale_ns, n)).astype(np.int64)
             saw = (self._saw_ns + np.cumsum(r_ns)) % self._drop_ns
@@ -163,12 +162,10 @@ class SampleClock:
         #: actual sample period [s]
         self.period_s = 1.0 / (clock.rate_hz * (1.0 + ppm * 1e-6))
         #: first sample instant after the first physics row [s]
-        self.phase_s = float(rngs["phase"].uniform(0.0, self.period_s)) if clock.random_phase \
-            else 0.0
+        self.phase_s = float(rngs["phase"].uniform(0.0, self.period_s)) if clock.random_phase else 0.0
         self._rngs = rngs
         #: the host's correlated delay (off: draws nothing)
-        self.host_delay = HostDelay(clock, self.period_s, rngs.get("host_wander"),
-                                    rngs.get("host_sawtooth"))
+        self.host_delay = HostDelay(clock, self.period_s, rngs.get("host_wander"), rngs.get("host_sawtooth"))
         self._start_us = int(round(start_unix_s * 1e6))
         self._gap_us = int(round(clock.min_gap_s * 1e6))
         self._next_k = 0
@@ -243,8 +240,7 @@ class SampleClock:
         if c.corrupt_line_rate > 0:
             u = self._rngs["corrupt"].random((n, 2))
             hit = u[:, 0] < c.corrupt_line_rate
-            codes[hit] = np.where(u[hit, 1] < c.truncate_fraction, LINE_TRUNCATED,
-                                  LINE_BAD_CHECKSUM)
+            codes[hit] = np.where(u[hit, 1] < c.truncate_fraction, LINE_TRUNCATED, LINE_BAD_CHECKSUM)
         return dropped, codes
 
 

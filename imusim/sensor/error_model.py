@@ -55,10 +55,24 @@ DEFAULT_START_UNIX_S = 1426506350.0
 
 # One random stream per effect; the order is fixed forever (append only) so seeds stay stable.
 # (The magnetometer draws from children 64 and 65 of the same SeedSequence: keep this list < 64.)
-_STREAMS = ("acc_turn_on", "acc_white", "acc_random_walk", "acc_instability",
-            "gyro_turn_on", "gyro_white", "gyro_random_walk", "gyro_instability",
-            "clock_error", "phase", "delay", "stall", "drop", "corrupt",
-            "host_wander", "host_sawtooth")
+_STREAMS = (
+    "acc_turn_on",
+    "acc_white",
+    "acc_random_walk",
+    "acc_instability",
+    "gyro_turn_on",
+    "gyro_white",
+    "gyro_random_walk",
+    "gyro_instability",
+    "clock_error",
+    "phase",
+    "delay",
+    "stall",
+    "drop",
+    "corrupt",
+    "host_wander",
+    "host_sawtooth",
+)
 
 # a sample instant within this fraction of a physics step after a row counts as "at" that row
 _ROW_TOL = 1e-6
@@ -70,8 +84,7 @@ def _streams(seed: int) -> dict:
     return {name: np.random.Generator(np.random.PCG64(ss)) for name, ss in zip(_STREAMS, children)}
 
 
-def sample_clock(profile: Profile, seed: int,
-                 start_unix_s: float = DEFAULT_START_UNIX_S) -> SampleClock:
+def sample_clock(profile: Profile, seed: int, start_unix_s: float = DEFAULT_START_UNIX_S) -> SampleClock:
     """The sample clock a :class:`SensorModel` of ``profile`` and ``seed`` has (the same draws),
     without building its triads: for Monte-Carlo draws of the host timestamps alone."""
     return SampleClock(profile.clock, start_unix_s, _streams(seed))
@@ -80,26 +93,37 @@ def sample_clock(profile: Profile, seed: int,
 class _Triad:
     """Per-triad state: low-pass filter, bias processes, draws."""
 
-    def __init__(self, tri: TriadProfile, rngs: dict, prefix: str, physics_dt_s: float,
-                 sample_dt_s: float, per_count: float, profile_path=None) -> None:
+    def __init__(
+        self,
+        tri: TriadProfile,
+        rngs: dict,
+        prefix: str,
+        physics_dt_s: float,
+        sample_dt_s: float,
+        per_count: float,
+        profile_path=None,
+    ) -> None:
         self.p = tri
         self.per_count = per_count
-        self.what, self.unit = {"acc": ("accelerometer", "m/s^2"),
-                                "gyro": ("gyroscope", "rad/s")}[prefix]
+        self.what, self.unit = {"acc": ("accelerometer", "m/s^2"), "gyro": ("gyroscope", "rad/s")}[prefix]
         self.profile_path = profile_path
         self.rng_white = rngs[prefix + "_white"]
         self.rng_rw = rngs[prefix + "_random_walk"]
         self.rng_gm = rngs[prefix + "_instability"]
-        self.turn_on = tri.bias + (tri.bias_sigma * rngs[prefix + "_turn_on"].standard_normal(3)
-                                   if np.any(tri.bias_sigma > 0) else 0.0)
+        self.turn_on = tri.bias + (
+            tri.bias_sigma * rngs[prefix + "_turn_on"].standard_normal(3)
+            if np.any(tri.bias_sigma > 0)
+            else 0.0
+        )
         self.has_white = bool(np.any(tri.noise_density > 0))
         self.white_sigma = tri.noise_density / np.sqrt(sample_dt_s)
         # A noise low-passed before the host samples it (the ADXL345's ODR/2 filter, fitted from
         # the recording's lag-1 autocorrelation): a first-order process sampled every dt is an
         # AR(1) with a = exp(-2 pi f dt); the innovation is scaled so the per-sample std stays
         # N / sqrt(dt), and the first sample is drawn from the stationary law.
-        self.noise_a = np.where(tri.noise_bandwidth_hz > 0,
-                                np.exp(-2.0 * np.pi * tri.noise_bandwidth_hz * sample_dt_s), 0.0)
+        self.noise_a = np.where(
+            tri.noise_bandwidth_hz > 0, np.exp(-2.0 * np.pi * tri.noise_bandwidth_hz * sample_dt_s), 0.0
+        )
         self.has_colour = bool(np.any(self.noise_a > 0))
         self.noise_state: np.ndarray | None = None  # n[k-1] per axis, None before the first
         self.has_rw = bool(np.any(tri.bias_random_walk > 0))
@@ -107,11 +131,10 @@ class _Triad:
         self.rw_state = np.zeros(3)
         self.has_gm = bool(np.any(tri.bias_instability > 0))
         self.gm_a = np.exp(-sample_dt_s / tri.bias_instability_tau_s)
-        self.gm_b = tri.bias_instability * np.sqrt(1.0 - self.gm_a ** 2)
+        self.gm_b = tri.bias_instability * np.sqrt(1.0 - self.gm_a**2)
         # stationary start: b_gm[-1] ~ N(0, B^2), so the process has its steady-state sigma B
         # from the first sample on (a start at 0 would leave it near 0 for about tau)
-        b_gm_init = (tri.bias_instability * self.rng_gm.standard_normal(3) if self.has_gm
-                     else np.zeros(3))
+        b_gm_init = tri.bias_instability * self.rng_gm.standard_normal(3) if self.has_gm else np.zeros(3)
         self.gm_zi = (self.gm_a * b_gm_init).reshape(3, 1)  # lfilter state per axis
         self.gain = tri.gain_matrix
         self.has_gain = not np.array_equal(self.gain, np.eye(3))
@@ -124,10 +147,11 @@ class _Triad:
                 self.sos.append(None)
                 continue
             if bw >= nyquist:  # the caller names the setting (the scenario's timestep)
-                raise ValueError(f"bandwidth {bw} Hz is not below the physics Nyquist frequency "
-                                 f"{nyquist} Hz: use a smaller physics timestep")
-            self.sos.append(signal.butter(tri.lowpass_order, bw, fs=1.0 / physics_dt_s,
-                                          output="sos"))
+                raise ValueError(
+                    f"bandwidth {bw} Hz is not below the physics Nyquist frequency "
+                    f"{nyquist} Hz: use a smaller physics timestep"
+                )
+            self.sos.append(signal.butter(tri.lowpass_order, bw, fs=1.0 / physics_dt_s, output="sos"))
         self.zi: list = [None, None, None]
         self.has_lowpass = any(s is not None for s in self.sos)
 
@@ -158,7 +182,8 @@ class _Triad:
             gm = np.empty((n, 3))
             for ax in range(3):
                 gm[:, ax], self.gm_zi[ax] = signal.lfilter(
-                    [self.gm_b[ax]], [1.0, -self.gm_a[ax]], w[:, ax], zi=self.gm_zi[ax])
+                    [self.gm_b[ax]], [1.0, -self.gm_a[ax]], w[:, ax], zi=self.gm_zi[ax]
+                )
             b = b + gm
         return b
 
@@ -183,8 +208,9 @@ class _Triad:
             start = 1
         for ax in range(3):
             if start < len(w):
-                out[start:, ax], _ = signal.lfilter([b[ax]], [1.0, -a[ax]], w[start:, ax],
-                                                    zi=[a[ax] * self.noise_state[ax]])
+                out[start:, ax], _ = signal.lfilter(
+                    [b[ax]], [1.0, -a[ax]], w[start:, ax], zi=[a[ax] * self.noise_state[ax]]
+                )
         if start < len(w):
             self.noise_state = out[-1].copy()
         return out
@@ -192,8 +218,9 @@ class _Triad:
     def adc(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3) [u] -> ((n, 3) int64 counts, (n, 3) float the stream reports [u])."""
         # checked before the cast: a NaN or huge count is the profile's error, not numpy's warning
-        counts_f = rounded_counts(y, self.p.counts_per_unit, what=self.what, unit=self.unit,
-                                  path=self.profile_path)
+        counts_f = rounded_counts(
+            y, self.p.counts_per_unit, what=self.what, unit=self.unit, path=self.profile_path
+        )
         if self.p.counts_min is not None:
             np.clip(counts_f, self.p.counts_min, self.p.counts_max, out=counts_f)
         counts = counts_f.astype(np.int64)
@@ -201,8 +228,9 @@ class _Triad:
             return counts, counts * self.per_count
         value = y
         if self.p.counts_min is not None:
-            value = np.clip(y, self.p.counts_min / self.p.counts_per_unit,
-                            self.p.counts_max / self.p.counts_per_unit)
+            value = np.clip(
+                y, self.p.counts_min / self.p.counts_per_unit, self.p.counts_max / self.p.counts_per_unit
+            )
         return counts, value
 
 
@@ -228,8 +256,14 @@ class SensorModel:
     the chunk sizes.
     """
 
-    def __init__(self, profile: Profile, seed: int, physics_dt_s: float,
-                 start_unix_s: float = DEFAULT_START_UNIX_S, motion_band_hz: float = 0.0) -> None:
+    def __init__(
+        self,
+        profile: Profile,
+        seed: int,
+        physics_dt_s: float,
+        start_unix_s: float = DEFAULT_START_UNIX_S,
+        motion_band_hz: float = 0.0,
+    ) -> None:
         if not physics_dt_s > 0:
             raise ValueError(f"physics_dt_s must be > 0, got {physics_dt_s}")
         self.profile = profile
@@ -238,24 +272,28 @@ class SensorModel:
         rngs = _streams(self.seed)
         self.clock = SampleClock(profile.clock, start_unix_s, rngs)
         sample_dt_s = self.clock.period_s
-        self.acc = _Triad(profile.acc, rngs, "acc", self.physics_dt_s, sample_dt_s,
-                          ACC_M_S2_PER_COUNT, profile.path)
-        self.gyro = _Triad(profile.gyro, rngs, "gyro", self.physics_dt_s, sample_dt_s,
-                           GYRO_RAD_S_PER_COUNT, profile.path)
+        self.acc = _Triad(
+            profile.acc, rngs, "acc", self.physics_dt_s, sample_dt_s, ACC_M_S2_PER_COUNT, profile.path
+        )
+        self.gyro = _Triad(
+            profile.gyro, rngs, "gyro", self.physics_dt_s, sample_dt_s, GYRO_RAD_S_PER_COUNT, profile.path
+        )
         self._t0: float | None = None
         self.lines_dropped = 0
         # -- magnetometer (its own random streams: imusim.sensor.magnetometer)
-        self.mag = (None if profile.magnetometer is None else
-                    Magnetometer(profile.magnetometer, self.seed, self.physics_dt_s,
-                                 profile.clock.random_phase))
-        self.chip = {name: self._chip_path(getattr(profile, attr), tri, name, motion_band_hz)
-                     for name, attr, tri in (("accelerometer", "acc", self.acc),
-                                             ("gyroscope", "gyro", self.gyro))}
+        self.mag = (
+            None
+            if profile.magnetometer is None
+            else Magnetometer(profile.magnetometer, self.seed, self.physics_dt_s, profile.clock.random_phase)
+        )
+        self.chip = {
+            name: self._chip_path(getattr(profile, attr), tri, name, motion_band_hz)
+            for name, attr, tri in (("accelerometer", "acc", self.acc), ("gyroscope", "gyro", self.gyro))
+        }
         self._rows_done = 0
         self._held = {"accelerometer": None, "gyroscope": None}
 
-    def _chip_path(self, tp: TriadProfile, tri: _Triad, table: str,
-                   motion_band_hz: float) -> ChipPath | None:
+    def _chip_path(self, tp: TriadProfile, tri: _Triad, table: str, motion_band_hz: float) -> ChipPath | None:
         if tp.internal_rate_hz <= 0:
             return None
         if rows_per_internal_sample(tp.internal_rate_hz, self.physics_dt_s) is None:
@@ -265,7 +303,8 @@ class SensorModel:
                     f"the physics runs at {1 / self.physics_dt_s:g} Hz; with vibration up to "
                     f"{motion_band_hz:.0f} Hz the internal samples must be physics rows: use a "
                     "model.timestep_s whose rate is a whole multiple of every internal rate "
-                    "(6.25e-5 s = 16 kHz serves 1000 and 3200 Hz)")
+                    "(6.25e-5 s = 16 kHz serves 1000 and 3200 Hz)"
+                )
             return None
         return ChipPath(tp, self.physics_dt_s, tri.turn_on)
 
@@ -321,12 +360,10 @@ class SensorModel:
         else:
             acc_in = self.acc.lowpass(acc_true) if self.acc.has_lowpass else acc_true
         if chip_gyro is not None:
-            g_in = gyro_true + acc_true @ self.gyro.p.g_sensitivity.T if self.gyro.has_gsens \
-                else gyro_true
+            g_in = gyro_true + acc_true @ self.gyro.p.g_sensitivity.T if self.gyro.has_gsens else gyro_true
             gyro_in = chip_gyro.process(first_row, g_in)
         elif self.gyro.has_lowpass:
-            g_in = gyro_true + acc_true @ self.gyro.p.g_sensitivity.T if self.gyro.has_gsens \
-                else gyro_true
+            g_in = gyro_true + acc_true @ self.gyro.p.g_sensitivity.T if self.gyro.has_gsens else gyro_true
             gyro_in = self.gyro.lowpass(g_in)
         else:
             gyro_in = gyro_true
@@ -339,10 +376,14 @@ class SensorModel:
         t_sample = self._t0 + t_rel
         j = np.searchsorted(t_rows, t_sample + tol, side="right") - 1
         if n and j[0] < 0:
-            raise ValueError("a sample instant falls before the chunk's first row: chunks must "
-                             "be consecutive physics rows")
-        x_acc = self._read_register("accelerometer", acc_in, t_rows, t_sample, tol) \
-            if chip_acc is not None else acc_in[j]
+            raise ValueError(
+                "a sample instant falls before the chunk's first row: chunks must be consecutive physics rows"
+            )
+        x_acc = (
+            self._read_register("accelerometer", acc_in, t_rows, t_sample, tol)
+            if chip_acc is not None
+            else acc_in[j]
+        )
         if chip_gyro is not None:
             x_gyro = self._read_register("gyroscope", gyro_in, t_rows, t_sample, tol)
         else:
@@ -371,26 +412,38 @@ class SensorModel:
             if mag is not None:
                 mag = tuple(a[keep] for a in mag)
         t_host = t_us / 1e6
-        stream = ImuStream(t_s=t_host, acc_m_s2=acc_val, gyro_rad_s=gyro_val,
-                           acc_counts=acc_counts, gyro_counts=gyro_counts,
-                           source=f"synthetic:{self.profile.name}",
-                           meta={"t_us": t_us}, line_faults=faults)
-        truth = GroundTruth(t_s=t_host, q_world_sensor=np.asarray(chunk.q_world_sensor)[j],
-                            gyro_true_rad_s=gyro_true[j], acc_true_m_s2=acc_true[j],
-                            gyro_bias_rad_s=np.ascontiguousarray(b_gyro),
-                            acc_bias_m_s2=np.ascontiguousarray(b_acc),
-                            t_sample_s=t_sample, source=f"synthetic:{self.profile.name}",
-                            pos_world_m=np.asarray(chunk.pos_world_m)[j],
-                            vel_world_m_s=(None if chunk.vel_world_m_s is None
-                                           else np.asarray(chunk.vel_world_m_s)[j]),
-                            rotor_speed_rad_s=(None if chunk.rotor_speed_rad_s is None
-                                               else np.asarray(chunk.rotor_speed_rad_s)[j]))
+        stream = ImuStream(
+            t_s=t_host,
+            acc_m_s2=acc_val,
+            gyro_rad_s=gyro_val,
+            acc_counts=acc_counts,
+            gyro_counts=gyro_counts,
+            source=f"synthetic:{self.profile.name}",
+            meta={"t_us": t_us},
+            line_faults=faults,
+        )
+        truth = GroundTruth(
+            t_s=t_host,
+            q_world_sensor=np.asarray(chunk.q_world_sensor)[j],
+            gyro_true_rad_s=gyro_true[j],
+            acc_true_m_s2=acc_true[j],
+            gyro_bias_rad_s=np.ascontiguousarray(b_gyro),
+            acc_bias_m_s2=np.ascontiguousarray(b_acc),
+            t_sample_s=t_sample,
+            source=f"synthetic:{self.profile.name}",
+            pos_world_m=np.asarray(chunk.pos_world_m)[j],
+            vel_world_m_s=(None if chunk.vel_world_m_s is None else np.asarray(chunk.vel_world_m_s)[j]),
+            rotor_speed_rad_s=(
+                None if chunk.rotor_speed_rad_s is None else np.asarray(chunk.rotor_speed_rad_s)[j]
+            ),
+        )
         if mag is not None:
             stream.meta["mag_counts"], stream.mag_uT, truth.mag_uT = mag
         return stream, truth
 
-    def _read_register(self, name: str, reg, t_rows: np.ndarray, t_sample: np.ndarray,
-                       tol: float) -> np.ndarray:
+    def _read_register(
+        self, name: str, reg, t_rows: np.ndarray, t_sample: np.ndarray, tol: float
+    ) -> np.ndarray:
         """(n, 3) the output register's value at or before each sample instant."""
         rows, values = reg
         held = self._held[name]
@@ -407,10 +460,19 @@ class SensorModel:
     def _empty(self) -> tuple[ImuStream, GroundTruth]:
         z3 = np.zeros((0, 3))
         zi = np.zeros((0, 3), dtype=np.int64)
-        stream = ImuStream(np.zeros(0), z3, z3, zi, zi.copy(), f"synthetic:{self.profile.name}",
-                           {"t_us": np.zeros(0, np.int64)}, np.zeros(0, np.uint8))
-        truth = GroundTruth(np.zeros(0), np.zeros((0, 4)), z3, z3, z3, z3, np.zeros(0),
-                            pos_world_m=z3, vel_world_m_s=z3)
+        stream = ImuStream(
+            np.zeros(0),
+            z3,
+            z3,
+            zi,
+            zi.copy(),
+            f"synthetic:{self.profile.name}",
+            {"t_us": np.zeros(0, np.int64)},
+            np.zeros(0, np.uint8),
+        )
+        truth = GroundTruth(
+            np.zeros(0), np.zeros((0, 4)), z3, z3, z3, z3, np.zeros(0), pos_world_m=z3, vel_world_m_s=z3
+        )
         if self.mag is not None:
             stream.meta["mag_counts"], stream.mag_uT, truth.mag_uT = zi.copy(), z3, z3
         return stream, truth

@@ -76,14 +76,12 @@ class Magnetometer:
         First conversion uniform in ``[0, 1 / rate_hz)`` after the first physics row.
     """
 
-    def __init__(self, prof: MagnetometerProfile, seed: int, physics_dt_s: float,
-                 random_phase: bool) -> None:
+    def __init__(self, prof: MagnetometerProfile, seed: int, physics_dt_s: float, random_phase: bool) -> None:
         self.p = prof
         self.dt_s = float(physics_dt_s)
         self.period_s = 1.0 / prof.rate_hz
         self.rng_white = _rng(seed, "mag_white")
-        self.phase_s = (float(_rng(seed, "mag_phase").uniform(0.0, self.period_s))
-                        if random_phase else 0.0)
+        self.phase_s = float(_rng(seed, "mag_phase").uniform(0.0, self.period_s)) if random_phase else 0.0
         self.field_enu_uT = prof.field_enu_uT
         self.sigma_uT = prof.noise_density * math.sqrt(prof.rate_hz)
         self.has_noise = bool(np.any(self.sigma_uT > 0))
@@ -103,7 +101,8 @@ class Magnetometer:
             raise ValueError(
                 f"the simulation's magnetic field {np.round(got, 4).tolist()} uT (sensor frame) "
                 f"is not the profile's {np.round(want, 4).tolist()}: build the Simulation with "
-                "magnetic_field_enu_uT=profile.magnetometer.field_enu_uT")
+                "magnetic_field_enu_uT=profile.magnetometer.field_enu_uT"
+            )
 
     def field_uT(self, chunk: PhysicsChunk, rows: np.ndarray) -> np.ndarray:
         """(k, 3) field at the sensor on physics ``rows``, sensor frame [uT] (no sensor error)."""
@@ -114,8 +113,9 @@ class Magnetometer:
             b = b + np.asarray(chunk.rotor_thrust_N)[rows] @ self.p.motor_uT_per_N
         return b
 
-    def process(self, chunk: PhysicsChunk, t_sample_s: np.ndarray, rows: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def process(
+        self, chunk: PhysicsChunk, t_sample_s: np.ndarray, rows: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The magnetometer part of the IMU samples falling in ``chunk``.
 
         Parameters

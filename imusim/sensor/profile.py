@@ -82,20 +82,46 @@ MIN_RATE_HZ = 1e-3
 MAX_RATE_HZ = 1e4
 MIN_BANDWIDTH_HZ = 1e-3
 MAX_CLOCK_PPM_SIGMA = 1e5  # a drawn clock error stays far inside +-1e6 ppm
-MAX_CLOCK_DELAY_S = 3600.0  # host delays and gaps: an hour  # an internal low-pass narrower than this is a singular filter
+MAX_CLOCK_DELAY_S = (
+    3600.0  # host delays and gaps: an hour  # an internal low-pass narrower than this is a singular filter
+)
 
 _PER_AXIS_SIGMAS = ("noise_density", "bias_sigma", "bias_random_walk", "bias_instability")
-_PER_AXIS_KEYS = _PER_AXIS_SIGMAS + ("bias", "bias_instability_tau_s", "scale_factor",
-                                     "bandwidth_hz", "counts_per_unit", "noise_bandwidth_hz")
+_PER_AXIS_KEYS = _PER_AXIS_SIGMAS + (
+    "bias",
+    "bias_instability_tau_s",
+    "scale_factor",
+    "bandwidth_hz",
+    "counts_per_unit",
+    "noise_bandwidth_hz",
+)
 _MATRIX_KEYS = ("misalignment", "g_sensitivity")
 _CHIP_RATE_KEYS = ("internal_rate_hz", "output_data_rate_hz")
 MIN_CHIP_RATE_HZ, MAX_CHIP_RATE_HZ = 1.0, 1e6  # a chip's internal or register rate [Hz]
-_TRIAD_KEYS = _PER_AXIS_KEYS + _MATRIX_KEYS + ("lowpass_order", "quantize", "counts_min",
-                                               "counts_max") + _CHIP_RATE_KEYS
-_CLOCK_KEYS = ("rate_hz", "clock_error_ppm", "clock_error_ppm_sigma", "random_phase",
-               "delay_spread_s", "stall_rate", "stall_mean_s", "min_gap_s", "drop_line_rate",
-               "corrupt_line_rate", "truncate_fraction", "wander_sigma_s", "wander_tau_s",
-               "sawtooth_step_mean_s", "sawtooth_step_shape", "sawtooth_drop_s")
+_TRIAD_KEYS = (
+    _PER_AXIS_KEYS
+    + _MATRIX_KEYS
+    + ("lowpass_order", "quantize", "counts_min", "counts_max")
+    + _CHIP_RATE_KEYS
+)
+_CLOCK_KEYS = (
+    "rate_hz",
+    "clock_error_ppm",
+    "clock_error_ppm_sigma",
+    "random_phase",
+    "delay_spread_s",
+    "stall_rate",
+    "stall_mean_s",
+    "min_gap_s",
+    "drop_line_rate",
+    "corrupt_line_rate",
+    "truncate_fraction",
+    "wander_sigma_s",
+    "wander_tau_s",
+    "sawtooth_step_mean_s",
+    "sawtooth_step_shape",
+    "sawtooth_drop_s",
+)
 #: the keys of the host's correlated delay: ``switch_off("clock.host_delay")`` zeroes them all
 HOST_DELAY_KEYS = ("wander_sigma_s", "sawtooth_step_mean_s", "sawtooth_drop_s")
 _TOP_KEYS = ("name", "description", "clock", "accelerometer", "gyroscope", "magnetometer")
@@ -166,8 +192,7 @@ def low_frequency_noise_density(tri: TriadProfile, rate_hz: float) -> np.ndarray
     ``noise_density * sqrt((1 + a) / (1 - a))``.
     """
     dt = 1.0 / float(rate_hz)
-    a = np.where(tri.noise_bandwidth_hz > 0, np.exp(-2.0 * np.pi * tri.noise_bandwidth_hz * dt),
-                 0.0)
+    a = np.where(tri.noise_bandwidth_hz > 0, np.exp(-2.0 * np.pi * tri.noise_bandwidth_hz * dt), 0.0)
     return tri.noise_density * np.sqrt((1.0 + a) / (1.0 - a))
 
 
@@ -254,12 +279,12 @@ class Profile:
     @property
     def gyro_noise_var_per_sample_rad2_s2(self) -> np.ndarray:
         """(3,) gyro white-noise variance of one sample at the nominal rate [(rad/s)^2]."""
-        return self.gyro.noise_density ** 2 * self.rate_hz
+        return self.gyro.noise_density**2 * self.rate_hz
 
     @property
     def acc_noise_var_per_sample_m2_s4(self) -> np.ndarray:
         """(3,) accelerometer white-noise variance of one sample [(m/s^2)^2]."""
-        return self.acc.noise_density ** 2 * self.rate_hz
+        return self.acc.noise_density**2 * self.rate_hz
 
     def switch_off(self, *effects: str) -> "Profile":
         """A copy with the named effects off, e.g. ``"gyroscope.noise_density"``,
@@ -275,8 +300,12 @@ class Profile:
                 prof = prof.switch_off(*(f"clock.{k}" for k in HOST_DELAY_KEYS))
                 continue
             if table == "clock":
-                if key not in _CLOCK_KEYS or key in ("rate_hz", "truncate_fraction",
-                                                     "wander_tau_s", "sawtooth_step_shape"):
+                if key not in _CLOCK_KEYS or key in (
+                    "rate_hz",
+                    "truncate_fraction",
+                    "wander_tau_s",
+                    "sawtooth_step_shape",
+                ):
                     raise ValueError(f"{key!r} is not a clock effect that can be switched off")
                 default = getattr(ClockProfile(), key)
                 prof = replace(prof, clock=replace(prof.clock, **{key: default}))
@@ -289,8 +318,7 @@ class Profile:
                 tri = replace(tri, counts_min=None, counts_max=None)
             elif key == "quantize":
                 tri = replace(tri, quantize=False)
-            elif key in _PER_AXIS_KEYS and key not in ("counts_per_unit",
-                                                       "bias_instability_tau_s"):
+            elif key in _PER_AXIS_KEYS and key not in ("counts_per_unit", "bias_instability_tau_s"):
                 tri = replace(tri, **{key: np.zeros(3)})
             elif key in _MATRIX_KEYS:
                 tri = replace(tri, **{key: np.zeros((3, 3))})
@@ -325,8 +353,10 @@ def load_profile(name_or_path) -> Profile:
         path = profiles_dir() / f"{text}.toml"
         if not path.is_file():
             names = available_profiles()
-            raise UserError(f"no profile named '{text}'{suggest(text, names)}; available: "
-                            f"{', '.join(names) or '(none)'} (or give a .toml path)")
+            raise UserError(
+                f"no profile named '{text}'{suggest(text, names)}; available: "
+                f"{', '.join(names) or '(none)'} (or give a .toml path)"
+            )
     try:
         raw = read_regular_bytes(path, "profile")  # (a FIFO is refused, not waited on)
     except OSError as exc:
@@ -359,10 +389,20 @@ def profile_from_dict(doc: dict, *, path="<profile>", default_name: str = "profi
     clock = _clock_from_dict(clock_doc, path)
     acc = _triad_from_dict(_get_table(doc, "accelerometer", path), "accelerometer", path)
     gyro = _triad_from_dict(_get_table(doc, "gyroscope", path), "gyroscope", path)
-    mag = (_magnetometer_from_dict(_get_table(doc, "magnetometer", path), path)
-           if "magnetometer" in doc else None)
-    return Profile(name=name, description=description, clock=clock, acc=acc, gyro=gyro,
-                   path=None if path == "<profile>" else Path(path), magnetometer=mag)
+    mag = (
+        _magnetometer_from_dict(_get_table(doc, "magnetometer", path), path)
+        if "magnetometer" in doc
+        else None
+    )
+    return Profile(
+        name=name,
+        description=description,
+        clock=clock,
+        acc=acc,
+        gyro=gyro,
+        path=None if path == "<profile>" else Path(path),
+        magnetometer=mag,
+    )
 
 
 def _get_str(doc, key, path, default):
@@ -397,10 +437,8 @@ def _per_axis(v, path, key) -> np.ndarray:
 
 
 def _matrix(v, path, key) -> np.ndarray:
-    if not (isinstance(v, list) and len(v) == 3 and all(isinstance(r, list) and len(r) == 3
-                                                        for r in v)):
-        raise UserError("must be a 3x3 matrix [[xx, xy, xz], [yx, yy, yz], [zx, zy, zz]]",
-                        path=path, key=key)
+    if not (isinstance(v, list) and len(v) == 3 and all(isinstance(r, list) and len(r) == 3 for r in v)):
+        raise UserError("must be a 3x3 matrix [[xx, xy, xz], [yx, yy, yz], [zx, zy, zz]]", path=path, key=key)
     return np.array([[_number(x, path, key) for x in r] for r in v])
 
 
@@ -417,9 +455,12 @@ def _int(v, path, key) -> int:
 
 
 def _triad_from_dict(d: dict, table: str, path) -> TriadProfile:
-    check_keys(d, _TRIAD_KEYS if table == "gyroscope" else
-               tuple(k for k in _TRIAD_KEYS if k != "g_sensitivity"), path=path,
-               prefix=table + ".")
+    check_keys(
+        d,
+        _TRIAD_KEYS if table == "gyroscope" else tuple(k for k in _TRIAD_KEYS if k != "g_sensitivity"),
+        path=path,
+        prefix=table + ".",
+    )
     is_acc = table == "accelerometer"
     unit = "m/s^2" if is_acc else "rad/s"
     nominal = 1.0 / (ACC_M_S2_PER_COUNT if is_acc else GYRO_RAD_S_PER_COUNT)
@@ -428,24 +469,29 @@ def _triad_from_dict(d: dict, table: str, path) -> TriadProfile:
         if key in d:
             k = f"{table}.{key}"
             arr = _per_axis(d[key], path, k)
-            if key in _PER_AXIS_SIGMAS + ("bandwidth_hz", "noise_bandwidth_hz") and \
-                    np.any(arr < 0):
+            if key in _PER_AXIS_SIGMAS + ("bandwidth_hz", "noise_bandwidth_hz") and np.any(arr < 0):
                 raise UserError("must be >= 0", path=path, key=k)
             if key in _PER_AXIS_SIGMAS + ("bias", "scale_factor") and not np.all(np.isfinite(arr)):
                 raise UserError("must be finite", path=path, key=k)
             if key == "counts_per_unit" and not np.all((arr > 0) & np.isfinite(arr)):
                 raise UserError("must be finite and > 0", path=path, key=k)
             if key == "bias_instability_tau_s" and not np.all((arr > 0) & np.isfinite(arr)):
-                raise UserError("must be finite and > 0 (a bias that never decorrelates is "
-                                "bias_random_walk)", path=path, key=k)
+                raise UserError(
+                    "must be finite and > 0 (a bias that never decorrelates is bias_random_walk)",
+                    path=path,
+                    key=k,
+                )
             if key == "scale_factor" and np.any(arr <= -1):
                 raise UserError("must be > -1 (1 + scale_factor is the gain)", path=path, key=k)
             if key in ("bandwidth_hz", "noise_bandwidth_hz") and not np.all(np.isfinite(arr)):
                 raise UserError("must be finite (0 = no low-pass)", path=path, key=k)
-            if key in ("bandwidth_hz", "noise_bandwidth_hz") and \
-                    np.any((arr > 0) & (arr < MIN_BANDWIDTH_HZ)):
-                raise UserError(f"must be 0 (no low-pass) or >= {MIN_BANDWIDTH_HZ:g} Hz (a "
-                                "narrower filter is numerically singular)", path=path, key=k)
+            if key in ("bandwidth_hz", "noise_bandwidth_hz") and np.any((arr > 0) & (arr < MIN_BANDWIDTH_HZ)):
+                raise UserError(
+                    f"must be 0 (no low-pass) or >= {MIN_BANDWIDTH_HZ:g} Hz (a "
+                    "narrower filter is numerically singular)",
+                    path=path,
+                    key=k,
+                )
             kw[key] = arr
     for key in _MATRIX_KEYS:
         if key in d:
@@ -454,8 +500,7 @@ def _triad_from_dict(d: dict, table: str, path) -> TriadProfile:
             if not np.all(np.isfinite(m)):
                 raise UserError("must be finite", path=path, key=k)
             if key == "misalignment" and np.any(np.diag(m) != 0):
-                raise UserError("diagonal must be 0 (the diagonal is scale_factor)",
-                                path=path, key=k)
+                raise UserError("diagonal must be 0 (the diagonal is scale_factor)", path=path, key=k)
             kw[key] = m
     if "lowpass_order" in d:
         order = _int(d["lowpass_order"], path, f"{table}.lowpass_order")
@@ -466,8 +511,11 @@ def _triad_from_dict(d: dict, table: str, path) -> TriadProfile:
         kw["quantize"] = _bool(d["quantize"], path, f"{table}.quantize")
     lim = [d.get("counts_min"), d.get("counts_max")]
     if (lim[0] is None) != (lim[1] is None):
-        raise UserError("counts_min and counts_max go together", path=path,
-                        key=f"{table}.{'counts_max' if lim[1] is None else 'counts_min'}")
+        raise UserError(
+            "counts_min and counts_max go together",
+            path=path,
+            key=f"{table}.{'counts_max' if lim[1] is None else 'counts_min'}",
+        )
     if lim[0] is not None:
         lo = _int(lim[0], path, f"{table}.counts_min")
         hi = _int(lim[1], path, f"{table}.counts_max")
@@ -475,9 +523,13 @@ def _triad_from_dict(d: dict, table: str, path) -> TriadProfile:
             raise UserError("must be > counts_min", path=path, key=f"{table}.counts_max")
         for value, key in ((lo, "counts_min"), (hi, "counts_max")):
             if abs(value) > COUNTS_LIMIT:
-                raise UserError(f"{value} is beyond the Razor format's count range "
-                                f"(-{COUNTS_LIMIT}..{COUNTS_LIMIT}: its reader refuses "
-                                "|count| >= 2^31)", path=path, key=f"{table}.{key}")
+                raise UserError(
+                    f"{value} is beyond the Razor format's count range "
+                    f"(-{COUNTS_LIMIT}..{COUNTS_LIMIT}: its reader refuses "
+                    "|count| >= 2^31)",
+                    path=path,
+                    key=f"{table}.{key}",
+                )
         kw["counts_min"], kw["counts_max"] = lo, hi
     kw.update(_chip_rates(d, table, path))
     return TriadProfile(**kw)
@@ -490,20 +542,26 @@ def _chip_rates(d: dict, table: str, path) -> dict:
         if key in d:
             x = _number(d[key], path, f"{table}.{key}")
             if not (math.isfinite(x) and x >= 0):
-                raise UserError("must be finite and >= 0 (0 = off)", path=path,
-                                key=f"{table}.{key}")
+                raise UserError("must be finite and >= 0 (0 = off)", path=path, key=f"{table}.{key}")
             if x != 0 and not MIN_CHIP_RATE_HZ <= x <= MAX_CHIP_RATE_HZ:
-                raise UserError(f"must be 0 (off) or {MIN_CHIP_RATE_HZ:g} to "
-                                f"{MAX_CHIP_RATE_HZ:g} Hz (chips sample internally at Hz to tens "
-                                "of kHz)", path=path, key=f"{table}.{key}")
+                raise UserError(
+                    f"must be 0 (off) or {MIN_CHIP_RATE_HZ:g} to "
+                    f"{MAX_CHIP_RATE_HZ:g} Hz (chips sample internally at Hz to tens "
+                    "of kHz)",
+                    path=path,
+                    key=f"{table}.{key}",
+                )
             out[key] = x
     f_int, odr = out.get("internal_rate_hz", 0.0), out.get("output_data_rate_hz", 0.0)
     if odr > 0:
         ratio = f_int / odr if f_int > 0 else 0.0
         if f_int <= 0 or ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
-            raise UserError(f"must divide internal_rate_hz ({f_int:g} Hz) into a whole number "
-                            f"of internal samples, got {odr:g} Hz", path=path,
-                            key=f"{table}.output_data_rate_hz")
+            raise UserError(
+                f"must divide internal_rate_hz ({f_int:g} Hz) into a whole number "
+                f"of internal samples, got {odr:g} Hz",
+                path=path,
+                key=f"{table}.output_data_rate_hz",
+            )
     return out
 
 
@@ -522,12 +580,12 @@ def _clock_from_dict(d: dict, path) -> ClockProfile:
         if key == "rate_hz" and x <= 0:
             raise UserError("must be > 0", path=path, key=k)
         if key == "rate_hz" and not MIN_RATE_HZ <= x <= MAX_RATE_HZ:
-            raise UserError(f"must be in [{MIN_RATE_HZ:g}, {MAX_RATE_HZ:g}] Hz (docs/robustness.md)",
-                            path=path, key=k)
+            raise UserError(
+                f"must be in [{MIN_RATE_HZ:g}, {MAX_RATE_HZ:g}] Hz (docs/robustness.md)", path=path, key=k
+            )
         if key not in ("clock_error_ppm", "rate_hz") and x < 0:
             raise UserError("must be >= 0", path=path, key=k)
-        if key in ("stall_rate", "drop_line_rate", "corrupt_line_rate", "truncate_fraction") \
-                and x > 1:
+        if key in ("stall_rate", "drop_line_rate", "corrupt_line_rate", "truncate_fraction") and x > 1:
             raise UserError("is a probability: must be <= 1", path=path, key=k)
         if key == "clock_error_ppm" and abs(x) >= 1e6:
             raise UserError("must be within +-1e6 ppm", path=path, key=k)
@@ -538,12 +596,20 @@ def _clock_from_dict(d: dict, path) -> ClockProfile:
         if key == "wander_tau_s" and not 1e-3 <= x <= 1e6:  # (tau 0 is refused above)
             raise UserError("must be 1 ms to 1e6 s", path=path, key=k)
         if key == "clock_error_ppm_sigma" and x > MAX_CLOCK_PPM_SIGMA:
-            raise UserError(f"must be <= {MAX_CLOCK_PPM_SIGMA:g} ppm (docs/robustness.md)",
-                            path=path, key=k)
-        if key in ("delay_spread_s", "stall_mean_s", "min_gap_s", "wander_sigma_s",
-                   "sawtooth_step_mean_s", "sawtooth_drop_s") and x > MAX_CLOCK_DELAY_S:
-            raise UserError(f"must be <= {MAX_CLOCK_DELAY_S:g} s (docs/robustness.md)",
-                            path=path, key=k)
+            raise UserError(f"must be <= {MAX_CLOCK_PPM_SIGMA:g} ppm (docs/robustness.md)", path=path, key=k)
+        if (
+            key
+            in (
+                "delay_spread_s",
+                "stall_mean_s",
+                "min_gap_s",
+                "wander_sigma_s",
+                "sawtooth_step_mean_s",
+                "sawtooth_drop_s",
+            )
+            and x > MAX_CLOCK_DELAY_S
+        ):
+            raise UserError(f"must be <= {MAX_CLOCK_DELAY_S:g} s (docs/robustness.md)", path=path, key=k)
         kw[key] = x
     return ClockProfile(**kw)
 
@@ -561,8 +627,12 @@ HMC5883L_RATES_HZ = (0.75, 1.5, 3.0, 7.5, 15.0, 30.0, 75.0)
 #: The lab's site, SDU campus Odense (55.3686 N, 10.4276 E, 15 m), on 2015-03-16 (the real
 #: recordings' date): World Magnetic Model WMM2015v2 through pygeomag 1.1 (F 50056.3 nT,
 #: I 69.784 deg, D 2.526 deg). tests/test_magnetometer.py recomputes it when pygeomag is installed.
-ODENSE_SITE = {"latitude_deg": 55.3686, "longitude_deg": 10.4276, "altitude_m": 15.0,
-               "decimal_year": 2015.2027}
+ODENSE_SITE = {
+    "latitude_deg": 55.3686,
+    "longitude_deg": 10.4276,
+    "altitude_m": 15.0,
+    "decimal_year": 2015.2027,
+}
 ODENSE_INTENSITY_UT = 50.0563
 ODENSE_INCLINATION_DEG = 69.784
 ODENSE_DECLINATION_DEG = 2.526
@@ -570,10 +640,24 @@ ODENSE_DECLINATION_DEG = 2.526
 #: Gravity of the simulated stand [m/s^2] (MuJoCo's default): a level board reads k_z counts.
 G_SIM_M_S2 = 9.81
 
-_MAG_KEYS = ("intensity_uT", "inclination_deg", "declination_deg", "latitude_deg",
-             "longitude_deg", "altitude_m", "decimal_year", "hard_iron_uT", "soft_iron",
-             "noise_density", "counts_per_uT", "counts_min", "counts_max", "quantize", "rate_hz",
-             "motor_uT_per_N")
+_MAG_KEYS = (
+    "intensity_uT",
+    "inclination_deg",
+    "declination_deg",
+    "latitude_deg",
+    "longitude_deg",
+    "altitude_m",
+    "decimal_year",
+    "hard_iron_uT",
+    "soft_iron",
+    "noise_density",
+    "counts_per_uT",
+    "counts_min",
+    "counts_max",
+    "quantize",
+    "rate_hz",
+    "motor_uT_per_N",
+)
 _MAG_ANGLE_KEYS = ("intensity_uT", "inclination_deg", "declination_deg")
 _MAG_SITE_KEYS = ("latitude_deg", "longitude_deg", "altitude_m", "decimal_year")
 
@@ -625,8 +709,7 @@ class MagnetometerProfile:
         return field_enu_uT(self.intensity_uT, self.inclination_deg, self.declination_deg)
 
 
-def field_enu_uT(intensity_uT: float, inclination_deg: float, declination_deg: float
-                 ) -> np.ndarray:
+def field_enu_uT(intensity_uT: float, inclination_deg: float, declination_deg: float) -> np.ndarray:
     """(3,) ENU field [uT] from intensity F, inclination I (down positive), declination D (east
     positive): ``H = F cos I``, east ``H sin D``, north ``H cos D``, up ``-F sin I``."""
     inc, dec = math.radians(inclination_deg), math.radians(declination_deg)
@@ -634,8 +717,9 @@ def field_enu_uT(intensity_uT: float, inclination_deg: float, declination_deg: f
     return np.array([h * math.sin(dec), h * math.cos(dec), -intensity_uT * math.sin(inc)])
 
 
-def wmm_field(latitude_deg: float, longitude_deg: float, altitude_m: float,
-              decimal_year: float) -> tuple[float, float, float]:
+def wmm_field(
+    latitude_deg: float, longitude_deg: float, altitude_m: float, decimal_year: float
+) -> tuple[float, float, float]:
     """(intensity [uT], inclination [deg], declination [deg]) from the World Magnetic Model.
 
     Uses the ``pygeomag`` package (an optional dependency, extra ``mag``) with the WMM release
@@ -649,30 +733,43 @@ def wmm_field(latitude_deg: float, longitude_deg: float, altitude_m: float,
     try:
         from pygeomag import GeoMag
     except ImportError:
-        raise ValueError("the World Magnetic Model needs the pygeomag package "
-                         "(pip install pygeomag); or give intensity_uT, inclination_deg and "
-                         "declination_deg") from None
-    epochs = ((2010.0, "wmm/WMM_2010.COF"), (2015.0, "wmm/WMM_2015v2.COF"),
-              (2020.0, "wmm/WMM_2020.COF"), (2025.0, "wmm/WMM_2025.COF"))
+        raise ValueError(
+            "the World Magnetic Model needs the pygeomag package "
+            "(pip install pygeomag); or give intensity_uT, inclination_deg and "
+            "declination_deg"
+        ) from None
+    epochs = (
+        (2010.0, "wmm/WMM_2010.COF"),
+        (2015.0, "wmm/WMM_2015v2.COF"),
+        (2020.0, "wmm/WMM_2020.COF"),
+        (2025.0, "wmm/WMM_2025.COF"),
+    )
     chosen = [cof for start, cof in epochs if start <= decimal_year < start + 5.0]
     if not chosen:
-        raise ValueError(f"decimal_year {decimal_year} is outside the bundled WMM releases "
-                         "(2010-2030)")
+        raise ValueError(f"decimal_year {decimal_year} is outside the bundled WMM releases (2010-2030)")
     res = GeoMag(coefficients_file=chosen[0]).calculate(
-        glat=latitude_deg, glon=longitude_deg, alt=altitude_m / 1000.0, time=decimal_year)
+        glat=latitude_deg, glon=longitude_deg, alt=altitude_m / 1000.0, time=decimal_year
+    )
     return res.f / 1000.0, res.i, res.d
 
 
 def _magnetometer_from_dict(d: dict, path) -> MagnetometerProfile:
     check_keys(d, _MAG_KEYS, path=path, prefix="magnetometer.")
-    k = lambda key: f"magnetometer.{key}"
+
+    def k(key: str) -> str:
+        return f"magnetometer.{key}"
+
     kw: dict = {}
     site = [key for key in _MAG_SITE_KEYS if key in d]
     angles = [key for key in _MAG_ANGLE_KEYS if key in d]
     if site and angles:
-        raise UserError("give the field either as intensity_uT/inclination_deg/declination_deg "
-                        "or as a site (latitude_deg, longitude_deg, altitude_m, decimal_year), "
-                        "not both", path=path, key=k(site[0]))
+        raise UserError(
+            "give the field either as intensity_uT/inclination_deg/declination_deg "
+            "or as a site (latitude_deg, longitude_deg, altitude_m, decimal_year), "
+            "not both",
+            path=path,
+            key=k(site[0]),
+        )
     if site:
         loc = dict(ODENSE_SITE)
         for key in site:
@@ -683,10 +780,16 @@ def _magnetometer_from_dict(d: dict, path) -> MagnetometerProfile:
             f, inc, dec = wmm_field(**loc)
         except ValueError as exc:
             raise UserError(str(exc), path=path, key=k(site[0])) from None
-        kw.update(intensity_uT=f, inclination_deg=inc, declination_deg=dec,
-                  field_source=(f"WMM (pygeomag) at {loc['latitude_deg']:g} N "
-                                f"{loc['longitude_deg']:g} E {loc['altitude_m']:g} m, "
-                                f"{loc['decimal_year']:g}"))
+        kw.update(
+            intensity_uT=f,
+            inclination_deg=inc,
+            declination_deg=dec,
+            field_source=(
+                f"WMM (pygeomag) at {loc['latitude_deg']:g} N "
+                f"{loc['longitude_deg']:g} E {loc['altitude_m']:g} m, "
+                f"{loc['decimal_year']:g}"
+            ),
+        )
     elif angles:
         for key in angles:
             kw[key] = _number(d[key], path, k(key))
@@ -702,8 +805,11 @@ def _magnetometer_from_dict(d: dict, path) -> MagnetometerProfile:
     if "soft_iron" in d:
         m = _matrix(d["soft_iron"], path, k("soft_iron"))
         if not np.linalg.det(m) > 0:
-            raise UserError("must have a positive determinant (an invertible gain matrix; "
-                            "identity = no soft iron)", path=path, key=k("soft_iron"))
+            raise UserError(
+                "must have a positive determinant (an invertible gain matrix; identity = no soft iron)",
+                path=path,
+                key=k("soft_iron"),
+            )
         kw["soft_iron"] = m
     if "noise_density" in d:
         nd = _per_axis(d["noise_density"], path, k("noise_density"))
@@ -717,11 +823,13 @@ def _magnetometer_from_dict(d: dict, path) -> MagnetometerProfile:
                 raise UserError("must be finite and > 0", path=path, key=k(key))
             kw[key] = x
     if ("counts_min" in d) != ("counts_max" in d):
-        raise UserError("counts_min and counts_max go together", path=path,
-                        key=k("counts_max" if "counts_min" in d else "counts_min"))
+        raise UserError(
+            "counts_min and counts_max go together",
+            path=path,
+            key=k("counts_max" if "counts_min" in d else "counts_min"),
+        )
     if "counts_min" in d:
-        lo, hi = _int(d["counts_min"], path, k("counts_min")), _int(d["counts_max"], path,
-                                                                   k("counts_max"))
+        lo, hi = _int(d["counts_min"], path, k("counts_min")), _int(d["counts_max"], path, k("counts_max"))
         if lo >= hi:
             raise UserError("must be > counts_min", path=path, key=k("counts_max"))
         kw["counts_min"], kw["counts_max"] = lo, hi
@@ -753,8 +861,11 @@ def _magnetometer_toml_rows(mg: MagnetometerProfile) -> list[tuple[str, str, str
         ("counts_max", str(mg.counts_max), "counts, output range"),
         ("quantize", _toml_bool(mg.quantize), "round to integer counts"),
         ("rate_hz", _fmt(mg.rate_hz), "Hz, conversion rate (held between conversions)"),
-        ("motor_uT_per_N", _fmt_matrix(mg.motor_uT_per_N),
-         "uT/N, rows rotor fr, fl, bl, br; columns sensor x, y, z"),
+        (
+            "motor_uT_per_N",
+            _fmt_matrix(mg.motor_uT_per_N),
+            "uT/N, rows rotor fr, fl, bl, br; columns sensor x, y, z",
+        ),
     ]
 
 
@@ -776,8 +887,7 @@ def _fmt_matrix(m) -> str:
     return "[" + ", ".join(_fmt_axes(r) for r in np.asarray(m)) + "]"
 
 
-def profile_to_toml(profile: Profile, header: str = "",
-                    comments: dict[str, str] | None = None) -> str:
+def profile_to_toml(profile: Profile, header: str = "", comments: dict[str, str] | None = None) -> str:
     """Render a profile as TOML with every key and a unit comment on each line.
 
     Parameters
@@ -790,8 +900,7 @@ def profile_to_toml(profile: Profile, header: str = "",
     """
     comments = comments or {}
     out = [f"# {line}".rstrip() for line in header.splitlines()]
-    out += [f"name = {_toml_str(profile.name)}",
-            f"description = {_toml_str(profile.description)}", ""]
+    out += [f"name = {_toml_str(profile.name)}", f"description = {_toml_str(profile.description)}", ""]
 
     def line(table, key, value, unit):
         extra = comments.get(f"{table}.{key}")
@@ -810,12 +919,20 @@ def profile_to_toml(profile: Profile, header: str = "",
     line("clock", "min_gap_s", _fmt(c.min_gap_s), "s, least gap between host timestamps")
     line("clock", "drop_line_rate", _fmt(c.drop_line_rate), "per line, never written")
     line("clock", "corrupt_line_rate", _fmt(c.corrupt_line_rate), "per line, damaged in the file")
-    line("clock", "truncate_fraction", _fmt(c.truncate_fraction),
-         "of damaged lines truncated (rest: bad checksum)")
+    line(
+        "clock",
+        "truncate_fraction",
+        _fmt(c.truncate_fraction),
+        "of damaged lines truncated (rest: bad checksum)",
+    )
     line("clock", "wander_sigma_s", _fmt(c.wander_sigma_s), "s, host delay wander std (Matern 3/2)")
     line("clock", "wander_tau_s", _fmt(c.wander_tau_s), "s, its correlation length")
-    line("clock", "sawtooth_step_mean_s", _fmt(c.sawtooth_step_mean_s),
-         "s, buffered delivery: mean delay added per line")
+    line(
+        "clock",
+        "sawtooth_step_mean_s",
+        _fmt(c.sawtooth_step_mean_s),
+        "s, buffered delivery: mean delay added per line",
+    )
     line("clock", "sawtooth_step_shape", _fmt(c.sawtooth_step_shape), "Gamma shape of the step")
     line("clock", "sawtooth_drop_s", _fmt(c.sawtooth_drop_s), "s, catch-up: delay wraps down by")
     for table, attr in TRIAD_TABLES.items():
@@ -829,24 +946,34 @@ def profile_to_toml(profile: Profile, header: str = "",
             line(table, "counts_max", str(t.counts_max), "counts, saturation")
         line(table, "noise_density", _fmt_axes(t.noise_density), f"{u}/sqrt(Hz), white noise")
         if np.any(t.noise_bandwidth_hz > 0):
-            line(table, "noise_bandwidth_hz", _fmt_axes(t.noise_bandwidth_hz),
-                 "Hz, first-order corner of the noise, 0 = white per sample")
+            line(
+                table,
+                "noise_bandwidth_hz",
+                _fmt_axes(t.noise_bandwidth_hz),
+                "Hz, first-order corner of the noise, 0 = white per sample",
+            )
         line(table, "bias", _fmt_axes(t.bias), f"{u}, turn-on bias (fixed)")
         line(table, "bias_sigma", _fmt_axes(t.bias_sigma), f"{u}, turn-on bias drawn per run")
         line(table, "bias_random_walk", _fmt_axes(t.bias_random_walk), f"{u}/sqrt(s)")
-        line(table, "bias_instability", _fmt_axes(t.bias_instability),
-             f"{u}, Gauss-Markov sigma")
-        line(table, "bias_instability_tau_s", _fmt_axes(t.bias_instability_tau_s),
-             "s, Gauss-Markov correlation time")
+        line(table, "bias_instability", _fmt_axes(t.bias_instability), f"{u}, Gauss-Markov sigma")
+        line(
+            table,
+            "bias_instability_tau_s",
+            _fmt_axes(t.bias_instability_tau_s),
+            "s, Gauss-Markov correlation time",
+        )
         line(table, "scale_factor", _fmt_axes(t.scale_factor), "1, gain = 1 + scale_factor")
         line(table, "misalignment", _fmt_matrix(t.misalignment), "1, off-diagonal cross-axis")
         if attr == "gyro":
             line(table, "g_sensitivity", _fmt_matrix(t.g_sensitivity), "(rad/s)/(m/s^2)")
         if t.internal_rate_hz > 0:
-            line(table, "internal_rate_hz", _fmt(t.internal_rate_hz),
-                 "Hz, the chip's internal sampling rate")
-            line(table, "output_data_rate_hz", _fmt(t.output_data_rate_hz),
-                 "Hz, output register update rate, 0 = every internal sample")
+            line(table, "internal_rate_hz", _fmt(t.internal_rate_hz), "Hz, the chip's internal sampling rate")
+            line(
+                table,
+                "output_data_rate_hz",
+                _fmt(t.output_data_rate_hz),
+                "Hz, output register update rate, 0 = every internal sample",
+            )
         line(table, "bandwidth_hz", _fmt_axes(t.bandwidth_hz), "Hz, internal low-pass, 0 = none")
         line(table, "lowpass_order", str(t.lowpass_order), "Butterworth order")
     if profile.magnetometer is not None:
@@ -864,6 +991,16 @@ def _toml_bool(b: bool) -> str:
     return "true" if b else "false"
 
 
-__all__ = ["ClockProfile", "HOST_DELAY_KEYS", "MagnetometerProfile", "Profile", "TriadProfile", "field_enu_uT",
-           "wmm_field", "available_profiles", "load_profile",
-           "profile_from_dict", "profile_to_toml"]
+__all__ = [
+    "ClockProfile",
+    "HOST_DELAY_KEYS",
+    "MagnetometerProfile",
+    "Profile",
+    "TriadProfile",
+    "field_enu_uT",
+    "wmm_field",
+    "available_profiles",
+    "load_profile",
+    "profile_from_dict",
+    "profile_to_toml",
+]

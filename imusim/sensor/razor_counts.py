@@ -19,8 +19,7 @@ GYRO_RAD_S_PER_COUNT = math.pi / 180.0 / 14.375
 _INT64_SPAN = 2.0**63
 
 
-def rounded_counts(value: np.ndarray, counts_per_unit, *, what: str, unit: str,
-                   path=None) -> np.ndarray:
+def rounded_counts(value: np.ndarray, counts_per_unit, *, what: str, unit: str, path=None) -> np.ndarray:
     """(n, 3) ``rint(value * counts_per_unit)`` as floats, checked castable to int64.
 
     Parameters
@@ -45,8 +44,11 @@ def rounded_counts(value: np.ndarray, counts_per_unit, *, what: str, unit: str,
     if not ok.all():
         row, axis = (int(i) for i in np.argwhere(~ok)[0])
         v = float(value[row, axis])
-        raise UserError(f"the {what} produced {v:.6g} {unit} on axis {'xyz'[axis]}, "
-                        f"{float(counts_f[row, axis]):.6g} counts: no integer count holds it; "
-                        f"check the profile's {what} gains, biases and noise (nothing was "
-                        "written)", path=path)
+        raise UserError(
+            f"the {what} produced {v:.6g} {unit} on axis {'xyz'[axis]}, "
+            f"{float(counts_f[row, axis]):.6g} counts: no integer count holds it; "
+            f"check the profile's {what} gains, biases and noise (nothing was "
+            "written)",
+            path=path,
+        )
     return counts_f

@@ -28,8 +28,7 @@ import mujoco
 import numpy as np
 
 from imusim.core.errors import UserError, suggest
-from imusim.core.rotations import (matrix_from_quat, quat_from_rotation,
-                                   rotation_from_euler_zxy)
+from imusim.core.rotations import matrix_from_quat, quat_from_rotation, rotation_from_euler_zxy
 from imusim.core.types import PhysicsChunk
 
 DEFAULT_SITE = "imu"
@@ -84,13 +83,17 @@ class ImuSensors:
         if self.vel is not None:
             vel = sens[:, self.vel]
             if self.vel_in_site_frame and m:
-                vel = np.einsum("nij,nj->ni", matrix_from_quat(q), vel) if self.quat is not None \
-                    else None
+                vel = np.einsum("nij,nj->ni", matrix_from_quat(q), vel) if self.quat is not None else None
         return PhysicsChunk(
-            t_s=t_s, acc_m_s2=sens[:, self.acc], gyro_rad_s=sens[:, self.gyro],
+            t_s=t_s,
+            acc_m_s2=sens[:, self.acc],
+            gyro_rad_s=sens[:, self.gyro],
             mag=sens[:, self.mag] if self.mag is not None else nan3,
-            q_world_sensor=q, pos_world_m=sens[:, self.pos] if self.pos is not None else nan3,
-            dt_s=float(dt_s), vel_world_m_s=vel)
+            q_world_sensor=q,
+            pos_world_m=sens[:, self.pos] if self.pos is not None else nan3,
+            dt_s=float(dt_s),
+            vel_world_m_s=vel,
+        )
 
 
 def _sensor_slice(model: mujoco.MjModel, i: int) -> slice:
@@ -105,15 +108,16 @@ def _site_sensors(model: mujoco.MjModel, site_id: int) -> dict:
         if model.sensor_objtype[i] != _SITE or model.sensor_objid[i] != site_id:
             continue
         typ = int(model.sensor_type[i])
-        if typ in (_S.mjSENS_FRAMEQUAT, _S.mjSENS_FRAMEPOS, _S.mjSENS_FRAMELINVEL) \
-                and model.sensor_refid[i] != -1:
+        if (
+            typ in (_S.mjSENS_FRAMEQUAT, _S.mjSENS_FRAMEPOS, _S.mjSENS_FRAMELINVEL)
+            and model.sensor_refid[i] != -1
+        ):
             continue  # relative to another frame: not the world-frame truth
         found.setdefault(typ, _sensor_slice(model, i))
     return found
 
 
-def find_imu(model: mujoco.MjModel, site: str | None = None, *, source: object = None
-             ) -> ImuSensors:
+def find_imu(model: mujoco.MjModel, site: str | None = None, *, source: object = None) -> ImuSensors:
     """The IMU sensors of a compiled model.
 
     Parameters
@@ -131,38 +135,56 @@ def find_imu(model: mujoco.MjModel, site: str | None = None, *, source: object =
     """
     names = [model.site(i).name for i in range(model.nsite)]
     if site is None:
-        accs = [i for i in range(model.nsensor)
-                if model.sensor_type[i] == _S.mjSENS_ACCELEROMETER]
+        accs = [i for i in range(model.nsensor) if model.sensor_type[i] == _S.mjSENS_ACCELEROMETER]
         if not accs:
-            raise UserError("the model has no accelerometer sensor: add one and a gyro on the IMU "
-                            "site, or attach the IMU to an MjSpec (attach_imu(spec, body=...))",
-                            path=source)
+            raise UserError(
+                "the model has no accelerometer sensor: add one and a gyro on the IMU "
+                "site, or attach the IMU to an MjSpec (attach_imu(spec, body=...))",
+                path=source,
+            )
         site_id = int(model.sensor_objid[accs[0]])
     else:
         if site not in names:
-            raise UserError(f"no site '{site}' in the model{suggest(site, names)}", path=source,
-                            key="site")
+            raise UserError(f"no site '{site}' in the model{suggest(site, names)}", path=source, key="site")
         site_id = names.index(site)
     found = _site_sensors(model, site_id)
     name = names[site_id]
-    missing = [what for typ, what in ((_S.mjSENS_ACCELEROMETER, "accelerometer"),
-                                      (_S.mjSENS_GYRO, "gyro")) if typ not in found]
+    missing = [
+        what
+        for typ, what in ((_S.mjSENS_ACCELEROMETER, "accelerometer"), (_S.mjSENS_GYRO, "gyro"))
+        if typ not in found
+    ]
     if missing:
-        raise UserError(f"site '{name}' has no {' and no '.join(missing)} sensor: an IMU needs "
-                        "both on its site", path=source)
+        raise UserError(
+            f"site '{name}' has no {' and no '.join(missing)} sensor: an IMU needs both on its site",
+            path=source,
+        )
     vel = found.get(_S.mjSENS_FRAMELINVEL)
     in_site = False
     if vel is None and _S.mjSENS_VELOCIMETER in found:
         vel, in_site = found[_S.mjSENS_VELOCIMETER], True
-    return ImuSensors(site=name, site_id=site_id, acc=found[_S.mjSENS_ACCELEROMETER],
-                      gyro=found[_S.mjSENS_GYRO], mag=found.get(_S.mjSENS_MAGNETOMETER),
-                      quat=found.get(_S.mjSENS_FRAMEQUAT), pos=found.get(_S.mjSENS_FRAMEPOS),
-                      vel=vel, vel_in_site_frame=in_site)
+    return ImuSensors(
+        site=name,
+        site_id=site_id,
+        acc=found[_S.mjSENS_ACCELEROMETER],
+        gyro=found[_S.mjSENS_GYRO],
+        mag=found.get(_S.mjSENS_MAGNETOMETER),
+        quat=found.get(_S.mjSENS_FRAMEQUAT),
+        pos=found.get(_S.mjSENS_FRAMEPOS),
+        vel=vel,
+        vel_in_site_frame=in_site,
+    )
 
 
-def add_imu(spec: mujoco.MjSpec, body: str, pos_m=(0.0, 0.0, 0.0),
-            rotation_deg=(0.0, 0.0, 0.0), site: str = DEFAULT_SITE, *,
-            source: object = None) -> None:
+def add_imu(
+    spec: mujoco.MjSpec,
+    body: str,
+    pos_m=(0.0, 0.0, 0.0),
+    rotation_deg=(0.0, 0.0, 0.0),
+    site: str = DEFAULT_SITE,
+    *,
+    source: object = None,
+) -> None:
     """Add an IMU site on ``body`` and its accelerometer, gyro, magnetometer, framequat, framepos
     and framelinvel sensors (named ``<site>_acc``, ``_gyro``, ``_mag``, ``_quat``, ``_pos``,
     ``_vel``).
@@ -188,28 +210,40 @@ def add_imu(spec: mujoco.MjSpec, body: str, pos_m=(0.0, 0.0, 0.0),
     """
     bodies = [b.name for b in spec.bodies if b.name]
     if body not in bodies:
-        raise UserError(f"no body '{body}' in the model{suggest(body, bodies)}; bodies: "
-                        f"{', '.join(bodies[:20])}{' ...' if len(bodies) > 20 else ''}",
-                        path=source, key="body")
+        raise UserError(
+            f"no body '{body}' in the model{suggest(body, bodies)}; bodies: "
+            f"{', '.join(bodies[:20])}{' ...' if len(bodies) > 20 else ''}",
+            path=source,
+            key="body",
+        )
     for what, value in (("pos_m", pos_m), ("rotation_deg", rotation_deg)):
         v = np.asarray(value, dtype=np.float64)
         if v.shape != (3,) or not np.all(np.isfinite(v)):
             raise UserError(f"must be 3 finite numbers, got {value!r}", path=source, key=what)
     if any(s.name == site for s in spec.sites):
-        raise UserError(f"the model already has a site '{site}': give the IMU site another "
-                        "name", path=source, key="site")
+        raise UserError(
+            f"the model already has a site '{site}': give the IMU site another name", path=source, key="site"
+        )
     names = {s.name for s in spec.sensors}
-    sensors = (("acc", _S.mjSENS_ACCELEROMETER), ("gyro", _S.mjSENS_GYRO),
-               ("mag", _S.mjSENS_MAGNETOMETER), ("quat", _S.mjSENS_FRAMEQUAT),
-               ("pos", _S.mjSENS_FRAMEPOS), ("vel", _S.mjSENS_FRAMELINVEL))
+    sensors = (
+        ("acc", _S.mjSENS_ACCELEROMETER),
+        ("gyro", _S.mjSENS_GYRO),
+        ("mag", _S.mjSENS_MAGNETOMETER),
+        ("quat", _S.mjSENS_FRAMEQUAT),
+        ("pos", _S.mjSENS_FRAMEPOS),
+        ("vel", _S.mjSENS_FRAMELINVEL),
+    )
     clash = [f"{site}_{s}" for s, _ in sensors if f"{site}_{s}" in names]
     if clash:
-        raise UserError(f"the model already has sensor(s) {', '.join(clash)}: give the IMU site "
-                        "another name", path=source, key="site")
-    quat = quat_from_rotation(rotation_from_euler_zxy(np.radians(np.asarray(rotation_deg,
-                                                                            dtype=np.float64))))
-    spec.body(body).add_site(name=site, pos=np.asarray(pos_m, dtype=np.float64), quat=quat,
-                             size=[0.01, 0.01, 0.01])
+        raise UserError(
+            f"the model already has sensor(s) {', '.join(clash)}: give the IMU site another name",
+            path=source,
+            key="site",
+        )
+    quat = quat_from_rotation(rotation_from_euler_zxy(np.radians(np.asarray(rotation_deg, dtype=np.float64))))
+    spec.body(body).add_site(
+        name=site, pos=np.asarray(pos_m, dtype=np.float64), quat=quat, size=[0.01, 0.01, 0.01]
+    )
     for suffix, typ in sensors:
         spec.add_sensor(name=f"{site}_{suffix}", type=typ, objtype=_SITE, objname=site)
 
@@ -222,9 +256,15 @@ def compile_spec(spec: mujoco.MjSpec, source: object = None) -> mujoco.MjModel:
         raise UserError(f"MuJoCo cannot compile the model: {exc}", path=source) from None
 
 
-def attach_imu(model_or_spec, *, body: str | None = None, pos_m=(0.0, 0.0, 0.0),
-               rotation_deg=(0.0, 0.0, 0.0), site: str | None = None,
-               source: object = None) -> tuple[mujoco.MjModel, ImuSensors]:
+def attach_imu(
+    model_or_spec,
+    *,
+    body: str | None = None,
+    pos_m=(0.0, 0.0, 0.0),
+    rotation_deg=(0.0, 0.0, 0.0),
+    site: str | None = None,
+    source: object = None,
+) -> tuple[mujoco.MjModel, ImuSensors]:
     """The compiled model and its IMU's sensor addresses.
 
     Parameters
@@ -255,13 +295,15 @@ def attach_imu(model_or_spec, *, body: str | None = None, pos_m=(0.0, 0.0, 0.0),
     """
     if isinstance(model_or_spec, mujoco.MjModel):
         if body is not None:
-            raise UserError("a compiled MjModel cannot get new sensors: pass its MjSpec to mount "
-                            "the IMU on a body, or give the model with its IMU sensors",
-                            path=source, key="body")
+            raise UserError(
+                "a compiled MjModel cannot get new sensors: pass its MjSpec to mount "
+                "the IMU on a body, or give the model with its IMU sensors",
+                path=source,
+                key="body",
+            )
         return model_or_spec, find_imu(model_or_spec, site, source=source)
     if not isinstance(model_or_spec, mujoco.MjSpec):
-        raise TypeError(f"expected mujoco.MjModel or mujoco.MjSpec, got "
-                        f"{type(model_or_spec).__name__}")
+        raise TypeError(f"expected mujoco.MjModel or mujoco.MjSpec, got {type(model_or_spec).__name__}")
     if body is None:
         raise UserError("name the body to mount the IMU on (body=...)", path=source, key="body")
     site = site or DEFAULT_SITE
@@ -286,5 +328,13 @@ def load_spec(path) -> mujoco.MjSpec:
         raise UserError(f"MuJoCo cannot read the model: {exc}", path=path) from None
 
 
-__all__ = ["DEFAULT_SITE", "ImuSensors", "add_imu", "attach_imu", "compile_spec", "file_sha256",
-           "find_imu", "load_spec"]
+__all__ = [
+    "DEFAULT_SITE",
+    "ImuSensors",
+    "add_imu",
+    "attach_imu",
+    "compile_spec",
+    "file_sha256",
+    "find_imu",
+    "load_spec",
+]

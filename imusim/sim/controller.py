@@ -35,20 +35,19 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from imusim.sim.health import (DIAG_ATT_ERR_RAD, DIAG_MOTOR_AT_LIMIT, DIAG_POS_ERR_M,
-                               DIAG_TILT_CLIPPED)
+from imusim.sim.health import DIAG_ATT_ERR_RAD, DIAG_MOTOR_AT_LIMIT, DIAG_POS_ERR_M, DIAG_TILT_CLIPPED
 
 # Reference row layout (one row per controller tick).
 REF_MODE = 0
-REF_POS = slice(1, 4)        # [m] world
-REF_VEL = slice(4, 7)        # [m/s] world
-REF_ACC = slice(7, 10)       # [m/s^2] world
-REF_YAW = 10                 # [rad]
-REF_YAW_RATE = 11            # [rad/s]
-REF_QUAT = slice(12, 16)     # [w x y z] body-to-world
-REF_W_FF = slice(16, 19)     # [rad/s] body (desired frame)
+REF_POS = slice(1, 4)  # [m] world
+REF_VEL = slice(4, 7)  # [m/s] world
+REF_ACC = slice(7, 10)  # [m/s^2] world
+REF_YAW = 10  # [rad]
+REF_YAW_RATE = 11  # [rad/s]
+REF_QUAT = slice(12, 16)  # [w x y z] body-to-world
+REF_W_FF = slice(16, 19)  # [rad/s] body (desired frame)
 REF_WDOT_FF = slice(19, 22)  # [rad/s^2] body (desired frame)
-REF_THRUST = 22              # [N] collective, thrust mode
+REF_THRUST = 22  # [N] collective, thrust mode
 REF_WIDTH = 23
 
 MODE_POSITION = 0
@@ -58,7 +57,7 @@ MODE_THRUST = 2
 # Parameter vector layout.
 P_MASS, P_G = 0, 1
 P_J = slice(2, 5)
-P_AINV = slice(5, 21)        # 4x4 inverse allocation matrix, row-major
+P_AINV = slice(5, 21)  # 4x4 inverse allocation matrix, row-major
 P_TMIN, P_TMAX = 21, 22
 P_TILT_MAX, P_DT = 23, 24
 P_RATE_MAX = slice(25, 28)
@@ -70,8 +69,8 @@ P_KATT = slice(38, 41)
 P_KRATE = slice(41, 44)
 P_WIDTH = 44
 
-STATE_WIDTH = 3              # position integrator [m s]
-WORK_WIDTH = 64              # scratch floats for one tick (no allocation inside the loop)
+STATE_WIDTH = 3  # position integrator [m s]
+WORK_WIDTH = 64  # scratch floats for one tick (no allocation inside the loop)
 
 
 @dataclass
@@ -114,8 +113,16 @@ def allocation_matrix(pos_body_m: np.ndarray, yaw_coeff_m: np.ndarray) -> np.nda
     return np.vstack([np.ones(len(pos)), pos[:, 1], -pos[:, 0], np.asarray(yaw_coeff_m)])
 
 
-def pack_params(mass_kg: float, gravity_m_s2: float, inertia_kg_m2, pos_body_m, yaw_coeff_m,
-                thrust_range_n, dt_ctrl_s: float, gains: Gains) -> np.ndarray:
+def pack_params(
+    mass_kg: float,
+    gravity_m_s2: float,
+    inertia_kg_m2,
+    pos_body_m,
+    yaw_coeff_m,
+    thrust_range_n,
+    dt_ctrl_s: float,
+    gains: Gains,
+) -> np.ndarray:
     """All constant controller inputs in one float vector (layout ``P_*``), for the compiled code.
 
     Parameters
@@ -204,7 +211,7 @@ def _attitude_from_thrust(f, yaw, R_des, q_des):
     """Desired attitude: body z along f, body y (nose) as close to heading ``yaw`` as possible."""
     n = np.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
     bz0, bz1, bz2 = f[0] / n, f[1] / n, f[2] / n
-    fx, fy = -np.sin(yaw), np.cos(yaw)          # level forward direction at this heading
+    fx, fy = -np.sin(yaw), np.cos(yaw)  # level forward direction at this heading
     # b_x = forward x b_z
     bx0 = fy * bz2
     bx1 = -fx * bz2
@@ -278,7 +285,7 @@ def control_update(qpos, qvel, ref, p, state, u, work, diag):
     q = qpos[3:7]
     w = qvel[3:6]
     R_des = work[9:18].reshape((3, 3))
-    bz = work[18:21]               # body z axis in the world frame
+    bz = work[18:21]  # body z axis in the world frame
     ff_body = work[21:24]
     q_des, qc, qe = work[27:31], work[31:35], work[35:39]
     w_ff, wdot_ff, a = work[39:42], work[42:45], work[45:48]
@@ -297,7 +304,7 @@ def control_update(qpos, qvel, ref, p, state, u, work, diag):
             e_v = ref[4 + k] - qvel[k]
             state[k] = min(max(state[k] + e_p * dt, -imax), imax)
             a[k] = ref[7 + k] + kp[k] * e_p + kd[k] * e_v + ki[k] * state[k]
-        f[2] = mass * max(a[2] + g, 0.2 * g)       # never command free fall
+        f[2] = mass * max(a[2] + g, 0.2 * g)  # never command free fall
         f[0] = mass * a[0]
         f[1] = mass * a[1]
         h = np.sqrt(f[0] * f[0] + f[1] * f[1])
@@ -307,15 +314,16 @@ def control_update(qpos, qvel, ref, p, state, u, work, diag):
             f[0] *= h_max / h
             f[1] *= h_max / h
             diag[DIAG_TILT_CLIPPED] = 1.0
-        diag[DIAG_POS_ERR_M] = np.sqrt((ref[1] - qpos[0]) ** 2 + (ref[2] - qpos[1]) ** 2
-                                       + (ref[3] - qpos[2]) ** 2)
+        diag[DIAG_POS_ERR_M] = np.sqrt(
+            (ref[1] - qpos[0]) ** 2 + (ref[2] - qpos[1]) ** 2 + (ref[3] - qpos[2]) ** 2
+        )
         _attitude_from_thrust(f, ref[REF_YAW], R_des, q_des)
         T = f[0] * bz[0] + f[1] * bz[1] + f[2] * bz[2]
         w_ff[2] = ref[REF_YAW_RATE]
         limit_rate = True
     else:
         diag[DIAG_TILT_CLIPPED] = 0.0
-        diag[DIAG_POS_ERR_M] = -1.0     # horizontal position free (attitude) or open loop (flip)
+        diag[DIAG_POS_ERR_M] = -1.0  # horizontal position free (attitude) or open loop (flip)
         for k in range(4):
             q_des[k] = ref[12 + k]
         for k in range(3):
@@ -338,7 +346,7 @@ def control_update(qpos, qvel, ref, p, state, u, work, diag):
     qe_vec = np.sqrt(qe[1] * qe[1] + qe[2] * qe[2] + qe[3] * qe[3])
     diag[DIAG_ATT_ERR_RAD] = 2.0 * np.arctan2(qe_vec, abs(qe[0]))
     katt, krate, rmax = p[P_KATT], p[P_KRATE], p[P_RATE_MAX]
-    _rotate(qe, w_ff, ff_body)          # desired-frame feed-forward seen in the body frame
+    _rotate(qe, w_ff, ff_body)  # desired-frame feed-forward seen in the body frame
     for k in range(3):
         w_c[k] = 2.0 * katt[k] * sgn * qe[1 + k] + ff_body[k]
         if limit_rate:

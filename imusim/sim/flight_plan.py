@@ -37,7 +37,7 @@ class FlightPlan:
             raise ValueError(f"scenario must be a flight scenario, got kind {scenario.kind!r}")
         self.scenario = scenario
         self.weight_n = mass_kg * gravity_m_s2
-        self._starts = []   # (start position, start yaw) of each segment
+        self._starts = []  # (start position, start yaw) of each segment
         pos = np.array([*scenario.start_xy_m, z_rest_m])
         yaw = scenario.start_yaw_rad
         for seg in scenario.segments:
@@ -82,12 +82,10 @@ class FlightPlan:
             keys_t = [seg.t_start_s, seg.t_end_s]
             keys = np.array([[*pos0, yaw0], [*seg.pos_m, seg.yaw_rad]])
             x, v, a = min_jerk_keyframes(t, keys_t, keys)
-            rows[:, ctl.REF_POS], rows[:, ctl.REF_VEL], rows[:, ctl.REF_ACC] = \
-                x[:, :3], v[:, :3], a[:, :3]
+            rows[:, ctl.REF_POS], rows[:, ctl.REF_VEL], rows[:, ctl.REF_ACC] = x[:, :3], v[:, :3], a[:, :3]
             rows[:, ctl.REF_YAW], rows[:, ctl.REF_YAW_RATE] = x[:, 3], v[:, 3]
         elif seg.type == "figure8":
-            p, v, a = figure8(t, seg.t_start_s, seg.t_end_s, pos0, seg.half_size_m,
-                              seg.period_s, seg.ramp_s)
+            p, v, a = figure8(t, seg.t_start_s, seg.t_end_s, pos0, seg.half_size_m, seg.period_s, seg.ramp_s)
             rows[:, ctl.REF_POS], rows[:, ctl.REF_VEL], rows[:, ctl.REF_ACC] = p, v, a
         elif seg.type == "attitude":
             rows[:, ctl.REF_MODE] = ctl.MODE_ATTITUDE
@@ -108,8 +106,9 @@ class FlightPlan:
         rows[punch, ctl.REF_QUAT] = quat_from_rotation(q_level)
         rows[punch, ctl.REF_THRUST] = seg.punch_thrust_g * self.weight_n
         if np.any(turn):
-            th, dth, ddth = min_jerk_keyframes(t[turn], [t_flip0, t_flip1],
-                                               np.array([[0.0], [seg.angle_rad]]))
+            th, dth, ddth = min_jerk_keyframes(
+                t[turn], [t_flip0, t_flip1], np.array([[0.0], [seg.angle_rad]])
+            )
             axis = _FLIP_AXIS[seg.axis]
             q = q_level * Rotation.from_rotvec(th * axis)
             rows[turn, ctl.REF_QUAT] = quat_from_rotation(q)

@@ -22,26 +22,26 @@ import numba
 import numpy as np
 
 # Diagnostics of one controller tick (written by controller.control_update).
-DIAG_TILT_CLIPPED = 0     # 1.0: the position loop's thrust vector was clipped to the tilt limit
-DIAG_MOTOR_AT_LIMIT = 1   # 1.0: some rotor command sits at its min or max thrust
-DIAG_POS_ERR_M = 2        # |position reference - position| [m]; -1 where not tracked
-DIAG_ATT_ERR_RAD = 3      # angle of q_e = conj(q) q_des [rad], in [0, pi]
+DIAG_TILT_CLIPPED = 0  # 1.0: the position loop's thrust vector was clipped to the tilt limit
+DIAG_MOTOR_AT_LIMIT = 1  # 1.0: some rotor command sits at its min or max thrust
+DIAG_POS_ERR_M = 2  # |position reference - position| [m]; -1 where not tracked
+DIAG_ATT_ERR_RAD = 3  # angle of q_e = conj(q) q_des [rad], in [0, pi]
 DIAG_WIDTH = 4
 
 # Running totals over the ticks of a run (one float vector, updated in place).
-H_TICKS = 0               # controller ticks so far
-H_TILT_TICKS = 1          # ticks with the tilt clipped
-H_MOTOR_TICKS = 2         # ticks with a rotor at a thrust limit
-H_SAT_RUN = 3             # current run of saturated ticks (tilt or motor) [ticks]
-H_SAT_RUN_MAX = 4         # longest such run [ticks]
-H_SAT_RUN_MAX_END = 5     # tick count when that longest run ended (or still ran)
-H_POS_TICKS = 6           # ticks with a tracked position
-H_POS_ERR_MAX = 7         # [m]
-H_POS_ERR_MAX_TICK = 8    # tick index of the largest position error
-H_POS_ERR_SQ = 9          # sum of squared position errors [m^2]
-H_ATT_ERR_MAX = 10        # [rad]
+H_TICKS = 0  # controller ticks so far
+H_TILT_TICKS = 1  # ticks with the tilt clipped
+H_MOTOR_TICKS = 2  # ticks with a rotor at a thrust limit
+H_SAT_RUN = 3  # current run of saturated ticks (tilt or motor) [ticks]
+H_SAT_RUN_MAX = 4  # longest such run [ticks]
+H_SAT_RUN_MAX_END = 5  # tick count when that longest run ended (or still ran)
+H_POS_TICKS = 6  # ticks with a tracked position
+H_POS_ERR_MAX = 7  # [m]
+H_POS_ERR_MAX_TICK = 8  # tick index of the largest position error
+H_POS_ERR_SQ = 9  # sum of squared position errors [m^2]
+H_ATT_ERR_MAX = 10  # [rad]
 H_ATT_ERR_MAX_TICK = 11
-H_ATT_ERR_SQ = 12         # [rad^2]
+H_ATT_ERR_SQ = 12  # [rad^2]
 HEALTH_WIDTH = 13
 
 
@@ -120,8 +120,9 @@ class HealthProblem:
     detail: str
 
     def describe(self) -> str:
-        return (f"{self.name} = {self.value:.3g} {self.unit} > limit {self.limit:g} {self.unit} "
-                f"({self.detail})")
+        return (
+            f"{self.name} = {self.value:.3g} {self.unit} > limit {self.limit:g} {self.unit} ({self.detail})"
+        )
 
 
 @dataclass(frozen=True)
@@ -189,24 +190,44 @@ class FlightHealth:
         out = []
         if self.longest_saturated_s > limits.max_saturated_s:
             t1 = self.longest_saturated_end_s
-            out.append(HealthProblem(
-                "longest_saturated_s", self.longest_saturated_s, limits.max_saturated_s, "s",
-                f"tilt at its {self.tilt_max_deg:g} deg limit or a rotor at a thrust limit without "
-                f"a break, t = {t1 - self.longest_saturated_s:.2f} to {t1:.2f} s"))
+            out.append(
+                HealthProblem(
+                    "longest_saturated_s",
+                    self.longest_saturated_s,
+                    limits.max_saturated_s,
+                    "s",
+                    f"tilt at its {self.tilt_max_deg:g} deg limit or a rotor at a thrust limit without "
+                    f"a break, t = {t1 - self.longest_saturated_s:.2f} to {t1:.2f} s",
+                )
+            )
         if self.position_error_max_m > limits.max_position_error_m:
-            out.append(HealthProblem(
-                "position_error_max_m", self.position_error_max_m, limits.max_position_error_m,
-                "m", "distance from the planned position at t = "
-                f"{self.position_error_max_t_s:.2f} s"))
+            out.append(
+                HealthProblem(
+                    "position_error_max_m",
+                    self.position_error_max_m,
+                    limits.max_position_error_m,
+                    "m",
+                    f"distance from the planned position at t = {self.position_error_max_t_s:.2f} s",
+                )
+            )
         if self.attitude_error_rms_deg > limits.max_attitude_error_rms_deg:
-            out.append(HealthProblem(
-                "attitude_error_rms_deg", self.attitude_error_rms_deg,
-                limits.max_attitude_error_rms_deg, "deg",
-                "RMS angle from the controller's desired attitude over the run"))
+            out.append(
+                HealthProblem(
+                    "attitude_error_rms_deg",
+                    self.attitude_error_rms_deg,
+                    limits.max_attitude_error_rms_deg,
+                    "deg",
+                    "RMS angle from the controller's desired attitude over the run",
+                )
+            )
         return out
 
     def as_dict(self, limits: HealthLimits) -> dict:
         """The metadata block: the statistics, the limits, ``ok`` and the problems' texts."""
         found = self.problems(limits)
-        return {**asdict(self), "limits": limits.as_dict(), "ok": not found,
-                "problems": [p.describe() for p in found]}
+        return {
+            **asdict(self),
+            "limits": limits.as_dict(),
+            "ok": not found,
+            "problems": [p.describe() for p in found],
+        }

@@ -43,8 +43,7 @@ class Dipole:
     moment_A_m2: np.ndarray
 
     def as_dict(self) -> dict:
-        return {"pos_m": [float(x) for x in self.pos_m],
-                "moment_A_m2": [float(x) for x in self.moment_A_m2]}
+        return {"pos_m": [float(x) for x in self.pos_m], "moment_A_m2": [float(x) for x in self.moment_A_m2]}
 
 
 def dipole_field_world_uT(points_m: np.ndarray, dipole: Dipole) -> np.ndarray:
@@ -67,11 +66,12 @@ def dipole_field_world_uT(points_m: np.ndarray, dipole: Dipole) -> np.ndarray:
     safe = np.maximum(dist, MIN_DISTANCE_M)
     rhat = np.where(dist > 0, r / np.where(dist > 0, dist, 1.0), np.array([0.0, 0.0, 1.0]))
     m = dipole.moment_A_m2
-    return MU0_OVER_4PI_UT_M_PER_A * (3.0 * rhat * (rhat @ m)[:, None] - m) / safe ** 3
+    return MU0_OVER_4PI_UT_M_PER_A * (3.0 * rhat * (rhat @ m)[:, None] - m) / safe**3
 
 
-def anomaly_field_sensor_uT(pos_world_m: np.ndarray, q_world_sensor: np.ndarray,
-                            dipoles: list[Dipole]) -> np.ndarray:
+def anomaly_field_sensor_uT(
+    pos_world_m: np.ndarray, q_world_sensor: np.ndarray, dipoles: list[Dipole]
+) -> np.ndarray:
     """Sum of the dipoles' fields at the IMU, in the sensor frame.
 
     Parameters

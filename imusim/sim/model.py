@@ -41,11 +41,13 @@ THRUST_COEFF_NUMERIC = "rotor_thrust_coeff"
 
 
 def _per_rotor(name: str, value) -> tuple[float, float, float, float]:
-    v = np.broadcast_to(np.asarray(value, dtype=np.float64), (4,)) if np.ndim(value) == 0 \
+    v = (
+        np.broadcast_to(np.asarray(value, dtype=np.float64), (4,))
+        if np.ndim(value) == 0
         else np.asarray(value, dtype=np.float64)
+    )
     if v.shape != (4,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} must be one number or 4 finite numbers (fr, fl, bl, br), "
-                         f"got {value!r}")
+        raise ValueError(f"{name} must be one number or 4 finite numbers (fr, fl, bl, br), got {value!r}")
     return tuple(float(x) for x in v)
 
 
@@ -101,17 +103,23 @@ class VibrationSettings:
     controller_lowpass_hz: float = 30.0
 
     def __post_init__(self) -> None:
-        for name in ("imbalance_g_mm", "imbalance_phase_deg", "dynamic_imbalance_g_mm2",
-                     "dynamic_phase_deg", "blade_pass_ratio", "blade_pass_phase_deg"):
+        for name in (
+            "imbalance_g_mm",
+            "imbalance_phase_deg",
+            "dynamic_imbalance_g_mm2",
+            "dynamic_phase_deg",
+            "blade_pass_ratio",
+            "blade_pass_phase_deg",
+        ):
             setattr(self, name, _per_rotor(name, getattr(self, name)))
         for name in ("imbalance_g_mm", "dynamic_imbalance_g_mm2", "blade_pass_ratio"):
             if min(getattr(self, name)) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if max(self.blade_pass_ratio) >= 1:
-            raise ValueError(f"blade_pass_ratio must be < 1 (a fraction of the thrust), got "
-                             f"{self.blade_pass_ratio}")
-        if isinstance(self.blades, bool) or int(self.blades) != self.blades or \
-                not 1 <= int(self.blades) <= 8:
+            raise ValueError(
+                f"blade_pass_ratio must be < 1 (a fraction of the thrust), got {self.blade_pass_ratio}"
+            )
+        if isinstance(self.blades, bool) or int(self.blades) != self.blades or not 1 <= int(self.blades) <= 8:
             raise ValueError(f"blades must be a whole number 1..8, got {self.blades!r}")
         self.blades = int(self.blades)
         if self.mount not in MOUNTS:
@@ -122,14 +130,14 @@ class VibrationSettings:
         self.mount_mass_kg = m
         fc = float(self.controller_lowpass_hz)
         if not (np.isfinite(fc) and 5 <= fc <= 200):
-            raise ValueError(f"controller_lowpass_hz must be in [5, 200] Hz, got "
-                             f"{self.controller_lowpass_hz}")
+            raise ValueError(
+                f"controller_lowpass_hz must be in [5, 200] Hz, got {self.controller_lowpass_hz}"
+            )
         self.controller_lowpass_hz = fc
         for name in ("mount_stiffness_n_m", "mount_damping_n_s_m"):
             v = np.broadcast_to(np.asarray(getattr(self, name), dtype=np.float64), (3,))
             if not np.all(np.isfinite(v)) or np.any(v <= 0):
-                raise ValueError(f"{name} must be one or 3 finite numbers > 0, got "
-                                 f"{getattr(self, name)!r}")
+                raise ValueError(f"{name} must be one or 3 finite numbers > 0, got {getattr(self, name)!r}")
             setattr(self, name, tuple(float(x) for x in v))
 
     @property
@@ -139,8 +147,10 @@ class VibrationSettings:
     @property
     def has_sources(self) -> bool:
         """Whether any rotor excitation is non-zero."""
-        return any(max(getattr(self, k)) > 0 for k in ("imbalance_g_mm", "dynamic_imbalance_g_mm2",
-                                                        "blade_pass_ratio"))
+        return any(
+            max(getattr(self, k)) > 0
+            for k in ("imbalance_g_mm", "dynamic_imbalance_g_mm2", "blade_pass_ratio")
+        )
 
     @property
     def enabled(self) -> bool:
@@ -200,9 +210,12 @@ class ModelSettings:
             setattr(self, name, tuple(float(x) for x in v))
 
     def as_dict(self) -> dict:
-        d = {"timestep_s": self.timestep_s, "gravity_m_s2": list(self.gravity_m_s2),
-             "imu_offset_m": list(self.imu_offset_m),
-             "imu_rotation_deg": list(self.imu_rotation_deg)}
+        d = {
+            "timestep_s": self.timestep_s,
+            "gravity_m_s2": list(self.gravity_m_s2),
+            "imu_offset_m": list(self.imu_offset_m),
+            "imu_rotation_deg": list(self.imu_rotation_deg),
+        }
         if self.vibration.enabled:  # absent when off: today's metadata unchanged
             d["vibration"] = self.vibration.as_dict()
         return d
@@ -215,8 +228,9 @@ def model_path(kind: str):
     return models_dir() / MODEL_FILES[kind]
 
 
-def build_model(kind: str, settings: ModelSettings | None = None,
-                magnetic_field_enu_uT=None) -> mujoco.MjModel:
+def build_model(
+    kind: str, settings: ModelSettings | None = None, magnetic_field_enu_uT=None
+) -> mujoco.MjModel:
     """Compile the model for ``kind`` with ``settings``.
 
     Parameters
@@ -262,19 +276,29 @@ def _add_soft_mount(spec: mujoco.MjSpec, settings: ModelSettings, site) -> None:
     quat = np.array(site.quat)
     spec.delete(site)
     quad.add_site(name=MOUNT_BASE_SITE, pos=pos, quat=quat, size=[0.005, 0, 0])
-    mount = quad.add_body(name=MOUNT_BODY, pos=pos, quat=quat, mass=vib.mount_mass_kg,
-                          ipos=[0, 0, 0], iquat=[1, 0, 0, 0],
-                          inertia=[vib.mount_mass_kg * 0.03 ** 2 / 6] * 3, explicitinertial=True)
+    mount = quad.add_body(
+        name=MOUNT_BODY,
+        pos=pos,
+        quat=quat,
+        mass=vib.mount_mass_kg,
+        ipos=[0, 0, 0],
+        iquat=[1, 0, 0, 0],
+        inertia=[vib.mount_mass_kg * 0.03**2 / 6] * 3,
+        explicitinertial=True,
+    )
     # spring axes along body x, y, z: expressed in the board frame the mount body carries
     R_board_body = matrix_from_quat(quat).T
-    for axis, k, c, name in zip(R_board_body.T, vib.mount_stiffness_n_m,
-                                vib.mount_damping_n_s_m, "xyz"):
-        mount.add_joint(name=f"imu_mount_{name}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis,
-                        stiffness=k, damping=c)
+    for axis, k, c, name in zip(R_board_body.T, vib.mount_stiffness_n_m, vib.mount_damping_n_s_m, "xyz"):
+        mount.add_joint(
+            name=f"imu_mount_{name}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis, stiffness=k, damping=c
+        )
     mount.add_site(name=IMU_SITE, pos=[0, 0, 0], quat=[1, 0, 0, 0], size=[0.01, 0, 0])
-    spec.add_sensor(name=MOUNT_BASE_SENSOR, type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
-                    objtype=mujoco.mjtObj.mjOBJ_SITE, objname=MOUNT_BASE_SITE)
-
+    spec.add_sensor(
+        name=MOUNT_BASE_SENSOR,
+        type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+        objtype=mujoco.mjtObj.mjOBJ_SITE,
+        objname=MOUNT_BASE_SITE,
+    )
 
 
 @dataclass

@@ -46,8 +46,7 @@ from mujoco import rollout
 
 from imusim.core.errors import UserError
 from imusim.core.types import PhysicsChunk
-from imusim.sim.any_model import ImuSensors, add_imu, compile_spec, file_sha256, find_imu, \
-    load_spec
+from imusim.sim.any_model import ImuSensors, add_imu, compile_spec, file_sha256, find_imu, load_spec
 
 INTERPOLATIONS = ("linear", "hold")
 SEGMENT_TYPES = ("hold", "ramp", "sine")
@@ -96,16 +95,21 @@ class UserModelSettings:
             spec.option.gravity = np.asarray(self.gravity_m_s2, dtype=np.float64)
         if magnetic_field_enu_uT is not None:
             spec.option.magnetic = np.asarray(magnetic_field_enu_uT, dtype=np.float64)
-        add_imu(spec, self.body, self.imu_offset_m, self.imu_rotation_deg, self.site,
-                source=self.file)
+        add_imu(spec, self.body, self.imu_offset_m, self.imu_rotation_deg, self.site, source=self.file)
         model = compile_spec(spec, self.file)
         return model, find_imu(model, self.site, source=self.file)
 
     def as_dict(self) -> dict:
-        return {"file": self.file.name, "sha256": self.sha256, "body": self.body,
-                "site": self.site, "imu_offset_m": list(self.imu_offset_m),
-                "imu_rotation_deg": list(self.imu_rotation_deg), "timestep_s": self.timestep_s,
-                "gravity_m_s2": None if self.gravity_m_s2 is None else list(self.gravity_m_s2)}
+        return {
+            "file": self.file.name,
+            "sha256": self.sha256,
+            "body": self.body,
+            "site": self.site,
+            "imu_offset_m": list(self.imu_offset_m),
+            "imu_rotation_deg": list(self.imu_rotation_deg),
+            "timestep_s": self.timestep_s,
+            "gravity_m_s2": None if self.gravity_m_s2 is None else list(self.gravity_m_s2),
+        }
 
 
 @dataclass
@@ -168,8 +172,11 @@ class ReplaySettings:
             if self.interpolate == "hold":
                 i = np.clip(np.searchsorted(self.csv_t_s, t, side="right") - 1, 0, None)
                 return self.csv_ctrl[i]
-            return np.column_stack([np.interp(t, self.csv_t_s, self.csv_ctrl[:, a])
-                                    for a in range(self.nu)]) if self.nu else np.zeros((len(t), 0))
+            return (
+                np.column_stack([np.interp(t, self.csv_t_s, self.csv_ctrl[:, a]) for a in range(self.nu)])
+                if self.nu
+                else np.zeros((len(t), 0))
+            )
         out = np.zeros((len(t), self.nu))
         prev = np.zeros(self.nu)
         for seg in self.segments:
@@ -189,14 +196,16 @@ class ReplaySettings:
         if seg.type == "ramp":
             frac = tau / (seg.t_end_s - seg.t_start_s)
             return prev + frac * (seg.ctrl - prev)
-        return seg.offset + seg.amplitude * np.sin(2 * math.pi * seg.frequency_hz * tau
-                                                   + np.radians(seg.phase_deg))
+        return seg.offset + seg.amplitude * np.sin(
+            2 * math.pi * seg.frequency_hz * tau + np.radians(seg.phase_deg)
+        )
 
     def as_dict(self) -> dict:
         d = {"settle_s": self.settle_s, "keyframe": self.keyframe}
         if self.csv_t_s is not None:
-            d.update(controls_csv=self.csv_path.name, controls_sha256=self.csv_sha256,
-                     interpolate=self.interpolate)
+            d.update(
+                controls_csv=self.csv_path.name, controls_sha256=self.csv_sha256, interpolate=self.interpolate
+            )
         else:
             d["segments"] = [s.as_dict() for s in self.segments]
         return d
@@ -232,9 +241,12 @@ def read_controls_csv(path: Path, actuators: list[str]) -> tuple[np.ndarray, np.
     elif sorted(names) == sorted(actuators) and len(names) == nu:
         order = [names.index(a) for a in actuators]
     else:
-        raise UserError(f"{len(names)} control columns {names}; the model has {nu} actuators: "
-                        f"name them {','.join(generic)} or {','.join(actuators)}",
-                        path=path, line=1)
+        raise UserError(
+            f"{len(names)} control columns {names}; the model has {nu} actuators: "
+            f"name them {','.join(generic)} or {','.join(actuators)}",
+            path=path,
+            line=1,
+        )
     rows = []
     for no, text in enumerate(lines[1:], start=2):
         if not text.strip():
@@ -249,8 +261,9 @@ def read_controls_csv(path: Path, actuators: list[str]) -> tuple[np.ndarray, np.
         if not all(math.isfinite(v) for v in vals):
             raise UserError("not a finite number", path=path, line=no)
         if rows and vals[0] <= rows[-1][1][0]:
-            raise UserError(f"t_s {vals[0]:g} does not increase (previous {rows[-1][1][0]:g})",
-                            path=path, line=no)
+            raise UserError(
+                f"t_s {vals[0]:g} does not increase (previous {rows[-1][1][0]:g})", path=path, line=no
+            )
         rows.append((no, vals))
     if not rows:
         raise UserError("no control rows after the header", path=path, line=2)
@@ -275,8 +288,7 @@ class ReplaySimulation:
     vibration = None
     motion_band_hz = 0.0
 
-    def __init__(self, scenario, chunk_steps: int = DEFAULT_CHUNK_STEPS,
-                 magnetic_field_enu_uT=None):
+    def __init__(self, scenario, chunk_steps: int = DEFAULT_CHUNK_STEPS, magnetic_field_enu_uT=None):
         if chunk_steps < 1:
             raise ValueError(f"chunk_steps must be >= 1, got {chunk_steps}")
         self.scenario = scenario
@@ -329,9 +341,18 @@ def simulation_for(scenario, **kwargs):
         kwargs.pop("prefetch", None)
         return ReplaySimulation(scenario, **kwargs)
     from imusim.sim.simulate import Simulation
+
     return Simulation(scenario, **kwargs)
 
 
-__all__ = ["ControlSegment", "INTERPOLATIONS", "ReplaySettings", "ReplaySimulation",
-           "SEGMENT_TYPES", "UserModelSettings", "file_sha256", "read_controls_csv",
-           "simulation_for"]
+__all__ = [
+    "ControlSegment",
+    "INTERPOLATIONS",
+    "ReplaySettings",
+    "ReplaySimulation",
+    "SEGMENT_TYPES",
+    "UserModelSettings",
+    "file_sha256",
+    "read_controls_csv",
+    "simulation_for",
+]

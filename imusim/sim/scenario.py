@@ -64,6 +64,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -73,19 +74,42 @@ from imusim.sim.magnetic import Dipole
 from imusim.sim.model import ModelSettings, VibrationSettings
 from imusim.core.paths import scenarios_dir
 
+if TYPE_CHECKING:
+    from imusim.sim.replay import ReplaySettings
+
 KINDS = ("stand", "flight", "replay")
 TOP_KEYS = {
     "replay": ("kind", "description", "duration_s", "model", "replay"),
     "stand": ("kind", "description", "duration_s", "model", "keyframe", "magnetic_dipole"),
-    "flight": ("kind", "description", "duration_s", "model", "controller", "health",
-               "start_xy_m", "start_yaw_deg", "segment", "magnetic_dipole"),
+    "flight": (
+        "kind",
+        "description",
+        "duration_s",
+        "model",
+        "controller",
+        "health",
+        "start_xy_m",
+        "start_yaw_deg",
+        "segment",
+        "magnetic_dipole",
+    ),
 }
 DIPOLE_KEYS = ("pos_m", "moment_A_m2")
 MODEL_KEYS = ("timestep_s", "gravity_m_s2", "imu_offset_m", "imu_rotation_deg", "vibration")
-VIBRATION_KEYS = ("imbalance_g_mm", "imbalance_phase_deg", "dynamic_imbalance_g_mm2",
-                  "dynamic_phase_deg", "blades", "blade_pass_ratio", "blade_pass_phase_deg",
-                  "mount", "mount_mass_kg", "mount_stiffness_n_m", "mount_damping_n_s_m",
-                  "controller_lowpass_hz")
+VIBRATION_KEYS = (
+    "imbalance_g_mm",
+    "imbalance_phase_deg",
+    "dynamic_imbalance_g_mm2",
+    "dynamic_phase_deg",
+    "blades",
+    "blade_pass_ratio",
+    "blade_pass_phase_deg",
+    "mount",
+    "mount_mass_kg",
+    "mount_stiffness_n_m",
+    "mount_damping_n_s_m",
+    "controller_lowpass_hz",
+)
 CONTROLLER_KEYS = ("rate_hz",)
 HEALTH_KEYS = ("max_saturated_s", "max_position_error_m", "max_attitude_error_rms_deg")
 KEYFRAME_KEYS = ("t_s", "yaw_deg", "pitch_deg", "roll_deg")
@@ -94,17 +118,16 @@ SEGMENT_KEYS = {
     "move": ("type", "until_s", "pos_m", "yaw_deg"),
     "figure8": ("type", "until_s", "half_size_m", "period_s", "ramp_s"),
     "attitude": ("type", "until_s", "pitch_deg", "roll_deg"),
-    "flip": ("type", "until_s", "axis", "angle_deg", "punch_s", "flip_s", "punch_thrust_g",
-             "flip_thrust_g"),
+    "flip": ("type", "until_s", "axis", "angle_deg", "punch_s", "flip_s", "punch_thrust_g", "flip_thrust_g"),
 }
 FLIP_AXES = ("roll", "pitch")
 
 # Physical limits the flight checks use (the controller's own limits are in imusim.sim.controller).
-MIN_FLIGHT_HEIGHT_M = 0.3      # lowest allowed height of a position reference above the floor
-MAX_MOVE_ACCEL_M_S2 = 4.0      # peak acceleration of a min-jerk move the quadrotor can follow
-MAX_TILT_REF_DEG = 40.0        # largest pitch/roll reference of an attitude segment
-MIN_FLIP_HEIGHT_M = 2.0        # a flip falls about 1 m before the controller catches it
-MAX_FIGURE8_ACCEL_M_S2 = 4.0   # peak acceleration of a figure-eight (its laps and its ramps)
+MIN_FLIGHT_HEIGHT_M = 0.3  # lowest allowed height of a position reference above the floor
+MAX_MOVE_ACCEL_M_S2 = 4.0  # peak acceleration of a min-jerk move the quadrotor can follow
+MAX_TILT_REF_DEG = 40.0  # largest pitch/roll reference of an attitude segment
+MIN_FLIP_HEIGHT_M = 2.0  # a flip falls about 1 m before the controller catches it
+MAX_FIGURE8_ACCEL_M_S2 = 4.0  # peak acceleration of a figure-eight (its laps and its ramps)
 
 
 @dataclass
@@ -114,9 +137,9 @@ class Segment:
     type: str
     t_start_s: float
     t_end_s: float
-    pos_m: np.ndarray | None = None          # (3,) target of a move
+    pos_m: np.ndarray | None = None  # (3,) target of a move
     yaw_rad: float | None = None
-    half_size_m: np.ndarray | None = None    # (2,) figure-eight half-extent along x and y
+    half_size_m: np.ndarray | None = None  # (2,) figure-eight half-extent along x and y
     period_s: float = 10.0
     ramp_s: float = 0.0
     pitch_rad: float = 0.0
@@ -186,8 +209,9 @@ class Scenario:
     def with_duration(self, duration_s: float) -> "Scenario":
         """A copy running for ``duration_s`` [s] (shorter: cut; longer: the last state holds)."""
         if not (duration_s > 0 and math.isfinite(duration_s)):
-            raise UserError(f"duration must be a positive number of seconds, got {duration_s}",
-                            key="duration")
+            raise UserError(
+                f"duration must be a positive number of seconds, got {duration_s}", key="duration"
+            )
         out = replace(self, duration_s=float(duration_s))
         check_limits(out, key="duration")
         return out
@@ -208,13 +232,13 @@ def resolve(name_or_path: str | Path) -> Path:
         return p
     shipped = {f.stem: f for f in list_scenarios()}
     if text not in shipped:
-        raise UserError(f"unknown scenario '{text}'{suggest(text, shipped)}; "
-                        f"available: {', '.join(shipped) or 'none'}")
+        raise UserError(
+            f"unknown scenario '{text}'{suggest(text, shipped)}; available: {', '.join(shipped) or 'none'}"
+        )
     return shipped[text]
 
 
-def load_scenario(name_or_path: str | Path, stand_joint_range_rad: np.ndarray | None = None
-                  ) -> Scenario:
+def load_scenario(name_or_path: str | Path, stand_joint_range_rad: np.ndarray | None = None) -> Scenario:
     """Read and validate a scenario.
 
     Parameters
@@ -241,14 +265,20 @@ def load_scenario(name_or_path: str | Path, stand_joint_range_rad: np.ndarray | 
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"not valid TOML: {exc}", path=path) from None
     except UnicodeDecodeError as exc:
-        raise UserError(f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset "
-                        f"{exc.start}): a scenario is a TOML text file", path=path) from None
+        raise UserError(
+            f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset "
+            f"{exc.start}): a scenario is a TOML text file",
+            path=path,
+        ) from None
     except OSError as exc:
         raise UserError(f"cannot read scenario: {exc.strerror or exc}", path=path) from None
     kind = doc.get("kind")
     if kind not in KINDS:
-        raise UserError(f"must be one of {', '.join(KINDS)}, got {kind!r}"
-                        f"{suggest(str(kind), KINDS)}", path=path, key="kind")
+        raise UserError(
+            f"must be one of {', '.join(KINDS)}, got {kind!r}{suggest(str(kind), KINDS)}",
+            path=path,
+            key="kind",
+        )
     if kind == "replay":
         return _load_replay(path, doc)
     check_keys(doc, TOP_KEYS[kind], path=path)
@@ -256,11 +286,15 @@ def load_scenario(name_or_path: str | Path, stand_joint_range_rad: np.ndarray | 
     duration = r.positive(doc, "duration_s", None)
     description = r.string(doc, "description", "")
     model = _model_settings(r, doc.get("model", {}))
-    sc = Scenario(name=path.stem, path=path, kind=kind, description=description,
-                  duration_s=duration, model=model)
+    sc = Scenario(
+        name=path.stem, path=path, kind=kind, description=description, duration_s=duration, model=model
+    )
     if kind == "stand" and model.vibration.enabled:
-        raise UserError("rotor vibration and the soft mount need the flight model (the stand "
-                        "has no rotors)", path=path, key="model.vibration")
+        raise UserError(
+            "rotor vibration and the soft mount need the flight model (the stand has no rotors)",
+            path=path,
+            key="model.vibration",
+        )
     if kind == "stand":
         _load_stand(r, doc, sc, stand_joint_range_rad)
     else:
@@ -275,8 +309,12 @@ def _load_dipoles(r: "_Reader", doc: dict) -> list[Dipole]:
     for i, tab in enumerate(r.table_list(doc, "magnetic_dipole")):
         pre = f"magnetic_dipole[{i}]."
         check_keys(tab, DIPOLE_KEYS, path=r.path, prefix=pre)
-        out.append(Dipole(pos_m=r.vector(tab, "pos_m", 3, None, pre),
-                          moment_A_m2=r.vector(tab, "moment_A_m2", 3, None, pre)))
+        out.append(
+            Dipole(
+                pos_m=r.vector(tab, "pos_m", 3, None, pre),
+                moment_A_m2=r.vector(tab, "moment_A_m2", 3, None, pre),
+            )
+        )
     return out
 
 
@@ -293,16 +331,26 @@ def check_limits(sc: "Scenario", *, key: str = "duration_s") -> None:
     :data:`MIN_TIMESTEP_S` or :data:`MAX_PHYSICS_STEPS`."""
     path = getattr(sc, "path", None)
     if sc.duration_s > MAX_DURATION_S:
-        raise UserError(f"{sc.duration_s:g} s is beyond the limit of {MAX_DURATION_S:g} s "
-                        "(docs/robustness.md)", path=path, key=key)
+        raise UserError(
+            f"{sc.duration_s:g} s is beyond the limit of {MAX_DURATION_S:g} s (docs/robustness.md)",
+            path=path,
+            key=key,
+        )
     if sc.model.timestep_s < MIN_TIMESTEP_S:
-        raise UserError(f"{sc.model.timestep_s:g} s is below the limit of {MIN_TIMESTEP_S:g} s "
-                        "(docs/robustness.md)", path=path, key="model.timestep_s")
+        raise UserError(
+            f"{sc.model.timestep_s:g} s is below the limit of {MIN_TIMESTEP_S:g} s (docs/robustness.md)",
+            path=path,
+            key="model.timestep_s",
+        )
     steps = sc.duration_s / sc.model.timestep_s
     if steps > MAX_PHYSICS_STEPS:
-        raise UserError(f"{sc.duration_s:g} s at a {sc.model.timestep_s:g} s timestep is "
-                        f"{steps:.3g} physics steps, beyond the limit of {MAX_PHYSICS_STEPS:.0e} "
-                        "(docs/robustness.md)", path=path, key=key)
+        raise UserError(
+            f"{sc.duration_s:g} s at a {sc.model.timestep_s:g} s timestep is "
+            f"{steps:.3g} physics steps, beyond the limit of {MAX_PHYSICS_STEPS:.0e} "
+            "(docs/robustness.md)",
+            path=path,
+            key=key,
+        )
 
 
 class _Reader:
@@ -342,8 +390,11 @@ class _Reader:
                 self.fail(prefix + key, "missing (required)")
             return np.asarray(default, dtype=np.float64)
         v = table[key]
-        ok = (isinstance(v, list) and len(v) == n
-              and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v))
+        ok = (
+            isinstance(v, list)
+            and len(v) == n
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+        )
         if not ok or not all(math.isfinite(x) for x in v):
             self.fail(prefix + key, f"must be a list of {n} finite numbers, got {v!r}")
         return np.asarray(v, dtype=np.float64)
@@ -359,8 +410,11 @@ def _model_settings(r: _Reader, table) -> ModelSettings:
     if not isinstance(table, dict):
         r.fail("model", "must be a table ([model])")
     if "file" in table:  # a user's MJCF model: the replay kind
-        r.fail("model.file", 'a [model] naming an MJCF file is a user\'s model: set kind = '
-               '"replay" and drive its actuators from a [replay] table (docs/any_model.md)')
+        r.fail(
+            "model.file",
+            "a [model] naming an MJCF file is a user's model: set kind = "
+            '"replay" and drive its actuators from a [replay] table (docs/any_model.md)',
+        )
     check_keys(table, MODEL_KEYS, path=r.path, prefix="model.")
     d = ModelSettings()
     vib = _vibration_settings(r, table.get("vibration", {}))
@@ -387,8 +441,7 @@ def _vibration_settings(r: _Reader, table) -> VibrationSettings:
             kw[key] = r.string(table, key, "rigid", "model.vibration.")
             continue
         items = v if isinstance(v, list) else [v]
-        if not items or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                for x in items):
+        if not items or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in items):
             r.fail(f"model.vibration.{key}", f"must be a number or a list of numbers, got {v!r}")
         kw[key] = v
     try:
@@ -402,6 +455,7 @@ def _vibration_settings(r: _Reader, table) -> VibrationSettings:
 def _default_joint_range() -> np.ndarray:
     """(3, 2) [min, max] of the stand's yaw, pitch, roll joints [rad], from stand.xml."""
     from imusim.sim.model import STAND_JOINTS, build_model
+
     m = build_model("stand")
     return np.array([m.jnt_range[m.joint(j).id] for j in STAND_JOINTS])
 
@@ -420,8 +474,7 @@ def _load_stand(r: _Reader, doc: dict, sc: Scenario, joint_range) -> None:
         check_keys(kf, KEYFRAME_KEYS, path=r.path, prefix=pre)
         t = r.number(kf, "t_s", None, pre)
         if t < 0 or t <= t_prev:
-            r.fail(pre + "t_s", f"keyframe times must be >= 0 and increasing, got {t} after "
-                   f"{t_prev}")
+            r.fail(pre + "t_s", f"keyframe times must be >= 0 and increasing, got {t} after {t_prev}")
         t_prev = t
         ypr = ypr.copy()
         for j, nm in enumerate(names):
@@ -429,8 +482,11 @@ def _load_stand(r: _Reader, doc: dict, sc: Scenario, joint_range) -> None:
                 a = math.radians(r.number(kf, nm, None, pre))
                 lo, hi = rng[j]
                 if not lo <= a <= hi:
-                    r.fail(pre + nm, f"{math.degrees(a):g} deg is beyond the gimbal's "
-                           f"{nm[:-4]} range [{math.degrees(lo):g}, {math.degrees(hi):g}] deg")
+                    r.fail(
+                        pre + nm,
+                        f"{math.degrees(a):g} deg is beyond the gimbal's "
+                        f"{nm[:-4]} range [{math.degrees(lo):g}, {math.degrees(hi):g}] deg",
+                    )
                 ypr[j] = a
         ts.append(t)
         angles.append(ypr)
@@ -445,35 +501,43 @@ def _load_flight(r: _Reader, doc: dict, sc: Scenario) -> None:
     check_keys(ctl, CONTROLLER_KEYS, path=r.path, prefix="controller.")
     rate = r.positive(ctl, "rate_hz", 500.0, "controller.")
     if rate < MIN_CONTROLLER_RATE_HZ or rate > 1.0 / sc.model.timestep_s:
-        r.fail("controller.rate_hz", f"must be in [{MIN_CONTROLLER_RATE_HZ:g}, "
-               f"{1 / sc.model.timestep_s:g}] Hz (1 Hz to the physics rate), got {rate:g}")
+        r.fail(
+            "controller.rate_hz",
+            f"must be in [{MIN_CONTROLLER_RATE_HZ:g}, "
+            f"{1 / sc.model.timestep_s:g}] Hz (1 Hz to the physics rate), got {rate:g}",
+        )
     steps = 1.0 / (rate * sc.model.timestep_s)
     if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
-        r.fail("controller.rate_hz", f"{rate:g} Hz must divide the physics rate "
-               f"{1 / sc.model.timestep_s:g} Hz into whole steps")
+        r.fail(
+            "controller.rate_hz",
+            f"{rate:g} Hz must divide the physics rate {1 / sc.model.timestep_s:g} Hz into whole steps",
+        )
     sc.controller_rate_hz = rate
     health = doc.get("health", {})
     if not isinstance(health, dict):
         r.fail("health", "must be a table ([health])")
     check_keys(health, HEALTH_KEYS, path=r.path, prefix="health.")
     default = HealthLimits()
-    sc.health_limits = HealthLimits(**{k: r.positive(health, k, getattr(default, k), "health.")
-                                       for k in HEALTH_KEYS})
+    sc.health_limits = HealthLimits(
+        **{k: r.positive(health, k, getattr(default, k), "health.") for k in HEALTH_KEYS}
+    )
     sc.start_xy_m = r.vector(doc, "start_xy_m", 2, [0.0, 0.0])
     sc.start_yaw_rad = math.radians(r.number(doc, "start_yaw_deg", 0.0))
     segs = r.table_list(doc, "segment")
     if not segs:
         r.fail("segment", "a flight scenario needs at least one [[segment]]")
     t0 = 0.0
-    pos = np.array([*sc.start_xy_m, 0.0])        # floor level; first move must take off
+    pos = np.array([*sc.start_xy_m, 0.0])  # floor level; first move must take off
     yaw = sc.start_yaw_rad
     airborne = False
     for i, tab in enumerate(segs):
         pre = f"segment[{i}]."
         typ = tab.get("type")
         if typ not in SEGMENT_KEYS:
-            r.fail(pre + "type", f"must be one of {', '.join(SEGMENT_KEYS)}, got {typ!r}"
-                   f"{suggest(str(typ), SEGMENT_KEYS)}")
+            r.fail(
+                pre + "type",
+                f"must be one of {', '.join(SEGMENT_KEYS)}, got {typ!r}{suggest(str(typ), SEGMENT_KEYS)}",
+            )
         check_keys(tab, SEGMENT_KEYS[typ], path=r.path, prefix=pre)
         t1 = r.number(tab, "until_s", None, pre)
         if t1 <= t0:
@@ -482,19 +546,27 @@ def _load_flight(r: _Reader, doc: dict, sc: Scenario) -> None:
         dur = t1 - t0
         if typ != "move" and not airborne:
             if typ != "hold":
-                r.fail(pre + "type", f"'{typ}' needs the quadrotor in the air: take off first "
-                       "with a 'move' segment")
+                r.fail(
+                    pre + "type",
+                    f"'{typ}' needs the quadrotor in the air: take off first with a 'move' segment",
+                )
         if typ == "move":
             seg.pos_m = r.vector(tab, "pos_m", 3, None, pre)
             if seg.pos_m[2] < MIN_FLIGHT_HEIGHT_M:
-                r.fail(pre + "pos_m", f"height {seg.pos_m[2]:g} m is at or below the floor (at "
-                       f"least {MIN_FLIGHT_HEIGHT_M:g} m above it once airborne)")
+                r.fail(
+                    pre + "pos_m",
+                    f"height {seg.pos_m[2]:g} m is at or below the floor (at "
+                    f"least {MIN_FLIGHT_HEIGHT_M:g} m above it once airborne)",
+                )
             seg.yaw_rad = math.radians(r.number(tab, "yaw_deg", math.degrees(yaw), pre))
             dist = float(np.linalg.norm(seg.pos_m - pos))
-            peak = 5.7735 * dist / dur**2          # peak acceleration of a min-jerk move
+            peak = 5.7735 * dist / dur**2  # peak acceleration of a min-jerk move
             if peak > MAX_MOVE_ACCEL_M_S2:
-                r.fail(pre + "until_s", f"moving {dist:.2f} m in {dur:g} s needs {peak:.1f} m/s^2 "
-                       f"(limit {MAX_MOVE_ACCEL_M_S2:g}); allow more time")
+                r.fail(
+                    pre + "until_s",
+                    f"moving {dist:.2f} m in {dur:g} s needs {peak:.1f} m/s^2 "
+                    f"(limit {MAX_MOVE_ACCEL_M_S2:g}); allow more time",
+                )
             pos, yaw, airborne = seg.pos_m, seg.yaw_rad, True
         elif typ == "figure8":
             seg.half_size_m = r.vector(tab, "half_size_m", 2, None, pre)
@@ -503,22 +575,27 @@ def _load_flight(r: _Reader, doc: dict, sc: Scenario) -> None:
             seg.period_s = r.positive(tab, "period_s", None, pre)
             seg.ramp_s = r.positive(tab, "ramp_s", min(seg.period_s / 2, dur / 4), pre)
             if 2 * seg.ramp_s >= dur:
-                r.fail(pre + "ramp_s", f"two ramps ({2 * seg.ramp_s:g} s) must fit in the segment "
-                       f"({dur:g} s)")
-            laps = (dur - seg.ramp_s) / seg.period_s   # whole laps: it ends back at the centre
+                r.fail(
+                    pre + "ramp_s", f"two ramps ({2 * seg.ramp_s:g} s) must fit in the segment ({dur:g} s)"
+                )
+            laps = (dur - seg.ramp_s) / seg.period_s  # whole laps: it ends back at the centre
             if laps < 1 - 1e-9 or abs(laps - round(laps)) > 1e-6:
                 n = max(1, round(laps))
-                r.fail(pre + "period_s", f"the segment's {dur:g} s minus ramp_s {seg.ramp_s:g} s "
-                       f"must be a whole number of laps of period_s {seg.period_s:g} s (e.g. "
-                       f"period_s = {(dur - seg.ramp_s) / n:g})")
+                r.fail(
+                    pre + "period_s",
+                    f"the segment's {dur:g} s minus ramp_s {seg.ramp_s:g} s "
+                    f"must be a whole number of laps of period_s {seg.period_s:g} s (e.g. "
+                    f"period_s = {(dur - seg.ramp_s) / n:g})",
+                )
             acc, in_ramp = _figure8_peak_accel(seg, dur)
             if acc > MAX_FIGURE8_ACCEL_M_S2:
-                hint = ("a longer ramp_s, or slower or smaller" if in_ramp
-                        else "make it slower or smaller")
+                hint = "a longer ramp_s, or slower or smaller" if in_ramp else "make it slower or smaller"
                 when = " while it speeds up or slows down" if in_ramp else ""
-                r.fail(pre + ("ramp_s" if in_ramp else "period_s"),
-                       f"the figure-eight needs {acc:.1f} m/s^2 (limit "
-                       f"{MAX_FIGURE8_ACCEL_M_S2:g}){when}; {hint}")
+                r.fail(
+                    pre + ("ramp_s" if in_ramp else "period_s"),
+                    f"the figure-eight needs {acc:.1f} m/s^2 (limit "
+                    f"{MAX_FIGURE8_ACCEL_M_S2:g}){when}; {hint}",
+                )
             seg.pos_m = pos
         elif typ == "attitude":
             for key in ("pitch_deg", "roll_deg"):
@@ -530,8 +607,7 @@ def _load_flight(r: _Reader, doc: dict, sc: Scenario) -> None:
         elif typ == "flip":
             seg.axis = r.string(tab, "axis", "roll", pre)
             if seg.axis not in FLIP_AXES:
-                r.fail(pre + "axis", f"must be one of {', '.join(FLIP_AXES)}"
-                       f"{suggest(seg.axis, FLIP_AXES)}")
+                r.fail(pre + "axis", f"must be one of {', '.join(FLIP_AXES)}{suggest(seg.axis, FLIP_AXES)}")
             seg.angle_rad = math.radians(r.number(tab, "angle_deg", 360.0, pre))
             if abs(abs(seg.angle_rad) - 2 * math.pi) > 1e-9:
                 r.fail(pre + "angle_deg", "a flip turns +-360 deg (it must end level)")
@@ -542,8 +618,11 @@ def _load_flight(r: _Reader, doc: dict, sc: Scenario) -> None:
             if seg.punch_s + seg.flip_s + 1.0 > dur:
                 r.fail(pre + "until_s", "a flip segment needs punch_s + flip_s + 1 s to recover")
             if pos[2] < MIN_FLIP_HEIGHT_M:
-                r.fail(pre + "type", f"a flip at {pos[2]:g} m would hit the floor; climb to at "
-                       f"least {MIN_FLIP_HEIGHT_M:g} m first")
+                r.fail(
+                    pre + "type",
+                    f"a flip at {pos[2]:g} m would hit the floor; climb to at "
+                    f"least {MIN_FLIP_HEIGHT_M:g} m first",
+                )
             seg.pos_m = pos
         else:  # hold
             seg.pos_m = pos
@@ -557,8 +636,7 @@ def _load_flight(r: _Reader, doc: dict, sc: Scenario) -> None:
 # (imusim.sim.replay; docs/any_model.md)
 # ---------------------------------------------------------------------------------------------
 
-USER_MODEL_KEYS = ("file", "body", "imu_pos_m", "imu_rotation_deg", "site", "timestep_s",
-                   "gravity_m_s2")
+USER_MODEL_KEYS = ("file", "body", "imu_pos_m", "imu_rotation_deg", "site", "timestep_s", "gravity_m_s2")
 REPLAY_KEYS = ("controls_csv", "interpolate", "settle_s", "keyframe", "segment")
 REPLAY_SEGMENT_KEYS = {
     "hold": ("type", "until_s", "ctrl"),
@@ -620,11 +698,15 @@ class _LineReader(_Reader):
             return np.full(nu, float(default))
         v = table[key]
         items = v if isinstance(v, list) else [v]
-        ok = (all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in items)
-              and all(math.isfinite(x) for x in items) and len(items) in (1, nu))
+        ok = (
+            all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in items)
+            and all(math.isfinite(x) for x in items)
+            and len(items) in (1, nu)
+        )
         if not ok:
-            self.fail(prefix + key, f"must be one number or {nu} finite numbers (one per "
-                      f"actuator), got {v!r}")
+            self.fail(
+                prefix + key, f"must be one number or {nu} finite numbers (one per actuator), got {v!r}"
+            )
         return np.broadcast_to(np.asarray(items, dtype=np.float64), (nu,)).copy()
 
 
@@ -652,42 +734,63 @@ def _load_replay(path: Path, doc: dict) -> Scenario:
     bodies = [b.name for b in spec.bodies if b.name]
     body = r.required_string(table, "body", "model.")
     if body not in bodies:
-        r.fail("model.body", f"no body '{body}' in {file.name}{suggest(body, bodies)}; bodies: "
-               f"{', '.join(bodies[:20])}{' ...' if len(bodies) > 20 else ''}")
+        r.fail(
+            "model.body",
+            f"no body '{body}' in {file.name}{suggest(body, bodies)}; bodies: "
+            f"{', '.join(bodies[:20])}{' ...' if len(bodies) > 20 else ''}",
+        )
     site = r.string(table, "site", "imu", "model.")
     if any(s.name == site for s in spec.sites):
-        r.fail("model.site", f"{file.name} already has a site '{site}': name the IMU site "
-               "otherwise")
+        r.fail("model.site", f"{file.name} already has a site '{site}': name the IMU site otherwise")
     timestep = r.positive(table, "timestep_s", float(spec.option.timestep), "model.")
     if timestep > 0.01:
-        r.fail("model.timestep_s", f"must be in (0, 0.01] s, got {timestep:g}"
-               + ("" if "timestep_s" in table else " (the file's): set model.timestep_s"))
-    gravity = (tuple(float(x) for x in r.vector(table, "gravity_m_s2", 3, None, "model."))
-               if "gravity_m_s2" in table else None)
+        r.fail(
+            "model.timestep_s",
+            f"must be in (0, 0.01] s, got {timestep:g}"
+            + ("" if "timestep_s" in table else " (the file's): set model.timestep_s"),
+        )
+    gravity = (
+        tuple(float(x) for x in r.vector(table, "gravity_m_s2", 3, None, "model."))
+        if "gravity_m_s2" in table
+        else None
+    )
     model = UserModelSettings(
-        file=file, body=body, site=site, timestep_s=timestep, gravity_m_s2=gravity,
-        imu_offset_m=tuple(float(x) for x in r.vector(table, "imu_pos_m", 3, [0, 0, 0],
-                                                      "model.")),
-        imu_rotation_deg=tuple(float(x) for x in r.vector(table, "imu_rotation_deg", 3,
-                                                          [0, 0, 0], "model.")),
-        sha256=file_sha256(file))
-    compiled, _ = model.build()   # the IMU really fits (and MuJoCo compiles the model)
+        file=file,
+        body=body,
+        site=site,
+        timestep_s=timestep,
+        gravity_m_s2=gravity,
+        imu_offset_m=tuple(float(x) for x in r.vector(table, "imu_pos_m", 3, [0, 0, 0], "model.")),
+        imu_rotation_deg=tuple(float(x) for x in r.vector(table, "imu_rotation_deg", 3, [0, 0, 0], "model.")),
+        sha256=file_sha256(file),
+    )
+    compiled, _ = model.build()  # the IMU really fits (and MuJoCo compiles the model)
     actuators = [compiled.actuator(i).name or f"ctrl{i}" for i in range(compiled.nu)]
     keyframes = [compiled.key(i).name for i in range(compiled.nkey)]
-    sc = Scenario(name=path.stem, path=path, kind="replay", description=description,
-                  duration_s=duration, model=model)
+    sc = Scenario(
+        name=path.stem, path=path, kind="replay", description=description, duration_s=duration, model=model
+    )
     sc.replay = _replay_settings(r, doc.get("replay"), path, actuators, keyframes, INTERPOLATIONS)
     return sc
 
 
-def _replay_settings(r: _LineReader, table, path: Path, actuators: list[str],
-                     keyframes: list[str], interpolations):
-    from imusim.sim.replay import (SEGMENT_TYPES, ControlSegment, ReplaySettings,
-                                   file_sha256, read_controls_csv)
+def _replay_settings(
+    r: _LineReader, table, path: Path, actuators: list[str], keyframes: list[str], interpolations
+):
+    from imusim.sim.replay import (
+        SEGMENT_TYPES,
+        ControlSegment,
+        ReplaySettings,
+        file_sha256,
+        read_controls_csv,
+    )
 
     if not isinstance(table, dict):
-        r.fail("replay", "a replay scenario needs a [replay] table: controls_csv = \"FILE.csv\" "
-               "or [[replay.segment]] tables")
+        r.fail(
+            "replay",
+            'a replay scenario needs a [replay] table: controls_csv = "FILE.csv" '
+            "or [[replay.segment]] tables",
+        )
     r.keys(table, REPLAY_KEYS, "replay.")
     nu = len(actuators)
     rp = ReplaySettings(nu=nu)
@@ -697,9 +800,12 @@ def _replay_settings(r: _LineReader, table, path: Path, actuators: list[str],
     if "keyframe" in table:
         rp.keyframe = r.required_string(table, "keyframe", "replay.")
         if rp.keyframe not in keyframes:
-            r.fail("replay.keyframe", f"no keyframe '{rp.keyframe}' in the model"
-                   f"{suggest(rp.keyframe, keyframes)}; keyframes: "
-                   f"{', '.join(keyframes) or 'none'}")
+            r.fail(
+                "replay.keyframe",
+                f"no keyframe '{rp.keyframe}' in the model"
+                f"{suggest(rp.keyframe, keyframes)}; keyframes: "
+                f"{', '.join(keyframes) or 'none'}",
+            )
     has_csv, has_seg = "controls_csv" in table, "segment" in table
     if has_csv == has_seg:
         r.fail("replay", "give either controls_csv or [[replay.segment]] tables (one of them)")
@@ -711,8 +817,11 @@ def _replay_settings(r: _LineReader, table, path: Path, actuators: list[str],
         rp.csv_sha256 = file_sha256(rp.csv_path)
         rp.interpolate = r.string(table, "interpolate", "linear", "replay.")
         if rp.interpolate not in interpolations:
-            r.fail("replay.interpolate", f"must be one of {', '.join(interpolations)}, got "
-                   f"{rp.interpolate!r}{suggest(rp.interpolate, interpolations)}")
+            r.fail(
+                "replay.interpolate",
+                f"must be one of {', '.join(interpolations)}, got "
+                f"{rp.interpolate!r}{suggest(rp.interpolate, interpolations)}",
+            )
         return rp
     if "interpolate" in table:
         r.fail("replay.interpolate", "applies to controls_csv only (segments have their shape)")
@@ -721,13 +830,14 @@ def _replay_settings(r: _LineReader, table, path: Path, actuators: list[str],
         pre = f"replay.segment[{i}]."
         typ = seg.get("type", "hold")
         if typ not in SEGMENT_TYPES:
-            r.fail(pre + "type", f"must be one of {', '.join(SEGMENT_TYPES)}, got {typ!r}"
-                   f"{suggest(str(typ), SEGMENT_TYPES)}")
+            r.fail(
+                pre + "type",
+                f"must be one of {', '.join(SEGMENT_TYPES)}, got {typ!r}{suggest(str(typ), SEGMENT_TYPES)}",
+            )
         r.keys(seg, REPLAY_SEGMENT_KEYS[typ], pre)
         t1 = r.number(seg, "until_s", None, pre)
         if t1 <= t0:
-            r.fail(pre + "until_s", f"must be after the previous segment's end {t0:g} s, "
-                   f"got {t1:g}")
+            r.fail(pre + "until_s", f"must be after the previous segment's end {t0:g} s, got {t1:g}")
         cs = ControlSegment(type=typ, t_start_s=t0, t_end_s=t1)
         if typ in ("hold", "ramp"):
             cs.ctrl = r.per_actuator(seg, "ctrl", nu, None, pre)

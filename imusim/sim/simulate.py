@@ -28,8 +28,16 @@ from imusim.sim.flight_plan import FlightPlan
 from imusim.sim.health import FlightHealth, new_accumulator
 from imusim.core.errors import UserError
 from imusim.sim.magnetic import anomaly_field_sensor_uT
-from imusim.sim.model import (BODY, STAND_JOINTS, SensorLayout, airframe_inertia_kg_m2,
-                              airframe_mass_kg, build_model, rotor_geometry, rotor_thrust_coeff)
+from imusim.sim.model import (
+    BODY,
+    STAND_JOINTS,
+    SensorLayout,
+    airframe_inertia_kg_m2,
+    airframe_mass_kg,
+    build_model,
+    rotor_geometry,
+    rotor_thrust_coeff,
+)
 from imusim.sim.scenario import Scenario
 from imusim.sim.trajectory import min_jerk_keyframes
 from imusim.sim.vibration import RotorVibration, check_band, rotor_speed_rad_s
@@ -76,8 +84,13 @@ class Simulation:
         or stand motion only, far below any sensor's internal Nyquist frequency).
     """
 
-    def __init__(self, scenario: Scenario, chunk_steps: int = DEFAULT_CHUNK_STEPS,
-                 prefetch: bool = True, magnetic_field_enu_uT=None):
+    def __init__(
+        self,
+        scenario: Scenario,
+        chunk_steps: int = DEFAULT_CHUNK_STEPS,
+        prefetch: bool = True,
+        magnetic_field_enu_uT=None,
+    ):
         if chunk_steps < 1:
             raise ValueError(f"chunk_steps must be >= 1, got {chunk_steps}")
         self.scenario = scenario
@@ -139,15 +152,21 @@ class Simulation:
         d.time = 0.0
         mujoco.mj_forward(m, d)
         g = float(np.linalg.norm(m.opt.gravity))
-        self.plan = FlightPlan(sc, z_rest_m=float(d.qpos[2]), mass_kg=self.mass_kg,
-                               gravity_m_s2=g)
+        self.plan = FlightPlan(sc, z_rest_m=float(d.qpos[2]), mass_kg=self.mass_kg, gravity_m_s2=g)
         pos, yaw_coeff, thrust_range = rotor_geometry(m)
         com = m.body_ipos[m.body("quad").id]
         self.decimation = int(round(1.0 / (sc.controller_rate_hz * self.dt_s)))
         self.gains = ctl.Gains()
         self.ctl_params = ctl.pack_params(
-            self.mass_kg, g, airframe_inertia_kg_m2(m), pos - com, yaw_coeff, thrust_range,
-            self.decimation * self.dt_s, self.gains)
+            self.mass_kg,
+            g,
+            airframe_inertia_kg_m2(m),
+            pos - com,
+            yaw_coeff,
+            thrust_range,
+            self.decimation * self.dt_s,
+            self.gains,
+        )
         self.ctl_state = np.zeros(ctl.STATE_WIDTH)
         self.health_totals = new_accumulator()
         vib = sc.model.vibration
@@ -157,21 +176,32 @@ class Simulation:
                 band = check_band(vib, k_t, float(thrust_range[:, 1].max()), self.dt_s)
             except ValueError as exc:
                 raise UserError(str(exc), path=sc.path, key="model.timestep_s") from None
-            self.vibration = RotorVibration(vib, m.body(BODY).id, pos - com, yaw_coeff, k_t, band,
-                                            self.dt_s)
+            self.vibration = RotorVibration(vib, m.body(BODY).id, pos - com, yaw_coeff, k_t, band, self.dt_s)
             self.motion_band_hz = band
 
     def _flight_block(self, first: int, n: int) -> np.ndarray:
         """Step rows first .. first + n - 1 under the controller; returns (n, nsensordata)."""
         from imusim.sim.stepper import step_closed_loop
+
         m, d = self.model, self.data
-        buf = np.empty((n, m.nsensordata))     # fresh per block: chunks hold views of it
+        buf = np.empty((n, m.nsensordata))  # fresh per block: chunks hold views of it
         first_tick = -(-first // self.decimation)
         last_tick = (first + n - 1) // self.decimation
         t_ticks = np.arange(first_tick, last_tick + 1) * self.decimation * self.dt_s
         refs = self.plan.reference(t_ticks)
-        step_closed_loop(m, d, n, first, self.decimation, refs, self.ctl_params,
-                         self.ctl_state, buf, vib=self.vibration, health=self.health_totals)
+        step_closed_loop(
+            m,
+            d,
+            n,
+            first,
+            self.decimation,
+            refs,
+            self.ctl_params,
+            self.ctl_state,
+            buf,
+            vib=self.vibration,
+            health=self.health_totals,
+        )
         return buf
 
     def flight_health(self) -> FlightHealth | None:
@@ -179,8 +209,9 @@ class Simulation:
         :meth:`chunks` is exhausted); None for a stand scenario (no controller)."""
         if self.scenario.kind != "flight":
             return None
-        return FlightHealth.from_totals(self.health_totals, self.decimation * self.dt_s,
-                                        self.gains.tilt_max_deg)
+        return FlightHealth.from_totals(
+            self.health_totals, self.decimation * self.dt_s, self.gains.tilt_max_deg
+        )
 
     # ---------------------------------------------------------------- output
     def sensordata_blocks(self) -> Iterator[tuple[int, np.ndarray]]:
@@ -216,11 +247,16 @@ class Simulation:
     def _chunk(self, first: int, sens: np.ndarray) -> PhysicsChunk:
         # column views of the block (no copies: every block is a fresh array)
         L = self.layout
-        thrust = (np.column_stack([sens[:, L[nm]][:, 0] for nm in _THRUST_SENSORS])
-                  if all(nm in L for nm in _THRUST_SENSORS) else None)
-        anomaly = (anomaly_field_sensor_uT(sens[:, L["imu_pos"]], sens[:, L["imu_quat"]],
-                                           self.scenario.dipoles)
-                   if self.scenario.dipoles else None)
+        thrust = (
+            np.column_stack([sens[:, L[nm]][:, 0] for nm in _THRUST_SENSORS])
+            if all(nm in L for nm in _THRUST_SENSORS)
+            else None
+        )
+        anomaly = (
+            anomaly_field_sensor_uT(sens[:, L["imu_pos"]], sens[:, L["imu_quat"]], self.scenario.dipoles)
+            if self.scenario.dipoles
+            else None
+        )
         return PhysicsChunk(
             t_s=(first + np.arange(len(sens))) * self.dt_s,
             acc_m_s2=sens[:, L["imu_acc"]],
@@ -232,9 +268,11 @@ class Simulation:
             vel_world_m_s=sens[:, L["imu_vel"]] if "imu_vel" in L else None,
             rotor_thrust_N=thrust,
             mag_anomaly_uT=anomaly,
-            rotor_speed_rad_s=None if self.vibration is None else rotor_speed_rad_s(
-                np.column_stack([sens[:, L[nm]][:, 0] for nm in _THRUST_SENSORS]),
-                self.vibration.thrust_coeff),
+            rotor_speed_rad_s=None
+            if self.vibration is None
+            else rotor_speed_rad_s(
+                np.column_stack([sens[:, L[nm]][:, 0] for nm in _THRUST_SENSORS]), self.vibration.thrust_coeff
+            ),
         )
 
     def chunks(self) -> Iterator[PhysicsChunk]:
@@ -255,8 +293,9 @@ class Simulation:
             yield self._chunk(first, sens), extras
 
 
-def run_all(scenario: Scenario, chunk_steps: int = DEFAULT_CHUNK_STEPS,
-            magnetic_field_enu_uT=None) -> tuple[PhysicsChunk, dict]:
+def run_all(
+    scenario: Scenario, chunk_steps: int = DEFAULT_CHUNK_STEPS, magnetic_field_enu_uT=None
+) -> tuple[PhysicsChunk, dict]:
     """Run a (short) scenario and return every row in one chunk plus its extras (for tests/plots).
 
     Returns

@@ -56,8 +56,22 @@ if NATIVE:
     _mj_step_c = _MJ_STEP
 
     @numba.njit(cache=False, nogil=True)
-    def _loop_native(model_ptr, data_ptr, nstep, first_step, decimation, refs, params, ctl_state,
-                     health, qpos, qvel, ctrl, sensordata, out):
+    def _loop_native(
+        model_ptr,
+        data_ptr,
+        nstep,
+        first_step,
+        decimation,
+        refs,
+        params,
+        ctl_state,
+        health,
+        qpos,
+        qvel,
+        ctrl,
+        sensordata,
+        out,
+    ):
         u = np.empty(4)
         work = np.empty(WORK_WIDTH)
         diag = np.empty(DIAG_WIDTH)
@@ -74,9 +88,31 @@ if NATIVE:
                 out[i, j] = sensordata[j]
 
     @numba.njit(cache=False, nogil=True)
-    def _loop_native_vib(model_ptr, data_ptr, nstep, first_step, decimation, refs, params,
-                         ctl_state, health, qpos, qvel, ctrl, act, xfrc, sensordata, out,
-                         vib_rotors, vib_theta, thrust_coeff, blades, dt, lp_coef, lp_state):
+    def _loop_native_vib(
+        model_ptr,
+        data_ptr,
+        nstep,
+        first_step,
+        decimation,
+        refs,
+        params,
+        ctl_state,
+        health,
+        qpos,
+        qvel,
+        ctrl,
+        act,
+        xfrc,
+        sensordata,
+        out,
+        vib_rotors,
+        vib_theta,
+        thrust_coeff,
+        blades,
+        dt,
+        lp_coef,
+        lp_state,
+    ):
         u = np.empty(4)
         work = np.empty(WORK_WIDTH)
         diag = np.empty(DIAG_WIDTH)
@@ -94,7 +130,7 @@ if NATIVE:
             rotor_wrench(qpos[3:7], act, vib_theta, vib_rotors, thrust_coeff, blades, wrench)
             for j in range(6):
                 xfrc[j] = wrench[j]
-            advance_rotors(act, vib_theta, thrust_coeff, dt)   # act before the step: w(t_i)
+            advance_rotors(act, vib_theta, thrust_coeff, dt)  # act before the step: w(t_i)
             _mj_step_c(model_ptr, data_ptr)
             for j in range(out.shape[1]):
                 out[i, j] = sensordata[j]
@@ -106,10 +142,19 @@ def ticks_in_block(first_step: int, nstep: int, decimation: int) -> int:
     return max(0, (first_step + nstep - 1) // decimation - (first_step - 1) // decimation)
 
 
-def step_closed_loop(model: mujoco.MjModel, data: mujoco.MjData, nstep: int, first_step: int,
-                     decimation: int, refs: np.ndarray, params: np.ndarray,
-                     ctl_state: np.ndarray, out: np.ndarray, vib=None,
-                     health: np.ndarray | None = None) -> None:
+def step_closed_loop(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    nstep: int,
+    first_step: int,
+    decimation: int,
+    refs: np.ndarray,
+    params: np.ndarray,
+    ctl_state: np.ndarray,
+    out: np.ndarray,
+    vib=None,
+    health: np.ndarray | None = None,
+) -> None:
     """Step ``nstep`` times under the flight controller, recording ``sensordata`` per step.
 
     Parameters
@@ -143,12 +188,25 @@ def step_closed_loop(model: mujoco.MjModel, data: mujoco.MjData, nstep: int, fir
     if health is None:
         health = new_accumulator()
     if vib is not None:
-        _step_vib(model, data, nstep, first_step, decimation, refs, params, ctl_state, health,
-                  out, vib)
+        _step_vib(model, data, nstep, first_step, decimation, refs, params, ctl_state, health, out, vib)
         return
     if NATIVE:
-        _loop_native(model._address, data._address, nstep, first_step, decimation, refs, params,
-                     ctl_state, health, data.qpos, data.qvel, data.ctrl, data.sensordata, out)
+        _loop_native(
+            model._address,
+            data._address,
+            nstep,
+            first_step,
+            decimation,
+            refs,
+            params,
+            ctl_state,
+            health,
+            data.qpos,
+            data.qvel,
+            data.ctrl,
+            data.sensordata,
+            out,
+        )
         return
     u = np.empty(4)
     work = np.empty(WORK_WIDTH)
@@ -164,17 +222,37 @@ def step_closed_loop(model: mujoco.MjModel, data: mujoco.MjData, nstep: int, fir
         out[i] = data.sensordata
 
 
-def _step_vib(model, data, nstep, first_step, decimation, refs, params, ctl_state, health, out,
-              vib):
+def _step_vib(model, data, nstep, first_step, decimation, refs, params, ctl_state, health, out, vib):
     xfrc = data.xfrc_applied[vib.body_id]
     dt = float(model.opt.timestep)
     if vib.lp_state is None:
         vib.start_lowpass(data.qvel)
     if NATIVE:
-        _loop_native_vib(model._address, data._address, nstep, first_step, decimation, refs,
-                         params, ctl_state, health, data.qpos, data.qvel, data.ctrl, data.act, xfrc,
-                         data.sensordata, out, vib.rotors, vib.theta, vib.thrust_coeff,
-                         float(vib.blades), dt, vib.lp_coef, vib.lp_state)
+        _loop_native_vib(
+            model._address,
+            data._address,
+            nstep,
+            first_step,
+            decimation,
+            refs,
+            params,
+            ctl_state,
+            health,
+            data.qpos,
+            data.qvel,
+            data.ctrl,
+            data.act,
+            xfrc,
+            data.sensordata,
+            out,
+            vib.rotors,
+            vib.theta,
+            vib.thrust_coeff,
+            float(vib.blades),
+            dt,
+            vib.lp_coef,
+            vib.lp_state,
+        )
         return
     u = np.empty(4)
     work = np.empty(WORK_WIDTH)
@@ -189,8 +267,9 @@ def _step_vib(model, data, nstep, first_step, decimation, refs, params, ctl_stat
             accumulate(health, diag)
             data.ctrl[:] = u
             k += 1
-        rotor_wrench(data.qpos[3:7], data.act, vib.theta, vib.rotors, vib.thrust_coeff,
-                     float(vib.blades), wrench)
+        rotor_wrench(
+            data.qpos[3:7], data.act, vib.theta, vib.rotors, vib.thrust_coeff, float(vib.blades), wrench
+        )
         xfrc[:] = wrench
         advance_rotors(data.act, vib.theta, vib.thrust_coeff, dt)
         mujoco.mj_step(model, data)

@@ -36,8 +36,9 @@ def min_jerk_unit(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, ds, dds
 
 
-def min_jerk_keyframes(t_s: np.ndarray, key_t_s: np.ndarray, key_x: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def min_jerk_keyframes(
+    t_s: np.ndarray, key_t_s: np.ndarray, key_x: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Evaluate a piecewise minimum-jerk path through keyframes.
 
     Parameters
@@ -86,8 +87,9 @@ def _ramp_integral(u: np.ndarray) -> np.ndarray:
     return u**4 * (2.5 - 3.0 * u + u * u)
 
 
-def smooth_phase(t_s: np.ndarray, t_start_s: float, t_end_s: float, rate_rad_s: float,
-                 ramp_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def smooth_phase(
+    t_s: np.ndarray, t_start_s: float, t_end_s: float, rate_rad_s: float, ramp_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A phase angle whose rate rises smoothly from 0, holds ``rate_rad_s`` and falls back to 0.
 
     The rate follows a minimum-jerk ramp up over ``ramp_s`` after ``t_start_s`` and down over the
@@ -109,13 +111,17 @@ def smooth_phase(t_s: np.ndarray, t_start_s: float, t_end_s: float, rate_rad_s: 
     dphi = rate_rad_s * rate_shape
     ddphi = rate_rad_s * (ds_in - ds_out) / ramp_s
     tc = np.clip(t, t_start_s, t_end_s)
-    phi = rate_rad_s * (ramp_s * _ramp_integral(u_in) + np.clip(tc - t_start_s - ramp_s, 0, None)
-                        - ramp_s * _ramp_integral(u_out))
+    phi = rate_rad_s * (
+        ramp_s * _ramp_integral(u_in)
+        + np.clip(tc - t_start_s - ramp_s, 0, None)
+        - ramp_s * _ramp_integral(u_out)
+    )
     return phi, dphi, ddphi
 
 
-def figure8(t_s: np.ndarray, t_start_s: float, t_end_s: float, center_m, half_size_m,
-            period_s: float, ramp_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def figure8(
+    t_s: np.ndarray, t_start_s: float, t_end_s: float, center_m, half_size_m, period_s: float, ramp_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A horizontal figure-eight (Lissajous 1:2) at constant height.
 
     ``x = cx + ax sin(phi)``, ``y = cy + ay sin(2 phi)``, (ax, ay) = ``half_size_m``: two lobes

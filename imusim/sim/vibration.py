@@ -62,8 +62,7 @@ def excitation_hz(vib: VibrationSettings, w_rad_s: float) -> list[tuple[str, flo
     return lines
 
 
-def check_band(vib: VibrationSettings, thrust_coeff: float, thrust_max_n: float,
-               dt_s: float) -> float:
+def check_band(vib: VibrationSettings, thrust_coeff: float, thrust_max_n: float, dt_s: float) -> float:
     """Highest frequency the run carries [Hz]; raises ValueError if ``dt_s`` cannot carry it.
 
     Parameters
@@ -87,17 +86,17 @@ def check_band(vib: VibrationSettings, thrust_coeff: float, thrust_max_n: float,
             f"timestep_s {dt_s:g} s integrates at most {limit:.0f} Hz to "
             f"{MAX_INTEGRATION_ERROR:.0%}, the vibration reaches {f_max:.0f} Hz (rotors at full "
             f"thrust {w_max / (2 * np.pi):.0f} Hz); use timestep_s <= "
-            f"{max_cycles_per_step() / f_max:.3g}")
+            f"{max_cycles_per_step() / f_max:.3g}"
+        )
     return f_max
 
 
-def pack_rotor_params(vib: VibrationSettings, pos_body_m: np.ndarray,
-                      yaw_coeff_m: np.ndarray) -> np.ndarray:
+def pack_rotor_params(vib: VibrationSettings, pos_body_m: np.ndarray, yaw_coeff_m: np.ndarray) -> np.ndarray:
     """(4, ROTOR_PARAM_WIDTH) float: hub position [m], spin sign, U [kg m], a [rad], C [kg m^2],
     b [rad], eps [1], g [rad] per rotor, for :func:`rotor_wrench`."""
     p = np.zeros((4, ROTOR_PARAM_WIDTH))
-    p[:, _PX:_PZ + 1] = pos_body_m
-    p[:, _SPIN] = -np.sign(yaw_coeff_m)       # reaction torque -z <=> rotor turns +z
+    p[:, _PX : _PZ + 1] = pos_body_m
+    p[:, _SPIN] = -np.sign(yaw_coeff_m)  # reaction torque -z <=> rotor turns +z
     p[:, _U] = np.asarray(vib.imbalance_g_mm) * 1e-6
     p[:, _A] = np.radians(vib.imbalance_phase_deg)
     p[:, _C] = np.asarray(vib.dynamic_imbalance_g_mm2) * 1e-9
@@ -167,9 +166,19 @@ def rotor_speed_rad_s(thrust_n: np.ndarray, thrust_coeff: float) -> np.ndarray:
     return np.sqrt(np.maximum(thrust_n, 0.0) / thrust_coeff)
 
 
-__all__ = ["MAX_INTEGRATION_ERROR", "RotorVibration", "advance_rotors", "check_band", "excitation_hz",
-           "integration_gain", "lowpass_state", "max_cycles_per_step", "pack_rotor_params", "rotor_speed_rad_s",
-           "rotor_wrench"]
+__all__ = [
+    "MAX_INTEGRATION_ERROR",
+    "RotorVibration",
+    "advance_rotors",
+    "check_band",
+    "excitation_hz",
+    "integration_gain",
+    "lowpass_state",
+    "max_cycles_per_step",
+    "pack_rotor_params",
+    "rotor_speed_rad_s",
+    "rotor_wrench",
+]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -210,8 +219,16 @@ class RotorVibration:
         Its state (None until the first step starts it at steady state on the current qvel).
     """
 
-    def __init__(self, vib: VibrationSettings, body_id: int, pos_body_m: np.ndarray,
-                 yaw_coeff_m: np.ndarray, thrust_coeff: float, band_hz: float, dt_s: float):
+    def __init__(
+        self,
+        vib: VibrationSettings,
+        body_id: int,
+        pos_body_m: np.ndarray,
+        yaw_coeff_m: np.ndarray,
+        thrust_coeff: float,
+        band_hz: float,
+        dt_s: float,
+    ):
         self.body_id = int(body_id)
         self.rotors = pack_rotor_params(vib, pos_body_m, yaw_coeff_m)
         self.theta = np.zeros(4)
@@ -219,6 +236,7 @@ class RotorVibration:
         self.blades = vib.blades
         self.band_hz = float(band_hz)
         from scipy import signal
+
         b, a = signal.butter(2, vib.controller_lowpass_hz, fs=1.0 / dt_s)
         self.lp_coef = np.array([b[0], b[1], b[2], a[1], a[2]])
         self.lp_state: np.ndarray | None = None
@@ -226,6 +244,7 @@ class RotorVibration:
     def start_lowpass(self, qvel: np.ndarray) -> None:
         """Start the controller's low-pass in steady state on ``qvel[0:6]``."""
         from scipy import signal
+
         b0, b1, b2, a1, a2 = self.lp_coef
         zi = signal.lfilter_zi([b0, b1, b2], [1.0, a1, a2])
         self.lp_state = np.outer(np.asarray(qvel[:6], dtype=float), zi)

@@ -54,22 +54,30 @@ def score_png(estimate, q_true: np.ndarray, valid: np.ndarray, *, title: str) ->
     cols = _present(estimate)
     fig, axes = figure(3, 1, width=10.0, height=9.0)
     for j in cols:
-        line, = axes[0].plot(t, est[:, j], lw=1.0, label=f"{ANGLES[j]} estimate")
-        axes[0].plot(t, truth[:, j], lw=1.0, ls="--", color=line.get_color(),
-                     label=f"{ANGLES[j]} truth")
+        (line,) = axes[0].plot(t, est[:, j], lw=1.0, label=f"{ANGLES[j]} estimate")
+        axes[0].plot(t, truth[:, j], lw=1.0, ls="--", color=line.get_color(), label=f"{ANGLES[j]} truth")
         masked = np.where(valid, err[:, j], np.nan)
         axes[1].plot(t, masked, lw=0.8, label=ANGLES[j])
         e = err[valid, j]
         e = e[np.isfinite(e)]
         if len(e):
-            axes[2].hist(e, bins=60, histtype="step", lw=1.2,
-                         label=f"{ANGLES[j]}: RMSE {np.sqrt(np.mean(e ** 2)):.2f} deg")
-    finish_axes(axes[0], xlabel="time since the first sample [s]", ylabel="angle [deg]",
-                title=title)
-    finish_axes(axes[1], xlabel="time since the first sample [s]",
-                ylabel="error, estimate - truth [deg]", title="error over time (scored samples)")
-    finish_axes(axes[2], xlabel="error [deg]", ylabel="samples [count]",
-                title="error distribution (scored samples)")
+            axes[2].hist(
+                e,
+                bins=60,
+                histtype="step",
+                lw=1.2,
+                label=f"{ANGLES[j]}: RMSE {np.sqrt(np.mean(e**2)):.2f} deg",
+            )
+    finish_axes(axes[0], xlabel="time since the first sample [s]", ylabel="angle [deg]", title=title)
+    finish_axes(
+        axes[1],
+        xlabel="time since the first sample [s]",
+        ylabel="error, estimate - truth [deg]",
+        title="error over time (scored samples)",
+    )
+    finish_axes(
+        axes[2], xlabel="error [deg]", ylabel="samples [count]", title="error distribution (scored samples)"
+    )
     return png_bytes(fig)
 
 

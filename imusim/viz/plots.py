@@ -24,12 +24,10 @@ def _plt():
     return plt
 
 
-def figure(nrows: int = 1, ncols: int = 1, *, width: float = 10.0, height: float = 4.2,
-           sharex: bool = False):
+def figure(nrows: int = 1, ncols: int = 1, *, width: float = 10.0, height: float = 4.2, sharex: bool = False):
     """A new figure and its axes (an array when more than one)."""
     plt = _plt()
-    fig, ax = plt.subplots(nrows, ncols, figsize=(width, height), dpi=DPI, sharex=sharex,
-                           squeeze=True)
+    fig, ax = plt.subplots(nrows, ncols, figsize=(width, height), dpi=DPI, sharex=sharex, squeeze=True)
     return fig, ax
 
 
@@ -43,8 +41,16 @@ def png_bytes(fig) -> bytes:
     return buf.getvalue()
 
 
-def finish_axes(ax, *, xlabel: str, ylabel: str, title: str | None = None, legend: bool = True,
-                legend_loc: str = "best", fontsize: int = 8) -> None:
+def finish_axes(
+    ax,
+    *,
+    xlabel: str,
+    ylabel: str,
+    title: str | None = None,
+    legend: bool = True,
+    legend_loc: str = "best",
+    fontsize: int = 8,
+) -> None:
     """Label, grid and legend one axes."""
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
@@ -69,10 +75,23 @@ def _edges_log(v: np.ndarray) -> np.ndarray:
     return 10.0 ** _edges_lin(np.log10(v))
 
 
-def variance_heatmap(ax, fig, x_values, y_values, z, *, x_label: str, y_label: str,
-                     z_label: str, x_log: bool = True, y_log: bool = True, z_log: bool = False,
-                     title: str | None = None, markers: list[dict] | None = None,
-                     ratio_lines: list[dict] | None = None) -> None:
+def variance_heatmap(
+    ax,
+    fig,
+    x_values,
+    y_values,
+    z,
+    *,
+    x_label: str,
+    y_label: str,
+    z_label: str,
+    x_log: bool = True,
+    y_log: bool = True,
+    z_log: bool = False,
+    title: str | None = None,
+    markers: list[dict] | None = None,
+    ratio_lines: list[dict] | None = None,
+) -> None:
     """A heatmap ``z[i_y, i_x]`` over two (log) axes with a colour bar and marked points.
 
     Parameters
@@ -100,8 +119,7 @@ def variance_heatmap(ax, fig, x_values, y_values, z, *, x_label: str, y_label: s
         if hi > lo:
             norm = colors.Normalize(vmin=lo, vmax=hi)
             extend = "max" if finite.max() > hi else "neither"
-    mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(z), cmap="viridis", norm=norm,
-                         shading="flat")
+    mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(z), cmap="viridis", norm=norm, shading="flat")
     cb = fig.colorbar(mesh, ax=ax, extend=extend)
     cb.set_label(z_label)
     if x_log:
@@ -115,12 +133,20 @@ def variance_heatmap(ax, fig, x_values, y_values, z, *, x_label: str, y_label: s
         ylim = [min(ylim[0], m["y"] / 1.5), max(ylim[1], m["y"] * 1.5)]
     for ln in ratio_lines or ():
         xs = np.logspace(math.log10(xlim[0]), math.log10(xlim[1]), 50)
-        ax.plot(xs, ln["ratio"] * xs, color=ln.get("color", "w"), ls=ln.get("ls", "--"), lw=1.2,
-                label=ln["label"])
+        ax.plot(
+            xs, ln["ratio"] * xs, color=ln.get("color", "w"), ls=ln.get("ls", "--"), lw=1.2, label=ln["label"]
+        )
     for m in markers or ():
-        ax.plot([m["x"]], [m["y"]], ls="none", marker=m.get("marker", "o"),
-                color=m.get("color", "w"), markeredgecolor="k", markersize=m.get("size", 8),
-                label=m["label"])
+        ax.plot(
+            [m["x"]],
+            [m["y"]],
+            ls="none",
+            marker=m.get("marker", "o"),
+            color=m.get("color", "w"),
+            markeredgecolor="k",
+            markersize=m.get("size", 8),
+            label=m["label"],
+        )
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     ax.set_xlabel(x_label)
@@ -130,9 +156,14 @@ def variance_heatmap(ax, fig, x_values, y_values, z, *, x_label: str, y_label: s
     # the legend goes in the corner away from the last marker (the best point)
     loc = "lower right"
     if markers:
+
         def frac(v, lim, log):
-            return ((math.log10(v) - math.log10(lim[0])) / (math.log10(lim[1]) - math.log10(lim[0]))
-                    if log else (v - lim[0]) / (lim[1] - lim[0]))
+            return (
+                (math.log10(v) - math.log10(lim[0])) / (math.log10(lim[1]) - math.log10(lim[0]))
+                if log
+                else (v - lim[0]) / (lim[1] - lim[0])
+            )
+
         fx = frac(markers[-1]["x"], xlim, x_log)
         fy = frac(markers[-1]["y"], ylim, y_log)
         loc = ("upper " if fy < 0.5 else "lower ") + ("right" if fx < 0.5 else "left")
@@ -151,44 +182,84 @@ def _valley_panel(ax, result, valley, per_run, theory, theory_qr, z_label: str) 
     for k, f in enumerate(runs):
         ax.plot(xs, f, "-", lw=0.7, color="0.55", alpha=0.6, label="each run" if k == 0 else None)
         j = int(np.argmin(f))
-        ax.plot([xs[j]], [f[j]], "v", ms=5, color="0.35",
-                label="each run's best ratio" if k == 0 else None)
+        ax.plot([xs[j]], [f[j]], "v", ms=5, color="0.35", label="each run's best ratio" if k == 0 else None)
     if len(runs) > 1 and all(len(f) == len(xs) for f in runs):
         stack = np.vstack(runs)
         m, sd = stack.mean(axis=0), stack.std(axis=0, ddof=1)
         ax.fill_between(xs, m - sd, m + sd, color="C0", alpha=0.2, label="+- 1 std over runs")
-    ax.plot(xs, mean_floor, "-", color="C0", lw=1.5,
-            label="floor at each ratio" + (f", mean of {result.runs} runs" if result.runs > 1
-                                            else ""))
+    ax.plot(
+        xs,
+        mean_floor,
+        "-",
+        color="C0",
+        lw=1.5,
+        label="floor at each ratio" + (f", mean of {result.runs} runs" if result.runs > 1 else ""),
+    )
     vr = valley.ratio
-    ax.axvspan(vr.lo, vr.hi, color="C2", alpha=0.15,
-               label=f"within {100 * vr.tolerance:.0f} %: {vr.lo:.3g} .. {vr.hi:.3g} {valley.unit}")
+    ax.axvspan(
+        vr.lo,
+        vr.hi,
+        color="C2",
+        alpha=0.15,
+        label=f"within {100 * vr.tolerance:.0f} %: {vr.lo:.3g} .. {vr.hi:.3g} {valley.unit}",
+    )
     tau = f" (tau {valley.tau_s:.3g} s)" if valley.tau_s else ""
-    ax.plot([vr.best], [vr.best_value], "*", ms=14, color="red",
-            label=f"best ratio {vr.best:.3g} {valley.unit}{tau}")
+    ax.plot(
+        [vr.best],
+        [vr.best_value],
+        "*",
+        ms=14,
+        color="red",
+        label=f"best ratio {vr.best:.3g} {valley.unit}{tau}",
+    )
     th = None
     if theory is not None and (valley.numerator, valley.denominator) == ("gyro_var", "acc_var"):
         th = theory["gyro_var_rad2_s"] / theory["acc_var_rad2"]
-    elif theory_qr is not None and valley.numerator in theory_qr and \
-            valley.denominator in theory_qr and theory_qr[valley.denominator] > 0:
+    elif (
+        theory_qr is not None
+        and valley.numerator in theory_qr
+        and valley.denominator in theory_qr
+        and theory_qr[valley.denominator] > 0
+    ):
         th = theory_qr[valley.numerator] / theory_qr[valley.denominator]
     if th is not None:
         ax.axvline(th, color="magenta", ls=":", label=f"theory ratio {th:.3g} {valley.unit}")
     ax.set_xscale("log")
     if metric.endswith(("_rmse", "_max")) and np.all(mean_floor > 0):
         ax.set_yscale("log")
-    finish_axes(ax, xlabel=f"{valley.numerator} / {valley.denominator} [{valley.unit}]",
-                ylabel=z_label, title="along the valley: the lowest value at each ratio",
-                fontsize=7)
+    finish_axes(
+        ax,
+        xlabel=f"{valley.numerator} / {valley.denominator} [{valley.unit}]",
+        ylabel=z_label,
+        title="along the valley: the lowest value at each ratio",
+        fontsize=7,
+    )
 
 
 def _edge_note(ax, text: str) -> None:
-    ax.text(0.5, 0.98, text, transform=ax.transAxes, ha="center", va="top", fontsize=8,
-            color="red", bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "red"})
+    ax.text(
+        0.5,
+        0.98,
+        text,
+        transform=ax.transAxes,
+        ha="center",
+        va="top",
+        fontsize=8,
+        color="red",
+        bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "red"},
+    )
 
 
-def sweep_figure(result, *, units: dict, theory: dict | None = None, lab_points=None,
-                 title: str | None = None, summary=None, per_run=None) -> bytes:
+def sweep_figure(
+    result,
+    *,
+    units: dict,
+    theory: dict | None = None,
+    lab_points=None,
+    title: str | None = None,
+    summary=None,
+    per_run=None,
+) -> bytes:
     """PNG of a finished :class:`~imusim.analysis.sweep.SweepResult`: a heatmap (two axes) or a curve.
 
     For a Kalman variance sweep, x is ``acc_var`` and y is ``gyro_var``; the best point, the
@@ -208,7 +279,8 @@ def sweep_figure(result, *, units: dict, theory: dict | None = None, lab_points=
     theory_qr = summary.theory_qr["params"] if summary is not None and summary.theory_qr else None
     z_unit = METRIC_UNITS.get(metric.rsplit("_", 1)[-1], "")
     z_label = f"{metric.replace('_', ' ')} [{z_unit}]" + (
-        f", mean of {result.runs} runs" if result.runs > 1 else "")
+        f", mean of {result.runs} runs" if result.runs > 1 else ""
+    )
     best = result.best()
     if len(result.axes) == 1:
         ax_ = result.axes[0]
@@ -216,35 +288,55 @@ def sweep_figure(result, *, units: dict, theory: dict | None = None, lab_points=
         x = ax_.values()
         for k, run in enumerate(per_run or ()):
             y = np.asarray(run[metric], dtype=np.float64)
-            ax.plot(x, y, "-", lw=0.7, color="0.55", alpha=0.6,
-                    label="each run" if k == 0 else None)
+            ax.plot(x, y, "-", lw=0.7, color="0.55", alpha=0.6, label="each run" if k == 0 else None)
             if np.any(np.isfinite(y)):
                 j = int(np.nanargmin(y))
-                ax.plot([x[j]], [y[j]], "v", ms=5, color="0.35",
-                        label="each run's best" if k == 0 else None)
-        ax.plot(x, result.values[metric], "o-", ms=3, label=metric
-                + (f", mean of {result.runs} runs" if result.runs > 1 else ""))
+                ax.plot([x[j]], [y[j]], "v", ms=5, color="0.35", label="each run's best" if k == 0 else None)
+        ax.plot(
+            x,
+            result.values[metric],
+            "o-",
+            ms=3,
+            label=metric + (f", mean of {result.runs} runs" if result.runs > 1 else ""),
+        )
         if result.std is not None:
             v, s = result.values[metric], result.std[metric]
             ax.fill_between(x, v - s, v + s, alpha=0.25, label="+- 1 std over runs")
         mr = minimum_range(x, result.values[metric]) if summary is not None else None
         if mr is not None and (valley is not None or metric.endswith(("_rmse", "_max"))):
-            ax.axvspan(mr.lo, mr.hi, color="C2", alpha=0.12,
-                       label=f"within {100 * mr.tolerance:.0f} % of the minimum: "
-                             f"{mr.lo:.3g} .. {mr.hi:.3g}")
-        ax.plot([best[ax_.name]], [best[metric]], "*", ms=14, color="C3",
-                label=f"best {ax_.name} = {best[ax_.name]:.3g}"
-                      + (f" (tau {valley.tau_s:.3g} s)" if valley is not None and valley.tau_s
-                         else ""))
+            ax.axvspan(
+                mr.lo,
+                mr.hi,
+                color="C2",
+                alpha=0.12,
+                label=f"within {100 * mr.tolerance:.0f} % of the minimum: {mr.lo:.3g} .. {mr.hi:.3g}",
+            )
+        ax.plot(
+            [best[ax_.name]],
+            [best[metric]],
+            "*",
+            ms=14,
+            color="C3",
+            label=f"best {ax_.name} = {best[ax_.name]:.3g}"
+            + (f" (tau {valley.tau_s:.3g} s)" if valley is not None and valley.tau_s else ""),
+        )
         if theory_qr is not None and ax_.name in theory_qr:
-            ax.axvline(theory_qr[ax_.name], color="magenta", ls=":",
-                       label=f"theory {ax_.name} = {theory_qr[ax_.name]:.3g}")
+            ax.axvline(
+                theory_qr[ax_.name],
+                color="magenta",
+                ls=":",
+                label=f"theory {ax_.name} = {theory_qr[ax_.name]:.3g}",
+            )
         if summary is not None and summary.best_on_edge:
             _edge_note(ax, "best point on the grid's edge: the minimum may lie outside")
         if ax_.scale == "log":
             ax.set_xscale("log")
-        finish_axes(ax, xlabel=f"{ax_.name} [{units.get(ax_.name, '-')}]", ylabel=z_label,
-                    title=title or f"{result.estimator}: sweep of {ax_.name}")
+        finish_axes(
+            ax,
+            xlabel=f"{ax_.name} [{units.get(ax_.name, '-')}]",
+            ylabel=z_label,
+            title=title or f"{result.estimator}: sweep of {ax_.name}",
+        )
         return png_bytes(fig)
 
     names = [a.name for a in result.axes]
@@ -258,57 +350,131 @@ def sweep_figure(result, *, units: dict, theory: dict | None = None, lab_points=
     ratio_lines = []
     if theory is not None:
         tg, ta = theory["gyro_var_rad2_s"], theory["acc_var_rad2"]
-        markers.append({"x": ta, "y": tg, "marker": "D", "color": "magenta", "size": 8,
-                        "label": f"theory optimum ({tg:.2g} rad^2/s, {ta:.2g} rad^2)"})
-        ratio_lines.append({"ratio": tg / ta, "color": "magenta", "ls": ":",
-                            "label": f"theory ratio gyro_var/acc_var = {tg / ta:.2g} 1/s"})
+        markers.append(
+            {
+                "x": ta,
+                "y": tg,
+                "marker": "D",
+                "color": "magenta",
+                "size": 8,
+                "label": f"theory optimum ({tg:.2g} rad^2/s, {ta:.2g} rad^2)",
+            }
+        )
+        ratio_lines.append(
+            {
+                "ratio": tg / ta,
+                "color": "magenta",
+                "ls": ":",
+                "label": f"theory ratio gyro_var/acc_var = {tg / ta:.2g} 1/s",
+            }
+        )
     for k, (g, a) in enumerate(lab_points or ()):
-        markers.append({"x": a, "y": g, "marker": "s", "color": "orange", "size": 7,
-                        "label": "the lab's 4 settings (1,1) (0.1,1) (1,0.1) (0.01,1)" if k == 0
-                        else None})
+        markers.append(
+            {
+                "x": a,
+                "y": g,
+                "marker": "s",
+                "color": "orange",
+                "size": 7,
+                "label": "the lab's 4 settings (1,1) (0.1,1) (1,0.1) (0.01,1)" if k == 0 else None,
+            }
+        )
     if theory_qr is not None and ax_x.name in theory_qr and ay.name in theory_qr:
-        markers.append({"x": theory_qr[ax_x.name], "y": theory_qr[ay.name], "marker": "D",
-                        "color": "magenta", "size": 8,
-                        "label": f"theory Q/R ({theory_qr[ay.name]:.2g}, {theory_qr[ax_x.name]:.2g})"})
+        markers.append(
+            {
+                "x": theory_qr[ax_x.name],
+                "y": theory_qr[ay.name],
+                "marker": "D",
+                "color": "magenta",
+                "size": 8,
+                "label": f"theory Q/R ({theory_qr[ay.name]:.2g}, {theory_qr[ax_x.name]:.2g})",
+            }
+        )
     if valley is not None and {valley.numerator, valley.denominator} == {ay.name, ax_x.name}:
+
         def slope(r):  # the line y = slope * x of the ratio r = numerator / denominator
             return r if valley.numerator == ay.name else 1.0 / r
 
         vr = valley.ratio
         tau = f", tau {valley.tau_s:.3g} s" if valley.tau_s else ""
-        ratio_lines.append({"ratio": slope(vr.best), "color": "white", "ls": "-",
-                            "label": f"valley: best ratio {vr.best:.3g} {valley.unit}{tau}"})
+        ratio_lines.append(
+            {
+                "ratio": slope(vr.best),
+                "color": "white",
+                "ls": "-",
+                "label": f"valley: best ratio {vr.best:.3g} {valley.unit}{tau}",
+            }
+        )
         for k, r in enumerate((vr.lo, vr.hi)):
             if r > 0:
-                ratio_lines.append({"ratio": slope(r), "color": "white", "ls": ":",
-                                    "label": f"within {100 * vr.tolerance:.0f} %: {vr.lo:.3g} .. "
-                                             f"{vr.hi:.3g} {valley.unit}" if k == 0 else None})
+                ratio_lines.append(
+                    {
+                        "ratio": slope(r),
+                        "color": "white",
+                        "ls": ":",
+                        "label": f"within {100 * vr.tolerance:.0f} %: {vr.lo:.3g} .. "
+                        f"{vr.hi:.3g} {valley.unit}"
+                        if k == 0
+                        else None,
+                    }
+                )
     # along a valley a run's best pair is arbitrary: its best ratio is in the valley panel
     for k, run in enumerate((per_run or ()) if valley is None else ()):
         zr = np.asarray(run[metric], dtype=np.float64)
         if np.any(np.isfinite(zr)):
             idx = np.unravel_index(int(np.nanargmin(zr)), zr.shape)
-            markers.append({"x": float(ax_x.values()[idx[ix]]), "y": float(ay.values()[idx[iy]]),
-                            "marker": "v", "color": "0.8", "size": 5,
-                            "label": "each run's best point" if k == 0 else None})
-    markers.append({"x": best[ax_x.name], "y": best[ay.name], "marker": "*", "color": "red",
-                    "size": 15, "label": f"best {metric} = {best[metric]:.3g} {z_unit} at "
-                                         f"({best[ay.name]:.2g}, {best[ax_x.name]:.2g})"})
+            markers.append(
+                {
+                    "x": float(ax_x.values()[idx[ix]]),
+                    "y": float(ay.values()[idx[iy]]),
+                    "marker": "v",
+                    "color": "0.8",
+                    "size": 5,
+                    "label": "each run's best point" if k == 0 else None,
+                }
+            )
+    markers.append(
+        {
+            "x": best[ax_x.name],
+            "y": best[ay.name],
+            "marker": "*",
+            "color": "red",
+            "size": 15,
+            "label": f"best {metric} = {best[metric]:.3g} {z_unit} at "
+            f"({best[ay.name]:.2g}, {best[ax_x.name]:.2g})",
+        }
+    )
     if valley is not None:
-        fig, (ax, ax_v) = _plt().subplots(1, 2, figsize=(16, 6.5), dpi=DPI,
-                                          gridspec_kw={"width_ratios": [1.35, 1.0]})
+        fig, (ax, ax_v) = _plt().subplots(
+            1, 2, figsize=(16, 6.5), dpi=DPI, gridspec_kw={"width_ratios": [1.35, 1.0]}
+        )
         _valley_panel(ax_v, result, valley, per_run, theory, theory_qr, z_label)
     else:
         fig, ax = figure(width=9, height=6.5)
-    variance_heatmap(ax, fig, ax_x.values(), ay.values(), z,
-                     x_label=f"{ax_x.name} [{units.get(ax_x.name, '-')}]",
-                     y_label=f"{ay.name} [{units.get(ay.name, '-')}]",
-                     z_label=z_label, x_log=ax_x.scale == "log", y_log=ay.scale == "log",
-                     z_log=z_unit == "deg", markers=markers, ratio_lines=ratio_lines,
-                     title=title or f"{result.estimator}: {metric} over the variance grid")
-    edge = summary is not None and (valley.ratio.best_on_edge if valley is not None
-                                    else bool(summary.best_on_edge))
+    variance_heatmap(
+        ax,
+        fig,
+        ax_x.values(),
+        ay.values(),
+        z,
+        x_label=f"{ax_x.name} [{units.get(ax_x.name, '-')}]",
+        y_label=f"{ay.name} [{units.get(ay.name, '-')}]",
+        z_label=z_label,
+        x_log=ax_x.scale == "log",
+        y_log=ay.scale == "log",
+        z_log=z_unit == "deg",
+        markers=markers,
+        ratio_lines=ratio_lines,
+        title=title or f"{result.estimator}: {metric} over the variance grid",
+    )
+    edge = summary is not None and (
+        valley.ratio.best_on_edge if valley is not None else bool(summary.best_on_edge)
+    )
     if edge:
-        _edge_note(ax, "best " + ("ratio" if valley is not None else "point")
-                   + " on the grid's edge: the minimum may lie outside")
+        _edge_note(
+            ax,
+            "best "
+            + ("ratio" if valley is not None else "point")
+            + " on the grid's edge: the minimum may lie outside",
+        )
     return png_bytes(fig)

@@ -86,15 +86,15 @@ class RenderRequest:
             if not (np.isfinite(self.frame_t_s) and self.frame_t_s >= 0):
                 raise UserError(f"--frame must be a time >= 0 s, got {self.frame_t_s}")
         elif out.suffix.lower() not in VIDEO_SUFFIXES:
-            raise UserError(f"a video needs one of {', '.join(VIDEO_SUFFIXES)} (or --frame T "
-                            "with a .png)", path=out)
+            raise UserError(
+                f"a video needs one of {', '.join(VIDEO_SUFFIXES)} (or --frame T with a .png)", path=out
+            )
         if not (np.isfinite(self.fps) and 0 < self.fps <= 240):
             raise UserError(f"--fps must be in (0, 240], got {self.fps}")
         for name in ("width", "height"):
             v = getattr(self, name)
             if not (16 <= v <= MAX_SIZE and v % 2 == 0):
-                raise UserError(f"--{name} must be an even number of pixels in 16..{MAX_SIZE}, "
-                                f"got {v}")
+                raise UserError(f"--{name} must be an even number of pixels in 16..{MAX_SIZE}, got {v}")
         if self.distance_m is not None and not (0.1 <= self.distance_m <= 100):
             raise UserError(f"--distance must be in 0.1..100 m, got {self.distance_m}")
         if self.duration_s is not None and not (self.duration_s > 0):
@@ -127,8 +127,9 @@ def render(request: RenderRequest, *, backends: tuple[str, ...] | None = None) -
     request.check()
     scenario = resolve_source(request.source, request.duration_s)  # errors before any GL work
     if request.frame_t_s is not None and request.frame_t_s > scenario.duration_s:
-        raise UserError(f"--frame {request.frame_t_s:g} s is after the end of the run "
-                        f"({scenario.duration_s:g} s)")
+        raise UserError(
+            f"--frame {request.frame_t_s:g} s is after the end of the run ({scenario.duration_s:g} s)"
+        )
     if backends is None:
         backends = _backends_to_try()
     failures = []
@@ -141,11 +142,16 @@ def render(request: RenderRequest, *, backends: tuple[str, ...] | None = None) -
         if proc.returncode == _GL_FAILED and result is not None:
             failures.append(f"{backend}: {result['message']}")
             continue
-        raise RuntimeError(f"rendering child (MUJOCO_GL={backend}) failed with exit code "
-                           f"{proc.returncode}; see its traceback above")
-    raise UserError("no OpenGL backend works for offscreen rendering (" + "; ".join(failures)
-                    + "). Install EGL (Debian: libegl1 libgl1) or OSMesa (Debian: libosmesa6), "
-                    "or set MUJOCO_GL to a backend that works here")
+        raise RuntimeError(
+            f"rendering child (MUJOCO_GL={backend}) failed with exit code "
+            f"{proc.returncode}; see its traceback above"
+        )
+    raise UserError(
+        "no OpenGL backend works for offscreen rendering ("
+        + "; ".join(failures)
+        + "). Install EGL (Debian: libegl1 libgl1) or OSMesa (Debian: libosmesa6), "
+        "or set MUJOCO_GL to a backend that works here"
+    )
 
 
 def gl_backend_available() -> str | None:
@@ -155,9 +161,13 @@ def gl_backend_available() -> str | None:
     except UserError:
         return None
     for backend in backends:
-        proc = subprocess.run([sys.executable, "-m", "imusim.viz.render", "--probe"],
-                              env=_child_env(backend),
-                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        proc = subprocess.run(
+            [sys.executable, "-m", "imusim.viz.render", "--probe"],
+            env=_child_env(backend),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
         if proc.returncode == 0:
             return backend
     return None
@@ -176,8 +186,10 @@ def _backends_to_try() -> tuple[str, ...]:
     if not user:
         return BACKENDS
     if user not in ("egl", "osmesa", "glfw", "glx"):
-        raise UserError(f"MUJOCO_GL={user!r} is not an OpenGL backend for rendering; use egl or "
-                        "osmesa (or unset it to try both)")
+        raise UserError(
+            f"MUJOCO_GL={user!r} is not an OpenGL backend for rendering; use egl or "
+            "osmesa (or unset it to try both)"
+        )
     return (user,)
 
 
@@ -188,8 +200,11 @@ def _run_child(request_json: str, backend: str) -> tuple[subprocess.CompletedPro
     os.close(fd)
     result_path = Path(name)
     try:
-        proc = subprocess.run([sys.executable, "-m", "imusim.viz.render", request_json, name],
-                              env=_child_env(backend), stdout=subprocess.DEVNULL)
+        proc = subprocess.run(
+            [sys.executable, "-m", "imusim.viz.render", request_json, name],
+            env=_child_env(backend),
+            stdout=subprocess.DEVNULL,
+        )
         text = result_path.read_text()
         return proc, (json.loads(text) if text else None)
     finally:
@@ -211,10 +226,13 @@ def resolve_source(source: str, duration_s: float | None = None):
         scenario = load_scenario(source)
     if scenario.kind == "replay":
         from imusim.core.errors import UserError
-        raise UserError("a replay scenario runs a user's own MJCF model, which render and view "
-                        "do not draw (they draw the quadrotor and the stand); open the model in "
-                        "MuJoCo's own viewer: python -m mujoco.viewer --mjcf FILE",
-                        path=scenario.path)
+
+        raise UserError(
+            "a replay scenario runs a user's own MJCF model, which render and view "
+            "do not draw (they draw the quadrotor and the stand); open the model in "
+            "MuJoCo's own viewer: python -m mujoco.viewer --mjcf FILE",
+            path=scenario.path,
+        )
     if duration_s is not None:
         scenario = scenario.with_duration(duration_s)
     return scenario
@@ -285,28 +303,47 @@ def render_model(kind: str, width: int, height: int):
     spec = mujoco.MjSpec.from_file(str(model_path(kind)))
     spec.visual.global_.offwidth = max(width, 64)
     spec.visual.global_.offheight = max(height, 64)
-    spec.add_texture(name="imusim_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.7, 0.9],
-                     rgb2=[0.05, 0.08, 0.15], width=256, height=256)
-    spec.add_texture(name="imusim_checker", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.55, 0.62, 0.55],
-                     rgb2=[0.38, 0.45, 0.38], width=256, height=256)
+    spec.add_texture(
+        name="imusim_sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.55, 0.7, 0.9],
+        rgb2=[0.05, 0.08, 0.15],
+        width=256,
+        height=256,
+    )
+    spec.add_texture(
+        name="imusim_checker",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.55, 0.62, 0.55],
+        rgb2=[0.38, 0.45, 0.38],
+        width=256,
+        height=256,
+    )
     # one checker tile (2 x 2 squares of 0.5 m) per metre
-    mat = spec.add_material(name="imusim_floor", texrepeat=[1, 1], texuniform=True,
-                            reflectance=0.05)
+    mat = spec.add_material(name="imusim_floor", texrepeat=[1, 1], texuniform=True, reflectance=0.05)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "imusim_checker"
     floors = [g for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_PLANE]
     if not floors:  # the stand: a floor below its post, for looks only
-        floors = [spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0, 0, -1.2],
-                                          contype=0, conaffinity=0)]
+        floors = [
+            spec.worldbody.add_geom(
+                type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0, 0, -1.2], contype=0, conaffinity=0
+            )
+        ]
     for g in floors:
         g.material = "imusim_floor"
         g.rgba = [1, 1, 1, 1]
         g.size = [60, 60, 0.1]
     # sun from above and a little to the side: the quadrotor's shadow on the floor shows height
-    spec.worldbody.add_light(type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0, 0, 20],
-                             dir=[0.25, 0.15, -1.0], castshadow=True, diffuse=[0.6, 0.6, 0.6],
-                             specular=[0.2, 0.2, 0.2])
+    spec.worldbody.add_light(
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        pos=[0, 0, 20],
+        dir=[0.25, 0.15, -1.0],
+        castshadow=True,
+        diffuse=[0.6, 0.6, 0.6],
+        specular=[0.2, 0.2, 0.2],
+    )
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.45, 0.45, 0.45]
     spec.visual.quality.shadowsize = 4096
@@ -373,27 +410,40 @@ def _child(req: RenderRequest) -> dict:
             try:
                 import imageio.v2 as imageio
             except ImportError:
-                return {"error": "user", "message": "a video needs imageio and imageio-ffmpeg: "
-                        "pip install 'imu-testbench[video]' (or use --frame T with a .png)"}
-            with imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=req.fps,
-                                    codec="libx264", pixelformat="yuv420p", quality=7,
-                                    macro_block_size=2) as writer:
+                return {
+                    "error": "user",
+                    "message": "a video needs imageio and imageio-ffmpeg: "
+                    "pip install 'imu-testbench[video]' (or use --frame T with a .png)",
+                }
+            with imageio.get_writer(
+                tmp,
+                format="FFMPEG",
+                mode="I",
+                fps=req.fps,
+                codec="libx264",
+                pixelformat="yuv420p",
+                quality=7,
+                macro_block_size=2,
+            ) as writer:
                 for img in frames():
                     writer.append_data(img)
         publish(tmp, out, force=True)
     finally:
         shutil.rmtree(private, ignore_errors=True)
         renderer.close()
-    return {"out": str(out), "frames": int(len(times)), "scenario": scenario.name,
-            "t_s": [float(t_rows[0]), float(t_rows[-1])],
-            "backend": os.environ.get("MUJOCO_GL", "")}
+    return {
+        "out": str(out),
+        "frames": int(len(times)),
+        "scenario": scenario.name,
+        "t_s": [float(t_rows[0]), float(t_rows[-1])],
+        "backend": os.environ.get("MUJOCO_GL", ""),
+    }
 
 
 def _probe() -> int:
     import mujoco
 
-    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody>"
-                                           "</mujoco>")
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
     try:
         with mujoco.Renderer(model, 32, 32) as r:
             r.update_scene(mujoco.MjData(model))
@@ -418,5 +468,13 @@ if __name__ == "__main__":
     sys.exit(_main(sys.argv[1:]))
 
 
-__all__ = ["BACKENDS", "RenderRequest", "airframe_qpos", "frame_times", "gl_backend_available",
-           "render", "render_model", "resolve_source"]
+__all__ = [
+    "BACKENDS",
+    "RenderRequest",
+    "airframe_qpos",
+    "frame_times",
+    "gl_backend_available",
+    "render",
+    "render_model",
+    "resolve_source",
+]

@@ -14,7 +14,7 @@ import numpy as np
 from imusim.core.types import GroundTruth
 from imusim.viz.plots import figure, finish_axes, png_bytes
 
-MIN_ANGLE_SPAN_DEG = 2.0   # an attitude flat to rounding error is drawn flat, not as noise
+MIN_ANGLE_SPAN_DEG = 2.0  # an attitude flat to rounding error is drawn flat, not as noise
 
 
 def truth_for_source(source: str) -> tuple[GroundTruth, str]:
@@ -45,8 +45,12 @@ def truth_for_source(source: str) -> tuple[GroundTruth, str]:
     return truth, f"{sc.name}: {sc.description}"
 
 
-def truth_png(truth: GroundTruth, title: str = "", time_s: np.ndarray | None = None,
-              t_range_s: tuple[float, float] | None = None) -> bytes:
+def truth_png(
+    truth: GroundTruth,
+    title: str = "",
+    time_s: np.ndarray | None = None,
+    t_range_s: tuple[float, float] | None = None,
+) -> bytes:
     """A PNG of the truth attitude: Euler angles [deg] and quaternion against time [s].
 
     Parameters

@@ -64,18 +64,35 @@ from imusim.formats.dataset import DatasetRef, LoadedDataset, dataset_paths
 from imusim.core.errors import UserError
 from imusim.core.rotations import rotation_from_euler_zxy
 from imusim.formats.export import CLOCKS
+
 IMU_TOPIC = "/imu"
 
-IMU_CSV_HEADER = ("#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
-                  "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]")
+IMU_CSV_HEADER = (
+    "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+    "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"
+)
 # As in the EuRoC files: "#timestamp" without unit and a space after each comma.
-GROUNDTRUTH_CSV_HEADER = ", ".join([
-    "#timestamp", "p_RS_R_x [m]", "p_RS_R_y [m]", "p_RS_R_z [m]",
-    "q_RS_w []", "q_RS_x []", "q_RS_y []", "q_RS_z []",
-    "v_RS_R_x [m s^-1]", "v_RS_R_y [m s^-1]", "v_RS_R_z [m s^-1]",
-    "b_w_RS_S_x [rad s^-1]", "b_w_RS_S_y [rad s^-1]", "b_w_RS_S_z [rad s^-1]",
-    "b_a_RS_S_x [m s^-2]", "b_a_RS_S_y [m s^-2]", "b_a_RS_S_z [m s^-2]",
-])
+GROUNDTRUTH_CSV_HEADER = ", ".join(
+    [
+        "#timestamp",
+        "p_RS_R_x [m]",
+        "p_RS_R_y [m]",
+        "p_RS_R_z [m]",
+        "q_RS_w []",
+        "q_RS_x []",
+        "q_RS_y []",
+        "q_RS_z []",
+        "v_RS_R_x [m s^-1]",
+        "v_RS_R_y [m s^-1]",
+        "v_RS_R_z [m s^-1]",
+        "b_w_RS_S_x [rad s^-1]",
+        "b_w_RS_S_y [rad s^-1]",
+        "b_w_RS_S_z [rad s^-1]",
+        "b_a_RS_S_x [m s^-2]",
+        "b_a_RS_S_y [m s^-2]",
+        "b_a_RS_S_z [m s^-2]",
+    ]
+)
 
 IMU_CSV = Path("mav0/imu0/data.csv")
 IMU_YAML = Path("mav0/imu0/sensor.yaml")
@@ -138,13 +155,15 @@ def sensor_to_body(ref: DatasetRef) -> np.ndarray:
         T[:3, :3] = rotation_from_euler_zxy(np.asarray(rot, float), degrees=True).as_matrix()
         T[:3, 3] = np.asarray(offset, dtype=float)
     except (ValueError, TypeError):
-        raise UserError("IMU mounting must be 3 numbers each", path=ref.meta_path,
-                        key="scenario.model") from None
+        raise UserError(
+            "IMU mounting must be 3 numbers each", path=ref.meta_path, key="scenario.model"
+        ) from None
     return T
 
 
-def prepare_export(ref: DatasetRef, loaded: LoadedDataset | None = None, *, clock: str = "host",
-                   profile=None) -> ExportData:
+def prepare_export(
+    ref: DatasetRef, loaded: LoadedDataset | None = None, *, clock: str = "host", profile=None
+) -> ExportData:
     """Read ``ref`` and put samples and truth on one clock in integer nanoseconds.
 
     Parameters
@@ -172,8 +191,7 @@ def prepare_export(ref: DatasetRef, loaded: LoadedDataset | None = None, *, cloc
     elif clock == "host":
         truth_t_ns = truth_host_ns
     else:
-        raise UserError("the truth file has no t_sample_s column: use --clock host",
-                        path=ref.truth_path)
+        raise UserError("the truth file has no t_sample_s column: use --clock host", path=ref.truth_path)
     t_ns = loaded.t_us * 1000 if clock == "host" else truth_t_ns[loaded.truth_row]
     nan3 = np.full((m, 3), np.nan)
     zeros3 = np.zeros((m, 3))
@@ -190,30 +208,48 @@ def prepare_export(ref: DatasetRef, loaded: LoadedDataset | None = None, *, cloc
     gyro_bias = truth.gyro_bias_rad_s if truth.gyro_bias_rad_s is not None else zeros3
     acc_bias = truth.acc_bias_m_s2 if truth.acc_bias_m_s2 is not None else zeros3
     info = {
-        "source": {"dataset": ref.name, "meta": str(ref.meta_path.resolve()),
-                   "files": ref.meta_value("files", default={}),
-                   "scenario": ref.scenario_name(), "profile": prof.name,
-                   "seed": ref.meta_value("seed")},
+        "source": {
+            "dataset": ref.name,
+            "meta": str(ref.meta_path.resolve()),
+            "files": ref.meta_value("files", default={}),
+            "scenario": ref.scenario_name(),
+            "profile": prof.name,
+            "seed": ref.meta_value("seed"),
+        },
         "clock": clock,
         "imu_samples": int(len(t_ns)),
         "truth_rows": int(m),
         "razor_lines_skipped": loaded.bad_lines,
-        "frames": {"S": "IMU board: x right, y forward, z up",
-                   "R": "world ENU (x east, y north, z up)",
-                   "B": "airframe body at the centre of mass (T_BS from the scenario's IMU "
-                        "mounting)"},
+        "frames": {
+            "S": "IMU board: x right, y forward, z up",
+            "R": "world ENU (x east, y north, z up)",
+            "B": "airframe body at the centre of mass (T_BS from the scenario's IMU mounting)",
+        },
         "unknown": unknown,
     }
     if mag_uT is not None:
-        info["magnetometer"] = {"source": _ahrs_path(ref).name,
-                                "unit": "T (sensor frame)",
-                                "overflowed_samples": int(np.any(np.isnan(mag_uT), axis=1).sum())}
+        info["magnetometer"] = {
+            "source": _ahrs_path(ref).name,
+            "unit": "T (sensor frame)",
+            "overflowed_samples": int(np.any(np.isnan(mag_uT), axis=1).sum()),
+        }
     return ExportData(
-        name=ref.name, t_ns=t_ns, gyro_rad_s=loaded.stream.gyro_rad_s,
-        acc_m_s2=loaded.stream.acc_m_s2, truth_t_ns=truth_t_ns,
-        q_world_sensor=truth.q_world_sensor, position_m=position, velocity_m_s=velocity,
-        gyro_bias_rad_s=gyro_bias, acc_bias_m_s2=acc_bias, T_BS=sensor_to_body(ref),
-        rate_hz=float(prof.rate_hz), profile=prof, info=info, mag_uT=mag_uT)
+        name=ref.name,
+        t_ns=t_ns,
+        gyro_rad_s=loaded.stream.gyro_rad_s,
+        acc_m_s2=loaded.stream.acc_m_s2,
+        truth_t_ns=truth_t_ns,
+        q_world_sensor=truth.q_world_sensor,
+        position_m=position,
+        velocity_m_s=velocity,
+        gyro_bias_rad_s=gyro_bias,
+        acc_bias_m_s2=acc_bias,
+        T_BS=sensor_to_body(ref),
+        rate_hz=float(prof.rate_hz),
+        profile=prof,
+        info=info,
+        mag_uT=mag_uT,
+    )
 
 
 def _ahrs_path(ref: DatasetRef) -> Path:
@@ -239,8 +275,7 @@ def _magnetometer_on_samples(ref: DatasetRef, loaded: LoadedDataset) -> np.ndarr
     rows = np.searchsorted(nine.meta["t_us"], loaded.t_us)
     rows_c = np.minimum(rows, len(nine) - 1)
     if np.any(nine.meta["t_us"][rows_c] != loaded.t_us):
-        raise UserError("the 9-axis file's frames do not match the Razor file's samples",
-                        path=path)
+        raise UserError("the 9-axis file's frames do not match the Razor file's samples", path=path)
     return nine.mag_uT[rows_c]
 
 
@@ -253,10 +288,12 @@ def kalibr_noise(profile) -> dict[str, tuple[float, list[float]]]:
     The value is the largest axis; units as Kalibr's (see the module docstring).
     """
     out = {}
-    for key, tri, attr in (("gyroscope_noise_density", profile.gyro, "noise_density"),
-                           ("gyroscope_random_walk", profile.gyro, "bias_random_walk"),
-                           ("accelerometer_noise_density", profile.acc, "noise_density"),
-                           ("accelerometer_random_walk", profile.acc, "bias_random_walk")):
+    for key, tri, attr in (
+        ("gyroscope_noise_density", profile.gyro, "noise_density"),
+        ("gyroscope_random_walk", profile.gyro, "bias_random_walk"),
+        ("accelerometer_noise_density", profile.acc, "noise_density"),
+        ("accelerometer_random_walk", profile.acc, "bias_random_walk"),
+    ):
         axes = [float(v) for v in getattr(tri, attr)]
         out[key] = (max(axes), axes)
     return out
@@ -278,8 +315,7 @@ def _noise_lines(profile, indent: str = "") -> list[str]:
     lines = []
     for key, (value, axes) in kalibr_noise(profile).items():
         per_axis = ", ".join(_num(a) for a in axes)
-        lines.append(f"{indent}{key}: {_num(value)}  # [{_NOISE_UNITS[key]}]; "
-                     f"max of x, y, z = [{per_axis}]")
+        lines.append(f"{indent}{key}: {_num(value)}  # [{_NOISE_UNITS[key]}]; max of x, y, z = [{per_axis}]")
     return lines
 
 
@@ -293,15 +329,18 @@ def _not_modelled(profile) -> list[str]:
         if np.any(tri.bias) or np.any(tri.bias_sigma):
             effects.append(f"turn-on bias {_axes(tri.bias)} {u} (+ sigma {_axes(tri.bias_sigma)})")
         if np.any(tri.bias_instability):
-            effects.append(f"Gauss-Markov bias instability {_axes(tri.bias_instability)} {u}, "
-                           f"tau {_axes(tri.bias_instability_tau_s)} s")
+            effects.append(
+                f"Gauss-Markov bias instability {_axes(tri.bias_instability)} {u}, "
+                f"tau {_axes(tri.bias_instability_tau_s)} s"
+            )
         if np.any(tri.scale_factor) or np.any(tri.misalignment):
             effects.append(f"scale factor {_axes(tri.scale_factor)} and misalignment")
         if tri.quantize:
             lsb = 1.0 / tri.counts_per_unit
             q_density = lsb / np.sqrt(12.0 * rate)
-            effects.append(f"quantisation LSB {_axes(lsb)} {u}, as white noise "
-                           f"{_axes(q_density)} {u}/sqrt(Hz)")
+            effects.append(
+                f"quantisation LSB {_axes(lsb)} {u}, as white noise {_axes(q_density)} {u}/sqrt(Hz)"
+            )
         if effects:
             out.append(f"# {label}, not in this noise model: " + "; ".join(effects))
     return out
@@ -317,9 +356,8 @@ def _matrix_rows(T: np.ndarray, indent: str) -> list[str]:
 
 def _t_bs_block(T: np.ndarray) -> list[str]:
     flat = [_num(v) for v in T.ravel()]
-    rows = [", ".join(flat[i:i + 4]) for i in range(0, 16, 4)]
-    return ["T_BS:", "  cols: 4", "  rows: 4",
-            "  data: [" + (",\n         ".join(rows)) + "]"]
+    rows = [", ".join(flat[i : i + 4]) for i in range(0, 16, 4)]
+    return ["T_BS:", "  cols: 4", "  rows: 4", "  data: [" + (",\n         ".join(rows)) + "]"]
 
 
 def imu_sensor_yaml(data: ExportData) -> str:
@@ -354,20 +392,32 @@ def groundtruth_sensor_yaml(data: ExportData) -> str:
 
 def kalibr_imu_yaml(data: ExportData) -> str:
     """Kalibr's ``--imu`` file (``kalibr_calibrate_imu_camera``)."""
-    lines = [f"# Kalibr IMU configuration for the imu-testbench export of '{data.name}'",
-             f"rostopic: {IMU_TOPIC}", f"update_rate: {_num(data.rate_hz)}  # Hz", "",
-             *_noise_lines(data.profile), *_not_modelled(data.profile)]
+    lines = [
+        f"# Kalibr IMU configuration for the imu-testbench export of '{data.name}'",
+        f"rostopic: {IMU_TOPIC}",
+        f"update_rate: {_num(data.rate_hz)}  # Hz",
+        "",
+        *_noise_lines(data.profile),
+        *_not_modelled(data.profile),
+    ]
     return "\n".join(lines) + "\n"
 
 
 def openvins_imu_chain_yaml(data: ExportData) -> str:
     """OpenVINS' ``kalibr_imu_chain.yaml`` (``relative_config_imu``); T_i_b is identity (the
     estimator's body frame is the IMU)."""
-    lines = ["%YAML:1.0", "", "imu0:", "  T_i_b:", *_matrix_rows(np.eye(4), "    "),
-             *_noise_lines(data.profile, "  "),
-             f"  rostopic: {IMU_TOPIC}", "  time_offset: 0.0",
-             f"  update_rate: {_num(data.rate_hz)}",
-             *["  " + c for c in _not_modelled(data.profile)]]
+    lines = [
+        "%YAML:1.0",
+        "",
+        "imu0:",
+        "  T_i_b:",
+        *_matrix_rows(np.eye(4), "    "),
+        *_noise_lines(data.profile, "  "),
+        f"  rostopic: {IMU_TOPIC}",
+        "  time_offset: 0.0",
+        f"  update_rate: {_num(data.rate_hz)}",
+        *["  " + c for c in _not_modelled(data.profile)],
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -375,11 +425,13 @@ def allan_variance_ros_yaml(data: ExportData) -> str:
     """allan_variance_ros' config: topic, rates and the recording's length."""
     duration_s = (int(data.t_ns[-1]) - int(data.t_ns[0])) / 1e9 if len(data.t_ns) > 1 else 0.0
     rate = int(round(data.rate_hz))
-    lines = ["# allan_variance_ros configuration (reads a ROS 1 bag of the /imu topic)",
-             f'imu_topic: "{IMU_TOPIC}"',
-             f"imu_rate: {rate}  # Hz (the profile's {_num(data.rate_hz)} Hz, rounded)",
-             f"measure_rate: {rate}  # Hz, rate at which the samples are used",
-             f"sequence_time: {int(duration_s)}  # s, length of the recording"]
+    lines = [
+        "# allan_variance_ros configuration (reads a ROS 1 bag of the /imu topic)",
+        f'imu_topic: "{IMU_TOPIC}"',
+        f"imu_rate: {rate}  # Hz (the profile's {_num(data.rate_hz)} Hz, rounded)",
+        f"measure_rate: {rate}  # Hz, rate at which the samples are used",
+        f"sequence_time: {int(duration_s)}  # s, length of the recording",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -389,8 +441,9 @@ def allan_variance_ros_yaml(data: ExportData) -> str:
 def _rows(t_ns: np.ndarray, *cols: np.ndarray, sep: str = ",") -> bytes:
     """CSV rows: integer timestamp, then each value as the shortest exact decimal."""
     table = np.column_stack(cols).tolist()
-    return "".join(f"{t}{sep}" + sep.join(map(repr, row)) + "\n"
-                   for t, row in zip(t_ns.tolist(), table)).encode("ascii")
+    return "".join(
+        f"{t}{sep}" + sep.join(map(repr, row)) + "\n" for t, row in zip(t_ns.tolist(), table)
+    ).encode("ascii")
 
 
 def imu_csv(data: ExportData) -> bytes:
@@ -401,8 +454,13 @@ def imu_csv(data: ExportData) -> bytes:
 def groundtruth_csv(data: ExportData) -> bytes:
     """``mav0/state_groundtruth_estimate0/data.csv`` bytes."""
     return (GROUNDTRUTH_CSV_HEADER + "\n").encode() + _rows(
-        data.truth_t_ns, data.position_m, data.q_world_sensor, data.velocity_m_s,
-        data.gyro_bias_rad_s, data.acc_bias_m_s2)
+        data.truth_t_ns,
+        data.position_m,
+        data.q_world_sensor,
+        data.velocity_m_s,
+        data.gyro_bias_rad_s,
+        data.acc_bias_m_s2,
+    )
 
 
 def mag_csv(data: ExportData) -> bytes:
@@ -434,8 +492,9 @@ def export_euroc(data: ExportData, out_dir, *, force: bool = False) -> list[Path
         files[MAG_CSV] = mag_csv(data)
     existing = [str(out_dir / rel) for rel in files if os.path.lexists(out_dir / rel)]
     if existing and not force:
-        raise UserError(f"{len(existing)} file(s) exist, e.g. {existing[0]}; use --force "
-                        "to overwrite", path=out_dir)
+        raise UserError(
+            f"{len(existing)} file(s) exist, e.g. {existing[0]}; use --force to overwrite", path=out_dir
+        )
     for p in existing:  # only files (or links to them) are replaced: refuse before writing any
         check_replaceable(p, force=True)
     written = []
@@ -445,5 +504,16 @@ def export_euroc(data: ExportData, out_dir, *, force: bool = False) -> list[Path
     return written
 
 
-__all__ = ["CLOCKS", "ExportData", "GROUNDTRUTH_CSV_HEADER", "IMU_CSV_HEADER", "IMU_TOPIC",
-           "MAG_CSV", "export_euroc", "kalibr_noise", "mag_csv", "prepare_export", "sensor_to_body"]
+__all__ = [
+    "CLOCKS",
+    "ExportData",
+    "GROUNDTRUTH_CSV_HEADER",
+    "IMU_CSV_HEADER",
+    "IMU_TOPIC",
+    "MAG_CSV",
+    "export_euroc",
+    "kalibr_noise",
+    "mag_csv",
+    "prepare_export",
+    "sensor_to_body",
+]

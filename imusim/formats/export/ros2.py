@@ -51,8 +51,9 @@ def _rosbags():
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import Stores, get_typestore
     except ImportError:
-        raise UserError("--format ros2 needs the optional dependency rosbags: "
-                        "pip install 'imu-testbench[ros2]'") from None
+        raise UserError(
+            "--format ros2 needs the optional dependency rosbags: pip install 'imu-testbench[ros2]'"
+        ) from None
     return Writer, StoragePlugin, get_typestore(Stores.ROS2_HUMBLE)
 
 
@@ -64,8 +65,7 @@ def imu_covariances(profile) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _stamp(ts, t_ns: int):
-    return ts.types["builtin_interfaces/msg/Time"](sec=t_ns // 1_000_000_000,
-                                                   nanosec=t_ns % 1_000_000_000)
+    return ts.types["builtin_interfaces/msg/Time"](sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
 
 
 def _header(ts, t_ns: int, frame: str):
@@ -75,19 +75,28 @@ def _header(ts, t_ns: int, frame: str):
 def imu_messages(data: ExportData, typestore):
     """Yield ``(t_ns, sensor_msgs/msg/Imu)`` for every sample."""
     T = typestore.types
-    Imu, Vector3, Quaternion = (T["sensor_msgs/msg/Imu"], T["geometry_msgs/msg/Vector3"],
-                                T["geometry_msgs/msg/Quaternion"])
+    Imu, Vector3, Quaternion = (
+        T["sensor_msgs/msg/Imu"],
+        T["geometry_msgs/msg/Vector3"],
+        T["geometry_msgs/msg/Quaternion"],
+    )
     cov_gyro, cov_acc = imu_covariances(data.profile)
     cov_orientation = np.zeros(9)
     cov_orientation[0] = -1.0
     no_orientation = Quaternion(x=0.0, y=0.0, z=0.0, w=0.0)
     for t, w, a in zip(data.t_ns.tolist(), data.gyro_rad_s.tolist(), data.acc_m_s2.tolist()):
-        yield t, Imu(header=_header(typestore, t, IMU_FRAME), orientation=no_orientation,
-                     orientation_covariance=cov_orientation,
-                     angular_velocity=Vector3(x=w[0], y=w[1], z=w[2]),
-                     angular_velocity_covariance=cov_gyro,
-                     linear_acceleration=Vector3(x=a[0], y=a[1], z=a[2]),
-                     linear_acceleration_covariance=cov_acc)
+        yield (
+            t,
+            Imu(
+                header=_header(typestore, t, IMU_FRAME),
+                orientation=no_orientation,
+                orientation_covariance=cov_orientation,
+                angular_velocity=Vector3(x=w[0], y=w[1], z=w[2]),
+                angular_velocity_covariance=cov_gyro,
+                linear_acceleration=Vector3(x=a[0], y=a[1], z=a[2]),
+                linear_acceleration_covariance=cov_acc,
+            ),
+        )
 
 
 def mag_messages(data: ExportData, typestore):
@@ -95,36 +104,45 @@ def mag_messages(data: ExportData, typestore):
     T = typestore.types
     MagneticField, Vector3 = T["sensor_msgs/msg/MagneticField"], T["geometry_msgs/msg/Vector3"]
     mg = getattr(data.profile, "magnetometer", None)
-    var_t2 = (np.zeros(3) if mg is None else (mg.noise_density * 1e-6) ** 2 * mg.rate_hz)
+    var_t2 = np.zeros(3) if mg is None else (mg.noise_density * 1e-6) ** 2 * mg.rate_hz
     cov = np.diag(var_t2).ravel().astype(np.float64)
     for t, b in zip(data.t_ns.tolist(), (data.mag_uT * 1e-6).tolist()):
         if all(np.isfinite(b)):
-            yield t, MagneticField(header=_header(typestore, t, IMU_FRAME),
-                                   magnetic_field=Vector3(x=b[0], y=b[1], z=b[2]),
-                                   magnetic_field_covariance=cov)
+            yield (
+                t,
+                MagneticField(
+                    header=_header(typestore, t, IMU_FRAME),
+                    magnetic_field=Vector3(x=b[0], y=b[1], z=b[2]),
+                    magnetic_field_covariance=cov,
+                ),
+            )
 
 
 def ground_truth_messages(data: ExportData, typestore):
     """Yield ``(t_ns, geometry_msgs/msg/PoseStamped)`` for every truth row."""
     T = typestore.types
     PoseStamped, Pose, Point, Quaternion = (
-        T["geometry_msgs/msg/PoseStamped"], T["geometry_msgs/msg/Pose"],
-        T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"])
-    for t, p, q in zip(data.truth_t_ns.tolist(), data.position_m.tolist(),
-                       data.q_world_sensor.tolist()):
-        pose = Pose(position=Point(x=p[0], y=p[1], z=p[2]),
-                    orientation=Quaternion(x=q[1], y=q[2], z=q[3], w=q[0]))
+        T["geometry_msgs/msg/PoseStamped"],
+        T["geometry_msgs/msg/Pose"],
+        T["geometry_msgs/msg/Point"],
+        T["geometry_msgs/msg/Quaternion"],
+    )
+    for t, p, q in zip(data.truth_t_ns.tolist(), data.position_m.tolist(), data.q_world_sensor.tolist()):
+        pose = Pose(
+            position=Point(x=p[0], y=p[1], z=p[2]), orientation=Quaternion(x=q[1], y=q[2], z=q[3], w=q[0])
+        )
         yield t, PoseStamped(header=_header(typestore, t, WORLD_FRAME), pose=pose)
 
 
 def _looks_like_bag(path: Path) -> bool:
-    return path.is_dir() and (path / "metadata.yaml").is_file() and all(
-        p.name == "metadata.yaml" or p.suffix in (".db3", ".mcap", ".zstd")
-        for p in path.iterdir())
+    return (
+        path.is_dir()
+        and (path / "metadata.yaml").is_file()
+        and all(p.name == "metadata.yaml" or p.suffix in (".db3", ".mcap", ".zstd") for p in path.iterdir())
+    )
 
 
-def export_ros2(data: ExportData, bag_dir, *, force: bool = False,
-                storage: str = "sqlite3") -> Path:
+def export_ros2(data: ExportData, bag_dir, *, force: bool = False, storage: str = "sqlite3") -> Path:
     """Write the bag folder ``bag_dir`` (module docstring); returns its path.
 
     The bag grows in a hidden sibling folder and is renamed into place when complete.
@@ -148,18 +166,19 @@ def export_ros2(data: ExportData, bag_dir, *, force: bool = False,
     plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
     try:
         with Writer(tmp, version=BAG_VERSION, storage_plugin=plugin) as writer:
-            imu_conn = writer.add_connection(IMU_TOPIC, "sensor_msgs/msg/Imu",
-                                             typestore=typestore)
-            gt_conn = writer.add_connection(GROUND_TRUTH_TOPIC, "geometry_msgs/msg/PoseStamped",
-                                            typestore=typestore)
-            topics = [(imu_conn, imu_messages(data, typestore), "sensor_msgs/msg/Imu"),
-                      (gt_conn, ground_truth_messages(data, typestore),
-                       "geometry_msgs/msg/PoseStamped")]
+            imu_conn = writer.add_connection(IMU_TOPIC, "sensor_msgs/msg/Imu", typestore=typestore)
+            gt_conn = writer.add_connection(
+                GROUND_TRUTH_TOPIC, "geometry_msgs/msg/PoseStamped", typestore=typestore
+            )
+            topics = [
+                (imu_conn, imu_messages(data, typestore), "sensor_msgs/msg/Imu"),
+                (gt_conn, ground_truth_messages(data, typestore), "geometry_msgs/msg/PoseStamped"),
+            ]
             if data.mag_uT is not None:
-                mag_conn = writer.add_connection(MAG_TOPIC, "sensor_msgs/msg/MagneticField",
-                                                 typestore=typestore)
-                topics.append((mag_conn, mag_messages(data, typestore),
-                               "sensor_msgs/msg/MagneticField"))
+                mag_conn = writer.add_connection(
+                    MAG_TOPIC, "sensor_msgs/msg/MagneticField", typestore=typestore
+                )
+                topics.append((mag_conn, mag_messages(data, typestore), "sensor_msgs/msg/MagneticField"))
             for conn, messages, typename in topics:
                 for t, msg in messages:
                     writer.write(conn, t, typestore.serialize_cdr(msg, typename))
@@ -182,8 +201,7 @@ def _check_bag_target(bag_dir: Path, force: bool) -> None:
     if not force:
         raise UserError("exists; use --force to overwrite", path=bag_dir)
     if bag_dir.is_symlink():
-        raise UserError("is a symbolic link; not replacing what it points to (remove it)",
-                        path=bag_dir)
+        raise UserError("is a symbolic link; not replacing what it points to (remove it)", path=bag_dir)
     if not _looks_like_bag(bag_dir):
         raise UserError("exists and is not a ROS 2 bag folder; not overwriting it", path=bag_dir)
 
@@ -207,17 +225,26 @@ def read_bag(bag_dir) -> dict[str, list[tuple[int, object]]]:
         from rosbags.rosbag2 import Reader
         from rosbags.typesys import Stores, get_typestore
     except ImportError:
-        raise UserError("reading a ROS 2 bag needs rosbags: pip install "
-                        "'imu-testbench[ros2]'") from None
+        raise UserError("reading a ROS 2 bag needs rosbags: pip install 'imu-testbench[ros2]'") from None
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     out: dict[str, list[tuple[int, object]]] = {}
     with Reader(bag_dir) as reader:
         for conn, t, raw in reader.messages():
-            out.setdefault(conn.topic, []).append(
-                (t, typestore.deserialize_cdr(raw, conn.msgtype)))
+            out.setdefault(conn.topic, []).append((t, typestore.deserialize_cdr(raw, conn.msgtype)))
     return out
 
 
-__all__ = ["BAG_VERSION", "GROUND_TRUTH_TOPIC", "IMU_FRAME", "MAG_TOPIC", "STORAGES",
-           "WORLD_FRAME", "export_ros2", "ground_truth_messages", "imu_covariances",
-           "imu_messages", "mag_messages", "read_bag"]
+__all__ = [
+    "BAG_VERSION",
+    "GROUND_TRUTH_TOPIC",
+    "IMU_FRAME",
+    "MAG_TOPIC",
+    "STORAGES",
+    "WORLD_FRAME",
+    "export_ros2",
+    "ground_truth_messages",
+    "imu_covariances",
+    "imu_messages",
+    "mag_messages",
+    "read_bag",
+]
