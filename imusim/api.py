@@ -86,9 +86,9 @@ def simulate(scenario, profile="ideal", *, seed: int = 0, duration_s: float | No
     duration_s : float, optional
         Simulated time [s] (default: the scenario's).
     """
-    from imusim.pipeline.generate import simulate_in_memory
+    from imusim.pipeline.memory import simulate as simulate_in_memory
 
-    stream, truth = simulate_in_memory(load_scenario(scenario, duration_s), profile, seed=seed)
+    stream, truth = simulate_in_memory(load_scenario(scenario), profile, seed=seed, duration_s=duration_s)
     return Run(stream, truth)
 
 

@@ -12,8 +12,8 @@ from scipy.stats import chi2
 from imusim import estimators
 from imusim.analysis import consistency as cs
 from imusim.analysis import kalman_theory as kt
-from imusim.analysis.montecarlo import simulate_scenario
 from imusim.analysis.sweep import theoretical_optimum, white_noise_only
+from imusim.pipeline.memory import simulate
 from imusim.sensor.profile import load_profile
 
 RUNS = 16
@@ -31,7 +31,12 @@ def white_rw_profile():
 @pytest.fixture(scope="module")
 def still_runs(white_rw_profile):
     """RUNS seeds of the static stand scenario (25 s) with that profile."""
-    return [simulate_scenario("static", white_rw_profile, seed, DURATION_S) for seed in range(RUNS)]
+    return [
+        simulate(
+            "static", white_rw_profile, seed=seed, duration_s=DURATION_S, format="razor", cache_physics=True
+        )
+        for seed in range(RUNS)
+    ]
 
 
 def test_chi2_band_is_the_quantiles():

@@ -225,9 +225,9 @@ def test_simulation_with_another_field_is_refused():
         for chunk in sim.chunks():
             model.process(chunk)
     # the Monte Carlo path builds its physics with the profile's field
-    from imusim.analysis.montecarlo import simulate_scenario
+    from imusim.pipeline.memory import simulate
 
-    _, truth = simulate_scenario("static", prof, seed=1, duration_s=0.2)
+    _, truth = simulate("static", prof, seed=1, duration_s=0.2, format="razor", cache_physics=True)
     np.testing.assert_allclose(
         truth.mag_uT, np.broadcast_to(prof.magnetometer.field_enu_uT, truth.mag_uT.shape), atol=1e-9
     )

@@ -137,17 +137,25 @@ def test_eight_runs_identical_on_process_pool_and_dask(noisy_dataset):
 def test_physics_cache_tells_modified_scenarios_apart():
     """Regression: the per-process physics cache was keyed on the scenario's path, duration and
     keyframes only, so a Scenario with other model settings (here gravity) reused the physics
-    of the file's own settings."""
+    of the file's own settings. The key is now the whole scenario value."""
+    from imusim.pipeline import memory
+    from imusim.sensor.profile import load_profile
     from imusim.sim.model import ModelSettings
     from imusim.sim.scenario import load_scenario
 
+    ideal = load_profile("ideal")
     plain = load_scenario("static").with_duration(0.2)
     heavy = load_scenario("static").with_duration(0.2)
     heavy.model = ModelSettings(gravity_m_s2=(0.0, 0.0, -9.5))
-    _, a = mc._physics_chunks(plain)
-    _, b = mc._physics_chunks(heavy)
+    a = memory.physics(plain, ideal).chunks
+    b = memory.physics(heavy, ideal).chunks
     np.testing.assert_allclose(a[0].acc_m_s2[:, 2], 9.81, atol=1e-6)
     np.testing.assert_allclose(b[0].acc_m_s2[:, 2], 9.5, atol=1e-6)
+    # an equal value (another object) is a hit; a third scenario pushes the oldest out
+    assert memory.physics(load_scenario("static").with_duration(0.2), ideal).chunks is a
+    for k in range(memory.PHYSICS_CACHE_SIZE):
+        memory.physics(plain.with_duration(0.1 + 0.01 * k), ideal)
+    assert memory.physics(plain, ideal).chunks is not a
 
 
 def test_unreadable_recorded_seed_falls_back_to_zero(tmp_path):

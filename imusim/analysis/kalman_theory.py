@@ -603,20 +603,16 @@ def _vibration_in_stream(s_on, s_off, prof, settle_s: float) -> tuple[float, flo
 def _simulate_in_memory(scenario, profile, seed: int, duration_s):
     """(ImuStream, GroundTruth) of the error model on the scenario's physics, not through a
     Razor file: a profile without integer counts keeps its unrounded values (the file would
-    round them), so quantisation can be switched off."""
-    from imusim.analysis.montecarlo import _physics_chunks
+    round them), so quantisation can be switched off. The physics is simulated once for all the
+    seeds (:func:`imusim.pipeline.memory.run`)."""
     from imusim.core.types import GroundTruth, ImuStream
-    from imusim.sensor.error_model import SensorModel
+    from imusim.pipeline.memory import simulate
 
-    dt, chunks = _physics_chunks(scenario, duration_s)
-    model = SensorModel(profile, seed=int(seed), physics_dt_s=dt)
-    parts = [model.process(c) for c in chunks]
-    parts = [(s, t) for s, t in parts if len(s)]
-
-    run = ImuStream.concat([s for s, _ in parts], source=f"memory:{profile.name}:seed{seed}")
+    run, truth = simulate(scenario, profile, seed=int(seed), duration_s=duration_s, cache_physics=True)
+    source = f"memory:{profile.name}:seed{seed}"
     # the values as the error model made them: no counts, which a Razor file would round to
-    stream = ImuStream(t_s=run.t_s, acc_m_s2=run.acc_m_s2, gyro_rad_s=run.gyro_rad_s, source=run.source)
-    truth = GroundTruth.concat([t for _, t in parts], source=stream.source)
+    stream = ImuStream(t_s=run.t_s, acc_m_s2=run.acc_m_s2, gyro_rad_s=run.gyro_rad_s, source=source)
+    truth = GroundTruth.concat([truth], source=source)
     return stream, truth
 
 

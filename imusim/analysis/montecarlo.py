@@ -9,8 +9,8 @@ the summary is computed in the order of the seeds. :func:`plan_runs` checks a da
 ``i`` always gets the same seed.
 
 The physics of a scenario is deterministic (the seed drives only the sensor errors), so each
-process simulates it once and keeps the physics chunks (:func:`_physics_chunks`); every run then
-applies the sensor model with its own seed, formats the samples exactly as
+process simulates it once and keeps the physics chunks (:func:`imusim.pipeline.memory.physics`);
+every run then applies the sensor model with its own seed, formats the samples exactly as
 ``imu-testbench generate`` writes them in the dataset's format (Razor lines with their line
 faults, or the float CSV rows) and reads them back, so a run sees what the file would hold.
 
@@ -34,88 +34,21 @@ from imusim.core.executors import Executor, SerialExecutor, seeds_for_runs
 from imusim.formats.dataset import DatasetRef, Twin
 
 
-_PHYSICS: dict = {}
-
-
-def _load(scenario, duration_s):
-    from imusim.sim.scenario import load_scenario
-
-    sc = load_scenario(scenario) if isinstance(scenario, (str, Path)) else scenario
-    return sc.with_duration(duration_s) if duration_s is not None else sc
-
-
-def _physics_chunks(scenario, duration_s: float | None = None, magnetic_field_enu_uT=None):
-    """The scenario's physics chunks (a name, a path or a Scenario), simulated once per process
-    (the physics is deterministic: the seed only drives the sensor errors); a magnetometer
-    profile's Earth field goes into the model."""
-    from imusim.sim.replay import simulation_for
-
-    sc = _load(scenario, duration_s)
-    # everything the physics depends on (a Scenario object may differ from its file)
-    key = (
-        str(sc.path),
-        sc.kind,
-        sc.duration_s,
-        repr(sc.model.as_dict()),
-        repr(sc.key_t_s.tolist()),
-        repr(sc.key_ypr_rad.tolist()),
-        repr(sc.segments),
-        repr(sc.start_xy_m.tolist()),
-        sc.start_yaw_rad,
-        sc.controller_rate_hz,
-        repr([d.as_dict() for d in sc.dipoles]),
-        None if magnetic_field_enu_uT is None else tuple(magnetic_field_enu_uT),
-    )
-    if key not in _PHYSICS:
-        sim = simulation_for(sc, magnetic_field_enu_uT=magnetic_field_enu_uT)
-        _PHYSICS.clear()  # keep one scenario: the runs of a command share it
-        _PHYSICS[key] = (sim.dt_s, list(sim.chunks()))
-    return _PHYSICS[key]
-
-
-def simulate_scenario(scenario, profile, seed: int, duration_s: float | None = None, format: str = "razor"):
-    """One run: (ImuStream as read back from its file's bytes, GroundTruth).
-
-    ``scenario``: name, path or :class:`~imusim.sim.scenario.Scenario`; ``profile``: name, path or
-    :class:`~imusim.sensor.profile.Profile`. The stream is what ``imu-testbench generate --format
-    FORMAT`` would write and its reader read (Razor: bad lines from the profile's line faults
-    skipped; csv: the float values, bit-exact); the truth is the exact one, in memory.
-    """
-    from imusim.formats.csv_imu import csv_header, format_csv_rows, read_csv_imu
-    from imusim.formats.razor import razor_bytes
-    from imusim.sensor.profile import load_profile
-    from imusim.formats.razor import read_razor_bytes
-    from imusim.sensor.error_model import SensorModel
-    from imusim.core.types import GroundTruth
-
-    prof = load_profile(profile) if isinstance(profile, (str, Path)) else profile
-    field = None if prof.magnetometer is None else prof.magnetometer.field_enu_uT.tolist()
-    dt, chunks = _physics_chunks(scenario, duration_s, field)
-    model = SensorModel(prof, seed=int(seed), physics_dt_s=dt)
-    mag = prof.magnetometer is not None
-    raw, truths = [], []
-    for chunk in chunks:
-        s, t = model.process(chunk)
-        if len(s):
-            raw.append(razor_bytes(s) if format == "razor" else format_csv_rows(s, mag=mag))
-            truths.append(t)
-    name = scenario.name if hasattr(scenario, "name") else Path(str(scenario)).stem
-    if not truths:
-        raise UserError(f"scenario '{name}' gave no samples")
-    source = f"synthetic:{name}:seed{seed}"
-    if format == "razor":
-        stream = read_razor_bytes(b"".join(raw), name=source, skip_bad_lines=True)
-    else:
-        text = (csv_header(mag=mag) + "\n").encode("ascii") + b"".join(raw)
-        stream, _ = read_csv_imu(source, text)
-
-    truth = GroundTruth.concat(truths, source=stream.source)
-    return stream, truth
-
-
 def simulate(twin: Twin, seed: int):
-    """One run of ``twin`` with ``seed`` (see :func:`simulate_scenario`)."""
-    return simulate_scenario(twin.scenario, twin.profile, seed, twin.duration_s, twin.format)
+    """One run of ``twin`` with ``seed``: (ImuStream as read back from its file's bytes,
+    GroundTruth), by :func:`imusim.pipeline.memory.simulate` in the twin's format (Razor: bad
+    lines from the profile's line faults skipped; csv: the float values, bit-exact), the physics
+    simulated once per process for all the seeds."""
+    from imusim.pipeline.memory import simulate as simulate_in_memory
+
+    return simulate_in_memory(
+        twin.scenario,
+        twin.profile,
+        seed=int(seed),
+        duration_s=twin.duration_s,
+        format=twin.format,
+        cache_physics=True,
+    )
 
 
 # ---------------------------------------------------------------------------------------------

@@ -62,17 +62,18 @@ class StudyCase:
     acc_mean_offset_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
-def _run_sensor(chunks, profile, seed: int, sim) -> tuple[ImuStream, GroundTruth, list]:
-    from imusim.sensor.error_model import SensorModel
+def _run_sensor(scenario, profile, seed: int) -> tuple[ImuStream, GroundTruth, list, int, float]:
+    """(stream with this run's turn-on bias and scale factor taken out, truth, accelerometer clip
+    counts per axis, physics rows, physics timestep [s]) of one in-memory run; the physics is
+    shared by the runs of one case (:func:`imusim.pipeline.memory.run`)."""
+    from imusim.pipeline.memory import run
 
-    model = SensorModel(profile, seed=seed, physics_dt_s=sim.dt_s, motion_band_hz=sim.motion_band_hz)
-    parts = [model.process(c) for c in chunks]
-    run = ImuStream.concat([s for s, _ in parts])
-    acc = (run.acc_m_s2 - model.acc_turn_on_bias_m_s2) / (1 + profile.acc.scale_factor)
-    gyro = (run.gyro_rad_s - model.gyro_turn_on_bias_rad_s) / (1 + profile.gyro.scale_factor)
-    stream = ImuStream(run.t_s, acc, gyro)
-    truth = GroundTruth.concat([t for _, t in parts])
-    return stream, truth, model.clip_counts.get("accelerometer", [0, 0, 0])
+    done = run(scenario, profile, seed=seed, cache_physics=True)
+    model, s = done.model, done.stream
+    acc = (s.acc_m_s2 - model.acc_turn_on_bias_m_s2) / (1 + profile.acc.scale_factor)
+    gyro = (s.gyro_rad_s - model.gyro_turn_on_bias_rad_s) / (1 + profile.gyro.scale_factor)
+    clipped = model.clip_counts.get("accelerometer", [0, 0, 0])
+    return ImuStream(s.t_s, acc, gyro), done.truth, clipped, done.physics_steps, done.physics_dt_s
 
 
 def _inclination(spec, stream: ImuStream, truth: GroundTruth, settle_s: float):
@@ -117,7 +118,6 @@ def run_study(
     from imusim.analysis.spectrum import vibe_levels
     from imusim.sensor.profile import load_profile
     from imusim.sim.scenario import load_scenario
-    from imusim.sim.simulate import Simulation
 
     prof = load_profile(profile)
     acc_wide = dataclasses.replace(prof.acc, counts_min=-WIDE_RANGE_COUNTS, counts_max=WIDE_RANGE_COUNTS - 1)
@@ -131,19 +131,15 @@ def run_study(
             imb = (float(u),) + tuple(vib.imbalance_g_mm[1:])
             model = dataclasses.replace(base.model, vibration=dataclasses.replace(vib, imbalance_g_mm=imb))
             sc = dataclasses.replace(base, model=model)
-            sim = Simulation(sc, prefetch=False)
-            chunks = list(sim.chunks())
-            stream, truth, clipped = _run_sensor(chunks, prof, seed, sim)
-            stream_w, truth_w, _ = _run_sensor(chunks, prof_wide, seed, sim)
+            stream, truth, clipped, steps, dt_s = _run_sensor(sc, prof, seed)
+            stream_w, truth_w, *_ = _run_sensor(sc, prof_wide, seed)
             scored = stream.t_s - stream.t_s[0] >= settle_s
             case = StudyCase(
                 mount=mount,
                 imbalance_g_mm=float(u),
                 vibe_m_s2=vibe_levels(stream.acc_m_s2, stream.rate_hz)[scored].mean(axis=0),
                 clipped_internal=np.asarray(clipped),
-                clipped_pct=100.0
-                * np.asarray(clipped)
-                / max(1.0, sim.n_steps * sim.dt_s * prof.acc.internal_rate_hz),
+                clipped_pct=100.0 * np.asarray(clipped) / max(1.0, steps * dt_s * prof.acc.internal_rate_hz),
                 acc_mean_offset_m_s2=(
                     stream.acc_m_s2[scored].mean(axis=0) - stream_w.acc_m_s2[scored].mean(axis=0)
                 ),

@@ -717,7 +717,7 @@ def best_point_shift(
     theory, and the grids (for the figures)."""
     from imusim import estimators
 
-    from imusim.analysis.montecarlo import simulate_scenario
+    from imusim.pipeline.memory import simulate
     from imusim.sensor.profile import load_profile
     from imusim.analysis.sweep import (
         SweepResult,
@@ -734,7 +734,7 @@ def best_point_shift(
     out = []
     for label, keep in SWEEP_VARIANTS:
         p = prof if keep is None else white_noise_only(prof, keep)
-        stream, truth = simulate_scenario(twin_scenario, p, seed)
+        stream, truth = simulate(twin_scenario, p, seed=seed, format="razor", cache_physics=True)
         vals = sweep_stream(spec, stream, truth, axes, metric=metric)
         res = SweepResult("kalman", axes, metric, vals, fixed={})
         best = res.best()

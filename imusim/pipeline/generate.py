@@ -20,7 +20,8 @@ from imusim.formats.dataset import DatasetWriter, check_output_format
 from imusim.sensor.profile import Profile, load_profile
 from imusim.sim.scenario import Scenario
 from imusim.sensor.error_model import SensorModel
-from imusim.sim.replay import simulation_for
+from imusim.pipeline.memory import sensor_model, simulation
+from imusim.pipeline.memory import simulate as simulate_in_memory  # noqa: F401  (the old name)
 from imusim.sim.simulate import DEFAULT_CHUNK_STEPS, Simulation
 
 
@@ -167,8 +168,8 @@ def generate(
     check_output_format(format)
     warn_quantization(profile, format)
     check_free_space(scenario, profile, out_dir, format)
-    sim = _simulation(scenario, profile, chunk_steps)
-    model = _sensor_model(scenario, profile, seed, sim)
+    sim = simulation(scenario, profile, chunk_steps)
+    model = sensor_model(scenario, profile, seed, sim)
     name = name or scenario.name
     rotors = RotorSpeedStats() if sim.vibration is not None else None
     with DatasetWriter(
@@ -261,23 +262,6 @@ def profile_metadata(profile: Profile, model: SensorModel, format: str = "razor"
     return meta
 
 
-def _simulation(scenario: Scenario, profile: Profile, chunk_steps: int) -> Simulation:
-    """The run's simulation; a magnetometer profile's Earth field goes into the MuJoCo model."""
-    field = None if profile.magnetometer is None else profile.magnetometer.field_enu_uT
-    return simulation_for(scenario, chunk_steps=chunk_steps, magnetic_field_enu_uT=field)
-
-
-def _sensor_model(scenario: Scenario, profile: Profile, seed: int, sim: Simulation) -> SensorModel:
-    """The run's sensor model; a chip path the physics cannot feed is the scenario's error."""
-    try:
-        return SensorModel(profile, seed=seed, physics_dt_s=sim.dt_s, motion_band_hz=sim.motion_band_hz)
-    except ValueError as exc:
-        # a chip path or a low-pass the physics rate cannot carry: the scenario's timestep
-        if "internal_rate_hz" not in str(exc) and "Nyquist" not in str(exc):
-            raise
-        raise UserError(str(exc), path=scenario.path, key="model.timestep_s") from None
-
-
 class RotorSpeedStats:
     """Running statistics of the rotor speeds over a run (constant memory).
 
@@ -339,39 +323,3 @@ def vibration_metadata(sim: Simulation, model: SensorModel, rotors: RotorSpeedSt
         "rotor_speed_max_rad_s": rotors.max_rad_s.tolist(),
         "chip": chips,
     }
-
-
-def simulate_in_memory(
-    scenario: Scenario,
-    profile: Profile | str = "ideal",
-    *,
-    seed: int = 0,
-    chunk_steps: int = DEFAULT_CHUNK_STEPS,
-):
-    """Run the pipeline without writing files and return the whole run (for short runs).
-
-    Returns
-    -------
-    stream : ImuStream
-        All samples (host timestamps, counts and their values).
-    truth : GroundTruth
-        The matching rows (``t_sample_s`` on the simulator clock).
-    """
-    from imusim.core.types import GroundTruth, ImuStream
-
-    profile = load_profile(profile)
-    sim = _simulation(scenario, profile, chunk_steps)
-    model = _sensor_model(scenario, profile, seed, sim)
-    parts = [model.process(c) for c in sim.chunks()]
-    source = f"synthetic:{scenario.name}"
-    stream = ImuStream.concat(
-        [s for s, _ in parts],
-        source=source,
-        meta_arrays=(() if profile.magnetometer is None else ("mag_counts", "t_us")),
-    )
-    truth = GroundTruth.concat(
-        [t for _, t in parts],
-        source=source,
-        meta={"physics_dt_s": sim.dt_s, "clip_counts": model.clip_counts},
-    )
-    return stream, truth

@@ -334,17 +334,6 @@ class ReplaySimulation:
             yield self.sensors.chunk((first + np.arange(n)) * self.dt_s, sens, self.dt_s)
 
 
-def simulation_for(scenario, **kwargs):
-    """The run of any scenario: :class:`ReplaySimulation` for ``kind = "replay"``, else
-    :class:`imusim.sim.simulate.Simulation` (same keyword arguments)."""
-    if scenario.kind == "replay":
-        kwargs.pop("prefetch", None)
-        return ReplaySimulation(scenario, **kwargs)
-    from imusim.sim.simulate import Simulation
-
-    return Simulation(scenario, **kwargs)
-
-
 __all__ = [
     "ControlSegment",
     "INTERPOLATIONS",
@@ -354,5 +343,4 @@ __all__ = [
     "UserModelSettings",
     "file_sha256",
     "read_controls_csv",
-    "simulation_for",
 ]

@@ -37,11 +37,11 @@ def truth_for_source(source: str) -> tuple[GroundTruth, str]:
     if p.name.endswith(DATASET_SUFFIXES):
         ref = DatasetRef.open(p)
         return read_truth_csv(ref.truth_path), f"{ref.truth_path.name}: true attitude"
-    from imusim.pipeline.generate import simulate_in_memory
+    from imusim.pipeline.memory import simulate
     from imusim.sim.scenario import load_scenario
 
     sc = load_scenario(source)
-    _, truth = simulate_in_memory(sc)
+    _, truth = simulate(sc)
     return truth, f"{sc.name}: {sc.description}"
 
 
