@@ -7,10 +7,10 @@ own, and all modules of this package are imported here.
 import importlib as _importlib
 import pkgutil as _pkgutil
 
-from .registry import REGISTRY, AttitudeEstimate, EstimatorSpec, Param, get, register
+from .registry import REGISTRY, AttitudeEstimate, EstimatorSpec, Param, estimator, get
 
 for _info in sorted(_pkgutil.iter_modules(__path__), key=lambda i: i.name):
     if not _info.name.startswith("_") and _info.name != "registry":
         _importlib.import_module(f"{__name__}.{_info.name}")
 
-__all__ = ["REGISTRY", "AttitudeEstimate", "EstimatorSpec", "Param", "get", "register"]
+__all__ = ["REGISTRY", "AttitudeEstimate", "EstimatorSpec", "Param", "estimator", "get"]

@@ -17,16 +17,38 @@ from __future__ import annotations
 
 from ._linear_kernels import first_order
 from ._util import check_positive, time_step_blocks_s
-from .registry import AttitudeEstimate, Param, register, validate_inputs
+from .registry import AttitudeEstimate, Param, estimator, validate_inputs
 from .tilt import tilt_from_acc
 
 
-def complementary_blocks(t_s, acc_m_s2, gyro_rad_s, *, alpha=0.98, tau_s=None, block_rows=None):
-    """:func:`complementary` in consecutive blocks of at most ``block_rows`` rows (None: one), the
-    same numbers: the filter's whole state, the last pitch and roll, goes from a block's last row
+@estimator(
+    "complementary",
+    "Complementary filter per axis: alpha*(theta + gyro*dt) + (1-alpha)*acc angle",
+    params=(
+        Param("alpha", 0.98, "-", "gyro weight per sample, 0 <= alpha <= 1 (used when tau_s is None)"),
+        Param("tau_s", None, "s", "time constant; if given, alpha[k] = tau/(tau + dt[k])"),
+    ),
+    outputs=("pitch", "roll"),
+    block_form=True,
+    register=True,
+)
+def complementary(t_s, acc_m_s2, gyro_rad_s, *, alpha, tau_s, block_rows):
+    """Complementary-filter pitch and roll in consecutive blocks of at most ``block_rows`` rows
+    (None: one). The filter's whole state, the last pitch and roll, goes from a block's last row
     into the next as its ``theta[-1]``. Computed once from the whole input, before the first
-    block: the input checks, the start (the first sample's tilt) and the gap threshold of the time
-    steps."""
+    block: the input checks, the start (the first sample's tilt) and the gap threshold of the
+    time steps.
+
+    Parameters
+    ----------
+    t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
+    alpha : float in [0, 1]; tau_s : float [s] or None
+
+    Yields
+    ------
+    AttitudeEstimate
+        ``pitch_rad``, ``roll_rad`` (rows,); ``info['alpha']`` (scalar or (rows,)).
+    """
     t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
     if len(t) == 0:  # (the start is the first sample's tilt)
         raise ValueError("t_s: need at least one sample")
@@ -50,29 +72,3 @@ def complementary_blocks(t_s, acc_m_s2, gyro_rad_s, *, alpha=0.98, tau_s=None, b
         theta = [float(x[-1]) for x in out]
         yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=out[0], roll_rad=out[1], info={"alpha": a})
         del out, tilts  # (before the next block: one block's estimate at a time)
-
-
-@register(
-    "complementary",
-    "Complementary filter per axis: alpha*(theta + gyro*dt) + (1-alpha)*acc angle",
-    params=(
-        Param("alpha", 0.98, "-", "gyro weight per sample, 0 <= alpha <= 1 (used when tau_s is None)"),
-        Param("tau_s", None, "s", "time constant; if given, alpha[k] = tau/(tau + dt[k])"),
-    ),
-    outputs=("pitch", "roll"),
-    blocks=complementary_blocks,
-)
-def complementary(t_s, acc_m_s2, gyro_rad_s, *, alpha=0.98, tau_s=None) -> AttitudeEstimate:
-    """Complementary-filter pitch and roll.
-
-    Parameters
-    ----------
-    t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
-    alpha : float in [0, 1]; tau_s : float [s] or None
-
-    Returns
-    -------
-    AttitudeEstimate
-        ``pitch_rad``, ``roll_rad`` (N,); ``info['alpha']`` (scalar or (N,)).
-    """
-    return next(complementary_blocks(t_s, acc_m_s2, gyro_rad_s, alpha=alpha, tau_s=tau_s))

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._util import as_float_array, check_choice, check_vector3, time_step_blocks_s
-from .registry import AttitudeEstimate, Param, register, validate_inputs
+from .registry import AttitudeEstimate, Param, estimator, validate_inputs
 
 RULES = ("rectangle", "trapezoid")
 BIAS_MODES = ("none", "segment", "constant", "linear")
@@ -81,7 +81,7 @@ class GyroBias:
         return self.offset_rad_s + np.outer(t_rel_s, self.slope_rad_s2)
 
 
-def gyro_bias(t_s, gyro_rad_s, bias="none", bias_segment_s=None, bias_rad_s=None) -> GyroBias:
+def gyro_bias(t_s, gyro_rad_s, bias, bias_segment_s, bias_rad_s) -> GyroBias:
     """The bias model of ``bias`` (see the module docstring), fitted on the whole record."""
     check_choice("bias", bias, BIAS_MODES)
     if bias == "none":
@@ -123,42 +123,7 @@ def integrate_rate(rate: np.ndarray, dt_s: np.ndarray, rule: str = "rectangle", 
     return np.cumsum(inc, axis=0)
 
 
-def gyro_blocks(
-    t_s,
-    acc_m_s2,
-    gyro_rad_s,
-    *,
-    rule="rectangle",
-    bias="none",
-    bias_segment_s=None,
-    bias_rad_s=None,
-    block_rows=None,
-):
-    """:func:`gyro` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
-    numbers: each block continues the integral from the last angles and rate of the one before.
-    Taken from the whole record before the first block: the bias fit (``segment``, ``linear``)
-    and the gap threshold of the time steps."""
-    t, _, w = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    check_choice("rule", rule, RULES)
-    model = gyro_bias(t, w, bias, bias_segment_s, bias_rad_s)
-    t0 = t[:1]  # (the linear bias's time origin, the first timestamp; none in an empty record)
-    before = None
-    for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        rate = w[lo:hi] - model.at(t[lo:hi] - t0)
-        angles = integrate_rate(rate, dt, rule, before=before)
-        yield AttitudeEstimate(
-            t_s=t[lo:hi],
-            yaw_rad=angles[:, 2],
-            pitch_rad=angles[:, 0],
-            roll_rad=angles[:, 1],
-            info={"bias": model.info, "rule": rule},
-        )
-        if hi > lo:  # (an empty record is one empty block)
-            before = (angles[-1].copy(), rate[-1].copy())
-        del rate, angles  # (before the next block: one block's estimate at a time)
-
-
-@register(
+@estimator(
     "gyro",
     "Per-axis gyro integration (rectangle as the course, or trapezoid) with bias removal",
     params=(
@@ -186,12 +151,14 @@ def gyro_blocks(
         Param("bias_rad_s", None, "rad/s", "given constant bias, 3 numbers (e.g. a static recording's mean)"),
     ),
     outputs=("yaw", "pitch", "roll"),
-    blocks=gyro_blocks,
+    block_form=True,
+    register=True,
 )
-def gyro(
-    t_s, acc_m_s2, gyro_rad_s, *, rule="rectangle", bias="none", bias_segment_s=None, bias_rad_s=None
-) -> AttitudeEstimate:
-    """Relative yaw, pitch, roll [rad] integrated from gyro_z, gyro_x, gyro_y.
+def gyro(t_s, acc_m_s2, gyro_rad_s, *, rule, bias, bias_segment_s, bias_rad_s, block_rows):
+    """Relative yaw, pitch, roll [rad] integrated from gyro_z, gyro_x, gyro_y, in consecutive
+    blocks of at most ``block_rows`` rows (None: one): each block continues the integral from the
+    last angles and rate of the one before. Taken from the whole record before the first block:
+    the bias fit (``segment``, ``linear``) and the gap threshold of the time steps.
 
     Parameters
     ----------
@@ -199,19 +166,26 @@ def gyro(
     rule, bias, bias_segment_s, bias_rad_s
         See the module docstring.
 
-    Returns
-    -------
+    Yields
+    ------
     AttitudeEstimate
-        ``yaw_rad``, ``pitch_rad``, ``roll_rad`` (N,), 0 on the first sample; ``info['bias']``.
+        ``yaw_rad``, ``pitch_rad``, ``roll_rad`` (rows,), 0 on the first sample; ``info['bias']``.
     """
-    return next(
-        gyro_blocks(
-            t_s,
-            acc_m_s2,
-            gyro_rad_s,
-            rule=rule,
-            bias=bias,
-            bias_segment_s=bias_segment_s,
-            bias_rad_s=bias_rad_s,
+    t, _, w = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    check_choice("rule", rule, RULES)
+    model = gyro_bias(t, w, bias, bias_segment_s, bias_rad_s)
+    t0 = t[:1]  # (the linear bias's time origin, the first timestamp; none in an empty record)
+    before = None
+    for lo, hi, dt in time_step_blocks_s(t, block_rows):
+        rate = w[lo:hi] - model.at(t[lo:hi] - t0)
+        angles = integrate_rate(rate, dt, rule, before=before)
+        yield AttitudeEstimate(
+            t_s=t[lo:hi],
+            yaw_rad=angles[:, 2],
+            pitch_rad=angles[:, 0],
+            roll_rad=angles[:, 1],
+            info={"bias": model.info, "rule": rule},
         )
-    )
+        if hi > lo:  # (an empty record is one empty block)
+            before = (angles[-1].copy(), rate[-1].copy())
+        del rate, angles  # (before the next block: one block's estimate at a time)

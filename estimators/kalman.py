@@ -19,7 +19,7 @@ Speed: P and K never depend on the data, only on dt and the two variances. So K[
 cheap scalar recursion (shared by pitch and roll) and the state from the time-varying first-order
 filter ``x[k] = (1 - K[k]) (x[k-1] + u[k] dt[k]) + K[k] z[k]``; both are compiled loops
 (:mod:`imusim.estimators._linear_kernels`). The result equals a filterpy predict/update loop to
-rounding. :func:`kalman_blocks` runs it in blocks of rows, each axis's angle and the variance P
+rounding. Each estimator is its block form: it runs in blocks of rows, each axis's angle and the variance P
 carried from a block's last row into the next (the start, the first accelerometer angle, is the
 first block's): every output, diagnostics included, is the one-run array bit for bit. :func:`kalman1d_grid` runs many (gyro_var, acc_var) pairs at once (numba prange over
 pairs), returning either the full (G, N) estimates or per-pair error statistics against a truth.
@@ -43,7 +43,7 @@ import numpy as np
 from ._linear_kernels import kalman1d_gains, kalman1d_grid_full, kalman1d_grid_stats, kalman1d_states
 from ._params import ACC_VAR_ANGLE, GYRO_VAR
 from ._util import check_finite, check_positive, time_step_blocks_s, time_steps_s
-from .registry import AttitudeEstimate, FilterDiagnostics, Param, register, validate_inputs
+from .registry import AttitudeEstimate, FilterDiagnostics, Param, estimator, validate_inputs
 from .tilt import tilt_from_acc
 
 _VARIANCE_PARAMS = (GYRO_VAR, ACC_VAR_ANGLE)
@@ -104,35 +104,7 @@ def _axes_blocks(t, acc, gyro, gyro_var, acc_var, x0, P0, block_rows):
         del K, P, out, innov, p_pred  # (before the next block: one block's estimate at a time)
 
 
-def kalman_blocks(
-    t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P0=None, block_rows=None
-):
-    """:func:`kalman` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
-    numbers, every field (angles, ``info``, ``diagnostics``) cut at the same rows: the angles and
-    the variance go from a block's last row into the next. The inputs are checked whole, before
-    the first block."""
-    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
-    acc_var = check_positive("acc_var", acc_var)
-    P0 = acc_var if P0 is None else check_positive("P0", P0, allow_zero=True)
-    x0 = None if x0 is None else check_finite("x0", x0)
-    yield from _axes_blocks(t, acc, gyro, gyro_var, acc_var, x0, P0, block_rows)
-
-
-def kalman_lab_blocks(
-    t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_angle0=0.0, est_var0=1.0, block_rows=None
-):
-    """:func:`kalman_lab` in consecutive blocks of at most ``block_rows`` rows (None: one), the
-    same numbers (as :func:`kalman_blocks`)."""
-    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
-    acc_var = check_positive("acc_var", acc_var)
-    est_var0 = check_positive("est_var0", est_var0, allow_zero=True)
-    est_angle0 = check_finite("est_angle0", est_angle0)
-    yield from _axes_blocks(t, acc, gyro, gyro_var, acc_var, est_angle0, est_var0, block_rows)
-
-
-@register(
+@estimator(
     "kalman",
     "1-D Kalman filter per axis (filterpy semantics): predict with the gyro, update with the acc angle",
     params=_VARIANCE_PARAMS
@@ -141,26 +113,36 @@ def kalman_lab_blocks(
         Param("P0", None, "rad^2", "initial variance; None: acc_var"),
     ),
     outputs=("pitch", "roll"),
-    blocks=kalman_blocks,
+    block_form=True,
+    register=True,
 )
-def kalman(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P0=None) -> AttitudeEstimate:
-    """1-D Kalman pitch and roll.
+def kalman(t_s, acc_m_s2, gyro_rad_s, *, gyro_var, acc_var, x0, P0, block_rows):
+    """1-D Kalman pitch and roll, in consecutive blocks of at most ``block_rows`` rows (None:
+    one), every field (angles, ``info``, ``diagnostics``) cut at the same rows: the angles and the
+    variance go from a block's last row into the next. The inputs are checked whole, before the
+    first block.
 
     Parameters
     ----------
     t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
     gyro_var : float [rad^2/s]; acc_var : float [rad^2]; x0 : float [rad] or None; P0 : float [rad^2] or None
 
-    Returns
-    -------
+    Yields
+    ------
     AttitudeEstimate
-        ``pitch_rad``, ``roll_rad`` (N,); ``info['K']`` gains (N,), ``info['P_rad2']`` posterior
-        variance; ``diagnostics`` (:func:`angle_diagnostics`): covariance and innovations.
+        ``pitch_rad``, ``roll_rad`` (rows,); ``info['K']`` gains (rows,), ``info['P_rad2']``
+        posterior variance; ``diagnostics`` (:func:`angle_diagnostics`): covariance and
+        innovations.
     """
-    return next(kalman_blocks(t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, acc_var=acc_var, x0=x0, P0=P0))
+    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
+    acc_var = check_positive("acc_var", acc_var)
+    P0 = acc_var if P0 is None else check_positive("P0", P0, allow_zero=True)
+    x0 = None if x0 is None else check_finite("x0", x0)
+    yield from _axes_blocks(t, acc, gyro, gyro_var, acc_var, x0, P0, block_rows)
 
 
-@register(
+@estimator(
     "kalman_lab",
     "The lab's Kalman code (predVar = estVar + gyroVar*T), started from the lab's guess",
     params=(
@@ -170,34 +152,29 @@ def kalman(t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, x0=None, P
         Param("est_var0", 1.0, "rad^2", "start variance estVar"),
     ),
     outputs=("pitch", "roll"),
-    blocks=kalman_lab_blocks,
+    block_form=True,
+    register=True,
 )
-def kalman_lab(
-    t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, acc_var=1e-2, est_angle0=0.0, est_var0=1.0
-) -> AttitudeEstimate:
-    """The lab's 1-D Kalman recursion (see the module docstring).
+def kalman_lab(t_s, acc_m_s2, gyro_rad_s, *, gyro_var, acc_var, est_angle0, est_var0, block_rows):
+    """The lab's 1-D Kalman recursion (see the module docstring), in consecutive blocks of at
+    most ``block_rows`` rows (None: one), as :func:`kalman`.
 
     Parameters
     ----------
     t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
     gyro_var : float [rad^2/s]; acc_var : float [rad^2]; est_angle0 : float [rad]; est_var0 : float [rad^2]
 
-    Returns
-    -------
+    Yields
+    ------
     AttitudeEstimate
-        As :func:`kalman`: ``pitch_rad``, ``roll_rad`` (N,), ``info['K']``, ``info['P_rad2']``.
+        As :func:`kalman`: ``pitch_rad``, ``roll_rad`` (rows,), ``info['K']``, ``info['P_rad2']``.
     """
-    return next(
-        kalman_lab_blocks(
-            t_s,
-            acc_m_s2,
-            gyro_rad_s,
-            gyro_var=gyro_var,
-            acc_var=acc_var,
-            est_angle0=est_angle0,
-            est_var0=est_var0,
-        )
-    )
+    t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
+    acc_var = check_positive("acc_var", acc_var)
+    est_var0 = check_positive("est_var0", est_var0, allow_zero=True)
+    est_angle0 = check_finite("est_angle0", est_angle0)
+    yield from _axes_blocks(t, acc, gyro, gyro_var, acc_var, est_angle0, est_var0, block_rows)
 
 
 def kalman1d_grid(

@@ -31,17 +31,42 @@ from ._linear_kernels import kalman2_gains, kalman2_states
 from ._params import ACC_VAR_ANGLE, BIAS_VAR, GYRO_VAR
 from ._util import check_positive, time_step_blocks_s
 from .kalman import angle_diagnostics
-from .registry import AttitudeEstimate, Param, register, validate_inputs
+from .registry import AttitudeEstimate, Param, estimator, validate_inputs
 from .tilt import tilt_from_acc
 
 
-def kalman2_blocks(
-    t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2, P0_bias=1e-3, block_rows=None
-):
-    """:func:`kalman2` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
-    numbers, every field (angles, ``info``, ``diagnostics``) cut at the same rows. The inputs are
-    checked whole, before the first block; the start (each axis's first accelerometer angle, bias
-    0, ``P = diag(acc_var, P0_bias)``) is the first block's."""
+@estimator(
+    "kalman2",
+    "2-state Kalman filter per axis (angle + gyro bias), predict with the gyro, update with the acc angle",
+    params=(
+        GYRO_VAR,
+        BIAS_VAR,
+        ACC_VAR_ANGLE,
+        Param("P0_bias", 1e-3, "rad^2/s^2", "initial bias variance (initial bias 0)"),
+    ),
+    outputs=("pitch", "roll"),
+    block_form=True,
+    register=True,
+)
+def kalman2(t_s, acc_m_s2, gyro_rad_s, *, gyro_var, bias_var, acc_var, P0_bias, block_rows):
+    """Angle + bias Kalman pitch and roll, in consecutive blocks of at most ``block_rows`` rows
+    (None: one), every field (angles, ``info``, ``diagnostics``) cut at the same rows. The
+    inputs are checked whole, before the first block; the start (each axis's first
+    accelerometer angle, bias 0, ``P = diag(acc_var, P0_bias)``) is the first block's.
+
+    Parameters
+    ----------
+    t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
+    gyro_var [rad^2/s], bias_var [rad^2/s^3], acc_var [rad^2], P0_bias [rad^2/s^2]
+        The initial angle is the first accelerometer angle with variance acc_var.
+
+    Yields
+    ------
+    AttitudeEstimate
+        ``pitch_rad``, ``roll_rad`` (rows,); ``info['gyro_bias_rad_s']`` (rows, 2): the x and y
+        bias estimates; ``info['K']`` (rows, 2) gains; ``diagnostics``: the angle's posterior
+        variance and the innovations with their variance (see the module docstring).
+    """
     t, acc, gyro = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
     gyro_var = check_positive("gyro_var", gyro_var, allow_zero=True)
     bias_var = check_positive("bias_var", bias_var, allow_zero=True)
@@ -77,40 +102,3 @@ def kalman2_blocks(
         )
         starts = [(a[-1], b[-1]) for a, b in zip(angles, biases)]
         del K, k0, angles, biases, innov  # (before the next block: one block's estimate at a time)
-
-
-@register(
-    "kalman2",
-    "2-state Kalman filter per axis (angle + gyro bias), predict with the gyro, update with the acc angle",
-    params=(
-        GYRO_VAR,
-        BIAS_VAR,
-        ACC_VAR_ANGLE,
-        Param("P0_bias", 1e-3, "rad^2/s^2", "initial bias variance (initial bias 0)"),
-    ),
-    outputs=("pitch", "roll"),
-    blocks=kalman2_blocks,
-)
-def kalman2(
-    t_s, acc_m_s2, gyro_rad_s, *, gyro_var=1e-4, bias_var=1e-8, acc_var=1e-2, P0_bias=1e-3
-) -> AttitudeEstimate:
-    """Angle + bias Kalman pitch and roll.
-
-    Parameters
-    ----------
-    t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
-    gyro_var [rad^2/s], bias_var [rad^2/s^3], acc_var [rad^2], P0_bias [rad^2/s^2]
-        The initial angle is the first accelerometer angle with variance acc_var.
-
-    Returns
-    -------
-    AttitudeEstimate
-        ``pitch_rad``, ``roll_rad`` (N,); ``info['gyro_bias_rad_s']`` (N, 2): the x and y bias
-        estimates; ``info['K']`` (N, 2) gains; ``diagnostics``: the angle's posterior variance
-        and the innovations with their variance (see the module docstring).
-    """
-    return next(
-        kalman2_blocks(
-            t_s, acc_m_s2, gyro_rad_s, gyro_var=gyro_var, bias_var=bias_var, acc_var=acc_var, P0_bias=P0_bias
-        )
-    )

@@ -34,7 +34,7 @@ import numpy as np
 from scipy import signal
 
 from ._util import check_choice, check_positive, nominal_rate_hz, row_blocks
-from .registry import AttitudeEstimate, Param, register, validate_inputs
+from .registry import AttitudeEstimate, Param, estimator, validate_inputs
 from .tilt import tilt_from_acc
 
 MODES = ("causal", "zero_phase")
@@ -87,24 +87,58 @@ def steady_state(sos: np.ndarray, x0) -> np.ndarray:
     return zi.reshape(zi.shape + (1,) * x0.ndim) * x0
 
 
-def lowpass_blocks(
-    t_s,
-    acc_m_s2,
-    gyro_rad_s,
-    *,
-    order=2,
-    cutoff_hz=2.0,
-    mode="causal",
-    lab_normalisation=False,
-    apply_to="acc",
-    block_rows=None,
-):
-    """:func:`lowpass` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
-    numbers. Taken from the whole record before the first block: the sample rate (the median
-    positive step) that sets the filter, and the starting state (steady state on the first
-    sample). ``mode='causal'`` then carries ``sosfilt``'s state from a block into the next;
+@estimator(
+    "lowpass",
+    "Butterworth low-pass (causal or zero-phase) then accelerometer tilt; optional lab 4x cutoff mistake",
+    params=(
+        Param("order", 2, "-", "Butterworth order"),
+        Param("cutoff_hz", 2.0, "Hz", "cutoff frequency (-3 dB)"),
+        Param(
+            "mode",
+            "causal",
+            "-",
+            "causal: sosfilt (delayed); zero_phase: sosfiltfilt (offline, no delay)",
+            choices=MODES,
+        ),
+        Param(
+            "lab_normalisation",
+            False,
+            "-",
+            "use the lab's wn = f_cutoff / (f_sample * 2) (cutoff 4x too low) instead of f_c / (f_s / 2)",
+        ),
+        Param(
+            "apply_to",
+            "acc",
+            "-",
+            "filter the specific force then take the tilt, or the tilt angles",
+            choices=TARGETS,
+        ),
+    ),
+    outputs=("pitch", "roll"),
+    block_form=True,
+    register=True,
+)
+def lowpass(t_s, acc_m_s2, gyro_rad_s, *, order, cutoff_hz, mode, lab_normalisation, apply_to, block_rows):
+    """Low-passed accelerometer pitch and roll, in consecutive blocks of at most ``block_rows``
+    rows (None: one). Taken from the whole record before the first block: the sample rate (the
+    median positive step) that sets the filter, and the starting state (steady state on the
+    first sample). ``mode='causal'`` then carries ``sosfilt``'s state from a block into the next;
     ``'zero_phase'`` runs backwards from the record's end, so it is filtered whole and its blocks
-    are slices of that (no memory saved)."""
+    are slices of that (no memory saved).
+
+    Parameters
+    ----------
+    t_s : (N,) float [s]; acc_m_s2 : (N, 3) float [m/s^2]; gyro_rad_s : (N, 3) float (unused)
+    order : int, cutoff_hz : float [Hz], mode : {'causal', 'zero_phase'},
+    lab_normalisation : bool, apply_to : {'acc', 'angles'}
+        See the module docstring.
+
+    Yields
+    ------
+    AttitudeEstimate
+        ``pitch_rad``, ``roll_rad`` (rows,); ``info``: ``delay_s`` (low-frequency group delay, 0
+        for zero-phase), ``delay_samples``, ``rate_hz``, ``wn``, ``effective_cutoff_hz``.
+    """
     t, acc, _ = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
     check_choice("mode", mode, MODES)
     check_choice("apply_to", apply_to, TARGETS)
@@ -145,73 +179,3 @@ def lowpass_blocks(
             (pitch, _), (roll, _) = filtered
             state = [zf for _, zf in filtered]
         yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=pitch, roll_rad=roll, info=dict(info))
-
-
-@register(
-    "lowpass",
-    "Butterworth low-pass (causal or zero-phase) then accelerometer tilt; optional lab 4x cutoff mistake",
-    params=(
-        Param("order", 2, "-", "Butterworth order"),
-        Param("cutoff_hz", 2.0, "Hz", "cutoff frequency (-3 dB)"),
-        Param(
-            "mode",
-            "causal",
-            "-",
-            "causal: sosfilt (delayed); zero_phase: sosfiltfilt (offline, no delay)",
-            choices=MODES,
-        ),
-        Param(
-            "lab_normalisation",
-            False,
-            "-",
-            "use the lab's wn = f_cutoff / (f_sample * 2) (cutoff 4x too low) instead of f_c / (f_s / 2)",
-        ),
-        Param(
-            "apply_to",
-            "acc",
-            "-",
-            "filter the specific force then take the tilt, or the tilt angles",
-            choices=TARGETS,
-        ),
-    ),
-    outputs=("pitch", "roll"),
-    blocks=lowpass_blocks,
-)
-def lowpass(
-    t_s,
-    acc_m_s2,
-    gyro_rad_s,
-    *,
-    order=2,
-    cutoff_hz=2.0,
-    mode="causal",
-    lab_normalisation=False,
-    apply_to="acc",
-) -> AttitudeEstimate:
-    """Low-passed accelerometer pitch and roll.
-
-    Parameters
-    ----------
-    t_s : (N,) float [s]; acc_m_s2 : (N, 3) float [m/s^2]; gyro_rad_s : (N, 3) float (unused)
-    order : int, cutoff_hz : float [Hz], mode : {'causal', 'zero_phase'},
-    lab_normalisation : bool, apply_to : {'acc', 'angles'}
-        See the module docstring.
-
-    Returns
-    -------
-    AttitudeEstimate
-        ``pitch_rad``, ``roll_rad`` (N,); ``info``: ``delay_s`` (low-frequency group delay, 0 for
-        zero-phase), ``delay_samples``, ``rate_hz``, ``wn``, ``effective_cutoff_hz``.
-    """
-    return next(
-        lowpass_blocks(
-            t_s,
-            acc_m_s2,
-            gyro_rad_s,
-            order=order,
-            cutoff_hz=cutoff_hz,
-            mode=mode,
-            lab_normalisation=lab_normalisation,
-            apply_to=apply_to,
-        )
-    )

@@ -4,12 +4,17 @@ An estimator is a function ``f(t_s, acc_m_s2, gyro_rad_s, **params) -> AttitudeE
 plain numpy arrays: ``t_s`` (N,) [s], ``acc_m_s2`` (N, 3) specific force [m/s^2] and
 ``gyro_rad_s`` (N, 3) [rad/s], all in the sensor frame (y forward, x right, z up). A 9-axis
 estimator (``inputs`` containing ``"mag"``) also takes ``mag_uT`` (N, 3) [uT], sensor frame, as a
-keyword. It is registered with :func:`register`; modules in this package are imported by
+keyword. A built-in is defined once, as its block form (a generator over consecutive blocks of
+rows, the filter's state carried from one block into the next), and declared with
+:func:`estimator` like a user's own, with ``block_form=True, register=True``: its one-run call is
+:meth:`EstimatorSpec.run` (the single block), and its parameter defaults are in its
+:class:`Param` declarations only. Modules in this package are imported by
 ``estimators/__init__`` so registration needs no central list.
 """
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
@@ -126,17 +131,62 @@ class AttitudeEstimate:
 SENSOR_INPUTS = ("gyro", "acc", "mag")
 
 
+class SingleBlock:
+    """The one-run form of a block form: its estimate as one block (``block_rows=None``).
+
+    ``SingleBlock(blocks)(t_s, acc_m_s2, gyro_rad_s, **params)`` is
+    ``next(blocks(t_s, acc_m_s2, gyro_rad_s, block_rows=None, **params))``, every parameter given
+    (:meth:`EstimatorSpec.run` adds the defaults). Carries the block form's name and docstring.
+    """
+
+    def __init__(self, blocks: Callable[..., Iterator[AttitudeEstimate]]):
+        self.blocks = blocks
+        for attr in ("__module__", "__name__", "__qualname__", "__doc__"):
+            setattr(self, attr, getattr(blocks, attr, None))
+
+    def __call__(self, t_s, acc_m_s2, gyro_rad_s, **params) -> AttitudeEstimate:
+        return next(self.blocks(t_s, acc_m_s2, gyro_rad_s, block_rows=None, **params))
+
+    def __eq__(self, other):
+        return isinstance(other, SingleBlock) and other.blocks is self.blocks
+
+    def __hash__(self):
+        return hash(self.blocks)
+
+    def __repr__(self):
+        return f"SingleBlock({self.__qualname__})"
+
+
 @dataclass(frozen=True)
 class EstimatorSpec:
+    """An estimator with its parameters, what it needs and what it gives.
+
+    ``func`` is the one-run form ``(t_s, acc_m_s2, gyro_rad_s, **params) -> AttitudeEstimate``;
+    given as None, it is :class:`SingleBlock` of ``blocks`` (how every built-in is defined).
+    ``blocks`` is the same estimate in blocks of rows, its state carried across: ``(t_s,
+    acc_m_s2, gyro_rad_s, *, block_rows, **params) -> Iterator[AttitudeEstimate]``; None when
+    there is no such form. Call it as :meth:`run` (or the spec itself), :meth:`run_blocks`.
+    A registered spec pickles as its name (the worker finds it in its own :data:`REGISTRY`).
+    """
+
     name: str
-    func: Callable[..., AttitudeEstimate]
+    func: Callable[..., AttitudeEstimate] | None
     summary: str
     params: tuple[Param, ...]
     outputs: tuple[str, ...]  # subset of ("yaw", "pitch", "roll", "quaternion")
     inputs: tuple[str, ...] = ("gyro", "acc")  # subset of SENSOR_INPUTS
-    # the same estimate in blocks of rows, its state carried across: (t, acc, gyro, *,
-    # block_rows, **params) -> Iterator[AttitudeEstimate]; None when there is no such form
     blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None
+
+    def __post_init__(self):
+        if self.func is None:
+            if self.blocks is None:
+                raise TypeError(f"estimator '{self.name}': give func or blocks")
+            object.__setattr__(self, "func", SingleBlock(self.blocks))
+
+    def __reduce_ex__(self, protocol):
+        if REGISTRY.get(self.name) is self:
+            return get, (self.name,)
+        return object.__reduce_ex__(self, protocol)
 
     @property
     def uses_mag(self) -> bool:
@@ -164,6 +214,8 @@ class EstimatorSpec:
         estimator (which raises ValueError without it) and is ignored by the others."""
         return self.func(t_s, acc_m_s2, gyro_rad_s, **self._keywords(mag_uT, params))
 
+    __call__ = run
+
     def run_blocks(
         self, t_s, acc_m_s2, gyro_rad_s, mag_uT=None, *, block_rows: int, **params
     ) -> Iterator[AttitudeEstimate]:
@@ -181,31 +233,6 @@ class EstimatorSpec:
 REGISTRY: dict[str, EstimatorSpec] = {}
 
 
-def register(
-    name: str,
-    summary: str,
-    params: tuple[Param, ...] | list[Param],
-    outputs: tuple[str, ...],
-    inputs: tuple[str, ...] = ("gyro", "acc"),
-    blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None,
-):
-    """Decorator: add ``func`` to :data:`REGISTRY` under ``name``; ``inputs`` names the sensors it
-    uses (a 9-axis estimator: ``("gyro", "acc", "mag")``, then ``func`` takes ``mag_uT=``);
-    ``blocks`` is its block form (:attr:`EstimatorSpec.blocks`), if it has one."""
-
-    def deco(func):
-        if name in REGISTRY:
-            raise RuntimeError(f"estimator '{name}' registered twice")
-        if not set(inputs) <= set(SENSOR_INPUTS):
-            raise RuntimeError(f"estimator '{name}': inputs {inputs} not in {SENSOR_INPUTS}")
-        REGISTRY[name] = EstimatorSpec(
-            name, func, summary, tuple(params), tuple(outputs), tuple(inputs), blocks
-        )
-        return func
-
-    return deco
-
-
 OUTPUT_NAMES = ("yaw", "pitch", "roll", "quaternion")
 
 
@@ -216,14 +243,18 @@ def estimator(
     outputs: tuple[str, ...] = ("yaw", "pitch", "roll"),
     inputs: tuple[str, ...] = ("gyro", "acc"),
     blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None,
+    *,
+    block_form: bool = False,
+    register: bool = False,
 ):
-    """Decorator for a plugin: turn ``func`` into an :class:`EstimatorSpec`, registering nothing.
+    """Decorator: turn ``func`` into an :class:`EstimatorSpec`; the one way to declare an estimator.
 
-    Unlike :func:`register` (the built-ins' decorator, which adds to :data:`REGISTRY` and returns
-    the function), this returns the spec itself, so a module of one's own can define estimators
-    without touching the global registry (no name clash, nothing happens at import). Hand the
-    spec to ``imusim.analysis.evaluate``, name it on the command line as ``-e module:attr``, or
-    publish it in the ``imu_testbench.estimators`` entry-point group (docs/plugins.md).
+    A plugin's: it registers nothing (by default), so a module of one's own can define
+    estimators without touching the global registry (no name clash, nothing happens at import).
+    Hand the spec to ``imusim.analysis.evaluate``, name it on the command line as ``-e
+    module:attr``, or publish it in the ``imu_testbench.estimators`` entry-point group
+    (docs/plugins.md). A built-in's: ``block_form=True, register=True`` (its block form is its
+    one definition; it goes into :data:`REGISTRY`).
 
     Parameters
     ----------
@@ -234,29 +265,40 @@ def estimator(
     params : sequence of Param
         The tunable parameters; each must be a keyword parameter of ``func`` (or ``func`` takes
         ``**params``). Their defaults decide how command-line values are parsed (a float
-        default makes ``-p beta=1`` mean 1.0) and their units label sweep axes.
+        default makes ``-p beta=1`` mean 1.0) and their units label sweep axes;
+        :meth:`EstimatorSpec.run` fills in the defaults of those not given.
     outputs : tuple of str
         Which of ``yaw``, ``pitch``, ``roll``, ``quaternion`` the estimate carries.
     inputs : tuple of str
         The sensors it uses, from :data:`SENSOR_INPUTS`; with ``"mag"`` (a 9-axis estimator)
         ``func`` takes ``mag_uT=`` (N, 3) [uT] and is given the recording's magnetometer.
     blocks : callable or None
-        Its block form, if it has one (:attr:`EstimatorSpec.blocks`): ``(t_s, acc_m_s2,
-        gyro_rad_s, *, block_rows, **params)`` yielding the estimate of consecutive blocks of at
-        most ``block_rows`` rows, the filter's state carried from each block into the next, so
-        that the blocks join to ``func``'s estimate. ``estimate -o`` then writes a long record
-        block by block without holding its whole estimate (docs/plugins.md).
+        Its block form, if it has one besides ``func`` (:attr:`EstimatorSpec.blocks`): ``(t_s,
+        acc_m_s2, gyro_rad_s, *, block_rows, **params)`` yielding the estimate of consecutive
+        blocks of at most ``block_rows`` rows, the filter's state carried from each block into
+        the next, so that the blocks join to ``func``'s estimate. ``estimate -o`` then writes a
+        long record block by block without holding its whole estimate (docs/plugins.md).
+    block_form : bool
+        ``func`` itself is the block form (it takes ``block_rows``; ``blocks`` must be None);
+        the one-run call is its single block, ``block_rows=None`` (:class:`SingleBlock`).
+    register : bool
+        Add the spec to :data:`REGISTRY` (the built-ins; RuntimeError for a name registered
+        twice). Its signature must then be its declaration exactly: three positional arrays,
+        then keyword parameters that are its Params (and ``mag_uT`` for a 9-axis estimator,
+        ``block_rows`` for a block form), none with a default, since the defaults are the
+        Params' alone.
 
     Returns
     -------
     callable
         ``func -> EstimatorSpec``; call the estimator as ``spec.run(t_s, acc_m_s2, gyro_rad_s,
-        **params)``.
+        **params)`` (or ``spec(...)``).
 
     Raises
     ------
     TypeError
-        A parameter that is not a :class:`Param`, or that ``func`` does not accept.
+        A parameter that is not a :class:`Param`, or that ``func`` does not accept; for
+        ``register``, a keyword parameter of ``func`` that is not declared or has a default.
     ValueError
         A parameter declared twice, or an unknown output.
 
@@ -289,31 +331,64 @@ def estimator(
         if p.name in seen:
             raise ValueError(f"estimator '{name}': parameter '{p.name}' declared twice")
         seen.add(p.name)
+    if blocks is not None and not callable(blocks):
+        raise TypeError(f"estimator '{name}': blocks must be a callable, got {blocks!r}")
+    if block_form and blocks is not None:
+        raise TypeError(f"estimator '{name}': block_form=True is the block form; give no blocks=")
+    keywords = [p.name for p in params] + (["mag_uT"] if "mag" in inputs else [])
+    keywords += ["block_rows"] if block_form else []
 
     def deco(func) -> EstimatorSpec:
-        import inspect
-
-        sig = inspect.signature(func)
-        kinds = {q.name: q.kind for q in sig.parameters.values()}
-        if inspect.Parameter.VAR_KEYWORD not in kinds.values():
-            needed = [p.name for p in params] + (["mag_uT"] if "mag" in inputs else [])
-            missing = [
-                n
-                for n in needed
-                if kinds.get(n)
-                not in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-            ]
-            if missing:
-                raise TypeError(
-                    f"estimator '{name}': {func.__name__}() lacks the keyword "
-                    f"parameter(s) {missing} (each Param, and mag_uT for a 9-axis "
-                    "estimator)"
-                )
-        if blocks is not None and not callable(blocks):
-            raise TypeError(f"estimator '{name}': blocks must be a callable, got {blocks!r}")
-        return EstimatorSpec(name, func, summary, params, outputs, inputs, blocks)
+        _check_signature(name, func, keywords, exact=register)
+        if block_form:
+            spec = EstimatorSpec(name, None, summary, params, outputs, inputs, func)
+        else:
+            spec = EstimatorSpec(name, func, summary, params, outputs, inputs, blocks)
+        if register:
+            if name in REGISTRY:
+                raise RuntimeError(f"estimator '{name}' registered twice")
+            REGISTRY[name] = spec
+        return spec
 
     return deco
+
+
+_KEYWORD = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+_POSITIONAL = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+_N_SIGNAL_ARGS = 3  # t_s, acc_m_s2, gyro_rad_s
+
+
+def _check_signature(name: str, func, keywords: list[str], *, exact: bool) -> None:
+    """TypeError unless ``func`` accepts each of ``keywords`` by keyword (or takes ``**params``).
+    ``exact`` (a registered estimator): also three positional arrays first, and no keyword
+    parameter beyond ``keywords`` nor any default among them (the Params hold the defaults)."""
+    sig = inspect.signature(func)
+    kinds = {q.name: q.kind for q in sig.parameters.values()}
+    if inspect.Parameter.VAR_KEYWORD not in kinds.values():
+        missing = [n for n in keywords if kinds.get(n) not in _KEYWORD]
+        if missing:
+            raise TypeError(
+                f"estimator '{name}': {func.__name__}() lacks the keyword parameter(s) {missing} "
+                "(each Param, mag_uT for a 9-axis estimator, block_rows for a block form)"
+            )
+    if not exact:
+        return
+    signal_args = list(sig.parameters.values())[:_N_SIGNAL_ARGS]
+    if len(signal_args) < _N_SIGNAL_ARGS or any(q.kind not in _POSITIONAL for q in signal_args):
+        raise TypeError(f"estimator '{name}': {func.__name__}() must take (t_s, acc_m_s2, gyro_rad_s, ...)")
+    rest = [q for q in list(sig.parameters.values())[_N_SIGNAL_ARGS:] if q.kind in _KEYWORD]
+    extra = [q.name for q in rest if q.name not in keywords]
+    if extra:
+        raise TypeError(
+            f"estimator '{name}': {func.__name__}() has keyword parameter(s) {extra} that are "
+            "not declared as Params"
+        )
+    with_default = [q.name for q in rest if q.default is not inspect.Parameter.empty]
+    if with_default:
+        raise TypeError(
+            f"estimator '{name}': {func.__name__}() gives parameter(s) {with_default} a default; "
+            "a registered estimator's defaults are its Params' alone"
+        )
 
 
 def get(name: str) -> EstimatorSpec:

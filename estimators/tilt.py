@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._util import row_blocks
-from .registry import AttitudeEstimate, register, validate_inputs
+from .registry import AttitudeEstimate, estimator, validate_inputs
 
 
 def tilt_from_acc(acc_m_s2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -58,25 +58,19 @@ def initial_quat_from_acc(acc_m_s2: np.ndarray) -> np.ndarray:
     return quat_from_tilt(float(pitch), float(roll))
 
 
-def tilt_blocks(t_s, acc_m_s2, gyro_rad_s, *, block_rows=None):
-    """:func:`tilt` in consecutive blocks of at most ``block_rows`` rows (None: one): each row
-    is its own sample's, so a block needs nothing from the others. The inputs are checked whole,
-    before the first block."""
-    t, acc, _ = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
-    for lo, hi in row_blocks(len(t), block_rows):
-        pitch, roll = tilt_from_acc(acc[lo:hi])
-        yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=pitch, roll_rad=roll, info={"delay_s": 0.0})
-
-
-@register(
+@estimator(
     "tilt",
     "Accelerometer tilt (seed equations 1-2): pitch = atan2(ay, sqrt(ax^2+az^2)), roll = atan2(-ax, az)",
     params=(),
     outputs=("pitch", "roll"),
-    blocks=tilt_blocks,
+    block_form=True,
+    register=True,
 )
-def tilt(t_s, acc_m_s2, gyro_rad_s) -> AttitudeEstimate:
-    """Pitch and roll of every sample from the accelerometer alone (no filtering, no delay).
+def tilt(t_s, acc_m_s2, gyro_rad_s, *, block_rows):
+    """Pitch and roll of every sample from the accelerometer alone (no filtering, no delay), in
+    consecutive blocks of at most ``block_rows`` rows (None: one): each row is its own sample's,
+    so a block needs nothing from the others. The inputs are checked whole, before the first
+    block.
 
     Parameters
     ----------
@@ -84,9 +78,12 @@ def tilt(t_s, acc_m_s2, gyro_rad_s) -> AttitudeEstimate:
     acc_m_s2 : (N, 3) float, specific force, sensor frame [m/s^2]
     gyro_rad_s : (N, 3) float [rad/s], unused (checked only)
 
-    Returns
-    -------
+    Yields
+    ------
     AttitudeEstimate
-        ``pitch_rad``, ``roll_rad`` (N,); ``info['delay_s'] = 0``.
+        ``pitch_rad``, ``roll_rad`` (rows,); ``info['delay_s'] = 0``.
     """
-    return next(tilt_blocks(t_s, acc_m_s2, gyro_rad_s))
+    t, acc, _ = validate_inputs(t_s, acc_m_s2, gyro_rad_s)
+    for lo, hi in row_blocks(len(t), block_rows):
+        pitch, roll = tilt_from_acc(acc[lo:hi])
+        yield AttitudeEstimate(t_s=t[lo:hi], pitch_rad=pitch, roll_rad=roll, info={"delay_s": 0.0})

@@ -229,8 +229,7 @@ def test_the_detectors_gyro_low_pass_in_blocks_is_the_one_run_norm(rotation_tria
     far below this trial's rates, so the estimates above would not show a restart of it."""
     from imusim.estimators._marg_common import LowPassNorm
     from imusim.estimators._util import nominal_step_s
-    from imusim.estimators.vqf6d import butterworth_tau
-    from imusim.estimators.vqf9d import DetectorSettings
+    from imusim.estimators.vqf import DetectorSettings, butterworth_tau
 
     gyro = np.ascontiguousarray(rotation_trial.gyro_rad_s[:20_000])
     ts = nominal_step_s(rotation_trial.t_s)

@@ -44,7 +44,7 @@ def test_registry_lists_every_estimator_with_documented_params():
         assert spec.summary
         for p in spec.params:
             assert p.unit and p.description, (name, p.name)
-        assert spec.func.__doc__ and "Returns" in spec.func.__doc__
+        assert spec.func.__doc__ and "Yields" in spec.func.__doc__  # the block form's docstring
 
 
 @pytest.mark.parametrize(

@@ -25,6 +25,7 @@ ahrs_filters = pytest.importorskip("ahrs.filters", reason="ahrs (test dependency
 FIELD_ENU_UT = np.array([0.9, 17.0, -46.6])  # Odense (docs: the model's magnetic field setting)
 R_NWU_TO_ENU = Rotation.from_euler("z", 90, degrees=True)
 MARG = ("madgwick_marg", "mahony_marg", "mekf_marg", "vqf9d")
+MARG_MODULES = ("madgwick", "mahony", "mekf", "vqf")  # each holds its family's 6- and 9-axis forms
 
 
 def synthetic_marg(n=3000, rate_hz=100.0, seed=7):
@@ -125,7 +126,7 @@ def test_six_axis_estimators_ignore_mag_and_say_heading_is_free():
     assert np.array_equal(a.q_world_sensor, b.q_world_sensor) and not a.heading_meaningful
 
 
-@pytest.mark.parametrize("name", MARG)
+@pytest.mark.parametrize("name", MARG_MODULES)
 def test_module_examples(name):
     import importlib
 

@@ -158,11 +158,11 @@ def test_non_finite_estimate_is_an_error_not_an_output(tmp_path):
 
 def test_users_own_estimator_is_guarded_too():
     from imusim import estimators
-    from imusim.estimators.registry import REGISTRY, AttitudeEstimate, register
+    from imusim.estimators.registry import REGISTRY, AttitudeEstimate, estimator
     from imusim.analysis.evaluate import run_estimator
     from imusim.core.types import ImuStream
 
-    @register("_test_nan", "returns NaN", params=(), outputs=("pitch",))
+    @estimator("_test_nan", "returns NaN", params=(), outputs=("pitch",), register=True)
     def _nan(t_s, acc_m_s2, gyro_rad_s):
         return AttitudeEstimate(t_s=np.asarray(t_s), pitch_rad=np.full(len(t_s), np.nan))
 
