@@ -20,7 +20,7 @@ Bias removal, ``w <- w - b(t)`` before integration:
 
 ``bias_segment_s`` is ``[start, end]`` or a list of such pairs, in seconds from the first timestamp;
 time in the linear model is also measured from the first timestamp. The bias is fitted on the
-whole record before the first block of :func:`gyro_blocks`, which then continues the integral
+whole record before the first block of :func:`gyro` (its block form), which then continues the integral
 from each block's last angles (and rate, for the trapezoid): the one-run numbers bit for bit.
 
 Source: the SDU course's IMU exercise (K. Jensen); the numerical rules are standard (rectangle =

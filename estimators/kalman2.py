@@ -18,7 +18,7 @@ posterior angle variance ``K_angle R`` (both exact for the optimal gain ``K = P 
 
 As in the 1-D filter, P and K do not depend on the data: the gain sequence (N, 2) is computed once
 for both axes, then each axis runs its 2-state time-varying linear recursion (compiled loops in
-:mod:`imusim.estimators._linear_kernels`). :func:`kalman2_blocks` runs it in blocks of rows, the
+:mod:`imusim.estimators._linear_kernels`). :func:`kalman2` is its block form: it runs in blocks of rows, the
 filter's whole state (P's three numbers, each axis's angle and bias) carried from a block's last
 row into the next: the same numbers, bit for bit.
 """

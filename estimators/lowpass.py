@@ -19,7 +19,7 @@ filters the three specific-force components and then takes the tilt (no wrap-aro
 ``'angles'`` takes the tilt first and filters pitch and roll, as a lab that low-passes its plotted
 angles does (wrong across roll = +-180 deg).
 
-Blocks (:func:`lowpass_blocks`, ``imu-testbench estimate -o``): the sample rate and the starting
+Blocks (:func:`lowpass` is its block form; ``imu-testbench estimate -o``): the sample rate and the starting
 state come from the whole record, then ``causal`` carries ``sosfilt``'s state from block to block
 (the one-run numbers bit for bit); ``zero_phase`` needs the record's end before its first output,
 so it is filtered whole and handed out in slices.
