@@ -1,5 +1,5 @@
 """Magnetometer helpers shared by the compiled 9-axis loops (numba, inlined): the sensor-to-world
-rotation of a vector, and the magnetic disturbance detector of :mod:`imusim.estimators.vqf9d` (its
+rotation of a vector, and the magnetic disturbance detector of :mod:`imusim.estimators.vqf` (vqf9d) (its
 docstring, steps 3-5, has the rules) as a step function on a small state array, so that vqf9d and
 mekf_marg detect disturbances the same way."""
 

@@ -1,7 +1,7 @@
 """Compiled loop (numba, cached) of the 9-axis gradient filter, Madgwick MARG (Mahony's MARG form
 shares the 6-axis loop, :func:`imusim.estimators._quat_kernels.mahony_loop`). Conventions as in
 :mod:`imusim.estimators._quat_kernels` (quaternions [w x y z] sensor-to-world, world ENU: z up, north on
-y); the math is in estimators/madgwick_marg.py."""
+y); the math is in estimators/madgwick.py."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def madgwick_marg_state(q0):
 def madgwick_marg_loop(dt_s, acc, gyro, mag, beta, state):
     """(N, 4) quaternions (ENU) of a block from the state ``state`` (4,) (updated in place: the
     next block continues from it; :func:`madgwick_marg_state` before the first sample); see
-    estimators/madgwick_marg.py.
+    estimators/madgwick.py.
 
     The state is kept in Madgwick's world (north on x, west on y, z up): ``q_nwu = Rz(-90 deg) (x)
     q_enu``, and every output row turned back (the next block starts from the state, not from a

@@ -120,7 +120,7 @@ def madgwick_loop(dt_s, acc, gyro, beta, q0):
 @nb.njit(cache=True)
 def mahony_loop(dt_s, acc, gyro, mag, k_p, k_i, q0, b0):
     """(N, 4) quaternions and (N, 3) bias estimates [rad/s]; see estimators/mahony.py and, with the
-    magnetometer mag (N, 3) (a (0, 3) array for none), estimators/mahony_marg.py."""
+    magnetometer mag (N, 3) (a (0, 3) array for none), estimators/mahony.py."""
     n = len(dt_s)
     use_mag = mag.shape[0] == n
     out = np.empty((n, 4))
@@ -280,7 +280,7 @@ def mekf_loop(
     and (N, 3, 3) their covariances S (NaN where no update), and the state after the last sample
     (MEKF_STATE_SIZE,), from the state ``state0`` before the first (:func:`mekf_initial_state`;
     not modified); see estimators/mekf.py
-    (the specific-force guard: guard_tol, guard_max, guard_tau [s], guard_ref_tau [s]) and estimators/mekf_marg.py (the
+    (the specific-force guard: guard_tol, guard_max, guard_tau [s], guard_ref_tau [s]) and estimators/mekf.py (mekf_marg) (the
     heading update: mag (N, 3) or (0, 3) for none, gyr_lp_norm (N,), mag_var [rad^2],
     det_params, mag_rejection). The next block continues exactly from the returned state: the
     scratch matrices below are rewritten before every use."""

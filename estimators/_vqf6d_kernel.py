@@ -1,4 +1,4 @@
-"""Per-sample loop of :mod:`imusim.estimators.vqf6d`, compiled with numba (private; see that module's
+"""Per-sample loop of :mod:`imusim.estimators.vqf` (vqf6d), compiled with numba (private; see that module's
 docstring for the math). Arrays in, arrays out; no Python objects inside the loop."""
 
 from __future__ import annotations

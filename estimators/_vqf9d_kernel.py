@@ -1,4 +1,4 @@
-"""Per-sample heading loop of :mod:`imusim.estimators.vqf9d`, compiled with numba (private; the math is in
+"""Per-sample heading loop of :mod:`imusim.estimators.vqf` (vqf9d), compiled with numba (private; the math is in
 that module's docstring). It runs after the 6-axis loop, on its output: the magnetometer never
 feeds back into the inclination or the gyro bias."""
 
