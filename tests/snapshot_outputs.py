@@ -24,8 +24,9 @@ import tempfile
 from contextlib import redirect_stdout
 from pathlib import Path
 
-# Fields that name the machine, the checkout, the code version or the wall clock, not the data.
-_VOLATILE_KEYS = {"versions", "created", "command", "runtime_s"}
+# Fields that name the machine, the checkout (and where it found the data), the code version or the
+# wall clock, not the data.
+_VOLATILE_KEYS = {"versions", "created", "command", "runtime_s", "real_dir"}
 
 
 def _cli(*argv) -> str:
