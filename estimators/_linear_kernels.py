@@ -37,6 +37,15 @@ def first_order(a, b: np.ndarray, x0: float) -> np.ndarray:
     return _first_order_tv(np.ascontiguousarray(a, dtype=np.float64), b, float(x0))
 
 
+@nb.njit(cache=True, inline="always")
+def _variance_step(P, q_dt, R):
+    """One predict (``P + q_dt``) and Joseph-form update (measurement variance R) of the 1-D
+    angle variance: (gain, posterior variance)."""
+    P = P + q_dt
+    g = P / (P + R)
+    return g, (1.0 - g) * (1.0 - g) * P + g * g * R
+
+
 @nb.njit(cache=True)
 def kalman1d_gains(dt_s, gyro_var, acc_var, P0):
     """Gain K[k] and posterior variance P[k] of the 1-D angle Kalman filter, (N,) each, from the
@@ -49,12 +58,8 @@ def kalman1d_gains(dt_s, gyro_var, acc_var, P0):
     K = np.empty(n)
     Pk = np.empty(n)
     P = P0
-    R = acc_var
     for k in range(n):
-        P = P + gyro_var * dt_s[k]
-        g = P / (P + R)
-        P = (1.0 - g) * (1.0 - g) * P + g * g * R
-        K[k] = g
+        K[k], P = _variance_step(P, gyro_var * dt_s[k], acc_var)
         Pk[k] = P
     return K, Pk
 
@@ -71,9 +76,7 @@ def kalman1d_states(K: np.ndarray, dt_s: np.ndarray, rate: np.ndarray, z: np.nda
 @nb.njit(cache=True, inline="always")
 def _kalman1d_pair_step(x, P, u_dt, q_dt, z, R):
     # one predict/update of the fused grid kernels (same arithmetic as the split path)
-    P = P + q_dt
-    g = P / (P + R)
-    P = (1.0 - g) * (1.0 - g) * P + g * g * R
+    g, P = _variance_step(P, q_dt, R)
     x = (1.0 - g) * (x + u_dt) + g * z
     return x, P
 

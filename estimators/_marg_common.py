@@ -68,14 +68,18 @@ class LowPassNorm:
     steady state on the first row ``first_row`` (3,)), computed block after block: each call
     takes the next rows (n, 3) and returns their (n,) norms, the filter state carried across, so
     that the blocks give the numbers of one call on the whole signal. For a second-order
-    ``b``, ``a`` (a[0] = 1), as the magnetic disturbance detector's gyro low-pass."""
+    ``b``, ``a`` (a[0] = 1), as the magnetic disturbance detector's gyro low-pass (mekf_marg's,
+    and vqf9d's ``GyroNormFilter``)."""
 
     def __init__(self, b: np.ndarray, a: np.ndarray, first_row: np.ndarray):
         self._b, self._a = b, a
         self._zi = np.array([1.0 - b[0], b[2] - a[2]])[:, None] * np.asarray(first_row)[None, :]
 
-    def __call__(self, rows: np.ndarray) -> np.ndarray:
+    def norm_of(self, rows: np.ndarray) -> np.ndarray:
+        """(n,) norms of the filtered next rows ``rows`` (n, 3) (the unit of ``rows``)."""
         from scipy.signal import lfilter
 
         y, self._zi = lfilter(self._b, self._a, rows, axis=0, zi=self._zi)
         return np.linalg.norm(y, axis=1)
+
+    __call__ = norm_of

@@ -1,103 +1,100 @@
-"""Compiled loops (numba, cached) of the quaternion filters: Madgwick, Mahony (6- and 9-axis), MEKF
-(6- and 9-axis).
+"""Compiled loops (numba, cached) of the quaternion filters, one per family for its 6- and 9-axis
+forms (the magnetometer step runs when a field array is given): Madgwick, Mahony, MEKF.
 
 Conventions: quaternions [w x y z], sensor-to-world (``v_world = q v_sensor q*``); world z up, so
-at rest the normalised specific force equals ``R(q)^T e_z``. The attitude algebra outside these
-loops uses scipy's Rotation; inside, it is written out because a per-sample Python call would be
-1000x slower. The math of each filter is in its module's docstring (madgwick.py, mahony.py,
-mekf.py).
+at rest the normalised specific force equals ``R(q)^T e_z``. The building blocks are
+:mod:`imusim.estimators._nb`'s. The math of each filter is in its module's docstring
+(madgwick.py, madgwick_marg.py, mahony.py, mahony_marg.py, mekf.py, mekf_marg.py).
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba as nb
 import numpy as np
 
-from ._mag_kernels import STATE_SIZE as DETECTOR_STATE_SIZE
-from ._mag_kernels import _north_in_sensor, _to_world, detector_init, detector_step, has_reference
+from ._mag_kernels import DETECTOR_STATE_SIZE, NO_DETECTOR, DetectorParams, detector_init, detector_step
+from ._mag_kernels import has_reference
+from ._nb import direction, north_in_sensor, normalised_or, qmul, quat_exp, row3_or_zero, rotmat_T, store_quat
+from ._nb import store_row, to_world, up_in_sensor
 
 # ---------------------------------------------------------------------------------------------
-# quaternion helpers (inlined into the loops)
+# Madgwick, IMU and MARG forms
 
-
-@nb.njit(cache=True, inline="always")
-def _qmul(aw, ax, ay, az, bw, bx, by, bz):
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
-@nb.njit(cache=True, inline="always")
-def _gravity_in_sensor(w, x, y, z):
-    """R(q)^T e_z: the world's up direction in the sensor frame (q unit)."""
-    return 2.0 * (x * z - w * y), 2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)
-
-
-@nb.njit(cache=True, inline="always")
-def _normalised_or(w, x, y, z, pw, px, py, pz):
-    """(w, x, y, z) / norm, or the fallback p if the norm is 0 or not finite."""
-    n = np.sqrt(w * w + x * x + y * y + z * z)
-    if n > 0.0 and np.isfinite(n):
-        return w / n, x / n, y / n, z / n
-    return pw, px, py, pz
-
-
-@nb.njit(cache=True, inline="always")
-def _quat_exp(rx, ry, rz):
-    """Unit quaternion of the rotation vector r [rad] (exact; series near 0)."""
-    th = np.sqrt(rx * rx + ry * ry + rz * rz)
-    if th < 1e-8:
-        s = 0.5 - th * th / 48.0
-        return np.cos(0.5 * th), s * rx, s * ry, s * rz
-    s = np.sin(0.5 * th) / th
-    return np.cos(0.5 * th), s * rx, s * ry, s * rz
-
-
-@nb.njit(cache=True, inline="always")
-def _store_row(out, bias, k, w, x, y, z, bx, by, bz):
-    """Write sample k's quaternion and bias estimate."""
-    out[k, 0] = w
-    out[k, 1] = x
-    out[k, 2] = y
-    out[k, 3] = z
-    bias[k, 0] = bx
-    bias[k, 1] = by
-    bias[k, 2] = bz
-
-
-# ---------------------------------------------------------------------------------------------
-# Madgwick (IMU form)
+NO_MAG = np.zeros((0, 3))  # the magnetometer argument of a 6-axis form: none
+_SQRT_HALF = np.sqrt(0.5)
 
 
 @nb.njit(cache=True)
-def madgwick_loop(dt_s, acc, gyro, beta, q0):
-    """(N, 4) quaternions; see estimators/madgwick.py."""
+def madgwick_marg_state(q0):
+    """(4,) state of :func:`madgwick_loop` with a magnetometer, before the first sample, from the
+    starting attitude ``q0`` (4,) [w x y z] (ENU): the quaternion in Madgwick's world."""
+    c = _SQRT_HALF
+    return np.array(qmul(c, 0.0, 0.0, -c, q0[0], q0[1], q0[2], q0[3]))
+
+
+@nb.njit(cache=True)
+def madgwick_loop(dt_s, acc, gyro, mag, beta, state):
+    """(N, 4) quaternions (ENU) of a block from the state ``state`` (4,) (updated in place: the
+    next block continues from it); see estimators/madgwick.py and, with the magnetometer ``mag``
+    (N, 3) (a (0, 3) array for none), estimators/madgwick_marg.py.
+
+    Without a magnetometer the state is the ENU quaternion itself (the start ``q0``). With one it
+    is kept in Madgwick's world (north on x, west on y, z up; :func:`madgwick_marg_state` before
+    the first sample): ``q_nwu = Rz(-90 deg) (x) q_enu``, and every output row turned back (the
+    next block starts from the state, not from a row turned again: that would not give it bit
+    for bit). His polynomial forms of f and J are used as written: forms that agree on unit
+    quaternions differ in the radial part of J^T f, and since J^T f is normalised that part
+    changes the step."""
     n = len(dt_s)
+    use_mag = mag.shape[0] == n
     out = np.empty((n, 4))
-    w, x, y, z = q0[0], q0[1], q0[2], q0[3]
+    c = _SQRT_HALF
+    w, x, y, z = state[0], state[1], state[2], state[3]
     for k in range(n):
-        gx, gy, gz = gyro[k, 0], gyro[k, 1], gyro[k, 2]
         # rate of change from the gyro: 0.5 q (x) [0, omega]
-        dw, dx, dy, dz = _qmul(w, x, y, z, 0.0, gx, gy, gz)
+        dw, dx, dy, dz = qmul(w, x, y, z, 0.0, gyro[k, 0], gyro[k, 1], gyro[k, 2])
         dw *= 0.5
         dx *= 0.5
         dy *= 0.5
         dz *= 0.5
-        ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
-        an = np.sqrt(ax * ax + ay * ay + az * az)
-        if an > 0.0:
-            vx, vy, vz = _gravity_in_sensor(w, x, y, z)
-            fx = vx - ax / an
-            fy = vy - ay / an
-            fz = vz - az / an
-            # gradient J^T f of 0.5 |f|^2, J = d(R^T e_z)/dq
+        ax, ay, az, has_acc = direction(acc[k, 0], acc[k, 1], acc[k, 2])
+        if has_acc:
+            vx, vy, vz = up_in_sensor(w, x, y, z)
+            fx, fy, fz = vx - ax, vy - ay, vz - az
+            # accelerometer part J_a^T f_a, J_a = d(R^T e_z)/dq
             g0 = -2.0 * y * fx + 2.0 * x * fy
             g1 = 2.0 * z * fx + 2.0 * w * fy - 4.0 * x * fz
             g2 = -2.0 * w * fx + 2.0 * z * fy - 4.0 * y * fz
             g3 = 2.0 * x * fx + 2.0 * y * fy
+            mx, my, mz = row3_or_zero(mag, k, use_mag)
+            mx, my, mz, has_mag = direction(mx, my, mz)
+            if has_mag:
+                # reference field b = [b_x, 0, b_z]: the measured one in the world, turned to north
+                hx, hy, hz = to_world(w, x, y, z, mx, my, mz)
+                bx = np.sqrt(hx * hx + hy * hy)
+                bz = hz
+                ex = 2.0 * bx * (0.5 - y * y - z * z) + 2.0 * bz * (x * z - w * y) - mx
+                ey = 2.0 * bx * (x * y - w * z) + 2.0 * bz * (w * x + y * z) - my
+                ez = 2.0 * bx * (w * y + x * z) + 2.0 * bz * (0.5 - x * x - y * y) - mz
+                # magnetometer part J_m^T f_m (Madgwick 2010, eq. 32)
+                g0 += (-2.0 * bz * y) * ex + (-2.0 * bx * z + 2.0 * bz * x) * ey + (2.0 * bx * y) * ez
+                g1 += (
+                    (2.0 * bz * z) * ex
+                    + (2.0 * bx * y + 2.0 * bz * w) * ey
+                    + (2.0 * bx * z - 4.0 * bz * x) * ez
+                )
+                g2 += (
+                    (-4.0 * bx * y - 2.0 * bz * w) * ex
+                    + (2.0 * bx * x + 2.0 * bz * z) * ey
+                    + (2.0 * bx * w - 4.0 * bz * y) * ez
+                )
+                g3 += (
+                    (-4.0 * bx * z + 2.0 * bz * x) * ex
+                    + (-2.0 * bx * w + 2.0 * bz * y) * ey
+                    + (2.0 * bx * x) * ez
+                )
             gn = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3)
             if gn > 0.0:
                 dw -= beta * g0 / gn
@@ -105,11 +102,12 @@ def madgwick_loop(dt_s, acc, gyro, beta, q0):
                 dy -= beta * g2 / gn
                 dz -= beta * g3 / gn
         dt = dt_s[k]
-        w, x, y, z = _normalised_or(w + dw * dt, x + dx * dt, y + dy * dt, z + dz * dt, w, x, y, z)
-        out[k, 0] = w
-        out[k, 1] = x
-        out[k, 2] = y
-        out[k, 3] = z
+        w, x, y, z = normalised_or(w + dw * dt, x + dx * dt, y + dy * dt, z + dz * dt, w, x, y, z)
+        if use_mag:
+            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = qmul(c, 0.0, 0.0, c, w, x, y, z)
+        else:
+            store_quat(out, k, w, x, y, z)
+    state[0], state[1], state[2], state[3] = w, x, y, z
     return out
 
 
@@ -130,33 +128,23 @@ def mahony_loop(dt_s, acc, gyro, mag, k_p, k_i, q0, b0):
     for k in range(n):
         dt = dt_s[k]
         ox, oy, oz = gyro[k, 0] - bx, gyro[k, 1] - by, gyro[k, 2] - bz
-        ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
-        an = np.sqrt(ax * ax + ay * ay + az * az)
-        if an > 0.0:
-            ax /= an
-            ay /= an
-            az /= an
-            vx, vy, vz = _gravity_in_sensor(w, x, y, z)
+        ax, ay, az, has_acc = direction(acc[k, 0], acc[k, 1], acc[k, 2])
+        if has_acc:
+            vx, vy, vz = up_in_sensor(w, x, y, z)
             # innovation omega_mes = measured x estimated direction, gravity ...
             ex = ay * vz - az * vy
             ey = az * vx - ax * vz
             ez = ax * vy - ay * vx
-            mx, my, mz = (mag[k, 0], mag[k, 1], mag[k, 2]) if use_mag else (0.0, 0.0, 0.0)
-            mn = np.sqrt(mx * mx + my * my + mz * mz)
-            if mn > 0.0:
-                mx /= mn
-                my /= mn
-                mz /= mn
+            mx, my, mz = row3_or_zero(mag, k, use_mag)
+            mx, my, mz, has_mag = direction(mx, my, mz)
+            if has_mag:
                 # ... plus the field, against its reference (horizontal part turned to north)
-                hx, hy, hz = _to_world(w, x, y, z, mx, my, mz)
+                hx, hy, hz = to_world(w, x, y, z, mx, my, mz)
                 hn = np.sqrt(hx * hx + hy * hy)
-                nx, ny, nz = _north_in_sensor(w, x, y, z)
+                nx, ny, nz = north_in_sensor(w, x, y, z)
                 ux, uy, uz = hn * nx + hz * vx, hn * ny + hz * vy, hn * nz + hz * vz
-                un = np.sqrt(ux * ux + uy * uy + uz * uz)
-                if un > 0.0:
-                    ux /= un
-                    uy /= un
-                    uz /= un
+                ux, uy, uz, has_ref = direction(ux, uy, uz)
+                if has_ref:
                     ex += my * uz - mz * uy
                     ey += mz * ux - mx * uz
                     ez += mx * uy - my * ux
@@ -166,10 +154,10 @@ def mahony_loop(dt_s, acc, gyro, mag, k_p, k_i, q0, b0):
             ox = gyro[k, 0] - bx + k_p * ex
             oy = gyro[k, 1] - by + k_p * ey
             oz = gyro[k, 2] - bz + k_p * ez
-        dw, dx, dy, dz = _qmul(w, x, y, z, 0.0, ox, oy, oz)
+        dw, dx, dy, dz = qmul(w, x, y, z, 0.0, ox, oy, oz)
         h = 0.5 * dt
-        w, x, y, z = _normalised_or(w + dw * h, x + dx * h, y + dy * h, z + dz * h, w, x, y, z)
-        _store_row(out, bias, k, w, x, y, z, bx, by, bz)
+        w, x, y, z = normalised_or(w + dw * h, x + dx * h, y + dy * h, z + dz * h, w, x, y, z)
+        store_row(out, bias, k, w, x, y, z, bx, by, bz)
     return out, bias
 
 
@@ -191,29 +179,15 @@ def _matmul(A, B, C, transpose_b):
 
 
 @nb.njit(cache=True, inline="always")
-def _rotmat_T(w, x, y, z, M):
-    """M = R(q)^T (3x3) for a unit quaternion."""
-    M[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    M[1, 0] = 2.0 * (x * y - w * z)
-    M[2, 0] = 2.0 * (x * z + w * y)
-    M[0, 1] = 2.0 * (x * y + w * z)
-    M[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    M[2, 1] = 2.0 * (y * z - w * x)
-    M[0, 2] = 2.0 * (x * z - w * y)
-    M[1, 2] = 2.0 * (w * x + y * z)
-    M[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-
-
-@nb.njit(cache=True, inline="always")
 def _inject_reset(P, G, T, dx, w, x, y, z, bx, by, bz):
     """Inject the error state dx into the nominal state and reset it: q = q (x) Exp(dtheta),
     b = b + db, P = G P G^T with G = blockdiag(M, I), M = I - [dtheta / 2]x. Returns the new state.
 
     With P = [[A, B], [B^T, C]], G P G^T = [[M A M^T, M B], [B^T M^T, C]]: only the attitude rows
     and columns are computed (G and T are scratch 6x6 arrays; G's top-left block holds M)."""
-    ew, ex, ey, ez = _quat_exp(dx[0], dx[1], dx[2])
-    w, x, y, z = _qmul(w, x, y, z, ew, ex, ey, ez)
-    w, x, y, z = _normalised_or(w, x, y, z, 1.0, 0.0, 0.0, 0.0)
+    ew, ex, ey, ez = quat_exp(dx[0], dx[1], dx[2])
+    w, x, y, z = qmul(w, x, y, z, ew, ex, ey, ez)
+    w, x, y, z = normalised_or(w, x, y, z, 1.0, 0.0, 0.0, 0.0)
     hx, hy, hz = 0.5 * dx[0], 0.5 * dx[1], 0.5 * dx[2]
     G[0, 1] = hz
     G[0, 2] = -hy
@@ -233,72 +207,85 @@ def _inject_reset(P, G, T, dx, w, x, y, z, bx, by, bz):
     return w, x, y, z, bx + dx[3], by + dx[4], bz + dx[5]
 
 
-# The MEKF's whole state between samples, a flat (MEKF_STATE_SIZE,) float64 array, so that a
-# record can be filtered block after block (each block starting from the state the previous one
-# ended with) with the numbers of one run: index -> meaning.
-MEKF_Q = slice(0, 4)  # quaternion [w x y z], sensor-to-world
-MEKF_BIAS = slice(4, 7)  # gyro bias [rad/s]
-MEKF_P = slice(7, 43)  # error-state covariance (6, 6), row-major [rad^2, rad^2/s, rad^2/s^2]
-MEKF_G_REF = 43  # the guard's slow mean of |acc| [m/s^2]; 0: not started (the first sample starts it)
-MEKF_D2 = 44  # the guard's low-passed squared relative deviation of |acc| [1]
-MEKF_DET = slice(45, 45 + DETECTOR_STATE_SIZE)  # the magnetic disturbance detector's state
-MEKF_STATE_SIZE = 45 + DETECTOR_STATE_SIZE
+# The MEKF's whole state between samples, a (1,) array of this record type, so that a record can
+# be filtered block after block (each block starting from the state the previous one ended with)
+# with the numbers of one run.
+MEKF_STATE = np.dtype(
+    [
+        ("q", np.float64, 4),  # quaternion [w x y z], sensor-to-world
+        ("bias", np.float64, 3),  # gyro bias [rad/s]
+        ("P", np.float64, (6, 6)),  # error-state covariance [rad^2, rad^2/s, rad^2/s^2]
+        (
+            "g_ref",
+            np.float64,
+        ),  # the guard's slow mean of |acc| [m/s^2]; 0: not started (the first sample starts it)
+        ("d2", np.float64),  # the guard's low-passed squared relative deviation of |acc| [1]
+        ("detector", np.float64, DETECTOR_STATE_SIZE),  # the magnetic disturbance detector's state
+    ]
+)
+
+
+class MekfParams(NamedTuple):
+    """The fixed arguments of :func:`mekf_loop` (estimators/mekf.py, estimators/mekf_marg.py); the
+    heading-update ones keep their defaults in the 6-axis form."""
+
+    gyro_var: float  # [rad^2/s]
+    bias_var: float  # [rad^2/s^3]
+    acc_var: float  # [rad^2]
+    guard_tol: float  # [1]; 0: no specific-force guard
+    guard_max: float  # [1]
+    guard_tau_s: float  # [s]
+    guard_ref_tau_s: float  # [s]
+    mag_var: float = 1.0  # [rad^2]
+    mag_rejection: bool = False
+    detector: DetectorParams = NO_DETECTOR
 
 
 def mekf_initial_state(q0: np.ndarray, b0: np.ndarray, P0: np.ndarray) -> np.ndarray:
-    """(MEKF_STATE_SIZE,) state before the first sample: quaternion ``q0`` (4,), bias ``b0`` (3,)
+    """(1,) :data:`MEKF_STATE` before the first sample: quaternion ``q0`` (4,), bias ``b0`` (3,)
     [rad/s], covariance ``P0`` (6, 6); guard not started, detector fresh (no reference field)."""
-    state = np.zeros(MEKF_STATE_SIZE)
-    state[MEKF_Q] = q0
-    state[MEKF_BIAS] = b0
-    state[MEKF_P] = np.asarray(P0, dtype=np.float64).reshape(36)
-    state[MEKF_DET] = detector_init()
+    state = np.zeros(1, dtype=MEKF_STATE)
+    state["q"] = q0
+    state["bias"] = b0
+    state["P"] = P0
+    state["detector"] = detector_init()
     return state
 
 
 @nb.njit(cache=True)
-def mekf_loop(
-    dt_s,
-    acc,
-    gyro,
-    gyro_var,
-    bias_var,
-    acc_var,
-    state0,
-    guard_tol,
-    guard_max,
-    guard_tau,
-    guard_ref_tau,
-    mag,
-    gyr_lp_norm,
-    mag_var,
-    det_params,
-    mag_rejection,
-):
+def mekf_loop(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0):
     """(N, 4) quaternions, (N, 3) biases, (N, 6) covariance diagonals, the consistency
     diagnostics: (N, 3, 3) posterior attitude-error covariance, (N, 3) accelerometer innovations
     and (N, 3, 3) their covariances S (NaN where no update), and the state after the last sample
-    (MEKF_STATE_SIZE,), from the state ``state0`` before the first (:func:`mekf_initial_state`;
-    not modified); see estimators/mekf.py
-    (the specific-force guard: guard_tol, guard_max, guard_tau [s], guard_ref_tau [s]) and estimators/mekf_marg.py (the
-    heading update: mag (N, 3) or (0, 3) for none, gyr_lp_norm (N,), mag_var [rad^2],
-    det_params, mag_rejection). The next block continues exactly from the returned state: the
-    scratch matrices below are rewritten before every use."""
+    (1,) :data:`MEKF_STATE`, from the state ``state0`` before the first (:func:`mekf_initial_state`;
+    not modified) with the parameters ``par`` (:class:`MekfParams`); see estimators/mekf.py (the
+    specific-force guard) and estimators/mekf_marg.py (the heading update: mag (N, 3) or (0, 3)
+    for none, gyr_lp_norm (N,) [rad/s]). The next block continues exactly from the returned
+    state: the scratch matrices below are rewritten before every use."""
+    gyro_var, bias_var, acc_var = par.gyro_var, par.bias_var, par.acc_var
+    guard_tol, guard_max, guard_tau, guard_ref_tau = (
+        par.guard_tol,
+        par.guard_max,
+        par.guard_tau_s,
+        par.guard_ref_tau_s,
+    )
+    mag_var, mag_rejection, det_params = par.mag_var, par.mag_rejection, par.detector
+    s0 = state0[0]
     n = len(dt_s)
     use_mag = mag.shape[0] == n and n > 0
-    st = state0[45 : 45 + DETECTOR_STATE_SIZE].copy()
+    st = s0.detector.copy()
     Km = np.empty(6)
-    d2 = state0[MEKF_D2]
-    g_ref = state0[MEKF_G_REF]
+    d2 = s0.d2
+    g_ref = s0.g_ref
     out = np.empty((n, 4))
     bias = np.empty((n, 3))
     pdiag = np.empty((n, 6))
     p_att = np.empty((n, 3, 3))
     innov = np.full((n, 3), np.nan)
     innov_cov = np.full((n, 3, 3), np.nan)
-    w, x, y, z = state0[0], state0[1], state0[2], state0[3]
-    bx, by, bz = state0[4], state0[5], state0[6]
-    P = state0[7:43].copy().reshape((6, 6))
+    w, x, y, z = s0.q[0], s0.q[1], s0.q[2], s0.q[3]
+    bx, by, bz = s0.bias[0], s0.bias[1], s0.bias[2]
+    P = s0.P.copy()
     F = np.zeros((6, 6))  # constant part: [[., 0], [0, I]]; per sample the Rt block and -dt
     for i in range(3):
         F[i + 3, i + 3] = 1.0
@@ -318,10 +305,10 @@ def mekf_loop(
         rx = (gyro[k, 0] - bx) * dt
         ry = (gyro[k, 1] - by) * dt
         rz = (gyro[k, 2] - bz) * dt
-        ew, ex, ey, ez = _quat_exp(rx, ry, rz)
-        w, x, y, z = _qmul(w, x, y, z, ew, ex, ey, ez)
-        w, x, y, z = _normalised_or(w, x, y, z, 1.0, 0.0, 0.0, 0.0)
-        _rotmat_T(ew, ex, ey, ez, Rt)  # d(dtheta)/d(dtheta) = R(omega dt)^T
+        ew, ex, ey, ez = quat_exp(rx, ry, rz)
+        w, x, y, z = qmul(w, x, y, z, ew, ex, ey, ez)
+        w, x, y, z = normalised_or(w, x, y, z, 1.0, 0.0, 0.0, 0.0)
+        rotmat_T(ew, ex, ey, ez, Rt)  # d(dtheta)/d(dtheta) = R(omega dt)^T
         for i in range(3):
             for j in range(3):
                 F[i, j] = Rt[i, j]
@@ -335,7 +322,7 @@ def mekf_loop(
         ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
         an = np.sqrt(ax * ax + ay * ay + az * az)
         if an > 0.0:
-            vx, vy, vz = _gravity_in_sensor(w, x, y, z)
+            vx, vy, vz = up_in_sensor(w, x, y, z)
             # h(dtheta) = Exp(dtheta)^T v ~ v + [v]x dtheta  ->  H = [[v]x, 0]
             H[0, 0] = 0.0
             H[0, 1] = -vz
@@ -399,14 +386,14 @@ def mekf_loop(
             w, x, y, z, bx, by, bz = _inject_reset(P, G, T, dx, w, x, y, z, bx, by, bz)
         # ---- heading update with the magnetometer (mekf_marg)
         if use_mag and (mag[k, 0] != 0.0 or mag[k, 1] != 0.0 or mag[k, 2] != 0.0):
-            mx, my, mz = _to_world(w, x, y, z, mag[k, 0], mag[k, 1], mag[k, 2])
+            mx, my, mz = to_world(w, x, y, z, mag[k, 0], mag[k, 1], mag[k, 2])
             scale = 1.0
             if mag_rejection:
                 scale, _ = detector_step(st, det_params, mx, my, mz, gyr_lp_norm[k], dt)
                 if not has_reference(st):  # nothing to compare with yet: use the field
                     scale = 1.0
             if scale > 0.0 and (mx != 0.0 or my != 0.0):
-                vx, vy, vz = _gravity_in_sensor(w, x, y, z)
+                vx, vy, vz = up_in_sensor(w, x, y, z)
                 # h(dtheta) = heading of the field - v . dtheta, z = 0  ->  H = [-v^T, 0]
                 r_mag = mag_var / scale
                 for i in range(6):
@@ -435,15 +422,16 @@ def mekf_loop(
                 s = 0.5 * (P[i, j] + P[j, i])
                 P[i, j] = s
                 P[j, i] = s
-        _store_row(out, bias, k, w, x, y, z, bx, by, bz)
+        store_row(out, bias, k, w, x, y, z, bx, by, bz)
         for i in range(6):
             pdiag[k, i] = P[i, i]
         p_att[k] = P[:3, :3]
-    state = np.empty(MEKF_STATE_SIZE)
-    state[0], state[1], state[2], state[3] = w, x, y, z
-    state[4], state[5], state[6] = bx, by, bz
-    state[7:43] = P.reshape(36)
-    state[MEKF_G_REF] = g_ref
-    state[MEKF_D2] = d2
-    state[45 : 45 + DETECTOR_STATE_SIZE] = st
+    state = np.empty(1, dtype=state0.dtype)
+    s1 = state[0]
+    s1.q[0], s1.q[1], s1.q[2], s1.q[3] = w, x, y, z
+    s1.bias[0], s1.bias[1], s1.bias[2] = bx, by, bz
+    s1.P[:] = P
+    s1.g_ref = g_ref
+    s1.d2 = d2
+    s1.detector[:] = st
     return out, bias, pdiag, p_att, innov, innov_cov, state

@@ -3,18 +3,12 @@ docstring for the math). Arrays in, arrays out; no Python objects inside the loo
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-from ._quat_kernels import _qmul, _rotmat_T, _store_row  # shared helpers (inlined)
-
-
-@njit(cache=True, inline="always")
-def _normalised(q):
-    """q / |q| for a 4-tuple q (no check: the quaternions here never vanish)."""
-    w, x, y, z = q
-    n = np.sqrt(w * w + x * x + y * y + z * z)
-    return w / n, x / n, y / n, z / n
+from ._nb import normalised, qmul, rotmat_T, store_euler, store_row
 
 
 # 2nd-order IIR low-pass filters (direct form II transposed) on a group of independent elements:
@@ -122,94 +116,58 @@ def _clip(x, lim):
     return min(max(x, -lim), lim)
 
 
-@njit(cache=True, inline="always")
-def _wrap_pi(a):
-    if a < -np.pi:
-        return a + 2 * np.pi
-    if a > np.pi:
-        return a - 2 * np.pi
-    return a
+# The filter's whole state, a (1,) array of this record type: run_kernel takes it in and leaves it
+# after its last sample, so the next block continues exactly.
+STATE = np.dtype(
+    [
+        ("q_is", np.float64, 4),  # sensor -> almost-inertial frame I (gyro strapdown) [w x y z]
+        ("q_ei", np.float64, 4),  # I -> earth E (inclination correction) [w x y z]
+        ("bias", np.float64, 3),  # gyro bias estimate [rad/s]
+        ("gyr_lp", np.float64, 3),  # low-passed gyro of the rest detection [rad/s]
+        ("rest_t", np.float64),  # time the rest criteria have held [s]
+        ("first", np.bool_),  # before the first sample (filters not yet started)
+        ("rest_s", np.float64, (2, 6)),  # rest low-pass states (s0, s1) of gyro and acc
+        ("acc_s", np.float64, (2, 3)),  # states of the low-pass of the acc in I
+        ("r_s", np.float64, (2, 12)),  # states of the low-pass of R (row-major) and R b_hat
+        ("P", np.float64, (3, 3)),  # bias covariance [(rad/s)^2]
+    ]
+)
 
 
-@njit(cache=True, inline="always")
-def _euler_zxy(w, x, y, z):
-    """Intrinsic Z-X-Y angles (yaw, pitch, roll) of the quaternion [w x y z] and 1 at gimbal lock
-    (pitch within 1e-7 rad of +-90 deg, roll then 0), else 0.
+class KernelParams(NamedTuple):
+    """The fixed arguments of :func:`run_kernel` (computed by ``vqf6d.setup``)."""
 
-    The same operations as scipy's ``Rotation.from_quat(q, scalar_first=True).as_euler('ZXY')``
-    (normalisation, then Bernardes & Viollet 2022, doi:10.1371/journal.pone.0276302), so the angles
-    agree with scipy's."""
-    nrm = np.sqrt(x * x + y * y + z * z + w * w)
-    x /= nrm
-    y /= nrm
-    z /= nrm
-    w /= nrm
-    a = w - x
-    b = y - z
-    c = x + w
-    d = -z - y
-    th = 2 * np.arctan2(np.hypot(c, d), np.hypot(a, b))
-    case = 0
-    if abs(th) <= 1e-7:
-        case = 1
-    elif abs(th - np.pi) <= 1e-7:
-        case = 2
-    half_sum = np.arctan2(b, a)
-    half_diff = np.arctan2(d, c)
-    if case == 0:
-        roll = half_sum - half_diff
-        yaw = half_sum + half_diff
-    else:
-        roll = 0.0
-        yaw = 2 * half_sum if case == 1 else 2 * half_diff
-    return _wrap_pi(-yaw), _wrap_pi(th - 0.5 * np.pi), _wrap_pi(roll), 1 if case != 0 else 0
-
-
-# The filter's whole state, (STATE_SIZE,) float64, index -> meaning: the two attitude parts, the
-# bias estimate, the low-passed gyro of the rest detection, the rest time [s], 1 before the first
-# sample (filters not yet started), the low-pass states of the rest, acc-in-I and R / R b_hat
-# filters, and the bias covariance P (row-major). run_kernel takes it in and leaves it after its
-# last sample, so the next block continues exactly.
-_QG, _QA, _B, _G = 0, 4, 8, 11
-_REST_T, _FIRST = 14, 15
-_RS0, _RS1, _IS0, _IS1, _HS0, _HS1, _P = 16, 22, 28, 31, 34, 46, 58
-STATE_SIZE = 67
+    ts: float  # nominal sampling time [s] (filter coefficients, correction rate)
+    b_acc: np.ndarray  # (3,) Butterworth numerator of the accelerometer filter (tau_acc)
+    a_acc: np.ndarray  # (3,) its denominator, a[0] = 1
+    b_rest: np.ndarray  # (3,) the same for the rest detection filters
+    a_rest: np.ndarray
+    motion_bias: bool  # estimate the bias in motion
+    rest_bias: bool  # estimate the bias at rest
+    p0: float  # initial (and maximum) bias variance [(rad/s)^2]
+    v: float  # bias process noise per sample [(rad/s)^2]
+    w_motion: float  # measurement variances [(rad/s)^2]
+    w_vertical: float
+    w_rest: float
+    bias_clip: float  # largest bias and innovation per axis [rad/s]
+    rest_min_t: float  # time the rest criteria must hold [s]
+    rest_th_gyr2: float  # squared rest thresholds [(rad/s)^2]
+    rest_th_acc2: float  # [(m/s^2)^2]
 
 
 def initial_state(p0: float, bias0: np.ndarray) -> np.ndarray:
-    """(STATE_SIZE,) state before the first sample: identity attitude parts, bias ``bias0`` (3,)
+    """(1,) :data:`STATE` before the first sample: identity attitude parts, bias ``bias0`` (3,)
     [rad/s], P = p0 I [(rad/s)^2], the filters to be started on the first sample."""
-    st = np.zeros(STATE_SIZE)
-    st[_QG] = st[_QA] = 1.0
-    st[_B : _B + 3] = bias0
-    st[_FIRST] = 1.0
-    st[_P : _P + 9] = (np.eye(3) * p0).ravel()
+    st = np.zeros(1, dtype=STATE)
+    st["q_is"][0, 0] = st["q_ei"][0, 0] = 1.0
+    st["bias"] = bias0
+    st["first"] = True
+    st["P"] = np.eye(3) * p0
     return st
 
 
 @njit(cache=True, error_model="numpy")
-def run_kernel(
-    dt,
-    acc,
-    gyr,
-    ts,
-    b_acc,
-    a_acc,
-    b_rest,
-    a_rest,
-    motion_bias,
-    rest_bias,
-    p0,
-    v,
-    w_motion,
-    w_vertical,
-    w_rest,
-    bias_clip,
-    rest_min_t,
-    rest_th_gyr2,
-    rest_th_acc2,
-    state,
-):
+def run_kernel(dt, acc, gyr, par, state):
     """The filter over a block of samples, from the state ``state`` (updated in place).
 
     Parameters
@@ -217,17 +175,8 @@ def run_kernel(
     dt : (N,) float64      integration step of each sample [s] (t[k] - t[k-1]; ts on the first
                            sample of the record)
     acc, gyr : (N, 3)      specific force [m/s^2], angular rate [rad/s], sensor frame
-    ts : float             nominal sampling time [s] (filter coefficients, correction rate)
-    b_acc, a_acc : (3,)    Butterworth coefficients for the accelerometer filter (tau_acc)
-    b_rest, a_rest : (3,)  Butterworth coefficients for the rest detection filters
-    motion_bias, rest_bias : bool   enable bias estimation in motion / at rest
-    p0 : float             initial (and maximum) bias variance [(rad/s)^2]
-    v : float              bias process noise per sample [(rad/s)^2]
-    w_motion, w_vertical, w_rest : float   measurement variances [(rad/s)^2]
-    bias_clip : float      largest bias and innovation per axis [rad/s]
-    rest_min_t : float     time the rest criteria must hold [s]
-    rest_th_gyr2, rest_th_acc2 : float    squared rest thresholds [(rad/s)^2], [(m/s^2)^2]
-    state : (STATE_SIZE,)  the filter's state (:func:`initial_state` before the first sample);
+    par : KernelParams     the fixed arguments (coefficients, switches, variances, thresholds)
+    state : (1,) STATE     the filter's state (:func:`initial_state` before the first sample);
                            left as it is after the block's last sample
 
     Returns
@@ -243,24 +192,29 @@ def run_kernel(
     ypr = np.empty((n, 3))
     n_gimbal = 0
 
+    ts, motion_bias, rest_bias, p0, v = par.ts, par.motion_bias, par.rest_bias, par.p0, par.v
+    w_motion, w_vertical, w_rest, bias_clip = par.w_motion, par.w_vertical, par.w_rest, par.bias_clip
+    rest_min_t, rest_th_gyr2, rest_th_acc2 = par.rest_min_t, par.rest_th_gyr2, par.rest_th_acc2
+    b_acc, a_acc, b_rest, a_rest = par.b_acc, par.a_acc, par.b_rest, par.a_rest
     ba0, ba1, ba2, aa1, aa2 = b_acc[0], b_acc[1], b_acc[2], a_acc[1], a_acc[2]
     br0, br1, br2, ar1, ar2 = b_rest[0], b_rest[1], b_rest[2], a_rest[1], a_rest[2]
+    rec = state[0]
     # filter groups, each x, s0, s1, y: the raw gyro and acc for rest detection (rest filter); the
     # acc in I; R row-major and R b_hat (tau_acc filter). The s0, s1 are views of the state.
-    rx, rs0, rs1, ry = np.empty(6), state[_RS0 : _RS0 + 6], state[_RS1 : _RS1 + 6], np.empty(6)
-    ix, is0, is1, iy = np.empty(3), state[_IS0 : _IS0 + 3], state[_IS1 : _IS1 + 3], np.empty(3)
-    hx, hs0, hs1, hy = np.empty(12), state[_HS0 : _HS0 + 12], state[_HS1 : _HS1 + 12], np.empty(12)
-    rt = np.empty((3, 3))  # R^T, filled by _rotmat_T
+    rx, rs0, rs1, ry = np.empty(6), rec.rest_s[0], rec.rest_s[1], np.empty(6)
+    ix, is0, is1, iy = np.empty(3), rec.acc_s[0], rec.acc_s[1], np.empty(3)
+    hx, hs0, hs1, hy = np.empty(12), rec.r_s[0], rec.r_s[1], np.empty(12)
+    rt = np.empty((3, 3))  # R^T, filled by rotmat_T
     hrt = hx[:9].reshape((3, 3)).T  # R^T whose R is hx[:9] row-major
-    P = state[_P : _P + 9].reshape((3, 3))
+    P = rec.P
 
     # sensor -> almost-inertial frame I (gyro strapdown); I -> earth E (inclination correction)
-    qg0, qg1, qg2, qg3 = state[_QG], state[_QG + 1], state[_QG + 2], state[_QG + 3]
-    qa0, qa1, qa2, qa3 = state[_QA], state[_QA + 1], state[_QA + 2], state[_QA + 3]
-    b0, b1, b2 = state[_B], state[_B + 1], state[_B + 2]
-    g0, g1, g2 = state[_G], state[_G + 1], state[_G + 2]  # low-passed gyro (rest detection)
-    rest_time = state[_REST_T]
-    first = state[_FIRST] != 0.0
+    qg0, qg1, qg2, qg3 = rec.q_is[0], rec.q_is[1], rec.q_is[2], rec.q_is[3]
+    qa0, qa1, qa2, qa3 = rec.q_ei[0], rec.q_ei[1], rec.q_ei[2], rec.q_ei[3]
+    b0, b1, b2 = rec.bias[0], rec.bias[1], rec.bias[2]
+    g0, g1, g2 = rec.gyr_lp[0], rec.gyr_lp[1], rec.gyr_lp[2]  # low-passed gyro (rest detection)
+    rest_time = rec.rest_t
+    first = rec.first
 
     for k in range(n):
         # --- 1. strapdown integration of the bias-corrected rate: qg <- qg * exp(w dt / 2)
@@ -271,8 +225,8 @@ def run_kernel(
         ang = wn * dt[k]
         if ang > 1e-15:
             s = np.sin(0.5 * ang) / wn
-            qg0, qg1, qg2, qg3 = _normalised(
-                _qmul(qg0, qg1, qg2, qg3, np.cos(0.5 * ang), s * wx, s * wy, s * wz)
+            qg0, qg1, qg2, qg3 = normalised(
+                qmul(qg0, qg1, qg2, qg3, np.cos(0.5 * ang), s * wx, s * wy, s * wz)
             )
 
         # --- 2. rest detection on the raw signals (sensor frame)
@@ -295,7 +249,7 @@ def run_kernel(
         rest_out[k] = is_rest
 
         # --- 3. accelerometer low-pass in the almost-inertial frame I
-        _rotmat_T(qg0, qg1, qg2, qg3, rt)
+        rotmat_T(qg0, qg1, qg2, qg3, rt)
         ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
         ix[0] = rt[0, 0] * ax + rt[1, 0] * ay + rt[2, 0] * az
         ix[1] = rt[0, 1] * ax + rt[1, 1] * ay + rt[2, 1] * az
@@ -306,7 +260,7 @@ def run_kernel(
         f0, f1, f2 = iy[0], iy[1], iy[2]
 
         # --- 4. inclination correction: rotate the filtered vector into E, turn it onto +z
-        _rotmat_T(qa0, qa1, qa2, qa3, rt)
+        rotmat_T(qa0, qa1, qa2, qa3, rt)
         ux = rt[0, 0] * f0 + rt[1, 0] * f1 + rt[2, 0] * f2
         uy = rt[0, 1] * f0 + rt[1, 1] * f1 + rt[2, 1] * f2
         uz = rt[0, 2] * f0 + rt[1, 2] * f1 + rt[2, 2] * f2
@@ -320,16 +274,16 @@ def run_kernel(
                 cq = (c, 0.5 * uy / c, -0.5 * ux / c, 0.0)
             else:  # pointing straight down: half a turn about x
                 cq = (0.0, 1.0, 0.0, 0.0)
-            qa0, qa1, qa2, qa3 = _normalised(_qmul(cq[0], cq[1], cq[2], cq[3], qa0, qa1, qa2, qa3))
+            qa0, qa1, qa2, qa3 = normalised(qmul(cq[0], cq[1], cq[2], cq[3], qa0, qa1, qa2, qa3))
         else:
             ux = 0.0
             uy = 0.0
 
-        q0, q1, q2, q3 = _normalised(_qmul(qa0, qa1, qa2, qa3, qg0, qg1, qg2, qg3))
+        q0, q1, q2, q3 = normalised(qmul(qa0, qa1, qa2, qa3, qg0, qg1, qg2, qg3))
 
         # --- 5. gyro bias: Kalman-like update of b (3 states, random walk)
         if motion_bias or rest_bias:
-            _rotmat_T(q0, q1, q2, q3, hrt)  # R: sensor -> earth, into hx[:9]
+            rotmat_T(q0, q1, q2, q3, hrt)  # R: sensor -> earth, into hx[:9]
             for i in range(3):
                 hx[9 + i] = hx[3 * i] * b0 + hx[3 * i + 1] * b1 + hx[3 * i + 2] * b2
             if first:
@@ -379,17 +333,13 @@ def run_kernel(
                 )
                 b0, b1, b2 = _clip(b0, bias_clip), _clip(b1, bias_clip), _clip(b2, bias_clip)
 
-        _store_row(quat, bias_out, k, q0, q1, q2, q3, b0, b1, b2)
-        yaw, pitch, roll, lock = _euler_zxy(q0, q1, q2, q3)
-        ypr[k, 0] = yaw
-        ypr[k, 1] = pitch
-        ypr[k, 2] = roll
-        n_gimbal += lock
+        store_row(quat, bias_out, k, q0, q1, q2, q3, b0, b1, b2)
+        n_gimbal += store_euler(ypr, k, q0, q1, q2, q3)
         first = False
-    state[_QG], state[_QG + 1], state[_QG + 2], state[_QG + 3] = qg0, qg1, qg2, qg3
-    state[_QA], state[_QA + 1], state[_QA + 2], state[_QA + 3] = qa0, qa1, qa2, qa3
-    state[_B], state[_B + 1], state[_B + 2] = b0, b1, b2
-    state[_G], state[_G + 1], state[_G + 2] = g0, g1, g2
-    state[_REST_T] = rest_time
-    state[_FIRST] = 1.0 if first else 0.0
+    rec.q_is[0], rec.q_is[1], rec.q_is[2], rec.q_is[3] = qg0, qg1, qg2, qg3
+    rec.q_ei[0], rec.q_ei[1], rec.q_ei[2], rec.q_ei[3] = qa0, qa1, qa2, qa3
+    rec.bias[0], rec.bias[1], rec.bias[2] = b0, b1, b2
+    rec.gyr_lp[0], rec.gyr_lp[1], rec.gyr_lp[2] = g0, g1, g2
+    rec.rest_t = rest_time
+    rec.first = first
     return quat, bias_out, rest_out, ypr, n_gimbal

@@ -7,26 +7,28 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._mag_kernels import STATE_SIZE as DETECTOR_STATE_SIZE
-from ._mag_kernels import _to_world, detector_init, detector_step
-from ._quat_kernels import _qmul
-from ._vqf6d_kernel import _euler_zxy, _wrap_pi
+from ._mag_kernels import DETECTOR_STATE_SIZE, detector_init, detector_step
+from ._nb import qmul, store_euler, store_quat, to_world, wrap_pi
 
-# The heading loop's whole state, (STATE_SIZE,) float64: the heading offset delta [rad], the gain
-# floor of the initial averaging (0 once over), 1 while disturbed, then the detector's state.
-_DELTA, _K_INIT, _DISTURBED, _DET = 0, 1, 2, 3
-STATE_SIZE = _DET + DETECTOR_STATE_SIZE
+# The heading loop's whole state, a (1,) array of this record type.
+HEADING_STATE = np.dtype(
+    [
+        ("delta", np.float64),  # heading offset of the 6-axis frame [rad]
+        ("k_init", np.float64),  # gain floor of the initial averaging [1]; 0 once over
+        ("disturbed", np.bool_),  # the field is disturbed
+        ("detector", np.float64, DETECTOR_STATE_SIZE),  # the disturbance detector's state
+    ]
+)
 
 
-@njit(cache=True)
-def initial_state(rejection):
-    """(STATE_SIZE,) state before the first sample: delta 0, the averaging to come, a fresh
+def initial_state(rejection: bool) -> np.ndarray:
+    """(1,) :data:`HEADING_STATE` before the first sample: delta 0, the averaging to come, a fresh
     detector; disturbed when the rejection is on (no reference yet)."""
-    st = np.zeros(STATE_SIZE)
-    st[_K_INIT] = 1.0
-    st[_DISTURBED] = 1.0 if rejection else 0.0
-    st[_DET:] = detector_init()
-    return st
+    state = np.zeros(1, dtype=HEADING_STATE)
+    state["k_init"] = 1.0
+    state["disturbed"] = bool(rejection)
+    state["detector"] = detector_init()
+    return state
 
 
 @njit(cache=True, error_model="numpy")
@@ -43,9 +45,9 @@ def heading_kernel(q6, mag, gyr_lp_norm, dt, ts, k_mag, tau_mag, det_params, rej
     ts : float           nominal sampling time [s]
     k_mag : float        first-order gain per sample of the heading filter
     tau_mag : float      its time constant [s] (end of the initial averaging)
-    det_params : (PARAM_SIZE,)  disturbance detector parameters (:mod:`imusim.estimators._mag_kernels`)
+    det_params : DetectorParams  disturbance detector settings (:mod:`imusim.estimators._mag_kernels`)
     rejection : bool     disturbance detection and rejection on
-    state : (STATE_SIZE,)  :func:`initial_state` before the first sample; left as it is after
+    state : (1,) HEADING_STATE  :func:`initial_state` before the first sample; left as it is after
                          the block's last sample
 
     Returns
@@ -59,42 +61,36 @@ def heading_kernel(q6, mag, gyr_lp_norm, dt, ts, k_mag, tau_mag, det_params, rej
     dist_out = np.zeros(n, dtype=np.bool_)
     ypr = np.empty((n, 3))
     n_gimbal = 0
-    st = state[_DET:]
-    delta = state[_DELTA]
-    k_init = state[_K_INIT]  # gain floor 1/N for the first tau_mag s: delta averages the first samples
-    disturbed = state[_DISTURBED] != 0.0
+    rec = state[0]
+    st = rec.detector
+    delta = rec.delta
+    k_init = rec.k_init  # gain floor 1/N for the first tau_mag s: delta averages the first samples
+    disturbed = rec.disturbed
     for k in range(n):
         w, x, y, z = q6[k, 0], q6[k, 1], q6[k, 2], q6[k, 3]
         mx, my, mz = mag[k, 0], mag[k, 1], mag[k, 2]
         if mx != 0.0 or my != 0.0 or mz != 0.0:
-            ex, ey, ez = _to_world(w, x, y, z, mx, my, mz)  # field in the 6-axis earth frame
+            ex, ey, ez = to_world(w, x, y, z, mx, my, mz)  # field in the 6-axis earth frame
             gain = k_mag
             if rejection:
                 scale, disturbed = detector_step(st, det_params, ex, ey, ez, gyr_lp_norm[k], dt[k])
                 gain *= scale
             # disagreement: heading of the horizontal field (from north towards east) minus delta
-            e = _wrap_pi(np.arctan2(ex, ey) - delta)
+            e = wrap_pi(np.arctan2(ex, ey) - delta)
             if k_init != 0.0:
                 if gain < k_init:
                     gain = k_init
                 k_init = k_init / (k_init + 1.0)
                 if k_init * tau_mag < ts:
                     k_init = 0.0
-            delta = _wrap_pi(delta + gain * e)
+            delta = wrap_pi(delta + gain * e)
         c, s = np.cos(0.5 * delta), np.sin(0.5 * delta)
-        q0, q1, q2, q3 = _qmul(c, 0.0, 0.0, s, w, x, y, z)
-        quat[k, 0] = q0
-        quat[k, 1] = q1
-        quat[k, 2] = q2
-        quat[k, 3] = q3
+        q0, q1, q2, q3 = qmul(c, 0.0, 0.0, s, w, x, y, z)
+        store_quat(quat, k, q0, q1, q2, q3)
         delta_out[k] = delta
         dist_out[k] = disturbed
-        yaw, pitch, roll, lock = _euler_zxy(q0, q1, q2, q3)
-        ypr[k, 0] = yaw
-        ypr[k, 1] = pitch
-        ypr[k, 2] = roll
-        n_gimbal += lock
-    state[_DELTA] = delta
-    state[_K_INIT] = k_init
-    state[_DISTURBED] = 1.0 if disturbed else 0.0
+        n_gimbal += store_euler(ypr, k, q0, q1, q2, q3)
+    rec.delta = delta
+    rec.k_init = k_init
+    rec.disturbed = disturbed
     return quat, delta_out, dist_out, ypr, n_gimbal

@@ -29,7 +29,7 @@ Start: accelerometer tilt of the first sample with yaw 0, or ``q0``. Compiled lo
 from __future__ import annotations
 
 from ._quat_common import prepare_inputs, quaternion_estimate
-from ._quat_kernels import madgwick_loop
+from ._quat_kernels import NO_MAG, madgwick_loop
 from ._params import Q0
 from ._util import check_positive, time_step_blocks_s
 from .registry import Param, register
@@ -41,9 +41,9 @@ def madgwick_blocks(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None, block_row
     next. The inputs are checked whole, before the first block."""
     t, acc, gyro, start = prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0)
     beta = check_positive("beta", beta, allow_zero=True)
+    state = start.copy()
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        q = madgwick_loop(dt, acc[lo:hi], gyro[lo:hi], beta, start)
-        start = q[-1].copy()
+        q = madgwick_loop(dt, acc[lo:hi], gyro[lo:hi], NO_MAG, beta, state)
         yield quaternion_estimate(t[lo:hi], q, beta=beta)
         del q  # (before the next block: one block's estimate at a time)
 

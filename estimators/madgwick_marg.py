@@ -34,7 +34,7 @@ sample is corrected like any other.
 
 Start: accelerometer tilt of the first sample, turned so that the first field points north
 (:func:`imusim.estimators._marg_common.initial_quat_from_acc_mag`), or ``q0``. Compiled loop:
-:func:`imusim.estimators._marg_kernels.madgwick_marg_loop`.
+:func:`imusim.estimators._quat_kernels.madgwick_loop` (shared with the IMU form).
 
 Examples
 --------
@@ -55,7 +55,7 @@ with the wrong heading (yaw 0, ``q0`` identity), the filter turns it to yaw -90 
 from __future__ import annotations
 
 from ._marg_common import prepare_marg_inputs
-from ._marg_kernels import madgwick_marg_loop, madgwick_marg_state
+from ._quat_kernels import madgwick_loop, madgwick_marg_state
 from ._params import Q0_MARG
 from ._util import check_positive, time_step_blocks_s
 from .registry import AttitudeEstimate, Param, register
@@ -70,7 +70,7 @@ def madgwick_marg_blocks(t_s, acc_m_s2, gyro_rad_s, *, beta=0.033, q0=None, mag_
     t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
     state = madgwick_marg_state(start)
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        q = madgwick_marg_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], beta, state)
+        q = madgwick_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], beta, state)
         yield AttitudeEstimate(t_s=t[lo:hi], q_world_sensor=q, info={"beta": beta}, heading_meaningful=True)
         del q  # (before the next block: one block's estimate at a time)
 

@@ -70,13 +70,13 @@ from __future__ import annotations
 import numpy as np
 
 from ._quat_common import prepare_inputs
-from ._quat_kernels import mekf_initial_state, mekf_loop
+from ._quat_kernels import MekfParams, mekf_initial_state, mekf_loop
 from ._params import B0, BIAS_VAR, GYRO_VAR, Q0
 from ._util import check_positive, optional_vector3, time_step_blocks_s
 from .registry import AttitudeEstimate, FilterDiagnostics, Param, register
 
-# the heading-update arguments of the shared loop when there is no magnetometer
-NO_MAG = (np.zeros((0, 3)), np.zeros(0), 1.0, np.zeros(0), False)
+# the field and gyro-norm arguments of the shared loop when there is no magnetometer
+NO_MAG = (np.zeros((0, 3)), np.zeros(0))
 
 PARAMS = (
     GYRO_VAR,
@@ -131,8 +131,8 @@ def mekf_blocks(
 ):
     """:func:`mekf` in consecutive blocks of at most ``block_rows`` rows (None: one), the same
     numbers: the filter's whole state (quaternion, bias, P, the guard's slow mean of |acc| and
-    its low-passed deviation; :data:`imusim.estimators._quat_kernels.MEKF_Q` and the indices
-    after it) goes from a block's last row into the next. Computed once from the whole input,
+    its low-passed deviation; :data:`imusim.estimators._quat_kernels.MEKF_STATE`) goes from a
+    block's last row into the next. Computed once from the whole input,
     before the first block: the input checks, the start (the first sample's tilt, or ``q0``)
     and the gap threshold of the time steps. The guard's slow mean starts at the first sample's
     |acc| inside the loop (a state of 0 means "not started"), so it needs nothing up front."""
@@ -150,8 +150,9 @@ def mekf_blocks(
         b0,
     )
     state = mekf_initial_state(start, args[3], args[4])
+    params = MekfParams(*args[:3], *args[5:])
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *args[:3], state, *args[5:], *NO_MAG)
+        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *NO_MAG, params, state)
         yield mekf_estimate(t[lo:hi], *rows)
         del rows  # (before the next block: one block's estimate at a time)
 

@@ -56,7 +56,7 @@ from __future__ import annotations
 
 from ._marg_common import LowPassNorm, prepare_marg_inputs
 from ._params import Q0_MARG
-from ._quat_kernels import mekf_initial_state, mekf_loop
+from ._quat_kernels import MekfParams, mekf_initial_state, mekf_loop
 from ._util import check_positive, nominal_step_s, time_step_blocks_s
 from .mekf import PARAMS as MEKF_PARAMS, filter_args, mekf_estimate
 from .registry import Param, register
@@ -160,24 +160,14 @@ def mekf_marg_blocks(
     )
     t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
     ts = nominal_step_s(t, default=0.01)
-    det, _ = detector.compile(ts, gyro[:0], gyr_tau)  # its parameter vector; the norm: below
+    det, _ = detector.compile(ts, gyro[:0], gyr_tau)  # its settings; the norm: below
     b_g, a_g = butterworth_tau(gyr_tau, ts, "gyro_filter_tau_s")
     gyr_lp_norm = LowPassNorm(b_g, a_g, gyro[0])
     state = mekf_initial_state(start, args[3], args[4])
+    params = MekfParams(*args[:3], *args[5:], mag_var=r_mag, mag_rejection=bool(mag_rejection), detector=det)
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        *rows, state = mekf_loop(
-            dt,
-            acc[lo:hi],
-            gyro[lo:hi],
-            *args[:3],
-            state,
-            *args[5:],
-            mag[lo:hi],
-            gyr_lp_norm(gyro[lo:hi]),
-            r_mag,
-            det,
-            bool(mag_rejection),
-        )
+        norm = gyr_lp_norm(gyro[lo:hi])
+        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], norm, params, state)
         # the full attitude covariance (heading is observed here) and the accelerometer
         # innovations, as in mekf
         yield mekf_estimate(t[lo:hi], *rows, heading_meaningful=True)

@@ -194,7 +194,7 @@ class Vqf6dSetup:
     ----------
     t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s], contiguous float64
     ts_s : float [s], the median step of the whole record (0.01 without two distinct times)
-    kernel_args : tuple, the arguments of ``run_kernel`` between ``gyr`` and ``state``
+    kernel_args : ``_vqf6d_kernel.KernelParams``, the fixed arguments of ``run_kernel``
     p0 : float [(rad/s)^2], initial bias variance; bias0_rad_s : (3,) initial bias
     latency_s : float [s], the output's prediction ahead (0: none)
     """
@@ -262,7 +262,9 @@ def setup(
     w_motion = p_m * p_m / v + p_m
     w_rest = p_r * p_r / v + p_r
     p0 = (sig_init * d2r) ** 2
-    args = (
+    from ._vqf6d_kernel import KernelParams
+
+    args = KernelParams(
         ts,
         b_acc,
         a_acc,
@@ -310,7 +312,7 @@ def run_blocks(run: Vqf6dSetup, block_rows: int | None):
     for lo, hi, dt in time_step_blocks_s(t, block_rows):  # a gap held (0), like every estimator
         if lo == 0:
             dt[0] = run.ts_s  # the first sample's strapdown step and rest time
-        quat, bias, rest, ypr, n_gimbal = run_kernel(dt, acc[lo:hi], gyr[lo:hi], *run.kernel_args, state)
+        quat, bias, rest, ypr, n_gimbal = run_kernel(dt, acc[lo:hi], gyr[lo:hi], run.kernel_args, state)
         del dt
         if run.latency_s != 0.0:  # predict ahead by the rotation vector (w - b) * latency; output only
             from scipy.spatial.transform import Rotation

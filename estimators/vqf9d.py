@@ -102,9 +102,8 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
-
 from . import vqf6d as _vqf6d
+from ._marg_common import LowPassNorm
 from ._util import check_positive
 from .registry import AttitudeEstimate, Param, register, validate_mag
 
@@ -201,7 +200,7 @@ class DetectorSettings:
         )
 
     def compile(self, ts_s: float, gyro_rad_s, gyro_filter_tau_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """The compiled loops' inputs at sampling time ``ts_s`` [s]: the parameter vector of
+        """The compiled loops' inputs at sampling time ``ts_s`` [s]: the settings (DetectorParams) of
         :func:`imusim.estimators._mag_kernels.detector_step`, and the norm (N,) [rad/s] of the raw gyro
         low-passed with ``gyro_filter_tau_s`` (2nd-order Butterworth, steady state on the first
         sample) that the new-field acceptance needs."""
@@ -212,7 +211,7 @@ class DetectorSettings:
         return self.kernel_params(ts_s), gyro_filter.norm_of(gyr)
 
     def kernel_params(self, ts_s: float) -> np.ndarray:
-        """The parameter vector of :func:`imusim.estimators._mag_kernels.detector_step` at sampling
+        """The settings (DetectorParams) of :func:`imusim.estimators._mag_kernels.detector_step` at sampling
         time ``ts_s`` [s]."""
         from ._mag_kernels import detector_params
 
@@ -232,26 +231,17 @@ class DetectorSettings:
         )
 
 
-class GyroNormFilter:
+class GyroNormFilter(LowPassNorm):
     """The raw gyro low-passed (2nd-order Butterworth, steady state on the first sample) for the
-    new-field acceptance, a block at a time: its state (2, 3) goes from one block into the next,
-    so the blocks' norms are the whole record's."""
-
-    def __init__(self, b: np.ndarray, a: np.ndarray, zi: np.ndarray):
-        self.b, self.a, self.zi = b, a, zi
+    new-field acceptance, a block at a time (its ``norm_of``): its state goes from one block into
+    the next, so the blocks' norms are the whole record's."""
 
     @classmethod
     def started(cls, ts_s: float, tau_s: float, gyro0_rad_s: np.ndarray) -> "GyroNormFilter":
         """The filter at sampling time ``ts_s`` [s] with time constant ``tau_s`` [s] (ValueError
         when too short), in steady state on the first sample ``gyro0_rad_s`` (3,) [rad/s]."""
         b, a = _vqf6d.butterworth_tau(tau_s, ts_s, "rest_filter_tau_s")
-        zi = np.array([1.0 - b[0], b[2] - a[2]])[:, None] * gyro0_rad_s[None, :]
-        return cls(b, a, zi)
-
-    def norm_of(self, gyro_rad_s: np.ndarray) -> np.ndarray:
-        """(M,) [rad/s] norm of the filtered next M samples ``gyro_rad_s`` (M, 3) [rad/s]."""
-        y, self.zi = lfilter(self.b, self.a, gyro_rad_s, axis=0, zi=self.zi)
-        return np.linalg.norm(y, axis=1)
+        return cls(b, a, gyro0_rad_s)
 
 
 def vqf9d_blocks(

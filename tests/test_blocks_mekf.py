@@ -22,7 +22,7 @@ import pytest
 
 from imusim.analysis.evaluate import iter_estimate_blocks, run_estimator
 from imusim.core.types import ImuStream
-from imusim.estimators._quat_kernels import MEKF_D2, MEKF_G_REF, mekf_initial_state, mekf_loop
+from imusim.estimators._quat_kernels import MekfParams, mekf_initial_state, mekf_loop
 from imusim.estimators._util import time_step_blocks_s
 from imusim.estimators.registry import REGISTRY, AttitudeEstimate
 from imusim.formats.razor import read_razor
@@ -153,8 +153,10 @@ def test_the_guard_states_must_be_carried(pitch_stream):
     state = mekf_initial_state(start, args[3], args[4])
     qs = []
     for lo, hi, dt in time_step_blocks_s(t, 333):
-        state[MEKF_G_REF] = state[MEKF_D2] = 0.0
-        q, *_, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *args[:3], state, *args[5:], *NO_MAG)
+        state["g_ref"] = state["d2"] = 0.0
+        q, *_, state = mekf_loop(
+            dt, acc[lo:hi], gyro[lo:hi], *NO_MAG, MekfParams(*args[:3], *args[5:]), state
+        )
         qs.append(q)
     whole = spec.run(pitch_stream.t_s, pitch_stream.acc_m_s2, pitch_stream.gyro_rad_s)
     assert np.array_equal(qs[0], whole.q_world_sensor[:333])  # nothing restarted yet
@@ -175,10 +177,9 @@ def test_the_kernel_leaves_its_start_state_alone(pitch_stream):
         dt,
         pitch_stream.acc_m_s2[:n].copy(),
         pitch_stream.gyro_rad_s[:n].copy(),
-        *args[:3],
-        state,
-        *args[5:],
         *NO_MAG,
+        MekfParams(*args[:3], *args[5:]),
+        state,
     )
     assert np.array_equal(state, before) and not np.array_equal(after, before)
 
