@@ -4,10 +4,12 @@ feeds back into the inclination or the gyro bias."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-from ._mag_kernels import DETECTOR_STATE_SIZE, detector_init, detector_step
+from ._mag_kernels import DETECTOR_STATE_SIZE, DetectorParams, detector_init, detector_step
 from ._nb import qmul, store_euler, store_quat, to_world, wrap_pi
 
 # The heading loop's whole state, a (1,) array of this record type.
@@ -21,6 +23,16 @@ HEADING_STATE = np.dtype(
 )
 
 
+class HeadingParams(NamedTuple):
+    """The fixed arguments of :func:`heading_kernel`."""
+
+    ts: float  # nominal sampling time [s]
+    k_mag: float  # first-order gain per sample of the heading filter
+    tau_mag: float  # its time constant [s] (end of the initial averaging)
+    detector: DetectorParams  # disturbance detector settings (:mod:`imusim.estimators._mag_kernels`)
+    rejection: bool  # disturbance detection and rejection on
+
+
 def initial_state(rejection: bool) -> np.ndarray:
     """(1,) :data:`HEADING_STATE` before the first sample: delta 0, the averaging to come, a fresh
     detector; disturbed when the rejection is on (no reference yet)."""
@@ -32,7 +44,7 @@ def initial_state(rejection: bool) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
-def heading_kernel(q6, mag, gyr_lp_norm, dt, ts, k_mag, tau_mag, det_params, rejection, state):
+def heading_kernel(q6, mag, gyr_lp_norm, dt, par, state):
     """Heading offset between the 6-axis and the earth frame, sample by sample, over a block from
     the state ``state`` (updated in place: the next block continues from it).
 
@@ -42,11 +54,7 @@ def heading_kernel(q6, mag, gyr_lp_norm, dt, ts, k_mag, tau_mag, det_params, rej
     mag : (N, 3)         magnetometer, sensor frame (any unit; zero rows are skipped)
     gyr_lp_norm : (N,)   norm of the low-passed raw gyro [rad/s] (new-field acceptance)
     dt : (N,)            time step of each sample [s]
-    ts : float           nominal sampling time [s]
-    k_mag : float        first-order gain per sample of the heading filter
-    tau_mag : float      its time constant [s] (end of the initial averaging)
-    det_params : DetectorParams  disturbance detector settings (:mod:`imusim.estimators._mag_kernels`)
-    rejection : bool     disturbance detection and rejection on
+    par : HeadingParams  the fixed arguments (sampling time, gain, detector settings)
     state : (1,) HEADING_STATE  :func:`initial_state` before the first sample; left as it is after
                          the block's last sample
 
@@ -55,6 +63,7 @@ def heading_kernel(q6, mag, gyr_lp_norm, dt, ts, k_mag, tau_mag, det_params, rej
     quat : (N, 4) 9-axis attitude; delta : (N,) [rad]; disturbed : (N,) bool; ypr : (N, 3) [rad];
     n_gimbal : int
     """
+    ts, k_mag, tau_mag, det_params, rejection = par.ts, par.k_mag, par.tau_mag, par.detector, par.rejection
     n = q6.shape[0]
     quat = np.empty((n, 4))
     delta_out = np.empty(n)

@@ -305,12 +305,13 @@ def vqf9d_blocks(
             heading_meaningful=True,
         )
         return
-    from ._vqf9d_kernel import heading_kernel, initial_state
+    from ._vqf9d_kernel import HeadingParams, heading_kernel, initial_state
 
     ts = run.ts_s
     det = detector.kernel_params(ts)
     gyro_filter = GyroNormFilter.started(ts, six_axis.get("rest_filter_tau_s", 0.5), run.gyro_rad_s[0])
     k_mag = 1.0 - math.exp(-ts / tau_mag)
+    params = HeadingParams(ts, k_mag, tau_mag, det, bool(mag_rejection))
     state = initial_state(bool(mag_rejection))
     warned = False
     six_axis_blocks = _vqf6d.run_blocks(run, block_rows)
@@ -332,11 +333,7 @@ def vqf9d_blocks(
             mag[lo:hi],
             gyro_filter.norm_of(run.gyro_rad_s[lo:hi]),
             dt,
-            ts,
-            k_mag,
-            tau_mag,
-            det,
-            bool(mag_rejection),
+            params,
             state,
         )
         del dt
