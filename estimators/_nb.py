@@ -8,10 +8,11 @@ into another kernel's module for them. Conventions: quaternions [w x y z], senso
 (x east, y north, z up). The algebra outside the loops uses scipy's Rotation; inside, it is
 written out because a per-sample Python call would be 1000x slower.
 
-The Euler sequence is written once for the compiled side, in :func:`euler_zxy`; the Python side of
-the testbench states it in ``imusim/core/rotations.py`` (``EULER_SEQ``, which the estimators may
-not import) and each estimator's ``ypr()`` calls scipy's ``as_euler('ZXY')``, whose operations
-:func:`euler_zxy` repeats.
+The Euler sequence (intrinsic Z-X-Y: yaw, pitch, roll) is written once for the compiled side, in
+:func:`euler_zxy`, which repeats the operations of scipy's ``as_euler('ZXY')``. On the Python side
+imusim states it once in ``imusim/core/rotations.py`` (``EULER_SEQ``), which the estimators may
+not import; they pass ``'ZXY'`` to scipy themselves (``AttitudeEstimate.ypr()`` and
+``quaternion()`` in registry.py, ``tilt.py``, vqf6d's latency path).
 """
 
 from __future__ import annotations

@@ -215,10 +215,8 @@ MEKF_STATE = np.dtype(
         ("q", np.float64, 4),  # quaternion [w x y z], sensor-to-world
         ("bias", np.float64, 3),  # gyro bias [rad/s]
         ("P", np.float64, (6, 6)),  # error-state covariance [rad^2, rad^2/s, rad^2/s^2]
-        (
-            "g_ref",
-            np.float64,
-        ),  # the guard's slow mean of |acc| [m/s^2]; 0: not started (the first sample starts it)
+        # the guard's slow mean of |acc| [m/s^2]; 0: not started (the first sample starts it)
+        ("g_ref", np.float64),
         ("d2", np.float64),  # the guard's low-passed squared relative deviation of |acc| [1]
         ("detector", np.float64, DETECTOR_STATE_SIZE),  # the magnetic disturbance detector's state
     ]
@@ -263,12 +261,8 @@ def mekf_loop(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0):
     for none, gyr_lp_norm (N,) [rad/s]). The next block continues exactly from the returned
     state: the scratch matrices below are rewritten before every use."""
     gyro_var, bias_var, acc_var = par.gyro_var, par.bias_var, par.acc_var
-    guard_tol, guard_max, guard_tau, guard_ref_tau = (
-        par.guard_tol,
-        par.guard_max,
-        par.guard_tau_s,
-        par.guard_ref_tau_s,
-    )
+    guard_tol, guard_max = par.guard_tol, par.guard_max
+    guard_tau, guard_ref_tau = par.guard_tau_s, par.guard_ref_tau_s
     mag_var, mag_rejection, det_params = par.mag_var, par.mag_rejection, par.detector
     s0 = state0[0]
     n = len(dt_s)

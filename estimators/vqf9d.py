@@ -199,9 +199,9 @@ class DetectorSettings:
             check_positive("mag_reject_factor", mag_reject_factor),
         )
 
-    def compile(self, ts_s: float, gyro_rad_s, gyro_filter_tau_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """The compiled loops' inputs at sampling time ``ts_s`` [s]: the settings (DetectorParams) of
-        :func:`imusim.estimators._mag_kernels.detector_step`, and the norm (N,) [rad/s] of the raw gyro
+    def compile(self, ts_s: float, gyro_rad_s, gyro_filter_tau_s: float) -> tuple[tuple, np.ndarray]:
+        """The compiled loops' inputs at sampling time ``ts_s`` [s]: the settings (DetectorParams)
+        of :func:`imusim.estimators._mag_kernels.detector_step`, and the norm (N,) [rad/s] of the raw gyro
         low-passed with ``gyro_filter_tau_s`` (2nd-order Butterworth, steady state on the first
         sample) that the new-field acceptance needs."""
         gyr = np.asarray(gyro_rad_s, dtype=np.float64)
@@ -210,9 +210,9 @@ class DetectorSettings:
         gyro_filter = GyroNormFilter.started(ts_s, gyro_filter_tau_s, gyr[0])
         return self.kernel_params(ts_s), gyro_filter.norm_of(gyr)
 
-    def kernel_params(self, ts_s: float) -> np.ndarray:
-        """The settings (DetectorParams) of :func:`imusim.estimators._mag_kernels.detector_step` at sampling
-        time ``ts_s`` [s]."""
+    def kernel_params(self, ts_s: float) -> tuple:
+        """The settings (``_mag_kernels.DetectorParams``) of
+        :func:`imusim.estimators._mag_kernels.detector_step` at sampling time ``ts_s`` [s]."""
         from ._mag_kernels import detector_params
 
         b_nd, a_nd = _vqf6d.butterworth_tau(self.current_tau_s, ts_s, "mag_current_tau_s")
