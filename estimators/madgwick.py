@@ -64,7 +64,7 @@ sample is corrected like any other.
 
 Start: accelerometer tilt of the first sample, turned so that the first field points north
 (:func:`imusim.estimators._marg_common.initial_quat_from_acc_mag`), or ``q0``. Compiled loop:
-:func:`imusim.estimators._marg_kernels.madgwick_marg_loop`.
+:func:`imusim.estimators._quat_kernels.madgwick_loop` (shared with the IMU form).
 
 Examples
 --------
@@ -85,10 +85,9 @@ with the wrong heading (yaw 0, ``q0`` identity), the filter turns it to yaw -90 
 from __future__ import annotations
 
 from ._marg_common import prepare_marg_inputs
-from ._marg_kernels import madgwick_marg_loop, madgwick_marg_state
 from ._params import Q0, Q0_MARG
 from ._quat_common import prepare_inputs, quaternion_estimate
-from ._quat_kernels import madgwick_loop
+from ._quat_kernels import NO_MAG, madgwick_loop, madgwick_marg_state
 from ._util import check_positive, time_step_blocks_s
 from .registry import AttitudeEstimate, Param, estimator
 
@@ -124,9 +123,9 @@ def madgwick(t_s, acc_m_s2, gyro_rad_s, *, beta, q0, block_rows):
     """
     t, acc, gyro, start = prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0)
     beta = check_positive("beta", beta, allow_zero=True)
+    state = start.copy()
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        q = madgwick_loop(dt, acc[lo:hi], gyro[lo:hi], beta, start)
-        start = q[-1].copy()
+        q = madgwick_loop(dt, acc[lo:hi], gyro[lo:hi], NO_MAG, beta, state)
         yield quaternion_estimate(t[lo:hi], q, beta=beta)
         del q  # (before the next block: one block's estimate at a time)
 
@@ -166,6 +165,6 @@ def madgwick_marg(t_s, acc_m_s2, gyro_rad_s, *, beta, q0, mag_uT, block_rows):
     t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
     state = madgwick_marg_state(start)
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        q = madgwick_marg_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], beta, state)
+        q = madgwick_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], beta, state)
         yield AttitudeEstimate(t_s=t[lo:hi], q_world_sensor=q, info={"beta": beta}, heading_meaningful=True)
         del q  # (before the next block: one block's estimate at a time)

@@ -126,15 +126,15 @@ from __future__ import annotations
 import numpy as np
 
 from ._quat_common import prepare_inputs
-from ._quat_kernels import mekf_initial_state, mekf_loop
+from ._quat_kernels import MekfParams, mekf_initial_state, mekf_loop
 from ._marg_common import LowPassNorm, prepare_marg_inputs
 from ._params import B0, BIAS_VAR, GYRO_VAR, Q0, Q0_MARG
 from ._util import check_positive, nominal_step_s, optional_vector3, time_step_blocks_s
 from .registry import AttitudeEstimate, FilterDiagnostics, Param, estimator
 from .vqf import DETECTOR_PARAMS, DetectorSettings, butterworth_tau
 
-# the heading-update arguments of the shared loop when there is no magnetometer
-NO_MAG = (np.zeros((0, 3)), np.zeros(0), 1.0, np.zeros(0), False)
+# the field and gyro-norm arguments of the shared loop when there is no magnetometer
+NO_MAG = (np.zeros((0, 3)), np.zeros(0))
 
 PARAMS = (
     GYRO_VAR,
@@ -196,9 +196,9 @@ def mekf(
     block_rows,
 ):
     """MEKF attitude and gyro bias (6-axis), in consecutive blocks of at most ``block_rows`` rows
-    (None: one): the filter's whole state (quaternion, bias, P, the guard's slow mean of |acc|
-    and its low-passed deviation; :data:`imusim.estimators._quat_kernels.MEKF_Q` and the indices
-    after it) goes from a block's last row into the next. Computed once from the whole input,
+    (None: one): the filter's whole state (quaternion, bias, P, the guard's slow mean of |acc| and
+    its low-passed deviation; :data:`imusim.estimators._quat_kernels.MEKF_STATE`) goes from a
+    block's last row into the next. Computed once from the whole input,
     before the first block: the input checks, the start (the first sample's tilt, or ``q0``)
     and the gap threshold of the time steps. The guard's slow mean starts at the first sample's
     |acc| inside the loop (a state of 0 means "not started"), so it needs nothing up front.
@@ -232,8 +232,9 @@ def mekf(
         b0,
     )
     state = mekf_initial_state(start, args[3], args[4])
+    params = MekfParams(*args[:3], *args[5:])
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *args[:3], state, *args[5:], *NO_MAG)
+        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], *NO_MAG, params, state)
         yield mekf_estimate(t[lo:hi], *rows)
         del rows  # (before the next block: one block's estimate at a time)
 
@@ -412,24 +413,14 @@ def mekf_marg(
     )
     t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
     ts = nominal_step_s(t, default=0.01)
-    det, _ = detector.compile(ts, gyro[:0], gyr_tau)  # its parameter vector; the norm: below
+    det, _ = detector.compile(ts, gyro[:0], gyr_tau)  # its settings; the norm: below
     b_g, a_g = butterworth_tau(gyr_tau, ts, "gyro_filter_tau_s")
     gyr_lp_norm = LowPassNorm(b_g, a_g, gyro[0])
     state = mekf_initial_state(start, args[3], args[4])
+    params = MekfParams(*args[:3], *args[5:], mag_var=r_mag, mag_rejection=bool(mag_rejection), detector=det)
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
-        *rows, state = mekf_loop(
-            dt,
-            acc[lo:hi],
-            gyro[lo:hi],
-            *args[:3],
-            state,
-            *args[5:],
-            mag[lo:hi],
-            gyr_lp_norm(gyro[lo:hi]),
-            r_mag,
-            det,
-            bool(mag_rejection),
-        )
+        norm = gyr_lp_norm(gyro[lo:hi])
+        *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], norm, params, state)
         # the full attitude covariance (heading is observed here) and the accelerometer
         # innovations, as in mekf
         yield mekf_estimate(t[lo:hi], *rows, heading_meaningful=True)

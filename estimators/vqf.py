@@ -201,8 +201,9 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import butter, lfilter
+from scipy.signal import butter
 
+from ._marg_common import LowPassNorm
 from ._util import check_finite, check_positive, nominal_step_s, time_step_blocks_s
 from .registry import AttitudeEstimate, Param, estimator, validate_inputs, validate_mag
 
@@ -298,7 +299,7 @@ class Vqf6dSetup:
     ----------
     t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s], contiguous float64
     ts_s : float [s], the median step of the whole record (0.01 without two distinct times)
-    kernel_args : tuple, the arguments of ``run_kernel`` between ``gyr`` and ``state``
+    kernel_args : ``_vqf6d_kernel.KernelParams``, the fixed arguments of ``run_kernel``
     p0 : float [(rad/s)^2], initial bias variance; bias0_rad_s : (3,) initial bias (zero)
     latency_s : float [s], the output's prediction ahead (0: none)
     """
@@ -365,7 +366,9 @@ def setup(
     w_motion = p_m * p_m / v + p_m
     w_rest = p_r * p_r / v + p_r
     p0 = (sig_init * d2r) ** 2
-    args = (
+    from ._vqf6d_kernel import KernelParams
+
+    args = KernelParams(
         ts,
         b_acc,
         a_acc,
@@ -415,7 +418,7 @@ def run_blocks(run: Vqf6dSetup, block_rows: int | None):
     for lo, hi, dt in time_step_blocks_s(t, block_rows):  # a gap held (0), like every estimator
         if lo == 0:
             dt[0] = run.ts_s  # the first sample's strapdown step and rest time
-        quat, bias, rest, ypr, n_gimbal = run_kernel(dt, acc[lo:hi], gyr[lo:hi], *run.kernel_args, state)
+        quat, bias, rest, ypr, n_gimbal = run_kernel(dt, acc[lo:hi], gyr[lo:hi], run.kernel_args, state)
         del dt
         if run.latency_s != 0.0:  # predict ahead by the rotation vector (w - b) * latency; output only
             from scipy.spatial.transform import Rotation
@@ -626,9 +629,9 @@ class DetectorSettings:
             check_positive("mag_reject_factor", mag_reject_factor),
         )
 
-    def compile(self, ts_s: float, gyro_rad_s, gyro_filter_tau_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """The compiled loops' inputs at sampling time ``ts_s`` [s]: the parameter vector of
-        :func:`imusim.estimators._mag_kernels.detector_step`, and the norm (N,) [rad/s] of the raw gyro
+    def compile(self, ts_s: float, gyro_rad_s, gyro_filter_tau_s: float) -> tuple[tuple, np.ndarray]:
+        """The compiled loops' inputs at sampling time ``ts_s`` [s]: the settings (DetectorParams)
+        of :func:`imusim.estimators._mag_kernels.detector_step`, and the norm (N,) [rad/s] of the raw gyro
         low-passed with ``gyro_filter_tau_s`` (2nd-order Butterworth, steady state on the first
         sample) that the new-field acceptance needs."""
         gyr = np.asarray(gyro_rad_s, dtype=np.float64)
@@ -637,9 +640,9 @@ class DetectorSettings:
         gyro_filter = GyroNormFilter.started(ts_s, gyro_filter_tau_s, gyr[0])
         return self.kernel_params(ts_s), gyro_filter.norm_of(gyr)
 
-    def kernel_params(self, ts_s: float) -> np.ndarray:
-        """The parameter vector of :func:`imusim.estimators._mag_kernels.detector_step` at sampling
-        time ``ts_s`` [s]."""
+    def kernel_params(self, ts_s: float) -> tuple:
+        """The settings (``_mag_kernels.DetectorParams``) of
+        :func:`imusim.estimators._mag_kernels.detector_step` at sampling time ``ts_s`` [s]."""
         from ._mag_kernels import detector_params
 
         b_nd, a_nd = butterworth_tau(self.current_tau_s, ts_s, "mag_current_tau_s")
@@ -658,26 +661,17 @@ class DetectorSettings:
         )
 
 
-class GyroNormFilter:
+class GyroNormFilter(LowPassNorm):
     """The raw gyro low-passed (2nd-order Butterworth, steady state on the first sample) for the
-    new-field acceptance, a block at a time: its state (2, 3) goes from one block into the next,
-    so the blocks' norms are the whole record's."""
-
-    def __init__(self, b: np.ndarray, a: np.ndarray, zi: np.ndarray):
-        self.b, self.a, self.zi = b, a, zi
+    new-field acceptance, a block at a time (its ``norm_of``): its state goes from one block into
+    the next, so the blocks' norms are the whole record's."""
 
     @classmethod
     def started(cls, ts_s: float, tau_s: float, gyro0_rad_s: np.ndarray) -> "GyroNormFilter":
         """The filter at sampling time ``ts_s`` [s] with time constant ``tau_s`` [s] (ValueError
         when too short), in steady state on the first sample ``gyro0_rad_s`` (3,) [rad/s]."""
         b, a = butterworth_tau(tau_s, ts_s, "rest_filter_tau_s")
-        zi = np.array([1.0 - b[0], b[2] - a[2]])[:, None] * gyro0_rad_s[None, :]
-        return cls(b, a, zi)
-
-    def norm_of(self, gyro_rad_s: np.ndarray) -> np.ndarray:
-        """(M,) [rad/s] norm of the filtered next M samples ``gyro_rad_s`` (M, 3) [rad/s]."""
-        y, self.zi = lfilter(self.b, self.a, gyro_rad_s, axis=0, zi=self.zi)
-        return np.linalg.norm(y, axis=1)
+        return cls(b, a, gyro0_rad_s)
 
 
 @estimator(
@@ -770,12 +764,13 @@ def vqf9d(
             heading_meaningful=True,
         )
         return
-    from ._vqf9d_kernel import heading_kernel, initial_state
+    from ._vqf9d_kernel import HeadingParams, heading_kernel, initial_state
 
     ts = run.ts_s
     det = detector.kernel_params(ts)
     gyro_filter = GyroNormFilter.started(ts, six_axis["rest_filter_tau_s"], run.gyro_rad_s[0])
     k_mag = 1.0 - math.exp(-ts / tau_mag)
+    params = HeadingParams(ts, k_mag, tau_mag, det, bool(mag_rejection))
     state = initial_state(bool(mag_rejection))
     warned = False
     six_axis_blocks = run_blocks(run, block_rows)
@@ -797,11 +792,7 @@ def vqf9d(
             mag[lo:hi],
             gyro_filter.norm_of(run.gyro_rad_s[lo:hi]),
             dt,
-            ts,
-            k_mag,
-            tau_mag,
-            det,
-            bool(mag_rejection),
+            params,
             state,
         )
         del dt
