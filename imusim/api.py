@@ -137,6 +137,7 @@ def sweep(
     params: dict | None = None,
     window_s=None,
     settle_s: float = 0.0,
+    profile=None,
 ):
     """Sweep one or two parameters of a registered estimator over a grid.
 
@@ -146,17 +147,28 @@ def sweep(
         ``"NAME=LO:HI:N:log"`` or ``":lin"``, one or two (the command line's ``--grid``).
     metric : str
         The metric the best point minimises (``pitch_rmse``, ``inclination_rmse``, ...).
-    """
-    from imusim.analysis import sweep as sw
-    from imusim.analysis.evaluate import get_spec
+    profile : str, Path, Profile or None
+        The sensor profile whose theoretical optimum a Kalman variance sweep is compared with.
 
-    spec = estimator if not isinstance(estimator, str) else get_spec(estimator)
-    axes = [sw.parse_grid(g) for g in ([grid] if isinstance(grid, str) else grid)]
-    fixed = dict(params or {})
-    values = sw.sweep_stream(
-        spec, stream, truth, axes, metric=metric, fixed=fixed, window_s=window_s, settle_s=settle_s
+    Returns
+    -------
+    SweepResult
+        What ``imu-testbench sweep`` writes: ``.best()``, ``.values``, ``.theory``,
+        ``.summary``, ``.to_json()``, ``.to_csv()`` (:mod:`imusim.analysis.sweep.run`).
+    """
+    from imusim.analysis.sweep.run import run_sweep
+
+    return run_sweep(
+        estimator,
+        grid,
+        stream=stream,
+        truth=truth,
+        metric=metric,
+        params=params,
+        window_s=window_s,
+        settle_s=settle_s,
+        profile=profile,
     )
-    return sw.SweepResult(spec.name, axes, metric, values, fixed=fixed)
 
 
 def monte_carlo(

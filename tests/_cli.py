@@ -21,7 +21,6 @@ def cli(*argv) -> tuple[int, str]:
 def write_white_profile(path: Path) -> Path:
     """The razor profile with every effect off except white noise (and integer counts)."""
     from imusim.sensor.profile import load_profile, profile_to_toml
-    from imusim.analysis.sweep import white_noise_only
 
-    path.write_text(profile_to_toml(white_noise_only(load_profile("razor"))))
+    path.write_text(profile_to_toml(load_profile("razor").white_noise_only()))
     return path

@@ -62,9 +62,8 @@ def _white_rw_profile():
     """razor's white noise and integer counts plus a bias random walk on both triads."""
     from dataclasses import replace
 
-    from imusim.analysis.sweep import white_noise_only
 
-    prof = white_noise_only(load_profile("razor"))
+    prof = load_profile("razor").white_noise_only()
     return replace(
         prof,
         gyro=replace(prof.gyro, bias_random_walk=np.full(3, 3e-5)),

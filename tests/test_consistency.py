@@ -13,7 +13,7 @@ from imusim import estimators
 from imusim.analysis import consistency as cs
 from imusim.analysis import kalman_theory as kt
 from imusim.analysis.montecarlo import simulate_scenario
-from imusim.analysis.sweep import theoretical_optimum, white_noise_only
+from imusim.analysis.sweep import theoretical_optimum
 from imusim.sensor.profile import load_profile
 
 RUNS = 16
@@ -24,7 +24,7 @@ SETTLE_S = 2.0
 @pytest.fixture(scope="module")
 def white_rw_profile():
     """razor's white noise (and integer counts) plus a gyro bias random walk, nothing else."""
-    prof = white_noise_only(load_profile("razor"))
+    prof = load_profile("razor").white_noise_only()
     return replace(prof, name="razor-white+rw", gyro=replace(prof.gyro, bias_random_walk=np.full(3, 2e-4)))
 
 

@@ -31,7 +31,7 @@ A user's own estimator, here one that always says "level", scored on a still, le
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from imusim.estimators.registry import AttitudeEstimate, EstimatorSpec
@@ -234,6 +234,56 @@ def _warn_gaps(gaps, path) -> None:
     if gaps.count:
         where = f"{path}: " if path is not None else ""
         warnings.warn(TimeGapWarning(where + gaps.message()), stacklevel=3)
+
+
+@dataclass
+class EstimateCsv:
+    """An estimator's run as the CSV of :mod:`imusim.formats.estimate_csv` (``imu-testbench
+    estimate``), from :func:`estimate_csv`.
+
+    Attributes
+    ----------
+    n_samples : int
+        Rows of the estimate.
+    blocks : iterator of bytes
+        The CSV text (ASCII) block by block: header first. When the run streams, the estimator
+        runs as the blocks are taken and a failing guard raises part-way, so a consumer must be
+        able to drop what it wrote (:func:`imusim.core.atomic.write_bytes_atomic`).
+    estimate : AttitudeEstimate or None
+        The whole estimate, or None when the run streams (it is never held).
+    """
+
+    n_samples: int
+    blocks: Iterator[bytes]
+    estimate: AttitudeEstimate | None = None
+
+
+def estimate_csv(
+    estimator: EstimatorLike,
+    stream: ImuStream,
+    params: dict | None = None,
+    *,
+    path=None,
+    whole: bool = False,
+) -> EstimateCsv:
+    """Run ``estimator`` on ``stream`` for its CSV: block by block (streaming) when it has a
+    block form (:attr:`~imusim.estimators.registry.EstimatorSpec.blocks`) and the caller does not
+    need ``whole``, else the whole run first.
+
+    ``whole``: the caller needs the whole estimate (a plot of it), or cannot drop a half-written
+    output (a pipe: every guard must pass before the first line). A whole run lets go of
+    ``stream`` before the CSV is made (the caller should hold no other reference: its arrays can
+    then be freed), so only the estimate and one block of text are in memory.
+    """
+    from imusim.formats.estimate_csv import iter_estimate_csv, iter_estimates_csv
+
+    spec = get_spec(estimator)
+    n = len(stream)
+    if not whole and spec.blocks is not None:
+        return EstimateCsv(n, iter_estimates_csv(iter_estimate_blocks(spec, stream, params, path=path)))
+    est = run_estimator(spec, stream, params, path=path)
+    del stream  # its arrays: the CSV needs the estimate only
+    return EstimateCsv(n, iter_estimate_csv(est), est)
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ sample's tilt, so ``P0_att = acc_var``; the turn-on bias prior ``P0_bias = bias^
 bias_sigma^2`` (the filters start at b = 0).
 
 Everything else in a profile (turn-on bias, scale, misalignment, g-sensitivity, the low-pass,
-timing jitter) is not white noise: :func:`imusim.analysis.sweep.white_noise_only` removes it, and
+timing jitter) is not white noise: :meth:`imusim.sensor.profile.Profile.white_noise_only` removes it, and
 :func:`inflation_table` (the "why inflate Q" table) measures what each does, and what rotor
 vibration does through the chip's sampling path (:data:`VIBRATION_CASES`).
 """
@@ -242,9 +242,7 @@ def source_profiles(profile) -> dict:
     datasheet values :data:`DATASHEET_MISALIGNMENT`, when the profile has none)."""
     from dataclasses import replace
 
-    from imusim.analysis.sweep import white_noise_only
-
-    white = white_noise_only(profile).switch_off("gyroscope.quantize", "accelerometer.quantize")
+    white = profile.white_noise_only().switch_off("gyroscope.quantize", "accelerometer.quantize")
 
     def with_triads(name, **fields):
         acc = replace(
@@ -306,15 +304,13 @@ def vibration_profile(profile):
     noise the theory sees; without vibration it only delays the slow flight motion."""
     from dataclasses import replace
 
-    from imusim.analysis.sweep import white_noise_only
-
     keep = (
         "accelerometer.bandwidth_hz",
         "gyroscope.bandwidth_hz",
         "accelerometer.counts_min",
         "gyroscope.counts_min",
     )
-    out = white_noise_only(profile, keep=keep).switch_off("gyroscope.quantize", "accelerometer.quantize")
+    out = profile.white_noise_only(keep=keep).switch_off("gyroscope.quantize", "accelerometer.quantize")
     return replace(out, name=f"{profile.name}-white+chip")
 
 

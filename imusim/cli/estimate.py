@@ -4,7 +4,7 @@ The estimator runs through :func:`imusim.analysis.evaluate.run_estimator`; the C
 :mod:`imusim.formats.estimate_csv`'s, written in blocks (a 10 M-sample estimate never sits in memory
 as text). Into a file without ``--plot``, an estimator with a block form (its state carried from
 block to block; ``EstimatorSpec.blocks``) runs block by block as the CSV is written
-(:func:`imusim.analysis.evaluate.iter_estimate_blocks`), so its whole estimate is never held
+(:func:`imusim.analysis.evaluate.estimate_csv` decides), so its whole estimate is never held
 either; a failing guard then drops the unfinished file.
 """
 
@@ -49,9 +49,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from imusim.analysis.evaluate import get_spec, iter_estimate_blocks, run_estimator
+    from imusim.analysis.evaluate import estimate_csv, get_spec
     from imusim.core.atomic import check_replaceable, write_bytes_atomic
-    from imusim.formats.estimate_csv import iter_estimate_csv, iter_estimates_csv
     from imusim.formats.recording import read_recording
 
     spec = get_spec(args.estimator)
@@ -59,30 +58,25 @@ def run(args) -> int:
     for out in (args.out, args.plot):  # before the work: an existing (or non-replaceable) output
         if out:
             check_replaceable(out, force=args.force)
-    stream = read_recording(args.file, skip_bad_lines=args.skip_bad_lines, keep_counts=False).stream
-    if args.out and not args.plot and spec.blocks is not None:  # written as the blocks come
-        n = len(stream)
-        write_bytes_atomic(
-            args.out,
-            iter_estimates_csv(iter_estimate_blocks(spec, stream, params, path=args.file)),
-            force=args.force,
-        )
-        print(f"wrote {args.out} ({n} samples, estimator {spec.name})", file=sys.stderr)
-        return 0
-    est = run_estimator(spec, stream, params, path=args.file)
-    del stream  # its arrays: the CSV needs the estimate only
-    blocks = iter_estimate_csv(est)
+    # streamed into a file (dropped if a guard fails); to a pipe or for a plot, the whole run first.
+    # The stream is not kept here: the whole run frees it before the CSV is made.
+    run = estimate_csv(
+        spec,
+        read_recording(args.file, skip_bad_lines=args.skip_bad_lines, keep_counts=False).stream,
+        params,
+        path=args.file,
+        whole=not args.out or bool(args.plot),
+    )
     if args.out:
-        write_bytes_atomic(args.out, blocks, force=args.force)
-        print(f"wrote {args.out} ({len(est.t_s)} samples, estimator {spec.name})", file=sys.stderr)
+        write_bytes_atomic(args.out, run.blocks, force=args.force)
+        print(f"wrote {args.out} ({run.n_samples} samples, estimator {spec.name})", file=sys.stderr)
     else:
-        for block in blocks:
+        for block in run.blocks:
             sys.stdout.write(block.decode("ascii"))
     if args.plot:
         from imusim.viz.estimate import estimate_png
 
-        write_bytes_atomic(
-            args.plot, estimate_png(est, title=f"{spec.name} on {Path(args.file).name}"), force=args.force
-        )
+        png = estimate_png(run.estimate, title=f"{spec.name} on {Path(args.file).name}")
+        write_bytes_atomic(args.plot, png, force=args.force)
         print(f"wrote {args.plot}", file=sys.stderr)
     return 0

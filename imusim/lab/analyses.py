@@ -725,7 +725,6 @@ def best_point_shift(
         steady_state,
         sweep_stream,
         theoretical_optimum,
-        white_noise_only,
     )
 
     prof = load_profile(profile_name)
@@ -733,7 +732,7 @@ def best_point_shift(
     spec = estimators.get("kalman")
     out = []
     for label, keep in SWEEP_VARIANTS:
-        p = prof if keep is None else white_noise_only(prof, keep)
+        p = prof if keep is None else prof.white_noise_only(keep)
         stream, truth = simulate_scenario(twin_scenario, p, seed)
         vals = sweep_stream(spec, stream, truth, axes, metric=metric)
         res = SweepResult("kalman", axes, metric, vals, fixed={})

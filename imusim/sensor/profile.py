@@ -127,6 +127,33 @@ HOST_DELAY_KEYS = ("wander_sigma_s", "sawtooth_step_mean_s", "sawtooth_drop_s")
 _TOP_KEYS = ("name", "description", "clock", "accelerometer", "gyroscope", "magnetometer")
 
 
+# what Profile.white_noise_only switches off: every triad effect that is not white noise, and the
+# sample clock's (its timing errors turn white noise into something else)
+_NOT_WHITE = (
+    "bias",
+    "bias_sigma",
+    "bias_random_walk",
+    "bias_instability",
+    "scale_factor",
+    "misalignment",
+    "bandwidth_hz",
+    "noise_bandwidth_hz",
+    "counts_min",
+)
+_CLOCK_EFFECTS = (
+    "clock_error_ppm",
+    "clock_error_ppm_sigma",
+    "random_phase",
+    "delay_spread_s",
+    "stall_rate",
+    "stall_mean_s",
+    "min_gap_s",
+    "drop_line_rate",
+    "corrupt_line_rate",
+    "host_delay",
+)
+
+
 def _zeros3() -> np.ndarray:
     return np.zeros(3)
 
@@ -326,6 +353,24 @@ class Profile:
                 raise ValueError(f"{key!r} is not an effect that can be switched off")
             prof = replace(prof, **{attr: tri})
         return prof
+
+    def white_noise_only(self, keep: tuple[str, ...] = ()) -> "Profile":
+        """A copy with every effect off but the white noise (and the integer counts of the file
+        format): the case the 1-D Kalman filter's theoretical optimum
+        (:func:`imusim.analysis.sweep.theoretical_optimum`) is exact for.
+
+        ``keep`` names effects to leave on, as ``"gyroscope.bias"`` or ``"accelerometer.scale_factor"``
+        (to see what each one does to the best point).
+        """
+        effects = [f"{table}.{key}" for table in ("accelerometer", "gyroscope") for key in _NOT_WHITE]
+        effects += ["gyroscope.g_sensitivity"] + [f"clock.{k}" for k in _CLOCK_EFFECTS]
+        out = self.switch_off(*[e for e in effects if e not in keep])
+        return replace(
+            out,
+            name=f"{self.name}-white" + "".join(f"+{k}" for k in keep),
+            description=f"{self.name} with every effect off except white noise"
+            + (f" and {', '.join(keep)}" if keep else ""),
+        )
 
 
 # ----------------------------------------------------------------------------- reading
