@@ -62,7 +62,6 @@ def _white_rw_profile():
     """razor's white noise and integer counts plus a bias random walk on both triads."""
     from dataclasses import replace
 
-
     prof = load_profile("razor").white_noise_only()
     return replace(
         prof,

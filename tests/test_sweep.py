@@ -146,6 +146,28 @@ def test_sweep_runs_on_a_real_recording_without_truth(real_static, tmp_path):
     )
 
 
+def test_the_library_sweep_is_what_the_command_writes(real_static, tmp_path):
+    """im.sweep on the recording in memory holds everything sweep.json and sweep.csv hold: the
+    same document (but the provenance, which names the stream's source) and the same CSV bytes;
+    with a profile, the theory and the lab's four settings."""
+    import imusim as im
+    from imusim.formats.recording import read_recording
+
+    grid = ["gyro_var=1e-8:1e-2:7:log", "acc_var=1e-5:1e-1:5:log"]
+    argv = ["sweep", real_static, "--grid", grid[0], "--grid", grid[1], "--metric", "roll_nll"]
+    assert cli(*argv, "--profile", "razor", "--out", tmp_path)[0] == 0
+    stream = read_recording(real_static).stream
+    res = im.sweep("kalman", stream, None, grid, metric="roll_nll", profile="razor")
+    doc = json.loads(res.to_json())
+    on_disk = json.loads((tmp_path / "sweep.json").read_text())
+    assert doc.pop("source") == {"file": stream.source, "truth": None}
+    assert on_disk.pop("source")["truth"] is None
+    assert doc == on_disk
+    assert res.to_csv().encode("ascii") == (tmp_path / "sweep.csv").read_bytes()
+    assert res.theory["axis"] == "roll" and res.theory == on_disk["theory"]
+    assert [(p["gyro_var"], p["acc_var"]) for p in res.lab_settings] == list(sw.LAB_SETTINGS)
+
+
 def test_unknown_grid_parameter_suggests_the_nearest(tmp_path):
     """A typo in a --grid name gets the same 'did you mean' as a typo in -p."""
     import io

@@ -140,18 +140,9 @@ _NOT_WHITE = (
     "noise_bandwidth_hz",
     "counts_min",
 )
-_CLOCK_EFFECTS = (
-    "clock_error_ppm",
-    "clock_error_ppm_sigma",
-    "random_phase",
-    "delay_spread_s",
-    "stall_rate",
-    "stall_mean_s",
-    "min_gap_s",
-    "drop_line_rate",
-    "corrupt_line_rate",
-    "host_delay",
-)
+# the clock's timing and line errors (the keys between the rate and truncate_fraction), and the
+# host's correlated delay
+_CLOCK_EFFECTS = _CLOCK_KEYS[1 : _CLOCK_KEYS.index("truncate_fraction")] + ("host_delay",)
 
 
 def _zeros3() -> np.ndarray:
