@@ -8,6 +8,7 @@ Estimation", Data 6(7):72, 2021, doi:10.3390/data6070072; data CC BY 4.0.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -85,3 +86,62 @@ def mean_of(results: list[TrialResult], key: str) -> float | None:
     if not vals or any(v is None for v in vals):
         return None
     return float(np.mean(vals))
+
+
+MEAN_KEYS = ("inclination_rmse_deg", "heading_rmse_deg", "total_rmse_deg")
+
+
+@dataclass
+class BroadRun:
+    """An estimator scored on every trial of a BROAD folder (:func:`score_folder`).
+
+    Attributes
+    ----------
+    estimator : str
+    params : dict            the parameters given (the estimator's defaults fill the rest)
+    defaults : dict          the estimator's defaults
+    folder : Path            where the trials are
+    trials : list[TrialResult]
+    """
+
+    estimator: str
+    params: dict
+    defaults: dict
+    folder: Path
+    trials: list
+
+    def means(self) -> dict:
+        """:data:`MEAN_KEYS` -> mean over the trials [deg] (None where a trial has none)."""
+        return {k: mean_of(self.trials, k) for k in MEAN_KEYS}
+
+    def to_dict(self) -> dict:
+        """The ``imu-testbench broad --json`` document: estimator, params (defaults filled in),
+        folder, each trial's scores and their mean."""
+        return {
+            "estimator": self.estimator,
+            "params": {**self.defaults, **self.params},
+            "dir": str(self.folder),
+            "trials": [r.to_dict() for r in self.trials],
+            "mean": self.means(),
+        }
+
+
+def score_folder(estimator, folder=None, params: dict | None = None, *, on_trial=None) -> BroadRun:
+    """Run ``estimator`` (anything :func:`imusim.analysis.evaluate.get_spec` takes) on every
+    BROAD trial in ``folder`` (None: :func:`imusim.core.paths.broad_data_dir`) and score each as
+    BROAD does; ``on_trial(result)`` is called as each trial is scored (to write its figure)."""
+    from imusim.analysis.evaluate import get_spec, run_estimator
+    from imusim.core.paths import broad_data_dir
+    from imusim.formats.broad import list_trials, read_trial
+
+    spec = get_spec(estimator)
+    params = dict(params or {})
+    folder = Path(folder) if folder else broad_data_dir()
+    results = []
+    for f in list_trials(folder):
+        stream, truth = read_trial(f)
+        res = score_estimate(run_estimator(spec, stream, params, path=f), stream, truth)
+        results.append(res)
+        if on_trial is not None:
+            on_trial(res)
+    return BroadRun(spec.name, params, spec.defaults(), folder, results)

@@ -907,3 +907,101 @@ __all__ = [
     "tilt_deg",
     "tilt_observations",
 ]
+
+
+@dataclass
+class RecordingsFit:
+    """A profile fitted to recordings on disk (:func:`fit_recordings`): the profile, its TOML
+    text (header and per-key comments; it loads back) and the report's lines."""
+
+    profile: Profile
+    toml: str
+    lines: list[str]
+
+
+def fit_recordings(
+    static_file,
+    tilt: list[str] | tuple[str, ...] = (),
+    mag_file=None,
+    *,
+    g_m_s2: float,
+    mag_intensity_uT: float = ODENSE_INTENSITY_UT,
+    name: str,
+    out="profile.toml",
+) -> RecordingsFit:
+    """``imu-testbench fit-profile``: fit the static Razor recording (noise, biases, rate, the
+    host's delay), the tilted ones (``"FILE[@A:B,...]"``, :func:`parse_tilt_arg`: the
+    accelerometer's scale) and a Razor AHRS magnetometer recording, into one profile ``name``.
+
+    ``g_m_s2``: local gravity [m/s^2]; ``mag_intensity_uT``: the local field's intensity [uT];
+    ``out``: the file the profile is for (its name is in the header's command line).
+
+    Raises
+    ------
+    UserError
+        A recording that does not fit (naming it), or a malformed tilt argument.
+    """
+    import tomllib
+    from dataclasses import replace
+
+    from imusim.core.errors import UserError
+    from imusim.formats.razor import read_razor
+    from imusim.formats.razor_ahrs import read_razor_ahrs
+    from imusim.sensor.profile import profile_from_dict, profile_to_toml
+
+    static_stream = read_razor(static_file)
+    try:
+        static = fit_static(static_stream)
+        # the host's correlated delay (wander, sawtooth), from the still recording's timestamps
+        host = fit_host(static_stream, static)
+    except ValueError as exc:
+        raise UserError(str(exc), path=static_file) from None
+    observations = []
+    for item in tilt:
+        try:
+            path, windows = parse_tilt_arg(item)
+        except ValueError as exc:
+            raise UserError(f"--tilt {item}: {exc}") from None
+        try:
+            observations += tilt_observations(read_razor(path), windows, name=path.name)
+        except ValueError as exc:
+            raise UserError(str(exc), path=path) from None
+    scale = None
+    if tilt:
+        try:
+            scale = fit_acc_scale(static, observations, g_m_s2)
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
+    lines = report_lines(static, scale, Path(static_file).name, g_m_s2) + host_report_lines(host)
+    mag_fit = None
+    if mag_file is not None:
+        try:
+            mag_fit = fit_magnetometer(read_razor_ahrs(mag_file), mag_intensity_uT)
+        except ValueError as exc:
+            raise UserError(str(exc), path=mag_file) from None
+        lines += magnetometer_report_lines(mag_fit, Path(mag_file).name)
+    prof, comments = build_profile(static, scale, name=name, g_m_s2=g_m_s2, host=host)
+    if mag_fit is not None and mag_fit.identified:
+        mag_prof, mag_comments = magnetometer_profile(mag_fit)
+        prof = replace(prof, magnetometer=mag_prof)
+        comments.update(mag_comments)
+    cmd = " ".join(
+        ["imu-testbench fit-profile", Path(static_file).name]
+        + [
+            f"--tilt {Path(parse_tilt_arg(t)[0]).name}" + (t[t.index("@") :] if "@" in t else "")
+            for t in tilt
+        ]
+        + ([f"--mag {Path(mag_file).name}"] if mag_file else [])
+        + [f"-o {Path(out).name}"]
+    )
+    header = (
+        f"Sensor profile '{name}', written by `imu-testbench fit-profile`:\n"
+        f"  {cmd}\n"
+        "Fitted values carry '+-' 1-sigma uncertainties in their comments; 'assumed' values\n"
+        "are datasheet/firmware settings the recordings cannot identify (see\n"
+        "imusim/analysis/fit_profile.py). Units: see imusim/sensor/profile.py. The static recording is\n"
+        "taken as a level board: its mean x/y accelerometer counts are bias."
+    )
+    text = profile_to_toml(prof, header=header, comments=comments)
+    profile_from_dict(tomllib.loads(text), path=out)  # what is written must load back
+    return RecordingsFit(prof, text, lines)

@@ -303,6 +303,43 @@ def score_runs(
     }
 
 
+def score_dataset_runs(
+    dataset: DatasetRef,
+    estimator,
+    params: dict,
+    runs: int,
+    *,
+    seed: int | None = None,
+    profile=None,
+    window=None,
+    settle_s=0.0,
+    heading_free=False,
+    executor: Executor | None = None,
+) -> dict:
+    """``imu-testbench score --runs N --json``: :func:`plan_runs` then :func:`score_runs`, the
+    document headed by the dataset's file, the estimator's name and its parameters (defaults
+    filled in)."""
+    from imusim.analysis.evaluate import get_spec
+
+    spec = get_spec(estimator)
+    plan = plan_runs(dataset, runs, seed=seed, profile=profile)
+    doc = score_runs(
+        plan,
+        spec.name,
+        params,
+        window=window,
+        settle_s=settle_s,
+        heading_free=heading_free,
+        executor=executor,
+    )
+    return {
+        "file": str(dataset.imu_path),
+        "estimator": spec.name,
+        "params": {**spec.defaults(), **params},
+        **doc,
+    }
+
+
 # ---------------------------------------------------------------------------------------------
 # sweep --runs
 # ---------------------------------------------------------------------------------------------

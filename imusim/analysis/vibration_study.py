@@ -61,6 +61,19 @@ class StudyCase:
     inclination_rmse_wide_deg: dict = field(default_factory=dict)
     acc_mean_offset_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
+    def to_dict(self) -> dict:
+        """The case as plain JSON values (``imu-testbench vibration-study --json``)."""
+        return {
+            "mount": self.mount,
+            "imbalance_g_mm": self.imbalance_g_mm,
+            "vibe_m_s2": self.vibe_m_s2.tolist(),
+            "clipped_internal": self.clipped_internal.tolist(),
+            "clipped_pct": self.clipped_pct.tolist(),
+            "acc_mean_offset_m_s2": self.acc_mean_offset_m_s2.tolist(),
+            "inclination_rmse_deg": self.inclination_rmse_deg,
+            "inclination_rmse_wide_deg": self.inclination_rmse_wide_deg,
+        }
+
 
 def _run_sensor(chunks, profile, seed: int, sim) -> tuple[ImuStream, GroundTruth, list]:
     from imusim.sensor.error_model import SensorModel

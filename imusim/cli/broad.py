@@ -79,17 +79,13 @@ def format_table(name: str, params: dict, results, means: dict) -> str:
 
 
 def run(args) -> int:
-    from imusim.analysis import broad
-    from imusim.formats.broad import list_trials, read_trial
-    from imusim.analysis.evaluate import get_spec, run_estimator
-    from imusim.core.paths import broad_data_dir
+    from imusim.analysis.broad import score_folder
+    from imusim.analysis.evaluate import get_spec
     from imusim.core.atomic import write_bytes_atomic
     from imusim.viz.broad import inclination_figure
 
     spec = get_spec(args.estimator)
     params = parse_params(args.param, spec)
-    folder = Path(args.dir) if args.dir else broad_data_dir()
-    files = list_trials(folder)
     out_dir = None
     if args.out:
         out_dir = Path(args.out)
@@ -98,33 +94,19 @@ def run(args) -> int:
         except OSError as exc:
             raise UserError(f"cannot create output folder ({exc.strerror})", path=out_dir) from None
 
-    results = []
-    for f in files:
-        stream, truth = read_trial(f)
-        res = broad.score_estimate(run_estimator(spec, stream, params, path=f), stream, truth)
-        results.append(res)
-        if out_dir is not None:  # an existing figure is replaced
-            write_bytes_atomic(
-                out_dir / f"{res.trial}_inclination.png", inclination_figure(res, spec.name), force=True
-            )
+    def write_figure(res) -> None:  # as each trial is scored; an existing figure is replaced
+        png = inclination_figure(res, spec.name)
+        write_bytes_atomic(out_dir / f"{res.trial}_inclination.png", png, force=True)
 
-    means = {
-        k: broad.mean_of(results, k) for k in ("inclination_rmse_deg", "heading_rmse_deg", "total_rmse_deg")
-    }
+    run = score_folder(spec, args.dir, params, on_trial=None if out_dir is None else write_figure)
     if args.json:
-        doc = {
-            "estimator": spec.name,
-            "params": {**spec.defaults(), **params},
-            "dir": str(folder),
-            "trials": [r.to_dict() for r in results],
-            "mean": means,
-        }
+        doc = run.to_dict()
         if out_dir is not None:
-            doc["plots"] = [str(out_dir / f"{r.trial}_inclination.png") for r in results]
+            doc["plots"] = [str(out_dir / f"{r.trial}_inclination.png") for r in run.trials]
         json.dump(doc, sys.stdout, indent=2)
         print()
     else:
-        print(format_table(spec.name, params, results, means))
+        print(format_table(spec.name, params, run.trials, run.means()))
         if out_dir is not None:
-            print(f"plots: {out_dir}/<trial>_inclination.png ({len(results)} files)")
+            print(f"plots: {out_dir}/<trial>_inclination.png ({len(run.trials)} files)")
     return 0

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import math
 import sys
-import tomllib
-from dataclasses import replace
 from pathlib import Path
 
 from imusim.core.atomic import check_replaceable, write_bytes_atomic
-from imusim.core.errors import UsageError, UserError
-from imusim.sensor.profile import G_SIM_M_S2, ODENSE_INTENSITY_UT, profile_from_dict, profile_to_toml
+from imusim.core.errors import UsageError
+from imusim.sensor.profile import G_SIM_M_S2, ODENSE_INTENSITY_UT
 
 NAME = "fit-profile"
 HELP = (
@@ -65,94 +63,27 @@ def add_arguments(p):
 def run(args) -> int:
     # imported here, not with the module: every command's parser imports this module, and the
     # fits' and readers' imports (scipy, numba) cost most of a second of each start-up
-    from imusim.formats.razor import read_razor
-    from imusim.formats.razor_ahrs import read_razor_ahrs
-    from imusim.analysis.fit_profile import (
-        build_profile,
-        fit_acc_scale,
-        fit_host,
-        fit_magnetometer,
-        fit_static,
-        host_report_lines,
-        magnetometer_profile,
-        magnetometer_report_lines,
-        parse_tilt_arg,
-        report_lines,
-        tilt_observations,
-    )
+    from imusim.analysis.fit_profile import fit_recordings
 
     if not (math.isfinite(args.gravity) and 5.0 < args.gravity < 15.0):
         raise UsageError(f"--gravity must be a plausible gravity in m/s^2 (5 to 15), got {args.gravity}")
+    if args.mag is not None and not (math.isfinite(args.mag_intensity) and 1.0 < args.mag_intensity < 1000.0):
+        raise UsageError(
+            f"--mag-intensity must be a field intensity in uT (1 to 1000), got {args.mag_intensity}"
+        )
     out = Path(args.output)
     check_replaceable(out, force=args.force)
-    static_stream = read_razor(args.static_file)
-    try:
-        static = fit_static(static_stream)
-    except ValueError as exc:
-        raise UserError(str(exc), path=args.static_file) from None
-    # the host's correlated delay (wander, sawtooth), from the still recording's timestamps
-    try:
-        host = fit_host(static_stream, static)
-    except ValueError as exc:
-        raise UserError(str(exc), path=args.static_file) from None
-    observations = []
-    for item in args.tilt:
-        try:
-            path, windows = parse_tilt_arg(item)
-        except ValueError as exc:
-            raise UserError(f"--tilt {item}: {exc}") from None
-        stream = read_razor(path)
-        try:
-            observations += tilt_observations(stream, windows, name=path.name)
-        except ValueError as exc:
-            raise UserError(str(exc), path=path) from None
-    scale = None
-    if args.tilt:
-        try:
-            scale = fit_acc_scale(static, observations, args.gravity)
-        except ValueError as exc:
-            raise UserError(str(exc)) from None
-    for line in report_lines(static, scale, Path(args.static_file).name, args.gravity):
-        print(line)
-    for line in host_report_lines(host):
-        print(line)
-    mag_fit = None
-    if args.mag is not None:
-        if not (math.isfinite(args.mag_intensity) and 1.0 < args.mag_intensity < 1000.0):
-            raise UsageError(
-                f"--mag-intensity must be a field intensity in uT (1 to 1000), got {args.mag_intensity}"
-            )
-        try:
-            mag_fit = fit_magnetometer(read_razor_ahrs(args.mag), args.mag_intensity)
-        except ValueError as exc:
-            raise UserError(str(exc), path=args.mag) from None
-        for line in magnetometer_report_lines(mag_fit, Path(args.mag).name):
-            print(line)
-    name = args.name or out.stem
-    prof, comments = build_profile(static, scale, name=name, g_m_s2=args.gravity, host=host)
-    if mag_fit is not None and mag_fit.identified:
-        mag_prof, mag_comments = magnetometer_profile(mag_fit)
-        prof = replace(prof, magnetometer=mag_prof)
-        comments.update(mag_comments)
-    cmd = " ".join(
-        ["imu-testbench fit-profile", Path(args.static_file).name]
-        + [
-            f"--tilt {Path(parse_tilt_arg(t)[0]).name}" + (t[t.index("@") :] if "@" in t else "")
-            for t in args.tilt
-        ]
-        + ([f"--mag {Path(args.mag).name}"] if args.mag else [])
-        + [f"-o {out.name}"]
+    fit = fit_recordings(
+        args.static_file,
+        args.tilt,
+        args.mag,
+        g_m_s2=args.gravity,
+        mag_intensity_uT=args.mag_intensity,
+        name=args.name or out.stem,
+        out=out,
     )
-    header = (
-        f"Sensor profile '{name}', written by `imu-testbench fit-profile`:\n"
-        f"  {cmd}\n"
-        "Fitted values carry '+-' 1-sigma uncertainties in their comments; 'assumed' values\n"
-        "are datasheet/firmware settings the recordings cannot identify (see\n"
-        "imusim/analysis/fit_profile.py). Units: see imusim/sensor/profile.py. The static recording is\n"
-        "taken as a level board: its mean x/y accelerometer counts are bias."
-    )
-    text = profile_to_toml(prof, header=header, comments=comments)
-    profile_from_dict(tomllib.loads(text), path=out)  # what we write must load back
-    write_bytes_atomic(out, text.encode("utf-8"), force=args.force)
+    for line in fit.lines:
+        print(line)
+    write_bytes_atomic(out, fit.toml.encode("utf-8"), force=args.force)
     print(f"wrote {out}", file=sys.stderr)
     return 0

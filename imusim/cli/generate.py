@@ -148,36 +148,15 @@ def _run_many(args) -> int:
 
 
 def _warn_past_the_end(scenario, duration_s: float) -> None:
-    """Past its own duration a scenario scripts nothing: the last state holds. Say so."""
-    own = scenario.duration_s
-    if duration_s <= own:
-        return
-    rest = (
-        "the board holds its last pose"
-        if scenario.kind == "stand"
-        else "the quadrotor hovers at its last target"
-    )
-    print(
-        f"imu-testbench generate: warning: --duration {duration_s:g} s runs "
-        f"{duration_s - own:g} s past the end of scenario '{scenario.name}' ({own:g} s); from "
-        f"t = {own:g} s on {rest} (nothing more is scripted)",
-        file=sys.stderr,
-    )
+    from imusim.pipeline.generate import past_the_end_note
+
+    note = past_the_end_note(scenario, duration_s)
+    if note is not None:
+        print(f"imu-testbench generate: warning: {note}", file=sys.stderr)
 
 
 def _warn_flight_health(metas: list[dict]) -> None:
-    """One warning per distinct verdict of the runs' ``flight_health`` (Monte Carlo runs share
-    the physics, so usually one for all)."""
-    verdicts: dict[tuple, list[str]] = {}
-    for meta in metas:
-        health = meta.get("flight_health")
-        if health is not None and not health["ok"]:
-            verdicts.setdefault(tuple(health["problems"]), []).append(meta["scenario"]["name"])
-    for problems, names in verdicts.items():
-        runs = "" if len(metas) == 1 else f" ({len(names)} of {len(metas)} runs)"
-        print(
-            f"imu-testbench generate: warning: scenario '{names[0]}'{runs}: flight health: "
-            f"{'; '.join(problems)}; the data do not show the planned flight (see "
-            "flight_health in the metadata; --strict makes this an error)",
-            file=sys.stderr,
-        )
+    from imusim.pipeline.generate import flight_health_notes
+
+    for note in flight_health_notes(metas):
+        print(f"imu-testbench generate: warning: {note}", file=sys.stderr)

@@ -168,23 +168,19 @@ def run(args) -> int:
     if args.runs is not None:
         from imusim.analysis import montecarlo
 
-        plan = montecarlo.plan_runs(dataset, args.runs, seed=args.seed, profile=args.profile)
         with executor_from_args(args) as executor:
-            doc = montecarlo.score_runs(
-                plan,
-                spec.name,
+            doc = montecarlo.score_dataset_runs(
+                dataset,
+                spec,
                 params,
+                args.runs,
+                seed=args.seed,
+                profile=args.profile,
                 window=window,
                 settle_s=args.settle,
                 heading_free=args.heading_free,
                 executor=executor,
             )
-        head = {
-            "file": str(dataset.imu_path),
-            "estimator": spec.name,
-            "params": {**spec.defaults(), **params},
-        }
-        doc = {**head, **doc}
         if args.json:
             sys.stdout.write(montecarlo.dumps(doc))
         else:
@@ -226,18 +222,17 @@ def run(args) -> int:
         print(format_score(result.score.to_dict()))
         _print_consistency(result.to_dict())
     if args.plot:
-        from imusim.analysis.scoring import scoring_mask, truth_for_scoring
         from imusim.core.atomic import write_bytes_atomic
-        from imusim.viz.estimate import score_png
+        from imusim.viz.estimate import evaluation_png
 
-        est = result.estimate
-        q_true, usable, _ = truth_for_scoring(rec.truth, est.t_s)
-        valid = scoring_mask(est.t_s, usable, window_s=window, settle_s=args.settle)
-        write_bytes_atomic(
-            args.plot,
-            score_png(est, q_true, valid, title=f"{spec.name} on {dataset.imu_path.name}"),
-            force=args.force,
+        png = evaluation_png(
+            result.estimate,
+            rec.truth,
+            window_s=window,
+            settle_s=args.settle,
+            title=f"{spec.name} on {dataset.imu_path.name}",
         )
+        write_bytes_atomic(args.plot, png, force=args.force)
         print(f"wrote {args.plot}", file=sys.stderr if args.json else sys.stdout)
     return 0
 

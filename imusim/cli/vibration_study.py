@@ -39,24 +39,7 @@ def run(args) -> int:
         args.imbalance, args.mount, profile=args.profile, estimators=args.estimator, duration_s=args.duration
     )
     if args.json:
-        print(
-            json.dumps(
-                [
-                    {
-                        "mount": c.mount,
-                        "imbalance_g_mm": c.imbalance_g_mm,
-                        "vibe_m_s2": c.vibe_m_s2.tolist(),
-                        "clipped_internal": c.clipped_internal.tolist(),
-                        "clipped_pct": c.clipped_pct.tolist(),
-                        "acc_mean_offset_m_s2": c.acc_mean_offset_m_s2.tolist(),
-                        "inclination_rmse_deg": c.inclination_rmse_deg,
-                        "inclination_rmse_wide_deg": c.inclination_rmse_wide_deg,
-                    }
-                    for c in cases
-                ],
-                indent=2,
-            )
-        )
+        print(json.dumps([c.to_dict() for c in cases], indent=2))
         return 0
     print(study_table(cases))
     return 0

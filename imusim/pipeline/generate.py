@@ -215,6 +215,41 @@ def generate(
         return writer.finish(meta)
 
 
+def past_the_end_note(scenario: Scenario, duration_s: float) -> str | None:
+    """Past its own duration a scenario scripts nothing and its last state holds: the sentence
+    that says so for a run of ``duration_s`` [s], or None when the run ends in time."""
+    own = scenario.duration_s
+    if duration_s <= own:
+        return None
+    rest = (
+        "the board holds its last pose"
+        if scenario.kind == "stand"
+        else "the quadrotor hovers at its last target"
+    )
+    return (
+        f"--duration {duration_s:g} s runs {duration_s - own:g} s past the end of scenario "
+        f"'{scenario.name}' ({own:g} s); from t = {own:g} s on {rest} (nothing more is scripted)"
+    )
+
+
+def flight_health_notes(metas: list[dict]) -> list[str]:
+    """One sentence per distinct failed verdict of the datasets' ``flight_health`` metadata
+    (Monte Carlo runs share the physics, so usually one for all)."""
+    verdicts: dict[tuple, list[str]] = {}
+    for meta in metas:
+        health = meta.get("flight_health")
+        if health is not None and not health["ok"]:
+            verdicts.setdefault(tuple(health["problems"]), []).append(meta["scenario"]["name"])
+    out = []
+    for problems, names in verdicts.items():
+        runs = "" if len(metas) == 1 else f" ({len(names)} of {len(metas)} runs)"
+        out.append(
+            f"scenario '{names[0]}'{runs}: flight health: {'; '.join(problems)}; the data do not "
+            "show the planned flight (see flight_health in the metadata; --strict makes this an error)"
+        )
+    return out
+
+
 class FlightHealthError(UserError):
     """``strict`` generation of a flight beyond its health limits (nothing is published)."""
 

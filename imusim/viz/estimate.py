@@ -31,6 +31,17 @@ def estimate_png(estimate, *, title: str) -> bytes:
     return png_bytes(fig)
 
 
+def evaluation_png(estimate, truth, *, window_s=None, settle_s: float = 0.0, title: str) -> bytes:
+    """:func:`score_png` of an estimate against a :class:`~imusim.core.types.GroundTruth`: the
+    truth on the estimate's times and the samples :func:`imusim.analysis.scoring.score` counts
+    (``window_s``, ``settle_s`` [s] as for the score)."""
+    from imusim.analysis.scoring import scoring_mask, truth_for_scoring
+
+    q_true, usable, _ = truth_for_scoring(truth, estimate.t_s)
+    valid = scoring_mask(estimate.t_s, usable, window_s=window_s, settle_s=settle_s)
+    return score_png(estimate, q_true, valid, title=title)
+
+
 def score_png(estimate, q_true: np.ndarray, valid: np.ndarray, *, title: str) -> bytes:
     """Three rows: estimate and truth per angle [deg]; the error over time [deg]; the error
     histogram [deg] of the scored samples.
