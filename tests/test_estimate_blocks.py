@@ -80,3 +80,23 @@ def test_estimate_with_blocks_leaves_no_file_when_a_late_block_fails(
     err = capsys.readouterr().err
     assert code != 0 and "sample 1200" in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []  # neither the file nor its temporary
+
+
+def test_estimate_csv_streams_a_block_form_unless_the_whole_run_is_asked_for(pitch_stream, monkeypatch):
+    """The library's choice behind ``estimate``: a block-form estimator streams (no whole
+    estimate kept), ``whole=True`` or an estimator without a block form runs whole; the CSV is
+    the same bytes either way."""
+    from imusim.analysis import evaluate
+
+    monkeypatch.setattr(evaluate, "BLOCK_ROWS", 100)
+    streamed = evaluate.estimate_csv("madgwick", pitch_stream)
+    whole = evaluate.estimate_csv("madgwick", pitch_stream, whole=True)
+    assert streamed.estimate is None and streamed.n_samples == len(pitch_stream)
+    assert np.array_equal(whole.estimate.t_s, pitch_stream.t_s)
+    assert b"".join(streamed.blocks) == b"".join(whole.blocks)
+
+    def level(t_s, acc_m_s2, gyro_rad_s):  # a user's function: no block form
+        zero = np.zeros(len(t_s))
+        return AttitudeEstimate(t_s, pitch_rad=zero, roll_rad=zero)
+
+    assert evaluate.estimate_csv(level, pitch_stream).estimate is not None
