@@ -310,7 +310,7 @@ def _autogroup_on() -> bool:
 _STARTUP_SCRIPT = r"""
 import json, os, subprocess, sys, time
 from imusim.core.executors import _FORKSERVER_PRELOAD, ProcessExecutor
-from imusim.analysis import montecarlo as mc
+from imusim.analysis.studies import montecarlo as mc
 from imusim.formats.dataset import Twin
 
 def _cpu_of(code):

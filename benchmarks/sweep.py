@@ -97,10 +97,10 @@ def bench_sweep(quick: bool):
 
 @benchmark(AREA, "sweep command's metrics (no target)")
 def bench_sweep_metrics(quick: bool):
-    """:func:`imusim.analysis.sweep.kalman_grid_metrics`, what ``imu-testbench sweep`` runs: pitch and roll,
+    """:func:`imusim.analysis.studies.sweep.kalman_grid_metrics`, what ``imu-testbench sweep`` runs: pitch and roll,
     RMSE/max/mean against the truth and the innovation likelihood, timed on fewer pairs and
     projected to 10 000 (information: the target is on the kernel above)."""
-    sw = require_module("imusim.analysis.sweep")
+    sw = require_module("imusim.analysis.studies.sweep")
     d = imu_arrays(N_SAMPLES)
     truth = np.column_stack([np.zeros(len(d)), d.pitch_rad, d.roll_rad])
     gv, av = variance_grid(10 if quick else 24)
@@ -119,7 +119,7 @@ def bench_sweep_metrics(quick: bool):
             value=t * N_PAIRS / len(gv),
             unit="s",
             note=(
-                f"imusim.analysis.sweep.kalman_grid_metrics on {len(gv):,} pairs x {N_SAMPLES:,} "
+                f"imusim.analysis.studies.sweep.kalman_grid_metrics on {len(gv):,} pairs x {N_SAMPLES:,} "
                 "samples, both axes, error statistics and innovation likelihood; "
                 f"time projected to {N_PAIRS:,} pairs"
             ),

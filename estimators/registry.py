@@ -222,7 +222,7 @@ def estimator(
     Unlike :func:`register` (the built-ins' decorator, which adds to :data:`REGISTRY` and returns
     the function), this returns the spec itself, so a module of one's own can define estimators
     without touching the global registry (no name clash, nothing happens at import). Hand the
-    spec to ``imusim.analysis.evaluate``, name it on the command line as ``-e module:attr``, or
+    spec to ``imusim.analysis.scoring.evaluate``, name it on the command line as ``-e module:attr``, or
     publish it in the ``imu_testbench.estimators`` entry-point group (docs/plugins.md).
 
     Parameters

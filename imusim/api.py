@@ -12,8 +12,8 @@ call                     what it returns
 ``read``                 any supported recording (and its truth) as a
                          :class:`~imusim.formats.recording.Recording`
 ``evaluate``             an estimator (registered, or your own function) run and scored:
-                         :class:`~imusim.analysis.evaluate.Evaluation`
-``sweep``                a parameter sweep: :class:`~imusim.analysis.sweep.SweepResult`
+                         :class:`~imusim.analysis.scoring.evaluate.Evaluation`
+``sweep``                a parameter sweep: :class:`~imusim.analysis.studies.sweep.SweepResult`
 ``monte_carlo``          the mean and spread of every metric over seeds (a dict, as
                          ``score --runs --json``)
 =======================  ========================================================================
@@ -37,7 +37,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from imusim.analysis.evaluate import EstimatorLike, evaluate, run_estimator  # noqa: F401
+from imusim.analysis.scoring.evaluate import EstimatorLike, evaluate, run_estimator  # noqa: F401
 from imusim.core.types import GroundTruth, ImuStream
 
 
@@ -154,9 +154,9 @@ def sweep(
     -------
     SweepResult
         What ``imu-testbench sweep`` writes: ``.best()``, ``.values``, ``.theory``,
-        ``.summary``, ``.to_json()``, ``.to_csv()`` (:mod:`imusim.analysis.sweep.run`).
+        ``.summary``, ``.to_json()``, ``.to_csv()`` (:mod:`imusim.analysis.studies.sweep.run`).
     """
-    from imusim.analysis.sweep.run import run_sweep
+    from imusim.analysis.studies.sweep.run import run_sweep
 
     return run_sweep(
         estimator,
@@ -197,7 +197,7 @@ def monte_carlo(
     dict
         ``mean``, ``std`` and ``per_run`` of every metric, with the seeds (``score --runs --json``).
     """
-    from imusim.analysis import montecarlo
+    from imusim.analysis.studies import montecarlo
     from imusim.core.executors import make_executor
     from imusim.formats.dataset import DatasetRef
 

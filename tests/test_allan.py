@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from error_model_helpers import still_chunk
 
-from imusim.analysis.allan import allan_deviation, octave_taus, white_noise_density
+from imusim.analysis.signals.allan import allan_deviation, octave_taus, white_noise_density
 from imusim.sensor.profile import load_profile, low_frequency_noise_density
 from imusim.sensor.error_model import SensorModel
 
@@ -74,7 +74,7 @@ def test_two_simulated_hours_round_trip_the_noise_parameters():
     """The error model alone on a still board (no physics): 2 h at the razor's rate. The fitted
     N is within 5 % of the profile's low-frequency density (the integer counts add ~2 %; the
     accelerometer's noise is first-order at its fitted bandwidth), K within 20 %."""
-    from imusim.analysis.allan import allan_of_stream
+    from imusim.analysis.signals.allan import allan_of_stream
     from imusim.core.types import ImuStream
 
     prof = _white_rw_profile()
@@ -101,7 +101,7 @@ def test_two_simulated_hours_round_trip_the_noise_parameters():
 
 def test_fit_recovers_each_slope_of_a_synthetic_deviation():
     """ADEV built from the model itself: the fit returns its N, B and K."""
-    from imusim.analysis.allan import fit_noise, octave_taus
+    from imusim.analysis.signals.allan import fit_noise, octave_taus
 
     fs, n = 100.0, 10_000_000
     taus = octave_taus(n, 1 / fs)

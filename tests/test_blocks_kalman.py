@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from imusim.analysis.evaluate import iter_estimate_blocks, run_estimator
+from imusim.analysis.scoring.evaluate import iter_estimate_blocks, run_estimator
 from imusim.core.types import ImuStream
 from imusim.estimators.registry import REGISTRY, AttitudeEstimate, estimator
 from imusim.formats.estimate_csv import iter_estimate_csv, iter_estimates_csv
@@ -111,7 +111,7 @@ def test_blocks_on_a_real_recording_are_the_one_run_estimate(real_razor_files, k
     _run_all_sizes(read_razor(real_razor_files[key]), name, params)
 
 
-@pytest.mark.filterwarnings("ignore::imusim.analysis.guards.TimeGapWarning")
+@pytest.mark.filterwarnings("ignore::imusim.analysis.scoring.guards.TimeGapWarning")
 @pytest.mark.parametrize(("name", "params"), CASES, ids=CASE_IDS)
 @pytest.mark.parametrize("key", ["flip", "flip with a gap"])
 def test_blocks_on_a_simulated_flight_are_the_one_run_estimate(flip_streams, key, name, params):
@@ -135,7 +135,7 @@ def test_kalman_blocks_carry_the_covariance_the_nees_is_computed_from(real_razor
 @pytest.mark.parametrize("name", ["kalman", "kalman2", "lowpass", "gyro", "tilt"])
 def test_estimate_out_writes_the_one_run_bytes(real_pitch, tmp_path, monkeypatch, name):
     """``estimate -o`` (blocks of 100 rows) against ``estimate`` to standard output (one run)."""
-    import imusim.analysis.evaluate as evaluate
+    import imusim.analysis.scoring.evaluate as evaluate
 
     monkeypatch.setattr(evaluate, "BLOCK_ROWS", 100)
     out = tmp_path / "est.csv"

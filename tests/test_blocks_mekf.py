@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imusim.analysis.evaluate import iter_estimate_blocks, run_estimator
+from imusim.analysis.scoring.evaluate import iter_estimate_blocks, run_estimator
 from imusim.core.types import ImuStream
 from imusim.estimators._quat_kernels import MEKF_D2, MEKF_G_REF, mekf_initial_state, mekf_loop
 from imusim.estimators._util import time_step_blocks_s
@@ -209,7 +209,7 @@ def test_estimate_csv_written_in_blocks_is_the_one_run_csv(
     """``estimate -o`` (blocks of ``block_rows``) writes the bytes ``estimate`` prints to standard
     output (the one-run estimate): on the Razor recording, and for mekf_marg on the generated
     flight's 9-axis file."""
-    import imusim.analysis.evaluate as evaluate
+    import imusim.analysis.scoring.evaluate as evaluate
 
     src = flight_9dof_file if name == "mekf_marg" else real_pitch
     extra = ["-p", params] if params else []

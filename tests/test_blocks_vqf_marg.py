@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imusim.analysis.evaluate import iter_estimate_blocks, run_estimator
+from imusim.analysis.scoring.evaluate import iter_estimate_blocks, run_estimator
 from imusim.core.types import ImuStream
 from imusim.estimators.registry import REGISTRY
 from imusim.formats.broad import list_trials, read_trial
@@ -121,7 +121,7 @@ def test_marg_blocks_on_a_disturbed_razor9_stream(razor9_file, name, block_rows)
 
 
 def _estimate_file_bytes(path, name, tmp_path, monkeypatch, block_rows, params=None) -> bytes:
-    import imusim.analysis.evaluate as evaluate
+    import imusim.analysis.scoring.evaluate as evaluate
 
     monkeypatch.setattr(evaluate, "BLOCK_ROWS", block_rows)
     out = tmp_path / f"{name}_{block_rows}.csv"

@@ -12,12 +12,12 @@ import scipy.io
 from scipy.spatial.transform import Rotation
 
 from imusim import estimators
-from imusim.analysis import broad
+from imusim.analysis.scoring import broad
 from imusim.formats.broad import read_trial
 from imusim.cli import main
 from imusim.core.errors import UserError
-from imusim.analysis.params import parse_params, parse_value
-from imusim.analysis.scoring import broad_rmse_deg
+from imusim.analysis.scoring.params import parse_params, parse_value
+from imusim.analysis.scoring.scoring import broad_rmse_deg
 
 FS = 285.714285714
 

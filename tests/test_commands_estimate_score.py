@@ -89,7 +89,7 @@ def test_ideal_stand_tilt_at_the_quantisation_limit_and_exact_on_true_force(idea
         assert doc["rmse_deg"][a] < 0.15
         assert doc["rmse_deg"][a] < 1.5 * half_lsb_deg
     # the same scoring on the truth file's exact specific force: the tilt equations are exact
-    from imusim.analysis.evaluate import evaluate
+    from imusim.analysis.scoring.evaluate import evaluate
 
     truth = read_truth_csv(ideal_pitch.with_name("pitch55.truth.csv"))
     exact = ImuStream(truth.t_s, truth.acc_true_m_s2, truth.gyro_true_rad_s)
@@ -153,7 +153,7 @@ def test_razor_pitch55_kalman_beats_tilt_and_gyro(tmp_path):
     """Razor profile (noise, biases, scale errors, jitter): the 1-D Kalman filter at the
     variances the profile implies beats raw accelerometer tilt and pure gyro integration."""
     from imusim.sensor.profile import load_profile
-    from imusim.analysis.sweep import theoretical_optimum
+    from imusim.analysis.studies.sweep import theoretical_optimum
 
     assert cli("generate", "pitch55", "--profile", "razor", "--out", tmp_path)[0] == 0
     data = tmp_path / "pitch55.txt"

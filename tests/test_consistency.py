@@ -10,10 +10,10 @@ import pytest
 from scipy.stats import chi2
 
 from imusim import estimators
-from imusim.analysis import consistency as cs
-from imusim.analysis import kalman_theory as kt
-from imusim.analysis.montecarlo import simulate_scenario
-from imusim.analysis.sweep import theoretical_optimum
+from imusim.analysis.scoring import consistency as cs
+from imusim.analysis.studies import kalman_theory as kt
+from imusim.analysis.studies.montecarlo import simulate_scenario
+from imusim.analysis.studies.sweep import theoretical_optimum
 from imusim.sensor.profile import load_profile
 
 RUNS = 16

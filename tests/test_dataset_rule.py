@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from imusim.analysis.sweep import theoretical_optimum
+from imusim.analysis.studies.sweep import theoretical_optimum
 from imusim.core.errors import UserError
 from imusim.core.paths import profiles_dir
 from imusim.formats.dataset import DatasetRef, dataset_name

@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PUBLIC_MODULES = [
     "imusim",
     "imusim.api",
-    "imusim.analysis.evaluate",
+    "imusim.analysis.scoring.evaluate",
     "imusim.formats.recording",
     "imusim.formats.csv_imu",
 ]

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from error_model_helpers import pitch_hold_chunk
 
-from imusim.analysis.fit_profile import implied_true_pitch_deg, tilt_deg
+from imusim.analysis.calibration.fit_profile import implied_true_pitch_deg, tilt_deg
 from imusim.sensor.profile import load_profile
 from imusim.formats.razor import read_razor
 from imusim.sensor.error_model import SensorModel

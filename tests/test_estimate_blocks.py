@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imusim.analysis.evaluate import iter_estimate_blocks, run_estimator
+from imusim.analysis.scoring.evaluate import iter_estimate_blocks, run_estimator
 from imusim.core.errors import UserError
 from imusim.core.types import ImuStream
 from imusim.estimators.registry import REGISTRY, AttitudeEstimate, EstimatorSpec
@@ -71,7 +71,7 @@ def test_a_guard_in_a_later_block_names_the_sample_of_the_whole(pitch_stream):
 def test_estimate_with_blocks_leaves_no_file_when_a_late_block_fails(
     real_pitch, tmp_path, monkeypatch, capsys
 ):
-    import imusim.analysis.evaluate as evaluate
+    import imusim.analysis.scoring.evaluate as evaluate
 
     monkeypatch.setattr(evaluate, "BLOCK_ROWS", 100)
     monkeypatch.setitem(REGISTRY, "nan_late", _nan_from(1200))
@@ -86,7 +86,7 @@ def test_estimate_csv_streams_a_block_form_unless_the_whole_run_is_asked_for(pit
     """The library's choice behind ``estimate``: a block-form estimator streams (no whole
     estimate kept), ``whole=True`` or an estimator without a block form runs whole; the CSV is
     the same bytes either way."""
-    from imusim.analysis import evaluate
+    from imusim.analysis.scoring import evaluate
 
     monkeypatch.setattr(evaluate, "BLOCK_ROWS", 100)
     streamed = evaluate.estimate_csv("madgwick", pitch_stream)

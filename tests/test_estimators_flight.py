@@ -18,7 +18,7 @@ import pytest
 from imusim import estimators
 from imusim.pipeline.generate import simulate_in_memory
 from imusim.sim.scenario import load_scenario
-from imusim.analysis.scoring import score
+from imusim.analysis.scoring.scoring import score
 
 
 def _inclination(scenario: str, profile, name: str, **params) -> float:

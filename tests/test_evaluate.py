@@ -1,4 +1,4 @@
-"""imusim.analysis.evaluate: an estimator given by name, by spec or as a plain user callable, run
+"""imusim.analysis.scoring.evaluate: an estimator given by name, by spec or as a plain user callable, run
 on a stream and scored; its document is exactly the one ``score --json`` prints.
 
 The plain-callable case: a pure pitch motion (yaw = roll = 0) and an "estimator" that returns the
@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from imusim import estimators
 from imusim.estimators.registry import AttitudeEstimate
-from imusim.analysis.evaluate import Evaluation, evaluate, get_spec, run_estimator
+from imusim.analysis.scoring.evaluate import Evaluation, evaluate, get_spec, run_estimator
 from imusim.core.errors import UserError
 from imusim.core.types import GroundTruth, ImuStream
 from _cli import cli

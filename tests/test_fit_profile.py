@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from imusim.cli import main
-from imusim.analysis.fit_profile import fit_static, noise_bandwidth, parse_tilt_arg
+from imusim.analysis.calibration.fit_profile import fit_static, noise_bandwidth, parse_tilt_arg
 from imusim.core.paths import profiles_dir
 from imusim.sensor.profile import load_profile
 from imusim.formats.razor import read_razor
@@ -99,7 +99,7 @@ def test_fit_recovers_the_razor_profile_from_synthetic_recordings(tmp_path):
     assert main(["fit-profile", str(static), "--tilt", str(pitch), "--tilt", str(roll), "-o", str(out)]) == 0
     ref, got = load_profile("razor"), load_profile(out)
     # the host-delay wander tilts the timestamps' line over a 58 s record (issue 19)
-    from imusim.analysis.host_delay_fit import wander_slope_sigma
+    from imusim.analysis.signals.host_delay_fit import wander_slope_sigma
 
     span = 5924 / ref.rate_hz
     wander = ref.rate_hz * wander_slope_sigma(ref.clock.wander_sigma_s, ref.clock.wander_tau_s, span)
@@ -109,7 +109,7 @@ def test_fit_recovers_the_razor_profile_from_synthetic_recordings(tmp_path):
     np.testing.assert_allclose(got.gyro.bias, ref.gyro.bias, atol=1e-4)  # 4 sigma
     np.testing.assert_allclose(got.acc.bias[:2], ref.acc.bias[:2], atol=3e-3)
     # the host delay (issue 19): each parameter within 4 of the fit's own 1-sigma
-    from imusim.analysis.fit_profile import fit_host
+    from imusim.analysis.calibration.fit_profile import fit_host
 
     stream = read_razor(static)
     host = fit_host(stream, fit_static(stream))

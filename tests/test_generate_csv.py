@@ -219,7 +219,7 @@ def test_monte_carlo_runs_of_a_csv_dataset(razor_pair):
     doc = json.loads(docs[0])
     assert doc["format"] == "csv"
     # a run reads back what the CSV of the run holds: the dataset's own seed gives its file
-    from imusim.analysis.montecarlo import simulate
+    from imusim.analysis.studies.montecarlo import simulate
 
     twin = DatasetRef.open(c / "pitch55.json").twin()
     assert twin.format == "csv"

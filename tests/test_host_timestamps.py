@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imusim.analysis.fit_profile import tilt_deg
-from imusim.analysis.timestamp_stats import timestamp_stats
-from imusim.analysis.twin_compare import draw_timing
+from imusim.analysis.calibration.fit_profile import tilt_deg
+from imusim.analysis.signals.timestamp_stats import timestamp_stats
+from imusim.analysis.studies.twin_compare import draw_timing
 from imusim.formats.razor import read_razor
 from imusim.lab.analyses import PITCH_PLATEAU_S, ROLL_PLATEAUS_S
 from imusim.pipeline.generate import simulate_in_memory
@@ -158,7 +158,7 @@ def test_new_clock_keys_are_validated_and_round_trip():
 def test_fit_recovers_a_known_host_delay():
     import dataclasses
 
-    from imusim.analysis.host_delay_fit import fit_host_delay
+    from imusim.analysis.signals.host_delay_fit import fit_host_delay
     from imusim.sensor.profile import ClockProfile, Profile
 
     base = load_profile("ideal")

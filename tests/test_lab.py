@@ -122,7 +122,7 @@ def test_sweep_best_point_shift(report):
 def test_run_lab_as_a_library_without_the_recordings(report, tmp_path, monkeypatch):
     """run_lab without real recordings: typed results, twin numbers equal to the full run's, and
     a report that says how to point the lab at the recordings."""
-    from imusim.analysis.montecarlo import dumps
+    from imusim.analysis.studies.montecarlo import dumps
     from imusim.lab import report as lab_report
     from imusim.lab.results import KalmanQuestion, TiltFigure
     from imusim.lab.run import run_lab

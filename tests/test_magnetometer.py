@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from imusim.analysis.mag_calibration import fit_ellipsoid
+from imusim.analysis.calibration.mag_calibration import fit_ellipsoid
 from imusim.core.errors import FormatError, UserError
 from imusim.formats.razor import read_razor
 from imusim.formats.razor_ahrs import read_razor_ahrs_bytes, stream_frames
@@ -225,7 +225,7 @@ def test_simulation_with_another_field_is_refused():
         for chunk in sim.chunks():
             model.process(chunk)
     # the Monte Carlo path builds its physics with the profile's field
-    from imusim.analysis.montecarlo import simulate_scenario
+    from imusim.analysis.studies.montecarlo import simulate_scenario
 
     _, truth = simulate_scenario("static", prof, seed=1, duration_s=0.2)
     np.testing.assert_allclose(
@@ -266,7 +266,7 @@ def test_exports_carry_the_magnetometer(tmp_path):
 def test_fit_profile_learns_the_magnetometer_from_a_tumble(tmp_path):
     import os
 
-    from imusim.analysis.fit_profile import fit_magnetometer, magnetometer_profile
+    from imusim.analysis.calibration.fit_profile import fit_magnetometer, magnetometer_profile
     from imusim.cli import main
 
     generate(load_scenario("mag_tumble"), "razor9", seed=5, out_dir=tmp_path)

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from imusim.analysis import montecarlo as mc
+from imusim.analysis.studies import montecarlo as mc
 from imusim.formats.dataset import DatasetRef
 from _cli import cli, write_white_profile
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from _cli import cli
-from imusim.analysis.evaluate import iter_estimate_blocks
+from imusim.analysis.scoring.evaluate import iter_estimate_blocks
 from imusim.formats.razor import read_razor
 
 PLUGIN = textwrap.dedent('''
@@ -66,7 +66,7 @@ def test_the_blocks_join_to_the_one_run_estimate(plugin, real_razor_files):
 
 
 def test_estimate_out_streams_a_users_block_form(plugin, real_razor_files, tmp_path, monkeypatch):
-    import imusim.analysis.evaluate as evaluate
+    import imusim.analysis.scoring.evaluate as evaluate
 
     monkeypatch.setattr(evaluate, "BLOCK_ROWS", 100)
     rec = real_razor_files["pitch55"]

@@ -150,7 +150,7 @@ def test_installed_command_scores_with_the_plugin(venv, dataset, tmp_path):
     # the numbers of the same function run here on the same files
     import importlib.util
 
-    from imusim.analysis.evaluate import evaluate
+    from imusim.analysis.scoring.evaluate import evaluate
     from imusim.formats.dataset import read_truth_csv
     from imusim.formats.readers import read_imu_file
 

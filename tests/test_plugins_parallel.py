@@ -35,8 +35,8 @@ USER_CODE = """
 import json
 import numpy as np
 from imusim.estimators.registry import AttitudeEstimate, Param, estimator
-from imusim.analysis import montecarlo
-from imusim.analysis.sweep import GridAxis
+from imusim.analysis.studies import montecarlo
+from imusim.analysis.studies.sweep import GridAxis
 from imusim.core.executors import make_executor
 from imusim.formats.dataset import DatasetRef
 
@@ -96,7 +96,7 @@ def expected(dataset) -> dict:
     runs' streams from montecarlo.simulate, the formula and the RMSE written out in numpy."""
     from scipy.spatial.transform import Rotation
 
-    from imusim.analysis import montecarlo
+    from imusim.analysis.studies import montecarlo
     from imusim.formats.dataset import DatasetRef
 
     plan = montecarlo.plan_runs(DatasetRef.beside(dataset), RUNS)
@@ -194,7 +194,7 @@ def test_module_reference_on_the_command_line_with_jobs(dataset, tmp_path, monke
     doc = json.loads(res.stdout)
     assert doc["estimator"] == "mymod:level"
     # the same runs in this process (jobs=1), through the JSON writer the command uses
-    from imusim.analysis import montecarlo
+    from imusim.analysis.studies import montecarlo
     from imusim.formats.dataset import DatasetRef
 
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -216,7 +216,7 @@ def test_module_reference_on_the_command_line_with_jobs(dataset, tmp_path, monke
     ],
 )
 def test_reference_errors(ref, message):
-    from imusim.analysis.evaluate import get_spec
+    from imusim.analysis.scoring.evaluate import get_spec
 
     with pytest.raises(UserError, match=message.replace("(", r"\(")):
         get_spec(ref)
@@ -225,8 +225,8 @@ def test_reference_errors(ref, message):
 def test_plain_function_parameters_are_coerced_like_builtins(tmp_path, monkeypatch):
     """A plain function's keyword defaults become its Params: -p values are checked and coerced
     by the default's type, as for a built-in."""
-    from imusim.analysis.evaluate import get_spec
-    from imusim.analysis.params import parse_params
+    from imusim.analysis.scoring.evaluate import get_spec
+    from imusim.analysis.scoring.params import parse_params
 
     (tmp_path / "plainmod.py").write_text(
         "def f(t_s, acc_m_s2, gyro_rad_s, gain=1.5, steps=3):\n    return None\n"
@@ -349,9 +349,9 @@ def test_docstring_examples_run():
     import doctest
 
     import imusim.estimators.registry
-    import imusim.analysis.plugins
+    import imusim.analysis.scoring.plugins
 
-    for mod in (imusim.estimators.registry, imusim.analysis.plugins):
+    for mod in (imusim.estimators.registry, imusim.analysis.scoring.plugins):
         res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
         assert res.attempted > 0 and res.failed == 0, mod.__name__
 

@@ -159,7 +159,7 @@ def test_non_finite_estimate_is_an_error_not_an_output(tmp_path):
 def test_users_own_estimator_is_guarded_too():
     from imusim import estimators
     from imusim.estimators.registry import REGISTRY, AttitudeEstimate, register
-    from imusim.analysis.evaluate import run_estimator
+    from imusim.analysis.scoring.evaluate import run_estimator
     from imusim.core.types import ImuStream
 
     @register("_test_nan", "returns NaN", params=(), outputs=("pitch",))
@@ -182,8 +182,8 @@ def test_users_own_estimator_is_guarded_too():
 
 def test_gap_in_time_is_held_by_every_estimator_and_warned():
     from imusim import estimators
-    from imusim.analysis.evaluate import run_estimator
-    from imusim.analysis.guards import TimeGapWarning, find_gaps
+    from imusim.analysis.scoring.evaluate import run_estimator
+    from imusim.analysis.scoring.guards import TimeGapWarning, find_gaps
     from imusim.core.types import ImuStream
 
     n = 400
@@ -237,7 +237,7 @@ def test_file_without_line_breaks_reads_in_bounded_memory(tmp_path):
 
 
 def test_lag_grid_spans_the_samples_not_the_time():
-    from imusim.analysis.scoring import estimate_lag_s
+    from imusim.analysis.scoring.scoring import estimate_lag_s
 
     rng = np.random.default_rng(1)
     n = 1309
@@ -364,7 +364,7 @@ def _estimator_inputs():
 
 def test_every_estimator_on_degenerate_inputs_gives_a_result_or_a_user_error():
     from imusim import estimators
-    from imusim.analysis.evaluate import run_estimator
+    from imusim.analysis.scoring.evaluate import run_estimator
     from imusim.core.types import ImuStream
 
     for name in sorted(estimators.REGISTRY):
@@ -485,7 +485,7 @@ def test_fit_profile_on_equal_timestamps_is_a_user_error(tmp_path):
 
 
 def test_lag_on_the_search_bound_is_not_determinable():
-    from imusim.analysis.scoring import estimate_lag_s
+    from imusim.analysis.scoring.scoring import estimate_lag_s
 
     t = 0.01 * np.arange(3000)
     truth = np.sin(2 * np.pi * 0.2 * t)

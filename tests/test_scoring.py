@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from imusim.estimators.registry import AttitudeEstimate
-from imusim.analysis.scoring import (
+from imusim.analysis.scoring.scoring import (
     broad_rmse_deg,
     estimate_lag_s,
     quat_errors_rad,

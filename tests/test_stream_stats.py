@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from imusim.formats.razor import iter_razor_chunks, read_razor
-from imusim.analysis.stream_stats import StreamSummary
+from imusim.analysis.signals.stream_stats import StreamSummary
 from imusim.core.types import ImuStream
 
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from imusim import estimators
-from imusim.analysis import sweep as sw
+from imusim.analysis.studies import sweep as sw
 from imusim.core.errors import UserError
-from imusim.analysis.montecarlo import Twin, simulate
+from imusim.analysis.studies.montecarlo import Twin, simulate
 from imusim.sensor.profile import load_profile
 from _cli import cli, write_white_profile
 
@@ -254,9 +254,9 @@ def test_minimum_range_and_a_sharp_run_is_flagged():
 
 def test_vectorised_consistency_metrics_equal_the_estimators_diagnostics(white_profile):
     """The Kalman sweep kernel's NEES and NIS (pitch and roll, 2 dof) for a pair equal
-    imusim.analysis.consistency on the kalman estimator's own diagnostics; kalman2 through the
+    imusim.analysis.scoring.consistency on the kalman estimator's own diagnostics; kalman2 through the
     generic loop likewise."""
-    from imusim.analysis import consistency as cs
+    from imusim.analysis.scoring import consistency as cs
 
     stream, truth = simulate(Twin("static", str(white_profile), 20.0), seed=2)
     for name, axes in (

@@ -1,4 +1,4 @@
-"""Twin against real (imusim/analysis/twin_compare.py, `compare`): the razor twin of the static
+"""Twin against real (imusim/analysis/studies/twin_compare.py, `compare`): the razor twin of the static
 recording passes (on 8 seeds); a twin without the host-delay model, one with twice the gyro noise
 density and one with white accelerometer noise fail, naming the statistic; twin against twin
 fails no more often than the family-wise level."""
@@ -11,7 +11,14 @@ import json
 import numpy as np
 import pytest
 
-from imusim.analysis.twin_compare import ALPHA, N_DRAWS, adev_edf, compare_streams, draw_timing, holm_adjust
+from imusim.analysis.studies.twin_compare import (
+    ALPHA,
+    N_DRAWS,
+    adev_edf,
+    compare_streams,
+    draw_timing,
+    holm_adjust,
+)
 from imusim.formats.razor import read_razor
 from imusim.pipeline.generate import simulate_in_memory
 from imusim.sensor.profile import load_profile
@@ -104,7 +111,7 @@ def test_doubled_gyro_noise_fails_on_the_gyro_allan_deviation(real_static):
 def test_edf_of_white_noise_matches_the_spread_of_allan_variances():
     # the F/chi-squared bands rest on the edf: check it against the scatter of the overlapping
     # Allan variance of white noise over many independent records
-    from imusim.analysis.allan import allan_deviation
+    from imusim.analysis.signals.allan import allan_deviation
 
     rng = np.random.default_rng(5)
     n, m = 2000, np.array([4, 32])

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from imusim.analysis.spectrum import analyse, fold
+from imusim.analysis.signals.spectrum import analyse, fold
 from imusim.core.errors import UserError
 from imusim.core.types import ImuStream, PhysicsChunk
 from imusim.sensor.error_model import SensorModel

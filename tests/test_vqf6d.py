@@ -8,9 +8,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from imusim import estimators
-from imusim.analysis import broad
+from imusim.analysis.scoring import broad
 from imusim.formats.broad import read_trial
-from imusim.analysis.scoring import broad_rmse_deg, quat_errors_rad
+from imusim.analysis.scoring.scoring import broad_rmse_deg, quat_errors_rad
 
 FS = 200.0
 G = 9.81

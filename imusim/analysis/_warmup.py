@@ -7,10 +7,10 @@ tests/test_plugins_parallel.py imports this module to keep it importable."""
 
 import numpy as np
 
-import imusim.analysis.montecarlo  # noqa: F401  (imports the whole generation pipeline)
+import imusim.analysis.studies.montecarlo  # noqa: F401  (imports the whole generation pipeline)
 import imusim.pipeline.generate  # noqa: F401
-import imusim.analysis.evaluate  # noqa: F401  (the estimators and the scoring: score --runs)
-import imusim.analysis.sweep  # noqa: F401
+import imusim.analysis.scoring.evaluate  # noqa: F401  (the estimators and the scoring: score --runs)
+import imusim.analysis.studies.sweep  # noqa: F401
 import cloudpickle  # noqa: F401  (tasks arrive as cloudpickle blobs)
 from imusim.core.fastfmt import format_fixed
 from imusim.formats.razor import format_lines, read_razor_bytes

@@ -1,7 +1,7 @@
 """Command-line options several commands share, and the checks of their values.
 
 Not a command (the leading underscore keeps :mod:`imusim.cli`'s discovery away): the estimator
-parameters ``-p KEY=VALUE`` (parsed by :func:`imusim.analysis.params.parse_params`), the
+parameters ``-p KEY=VALUE`` (parsed by :func:`imusim.analysis.scoring.params.parse_params`), the
 executor options ``--executor``, ``--jobs``, ``--scheduler`` (:func:`executor_from_args`
 builds the :class:`~imusim.core.executors.Executor`), the scoring window ``--window A:B`` and the
 settling time ``--settle S``.

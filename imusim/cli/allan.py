@@ -2,7 +2,7 @@
 still recording.
 
 Prints, per axis, the white-noise density N, the bias instability B and the rate random walk K
-with their uncertainties (:mod:`imusim.analysis.allan`). With ``--out DIR`` writes
+with their uncertainties (:mod:`imusim.analysis.signals.allan`). With ``--out DIR`` writes
 ``DIR/allan.png`` (the deviations and the -1/2, 0, +1/2 fits), ``DIR/imu.yaml`` (Kalibr's noise
 model: continuous-time densities), ``DIR/noise.toml`` (a profile fragment) and
 ``DIR/allan.json``.
@@ -35,8 +35,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from imusim.analysis import allan as al
-    from imusim.analysis.montecarlo import dumps
+    from imusim.analysis.signals import allan as al
+    from imusim.analysis.studies.montecarlo import dumps
     from imusim.core.atomic import write_bytes_atomic
     from imusim.formats.readers import read_imu_file
 

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from imusim.analysis.params import parse_params
+from imusim.analysis.scoring.params import parse_params
 from imusim.cli._options import add_param_argument
 from imusim.core.errors import UserError
 
@@ -79,8 +79,8 @@ def format_table(name: str, params: dict, results, means: dict) -> str:
 
 
 def run(args) -> int:
-    from imusim.analysis.broad import score_folder
-    from imusim.analysis.evaluate import get_spec
+    from imusim.analysis.scoring.broad import score_folder
+    from imusim.analysis.scoring.evaluate import get_spec
     from imusim.core.atomic import write_bytes_atomic
     from imusim.viz.broad import inclination_figure
 

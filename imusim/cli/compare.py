@@ -54,7 +54,7 @@ def _twin_profile(twin: Path, name):
 def run(args) -> int:
     # imported here, not with the module: every command's parser imports this module, and the
     # comparison's imports (scipy.stats, the readers) cost about a second of each start-up
-    from imusim.analysis.twin_compare import compare_streams, comparison_dict
+    from imusim.analysis.studies.twin_compare import compare_streams, comparison_dict
     from imusim.core.atomic import write_bytes_atomic
     from imusim.formats.readers import read_imu_file
 

@@ -1,10 +1,10 @@
 """``imu-testbench estimate FILE --estimator NAME``: run an estimator on a recording, write its angles.
 
-The estimator runs through :func:`imusim.analysis.evaluate.run_estimator`; the CSV is
+The estimator runs through :func:`imusim.analysis.scoring.evaluate.run_estimator`; the CSV is
 :mod:`imusim.formats.estimate_csv`'s, written in blocks (a 10 M-sample estimate never sits in memory
 as text). Into a file without ``--plot``, an estimator with a block form (its state carried from
 block to block; ``EstimatorSpec.blocks``) runs block by block as the CSV is written
-(:func:`imusim.analysis.evaluate.estimate_csv` decides), so its whole estimate is never held
+(:func:`imusim.analysis.scoring.evaluate.estimate_csv` decides), so its whole estimate is never held
 either; a failing guard then drops the unfinished file.
 """
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from imusim.analysis.params import parse_params
+from imusim.analysis.scoring.params import parse_params
 from imusim.cli._options import add_param_argument
 
 NAME = "estimate"
@@ -49,7 +49,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from imusim.analysis.evaluate import estimate_csv, get_spec
+    from imusim.analysis.scoring.evaluate import estimate_csv, get_spec
     from imusim.core.atomic import check_replaceable, write_bytes_atomic
     from imusim.formats.recording import read_recording
 

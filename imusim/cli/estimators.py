@@ -2,7 +2,7 @@
 parameters, units and defaults.
 
 Plugins are the entry points of the group ``imu_testbench.estimators``
-(:mod:`imusim.analysis.plugins`, docs/plugins.md); one that cannot be loaded, or whose name a
+(:mod:`imusim.analysis.scoring.plugins`, docs/plugins.md); one that cannot be loaded, or whose name a
 built-in already has, is reported on standard error and left out of the list. ``NAME`` may be any
 name ``-e`` takes, ``module:function`` included.
 """
@@ -51,8 +51,8 @@ def describe(name: str | None = None) -> tuple[list[dict], list[str]]:
     """(plain dicts of one or every estimator: built-ins sorted by name, then plugins sorted by
     name; messages about plugins that could not be listed)."""
     from imusim.estimators.registry import REGISTRY
-    from imusim.analysis import plugins
-    from imusim.analysis.evaluate import get_spec
+    from imusim.analysis.scoring import plugins
+    from imusim.analysis.scoring.evaluate import get_spec
 
     if name:
         spec = get_spec(name)

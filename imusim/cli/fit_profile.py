@@ -63,7 +63,7 @@ def add_arguments(p):
 def run(args) -> int:
     # imported here, not with the module: every command's parser imports this module, and the
     # fits' and readers' imports (scipy, numba) cost most of a second of each start-up
-    from imusim.analysis.fit_profile import fit_recordings
+    from imusim.analysis.calibration.fit_profile import fit_recordings
 
     if not (math.isfinite(args.gravity) and 5.0 < args.gravity < 15.0):
         raise UsageError(f"--gravity must be a plausible gravity in m/s^2 (5 to 15), got {args.gravity}")

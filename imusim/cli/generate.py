@@ -127,7 +127,7 @@ def _run_many(args) -> int:
         raise UsageError(f"--runs must be >= 1, got {args.runs}")
     with executor_from_args(args) as executor:
         executor.start()
-        from imusim.analysis.montecarlo import generate_runs
+        from imusim.analysis.studies.montecarlo import generate_runs
         from imusim.formats.dataset import Twin
         from imusim.sim.scenario import load_scenario
 

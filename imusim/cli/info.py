@@ -27,7 +27,7 @@ def add_arguments(p):
 
 def run(args) -> int:
     # imported here: every command's parser imports this module (numpy, scipy, numba)
-    from imusim.analysis.stream_stats import CHANNELS, summarise_file
+    from imusim.analysis.signals.stream_stats import CHANNELS, summarise_file
 
     info = summarise_file(args.file, args.skip_bad_lines).as_dict()
     if args.json:

@@ -35,7 +35,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from imusim.analysis.montecarlo import dumps
+    from imusim.analysis.studies.montecarlo import dumps
     from imusim.core.atomic import check_replaceable, write_bytes_atomic
     from imusim.lab import report
     from imusim.lab.run import run_lab

@@ -4,7 +4,7 @@
 ``NAME.truth.csv``: the samples are then ``NAME.txt``); the truth is ``NAME.truth.csv`` beside it
 unless ``--truth`` names one (:class:`imusim.formats.dataset.DatasetRef`). With ``--runs N`` the dataset is generated again with N seeds (its
 scenario and profile from ``NAME.json``) and the mean and standard deviation of every metric over
-the runs are reported (:mod:`imusim.analysis.montecarlo`).
+the runs are reported (:mod:`imusim.analysis.studies.montecarlo`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import sys
 
 from imusim.core.errors import UsageError, UserError
 
-from imusim.analysis.params import parse_params
+from imusim.analysis.scoring.params import parse_params
 from imusim.cli._options import (
     add_executor_arguments,
     add_param_argument,
@@ -157,7 +157,7 @@ def format_score(doc: dict, std: dict | None = None) -> str:
 
 
 def run(args) -> int:
-    from imusim.analysis.evaluate import evaluate, get_spec
+    from imusim.analysis.scoring.evaluate import evaluate, get_spec
     from imusim.formats.dataset import DatasetRef
 
     spec = get_spec(args.estimator)
@@ -166,7 +166,7 @@ def run(args) -> int:
     check_settle(args.settle)
     dataset = DatasetRef.beside(args.file)
     if args.runs is not None:
-        from imusim.analysis import montecarlo
+        from imusim.analysis.studies import montecarlo
 
         with executor_from_args(args) as executor:
             doc = montecarlo.score_dataset_runs(
@@ -238,7 +238,7 @@ def run(args) -> int:
 
 
 def _print_consistency(doc: dict) -> None:
-    from imusim.analysis.consistency import format_consistency
+    from imusim.analysis.scoring.consistency import format_consistency
 
     if doc.get("consistency"):
         print(format_consistency(doc["consistency"]))

@@ -21,7 +21,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from imusim.analysis.spectrum import analyse, dataset_meta
+    from imusim.analysis.signals.spectrum import analyse, dataset_meta
     from imusim.core.atomic import check_replaceable, write_bytes_atomic
     from imusim.formats.readers import read_imu_file
 

@@ -3,7 +3,7 @@
 Writes ``DIR/sweep.csv`` (every grid point, every metric), ``DIR/sweep.png`` (heatmap with the
 best point, the lab's four settings and the theoretical optimum) and ``DIR/sweep.json`` (grid,
 best point, theory, the metrics at the lab's settings); prints the best point. See
-:mod:`imusim.analysis.sweep` for the metrics and the theory.
+:mod:`imusim.analysis.studies.sweep` for the metrics and the theory.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imusim.analysis.params import parse_params
+from imusim.analysis.scoring.params import parse_params
 from imusim.cli._options import (
     add_executor_arguments,
     add_param_argument,
@@ -86,8 +86,8 @@ def run(args) -> int:
 
     from tqdm import tqdm
 
-    from imusim.analysis.evaluate import get_spec
-    from imusim.analysis.sweep.run import check_request, lab_points, run_sweep
+    from imusim.analysis.scoring.evaluate import get_spec
+    from imusim.analysis.studies.sweep.run import check_request, lab_points, run_sweep
     from imusim.core.atomic import check_replaceable, write_bytes_atomic
     from imusim.viz.plots import sweep_figure
 

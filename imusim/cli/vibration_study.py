@@ -28,7 +28,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from imusim.analysis.vibration_study import run_study, study_table
+    from imusim.analysis.studies.vibration_study import run_study, study_table
     from imusim.core.errors import UsageError
 
     if not 8.0 <= args.duration <= 600.0:

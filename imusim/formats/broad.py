@@ -1,5 +1,5 @@
 """BROAD trials as recordings: the IMU stream and the optical truth of one trial file (scoring them
-the way BROAD does is :mod:`imusim.analysis.broad`).
+the way BROAD does is :mod:`imusim.analysis.scoring.broad`).
 
 BROAD (Laidig, Caruso, Cereatti, Seel, "BROAD - A Benchmark for Robust Inertial Orientation
 Estimation", Data 6(7):72, 2021, doi:10.3390/data6070072; data CC BY 4.0) gives real IMU

@@ -42,7 +42,7 @@ def iter_estimate_csv(estimate, *, block_rows: int = BLOCK_ROWS) -> Iterator[byt
 
 def iter_estimates_csv(estimates: Iterable, *, block_rows: int = BLOCK_ROWS) -> Iterator[bytes]:
     """The CSV of one estimate given as consecutive parts (AttitudeEstimates of the same
-    estimator, rows in order, e.g. :func:`imusim.analysis.evaluate.iter_estimate_blocks`'s): the
+    estimator, rows in order, e.g. :func:`imusim.analysis.scoring.evaluate.iter_estimate_blocks`'s): the
     same bytes as :func:`iter_estimate_csv` of the whole, a part taken only when the rows before
     it are written (the whole estimate need never be held)."""
     yield (",".join(CSV_COLUMNS) + "\n").encode("ascii")

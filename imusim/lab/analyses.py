@@ -17,7 +17,7 @@ shows the recorded plateau, and its truth shows the angle the board really had.
 The Kalman question (:func:`kalman_question`). The lab ran its filter at (gyro_var, acc_var) =
 (1, 1), (0.1, 1), (1, 0.1), (0.01, 1) and saw outputs that looked "scaled by the ratio of the
 variances". The steady-state gain depends only on ``r = gyro_var T / acc_var``
-(:func:`imusim.analysis.sweep.steady_state`): the filter is a first-order low-pass of the accelerometer angle
+(:func:`imusim.analysis.studies.sweep.steady_state`): the filter is a first-order low-pass of the accelerometer angle
 fed forward by the gyro, with time constant ``tau = T (1 - K) / K``. A gyro bias ``b`` that is not
 removed (the lab template's ``bias_gyro_x = 0.0``) adds ``b * tau`` to the output on every
 plateau, and ``tau`` grows as ``sqrt(acc_var / gyro_var)``: the output is offset (it looks scaled)
@@ -88,7 +88,7 @@ class Run:
         """True yaw, pitch, roll [deg] on the stream's times (None for a real recording)."""
         if self.truth is None:
             return None
-        from imusim.analysis.scoring import truth_on_times
+        from imusim.analysis.scoring.scoring import truth_on_times
         from imusim.core.rotations import euler_zxy_from_quat
 
         q, _ = truth_on_times(self.truth, self.stream.t_s)
@@ -349,7 +349,7 @@ def _run(name: str, run: Run, **params):
     """Estimator ``name`` on the run's stream, computed once per (name, params) and Run."""
     key = ("run",) + _memo_key(name, params)
     if key not in run.memo:
-        from imusim.analysis.evaluate import run_estimator
+        from imusim.analysis.scoring.evaluate import run_estimator
 
         run.memo[key] = run_estimator(name, run.stream, params)
     return run.memo[key]
@@ -413,7 +413,7 @@ def fig_lowpass(run: Run) -> LowpassFigure:
     """Figure 4: Butterworth low-pass of the accelerometer at 10 and 3 Hz, the correct
     normalisation and the lab's (4x too low), with the lag measured by cross-correlation
     against the truth (twin) or the unfiltered accelerometer angle (real)."""
-    from imusim.analysis.scoring import estimate_lag_s
+    from imusim.analysis.scoring.scoring import estimate_lag_s
 
     raw = np.degrees(_run("tilt", run).pitch_rad)
     truth = _truth_axis(run, 1)
@@ -511,8 +511,8 @@ def lab_kalman_outputs(run: Run, *, bias_rad_s=None, settings=None) -> dict:
 
 
 def _lab_kalman_outputs(run: Run, bias_rad_s, settings) -> dict:
-    from imusim.analysis.evaluate import run_estimator
-    from imusim.analysis.sweep import LAB_SETTINGS
+    from imusim.analysis.scoring.evaluate import run_estimator
+    from imusim.analysis.studies.sweep import LAB_SETTINGS
 
     s = run.stream if bias_rad_s is None else _gyro_bias_removed(run.stream, bias_rad_s)
     out = {}
@@ -528,7 +528,7 @@ def _lab_kalman_outputs(run: Run, bias_rad_s, settings) -> dict:
 
 def fig_kalman(run: Run) -> KalmanFigure:
     """Figure 8: the lab's Kalman code at its four settings on the pitch recording."""
-    from imusim.analysis.sweep import steady_state
+    from imusim.analysis.studies.sweep import steady_state
 
     acc = np.degrees(_run("tilt", run).pitch_rad)
     gyro = np.degrees(_run("gyro", run).pitch_rad)
@@ -594,8 +594,8 @@ def kalman_question(pitch_run: Run, static_run: Run | None) -> KalmanQuestion:
     """
     from imusim.estimators.tilt import tilt_from_acc
 
-    from imusim.analysis.evaluate import run_estimator
-    from imusim.analysis.sweep import LAB_SETTINGS, steady_state
+    from imusim.analysis.scoring.evaluate import run_estimator
+    from imusim.analysis.studies.sweep import LAB_SETTINGS, steady_state
 
     s = pitch_run.stream
     t = pitch_run.t
@@ -685,7 +685,7 @@ def kalman_question(pitch_run: Run, static_run: Run | None) -> KalmanQuestion:
 
 
 def _rms(x) -> float:
-    """sqrt(mean(x^2)); NaN if any element is (unlike :func:`imusim.analysis.scoring.rms`, which skips
+    """sqrt(mean(x^2)); NaN if any element is (unlike :func:`imusim.analysis.scoring.scoring.rms`, which skips
     non-finite elements)."""
     return float(np.sqrt(np.mean(np.asarray(x) ** 2)))
 
@@ -717,9 +717,9 @@ def best_point_shift(
     theory, and the grids (for the figures)."""
     from imusim import estimators
 
-    from imusim.analysis.montecarlo import simulate_scenario
+    from imusim.analysis.studies.montecarlo import simulate_scenario
     from imusim.sensor.profile import load_profile
-    from imusim.analysis.sweep import (
+    from imusim.analysis.studies.sweep import (
         SweepResult,
         parse_grid,
         steady_state,

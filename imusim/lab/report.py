@@ -407,7 +407,7 @@ def _question_section(r: LabResult):
 
 
 def _sweep_section(r: LabResult):
-    from imusim.analysis.sweep import LAB_SETTINGS
+    from imusim.analysis.studies.sweep import LAB_SETTINGS
 
     shift = r.sweep_best_point_shift
     pngs = lab_figures.sweep_shift(shift, LAB_SETTINGS)
@@ -498,7 +498,7 @@ def _twin_section(r: LabResult):
 
 
 def _inflation_section(r: LabResult):
-    from imusim.analysis.kalman_theory import INFLATION_COLUMNS, inflation_cells
+    from imusim.analysis.studies.kalman_theory import INFLATION_COLUMNS, inflation_cells
 
     rows = [[c[k] for k, _ in INFLATION_COLUMNS] for c in inflation_cells(r.q_inflation)]
     body = (

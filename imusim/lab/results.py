@@ -264,7 +264,7 @@ class SweepShift:
 
     label: str
     profile: str
-    theory: dict  # :func:`imusim.analysis.sweep.theoretical_optimum`
+    theory: dict  # :func:`imusim.analysis.studies.sweep.theoretical_optimum`
     gyro_bias_x_rad_s: float
     acc_plateau_error_deg: float
     peak_rate_deg_s: float
@@ -274,7 +274,7 @@ class SweepShift:
     best_ratio_over_theory: float
     best_tau_s: float
     theory_tau_s: float
-    result: object = series()  # the whole grid, :class:`imusim.analysis.sweep.SweepResult`
+    result: object = series()  # the whole grid, :class:`imusim.analysis.studies.sweep.SweepResult`
 
 
 @dataclass(kw_only=True)
@@ -317,10 +317,10 @@ class LabResult:
     sweep_best_point_shift: list[SweepShift]
     real_missing: list[str] = series(())  # recordings not found in real_dir
     # the static twin against the static recording (None without the recording)
-    twin_versus_real: object = series(None)  # imusim.analysis.twin_compare.TwinComparison
+    twin_versus_real: object = series(None)  # imusim.analysis.studies.twin_compare.TwinComparison
     twin_static_t_s: object = series(None)
     real_static_t_s: object = series(None)
-    # "why inflate Q": one row per error source (imusim.analysis.kalman_theory.InflationRow)
+    # "why inflate Q": one row per error source (imusim.analysis.studies.kalman_theory.InflationRow)
     q_inflation: list = series(())
 
     def metrics(self, runtime_s: float | None = None) -> dict:

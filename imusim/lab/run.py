@@ -85,8 +85,8 @@ def run_lab(
     note("figures 1-9 computed")
     shift = lab.best_point_shift(profile, seed, scenarios["pitch55"])
     note("variance sweeps computed")
-    from imusim.analysis.kalman_theory import inflation_table
-    from imusim.analysis.twin_compare import compare_streams
+    from imusim.analysis.studies.kalman_theory import inflation_table
+    from imusim.analysis.studies.twin_compare import compare_streams
     from imusim.sensor.profile import load_profile
 
     prof = load_profile(profile)

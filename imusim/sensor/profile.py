@@ -348,7 +348,7 @@ class Profile:
     def white_noise_only(self, keep: tuple[str, ...] = ()) -> "Profile":
         """A copy with every effect off but the white noise (and the integer counts of the file
         format): the case the 1-D Kalman filter's theoretical optimum
-        (:func:`imusim.analysis.sweep.theoretical_optimum`) is exact for.
+        (:func:`imusim.analysis.studies.sweep.theoretical_optimum`) is exact for.
 
         ``keep`` names effects to leave on, as ``"gyroscope.bias"`` or ``"accelerometer.scale_factor"``
         (to see what each one does to the best point).

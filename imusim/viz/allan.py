@@ -1,4 +1,4 @@
-"""Figure of an Allan-deviation analysis (:class:`imusim.analysis.allan.AllanResult`)."""
+"""Figure of an Allan-deviation analysis (:class:`imusim.analysis.signals.allan.AllanResult`)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ def allan_figure(result, title: str | None = None) -> bytes:
     """PNG: gyroscope and accelerometer Allan deviation per axis (points with their 1-sigma
     band), the fitted -1/2 (white noise), 0 (bias instability) and +1/2 (random walk) lines of
     each axis, and the fitted values in the legend."""
-    from imusim.analysis.allan import AXES, adev_relative_sigma
+    from imusim.analysis.signals.allan import AXES, adev_relative_sigma
 
     fig, axs = figure(1, 2, width=13, height=5.2)
     taus = np.asarray(result.taus_s)

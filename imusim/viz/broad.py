@@ -13,7 +13,7 @@ def inclination_figure(result, estimator: str) -> bytes:
 
     Parameters
     ----------
-    result : imusim.analysis.broad.TrialResult
+    result : imusim.analysis.scoring.broad.TrialResult
         The trial's per-sample errors (``t_s`` (N,) [s], ``inclination_err_deg`` (N,) [deg]),
         its movement mask ``valid`` (N,) and its RMSE over the movement samples.
     estimator : str

@@ -33,9 +33,9 @@ def estimate_png(estimate, *, title: str) -> bytes:
 
 def evaluation_png(estimate, truth, *, window_s=None, settle_s: float = 0.0, title: str) -> bytes:
     """:func:`score_png` of an estimate against a :class:`~imusim.core.types.GroundTruth`: the
-    truth on the estimate's times and the samples :func:`imusim.analysis.scoring.score` counts
+    truth on the estimate's times and the samples :func:`imusim.analysis.scoring.scoring.score` counts
     (``window_s``, ``settle_s`` [s] as for the score)."""
-    from imusim.analysis.scoring import scoring_mask, truth_for_scoring
+    from imusim.analysis.scoring.scoring import scoring_mask, truth_for_scoring
 
     q_true, usable, _ = truth_for_scoring(truth, estimate.t_s)
     valid = scoring_mask(estimate.t_s, usable, window_s=window_s, settle_s=settle_s)

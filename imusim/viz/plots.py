@@ -173,7 +173,7 @@ def variance_heatmap(
 def _valley_panel(ax, result, valley, per_run, theory, theory_qr, z_label: str) -> None:
     """The metric's floor along the valley against the ratio: the mean's, each run's and the
     runs' +-1 std band, the 5 % range, the best ratio and the theory's."""
-    from imusim.analysis.sweep import floor_curve, valley_abscissa
+    from imusim.analysis.studies.sweep import floor_curve, valley_abscissa
 
     ratio = valley_abscissa(result)
     metric = result.metric
@@ -260,19 +260,19 @@ def sweep_figure(
     summary=None,
     per_run=None,
 ) -> bytes:
-    """PNG of a finished :class:`~imusim.analysis.sweep.SweepResult`: a heatmap (two axes) or a curve.
+    """PNG of a finished :class:`~imusim.analysis.studies.sweep.SweepResult`: a heatmap (two axes) or a curve.
 
     For a Kalman variance sweep, x is ``acc_var`` and y is ``gyro_var``; the best point, the
     lab's four settings (``lab_points``: list of (gyro_var, acc_var)) and the theoretical optimum
     (``theory``: dict with ``gyro_var_rad2_s``, ``acc_var_rad2``) are marked, with the iso-ratio
     line through the optimum.
 
-    ``summary`` (:class:`~imusim.analysis.sweep.SweepSummary`, optional): the valley (the best
+    ``summary`` (:class:`~imusim.analysis.studies.sweep.SweepSummary`, optional): the valley (the best
     ratio's line and the lines bounding the range within 5 % of the minimum), a red note when
     the best point is on the grid's edge, and the kalman2 / mekf theory point. ``per_run``
     (each Monte Carlo run's metric grids, optional): each run's curve (1-D) and best point.
     """
-    from imusim.analysis.sweep import METRIC_UNITS, minimum_range
+    from imusim.analysis.studies.sweep import METRIC_UNITS, minimum_range
 
     metric = result.metric
     valley = summary.valley if summary is not None else None

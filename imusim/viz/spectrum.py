@@ -1,10 +1,10 @@
-"""Figure of :func:`imusim.analysis.spectrum.analyse`: PSD per axis, rotor lines, spectrogram."""
+"""Figure of :func:`imusim.analysis.signals.spectrum.analyse`: PSD per axis, rotor lines, spectrogram."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from imusim.analysis.spectrum import Spectrum
+from imusim.analysis.signals.spectrum import Spectrum
 from imusim.viz.plots import figure, finish_axes, png_bytes
 
 _COLOURS = {"x": "tab:red", "y": "tab:green", "z": "tab:blue"}

@@ -1,11 +1,11 @@
-"""Figure of a twin-versus-real comparison (:mod:`imusim.analysis.twin_compare`)."""
+"""Figure of a twin-versus-real comparison (:mod:`imusim.analysis.studies.twin_compare`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from imusim.analysis.timestamp_stats import wander_s
-from imusim.analysis.twin_compare import CHANNEL_UNITS, CHANNELS, TwinComparison, compare_streams
+from imusim.analysis.signals.timestamp_stats import wander_s
+from imusim.analysis.studies.twin_compare import CHANNEL_UNITS, CHANNELS, TwinComparison, compare_streams
 from imusim.formats.readers import read_imu_file
 from imusim.viz.plots import figure, finish_axes, png_bytes
 
@@ -99,7 +99,7 @@ def twin_compare_section(real_path, twin_path, twin_profile=None) -> tuple[TwinC
         The real recording and its twin (any readable IMU file).
     twin_profile : Profile, optional
         The twin's profile, for the Monte-Carlo timing tests (see
-        :func:`imusim.analysis.twin_compare.compare_streams`).
+        :func:`imusim.analysis.studies.twin_compare.compare_streams`).
 
     Returns
     -------

@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from imusim.analysis.scoring import scoring_mask  # the samples a sweep scores: those score() scores
-from imusim.analysis.sweep.grid import (
+from imusim.analysis.scoring.scoring import scoring_mask  # the samples a sweep scores: those score() scores
+from imusim.analysis.studies.sweep.grid import (
     CONSISTENCY_METRICS,
     GENERIC_METRICS,
     LAB_SETTINGS,
@@ -18,11 +18,11 @@ from imusim.analysis.sweep.grid import (
     GridAxis,
     is_variance_grid,
 )
-from imusim.analysis.sweep.kernel import kalman_grid_metrics
+from imusim.analysis.studies.sweep.kernel import kalman_grid_metrics
 from imusim.core.errors import UserError
 
 if TYPE_CHECKING:
-    from imusim.analysis.sweep.result import SweepResult
+    from imusim.analysis.studies.sweep.result import SweepResult
 
 
 def generic_grid_metrics(
@@ -39,15 +39,15 @@ def generic_grid_metrics(
 ) -> dict:
     """:data:`GENERIC_METRICS` for any estimator, one run per point (a loop, not vectorised).
 
-    The numbers of :func:`imusim.analysis.scoring.score` (``heading_free=True``), with the truth brought
+    The numbers of :func:`imusim.analysis.scoring.scoring.score` (``heading_free=True``), with the truth brought
     onto the estimates' times once (again only if an estimate comes on other times) and only the
     RMSEs computed. ``consistency``: also :data:`CONSISTENCY_METRICS` over the same samples
     (the first one left out of NIS): ``"required"`` (a UserError for an estimator without
     diagnostics) or ``"if_any"`` (NaN for one without).
     """
-    from imusim.analysis import scoring
-    from imusim.analysis import consistency as cs
-    from imusim.analysis.evaluate import run_estimator
+    from imusim.analysis.scoring import scoring
+    from imusim.analysis.scoring import consistency as cs
+    from imusim.analysis.scoring.evaluate import run_estimator
 
     prepared = None  # (times, q_true, ypr_true, mask) of the last estimate's times
     out = {
@@ -161,7 +161,7 @@ def sweep_stream(
 def _truth_and_mask(stream, truth, *, window_s=None, settle_s: float = 0.0):
     """(true yaw/pitch/roll [rad] on the stream's times or None without a truth, scored samples);
     UserError when no sample is left."""
-    from imusim.analysis.scoring import truth_for_scoring
+    from imusim.analysis.scoring.scoring import truth_for_scoring
 
     t = stream.t_s
     if truth is not None:

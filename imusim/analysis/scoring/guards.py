@@ -1,7 +1,7 @@
 """Guards around running an estimator: its result must be finite, and a gap in time is said.
 
 Every estimator, the project's and a user's own, runs through the one runner,
-:func:`imusim.analysis.evaluate.run_estimator`, which applies these guards: an estimate holding a
+:func:`imusim.analysis.scoring.evaluate.run_estimator`, which applies these guards: an estimate holding a
 NaN or an infinity -- e.g. a Kalman filter with ``gyro_var=1e308`` -- is a
 :class:`~imusim.core.errors.UserError` naming the estimator, the angle and the first sample,
 never an output. A gap in time (a step longer than :func:`imusim.estimators._util.gap_threshold_s`;

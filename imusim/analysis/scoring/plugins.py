@@ -1,6 +1,6 @@
 """Estimators from outside the built-in registry: ``module:attr`` references and installed plugins.
 
-:func:`imusim.analysis.evaluate.get_spec` is the one place that turns what a user names into an
+:func:`imusim.analysis.scoring.evaluate.get_spec` is the one place that turns what a user names into an
 :class:`~imusim.estimators.registry.EstimatorSpec`; this module does the finding for it.
 
 Three ways to name an estimator that is not built in:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imusim.analysis.scoring import broad_rmse_deg, quat_errors_rad
+from imusim.analysis.scoring.scoring import broad_rmse_deg, quat_errors_rad
 from imusim.core.types import GroundTruth, ImuStream
 
 
@@ -54,7 +54,7 @@ def score_trial(spec, stream: ImuStream, truth: GroundTruth, params: dict | None
     """Run the estimator ``spec`` (an :class:`~imusim.estimators.registry.EstimatorSpec`; a 9-axis one gets
     the magnetometer) on a trial and score its quaternion with BROAD's definitions over the
     movement samples."""
-    from imusim.analysis.evaluate import run_estimator
+    from imusim.analysis.scoring.evaluate import run_estimator
 
     return score_estimate(run_estimator(spec, stream, params), stream, truth)
 
@@ -127,10 +127,10 @@ class BroadRun:
 
 
 def score_folder(estimator, folder=None, params: dict | None = None, *, on_trial=None) -> BroadRun:
-    """Run ``estimator`` (anything :func:`imusim.analysis.evaluate.get_spec` takes) on every
+    """Run ``estimator`` (anything :func:`imusim.analysis.scoring.evaluate.get_spec` takes) on every
     BROAD trial in ``folder`` (None: :func:`imusim.core.paths.broad_data_dir`) and score each as
     BROAD does; ``on_trial(result)`` is called as each trial is scored (to write its figure)."""
-    from imusim.analysis.evaluate import get_spec, run_estimator
+    from imusim.analysis.scoring.evaluate import get_spec, run_estimator
     from imusim.core.paths import broad_data_dir
     from imusim.formats.broad import list_trials, read_trial
 

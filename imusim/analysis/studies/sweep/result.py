@@ -1,6 +1,6 @@
 """A finished sweep, :class:`SweepResult`: the grid, every metric, and what ``imu-testbench
 sweep`` writes beside them (the theory, the valley summary, the provenance); ``to_json()`` and
-``to_csv()`` are the bytes of ``sweep.json`` and ``sweep.csv``. :func:`imusim.analysis.sweep.run.run_sweep`
+``to_csv()`` are the bytes of ``sweep.json`` and ``sweep.csv``. :func:`imusim.analysis.studies.sweep.run.run_sweep`
 makes one.
 """
 
@@ -11,13 +11,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from imusim.analysis.sweep.grid import METRIC_UNITS
+from imusim.analysis.studies.sweep.grid import METRIC_UNITS
 from imusim.core.errors import UserError
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from imusim.analysis.sweep.valley import SweepSummary
+    from imusim.analysis.studies.sweep.valley import SweepSummary
 
 
 @dataclass
@@ -35,7 +35,7 @@ class SweepResult:
     fixed : dict                     the other estimator parameters
     units : dict or None             parameter name -> unit (the estimator's ``Param.unit``)
     source : dict or None            provenance: the file, its truth, or the twin and the seeds
-    theory : dict or None            :func:`~imusim.analysis.sweep.theory.theoretical_optimum`
+    theory : dict or None            :func:`~imusim.analysis.studies.sweep.theory.theoretical_optimum`
                                      (a variance grid with a known profile)
     lab_settings : list or None      the metrics at the lab's four settings (a variance grid on
                                      one stream)
@@ -136,7 +136,7 @@ class SweepResult:
 
     def to_json(self) -> str:
         """``sweep.json``: :meth:`to_dict` as sorted, indented JSON (NaN as null)."""
-        from imusim.analysis.montecarlo import dumps
+        from imusim.analysis.studies.montecarlo import dumps
 
         return dumps(self.to_dict())
 

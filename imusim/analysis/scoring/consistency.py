@@ -39,7 +39,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from imusim.analysis.scoring import scoring_mask, truth_for_scoring
+from imusim.analysis.scoring.scoring import scoring_mask, truth_for_scoring
 
 CONFIDENCE = 0.95
 
@@ -245,18 +245,18 @@ def has_diagnostics(estimate) -> bool:
 def consistency(
     estimate, truth=None, *, window_s=None, settle_s: float = 0.0, heading_free: bool = True, prepared=None
 ) -> Consistency:
-    """NEES and NIS of ``estimate`` over the samples :func:`imusim.analysis.scoring.score` scores.
+    """NEES and NIS of ``estimate`` over the samples :func:`imusim.analysis.scoring.scoring.score` scores.
 
     Parameters
     ----------
     estimate : AttitudeEstimate with ``diagnostics``
     truth : GroundTruth or None
         None: NIS only (its samples: ``window_s`` and ``settle_s`` alone).
-    window_s, settle_s : as :func:`imusim.analysis.scoring.score`
+    window_s, settle_s : as :func:`imusim.analysis.scoring.scoring.score`
     heading_free : bool
         See :func:`nees_samples`.
     prepared : (q_true, usable, ypr_true) or None
-        :func:`~imusim.analysis.scoring.truth_for_scoring` on the estimate's times, if already
+        :func:`~imusim.analysis.scoring.scoring.truth_for_scoring` on the estimate's times, if already
         computed.
     """
     t = np.asarray(estimate.t_s, dtype=np.float64)

@@ -159,7 +159,7 @@ def truth_for_scoring(
     truth: GroundTruth, t_s: np.ndarray, *, offset_s: float = 0.0, max_gap_s: float | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The truth prepared for scoring on the times ``t_s``: what :func:`score` and the sweeps
-    (:func:`imusim.analysis.sweep.sweep_stream`) share.
+    (:func:`imusim.analysis.studies.sweep.sweep_stream`) share.
 
     Returns
     -------

@@ -11,10 +11,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from imusim.analysis.sweep.theory import steady_state
+from imusim.analysis.studies.sweep.theory import steady_state
 
 if TYPE_CHECKING:
-    from imusim.analysis.sweep.result import SweepResult
+    from imusim.analysis.studies.sweep.result import SweepResult
 
 VALLEY_TOLERANCE = 0.05  # a point is "in the valley" when its metric is within 5 % of the minimum
 SHARP_FACTOR = 3.0  # a run's minimum is "sharp" when its 5 % range is this many times narrower
@@ -398,7 +398,7 @@ def summarise_sweep(
 ) -> SweepSummary:
     """:class:`SweepSummary` of a finished sweep; ``per_run``: each run's metric grids (Monte
     Carlo); ``profile``: the sensor profile for the kalman2 / mekf theory (None: none)."""
-    from imusim.analysis.kalman_theory import recommend
+    from imusim.analysis.studies.kalman_theory import recommend
 
     theory = None
     if profile is not None and result.estimator in ("kalman2", "mekf"):

@@ -8,7 +8,7 @@ What is identified, and how:
   intervals are ``T + d[k] - d[k-1]`` with std ``P / sqrt(6)``; intervals longer than ``T + P``
   (outside that support) are host stalls, whose rate and mean extra delay are counted.
 * **host's correlated delay** (wander and sawtooth of :class:`imusim.sensor.clock.HostDelay`,
-  with ``fit_host_delay``): see :mod:`imusim.analysis.host_delay_fit`; its uniform jitter
+  with ``fit_host_delay``): see :mod:`imusim.analysis.signals.host_delay_fit`; its uniform jitter
   replaces the i.i.d. ``delay_spread_s`` above, the stalls stay.
 * **white noise**: the std ``s`` of the rounded counts at rest is ``sqrt(sigma^2 + 1/12)``
   (rounding adds a uniform error of variance 1/12 count^2), so ``sigma = sqrt(s^2 - 1/12)``
@@ -36,7 +36,7 @@ What is identified, and how:
   plateau (with the fitted scale and bias) is reported as the check.
 
 * **magnetometer** (with ``--mag``, a 9-axis Razor AHRS recording of a tumble): hard and soft
-  iron from the ellipsoid fit of :mod:`imusim.analysis.mag_calibration`, with the local field's
+  iron from the ellipsoid fit of :mod:`imusim.analysis.calibration.mag_calibration`, with the local field's
   intensity given (default the lab's site); the conversion rate from the number of distinct
   readings per second, snapped to the nearest HMC5883L output rate; the white noise from the
   fit's radial residual less the rounding's share (``sigma^2 = r^2 - 1 / (12 k^2)``, k the gain
@@ -58,9 +58,9 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
-from imusim.analysis.allan import white_noise_density
-from imusim.analysis.host_delay_fit import HostDelayFit, fit_host_delay
-from imusim.analysis.mag_calibration import MagCalibration, distinct_readings, fit_ellipsoid
+from imusim.analysis.signals.allan import white_noise_density
+from imusim.analysis.signals.host_delay_fit import HostDelayFit, fit_host_delay
+from imusim.analysis.calibration.mag_calibration import MagCalibration, distinct_readings, fit_ellipsoid
 from imusim.sensor.profile import (
     G_SIM_M_S2,
     HMC5883L_RATES_HZ,
@@ -999,7 +999,7 @@ def fit_recordings(
         f"  {cmd}\n"
         "Fitted values carry '+-' 1-sigma uncertainties in their comments; 'assumed' values\n"
         "are datasheet/firmware settings the recordings cannot identify (see\n"
-        "imusim/analysis/fit_profile.py). Units: see imusim/sensor/profile.py. The static recording is\n"
+        "imusim/analysis/calibration/fit_profile.py). Units: see imusim/sensor/profile.py. The static recording is\n"
         "taken as a level board: its mean x/y accelerometer counts are bias."
     )
     text = profile_to_toml(prof, header=header, comments=comments)

@@ -89,8 +89,8 @@ def _run_sensor(chunks, profile, seed: int, sim) -> tuple[ImuStream, GroundTruth
 
 
 def _inclination(spec, stream: ImuStream, truth: GroundTruth, settle_s: float):
-    from imusim.analysis.evaluate import run_estimator
-    from imusim.analysis.scoring import score
+    from imusim.analysis.scoring.evaluate import run_estimator
+    from imusim.analysis.scoring.scoring import score
 
     try:
         est = run_estimator(spec, stream)
@@ -127,7 +127,7 @@ def run_study(
     """
     from imusim import estimators as est_pkg
 
-    from imusim.analysis.spectrum import vibe_levels
+    from imusim.analysis.signals.spectrum import vibe_levels
     from imusim.sensor.profile import load_profile
     from imusim.sim.scenario import load_scenario
     from imusim.sim.simulate import Simulation

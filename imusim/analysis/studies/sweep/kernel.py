@@ -28,7 +28,7 @@ from collections.abc import Callable
 import numba as nb
 import numpy as np
 
-from imusim.analysis.sweep.grid import AXIS_CHANNEL, CONSISTENCY_METRICS, KALMAN_METRICS
+from imusim.analysis.studies.sweep.grid import AXIS_CHANNEL, CONSISTENCY_METRICS, KALMAN_METRICS
 
 _NLL_LANES = 16  # pairs side by side per prange iteration (as estimators._linear_kernels)
 
@@ -194,7 +194,7 @@ def kalman_grid_metrics(
         truth_mask = np.zeros(n, bool)
     band = np.zeros(4)
     if consistency:
-        from imusim.analysis.consistency import chi2_band
+        from imusim.analysis.scoring.consistency import chi2_band
 
         band[:2] = chi2_band(len(AXIS_CHANNEL))  # NIS: pitch and roll innovations
         band[2:] = chi2_band(len(AXIS_CHANNEL))  # NEES: pitch and roll errors

@@ -249,9 +249,9 @@ def _map(executor: Executor | None, fn, items, on_done=None) -> list:
 def score_task(item) -> dict:
     """One Monte Carlo run of ``score``: item = (twin, seed, estimator, params, window, settle,
     heading_free) -> the Score dict. ``estimator`` is an EstimatorSpec or a callable (see
-    :func:`imusim.analysis.evaluate.evaluate`), sent to a worker by value if need be
+    :func:`imusim.analysis.scoring.evaluate.evaluate`), sent to a worker by value if need be
     (:mod:`imusim.core.executors`)."""
-    from imusim.analysis.evaluate import evaluate
+    from imusim.analysis.scoring.evaluate import evaluate
 
     twin, seed, estimator, params, window, settle_s, heading_free = item
     stream, truth = simulate(twin, seed)
@@ -266,7 +266,7 @@ def score_task(item) -> dict:
 
 def _resolved(estimator):
     """A name resolved here (so a bad one fails before any run starts); objects as they are."""
-    from imusim.analysis.evaluate import get_spec
+    from imusim.analysis.scoring.evaluate import get_spec
 
     return get_spec(estimator) if isinstance(estimator, str) else estimator
 
@@ -284,7 +284,7 @@ def score_runs(
     """``score --runs N``: per-run scores of ``estimator``, their mean and std.
 
     ``estimator``: a name, ``module:function`` reference, EstimatorSpec or callable, as for
-    :func:`imusim.analysis.evaluate.evaluate`; a function of a notebook or of a script's
+    :func:`imusim.analysis.scoring.evaluate.evaluate`; a function of a notebook or of a script's
     ``__main__`` works on a process executor too. ``executor``: where the runs go (opened and
     closed by the caller); None runs them here. The numbers do not depend on the executor.
     """
@@ -319,7 +319,7 @@ def score_dataset_runs(
     """``imu-testbench score --runs N --json``: :func:`plan_runs` then :func:`score_runs`, the
     document headed by the dataset's file, the estimator's name and its parameters (defaults
     filled in)."""
-    from imusim.analysis.evaluate import get_spec
+    from imusim.analysis.scoring.evaluate import get_spec
 
     spec = get_spec(estimator)
     plan = plan_runs(dataset, runs, seed=seed, profile=profile)
@@ -348,7 +348,7 @@ def score_dataset_runs(
 def sweep_task(item) -> dict:
     """One Monte Carlo run of a sweep: item = (twin, seed, spec, axes, metric, fixed, window,
     settle) -> dict metric -> grid array."""
-    from imusim.analysis.sweep import sweep_stream
+    from imusim.analysis.studies.sweep import sweep_stream
 
     twin, seed, spec, axes, metric, fixed, window, settle_s = item
     stream, truth = simulate(twin, seed)
@@ -373,11 +373,11 @@ def sweep_runs(
     """Mean and std (ddof = 1) over the runs of every metric grid: (mean dict, std dict or None)
     and, with ``per_run``, the list of each run's dict as a third element.
 
-    ``estimator``: anything :func:`imusim.analysis.evaluate.get_spec` takes (a user's function
+    ``estimator``: anything :func:`imusim.analysis.scoring.evaluate.get_spec` takes (a user's function
     too, from any session). ``executor``: where the runs go (opened and closed by the caller);
     None runs them here.
     """
-    from imusim.analysis.evaluate import get_spec
+    from imusim.analysis.scoring.evaluate import get_spec
 
     spec = get_spec(estimator)
     items = [(plan.twin, s, spec, axes, metric, fixed, window, settle_s) for s in plan.seeds]

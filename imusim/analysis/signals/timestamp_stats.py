@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from imusim.analysis.host_delay_fit import line_residual_s
+from imusim.analysis.signals.host_delay_fit import line_residual_s
 
 WANDER_CUTOFF_HZ = 0.2
 DT_PERCENTILES = (5, 25, 50, 75, 95)

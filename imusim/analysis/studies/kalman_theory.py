@@ -450,9 +450,9 @@ def _nees_scan(runs_data, spec, params0: dict, keys: tuple, fs, settle_s: float)
     """Pooled mean NEES with ``params0[k] * f`` for each of ``keys`` over ``fs`` up to the first
     factor where it is <= dof (all the crossing needs: the scan stops there), the hit rate at the
     first factor, and the dof."""
-    from imusim.analysis.consistency import consistency, pool
-    from imusim.analysis.evaluate import run_estimator
-    from imusim.analysis.scoring import truth_for_scoring
+    from imusim.analysis.scoring.consistency import consistency, pool
+    from imusim.analysis.scoring.evaluate import run_estimator
+    from imusim.analysis.scoring.scoring import truth_for_scoring
 
     # the truth on the estimate's times is the same at every factor: brought there once per run
     prepared = [None] * len(runs_data)
@@ -600,7 +600,7 @@ def _simulate_in_memory(scenario, profile, seed: int, duration_s):
     """(ImuStream, GroundTruth) of the error model on the scenario's physics, not through a
     Razor file: a profile without integer counts keeps its unrounded values (the file would
     round them), so quantisation can be switched off."""
-    from imusim.analysis.montecarlo import _physics_chunks
+    from imusim.analysis.studies.montecarlo import _physics_chunks
     from imusim.core.types import GroundTruth, ImuStream
     from imusim.sensor.error_model import SensorModel
 

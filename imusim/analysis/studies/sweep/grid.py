@@ -27,7 +27,7 @@ KALMAN_METRICS = tuple(
     if not (a == "tilt" and s in ("max", "mean"))
 )
 GENERIC_METRICS = ("pitch_rmse", "roll_rmse", "tilt_rmse", "inclination_rmse")
-# the consistency of a Kalman-type filter (imusim.analysis.consistency): mean NEES / NIS, the
+# the consistency of a Kalman-type filter (imusim.analysis.scoring.consistency): mean NEES / NIS, the
 # fraction of samples in the per-sample 95 % band, and |log10(mean / dof)| (0 when consistent)
 CONSISTENCY_METRICS = ("nees", "nees_hits", "nees_misfit", "nis", "nis_hits", "nis_misfit")
 METRIC_UNITS = {

@@ -1,6 +1,6 @@
 """The one call behind ``imu-testbench sweep`` and ``im.sweep``: :func:`run_sweep` checks the
 request, runs the grid (on one stream, or on Monte Carlo twins of a dataset) and returns the
-:class:`~imusim.analysis.sweep.result.SweepResult` with its theory, valley summary and provenance.
+:class:`~imusim.analysis.studies.sweep.result.SweepResult` with its theory, valley summary and provenance.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from imusim.analysis.sweep.grid import (
+from imusim.analysis.studies.sweep.grid import (
     CONSISTENCY_METRICS,
     GENERIC_METRICS,
     KALMAN_METRICS,
@@ -18,10 +18,10 @@ from imusim.analysis.sweep.grid import (
     is_variance_grid,
     parse_grid,
 )
-from imusim.analysis.sweep.metrics import lab_settings_metrics, sweep_stream
-from imusim.analysis.sweep.result import SweepResult
-from imusim.analysis.sweep.theory import theoretical_optimum
-from imusim.analysis.sweep.valley import summarise_sweep
+from imusim.analysis.studies.sweep.metrics import lab_settings_metrics, sweep_stream
+from imusim.analysis.studies.sweep.result import SweepResult
+from imusim.analysis.studies.sweep.theory import theoretical_optimum
+from imusim.analysis.studies.sweep.valley import summarise_sweep
 from imusim.core.errors import UsageError, UserError, suggest
 
 
@@ -85,7 +85,7 @@ def run_sweep(
     Parameters
     ----------
     estimator : str, EstimatorSpec or function
-        Anything :func:`imusim.analysis.evaluate.get_spec` takes.
+        Anything :func:`imusim.analysis.scoring.evaluate.get_spec` takes.
     grid : str or GridAxis, or a list of one or two
         ``"NAME=LO:HI:N:log|lin"`` (the command line's ``--grid``).
     stream, truth : ImuStream, GroundTruth or None
@@ -95,7 +95,7 @@ def run_sweep(
         ``runs`` a generated dataset whose twin is simulated again with ``runs`` seeds (from
         ``seed``, default the recorded one) and the metrics averaged over them (their std too).
     metric : str
-        What the best point minimises (:data:`~imusim.analysis.sweep.grid.KALMAN_METRICS`, ...).
+        What the best point minimises (:data:`~imusim.analysis.studies.sweep.grid.KALMAN_METRICS`, ...).
     params : dict
         The estimator's other parameters, fixed.
     window_s : (float, float) or None; settle_s : float
@@ -112,7 +112,7 @@ def run_sweep(
     -------
     SweepResult
     """
-    from imusim.analysis.evaluate import get_spec
+    from imusim.analysis.scoring.evaluate import get_spec
     from imusim.sensor.profile import Profile, load_profile
 
     if (stream is None) == (file is None):
@@ -124,7 +124,7 @@ def run_sweep(
     axes = check_request(spec, grid, fixed, metric)
     per_run = std = None
     if runs is not None:
-        from imusim.analysis.montecarlo import plan_runs, sweep_runs
+        from imusim.analysis.studies.montecarlo import plan_runs, sweep_runs
         from imusim.formats.dataset import DatasetRef
 
         dataset = DatasetRef.beside(file)

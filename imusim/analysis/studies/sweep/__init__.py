@@ -4,22 +4,22 @@ Pure computation: arrays in, arrays and dicts out; nothing here prints or plots
 (:mod:`imusim.cli.sweep` does, with :func:`imusim.viz.plots.sweep_figure` for the heatmap). One
 module per concern:
 
-* :mod:`~imusim.analysis.sweep.grid`: the axes (``name=lo:hi:n:log|lin``), the metric names and
+* :mod:`~imusim.analysis.studies.sweep.grid`: the axes (``name=lo:hi:n:log|lin``), the metric names and
   units, the lab's four settings;
-* :mod:`~imusim.analysis.sweep.theory`: the 1-D Kalman filter's theoretical optimum and steady
+* :mod:`~imusim.analysis.studies.sweep.theory`: the 1-D Kalman filter's theoretical optimum and steady
   state;
-* :mod:`~imusim.analysis.sweep.kernel`: the compiled kernel that runs every variance pair of a
+* :mod:`~imusim.analysis.studies.sweep.kernel`: the compiled kernel that runs every variance pair of a
   Kalman sweep in one pass;
-* :mod:`~imusim.analysis.sweep.metrics`: the metrics over the grid for one stream
+* :mod:`~imusim.analysis.studies.sweep.metrics`: the metrics over the grid for one stream
   (:func:`sweep_stream`), and at the lab's settings;
-* :mod:`~imusim.analysis.sweep.valley`: the valley, the edge flag, the spread over runs;
-* :mod:`~imusim.analysis.sweep.result`: :class:`SweepResult`, everything ``sweep.json`` and
+* :mod:`~imusim.analysis.studies.sweep.valley`: the valley, the edge flag, the spread over runs;
+* :mod:`~imusim.analysis.studies.sweep.result`: :class:`SweepResult`, everything ``sweep.json`` and
   ``sweep.csv`` hold, and :func:`run_sweep`, the one call that makes it.
 
 The names below are those of the submodules, importable from here too.
 """
 
-from imusim.analysis.sweep.grid import (
+from imusim.analysis.studies.sweep.grid import (
     ACC_ANGLE_AXIS,
     AXIS_CHANNEL,
     CONSISTENCY_METRICS,
@@ -33,11 +33,11 @@ from imusim.analysis.sweep.grid import (
     is_variance_grid,
     parse_grid,
 )
-from imusim.analysis.sweep.kernel import kalman_grid_metrics
-from imusim.analysis.sweep.metrics import generic_grid_metrics, lab_settings_metrics, sweep_stream
-from imusim.analysis.sweep.result import SweepResult
-from imusim.analysis.sweep.theory import steady_state, theoretical_optimum
-from imusim.analysis.sweep.valley import (
+from imusim.analysis.studies.sweep.kernel import kalman_grid_metrics
+from imusim.analysis.studies.sweep.metrics import generic_grid_metrics, lab_settings_metrics, sweep_stream
+from imusim.analysis.studies.sweep.result import SweepResult
+from imusim.analysis.studies.sweep.theory import steady_state, theoretical_optimum
+from imusim.analysis.studies.sweep.valley import (
     SHARP_FACTOR,
     VALLEY_TOLERANCE,
     MinimumRange,

@@ -14,7 +14,7 @@ Rows of the comparison (:class:`TwinComparison`), one test each:
   two-sided F p-value over its taus times their number (Bonferroni over the taus; the taus'
   estimates are correlated, so this is conservative). The same degrees of freedom give the
   chi-squared confidence bands of each curve (:func:`adev_band`).
-* **Timestamp residual std and 0.2 Hz wander range** (:mod:`imusim.analysis.timestamp_stats`):
+* **Timestamp residual std and 0.2 Hz wander range** (:mod:`imusim.analysis.signals.timestamp_stats`):
   the wander is one realisation of a slow process, so one twin is no reference. The twin's
   profile is re-drawn for ``n_draws`` clock seeds (its host-timestamp model only, over as many
   lines as the real recording) and the real value ranked among the draws: Monte-Carlo two-sided
@@ -44,8 +44,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import stats
 
-from imusim.analysis.allan import allan_deviation, octave_taus
-from imusim.analysis.timestamp_stats import DT_PERCENTILES, TimestampStats, timestamp_stats
+from imusim.analysis.signals.allan import allan_deviation, octave_taus
+from imusim.analysis.signals.timestamp_stats import DT_PERCENTILES, TimestampStats, timestamp_stats
 from imusim.core.types import ImuStream
 from imusim.sensor.profile import Profile
 

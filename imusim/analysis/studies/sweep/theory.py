@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from imusim.analysis.sweep.grid import ACC_ANGLE_AXIS, AXIS_CHANNEL
+from imusim.analysis.studies.sweep.grid import ACC_ANGLE_AXIS, AXIS_CHANNEL
 
 
 def steady_state(gyro_var, acc_var, dt_s) -> dict:

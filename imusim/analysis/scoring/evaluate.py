@@ -6,7 +6,7 @@ plugin's; or a reference ``'package.module:function'``, resolved by :func:`get_s
 ``f(t_s, acc_m_s2, gyro_rad_s, **params) -> AttitudeEstimate``: ``t_s`` (N,) [s], ``acc_m_s2``
 (N, 3) specific force [m/s^2], ``gyro_rad_s`` (N, 3) [rad/s], sensor frame. A registered
 estimator's parameters are checked and completed with its defaults; a plain callable gets
-``params`` as they are. The scoring is :func:`imusim.analysis.scoring.score`.
+``params`` as they are. The scoring is :func:`imusim.analysis.scoring.scoring.score`.
 
 An estimator's ``ValueError`` (bad parameter, bad input) becomes a
 :class:`~imusim.core.errors.UserError` naming the estimator and the file.
@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from imusim.estimators.registry import AttitudeEstimate, EstimatorSpec
-from imusim.analysis.scoring import Score, score
+from imusim.analysis.scoring.scoring import Score, score
 from imusim.core.errors import UserError, suggest
 from imusim.core.types import GroundTruth, ImuStream
 
@@ -52,7 +52,7 @@ def get_spec(estimator: EstimatorLike) -> EstimatorSpec:
         A built-in's registered name (``'madgwick'``); an installed plugin's name (entry-point
         group ``imu_testbench.estimators``); a reference ``'package.module:function'``; an
         EstimatorSpec (returned as it is); or a plain function (its keyword parameters with
-        defaults become its parameters). See :mod:`imusim.analysis.plugins` and docs/plugins.md.
+        defaults become its parameters). See :mod:`imusim.analysis.scoring.plugins` and docs/plugins.md.
 
     Returns
     -------
@@ -68,7 +68,7 @@ def get_spec(estimator: EstimatorLike) -> EstimatorSpec:
         also a built-in's.
     """
     from imusim.estimators.registry import REGISTRY
-    from imusim.analysis import plugins
+    from imusim.analysis.scoring import plugins
 
     if isinstance(estimator, EstimatorSpec):
         return estimator
@@ -129,12 +129,12 @@ def run_estimator(
     ------
     UserError
         Unknown name, the estimator raised ``ValueError``, or its result is not finite (or its
-        quaternion not a unit one): :mod:`imusim.analysis.guards`. A gap in time issues a
-        :class:`~imusim.analysis.guards.TimeGapWarning`.
+        quaternion not a unit one): :mod:`imusim.analysis.scoring.guards`. A gap in time issues a
+        :class:`~imusim.analysis.scoring.guards.TimeGapWarning`.
     TypeError
         A callable that does not return an :class:`~imusim.estimators.registry.AttitudeEstimate`.
     """
-    from imusim.analysis.guards import find_gaps
+    from imusim.analysis.scoring.guards import find_gaps
 
     if isinstance(estimator, str):
         estimator = get_spec(estimator)
@@ -171,7 +171,7 @@ def iter_estimate_blocks(
         As :func:`run_estimator`, when the block concerned is reached: a consumer writing the
         blocks out must be able to drop what it wrote (e.g. :func:`imusim.core.atomic.write_bytes_atomic`).
     """
-    from imusim.analysis.guards import find_gaps
+    from imusim.analysis.scoring.guards import find_gaps
 
     if isinstance(estimator, str):
         estimator = get_spec(estimator)
@@ -184,8 +184,8 @@ def iter_estimate_blocks(
 
 def _guarded_blocks(estimator, stream: ImuStream, params, path, block_rows: int | None):
     """The estimator's blocks (``block_rows`` None: one, its :meth:`EstimatorSpec.run`), each
-    checked by :func:`imusim.analysis.guards.check_estimate`; ValueError becomes UserError."""
-    from imusim.analysis.guards import check_estimate
+    checked by :func:`imusim.analysis.scoring.guards.check_estimate`; ValueError becomes UserError."""
+    from imusim.analysis.scoring.guards import check_estimate
 
     name = estimator_name(estimator)
 
@@ -229,7 +229,7 @@ def _guarded_blocks(estimator, stream: ImuStream, params, path, block_rows: int 
 def _warn_gaps(gaps, path) -> None:
     import warnings
 
-    from imusim.analysis.guards import TimeGapWarning
+    from imusim.analysis.scoring.guards import TimeGapWarning
 
     if gaps.count:
         where = f"{path}: " if path is not None else ""
@@ -320,7 +320,7 @@ class Evaluation:
     def to_dict(self) -> dict:
         """The ``imu-testbench score --json`` document: file, estimator, params, truth, then
         every metric of :meth:`Score.to_dict`, and for a Kalman-type filter its NEES and NIS
-        (:func:`imusim.analysis.consistency.score_consistency`)."""
+        (:func:`imusim.analysis.scoring.consistency.score_consistency`)."""
         doc = {
             "file": self.file,
             "estimator": self.estimator,
@@ -366,7 +366,7 @@ def evaluate(
         The estimator has no heading reference: yaw and heading metrics are None.
     truth_offset_s, max_truth_gap_s : float
         A truth on another clock: its offset [s] and the largest gap between truth rows to
-        interpolate across [s] (:func:`imusim.analysis.scoring.truth_on_times`).
+        interpolate across [s] (:func:`imusim.analysis.scoring.scoring.truth_on_times`).
     path : str or Path, optional
         The stream's file, for messages and :attr:`Evaluation.file` (default
         ``stream.source``).
@@ -402,7 +402,7 @@ def evaluate(
             "covers the recording's time span)",
             path=where,
         )
-    from imusim.analysis.consistency import score_consistency
+    from imusim.analysis.scoring.consistency import score_consistency
 
     extra = score_consistency(
         est,
