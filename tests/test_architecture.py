@@ -56,6 +56,18 @@ def _copy_tree(tmp_path: Path) -> Path:
         ("imusim/core/types.py", "import imusim.cli", "imusim stages point one way"),
         # the sensor model and the physics are independent siblings
         ("imusim/sensor/error_model.py", "import imusim.sim.model", "imusim stages point one way"),
+        # the scoring is what the studies build on, never the other way round
+        (
+            "imusim/analysis/scoring/scoring.py",
+            "import imusim.analysis.studies.montecarlo",
+            "analysis roles point one way",
+        ),
+        # a signal statistic does not reach into the profile fitting
+        (
+            "imusim/analysis/signals/allan.py",
+            "import imusim.analysis.calibration.fit_profile",
+            "analysis roles point one way",
+        ),
         # estimators stay pure
         ("imusim/estimators/tilt.py", "import imusim.core.types", "estimators are pure algorithms"),
     ],
