@@ -45,35 +45,9 @@ def run(args) -> int:
         )
     if not (0 < args.fps <= 240):
         raise UsageError(f"--fps must be in (0, 240], got {args.fps}")
-    import time
-
-    import mujoco
-    import mujoco.viewer
-
-    from imusim.viz.render import airframe_qpos, frame_times, render_model, resolve_source
+    from imusim.viz.render import replay_in_viewer, resolve_source
 
     scenario = resolve_source(args.source, args.duration)
-    times = frame_times(scenario.duration_s, args.fps)
     print(f"{scenario.name}: simulating {scenario.duration_s:g} s ...", flush=True)
-    qpos, _ = airframe_qpos(scenario, times)
-    model = render_model(scenario.kind, 640, 480)
-    data = mujoco.MjData(model)
-    body = model.body("quad").id
-    with mujoco.viewer.launch_passive(model, data) as viewer:
-        viewer.cam.distance = 1.6 if scenario.kind == "stand" else 1.3
-        viewer.cam.azimuth, viewer.cam.elevation = 60.0, -15.0
-        while viewer.is_running():
-            start = time.perf_counter()
-            for t, q in zip(times, qpos):
-                if not viewer.is_running():
-                    break
-                data.qpos[:] = q
-                data.time = t
-                mujoco.mj_kinematics(model, data)
-                with viewer.lock():
-                    viewer.cam.lookat[:] = data.xpos[body]
-                viewer.sync()
-                delay = start + t - time.perf_counter()
-                if delay > 0:
-                    time.sleep(delay)
+    replay_in_viewer(scenario, args.fps)
     return 0

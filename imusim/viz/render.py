@@ -293,6 +293,39 @@ def airframe_qpos(scenario, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # ----------------------------------------------------------------------------- child side
 
 
+def replay_in_viewer(scenario, fps: float) -> None:
+    """Replay ``scenario``'s airframe motion in real time in MuJoCo's interactive viewer at ``fps``
+    frames per second [1/s], the camera following the airframe, looping until the window is
+    closed. Needs a screen; simulates the scenario first (its whole duration)."""
+    import time
+
+    import mujoco
+    import mujoco.viewer
+
+    times = frame_times(scenario.duration_s, fps)
+    qpos, _ = airframe_qpos(scenario, times)
+    model = render_model(scenario.kind, 640, 480)
+    data = mujoco.MjData(model)
+    body = model.body("quad").id
+    with mujoco.viewer.launch_passive(model, data) as viewer:
+        viewer.cam.distance = 1.6 if scenario.kind == "stand" else 1.3
+        viewer.cam.azimuth, viewer.cam.elevation = 60.0, -15.0
+        while viewer.is_running():
+            start = time.perf_counter()
+            for t, q in zip(times, qpos):
+                if not viewer.is_running():
+                    break
+                data.qpos[:] = q
+                data.time = t
+                mujoco.mj_kinematics(model, data)
+                with viewer.lock():
+                    viewer.cam.lookat[:] = data.xpos[body]
+                viewer.sync()
+                delay = start + t - time.perf_counter()  # real time: wait for the frame's moment
+                if delay > 0:
+                    time.sleep(delay)
+
+
 def render_model(kind: str, width: int, height: int):
     """The model used for drawing: the scenario kind's MJCF plus visual aids, offscreen buffer
     ``width`` x ``height``. Its physics settings are irrelevant (only poses are set)."""
