@@ -23,51 +23,6 @@ def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _entry(spec, source: str) -> dict:
-    """One estimator's dict; ``source`` only for one that is not built in (the built-ins' JSON
-    stays what it was before plugins existed)."""
-    entry = {
-        "name": spec.name,
-        "summary": spec.summary,
-        "outputs": list(spec.outputs),
-        "inputs": list(spec.inputs),
-        "params": [
-            {
-                "name": p.name,
-                "default": p.default,
-                "unit": p.unit,
-                "description": p.description,
-                "choices": None if p.choices is None else list(p.choices),
-            }
-            for p in spec.params
-        ],
-    }
-    if source != "built-in":
-        entry["source"] = source
-    return entry
-
-
-def describe(name: str | None = None) -> tuple[list[dict], list[str]]:
-    """(plain dicts of one or every estimator: built-ins sorted by name, then plugins sorted by
-    name; messages about plugins that could not be listed)."""
-    from imusim.estimators.registry import REGISTRY
-    from imusim.analysis.scoring import plugins
-    from imusim.analysis.scoring.evaluate import get_spec
-
-    if name:
-        spec = get_spec(name)
-        source = (
-            "built-in"
-            if REGISTRY.get(name) is spec
-            else ("module" if plugins.is_reference(name) else "plugin")
-        )
-        return [_entry(spec, source)], []
-    items = [_entry(REGISTRY[k], "built-in") for k in sorted(REGISTRY)]
-    loaded, problems = plugins.plugin_specs()
-    items += [_entry(spec, f"plugin ({plugin.distribution}: {plugin.value})") for plugin, spec in loaded]
-    return items, problems
-
-
 def format_text(items: list[dict]) -> str:
     lines = []
     for e in items:
@@ -87,7 +42,9 @@ def format_text(items: list[dict]) -> str:
 
 
 def run(args) -> int:
-    items, problems = describe(args.name)
+    from imusim.analysis.scoring.plugins import describe_estimators
+
+    items, problems = describe_estimators(args.name)
     if args.json:
         print(json.dumps(items if args.name is None else items[0], indent=2, default=str))
     else:

@@ -288,3 +288,44 @@ def plugin_specs() -> tuple[list[tuple[Plugin, EstimatorSpec]], list[str]]:
 def known_names() -> list[str]:
     """Built-in names and installed plugin names, sorted (for messages)."""
     return sorted(set(REGISTRY) | {p.name for p in installed_plugins()})
+
+
+def _entry(spec, source: str) -> dict:
+    """One estimator's dict; ``source`` only for one that is not built in (the built-ins' JSON
+    stays what it was before plugins existed)."""
+    entry = {
+        "name": spec.name,
+        "summary": spec.summary,
+        "outputs": list(spec.outputs),
+        "inputs": list(spec.inputs),
+        "params": [
+            {
+                "name": p.name,
+                "default": p.default,
+                "unit": p.unit,
+                "description": p.description,
+                "choices": None if p.choices is None else list(p.choices),
+            }
+            for p in spec.params
+        ],
+    }
+    if source != "built-in":
+        entry["source"] = source
+    return entry
+
+
+def describe_estimators(name: str | None = None) -> tuple[list[dict], list[str]]:
+    """``imu-testbench estimators``: (plain dicts of one or every estimator, built-ins sorted by
+    name, then plugins sorted by name; messages about plugins that could not be listed).
+    ``name``: any name ``-e`` takes, ``module:function`` included."""
+    from imusim.estimators.registry import REGISTRY
+    from imusim.analysis.scoring.evaluate import get_spec
+
+    if name:
+        spec = get_spec(name)
+        source = "built-in" if REGISTRY.get(name) is spec else ("module" if is_reference(name) else "plugin")
+        return [_entry(spec, source)], []
+    items = [_entry(REGISTRY[k], "built-in") for k in sorted(REGISTRY)]
+    loaded, problems = plugin_specs()
+    items += [_entry(spec, f"plugin ({plugin.distribution}: {plugin.value})") for plugin, spec in loaded]
+    return items, problems
