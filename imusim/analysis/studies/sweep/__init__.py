@@ -14,7 +14,9 @@ module per concern:
   (:func:`sweep_stream`), and at the lab's settings;
 * :mod:`~imusim.analysis.studies.sweep.valley`: the valley, the edge flag, the spread over runs;
 * :mod:`~imusim.analysis.studies.sweep.result`: :class:`SweepResult`, everything ``sweep.json`` and
-  ``sweep.csv`` hold, and :func:`run_sweep`, the one call that makes it.
+  ``sweep.csv`` hold;
+* :mod:`~imusim.analysis.studies.sweep.run`: :func:`run_sweep`, the one call that makes it (behind
+  ``imu-testbench sweep`` and ``im.sweep``).
 
 The names below are those of the submodules, importable from here too.
 """
@@ -36,6 +38,7 @@ from imusim.analysis.studies.sweep.grid import (
 from imusim.analysis.studies.sweep.kernel import kalman_grid_metrics
 from imusim.analysis.studies.sweep.metrics import generic_grid_metrics, lab_settings_metrics, sweep_stream
 from imusim.analysis.studies.sweep.result import SweepResult
+from imusim.analysis.studies.sweep.run import check_request, run_sweep
 from imusim.analysis.studies.sweep.theory import steady_state, theoretical_optimum
 from imusim.analysis.studies.sweep.valley import (
     SHARP_FACTOR,
@@ -74,6 +77,7 @@ __all__ = [
     "SweepSummary",
     "Valley",
     "best_on_edge",
+    "check_request",
     "floor_curve",
     "generic_grid_metrics",
     "is_variance_grid",
@@ -82,6 +86,7 @@ __all__ = [
     "minimum_range",
     "parse_grid",
     "run_spread",
+    "run_sweep",
     "steady_state",
     "summarise_sweep",
     "sweep_stream",
