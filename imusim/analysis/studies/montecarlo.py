@@ -348,7 +348,9 @@ def score_dataset_runs(
 def sweep_task(item) -> dict:
     """One Monte Carlo run of a sweep: item = (twin, seed, spec, axes, metric, fixed, window,
     settle) -> dict metric -> grid array."""
-    from imusim.analysis.studies.sweep import sweep_stream
+    from imusim.analysis.studies.sweep.metrics import (
+        sweep_stream,
+    )  # not the package: its valley imports kalman_theory
 
     twin, seed, spec, axes, metric, fixed, window, settle_s = item
     stream, truth = simulate(twin, seed)

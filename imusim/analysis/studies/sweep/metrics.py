@@ -5,7 +5,6 @@ variances, else the estimator run once per grid point; and the metrics at the la
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,9 +19,6 @@ from imusim.analysis.studies.sweep.grid import (
 )
 from imusim.analysis.studies.sweep.kernel import kalman_grid_metrics
 from imusim.core.errors import UserError
-
-if TYPE_CHECKING:
-    from imusim.analysis.studies.sweep.result import SweepResult
 
 
 def generic_grid_metrics(
@@ -191,12 +187,15 @@ def _check_metric(metric: str, vals: dict, spec) -> None:
         )
 
 
-def lab_settings_metrics(
-    result: SweepResult, stream, truth, spec, *, window_s=None, settle_s: float = 0.0
-) -> list[dict]:
+def lab_settings_metrics(result, stream, truth, spec, *, window_s=None, settle_s: float = 0.0) -> list[dict]:
     """The sweep's metrics at the lab's four settings (computed exactly, not read off the grid):
     one :func:`kalman_grid_metrics` call for the four pairs (each pair's numbers are those of a
-    call with that pair alone)."""
+    call with that pair alone).
+
+    ``result``: the finished :class:`~imusim.analysis.studies.sweep.result.SweepResult` (its
+    metric and fixed parameters; not imported here, so that the Monte Carlo runs, which import
+    this module, do not reach the valley summary and through it the Kalman theory).
+    """
     if spec.name not in VARIANCE_ESTIMATORS:  # not a variance sweep: one grid point per setting
         out = []
         for qi, ri in LAB_SETTINGS:
