@@ -251,7 +251,7 @@ def estimator(
 
     A plugin's: it registers nothing (by default), so a module of one's own can define
     estimators without touching the global registry (no name clash, nothing happens at import).
-    Hand the spec to ``imusim.analysis.evaluate``, name it on the command line as ``-e
+    Hand the spec to ``imusim.analysis.scoring.evaluate``, name it on the command line as ``-e
     module:attr``, or publish it in the ``imu_testbench.estimators`` entry-point group
     (docs/plugins.md). A built-in's: ``block_form=True, register=True`` (its block form is its
     one definition; it goes into :data:`REGISTRY`).

@@ -12,8 +12,8 @@ call                     what it returns
 ``read``                 any supported recording (and its truth) as a
                          :class:`~imusim.formats.recording.Recording`
 ``evaluate``             an estimator (registered, or your own function) run and scored:
-                         :class:`~imusim.analysis.evaluate.Evaluation`
-``sweep``                a parameter sweep: :class:`~imusim.analysis.sweep.SweepResult`
+                         :class:`~imusim.analysis.scoring.evaluate.Evaluation`
+``sweep``                a parameter sweep: :class:`~imusim.analysis.studies.sweep.SweepResult`
 ``monte_carlo``          the mean and spread of every metric over seeds (a dict, as
                          ``score --runs --json``)
 =======================  ========================================================================
@@ -37,7 +37,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from imusim.analysis.evaluate import EstimatorLike, evaluate, run_estimator  # noqa: F401
+from imusim.analysis.scoring.evaluate import EstimatorLike, evaluate, run_estimator  # noqa: F401
 from imusim.core.types import GroundTruth, ImuStream
 
 
@@ -137,6 +137,7 @@ def sweep(
     params: dict | None = None,
     window_s=None,
     settle_s: float = 0.0,
+    profile=None,
 ):
     """Sweep one or two parameters of a registered estimator over a grid.
 
@@ -146,17 +147,28 @@ def sweep(
         ``"NAME=LO:HI:N:log"`` or ``":lin"``, one or two (the command line's ``--grid``).
     metric : str
         The metric the best point minimises (``pitch_rmse``, ``inclination_rmse``, ...).
-    """
-    from imusim.analysis import sweep as sw
-    from imusim.analysis.evaluate import get_spec
+    profile : str, Path, Profile or None
+        The sensor profile whose theoretical optimum a Kalman variance sweep is compared with.
 
-    spec = estimator if not isinstance(estimator, str) else get_spec(estimator)
-    axes = [sw.parse_grid(g) for g in ([grid] if isinstance(grid, str) else grid)]
-    fixed = dict(params or {})
-    values = sw.sweep_stream(
-        spec, stream, truth, axes, metric=metric, fixed=fixed, window_s=window_s, settle_s=settle_s
+    Returns
+    -------
+    SweepResult
+        What ``imu-testbench sweep`` writes: ``.best()``, ``.values``, ``.theory``,
+        ``.summary``, ``.to_json()``, ``.to_csv()`` (:mod:`imusim.analysis.studies.sweep.run`).
+    """
+    from imusim.analysis.studies.sweep.run import run_sweep
+
+    return run_sweep(
+        estimator,
+        grid,
+        stream=stream,
+        truth=truth,
+        metric=metric,
+        params=params,
+        window_s=window_s,
+        settle_s=settle_s,
+        profile=profile,
     )
-    return sw.SweepResult(spec.name, axes, metric, values, fixed=fixed)
 
 
 def monte_carlo(
@@ -185,7 +197,7 @@ def monte_carlo(
     dict
         ``mean``, ``std`` and ``per_run`` of every metric, with the seeds (``score --runs --json``).
     """
-    from imusim.analysis import montecarlo
+    from imusim.analysis.studies import montecarlo
     from imusim.core.executors import make_executor
     from imusim.formats.dataset import DatasetRef
 

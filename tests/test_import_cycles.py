@@ -26,14 +26,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Opened on another branch (white_noise_only moves out of analysis/sweep.py, which that branch
-# owns); this branch removed its own edge (kalman_theory no longer imports montecarlo).
-# Until that branch is merged the suite reports nothing for exactly this pair; any other circle,
-# or this one grown by a module, fails.
-KNOWN_ELSEWHERE: set[frozenset[str]] = {
-    frozenset({"imusim.analysis.kalman_theory", "imusim.analysis.sweep"}),
-}
-
 
 def module_files(root: Path, package: str = "imusim") -> dict[str, Path]:
     """Dotted module name -> file, for every ``.py`` under ``root / package`` (links followed:
@@ -165,7 +157,7 @@ def describe(graph: dict[str, set[str]], comp: list[str]) -> str:
 def test_no_import_circles_in_imusim():
     graph = module_graph(ROOT)
     assert "imusim.sim.scenario" in graph and "imusim.estimators.madgwick" in graph
-    circles = [c for c in strongly_connected(graph) if frozenset(c) not in KNOWN_ELSEWHERE]
+    circles = strongly_connected(graph)
     assert not circles, "import circles:\n" + "\n".join(describe(graph, c) for c in circles)
 
 
@@ -175,7 +167,15 @@ def test_the_sim_circle_stays_open():
     graph = module_graph(ROOT)
     assert "imusim.sim.simulate" not in graph["imusim.sim.replay"]
     assert graph["imusim.sim.runner"] >= {"imusim.sim.replay", "imusim.sim.simulate"}
-    assert "imusim.analysis.montecarlo" not in graph["imusim.analysis.kalman_theory"]
+
+
+def test_the_analysis_circle_stays_open():
+    """kalman_theory -> montecarlo -> sweep -> kalman_theory was closed by function-local
+    imports: the physics cache moved to the pipeline, white_noise_only beside the profile."""
+    graph = module_graph(ROOT)
+    theory = graph["imusim.analysis.studies.kalman_theory"]
+    assert "imusim.analysis.studies.montecarlo" not in theory
+    assert not any(m.startswith("imusim.analysis.studies.sweep") for m in theory)
 
 
 def test_components_of_a_synthetic_graph():

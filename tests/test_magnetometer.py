@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from imusim.analysis.mag_calibration import fit_ellipsoid
+from imusim.analysis.calibration.mag_calibration import fit_ellipsoid
 from imusim.core.errors import FormatError, UserError
 from imusim.formats.razor import read_razor
 from imusim.formats.razor_ahrs import read_razor_ahrs_bytes, stream_frames
@@ -266,7 +266,7 @@ def test_exports_carry_the_magnetometer(tmp_path):
 def test_fit_profile_learns_the_magnetometer_from_a_tumble(tmp_path):
     import os
 
-    from imusim.analysis.fit_profile import fit_magnetometer, magnetometer_profile
+    from imusim.analysis.calibration.fit_profile import fit_magnetometer, magnetometer_profile
     from imusim.cli import main
 
     generate(load_scenario("mag_tumble"), "razor9", seed=5, out_dir=tmp_path)

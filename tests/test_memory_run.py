@@ -98,7 +98,7 @@ def test_every_in_memory_path_refuses_a_chip_rate_the_physics_cannot_feed():
     """4 kHz physics cannot feed the ADXL345's 3200 Hz internal samples with rotor vibration in
     the band: the scenario's UserError, on generate's path and on the Monte Carlo's and the Kalman
     theory's (which built their sensor model without the vibration band before)."""
-    from imusim.analysis import kalman_theory
+    from imusim.analysis.studies import kalman_theory
     from imusim.sensor.profile import load_profile
 
     base = load_scenario("hover_vibration").with_duration(0.3)

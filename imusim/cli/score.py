@@ -4,7 +4,7 @@
 ``NAME.truth.csv``: the samples are then ``NAME.txt``); the truth is ``NAME.truth.csv`` beside it
 unless ``--truth`` names one (:class:`imusim.formats.dataset.DatasetRef`). With ``--runs N`` the dataset is generated again with N seeds (its
 scenario and profile from ``NAME.json``) and the mean and standard deviation of every metric over
-the runs are reported (:mod:`imusim.analysis.montecarlo`).
+the runs are reported (:mod:`imusim.analysis.studies.montecarlo`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import sys
 
 from imusim.core.errors import UsageError, UserError
 
-from imusim.analysis.params import parse_params
+from imusim.analysis.scoring.params import parse_params
 from imusim.cli._options import (
     add_executor_arguments,
     add_param_argument,
@@ -157,7 +157,7 @@ def format_score(doc: dict, std: dict | None = None) -> str:
 
 
 def run(args) -> int:
-    from imusim.analysis.evaluate import evaluate, get_spec
+    from imusim.analysis.scoring.evaluate import evaluate, get_spec
     from imusim.formats.dataset import DatasetRef
 
     spec = get_spec(args.estimator)
@@ -166,25 +166,21 @@ def run(args) -> int:
     check_settle(args.settle)
     dataset = DatasetRef.beside(args.file)
     if args.runs is not None:
-        from imusim.analysis import montecarlo
+        from imusim.analysis.studies import montecarlo
 
-        plan = montecarlo.plan_runs(dataset, args.runs, seed=args.seed, profile=args.profile)
         with executor_from_args(args) as executor:
-            doc = montecarlo.score_runs(
-                plan,
-                spec.name,
+            doc = montecarlo.score_dataset_runs(
+                dataset,
+                spec,
                 params,
+                args.runs,
+                seed=args.seed,
+                profile=args.profile,
                 window=window,
                 settle_s=args.settle,
                 heading_free=args.heading_free,
                 executor=executor,
             )
-        head = {
-            "file": str(dataset.imu_path),
-            "estimator": spec.name,
-            "params": {**spec.defaults(), **params},
-        }
-        doc = {**head, **doc}
         if args.json:
             sys.stdout.write(montecarlo.dumps(doc))
         else:
@@ -226,24 +222,23 @@ def run(args) -> int:
         print(format_score(result.score.to_dict()))
         _print_consistency(result.to_dict())
     if args.plot:
-        from imusim.analysis.scoring import scoring_mask, truth_for_scoring
         from imusim.core.atomic import write_bytes_atomic
-        from imusim.viz.estimate import score_png
+        from imusim.viz.estimate import evaluation_png
 
-        est = result.estimate
-        q_true, usable, _ = truth_for_scoring(rec.truth, est.t_s)
-        valid = scoring_mask(est.t_s, usable, window_s=window, settle_s=args.settle)
-        write_bytes_atomic(
-            args.plot,
-            score_png(est, q_true, valid, title=f"{spec.name} on {dataset.imu_path.name}"),
-            force=args.force,
+        png = evaluation_png(
+            result.estimate,
+            rec.truth,
+            window_s=window,
+            settle_s=args.settle,
+            title=f"{spec.name} on {dataset.imu_path.name}",
         )
+        write_bytes_atomic(args.plot, png, force=args.force)
         print(f"wrote {args.plot}", file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
 def _print_consistency(doc: dict) -> None:
-    from imusim.analysis.consistency import format_consistency
+    from imusim.analysis.scoring.consistency import format_consistency
 
     if doc.get("consistency"):
         print(format_consistency(doc["consistency"]))

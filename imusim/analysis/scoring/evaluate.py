@@ -6,7 +6,7 @@ plugin's; or a reference ``'package.module:function'``, resolved by :func:`get_s
 ``f(t_s, acc_m_s2, gyro_rad_s, **params) -> AttitudeEstimate``: ``t_s`` (N,) [s], ``acc_m_s2``
 (N, 3) specific force [m/s^2], ``gyro_rad_s`` (N, 3) [rad/s], sensor frame. A registered
 estimator's parameters are checked and completed with its defaults; a plain callable gets
-``params`` as they are. The scoring is :func:`imusim.analysis.scoring.score`.
+``params`` as they are. The scoring is :func:`imusim.analysis.scoring.scoring.score`.
 
 An estimator's ``ValueError`` (bad parameter, bad input) becomes a
 :class:`~imusim.core.errors.UserError` naming the estimator and the file.
@@ -31,61 +31,15 @@ A user's own estimator, here one that always says "level", scored on a still, le
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from imusim.estimators.registry import AttitudeEstimate, EstimatorSpec
-from imusim.analysis.scoring import Score, score
-from imusim.core.errors import UserError, suggest
+from imusim.analysis.scoring.scoring import Score, score
+from imusim.core.errors import UserError
 from imusim.core.types import GroundTruth, ImuStream
 
-EstimatorLike = str | EstimatorSpec | Callable[..., AttitudeEstimate]
-
-
-def get_spec(estimator: EstimatorLike) -> EstimatorSpec:
-    """The :class:`EstimatorSpec` of whatever names an estimator: the one resolution that every
-    command (``-e``), Monte Carlo run and sweep goes through.
-
-    Parameters
-    ----------
-    estimator : str, EstimatorSpec or callable
-        A built-in's registered name (``'madgwick'``); an installed plugin's name (entry-point
-        group ``imu_testbench.estimators``); a reference ``'package.module:function'``; an
-        EstimatorSpec (returned as it is); or a plain function (its keyword parameters with
-        defaults become its parameters). See :mod:`imusim.analysis.plugins` and docs/plugins.md.
-
-    Returns
-    -------
-    EstimatorSpec
-        Named by the registered name, the entry point's name or the reference text, so the name
-        in a result finds the same estimator again.
-
-    Raises
-    ------
-    UserError
-        An unknown name (listing the known ones and the nearest), a module that cannot be
-        imported, a missing attribute, an object that is not callable, or a plugin whose name is
-        also a built-in's.
-    """
-    from imusim.estimators.registry import REGISTRY
-    from imusim.analysis import plugins
-
-    if isinstance(estimator, EstimatorSpec):
-        return estimator
-    if not isinstance(estimator, str):
-        return plugins.spec_from_function(estimator)
-    if plugins.is_reference(estimator):
-        return plugins.load_reference(estimator)
-    spec = plugins.load_plugin(estimator)  # also refuses a plugin that shadows a built-in
-    if spec is not None:
-        return spec
-    if estimator in REGISTRY:
-        return REGISTRY[estimator]
-    known = plugins.known_names()
-    raise UserError(
-        f"unknown estimator '{estimator}'{suggest(estimator, known)}; known: "
-        f"{', '.join(known)} (or give your own as MODULE:FUNCTION)"
-    )
+from imusim.analysis.scoring.plugins import EstimatorLike, get_spec  # re-exported: callers resolve names here
 
 
 def estimator_name(estimator: EstimatorLike) -> str:
@@ -129,12 +83,12 @@ def run_estimator(
     ------
     UserError
         Unknown name, the estimator raised ``ValueError``, or its result is not finite (or its
-        quaternion not a unit one): :mod:`imusim.analysis.guards`. A gap in time issues a
-        :class:`~imusim.analysis.guards.TimeGapWarning`.
+        quaternion not a unit one): :mod:`imusim.analysis.scoring.guards`. A gap in time issues a
+        :class:`~imusim.analysis.scoring.guards.TimeGapWarning`.
     TypeError
         A callable that does not return an :class:`~imusim.estimators.registry.AttitudeEstimate`.
     """
-    from imusim.analysis.guards import find_gaps
+    from imusim.analysis.scoring.guards import find_gaps
 
     if isinstance(estimator, str):
         estimator = get_spec(estimator)
@@ -171,7 +125,7 @@ def iter_estimate_blocks(
         As :func:`run_estimator`, when the block concerned is reached: a consumer writing the
         blocks out must be able to drop what it wrote (e.g. :func:`imusim.core.atomic.write_bytes_atomic`).
     """
-    from imusim.analysis.guards import find_gaps
+    from imusim.analysis.scoring.guards import find_gaps
 
     if isinstance(estimator, str):
         estimator = get_spec(estimator)
@@ -184,8 +138,8 @@ def iter_estimate_blocks(
 
 def _guarded_blocks(estimator, stream: ImuStream, params, path, block_rows: int | None):
     """The estimator's blocks (``block_rows`` None: one, its :meth:`EstimatorSpec.run`), each
-    checked by :func:`imusim.analysis.guards.check_estimate`; ValueError becomes UserError."""
-    from imusim.analysis.guards import check_estimate
+    checked by :func:`imusim.analysis.scoring.guards.check_estimate`; ValueError becomes UserError."""
+    from imusim.analysis.scoring.guards import check_estimate
 
     name = estimator_name(estimator)
 
@@ -229,11 +183,61 @@ def _guarded_blocks(estimator, stream: ImuStream, params, path, block_rows: int 
 def _warn_gaps(gaps, path) -> None:
     import warnings
 
-    from imusim.analysis.guards import TimeGapWarning
+    from imusim.analysis.scoring.guards import TimeGapWarning
 
     if gaps.count:
         where = f"{path}: " if path is not None else ""
         warnings.warn(TimeGapWarning(where + gaps.message()), stacklevel=3)
+
+
+@dataclass
+class EstimateCsv:
+    """An estimator's run as the CSV of :mod:`imusim.formats.estimate_csv` (``imu-testbench
+    estimate``), from :func:`estimate_csv`.
+
+    Attributes
+    ----------
+    n_samples : int
+        Rows of the estimate.
+    blocks : iterator of bytes
+        The CSV text (ASCII) block by block: header first. When the run streams, the estimator
+        runs as the blocks are taken and a failing guard raises part-way, so a consumer must be
+        able to drop what it wrote (:func:`imusim.core.atomic.write_bytes_atomic`).
+    estimate : AttitudeEstimate or None
+        The whole estimate, or None when the run streams (it is never held).
+    """
+
+    n_samples: int
+    blocks: Iterator[bytes]
+    estimate: AttitudeEstimate | None = None
+
+
+def estimate_csv(
+    estimator: EstimatorLike,
+    stream: ImuStream,
+    params: dict | None = None,
+    *,
+    path=None,
+    whole: bool = False,
+) -> EstimateCsv:
+    """Run ``estimator`` on ``stream`` for its CSV: block by block (streaming) when it has a
+    block form (:attr:`~imusim.estimators.registry.EstimatorSpec.blocks`) and the caller does not
+    need ``whole``, else the whole run first.
+
+    ``whole``: the caller needs the whole estimate (a plot of it), or cannot drop a half-written
+    output (a pipe: every guard must pass before the first line). A whole run lets go of
+    ``stream`` before the CSV is made (the caller should hold no other reference: its arrays can
+    then be freed), so only the estimate and one block of text are in memory.
+    """
+    from imusim.formats.estimate_csv import iter_estimate_csv, iter_estimates_csv
+
+    spec = get_spec(estimator)
+    n = len(stream)
+    if not whole and spec.blocks is not None:
+        return EstimateCsv(n, iter_estimates_csv(iter_estimate_blocks(spec, stream, params, path=path)))
+    est = run_estimator(spec, stream, params, path=path)
+    del stream  # its arrays: the CSV needs the estimate only
+    return EstimateCsv(n, iter_estimate_csv(est), est)
 
 
 @dataclass(frozen=True)
@@ -270,7 +274,7 @@ class Evaluation:
     def to_dict(self) -> dict:
         """The ``imu-testbench score --json`` document: file, estimator, params, truth, then
         every metric of :meth:`Score.to_dict`, and for a Kalman-type filter its NEES and NIS
-        (:func:`imusim.analysis.consistency.score_consistency`)."""
+        (:func:`imusim.analysis.scoring.consistency.score_consistency`)."""
         doc = {
             "file": self.file,
             "estimator": self.estimator,
@@ -316,7 +320,7 @@ def evaluate(
         The estimator has no heading reference: yaw and heading metrics are None.
     truth_offset_s, max_truth_gap_s : float
         A truth on another clock: its offset [s] and the largest gap between truth rows to
-        interpolate across [s] (:func:`imusim.analysis.scoring.truth_on_times`).
+        interpolate across [s] (:func:`imusim.analysis.scoring.scoring.truth_on_times`).
     path : str or Path, optional
         The stream's file, for messages and :attr:`Evaluation.file` (default
         ``stream.source``).
@@ -352,7 +356,7 @@ def evaluate(
             "covers the recording's time span)",
             path=where,
         )
-    from imusim.analysis.consistency import score_consistency
+    from imusim.analysis.scoring.consistency import score_consistency
 
     extra = score_consistency(
         est,

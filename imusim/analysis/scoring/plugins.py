@@ -1,6 +1,6 @@
 """Estimators from outside the built-in registry: ``module:attr`` references and installed plugins.
 
-:func:`imusim.analysis.evaluate.get_spec` is the one place that turns what a user names into an
+:func:`imusim.analysis.scoring.evaluate.get_spec` is the one place that turns what a user names into an
 :class:`~imusim.estimators.registry.EstimatorSpec`; this module does the finding for it.
 
 Three ways to name an estimator that is not built in:
@@ -53,7 +53,9 @@ import importlib
 import inspect
 from dataclasses import dataclass
 
-from imusim.estimators.registry import OUTPUT_NAMES, REGISTRY, EstimatorSpec, Param
+from collections.abc import Callable
+
+from imusim.estimators.registry import OUTPUT_NAMES, REGISTRY, AttitudeEstimate, EstimatorSpec, Param
 from imusim.core.errors import UserError, suggest
 
 ENTRY_POINT_GROUP = "imu_testbench.estimators"
@@ -288,3 +290,90 @@ def plugin_specs() -> tuple[list[tuple[Plugin, EstimatorSpec]], list[str]]:
 def known_names() -> list[str]:
     """Built-in names and installed plugin names, sorted (for messages)."""
     return sorted(set(REGISTRY) | {p.name for p in installed_plugins()})
+
+
+def _entry(spec, source: str) -> dict:
+    """One estimator's dict; ``source`` only for one that is not built in (the built-ins' JSON
+    stays what it was before plugins existed)."""
+    entry = {
+        "name": spec.name,
+        "summary": spec.summary,
+        "outputs": list(spec.outputs),
+        "inputs": list(spec.inputs),
+        "params": [
+            {
+                "name": p.name,
+                "default": p.default,
+                "unit": p.unit,
+                "description": p.description,
+                "choices": None if p.choices is None else list(p.choices),
+            }
+            for p in spec.params
+        ],
+    }
+    if source != "built-in":
+        entry["source"] = source
+    return entry
+
+
+def describe_estimators(name: str | None = None) -> tuple[list[dict], list[str]]:
+    """``imu-testbench estimators``: (plain dicts of one or every estimator, built-ins sorted by
+    name, then plugins sorted by name; messages about plugins that could not be listed).
+    ``name``: any name ``-e`` takes, ``module:function`` included."""
+    from imusim.estimators.registry import REGISTRY
+
+    if name:
+        spec = get_spec(name)
+        source = "built-in" if REGISTRY.get(name) is spec else ("module" if is_reference(name) else "plugin")
+        return [_entry(spec, source)], []
+    items = [_entry(REGISTRY[k], "built-in") for k in sorted(REGISTRY)]
+    loaded, problems = plugin_specs()
+    items += [_entry(spec, f"plugin ({plugin.distribution}: {plugin.value})") for plugin, spec in loaded]
+    return items, problems
+
+
+EstimatorLike = str | EstimatorSpec | Callable[..., AttitudeEstimate]
+
+
+def get_spec(estimator: EstimatorLike) -> EstimatorSpec:
+    """The :class:`EstimatorSpec` of whatever names an estimator: the one resolution that every
+    command (``-e``), Monte Carlo run and sweep goes through.
+
+    Parameters
+    ----------
+    estimator : str, EstimatorSpec or callable
+        A built-in's registered name (``'madgwick'``); an installed plugin's name (entry-point
+        group ``imu_testbench.estimators``); a reference ``'package.module:function'``; an
+        EstimatorSpec (returned as it is); or a plain function (its keyword parameters with
+        defaults become its parameters). See :mod:`imusim.analysis.scoring.plugins` and docs/md.
+
+    Returns
+    -------
+    EstimatorSpec
+        Named by the registered name, the entry point's name or the reference text, so the name
+        in a result finds the same estimator again.
+
+    Raises
+    ------
+    UserError
+        An unknown name (listing the known ones and the nearest), a module that cannot be
+        imported, a missing attribute, an object that is not callable, or a plugin whose name is
+        also a built-in's.
+    """
+
+    if isinstance(estimator, EstimatorSpec):
+        return estimator
+    if not isinstance(estimator, str):
+        return spec_from_function(estimator)
+    if is_reference(estimator):
+        return load_reference(estimator)
+    spec = load_plugin(estimator)  # also refuses a plugin that shadows a built-in
+    if spec is not None:
+        return spec
+    if estimator in REGISTRY:
+        return REGISTRY[estimator]
+    known = known_names()
+    raise UserError(
+        f"unknown estimator '{estimator}'{suggest(estimator, known)}; known: "
+        f"{', '.join(known)} (or give your own as MODULE:FUNCTION)"
+    )

@@ -61,6 +61,19 @@ class StudyCase:
     inclination_rmse_wide_deg: dict = field(default_factory=dict)
     acc_mean_offset_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
+    def to_dict(self) -> dict:
+        """The case as plain JSON values (``imu-testbench vibration-study --json``)."""
+        return {
+            "mount": self.mount,
+            "imbalance_g_mm": self.imbalance_g_mm,
+            "vibe_m_s2": self.vibe_m_s2.tolist(),
+            "clipped_internal": self.clipped_internal.tolist(),
+            "clipped_pct": self.clipped_pct.tolist(),
+            "acc_mean_offset_m_s2": self.acc_mean_offset_m_s2.tolist(),
+            "inclination_rmse_deg": self.inclination_rmse_deg,
+            "inclination_rmse_wide_deg": self.inclination_rmse_wide_deg,
+        }
+
 
 def _run_sensor(scenario, profile, seed: int) -> tuple[ImuStream, GroundTruth, list, int, float]:
     """(stream with this run's turn-on bias and scale factor taken out, truth, accelerometer clip
@@ -77,8 +90,8 @@ def _run_sensor(scenario, profile, seed: int) -> tuple[ImuStream, GroundTruth, l
 
 
 def _inclination(spec, stream: ImuStream, truth: GroundTruth, settle_s: float):
-    from imusim.analysis.evaluate import run_estimator
-    from imusim.analysis.scoring import score
+    from imusim.analysis.scoring.evaluate import run_estimator
+    from imusim.analysis.scoring.scoring import score
 
     try:
         est = run_estimator(spec, stream)
@@ -115,7 +128,7 @@ def run_study(
     """
     from imusim import estimators as est_pkg
 
-    from imusim.analysis.spectrum import vibe_levels
+    from imusim.analysis.signals.spectrum import vibe_levels
     from imusim.sensor.profile import load_profile
     from imusim.sim.scenario import load_scenario
 
