@@ -142,9 +142,10 @@ BAD = [
     ("info", ["{missing}"], ["missing.txt", "no such file"]),
     ("info", ["{empty}"], ["empty.txt", "empty"]),
     ("info", ["{folder}"], ["folder", "is a folder"]),
-    ("info", ["{garbage}"], ["garbage.bin:1:", "byte"]),
+    # an unknown file is refused by the one reader door, with the list of formats
+    ("info", ["{garbage}"], ["garbage.bin:1:", "unsupported recording", "supported formats: razor"]),
     ("info", ["{corrupt}"], ["corrupt.txt:21:", "non-numeric count field", "$SFIMU,x"]),
-    ("info", ["{garbage}", "--skip-bad-lines"], ["no valid $SFIMU line"]),
+    ("info", ["{garbage}", "--skip-bad-lines"], ["garbage.bin:1:", "unsupported recording"]),
     ("estimate", ["{missing}", "-e", "madgwick"], ["missing.txt", "no such file"]),
     ("estimate", ["{folder}", "-e", "madgwick"], ["folder", "is a folder"]),
     ("estimate", ["{empty}", "-e", "madgwick"], ["empty.txt", "empty"]),

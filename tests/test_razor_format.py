@@ -213,8 +213,8 @@ def test_cli_errors_are_clean(tmp_path):
     garbage.write_bytes(bytes(range(256)) * 20)
     r = _cli("info", str(garbage))
     assert r.returncode == 1 and "Traceback" not in r.stderr and ":1:" in r.stderr
-    r = _cli("info", str(garbage), "--skip-bad-lines")
-    assert r.returncode == 1 and "no valid $SFIMU line" in r.stderr
+    r = _cli("info", str(garbage), "--skip-bad-lines")  # not a recording: the formats are listed
+    assert r.returncode == 1 and "supported formats" in r.stderr
     r = _cli("info")
     assert r.returncode == 2
 

@@ -335,6 +335,25 @@ class AllanResult:
         }
 
 
+def allan_of_recording(path, *, skip_bad_lines: bool = False, per_octave: int = 4) -> AllanResult:
+    """:func:`allan_of_stream` of any supported recording, read through the one door
+    (:func:`imusim.formats.recording.read_recording`).
+
+    Raises
+    ------
+    UserError
+        An unreadable recording, or one too short for an Allan deviation (naming the file).
+    """
+    from imusim.core.errors import UserError
+    from imusim.formats.recording import read_recording
+
+    stream = read_recording(path, skip_bad_lines=skip_bad_lines, keep_counts=False).stream
+    try:
+        return allan_of_stream(stream, per_octave=per_octave)
+    except ValueError as exc:
+        raise UserError(str(exc), path=path) from None
+
+
 def allan_of_stream(stream, *, per_octave: int = 4) -> AllanResult:
     """:class:`AllanResult` of an :class:`~imusim.core.types.ImuStream` (a still recording).
 
@@ -493,6 +512,7 @@ __all__ = [
     "NoiseFit",
     "adev_relative_sigma",
     "allan_deviation",
+    "allan_of_recording",
     "allan_of_stream",
     "fit_noise",
     "kalibr_imu_yaml",

@@ -88,6 +88,8 @@ class Spectrum:
     clip_internal : dict[str, list[int]] or None
         Internal samples the chip clipped (metadata of a run with the chip path).
     spectrogram : tuple (t_s (T,), f_hz (F2,), Sxx (3, F2, T) (m/s^2)^2/Hz) or None
+    n_samples : int
+        Samples analysed.
     """
 
     rate_hz: float
@@ -102,6 +104,7 @@ class Spectrum:
     clip_samples: dict | None
     clip_internal: dict | None
     spectrogram: tuple | None = None
+    n_samples: int = 0
 
     def as_dict(self) -> dict:
         """JSON-ready summary (no arrays of the PSD itself)."""
@@ -300,7 +303,28 @@ def analyse(
         clip_samples=clip,
         clip_internal=clip_int,
         spectrogram=spec,
+        n_samples=n,
     )
 
 
-__all__ = ["CHANNELS", "Peak", "RotorLine", "Spectrum", "analyse", "dataset_meta", "fold", "vibe_levels"]
+def analyse_recording(path, *, skip_bad_lines: bool = False) -> Spectrum:
+    """:func:`analyse` of any supported recording, read through the one door
+    (:func:`imusim.formats.recording.read_recording`), with its dataset's metadata
+    (:func:`dataset_meta`: rotor speeds, chip rates, range) where it has one."""
+    from imusim.formats.recording import read_recording
+
+    rec = read_recording(path, skip_bad_lines=skip_bad_lines, keep_counts=False)
+    return analyse(rec.stream, dataset_meta(rec.path))
+
+
+__all__ = [
+    "CHANNELS",
+    "Peak",
+    "RotorLine",
+    "Spectrum",
+    "analyse",
+    "analyse_recording",
+    "dataset_meta",
+    "fold",
+    "vibe_levels",
+]

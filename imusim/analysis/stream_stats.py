@@ -1,6 +1,6 @@
 """Summary statistics of a stream, accumulated block by block (bounded memory for any file size),
-and the summary of a recording that ``imu-testbench info`` prints (:func:`summarise_file`: a
-Razor file block by block, :func:`summarise_razor_file`; any other format read whole)."""
+and the summary of a recording that ``imu-testbench info`` prints (:func:`summarise_file`: any
+format through the one reader door, a Razor file block by block)."""
 
 from __future__ import annotations
 
@@ -175,65 +175,27 @@ class RazorFileSummary:
         }
 
 
-def summarise_razor_file(path, skip_bad_lines: bool = False) -> RazorFileSummary:
-    """Read a Razor ``$SFIMU`` file block by block (bounded memory) and summarise it.
-
-    Parameters
-    ----------
-    path : str or Path
-    skip_bad_lines : bool
-        Skip malformed lines and count them by reason; default: stop at the first (a
-        :class:`~imusim.core.errors.FormatError` naming its line).
+def summarise_file(path, skip_bad_lines: bool = False) -> RazorFileSummary:
+    """Summarise any supported recording, read through the one door
+    (:func:`imusim.formats.recording.iter_recording_blocks`: the format sniffed once, a Razor
+    ``$SFIMU`` file or pipe block by block in bounded memory, any other format read whole). A
+    dataset's ``NAME.json`` or ``NAME.truth.csv`` names its samples file; ``lines`` are the lines
+    read where the reader counts them, else the samples; ``counts`` None where the format holds
+    no counts.
 
     Raises
     ------
     UserError
-        No valid line.
+        An unsupported file (the message lists the formats), or no valid sample.
     """
-    from imusim.formats.razor import ReadStats, iter_razor_chunks
+    from imusim.formats.recording import BlockStats, iter_recording_blocks
 
-    stats = ReadStats()
+    stats = BlockStats()
     summary = StreamSummary()
-    for chunk in iter_razor_chunks(path, skip_bad_lines=skip_bad_lines, stats=stats):
-        summary.add(chunk)
+    for block in iter_recording_blocks(path, skip_bad_lines=skip_bad_lines, stats=stats):
+        summary.add(block)
+    bad = stats.bad_lines
     if summary.samples == 0:
-        raise UserError(f"no valid $SFIMU line ({stats.bad_total} bad lines: {dict(stats.bad)})", path=path)
-    return RazorFileSummary(str(path), summary, stats.lines, stats.bad_total, dict(stats.bad))
-
-
-def summarise_file(path, skip_bad_lines: bool = False) -> RazorFileSummary:
-    """Summarise a recording: a Razor ``$SFIMU`` file block by block
-    (:func:`summarise_razor_file`), any other supported format (e.g. a generated dataset's
-    ``NAME.imu.csv``) read whole by :func:`imusim.formats.recording.read_recording`; its
-    ``lines`` are its samples, none bad, ``counts`` None where the format holds no counts.
-    A dataset's ``NAME.json`` or ``NAME.truth.csv`` names its samples file.
-    """
-    from pathlib import Path
-
-    from imusim.formats.dataset import DatasetRef
-    from imusim.formats.recording import read_recording
-
-    samples = DatasetRef.beside(path).imu_path
-    if samples.name != Path(path).name:
-        path = samples
-    # a pipe is read once, as Razor text (block by block); a file is sniffed first, and one no
-    # reader recognises is judged as Razor text (its error names the first bad line)
-    p = Path(path)
-    if not (p.is_dir() or p.is_file()) or (p.is_file() and _sniffed(p) == "razor"):
-        return summarise_razor_file(path, skip_bad_lines)
-    stream = read_recording(path, skip_bad_lines=skip_bad_lines).stream
-    summary = StreamSummary()
-    summary.add(stream)
-    bad = dict(stream.meta.get("bad_lines", {}))
-    lines = int(stream.meta.get("lines", len(stream)))
-    return RazorFileSummary(str(path), summary, lines, sum(bad.values()), bad)
-
-
-def _sniffed(path) -> str:
-    """The recording format of the file ``path``; ``razor`` when no reader recognises it."""
-    from imusim.formats.recording import detect_format
-
-    try:
-        return detect_format(path)
-    except UserError:
-        return "razor"
+        what = "$SFIMU line" if stats.format == "razor" else "sample"
+        raise UserError(f"no valid {what} ({sum(bad.values())} bad lines: {bad})", path=stats.path)
+    return RazorFileSummary(str(stats.path), summary, stats.lines, sum(bad.values()), bad)

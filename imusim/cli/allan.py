@@ -22,7 +22,11 @@ OUTPUTS = ("allan.png", "imu.yaml", "noise.toml", "allan.json")
 
 
 def add_arguments(p) -> None:
-    p.add_argument("file", help="IMU file of a still sensor (Razor $SFIMU or VectorNav $VNQMR)")
+    p.add_argument(
+        "file",
+        help="recording of a still sensor, any supported format (Razor, VectorNav, CSV, EuRoC, "
+        "ROS 2 bag, ULog, BROAD), or /dev/stdin for a pipe",
+    )
     p.add_argument(
         "--out",
         metavar="DIR",
@@ -38,18 +42,13 @@ def run(args) -> int:
     from imusim.analysis import allan as al
     from imusim.analysis.montecarlo import dumps
     from imusim.core.atomic import write_bytes_atomic
-    from imusim.formats.readers import read_imu_file
 
     out = Path(args.out) if args.out else None
     if out is not None and not args.force:
         existing = [n for n in OUTPUTS if os.path.lexists(out / n)]
         if existing:
             raise UserError(f"exists ({', '.join(existing)}); use --force to overwrite", path=out)
-    stream = read_imu_file(args.file, skip_bad_lines=args.skip_bad_lines)
-    try:
-        result = al.allan_of_stream(stream)
-    except ValueError as exc:
-        raise UserError(str(exc), path=args.file) from None
+    result = al.allan_of_recording(args.file, skip_bad_lines=args.skip_bad_lines)
     doc = {"file": str(args.file), **result.to_dict()}
     if out is not None:
         from imusim.viz.allan import allan_figure

@@ -80,7 +80,8 @@ def format_table(name: str, params: dict, results, means: dict) -> str:
 
 def run(args) -> int:
     from imusim.analysis import broad
-    from imusim.formats.broad import list_trials, read_trial
+    from imusim.formats.broad import list_trials
+    from imusim.formats.recording import read_recording
     from imusim.analysis.evaluate import get_spec, run_estimator
     from imusim.core.paths import broad_data_dir
     from imusim.core.atomic import write_bytes_atomic
@@ -100,7 +101,8 @@ def run(args) -> int:
 
     results = []
     for f in files:
-        stream, truth = read_trial(f)
+        rec = read_recording(f, format="broad")  # the one door (the truth read with the trial)
+        stream, truth = rec.stream, rec.truth
         res = broad.score_estimate(run_estimator(spec, stream, params, path=f), stream, truth)
         results.append(res)
         if out_dir is not None:  # an existing figure is replaced

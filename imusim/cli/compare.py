@@ -21,8 +21,8 @@ DESCRIPTION = (
 
 
 def add_arguments(p):
-    p.add_argument("real", help="real recording (Razor or any readable IMU file)")
-    p.add_argument("twin", help="twin recording (a generated dataset's .txt)")
+    p.add_argument("real", help="real recording (any supported format)")
+    p.add_argument("twin", help="twin recording (a generated dataset's NAME.txt or NAME.imu.csv)")
     p.add_argument(
         "--profile",
         default=None,
@@ -35,36 +35,23 @@ def add_arguments(p):
     p.add_argument("--force", action="store_true", help="overwrite files in --out")
 
 
-def _twin_profile(twin: Path, name):
-    from imusim.sensor.profile import load_profile
-
-    if name is not None:
-        return load_profile(name)
-    meta = twin.with_suffix(".json")
-    if not meta.is_file():
-        return None
-    try:
-        doc = json.loads(meta.read_text())
-    except (OSError, ValueError) as exc:
-        raise UserError(f"cannot read the dataset metadata: {exc}", path=meta) from None
-    ref = doc.get("profile_path") or doc.get("profile")
-    return None if ref is None else load_profile(ref)
-
-
 def run(args) -> int:
     # imported here, not with the module: every command's parser imports this module, and the
     # comparison's imports (scipy.stats, the readers) cost about a second of each start-up
     from imusim.analysis.twin_compare import compare_streams, comparison_dict
     from imusim.core.atomic import write_bytes_atomic
-    from imusim.formats.readers import read_imu_file
+    from imusim.formats.dataset import DatasetRef
+    from imusim.formats.recording import read_recording
+    from imusim.sensor.profile import load_profile
 
     if args.out and not args.force:
         for name in ("twin_compare.json", "twin_compare.png"):
             if (Path(args.out) / name).exists():
                 raise UserError("exists; use --force to overwrite", path=Path(args.out) / name)
-    real = read_imu_file(args.real)
-    twin = read_imu_file(args.twin)
-    profile = _twin_profile(Path(args.twin), args.profile)
+    real = read_recording(args.real, keep_counts=False).stream
+    twin = read_recording(args.twin, keep_counts=False).stream
+    source = DatasetRef.beside(args.twin).profile_source(args.profile, required=False)
+    profile = None if source is None else load_profile(source)
     try:
         cmp = compare_streams(
             real, twin, profile, real_name=Path(args.real).name, twin_name=Path(args.twin).name

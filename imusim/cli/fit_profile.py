@@ -65,8 +65,7 @@ def add_arguments(p):
 def run(args) -> int:
     # imported here, not with the module: every command's parser imports this module, and the
     # fits' and readers' imports (scipy, numba) cost most of a second of each start-up
-    from imusim.formats.razor import read_razor
-    from imusim.formats.razor_ahrs import read_razor_ahrs
+    from imusim.formats.recording import read_recording
     from imusim.analysis.fit_profile import (
         build_profile,
         fit_acc_scale,
@@ -85,7 +84,7 @@ def run(args) -> int:
         raise UsageError(f"--gravity must be a plausible gravity in m/s^2 (5 to 15), got {args.gravity}")
     out = Path(args.output)
     check_replaceable(out, force=args.force)
-    static_stream = read_razor(args.static_file)
+    static_stream = read_recording(args.static_file).stream
     try:
         static = fit_static(static_stream)
     except ValueError as exc:
@@ -101,7 +100,7 @@ def run(args) -> int:
             path, windows = parse_tilt_arg(item)
         except ValueError as exc:
             raise UserError(f"--tilt {item}: {exc}") from None
-        stream = read_razor(path)
+        stream = read_recording(path).stream
         try:
             observations += tilt_observations(stream, windows, name=path.name)
         except ValueError as exc:
@@ -123,7 +122,7 @@ def run(args) -> int:
                 f"--mag-intensity must be a field intensity in uT (1 to 1000), got {args.mag_intensity}"
             )
         try:
-            mag_fit = fit_magnetometer(read_razor_ahrs(args.mag), args.mag_intensity)
+            mag_fit = fit_magnetometer(read_recording(args.mag).stream, args.mag_intensity)
         except ValueError as exc:
             raise UserError(str(exc), path=args.mag) from None
         for line in magnetometer_report_lines(mag_fit, Path(args.mag).name):

@@ -6,16 +6,17 @@ import json
 
 NAME = "info"
 HELP = (
-    "summarise a recording (Razor $SFIMU, a generated NAME.imu.csv, any supported format): "
-    "samples, rate, timing, channel statistics, bad lines"
+    "summarise a recording in any supported format (Razor $SFIMU, VectorNav, CSV, EuRoC, ROS 2 "
+    "bag, ULog, BROAD, Razor AHRS; a generated dataset's NAME.json): samples, rate, timing, "
+    "channel statistics, bad lines"
 )
 
 
 def add_arguments(p):
     p.add_argument(
         "file",
-        help="Razor $SFIMU text file, a generated dataset's file (NAME.txt, "
-        "NAME.imu.csv, NAME.json) or any supported recording",
+        help="any supported recording, a generated dataset's file (NAME.txt, NAME.imu.csv, "
+        "NAME.9dof.txt, NAME.json), or /dev/stdin for a pipe",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
@@ -42,10 +43,13 @@ def run(args) -> int:
     )
     print(f"duration      {info['duration_s']:.3f} s")
     print(f"mean rate     {info['rate_hz']:.2f} Hz   ((N-1)/span)")
-    print(
-        f"dt [ms]       median {dt['median']:.3f}  std {dt['std']:.3f}  "
-        f"min {dt['min']:.3f}  max {dt['max']:.3f}"
-    )
+    if dt["median"] is None:
+        print("dt [ms]       - (one sample)")
+    else:
+        print(
+            f"dt [ms]       median {dt['median']:.3f}  std {dt['std']:.3f}  "
+            f"min {dt['min']:.3f}  max {dt['max']:.3f}"
+        )
     print(f"{'channel':8s} {'mean counts':>12s} {'std counts':>11s} {'mean SI':>12s} {'std SI':>11s}  unit")
     for c in CHANNELS:
         unit = "m/s^2" if c.startswith("acc") else "rad/s"

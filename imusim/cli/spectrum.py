@@ -12,7 +12,8 @@ HELP = "Welch PSD per axis, rotor-harmonic peaks, vibration level and clip count
 def add_arguments(p):
     p.add_argument(
         "file",
-        help="IMU file (Razor $SFIMU; a dataset's NAME.txt adds rotor speeds and the range from NAME.json)",
+        help="recording in any supported format (a dataset's file adds rotor speeds and the range "
+        "from NAME.json)",
     )
     p.add_argument("--out", metavar="PNG", help="write the PSD (and spectrogram) figure here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -21,14 +22,12 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from imusim.analysis.spectrum import analyse, dataset_meta
+    from imusim.analysis.spectrum import analyse_recording
     from imusim.core.atomic import check_replaceable, write_bytes_atomic
-    from imusim.formats.readers import read_imu_file
 
     if args.out:  # before the work: an existing (or non-replaceable) output is refused now
         check_replaceable(args.out, force=args.force)
-    stream = read_imu_file(args.file, skip_bad_lines=args.skip_bad_lines)
-    spec = analyse(stream, dataset_meta(args.file))
+    spec = analyse_recording(args.file, skip_bad_lines=args.skip_bad_lines)
     if args.out:
         from imusim.viz.spectrum import spectrum_png
 
@@ -41,7 +40,7 @@ def run(args) -> int:
         return 0
     print(f"file        {args.file}")
     print(
-        f"samples     {len(stream)} at {spec.rate_hz:.2f} Hz, {spec.duration_s:.1f} s; "
+        f"samples     {spec.n_samples} at {spec.rate_hz:.2f} Hz, {spec.duration_s:.1f} s; "
         f"Welch resolution {doc['resolution_hz']:.3f} Hz"
     )
     if spec.rotor_hz is not None:

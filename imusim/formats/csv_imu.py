@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import io
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -187,6 +188,7 @@ def read_csv_imu(
     stream : ImuStream
         ``t_s`` (N,) [s], ``acc_m_s2`` (N, 3), ``gyro_rad_s`` (N, 3), ``mag_uT`` (N, 3) when present.
     truth : GroundTruth or None
+        From quaternion columns (:func:`read_csv_imu_lazy` reads it only when asked).
 
     Examples
     --------
@@ -197,6 +199,17 @@ def read_csv_imu(
     >>> stream.t_s.tolist(), float(stream.acc_m_s2[0, 2]), truth is None
     ([0.0, 0.01], 9.80665, True)
     """
+    stream, truth = read_csv_imu_lazy(path, text, units=units, supported=supported)
+    return stream, None if truth is None else truth()
+
+
+def read_csv_imu_lazy(
+    path, text: bytes | None = None, *, units: dict[str, str] | None = None, supported: str = ""
+) -> tuple[ImuStream, Callable[[], GroundTruth] | None]:
+    """:func:`read_csv_imu` with the quaternion columns checked only when the truth is asked for
+    (a function returning it; None without them): a row whose quaternion is not finite is a
+    missing truth row (NaN, not scored), one that is not a unit quaternion an error of the
+    scoring that asks; ``estimate`` and ``info`` never ask, so neither stops them."""
     path = Path(path)
     data = path.read_bytes() if text is None else text
     body = data.lstrip(b"\xef\xbb\xbf")
@@ -231,7 +244,9 @@ def read_csv_imu(
             line=1,
         )
     n_fields = len(fields)
-    table = _parse_rows(path, rest, n_fields)
+    # the truth's columns are checked when the truth is used, not here
+    quat_cols = {i for (q, _), i in found.items() if q == "quat"}
+    table = _parse_rows(path, rest, n_fields, skip_finite=quat_cols)
 
     def take(quantity: str, n: int) -> np.ndarray | None:
         if (quantity, 0) not in found:
@@ -253,21 +268,26 @@ def read_csv_imu(
         else:
             stream.meta["mag_uT"] = mag
     quat = take("quat", 4)
-    truth = None
-    if quat is not None:
-        norm = np.linalg.norm(quat, axis=1)
-        bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
-        if len(bad):
-            raise UserError(
-                f"quaternion norm {norm[bad[0]]:.6g}, expected 1", path=path, line=int(bad[0]) + 2
-            )
-        truth = GroundTruth(t_s.copy(), quat / norm[:, None], source=str(path))
+    truth = None if quat is None else (lambda: _quaternion_truth(path, t_s, quat))
     _check_time(path, t_s)
     return stream, truth
 
 
-def _parse_rows(path: Path, rest: bytes, n_fields: int) -> np.ndarray:
-    """(N, n_fields) floats; a bad row is named with its line number."""
+def _quaternion_truth(path: Path, t_s: np.ndarray, quat: np.ndarray) -> GroundTruth:
+    """The truth of the quaternion columns (N, 4), normalised; non-finite rows missing (NaN)."""
+    from imusim.formats.quaternions import unit_rows
+
+    q, k, norm = unit_rows(quat)
+    if k is not None:
+        raise UserError(
+            f"quaternion norm {norm:.6g}, expected 1 (the truth columns qw..qz)", path=path, line=k + 2
+        )
+    return GroundTruth(t_s.copy(), q, source=str(path))
+
+
+def _parse_rows(path: Path, rest: bytes, n_fields: int, skip_finite=frozenset()) -> np.ndarray:
+    """(N, n_fields) floats; a bad row is named with its line number. Every field must be finite
+    except in the columns ``skip_finite``."""
     text = rest.decode("latin-1")
     try:
         table = np.loadtxt(io.StringIO(text), delimiter=",", dtype=np.float64, ndmin=2)
@@ -277,6 +297,7 @@ def _parse_rows(path: Path, rest: bytes, n_fields: int) -> np.ndarray:
         if table.size == 0:
             raise UserError("no samples after the header", path=path, line=2)
         bad = ~np.isfinite(table)
+        bad[:, sorted(skip_finite)] = False
         if bad.any():
             row, col = np.argwhere(bad)[0]
             raise FormatError(
@@ -372,4 +393,12 @@ def format_csv(stream: ImuStream, truth: GroundTruth | None = None) -> bytes:
     return (header + "\n").encode("ascii") + format_csv_rows(stream, truth, mag=mag)
 
 
-__all__ = ["WRITE_HEADER", "csv_header", "format_csv", "format_csv_rows", "looks_like_csv", "read_csv_imu"]
+__all__ = [
+    "WRITE_HEADER",
+    "csv_header",
+    "format_csv",
+    "format_csv_rows",
+    "looks_like_csv",
+    "read_csv_imu",
+    "read_csv_imu_lazy",
+]

@@ -689,12 +689,14 @@ def verify_dir(out_dir) -> list[tuple[str, str]]:
 # A dataset read back: its files, metadata, scenario, profile and truth
 # ---------------------------------------------------------------------------------------------
 
-DATASET_SUFFIXES = (".truth.csv", ".imu.csv", ".json", ".txt")
+# ".9dof.txt" before ".txt": NAME.9dof.txt (the 9-axis file) belongs to dataset NAME
+DATASET_SUFFIXES = (".truth.csv", ".imu.csv", ".9dof.txt", ".json", ".txt")
 
 
 def dataset_name(path) -> str:
     """The name ``NAME`` of the dataset a file belongs to: ``NAME.txt``, ``NAME.imu.csv``,
-    ``NAME.truth.csv`` and ``NAME.json`` name ``NAME``; any other ``NAME.EXT`` names ``NAME``."""
+    ``NAME.9dof.txt``, ``NAME.truth.csv`` and ``NAME.json`` name ``NAME``; any other
+    ``NAME.EXT`` names ``NAME``."""
     p = Path(path)
     for suffix in DATASET_SUFFIXES:
         if p.name.endswith(suffix) and len(p.name) > len(suffix):
@@ -845,6 +847,9 @@ class DatasetRef:
         if not p.exists():
             raise UserError("no such file", path=p)
         ref = cls.beside(p)
+        if p.name.endswith(".9dof.txt"):
+            # the 9-axis file repeats the samples file's samples: the dataset is read from that
+            ref.imu_path = dataset_paths(p.parent, ref.name)[ref.output_format()]
         for f in (ref.meta_path, ref.imu_path, ref.truth_path):
             if not f.is_file():
                 raise UserError(

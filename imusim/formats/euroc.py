@@ -5,6 +5,7 @@ The layout (the EuRoC MAV dataset's, also written by ``imu-testbench export --fo
 
     DIR/mav0/imu0/data.csv                        #timestamp [ns], w_RS_S_x..z [rad/s], a_RS_S_x..z [m/s^2]
     DIR/mav0/state_groundtruth_estimate0/data.csv #timestamp, p_RS_R_x..z [m], q_RS_w,x,y,z, v_RS_R ..., b_w ..., b_a ...
+    DIR/mav0/mag0/data.csv                        #timestamp [ns], B_S_x..z [T] (optional; not EuRoC's own)
 
 ``DIR`` may be the folder holding ``mav0``, ``mav0`` itself, or the ``imu0/data.csv`` file. S is the
 IMU frame and R the world frame; ``q_RS`` turns S into R, so it is the recording's
@@ -16,6 +17,7 @@ onto the samples.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +27,7 @@ from imusim.core.types import GroundTruth, ImuStream
 
 IMU_CSV = Path("imu0") / "data.csv"
 GT_CSV = Path("state_groundtruth_estimate0") / "data.csv"
+MAG_CSV = Path("mag0") / "data.csv"
 
 
 def ns_to_s(t_ns: np.ndarray) -> np.ndarray:
@@ -99,47 +102,76 @@ def read_euroc(path) -> tuple[ImuStream, GroundTruth | None]:
     Returns
     -------
     stream : ImuStream
-        Host sample times [s], specific force [m/s^2] and rate [rad/s] in the IMU frame S.
+        Host sample times [s], specific force [m/s^2] and rate [rad/s] in the IMU frame S; with
+        ``mav0/mag0/data.csv``, ``mag_uT`` (N, 3) [uT] (:func:`read_euroc_lazy`).
     truth : GroundTruth or None
         ``q_world_sensor`` = ``q_RS`` [w x y z], ``pos_world_m`` = ``p_RS_R``, ``vel_world_m_s`` =
         ``v_RS_R``, on the truth's own times; None without ``state_groundtruth_estimate0``.
     """
+    stream, truth = read_euroc_lazy(path)
+    return stream, None if truth is None else truth()
+
+
+def read_euroc_lazy(path) -> tuple[ImuStream, Callable[[], GroundTruth] | None]:
+    """:func:`read_euroc` with the truth left unread: a function reading and checking it when
+    called (scoring), None without ``state_groundtruth_estimate0``; a command that never uses the
+    truth (``estimate``, ``info``) is not stopped by a damaged one.
+
+    The magnetometer (``mav0/mag0/data.csv``, [T], the layout ``export --format euroc`` writes)
+    is held under the IMU samples (:func:`imusim.formats.hold.hold_on_samples`): the export's
+    rows, stamped at the samples, read back exactly; a reading the export left out (an overflow)
+    reads as the one before it.
+    """
+    from imusim.formats.hold import hold_on_samples
+
     root = euroc_root(path)
     if root is None:
         raise UserError(f"no {IMU_CSV} below it: not a EuRoC folder", path=path)
     t_ns, gyro, acc = read_euroc_imu(root / IMU_CSV)
+    mag_uT = None
+    if (root / MAG_CSV).is_file():
+        tm_ns, field_T = read_euroc_mag(root / MAG_CSV)
+        # the export wrote field_uT * 1e-6: dividing by the same double gives the value back to
+        # the last bit for 97 % of readings (multiplying by 1e6 for 71 %), else within one ulp
+        mag_uT = hold_on_samples(t_ns, tm_ns, field_T / 1e-6)
     stream = ImuStream(
-        ns_to_s(t_ns), acc, gyro, source=str(root / IMU_CSV), meta={"format": "euroc", "t_ns": t_ns}
+        ns_to_s(t_ns),
+        acc,
+        gyro,
+        source=str(root / IMU_CSV),
+        meta={"format": "euroc", "t_ns": t_ns},
+        mag_uT=mag_uT,
     )
     gt_path = root / GT_CSV
-    truth = None
-    if gt_path.is_file():
-        tg_ns, v = read_euroc_csv(gt_path, 10, finite=slice(3, 7))  # the quaternion
-        q = v[:, 3:7]
-        norm = np.linalg.norm(q, axis=1)
-        bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
-        if len(bad):
-            raise UserError(
-                f"quaternion norm {norm[bad[0]]:.6g}, expected 1", path=gt_path, line=int(bad[0]) + 2
-            )
-        truth = GroundTruth(
-            ns_to_s(tg_ns),
-            q / norm[:, None],
-            source=str(gt_path),
-            meta={"format": "euroc", "t_ns": tg_ns},
-            pos_world_m=v[:, 0:3],
-            vel_world_m_s=v[:, 7:10],
-        )
-    return stream, truth
+    return stream, (lambda: _read_euroc_truth(gt_path)) if gt_path.is_file() else None
+
+
+def _read_euroc_truth(gt_path: Path) -> GroundTruth:
+    tg_ns, v = read_euroc_csv(gt_path, 10, finite=slice(3, 7))  # the quaternion
+    q = v[:, 3:7]
+    norm = np.linalg.norm(q, axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
+    if len(bad):
+        raise UserError(f"quaternion norm {norm[bad[0]]:.6g}, expected 1", path=gt_path, line=int(bad[0]) + 2)
+    return GroundTruth(
+        ns_to_s(tg_ns),
+        q / norm[:, None],
+        source=str(gt_path),
+        meta={"format": "euroc", "t_ns": tg_ns},
+        pos_world_m=v[:, 0:3],
+        vel_world_m_s=v[:, 7:10],
+    )
 
 
 __all__ = [
     "GT_CSV",
     "IMU_CSV",
+    "MAG_CSV",
     "euroc_root",
     "ns_to_s",
     "read_euroc",
     "read_euroc_csv",
     "read_euroc_imu",
+    "read_euroc_lazy",
     "read_euroc_mag",
 ]

@@ -1010,6 +1010,25 @@ def iter_razor_chunks(
     )
 
 
+def iter_razor_fh_chunks(
+    fh, name, *, size: int = 0, skip_bad_lines: bool = False, stats: ReadStats | None = None
+) -> Iterator[ImuStream]:
+    """:func:`iter_razor_chunks` on an open binary file ``fh`` (read once, front to back: a pipe
+    works; :mod:`imusim.formats.recording` hands it the sniffed handle); errors name ``name``."""
+    stats = stats if stats is not None else ReadStats()
+    yield from _read_fh(
+        fh,
+        name,
+        size,
+        skip_bad_lines,
+        ACC_M_S2_PER_COUNT,
+        GYRO_RAD_S_PER_COUNT,
+        _BLOCK_BYTES,
+        stats,
+        whole=False,
+    )
+
+
 def read_razor(
     path,
     *,
@@ -1309,6 +1328,7 @@ __all__ = [
     "format_lines",
     "iter_razor_chunks",
     "razor_bytes",
+    "iter_razor_fh_chunks",
     "read_razor",
     "read_razor_bytes",
     "read_razor_fh",

@@ -12,11 +12,11 @@ from __future__ import annotations
 import io
 import os
 
-from imusim.core.errors import UserError, open_input
+from imusim.core.errors import open_input
 from imusim.core.types import ImuStream
 from imusim.formats.razor import read_razor_fh
 from imusim.formats.razor_ahrs import MARKERS as RAZOR_AHRS_MARKERS
-from imusim.formats.razor_ahrs import read_razor_ahrs
+from imusim.formats.razor_ahrs import read_razor_ahrs_bytes
 from imusim.formats.vectornav import read_vnqmr_fh
 
 SNIFF_BYTES = 1024
@@ -83,9 +83,8 @@ def read_text_imu(
     if fmt == "vnqmr":
         return read_vnqmr_fh(io.BufferedReader(src), path, skip_bad_lines=skip_bad_lines)
     if fmt == "razor_ahrs":
-        if not os.path.isfile(path):
-            raise UserError("a Razor AHRS recording cannot be read from a pipe: give its path", path=path)
-        return read_razor_ahrs(path, skip_bad_lines=skip_bad_lines)
+        # the reader parses the whole text at once: the rest of the same handle, so a pipe works
+        return read_razor_ahrs_bytes(head + fh.read(), str(path), skip_bad_lines=skip_bad_lines)
     try:
         size = os.fstat(fh.fileno()).st_size
     except OSError:

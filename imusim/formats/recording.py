@@ -25,7 +25,9 @@ nothing; the binary formats (ULog, BROAD) and folders need a path.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from imusim.core.errors import UserError, open_input
@@ -49,27 +51,59 @@ def supported_formats() -> str:
     return "; ".join(f"{k} ({v})" for k, v in FORMATS.items())
 
 
-@dataclass
 class Recording:
-    """A recording read from disk.
+    """A recording read from disk, its truth read when first asked for.
 
     Attributes
     ----------
     stream : ImuStream
-        The IMU samples (sensor frame, SI units; see docs/conventions.md).
+        The IMU samples (sensor frame, SI units; see docs/conventions.md), with ``mag_uT`` where
+        the format carries a magnetometer.
     truth : GroundTruth or None
         The truth the format itself carries (EuRoC, ROS 2, ULog, BROAD, CSV with quaternions), on
         its own time stamps; None where it has none (a Razor file's truth is found by the dataset
-        rule instead).
+        rule instead, :func:`read_with_truth`). Read and checked on first access, so a damaged
+        truth stops only what uses it (scoring), with the reader's error then; assigning sets it.
     format : str
         One of :data:`FORMATS`.
     path : Path
+        The file read (a dataset's samples file when a ``NAME.json`` or ``NAME.truth.csv`` was
+        named).
     """
 
-    stream: ImuStream
-    truth: GroundTruth | None
-    format: str
-    path: Path
+    def __init__(
+        self,
+        stream: ImuStream,
+        truth: GroundTruth | None = None,
+        format: str = "",
+        path=None,
+        *,
+        truth_loader: Callable[[], GroundTruth | None] | None = None,
+    ):
+        self.stream = stream
+        self.format = format
+        self.path = None if path is None else Path(path)
+        self._truth = truth
+        self._truth_loader = None if truth is not None else truth_loader
+
+    @property
+    def has_truth(self) -> bool:
+        """A truth is there to read (without reading it)."""
+        return self._truth is not None or self._truth_loader is not None
+
+    @property
+    def truth(self) -> GroundTruth | None:
+        if self._truth_loader is not None:
+            self._truth = self._truth_loader()  # a failure leaves the loader for the next ask
+            self._truth_loader = None
+        return self._truth
+
+    @truth.setter
+    def truth(self, value: GroundTruth | None) -> None:
+        self._truth, self._truth_loader = value, None
+
+    def __repr__(self) -> str:
+        return f"Recording(format={self.format!r}, path={str(self.path)!r}, samples={len(self.stream)})"
 
 
 def detect_format(path, head: bytes | None = None) -> str:
@@ -123,6 +157,7 @@ def detect_format(path, head: bytes | None = None) -> str:
         f"unsupported recording (first line {ascii(first.decode('latin-1'))}); "
         f"supported formats: {supported_formats()}",
         path=p,
+        line=1,
     )
 
 
@@ -141,7 +176,8 @@ def read_recording(
     Parameters
     ----------
     path : str or Path
-        A file, a folder (EuRoC, ROS 2 bag) or ``/dev/stdin``.
+        A file, a folder (EuRoC, ROS 2 bag) or ``/dev/stdin``; a generated dataset's
+        ``NAME.json`` or ``NAME.truth.csv`` stands for its samples file (:func:`samples_path`).
     format : str, optional
         Skip sniffing (one of :data:`FORMATS`).
     skip_bad_lines : bool
@@ -162,9 +198,9 @@ def read_recording(
     >>> rec.format, len(rec.stream), rec.truth is None
     ('csv', 2, True)
     """
-    from imusim.formats.readers import _read_head, read_text_imu, sniff_bytes
+    from imusim.formats.readers import _read_head
 
-    p = Path(path)
+    p = samples_path(path)
     if format is not None and format not in FORMATS:
         raise UserError(f"unknown format '{format}'; supported formats: {supported_formats()}")
     if not p.exists():
@@ -177,47 +213,149 @@ def read_recording(
     with open_input(p, "recording") as fh:
         head = _read_head(fh, _SNIFF_BYTES)
         fmt = format or detect_format(p, head)
-        if fmt in ("razor", "vnqmr", "razor_ahrs"):
-            text_fmt = sniff_bytes(head) if format is None else fmt
-            stream = read_text_imu(
-                text_fmt, fh, head, p, skip_bad_lines=skip_bad_lines, keep_counts=keep_counts
-            )
-            stream.meta.setdefault("format", fmt)
-            return Recording(stream, None, fmt, p)
-        if fmt == "csv":
-            from imusim.formats.csv_imu import read_csv_imu
-
-            stream, truth = read_csv_imu(p, head + fh.read(), units=units, supported=supported_formats())
-            return Recording(stream, truth, fmt, p)
+        rec = _read_text(
+            p, fh, head, fmt, skip_bad_lines=skip_bad_lines, keep_counts=keep_counts, units=units
+        )
+        if rec is not None:
+            return rec
     if not p.is_file():
         raise UserError(f"a {fmt} recording cannot be read from a pipe: give its path", path=p)
     return _read_by_path(p, fmt, units=units, imu_topic=imu_topic, truth_topic=truth_topic)
 
 
+def _read_text(p: Path, fh, head: bytes, fmt: str, *, skip_bad_lines, keep_counts, units) -> Recording | None:
+    """The formats read from the open handle ``fh`` whose first bytes ``head`` were sniffed;
+    None for the others (read by path)."""
+    from imusim.formats.readers import read_text_imu
+
+    if fmt in ("razor", "vnqmr", "razor_ahrs"):
+        stream = read_text_imu(fmt, fh, head, p, skip_bad_lines=skip_bad_lines, keep_counts=keep_counts)
+        stream.meta.setdefault("format", fmt)
+        return Recording(stream, None, fmt, p)
+    if fmt == "csv":
+        from imusim.formats.csv_imu import read_csv_imu_lazy
+
+        stream, truth = read_csv_imu_lazy(p, head + fh.read(), units=units, supported=supported_formats())
+        return Recording(stream, None, fmt, p, truth_loader=truth)
+    return None
+
+
 def _read_by_path(p: Path, fmt: str, *, units=None, imu_topic=None, truth_topic=None) -> Recording:
     """The formats whose readers open the path themselves (folders, binary files)."""
     if fmt == "ros2":
-        from imusim.formats.ros2 import read_ros2
+        from imusim.formats.ros2 import read_ros2_lazy
 
-        stream, truth = read_ros2(p, imu_topic=imu_topic, truth_topic=truth_topic)
+        stream, truth = read_ros2_lazy(p, imu_topic=imu_topic, truth_topic=truth_topic)
     elif fmt == "euroc":
-        from imusim.formats.euroc import read_euroc
+        from imusim.formats.euroc import read_euroc_lazy
 
-        stream, truth = read_euroc(p)
+        stream, truth = read_euroc_lazy(p)
     elif fmt == "ulog":
-        from imusim.formats.ulog import read_ulog
+        from imusim.formats.ulog import read_ulog_lazy
 
-        stream, truth = read_ulog(p)
+        stream, truth = read_ulog_lazy(p)
     elif fmt == "broad":
         from imusim.formats.broad import read_trial
 
-        stream, truth = read_trial(p)
+        stream, whole = read_trial(p)  # one .mat read: its truth comes with it, unchecked
+        truth = lambda: whole  # noqa: E731
     else:
         raise UserError(
             f"format '{fmt}' is not read from a folder; supported formats: {supported_formats()}", path=p
         )
     stream.meta.setdefault("format", fmt)
-    return Recording(stream, truth, fmt, p)
+    return Recording(stream, None, fmt, p, truth_loader=truth)
+
+
+@dataclass
+class BlockStats:
+    """What :func:`iter_recording_blocks` read: the ``format``, the ``path`` read, ``lines``
+    (of a text format; a sample a line otherwise) and ``bad_lines`` skipped, by reason."""
+
+    format: str = ""
+    path: Path | None = None
+    lines: int = 0
+    bad_lines: dict = field(default_factory=dict)
+
+
+def iter_recording_blocks(
+    path, *, skip_bad_lines: bool = False, stats: BlockStats | None = None, **options
+) -> Iterator[ImuStream]:
+    """Any supported recording as consecutive blocks of samples, for a summary in bounded
+    memory: Razor ``$SFIMU`` text block by block (any size, a pipe read once), every other format
+    read whole by :func:`read_recording` and given as one block. The same door, sniffing and
+    errors as :func:`read_recording`; ``stats`` is filled in as the blocks are read (complete
+    once they are exhausted).
+
+    ``**options``: :func:`read_recording`'s.
+    """
+    from imusim.formats.razor import ReadStats, iter_razor_fh_chunks
+    from imusim.formats.readers import PrefixedInput, _read_head
+
+    stats = stats if stats is not None else BlockStats()
+    p = samples_path(path)
+    stats.path = p
+    if not p.exists():
+        raise UserError("no such file", path=p)
+    fmt = options.pop("format", None)
+    if not (p.is_dir() or euroc_like(p)):
+        with open_input(p, "recording") as fh:
+            head = _read_head(fh, _SNIFF_BYTES)
+            fmt = fmt or detect_format(p, head)
+            if fmt == "razor":
+                stats.format = fmt
+                razor = ReadStats()
+                try:
+                    size = os.fstat(fh.fileno()).st_size
+                except OSError:
+                    size = 0
+                yield from iter_razor_fh_chunks(
+                    PrefixedInput(head, fh), p, size=size, skip_bad_lines=skip_bad_lines, stats=razor
+                )
+                stats.lines, stats.bad_lines = razor.lines, dict(razor.bad)
+                return
+            options.setdefault("keep_counts", True)
+            rec = _read_text(
+                p,
+                fh,
+                head,
+                fmt,
+                skip_bad_lines=skip_bad_lines,
+                keep_counts=options["keep_counts"],
+                units=options.get("units"),
+            )
+    else:
+        rec = None
+    if rec is None:
+        rec = read_recording(p, format=fmt, skip_bad_lines=skip_bad_lines, **options)
+    stats.format = rec.format
+    stats.bad_lines = bad_lines_by_reason(rec.stream.meta)
+    stats.lines = int(rec.stream.meta.get("lines", len(rec.stream) + sum(stats.bad_lines.values())))
+    yield rec.stream
+
+
+def bad_lines_by_reason(meta: dict) -> dict:
+    """A stream's ``meta['bad_lines']`` as {reason: count}: the Razor and VectorNav readers count
+    by reason, the Razor AHRS reader only in total (reason ``unnamed``)."""
+    bad = meta.get("bad_lines", {})
+    if isinstance(bad, dict):
+        return {str(k): int(v) for k, v in bad.items()}
+    return {"unnamed": int(bad)} if bad else {}
+
+
+def samples_path(path) -> Path:
+    """The file holding the samples of ``path``: a generated dataset's ``NAME.json`` or
+    ``NAME.truth.csv`` names its samples file (``NAME.txt`` or ``NAME.imu.csv``,
+    :meth:`imusim.formats.dataset.DatasetRef.beside`) when that exists; any other path is
+    itself."""
+    from imusim.formats.dataset import DatasetRef
+
+    p = Path(path)
+    if p.is_file() and p.name.endswith((".json", ".truth.csv")):
+        samples = DatasetRef.beside(p).imu_path
+        if samples != p and samples.is_file():
+            return samples
+    return p
 
 
 def euroc_like(p: Path) -> bool:
@@ -226,7 +364,17 @@ def euroc_like(p: Path) -> bool:
     return euroc_root(p) is not None
 
 
-__all__ = ["FORMATS", "Recording", "detect_format", "read_recording", "supported_formats"]
+__all__ = [
+    "FORMATS",
+    "BlockStats",
+    "Recording",
+    "bad_lines_by_reason",
+    "detect_format",
+    "iter_recording_blocks",
+    "read_recording",
+    "samples_path",
+    "supported_formats",
+]
 
 
 def _sha256(path: Path) -> str:
@@ -256,7 +404,12 @@ def check_truth_belongs(imu_path, truth_path) -> None:
     if imu_ref.has_meta:
         checks.append((imu_ref.meta_value("files", imu_ref.truth_path.name, default=None), Path(truth_path)))
     if truth_ref.has_meta:
-        checks.append((truth_ref.meta_value("files", truth_ref.imu_path.name, default=None), Path(imu_path)))
+        # the file the truth's dataset lists under the samples' own name (NAME.9dof.txt is listed
+        # as itself), else its samples file
+        listed = truth_ref.meta_value("files", Path(imu_path).name, default=None)
+        if listed is None:
+            listed = truth_ref.meta_value("files", truth_ref.imu_path.name, default=None)
+        checks.append((listed, Path(imu_path)))
     for want, path in checks:
         sha = want.get("sha256") if isinstance(want, dict) else want
         if isinstance(sha, str) and path.is_file() and _sha256(path) != sha:
@@ -306,10 +459,10 @@ def read_with_truth(
         if not any_truth:
             check_truth_belongs(ref.imu_path, truth)
         rec.truth = read_truth_csv(truth)
-    elif rec.truth is None:
+    elif not rec.has_truth:
         tpath = ref.find_truth(None, required=required)
         if tpath is not None:
-            rec.truth = read_truth_csv(tpath)
+            rec._truth_loader = lambda: read_truth_csv(tpath)
     return rec
 
 

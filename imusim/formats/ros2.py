@@ -9,11 +9,14 @@ orientation is given); it must describe the same frame as the IMU's, in a world 
 Times are the messages' header stamps (the sensor's clock), not the bag's receive times.
 
 When a bag holds more than one candidate topic, ``imu_topic`` / ``truth_topic`` choose, and the error
-lists the candidates.
+lists the candidates. A ``sensor_msgs/msg/MagneticField`` topic (``/imu/mag`` in the project's own
+export) is the stream's magnetometer; the truth is checked only when it is used
+(:func:`read_ros2_lazy`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +26,7 @@ from imusim.core.types import GroundTruth, ImuStream
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 TRUTH_TYPES = ("geometry_msgs/msg/PoseStamped", "nav_msgs/msg/Odometry", IMU_TYPE)
+MAG_TYPE = "sensor_msgs/msg/MagneticField"
 
 
 def looks_like_bag(path) -> bool:
@@ -72,11 +76,30 @@ def read_ros2(
     Returns
     -------
     stream : ImuStream
-        Header stamps [s], ``acc_m_s2`` (N, 3), ``gyro_rad_s`` (N, 3), message frame.
+        Header stamps [s], ``acc_m_s2`` (N, 3), ``gyro_rad_s`` (N, 3), message frame; ``mag_uT``
+        (N, 3) [uT] from a ``sensor_msgs/msg/MagneticField`` topic (:func:`read_ros2_lazy`).
     truth : GroundTruth or None
         ``q_world_sensor`` [w x y z] on the truth topic's own stamps.
     """
+    stream, truth = read_ros2_lazy(path, imu_topic=imu_topic, truth_topic=truth_topic)
+    return stream, None if truth is None else truth()
+
+
+def read_ros2_lazy(
+    path, *, imu_topic: str | None = None, truth_topic: str | None = None
+) -> tuple[ImuStream, Callable[[], GroundTruth] | None]:
+    """:func:`read_ros2` with the truth checked only when it is asked for: a function returning
+    it (None when no topic carries an orientation). An orientation that is not a unit quaternion
+    (a driver that leaves it at zeros without setting ``orientation_covariance[0] = -1``) then
+    stops the scoring that needs it, not ``estimate`` or ``info``; a non-finite one is a missing
+    truth row (NaN), as BROAD's marker losses are.
+
+    The magnetometer: the one ``sensor_msgs/msg/MagneticField`` topic (with several, the one named
+    ``IMU_TOPIC/mag``, as ``export --format ros2`` writes it, else none), [T] -> [uT], held under
+    the IMU samples by header stamp (:func:`imusim.formats.hold.hold_on_samples`).
+    """
     from imusim.formats.euroc import ns_to_s
+    from imusim.formats.hold import hold_on_samples
 
     with _reader(path) as reader:
         by_type: dict[str, list[str]] = {}
@@ -91,9 +114,20 @@ def read_ros2(
                 f"{', '.join(sorted(t for ts in by_type.values() for t in ts))})",
                 path=path,
             )
+        mag_topics = by_type.get(MAG_TYPE, [])
+        mag_topic = (
+            mag_topics[0] if len(mag_topics) == 1 else (f"{imu}/mag" if f"{imu}/mag" in mag_topics else None)
+        )
         t_ns, acc, gyro = [], [], []
+        mag_t_ns, mag_T = [], []
         truth_rows: dict[str, list] = {}
         for conn, _, raw in reader.messages():
+            if conn.msgtype == MAG_TYPE and conn.topic == mag_topic:
+                msg = reader.deserialize(raw, conn.msgtype)
+                b = msg.magnetic_field
+                mag_t_ns.append(_stamp_ns(msg))
+                mag_T.append((b.x, b.y, b.z))
+                continue
             if conn.msgtype not in TRUTH_TYPES:
                 continue
             msg = reader.deserialize(raw, conn.msgtype)
@@ -113,28 +147,47 @@ def read_ros2(
     chosen = _choose(path, "orientation", truth_candidates, truth_topic, "--truth-topic")
     order = np.argsort(np.asarray(t_ns, dtype=np.int64), kind="stable")
     t_arr = np.asarray(t_ns, dtype=np.int64)[order]
+    meta = {"format": "ros2", "t_ns": t_arr, "topic": imu}
+    mag_uT = None
+    if mag_t_ns:
+        # written as field_uT * 1e-6: dividing by the same double gives the value back (see euroc)
+        mag_uT = hold_on_samples(t_arr, np.asarray(mag_t_ns, dtype=np.int64), np.asarray(mag_T, float) / 1e-6)
+        meta["mag_topic"] = mag_topic
     stream = ImuStream(
         ns_to_s(t_arr),
         np.asarray(acc, float)[order],
         np.asarray(gyro, float)[order],
         source=f"{path}:{imu}",
-        meta={"format": "ros2", "t_ns": t_arr, "topic": imu},
+        meta=meta,
+        mag_uT=mag_uT,
     )
-    truth = None
-    if chosen is not None:
-        rows = sorted(truth_rows[chosen], key=lambda r: r[0])
-        tq = np.array([r[0] for r in rows], dtype=np.int64)
-        q = np.array([r[1] for r in rows], dtype=np.float64)
-        norm = np.linalg.norm(q, axis=1)
-        if np.any(~np.isfinite(norm)) or np.any(np.abs(norm - 1.0) > 1e-3):
-            raise UserError(f"topic {chosen}: an orientation is not a unit quaternion", path=path)
-        truth = GroundTruth(
-            ns_to_s(tq),
-            q / norm[:, None],
-            source=f"{path}:{chosen}",
-            meta={"format": "ros2", "t_ns": tq, "topic": chosen},
+    if chosen is None:
+        return stream, None
+    return stream, lambda: _truth_of(path, chosen, truth_rows[chosen])
+
+
+def _truth_of(path, topic: str, rows: list) -> GroundTruth:
+    """The truth of one orientation topic's (stamp [ns], (w, x, y, z)) rows, checked."""
+    from imusim.formats.euroc import ns_to_s
+    from imusim.formats.quaternions import unit_rows
+
+    rows = sorted(rows, key=lambda r: r[0])
+    tq = np.array([r[0] for r in rows], dtype=np.int64)
+    q = np.array([r[1] for r in rows], dtype=np.float64)
+    q_unit, k, norm = unit_rows(q)
+    if k is not None:
+        raise UserError(
+            f"topic {topic}: the orientation at stamp {tq[k]} ns is not a unit quaternion (norm "
+            f"{norm:.6g}; a driver without an orientation should set orientation_covariance[0] "
+            "= -1): no truth to score against; give --truth",
+            path=path,
         )
-    return stream, truth
+    return GroundTruth(
+        ns_to_s(tq),
+        q_unit,
+        source=f"{path}:{topic}",
+        meta={"format": "ros2", "t_ns": tq, "topic": topic},
+    )
 
 
 def _orientation(msg, msgtype: str):
@@ -150,4 +203,4 @@ def _orientation(msg, msgtype: str):
     return (o.w, o.x, o.y, o.z)
 
 
-__all__ = ["IMU_TYPE", "TRUTH_TYPES", "looks_like_bag", "read_ros2"]
+__all__ = ["IMU_TYPE", "MAG_TYPE", "TRUTH_TYPES", "looks_like_bag", "read_ros2", "read_ros2_lazy"]

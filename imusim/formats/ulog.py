@@ -13,6 +13,7 @@ right-forward-up and NED to ENU, and ``M = M^T = M^-1``): vectors become ``M v``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from imusim.core.types import GroundTruth, ImuStream
 
 MAGIC = b"ULog\x01\x12\x35"
 M_FRD_TO_SENSOR = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+GAUSS_TO_UT = 100.0
 
 
 def looks_like_ulog(head: bytes) -> bool:
@@ -35,10 +37,26 @@ def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
     -------
     stream : ImuStream
         ``t_s`` [s] (the log's microsecond clock), ``acc_m_s2`` and ``gyro_rad_s`` (N, 3) in the
-        sensor frame (right, forward, up).
+        sensor frame (right, forward, up); ``mag_uT`` (N, 3) [uT] from ``vehicle_magnetometer``
+        (:func:`read_ulog_lazy`).
     truth : GroundTruth or None
         ``q_world_sensor`` [w x y z] sensor-to-ENU on the attitude topic's own times.
     """
+    stream, truth = read_ulog_lazy(path)
+    return stream, None if truth is None else truth()
+
+
+def read_ulog_lazy(path) -> tuple[ImuStream, Callable[[], GroundTruth] | None]:
+    """:func:`read_ulog` with the truth converted and checked only when it is asked for (a
+    function returning it; None without ``vehicle_attitude``). A non-finite attitude quaternion
+    is a missing truth row (NaN, not scored), one that is not a unit quaternion an error of the
+    scoring that asks for it; ``estimate`` and ``info`` never ask.
+
+    The magnetometer: ``vehicle_magnetometer`` (``magnetometer_ga`` [Gauss], body FRD), mapped
+    to the sensor frame, x100 to uT, held under the samples (:func:`imusim.formats.hold.hold_on_samples`).
+    """
+    from imusim.formats.hold import hold_on_samples
+
     try:
         from pyulog import ULog
     except ImportError:
@@ -46,7 +64,7 @@ def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
             "reading a PX4 ULog needs pyulog: pip install 'imu-testbench[ulog]'", path=path
         ) from None
     try:
-        log = ULog(str(path), ["sensor_combined", "vehicle_attitude"])
+        log = ULog(str(path), ["sensor_combined", "vehicle_attitude", "vehicle_magnetometer"])
     except Exception as exc:  # noqa: BLE001 - pyulog raises bare exceptions on damaged files
         raise UserError(f"not a readable ULog ({type(exc).__name__}: {exc})", path=path) from None
     topics = {d.name: d for d in log.data_list if d.multi_id == 0}
@@ -61,29 +79,51 @@ def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
     gyro_frd = np.column_stack([sc[f"gyro_rad[{i}]"] for i in range(3)]).astype(np.float64)
     acc_frd = np.column_stack([sc[f"accelerometer_m_s2[{i}]"] for i in range(3)]).astype(np.float64)
     M = M_FRD_TO_SENSOR
+    mag_uT = None
+    vm = topics.get("vehicle_magnetometer")
+    if vm is not None and "magnetometer_ga[0]" in vm.data:
+        mag_frd_ga = np.column_stack([vm.data[f"magnetometer_ga[{i}]"] for i in range(3)]).astype(np.float64)
+        tm_us = np.asarray(vm.data["timestamp"], dtype=np.int64)
+        mag_uT = hold_on_samples(t_us, tm_us, (mag_frd_ga @ M.T) * GAUSS_TO_UT)
     stream = ImuStream(
-        t_us * 1e-6, acc_frd @ M.T, gyro_frd @ M.T, source=str(path), meta={"format": "ulog", "t_us": t_us}
+        t_us * 1e-6,
+        acc_frd @ M.T,
+        gyro_frd @ M.T,
+        source=str(path),
+        meta={"format": "ulog", "t_us": t_us},
+        mag_uT=mag_uT,
     )
-    truth = None
-    if "vehicle_attitude" in topics:
-        va = topics["vehicle_attitude"].data
-        q_ned_frd = np.column_stack([va[f"q[{i}]"] for i in range(4)]).astype(np.float64)
-        R = matrix_from_quat(q_ned_frd)
-        R_enu = M @ R @ M
-        q = quat_from_matrix(R_enu)
-        truth = GroundTruth(
-            np.asarray(va["timestamp"], dtype=np.int64) * 1e-6,
-            q,
-            source=f"{path}:vehicle_attitude",
-            meta={"format": "ulog"},
-        )
     for name, arr in (("sensor_combined", np.column_stack([acc_frd, gyro_frd])),):
         bad = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
         if len(bad):
             raise UserError(f"{name} message {bad[0]} has a non-finite value", path=path)
     if len(t_us) > 1 and np.any(np.diff(t_us) < 0):
         raise UserError("sensor_combined timestamps go backwards", path=path)
-    return stream, truth
+    if "vehicle_attitude" not in topics:
+        return stream, None
+    va = topics["vehicle_attitude"].data
+    return stream, lambda: _attitude_truth(path, va)
 
 
-__all__ = ["MAGIC", "M_FRD_TO_SENSOR", "looks_like_ulog", "read_ulog"]
+def _attitude_truth(path, va: dict) -> GroundTruth:
+    """``vehicle_attitude`` (NED <- FRD) as the truth (ENU <- sensor)."""
+    from imusim.formats.quaternions import unit_rows
+
+    q_ned_frd = np.column_stack([va[f"q[{i}]"] for i in range(4)]).astype(np.float64)
+    t_s = np.asarray(va["timestamp"], dtype=np.int64) * 1e-6
+    q_unit, k, norm = unit_rows(q_ned_frd)
+    if k is not None:
+        raise UserError(
+            f"vehicle_attitude message {k} (t = {t_s[k]:.6f} s): q is not a unit quaternion "
+            f"(norm {norm:.6g}): no truth to score against; give --truth",
+            path=path,
+        )
+    M = M_FRD_TO_SENSOR
+    finite = np.all(np.isfinite(q_unit), axis=1)
+    q = np.full((len(t_s), 4), np.nan)  # a non-finite attitude: a missing row
+    if finite.any():
+        q[finite] = quat_from_matrix(M @ matrix_from_quat(q_ned_frd[finite]) @ M)
+    return GroundTruth(t_s, q, source=f"{path}:vehicle_attitude", meta={"format": "ulog"})
+
+
+__all__ = ["GAUSS_TO_UT", "MAGIC", "M_FRD_TO_SENSOR", "looks_like_ulog", "read_ulog", "read_ulog_lazy"]

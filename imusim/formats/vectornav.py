@@ -29,6 +29,7 @@ from imusim.core.rotations import matrix_from_quat, quat_from_matrix
 from imusim.core.types import ImuStream
 
 AXIS_SWAP = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+GAUSS_TO_UT = 100.0  # 1 Gauss = 100 uT
 
 
 _NUM = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
@@ -101,7 +102,7 @@ def read_vnqmr(path, *, skip_bad_lines: bool = False) -> ImuStream:
 
     ``stream.meta['q_world_sensor_device']`` (N, 4) [w x y z] holds the device's own attitude
     estimate, converted to sensor-to-ENU; ``stream.meta['mag_gauss']`` (N, 3) the magnetic field in
-    the sensor frame.
+    the sensor frame [Gauss], and ``stream.mag_uT`` the same in uT (a 9-axis estimator's input).
     """
     path = Path(path)
     with open_input(path, "$VNQMR file") as fh:
@@ -168,17 +169,19 @@ def read_vnqmr_fh(fh, name, *, skip_bad_lines: bool = False) -> ImuStream:
     R_ned_body = matrix_from_quat(q_xyzw[:, [3, 0, 1, 2]])
     R_enu_sensor = AXIS_SWAP @ R_ned_body @ AXIS_SWAP
     q = quat_from_matrix(R_enu_sensor)
+    mag_gauss = _swap(mag)
     return ImuStream(
         t_s=a[:, 0],
         acc_m_s2=_swap(acc),
         gyro_rad_s=_swap(gyro),
+        mag_uT=mag_gauss * GAUSS_TO_UT,
         source=str(path),
         meta={
             "format": "vectornav_vnqmr",
             "bad_lines": bad,
             "lines": n_lines,
             "q_world_sensor_device": q,
-            "mag_gauss": _swap(mag),
+            "mag_gauss": mag_gauss,
         },
     )
 
