@@ -495,3 +495,152 @@ def test_broad_folder(recordings, fmt):
 def test_export_of_each_dataset_file(recordings, fmt, tmp_path):
     for kind in ("euroc", "ros2"):
         _run("export", recordings[fmt], "--format", kind, "--out", tmp_path / kind)
+
+
+# --------------------------------------------------------------------- the truth, read when used
+
+
+def test_a_bag_whose_driver_leaves_the_orientation_at_zeros_blocks_only_scoring(tmp_path):
+    """The Imu topic's orientation left at (0, 0, 0, 0) with covariance[0] = 0 (not -1): the bag's
+    only orientation candidate is no unit quaternion. estimate and info never use it."""
+    pytest.importorskip("rosbags", reason="rosbags is in the test extras")
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    _, acc, gyro, _ = _signals()
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    Vec = T["geometry_msgs/msg/Vector3"]
+    bag = tmp_path / "zeros"
+    with Writer(bag, version=8) as w:
+        c = w.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=ts)
+        for k in range(N):
+            n = 1_700_000_000_000_000_000 + k * 10_000_000
+            msg = T["sensor_msgs/msg/Imu"](
+                header=T["std_msgs/msg/Header"](
+                    stamp=T["builtin_interfaces/msg/Time"](sec=n // 10**9, nanosec=n % 10**9), frame_id="imu"
+                ),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=0.0),
+                orientation_covariance=np.zeros(9),
+                angular_velocity=Vec(x=gyro[k, 0], y=gyro[k, 1], z=gyro[k, 2]),
+                angular_velocity_covariance=np.zeros(9),
+                linear_acceleration=Vec(x=acc[k, 0], y=acc[k, 1], z=acc[k, 2]),
+                linear_acceleration_covariance=np.zeros(9),
+            )
+            w.write(c, n, ts.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
+    assert json.loads(_run("info", bag, "--json")[0])["samples"] == N
+    _run("estimate", bag, "-e", "tilt", "-o", tmp_path / "e.csv")
+    rc, _, err = _cli("score", bag, "-e", "tilt")
+    assert rc == 1 and "internal error" not in err
+    assert "topic /imu" in err and "not a unit quaternion" in err and "norm 0" in err
+
+
+def test_a_ulog_with_one_nan_attitude_is_read_and_scored_without_that_row(tmp_path):
+    pytest.importorskip("pyulog", reason="pyulog is in the test extras")
+    path = tmp_path / "log.ulg"
+    _ulog(path, mag=False)
+    data = bytearray(path.read_bytes())
+    one = struct.pack("<4f", 1.0, 0.0, 0.0, 0.0)
+    k = data.index(one, data.index(one) + 1)  # the second attitude message's q
+    data[k : k + 4] = struct.pack("<f", float("nan"))
+    path.write_bytes(bytes(data))
+    assert json.loads(_run("info", path, "--json")[0])["samples"] == N
+    _run("estimate", path, "-e", "tilt", "-o", tmp_path / "e.csv")
+    whole = json.loads(_run("score", path, "-e", "tilt", "--json")[0])
+    # the NaN row is missing truth: the samples interpolated from it are not scored
+    assert 0 < whole["n_samples"] < N and whole["inclination_rmse_deg"] < 1.0
+
+
+def test_a_csv_quaternion_that_is_not_unit_stops_only_scoring(tmp_path):
+    t, acc, gyro, _ = _signals()
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (N, 1))
+    q[7] = [0.0, 0.0, 0.0, 0.0]
+    q[9] = [np.nan] * 4  # a missing row
+    path = tmp_path / "own.csv"
+    np.savetxt(
+        path,
+        np.column_stack([t, acc, gyro, q]),
+        delimiter=",",
+        fmt="%.17g",
+        header="t,ax,ay,az,gx,gy,gz,qw,qx,qy,qz",
+        comments="",
+    )
+    assert json.loads(_run("info", path, "--json")[0])["samples"] == N
+    _run("estimate", path, "-e", "tilt", "-o", tmp_path / "e.csv")
+    rc, _, err = _cli("score", path, "-e", "tilt")
+    assert rc == 1 and f"{path}:9:" in err and "quaternion norm 0" in err
+
+
+# --------------------------------------------------------------------- the magnetometer kept
+
+
+def test_the_magnetometer_survives_every_export(recordings):
+    """NAME.9dof.txt's field read back from the EuRoC (mav0/mag0, tesla) and ROS 2 (/imu/mag)
+    exports: the same samples, the field to the last bit (or one ulp: T -> uT by one division)."""
+    from imusim.formats.recording import read_recording
+
+    nine = read_recording(recordings["gen_9dof"]).stream
+    assert nine.mag_uT is not None
+    for key in ("export_euroc", "export_ros2"):
+        back = read_recording(recordings[key]).stream
+        assert np.array_equal(back.acc_m_s2, nine.acc_m_s2) and np.array_equal(
+            back.gyro_rad_s, nine.gyro_rad_s
+        )
+        assert back.mag_uT is not None
+        ulps = np.abs(back.mag_uT - nine.mag_uT) / np.spacing(np.maximum(np.abs(nine.mag_uT), 1e-300))
+        assert ulps.max() <= 1.0, key
+
+
+def test_a_magnetometer_at_its_own_rate_is_held_under_the_samples(recordings):
+    """euroc9's mag0 rows are every second sample, 3 ms early; ulog9's every second sample: each
+    IMU sample carries the latest reading at or before it."""
+    from imusim.formats.recording import read_recording
+
+    _, _, _, mag = _signals()
+    euroc = read_recording(recordings["euroc9"]).stream.mag_uT
+    held = mag[(np.arange(N) // 2) * 2]
+    np.testing.assert_allclose(euroc, held, rtol=1e-15, atol=0)
+    ulog = read_recording(recordings["ulog9"]).stream.mag_uT
+    np.testing.assert_allclose(ulog, held, rtol=0, atol=1e-5)  # float32 Gauss in the log
+
+
+def test_score_of_a_9dof_file_accepts_its_own_truth_and_refuses_another(recordings, tmp_path):
+    nine = recordings["gen_9dof"]
+    _run("score", nine, "-e", "tilt", "--truth", nine.parent / "static.truth.csv")
+    other = tmp_path / "o"
+    assert (
+        _cli("generate", "static", "--profile", "razor9", "--seed", "5", "--duration", "2", "--out", other)[0]
+        == 0
+    )
+    rc, _, err = _cli("score", nine, "-e", "tilt", "--truth", other / "static.truth.csv")
+    assert rc == 1 and "--any-truth" in err
+
+
+# --------------------------------------------------------------------- pipes and odd files
+
+
+def test_info_reads_csv_and_9_axis_text_from_a_pipe(recordings):
+    import subprocess
+    import sys
+
+    for key, fmt in (("csv6", "csv"), ("gen_9dof", "razor_ahrs")):
+        proc = subprocess.run(
+            [sys.executable, "-m", "imusim", "info", "/dev/stdin", "--json"],
+            input=Path(recordings[key]).read_bytes(),
+            capture_output=True,
+        )
+        assert proc.returncode == 0, proc.stderr
+        want = N if key == "csv6" else json.loads(_run("info", recordings[key], "--json")[0])["samples"]
+        assert json.loads(proc.stdout)["samples"] == want, fmt
+
+
+def test_info_on_one_sample_and_on_an_unknown_file(tmp_path):
+    one = tmp_path / "one.txt"
+    _razor(one)
+    one.write_text(one.read_text().split("\n", 1)[0] + "\n")
+    out, _ = _run("info", one)
+    assert "samples       1 " in out and "one sample" in out
+    junk = tmp_path / "notes.txt"
+    junk.write_text("hello world\n")
+    rc, _, err = _cli("info", junk)
+    assert rc == 1 and f"{junk}:1: unsupported recording" in err and "ulog" in err
