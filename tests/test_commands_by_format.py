@@ -394,6 +394,8 @@ def test_spectrum(recordings, fmt):
     rate = RATE_HZ if _n_expected(fmt) else 101.5
     assert doc["rate_hz"] == pytest.approx(rate, rel=0.02)
     assert all(v < 1.0 for v in doc["vibe_m_s2"].values())  # a still sensor: no vibration
+    if fmt in ("gen_txt", "gen_9dof"):  # counts and the dataset's range: no sample at full scale
+        assert doc["clip_samples"] == {"acc": [0, 0, 0], "gyro": [0, 0, 0]}
 
 
 @pytest.mark.parametrize("fmt", FORMATS)

@@ -313,7 +313,7 @@ def analyse_recording(path, *, skip_bad_lines: bool = False) -> Spectrum:
     (:func:`dataset_meta`: rotor speeds, chip rates, range) where it has one."""
     from imusim.formats.recording import read_recording
 
-    rec = read_recording(path, skip_bad_lines=skip_bad_lines, keep_counts=False)
+    rec = read_recording(path, skip_bad_lines=skip_bad_lines)  # the counts: clipping at full scale
     return analyse(rec.stream, dataset_meta(rec.path))
 
 

@@ -48,8 +48,8 @@ def run(args) -> int:
         for name in ("twin_compare.json", "twin_compare.png"):
             if (Path(args.out) / name).exists():
                 raise UserError("exists; use --force to overwrite", path=Path(args.out) / name)
-    real = read_recording(args.real, keep_counts=False).stream
-    twin = read_recording(args.twin, keep_counts=False).stream
+    real = read_recording(args.real).stream
+    twin = read_recording(args.twin).stream
     source = DatasetRef.beside(args.twin).profile_source(args.profile, required=False)
     profile = None if source is None else load_profile(source)
     try:

@@ -35,12 +35,17 @@ class PrefixedInput(io.RawIOBase):
         return True
 
     def readinto(self, b) -> int:
-        if len(self._head):
-            n = min(len(b), len(self._head))
-            b[:n] = self._head[:n]
-            self._head = self._head[n:]
+        if not len(self._head):
+            return self._fh.readinto(b)
+        n = min(len(b), len(self._head))
+        b[:n] = self._head[:n]
+        self._head = self._head[n:]
+        if n == len(b):
             return n
-        return self._fh.readinto(b)
+        # the rest of this read from the file: a block reader then sees the blocks a direct
+        # read of the file gives (the same block boundaries, so the same block-wise sums)
+        more = self._fh.readinto(memoryview(b)[n:])
+        return n + (more or 0)
 
     def fileno(self) -> int:
         return self._fh.fileno()
