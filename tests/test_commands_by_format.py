@@ -646,3 +646,16 @@ def test_info_on_one_sample_and_on_an_unknown_file(tmp_path):
     junk.write_text("hello world\n")
     rc, _, err = _cli("info", junk)
     assert rc == 1 and f"{junk}:1: unsupported recording" in err and "ulog" in err
+
+
+def test_the_sniffed_prefix_does_not_shorten_the_first_block():
+    """A block reader on the sniffed handle gets the blocks a direct read gives: the same block
+    boundaries, so the same block-wise sums (info's statistics bit for bit)."""
+    from imusim.formats.readers import PrefixedInput
+
+    data = bytes(range(256)) * 40
+    src = PrefixedInput(data[:100], io.BytesIO(data[100:]))
+    first = bytearray(4096)
+    assert src.readinto(first) == 4096 and bytes(first) == data[:4096]
+    rest = bytearray(len(data))
+    assert src.readinto(rest) == len(data) - 4096 and bytes(rest[: len(data) - 4096]) == data[4096:]
