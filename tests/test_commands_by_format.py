@@ -659,3 +659,14 @@ def test_the_sniffed_prefix_does_not_shorten_the_first_block():
     assert src.readinto(first) == 4096 and bytes(first) == data[:4096]
     rest = bytearray(len(data))
     assert src.readinto(rest) == len(data) - 4096 and bytes(rest[: len(data) - 4096]) == data[4096:]
+
+
+def test_hold_gives_each_sample_the_latest_reading_and_zeros_before_the_first():
+    from imusim.formats.hold import hold_on_samples
+
+    t_samples = np.array([0, 10, 20, 30, 40, 50], dtype=np.int64)
+    t_readings = np.array([35, 12, 20], dtype=np.int64)  # any order: sorted by the reader
+    readings = np.array([[3.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]])
+    held = hold_on_samples(t_samples, t_readings, readings)
+    # 0 and 10 precede the first reading (12): zeros, "no magnetometer sample here"
+    assert held[:, 0].tolist() == [0.0, 0.0, 2.0, 2.0, 3.0, 3.0]
