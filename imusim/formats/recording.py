@@ -21,6 +21,12 @@ razor_ahrs the Razor AHRS firmware's ``#osrt`` text (9-axis, :mod:`imusim.format
 A file is opened once: its first bytes pick the format and are handed, with the rest of the same
 handle, to the reader (streamed where the reader streams), so a pipe or ``/dev/stdin`` loses
 nothing; the binary formats (ULog, BROAD) and folders need a path.
+
+Every command that takes a recording comes through here: :func:`read_recording` (the stream, a
+truth read on first use), :func:`read_with_truth` (the dataset rule for the truth) and
+:func:`iter_recording_blocks` (bounded memory, for ``info``). A truth is read and checked only
+when it is used (:class:`Recording`), so a damaged one stops scoring, never ``estimate`` or
+``info``; the magnetometer comes with the stream wherever the format has one.
 """
 
 from __future__ import annotations
