@@ -945,11 +945,10 @@ def fit_recordings(
     from dataclasses import replace
 
     from imusim.core.errors import UserError
-    from imusim.formats.razor import read_razor
-    from imusim.formats.razor_ahrs import read_razor_ahrs
+    from imusim.formats.recording import read_recording
     from imusim.sensor.profile import profile_from_dict, profile_to_toml
 
-    static_stream = read_razor(static_file)
+    static_stream = read_recording(static_file).stream
     try:
         static = fit_static(static_stream)
         # the host's correlated delay (wander, sawtooth), from the still recording's timestamps
@@ -963,7 +962,7 @@ def fit_recordings(
         except ValueError as exc:
             raise UserError(f"--tilt {item}: {exc}") from None
         try:
-            observations += tilt_observations(read_razor(path), windows, name=path.name)
+            observations += tilt_observations(read_recording(path).stream, windows, name=path.name)
         except ValueError as exc:
             raise UserError(str(exc), path=path) from None
     scale = None
@@ -976,7 +975,7 @@ def fit_recordings(
     mag_fit = None
     if mag_file is not None:
         try:
-            mag_fit = fit_magnetometer(read_razor_ahrs(mag_file), mag_intensity_uT)
+            mag_fit = fit_magnetometer(read_recording(mag_file).stream, mag_intensity_uT)
         except ValueError as exc:
             raise UserError(str(exc), path=mag_file) from None
         lines += magnetometer_report_lines(mag_fit, Path(mag_file).name)

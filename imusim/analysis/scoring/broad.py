@@ -132,14 +132,16 @@ def score_folder(estimator, folder=None, params: dict | None = None, *, on_trial
     BROAD does; ``on_trial(result)`` is called as each trial is scored (to write its figure)."""
     from imusim.analysis.scoring.evaluate import get_spec, run_estimator
     from imusim.core.paths import broad_data_dir
-    from imusim.formats.broad import list_trials, read_trial
+    from imusim.formats.broad import list_trials
+    from imusim.formats.recording import read_recording
 
     spec = get_spec(estimator)
     params = dict(params or {})
     folder = Path(folder) if folder else broad_data_dir()
     results = []
     for f in list_trials(folder):
-        stream, truth = read_trial(f)
+        rec = read_recording(f, format="broad")  # the one door (the truth read with the trial)
+        stream, truth = rec.stream, rec.truth
         res = score_estimate(run_estimator(spec, stream, params, path=f), stream, truth)
         results.append(res)
         if on_trial is not None:
