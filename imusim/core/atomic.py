@@ -130,6 +130,53 @@ def check_replaceable(path, *, force: bool) -> bool:
     )
 
 
+def check_output_folder(folder) -> Path:
+    """Refuse a folder that outputs cannot go in, before anything is written: a symbolic link
+    loop (``a -> b -> a``), a file where a folder is meant, a dangling link, or another operating
+    system error, each named. A missing folder is fine (the writer creates it) if its nearest
+    existing ancestor is a folder.
+
+    Raises
+    ------
+    UserError
+        ``folder`` or the ancestor it would be created in is not a usable folder.
+    """
+    folder = Path(folder)
+    p = folder
+    while True:
+        try:
+            st = os.stat(p)
+        except (FileNotFoundError, NotADirectoryError):
+            if os.path.lexists(p) and os.path.islink(p):
+                raise UserError("is a symbolic link to nothing; cannot write in it", path=p) from None
+            if p.parent == p:
+                return folder
+            p = p.parent  # to be created: its ancestor must be a folder
+            continue
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                while p.parent != p and _eloop(p.parent):  # name the link that loops
+                    p = p.parent
+                raise UserError(
+                    "is a symbolic link loop (too many levels of symbolic links); remove it or "
+                    "write elsewhere",
+                    path=p,
+                ) from None
+            raise UserError(f"cannot write in it: {exc.strerror or exc}", path=p) from None
+        if not stat.S_ISDIR(st.st_mode):
+            what = "a file" if stat.S_ISREG(st.st_mode) else _kind(st.st_mode)
+            raise UserError(f"is {what}, not a folder; cannot write in it", path=p)
+        return folder
+
+
+def _eloop(path: Path) -> bool:
+    try:
+        os.stat(path)
+    except OSError as exc:
+        return exc.errno == errno.ELOOP
+    return False
+
+
 def partial_prefix(path) -> str:
     """``.NAME.partial-PID-``: how the temporaries of ``path`` written by this process start."""
     return f".{Path(path).name}{PARTIAL_TAG}{os.getpid()}-"
@@ -190,6 +237,14 @@ class AtomicFile:
         except OSError as exc:  # full disk, file size limit, ...: name the file
             raise UserError(f"cannot write: {exc.strerror or exc}", path=self.path) from exc
         return len(data)
+
+    def sync(self) -> None:
+        """Make the written bytes durable now (a full disk that the file system reports only at
+        ``fsync`` fails here, before anything is published)."""
+        try:
+            os.fsync(self.fd)
+        except OSError as exc:
+            raise UserError(f"cannot write: {exc.strerror or exc}", path=self.path) from exc
 
     def commit(self, *, replace: bool = True) -> Path:
         """Publish the file at ``path``. ``replace=False``: only if nothing is there, decided
@@ -284,6 +339,7 @@ def write_bytes_atomic(path, data, *, force: bool = False) -> Path:
         (:func:`check_replaceable`); the write fails (the old file is then untouched).
     """
     path = Path(path)
+    check_output_folder(path.parent)
     check_replaceable(path, force=force)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -28,6 +28,7 @@ import numpy as np
 
 from imusim.core.errors import UserError
 from imusim.core.types import GroundTruth, ImuStream
+from imusim.formats.boundary import reads
 
 _REQUIRED = ("imu_gyr", "imu_acc", "opt_quat", "sampling_rate", "movement")
 
@@ -52,6 +53,27 @@ def list_trials(directory: str | Path) -> list[Path]:
     return files
 
 
+def _what_it_is(a) -> str:
+    """'a cell array', 'a struct', 'text', ...: what a MATLAB variable holds instead of numbers."""
+    if not isinstance(a, np.ndarray):
+        return type(a).__name__
+    if a.dtype.names is not None:
+        return "a struct"
+    return {"O": "a cell array", "U": "text", "S": "text", "c": "complex numbers"}.get(
+        a.dtype.kind, str(a.dtype)
+    )
+
+
+def _numeric(m: dict, name: str, path: Path) -> np.ndarray:
+    """Variable ``name`` of the trial as float64, refused unless it is a real numeric array
+    (a cell, a struct or text in its place is named)."""
+    a = m[name]
+    if not isinstance(a, np.ndarray) or a.dtype.kind not in "biuf":
+        raise UserError(f"{name} is {_what_it_is(a)}, not a numeric array", path=path)
+    return a.astype(np.float64, copy=False)
+
+
+@reads("BROAD trial")
 def read_trial(path: str | Path) -> tuple[ImuStream, GroundTruth]:
     """Read one BROAD trial.
 
@@ -78,22 +100,24 @@ def read_trial(path: str | Path) -> tuple[ImuStream, GroundTruth]:
     import scipy.io
 
     path = Path(path)
-    try:
-        m = scipy.io.loadmat(str(path))
-    except FileNotFoundError:
-        raise UserError("file not found", path=path) from None
-    except Exception as exc:  # scipy raises several types for a corrupt file
-        raise UserError(f"not a readable MATLAB file ({exc})", path=path) from None
+    if not path.is_file():
+        raise UserError("no such file", path=path)
+    # scipy raises several types for a damaged file (MatReadError, ValueError, OSError...):
+    # the boundary (@reads) names the file
+    m = scipy.io.loadmat(str(path))
     missing = [k for k in _REQUIRED if k not in m]
     if missing:
         raise UserError(f"not a BROAD trial: missing {', '.join(missing)}", path=path)
-    gyr = np.asarray(m["imu_gyr"], dtype=np.float64)
-    acc = np.asarray(m["imu_acc"], dtype=np.float64)
-    quat = np.asarray(m["opt_quat"], dtype=np.float64)
-    movement = np.asarray(m["movement"]).reshape(-1)
-    fs = float(np.asarray(m["sampling_rate"]).reshape(-1)[0])
+    gyr = _numeric(m, "imu_gyr", path)
+    acc = _numeric(m, "imu_acc", path)
+    quat = _numeric(m, "opt_quat", path)
+    movement = _numeric(m, "movement", path).reshape(-1)
+    rate = _numeric(m, "sampling_rate", path).reshape(-1)
+    if len(rate) != 1:
+        raise UserError(f"sampling_rate holds {len(rate)} values, expected 1", path=path)
+    fs = float(rate[0])
     n = len(gyr)
-    mag = np.asarray(m["imu_mag"], dtype=np.float64) if "imu_mag" in m else None
+    mag = _numeric(m, "imu_mag", path) if "imu_mag" in m else None
     arrays = [("imu_gyr", gyr, 3), ("imu_acc", acc, 3), ("opt_quat", quat, 4)]
     if mag is not None:
         arrays.append(("imu_mag", mag, 3))
@@ -111,7 +135,7 @@ def read_trial(path: str | Path) -> tuple[ImuStream, GroundTruth]:
     stream = ImuStream(t, acc, gyr, source=str(path), meta=meta, mag_uT=mag)
     tmeta = {"trial": path.stem}
     if "opt_pos" in m:
-        tmeta["pos_m"] = np.asarray(m["opt_pos"], dtype=np.float64)
+        tmeta["pos_m"] = _numeric(m, "opt_pos", path)
     truth = GroundTruth(t.copy(), quat, valid=movement == 1, source=str(path), meta=tmeta)
     return stream, truth
 

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from imusim.core.errors import FormatError, UserError
+from imusim.formats.boundary import reads
 from imusim.core.types import GroundTruth, ImuStream
 
 # scale to SI per unit spelling, per quantity
@@ -165,6 +166,7 @@ def looks_like_csv(head: bytes) -> bool:
     return {"time", "acc", "gyro"} <= kinds
 
 
+@reads("IMU CSV")
 def read_csv_imu(
     path, text: bytes | None = None, *, units: dict[str, str] | None = None, supported: str = ""
 ) -> tuple[ImuStream, GroundTruth | None]:

@@ -45,11 +45,19 @@ from pathlib import Path
 import numpy as np
 
 from imusim.formats.razor import razor_bytes as format_razor_bytes
-from imusim.core.atomic import PARTIAL_TAG, AtomicFile, OutputLock, check_replaceable, remove_stale_partials
+from imusim.core.atomic import (
+    PARTIAL_TAG,
+    AtomicFile,
+    OutputLock,
+    check_output_folder,
+    check_replaceable,
+    remove_stale_partials,
+)
 from imusim.core.errors import FormatError, UserError, open_input
 from imusim.core.fastfmt import format_fixed
 from imusim.core.rotations import euler_zxy_from_quat
 from imusim.core.types import GroundTruth, ImuStream
+from imusim.formats.boundary import reading, reads, reason, writing
 from imusim.formats.csv_imu import csv_header, format_csv_rows
 from imusim.formats.razor_ahrs import stream_frames
 from imusim.sensor.profile import COUNTS_LIMIT
@@ -147,6 +155,7 @@ _TRUTH_QUAT_NORM_TOL = 1e-6
 _UNKNOWN_ALLOWED = ("pos_", "vel_")  # columns written as nan when unknown (all rows)
 
 
+@reads("truth file")
 def read_truth_csv(path) -> GroundTruth:
     """Read a ``NAME.truth.csv`` written by :class:`DatasetWriter` into a :class:`GroundTruth`.
 
@@ -408,6 +417,7 @@ class DatasetWriter:
         self._data_keys = (format, "truth") + (("ahrs",) if nine_axis and format == "razor" else ())
         self.name = name
         out = Path(out_dir)
+        check_output_folder(out)  # a link loop, a file in the way: named before anything is written
         if out.exists() and not out.is_dir():
             raise UserError("not a folder (the output folder of the dataset)", path=out_dir)
         self.force = force
@@ -487,18 +497,14 @@ class DatasetWriter:
         self.samples += len(stream)
 
     def finish(self, metadata: dict) -> dict:
-        """Move the data files into place, then write ``NAME.json`` (metadata + sha256s) and
-        ``NAME.json.sha256`` (the metadata's own sha256), under the lock."""
+        """Move the data files into place, then ``NAME.json`` (metadata + sha256s) and
+        ``NAME.json.sha256`` (the metadata's own sha256), under the lock.
+
+        Everything a full disk can fail (the metadata's bytes, every file's ``fsync``) is done
+        before the first file is published: a failure leaves only temporaries (removed), never
+        data files without their metadata."""
         self._check_targets("appeared while writing")
         meta_path, sum_path = self.paths["meta"], metadata_sum_path(self.paths["meta"])
-        for p in (sum_path, meta_path):  # never leave an old, complete-looking metadata file
-            if os.path.lexists(p):
-                os.unlink(p)
-        for k in ("ahrs", "razor", "csv"):  # files of an overwritten run are not this run's
-            if k not in self._files and os.path.lexists(self.paths[k]):
-                os.unlink(self.paths[k])
-        for k in self._data_keys:
-            self._files[k].commit(replace=self.force)
         meta = dict(metadata)
         meta["format"] = self.format
         meta["samples"] = self.samples
@@ -507,9 +513,22 @@ class DatasetWriter:
             for k in self._data_keys
         }
         body = (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode()
-        for path, data in ((meta_path, body), (sum_path, _metadata_sum_line(meta_path, body))):
-            with AtomicFile(path) as f:
-                f.write(data)
+        with (
+            writing(meta_path.parent, f"dataset '{self.name}'"),
+            AtomicFile(meta_path) as meta_file,
+            AtomicFile(sum_path) as sum_file,
+        ):
+            meta_file.write(body)
+            sum_file.write(_metadata_sum_line(meta_path, body))
+            for f in (*self._files.values(), meta_file, sum_file):
+                f.sync()
+            for p in (sum_path, meta_path):  # never leave an old, complete-looking metadata file
+                if os.path.lexists(p):
+                    os.unlink(p)
+            for k in ("ahrs", "razor", "csv"):  # files of an overwritten run are not this run's
+                if k not in self._files and os.path.lexists(self.paths[k]):
+                    os.unlink(self.paths[k])
+            for f in (*(self._files[k] for k in self._data_keys), meta_file, sum_file):
                 f.commit(replace=self.force)
         self._done = True
         self._release()
@@ -662,11 +681,11 @@ def verify_dir(out_dir) -> list[tuple[str, str]]:
             with os.fdopen(fd, "rb") as fh:
                 data = fh.read()
             meta = json.loads(data)
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            problems.append((mp.name, f"unreadable metadata: {exc}"))
-            continue
         except OSError as exc:
             problems.append((mp.name, f"cannot read: {exc.strerror}"))
+            continue
+        except (ValueError, RecursionError) as exc:  # not JSON, not UTF-8, nested too deep
+            problems.append((mp.name, f"unreadable metadata: {reason(exc)}"))
             continue
         if not _is_dataset_meta(mp, meta):
             continue  # not a dataset metadata file (e.g. metrics.json)
@@ -886,10 +905,8 @@ class DatasetRef:
                 "datasets with 'imu-testbench generate')",
                 path=self.meta_path,
             )
-        try:
+        with reading(self.meta_path, "dataset metadata"):  # not JSON, not UTF-8, unreadable
             doc = json.loads(self.meta_path.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise UserError(f"unreadable dataset metadata: {exc}", path=self.meta_path) from None
         if not isinstance(doc, dict):
             raise UserError("dataset metadata is not a JSON object", path=self.meta_path)
         return doc

@@ -22,6 +22,7 @@ import numpy as np
 
 from imusim.core.errors import UserError
 from imusim.core.types import GroundTruth, ImuStream
+from imusim.formats.boundary import reads
 
 IMU_CSV = Path("imu0") / "data.csv"
 GT_CSV = Path("state_groundtruth_estimate0") / "data.csv"
@@ -32,6 +33,10 @@ def ns_to_s(t_ns: np.ndarray) -> np.ndarray:
     return np.array([n / 1_000_000_000 for n in np.asarray(t_ns, dtype=np.int64).tolist()], dtype=np.float64)
 
 
+_INT64 = (-(2**63), 2**63 - 1)
+
+
+@reads("EuRoC file")
 def read_euroc_csv(path, ncols: int, *, finite: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
     """Read a EuRoC CSV (a ``#timestamp`` header, then integer ns and ``ncols`` numbers a row).
 
@@ -59,6 +64,12 @@ def read_euroc_csv(path, ncols: int, *, finite: slice = slice(None)) -> tuple[np
                 row = [float(v) for v in fields[1 : ncols + 1]]
             except ValueError:
                 raise UserError("a field is not a number", path=path, line=lineno) from None
+            if not _INT64[0] <= t_ns[-1] <= _INT64[1]:
+                raise UserError(
+                    f"timestamp {fields[0].strip()} ns is beyond the int64 range (+-9.2e18 ns)",
+                    path=path,
+                    line=lineno,
+                )
             if not all(np.isfinite(row[finite])):
                 raise UserError("a field is not finite", path=path, line=lineno)
             vals.append(row)
@@ -93,6 +104,7 @@ def euroc_root(path) -> Path | None:
     return None
 
 
+@reads("EuRoC folder")
 def read_euroc(path) -> tuple[ImuStream, GroundTruth | None]:
     """Read a EuRoC / ASL folder.
 
@@ -115,6 +127,13 @@ def read_euroc(path) -> tuple[ImuStream, GroundTruth | None]:
     truth = None
     if gt_path.is_file():
         tg_ns, v = read_euroc_csv(gt_path, 10, finite=slice(3, 7))  # the quaternion
+        same = np.flatnonzero(np.diff(tg_ns) == 0)
+        if len(same):  # (scoring interpolates between the truth's stamps: they must differ)
+            raise UserError(
+                f"timestamp {int(tg_ns[same[0]])} repeats; a truth needs one pose per timestamp",
+                path=gt_path,
+                line=int(same[0]) + 3,
+            )
         q = v[:, 3:7]
         norm = np.linalg.norm(q, axis=1)
         bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)

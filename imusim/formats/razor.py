@@ -41,6 +41,7 @@ from numba.core import types
 from numba.extending import intrinsic
 
 from imusim.core.errors import FormatError, UserError, open_input
+from imusim.formats.boundary import reads, writes
 from imusim.core.types import LINE_BAD_CHECKSUM, LINE_OK, LINE_TRUNCATED, ImuStream
 from imusim.sensor.razor_counts import ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT
 
@@ -990,6 +991,7 @@ class _Gather:
         )
 
 
+@reads("Razor file")
 def iter_razor_chunks(
     path,
     *,
@@ -1010,6 +1012,7 @@ def iter_razor_chunks(
     )
 
 
+@reads("Razor file")
 def read_razor(
     path,
     *,
@@ -1101,6 +1104,7 @@ def judge_timestamps(
     return index[:w].copy(), bad, first
 
 
+@reads("Razor file", "name")
 def read_razor_fh(
     fh,
     name,
@@ -1199,6 +1203,7 @@ def format_lines(t_s, acc_counts, gyro_counts) -> bytes:
     )
 
 
+@writes("Razor file", "dest")
 def write_razor(dest, t_s, acc_counts, gyro_counts) -> int:
     """Write (or append to an open binary file) ``$SFIMU`` lines; returns the bytes written.
 
@@ -1268,6 +1273,7 @@ def razor_bytes(stream: ImuStream) -> bytes:
     return data
 
 
+@reads("Razor file", "name")
 def read_razor_bytes(
     data: bytes,
     name: str = "<bytes>",

@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from imusim.core.errors import FormatError, UserError, open_input
+from imusim.formats.boundary import reads, writes
 from imusim.core.types import ImuStream
 from imusim.formats.razor import ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT
 
@@ -113,6 +114,7 @@ def stream_frames(stream: ImuStream) -> bytes:
     return format_frames(t_us, stream.acc_counts, stream.meta["mag_counts"], stream.gyro_counts)
 
 
+@reads("Razor AHRS file")
 def read_razor_ahrs(
     path, *, skip_bad_lines: bool = False, mag_counts_per_uT: float = MAG_COUNTS_PER_UT
 ) -> ImuStream:
@@ -147,6 +149,7 @@ def read_razor_ahrs(
     )
 
 
+@reads("Razor AHRS file", "name")
 def read_razor_ahrs_bytes(
     data: bytes,
     name: str = "<bytes>",
@@ -257,6 +260,7 @@ def read_razor_ahrs_bytes(
     )
 
 
+@writes("Razor AHRS file")
 def write_razor_ahrs(path, stream: ImuStream, *, force: bool = False) -> None:
     """Write a stream with magnetometer counts as a host-timed ``#osrt`` file, atomically."""
     from imusim.core.atomic import write_bytes_atomic

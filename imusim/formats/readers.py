@@ -13,6 +13,7 @@ import io
 import os
 
 from imusim.core.errors import UserError, open_input
+from imusim.formats.boundary import reads
 from imusim.core.types import ImuStream
 from imusim.formats.razor import read_razor_fh
 from imusim.formats.razor_ahrs import MARKERS as RAZOR_AHRS_MARKERS
@@ -93,6 +94,7 @@ def read_text_imu(
     return read_razor_fh(src, path, size=size, skip_bad_lines=skip_bad_lines, keep_counts=keep_counts)
 
 
+@reads("IMU file")
 def read_imu_file(path, *, skip_bad_lines: bool = False, keep_counts: bool = True) -> ImuStream:
     """Read a Razor ``$SFIMU``, VectorNav ``$VNQMR`` or Razor AHRS ``#osrt`` (9-axis) file into an
     :class:`ImuStream`; the input is read once (a pipe or standard input works).

@@ -20,6 +20,7 @@ import numpy as np
 
 from imusim.core.errors import UserError
 from imusim.core.types import GroundTruth, ImuStream
+from imusim.formats.boundary import reading
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 TRUTH_TYPES = ("geometry_msgs/msg/PoseStamped", "nav_msgs/msg/Odometry", IMU_TYPE)
@@ -78,7 +79,7 @@ def read_ros2(
     """
     from imusim.formats.euroc import ns_to_s
 
-    with _reader(path) as reader:
+    with reading(path, "ROS 2 bag") as where, _reader(path) as reader:
         by_type: dict[str, list[str]] = {}
         for conn in reader.connections:
             by_type.setdefault(conn.msgtype, [])
@@ -93,9 +94,12 @@ def read_ros2(
             )
         t_ns, acc, gyro = [], [], []
         truth_rows: dict[str, list] = {}
+        seen: dict[str, int] = {}
         for conn, _, raw in reader.messages():
             if conn.msgtype not in TRUTH_TYPES:
                 continue
+            seen[conn.topic] = seen.get(conn.topic, -1) + 1
+            where.at(topic=conn.topic, message=seen[conn.topic])
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == imu:
                 t_ns.append(_stamp_ns(msg))
@@ -105,6 +109,7 @@ def read_ros2(
             q = _orientation(msg, conn.msgtype)
             if q is not None:
                 truth_rows.setdefault(conn.topic, []).append((_stamp_ns(msg), q))
+        where.at()
     if not t_ns:
         raise UserError(f"topic {imu} has no messages", path=path)
     truth_candidates = [
@@ -125,6 +130,7 @@ def read_ros2(
         rows = sorted(truth_rows[chosen], key=lambda r: r[0])
         tq = np.array([r[0] for r in rows], dtype=np.int64)
         q = np.array([r[1] for r in rows], dtype=np.float64)
+        _check_truth_stamps(path, chosen, tq)
         norm = np.linalg.norm(q, axis=1)
         if np.any(~np.isfinite(norm)) or np.any(np.abs(norm - 1.0) > 1e-3):
             raise UserError(f"topic {chosen}: an orientation is not a unit quaternion", path=path)
@@ -135,6 +141,18 @@ def read_ros2(
             meta={"format": "ros2", "t_ns": tq, "topic": chosen},
         )
     return stream, truth
+
+
+def _check_truth_stamps(path, topic: str, t_ns: np.ndarray) -> None:
+    """A truth is interpolated between its stamps: two orientations at one stamp are refused
+    (scoring would otherwise fail inside scipy's Slerp)."""
+    same = np.flatnonzero(np.diff(t_ns) == 0)
+    if len(same):
+        raise UserError(
+            f"topic {topic}: {len(same)} repeated header stamp(s), first {int(t_ns[same[0]])} ns; "
+            "a truth needs one orientation per stamp",
+            path=path,
+        )
 
 
 def _orientation(msg, msgtype: str):

@@ -19,6 +19,7 @@ import numpy as np
 from imusim.core.errors import UserError
 from imusim.core.rotations import matrix_from_quat, quat_from_matrix
 from imusim.core.types import GroundTruth, ImuStream
+from imusim.formats.boundary import reads
 
 MAGIC = b"ULog\x01\x12\x35"
 M_FRD_TO_SENSOR = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -28,6 +29,31 @@ def looks_like_ulog(head: bytes) -> bool:
     return head.startswith(MAGIC)
 
 
+# the fields read from each topic: (name, number of elements; 0: a scalar)
+_FIELDS = {
+    "sensor_combined": (("timestamp", 0), ("gyro_rad", 3), ("accelerometer_m_s2", 3)),
+    "vehicle_attitude": (("timestamp", 0), ("q", 4)),
+}
+
+
+def _columns(path, topic: str, data: dict) -> dict[str, np.ndarray]:
+    """The fields of ``topic`` that the reader needs, as arrays ((N,) or (N, k)); a missing
+    field is named with the fields the topic has."""
+    out, missing = {}, []
+    for name, k in _FIELDS[topic]:
+        keys = [name] if k == 0 else [f"{name}[{i}]" for i in range(k)]
+        if not all(key in data for key in keys):
+            missing.append(name if k == 0 else f"{name}[{k}]")
+            continue
+        cols = [np.asarray(data[key]) for key in keys]
+        out[name] = cols[0] if k == 0 else np.column_stack(cols)
+    if missing:
+        have = ", ".join(sorted({key.split("[")[0] for key in data})) or "none"
+        raise UserError(f"topic {topic} has no field {', '.join(missing)} (its fields: {have})", path=path)
+    return out
+
+
+@reads("PX4 ULog")
 def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
     """Read ``sensor_combined`` as the stream and ``vehicle_attitude`` as the truth.
 
@@ -45,10 +71,9 @@ def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
         raise UserError(
             "reading a PX4 ULog needs pyulog: pip install 'imu-testbench[ulog]'", path=path
         ) from None
-    try:
-        log = ULog(str(path), ["sensor_combined", "vehicle_attitude"])
-    except Exception as exc:  # noqa: BLE001 - pyulog raises bare exceptions on damaged files
-        raise UserError(f"not a readable ULog ({type(exc).__name__}: {exc})", path=path) from None
+    # pyulog raises bare exceptions (struct.error, IndexError, ...) on a damaged file: the
+    # boundary (@reads) turns them into one line naming the file
+    log = ULog(str(path), ["sensor_combined", "vehicle_attitude"])
     topics = {d.name: d for d in log.data_list if d.multi_id == 0}
     if "sensor_combined" not in topics:
         raise UserError(
@@ -56,18 +81,19 @@ def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
             f"{', '.join(sorted(d.name for d in log.data_list)) or 'none'})",
             path=path,
         )
-    sc = topics["sensor_combined"].data
+    sc = _columns(path, "sensor_combined", topics["sensor_combined"].data)
     t_us = np.asarray(sc["timestamp"], dtype=np.int64)
-    gyro_frd = np.column_stack([sc[f"gyro_rad[{i}]"] for i in range(3)]).astype(np.float64)
-    acc_frd = np.column_stack([sc[f"accelerometer_m_s2[{i}]"] for i in range(3)]).astype(np.float64)
+    gyro_frd = sc["gyro_rad"].astype(np.float64)
+    acc_frd = sc["accelerometer_m_s2"].astype(np.float64)
     M = M_FRD_TO_SENSOR
     stream = ImuStream(
         t_us * 1e-6, acc_frd @ M.T, gyro_frd @ M.T, source=str(path), meta={"format": "ulog", "t_us": t_us}
     )
     truth = None
     if "vehicle_attitude" in topics:
-        va = topics["vehicle_attitude"].data
-        q_ned_frd = np.column_stack([va[f"q[{i}]"] for i in range(4)]).astype(np.float64)
+        va = _columns(path, "vehicle_attitude", topics["vehicle_attitude"].data)
+        q_ned_frd = va["q"].astype(np.float64)
+        _check_attitude(path, np.asarray(va["timestamp"], dtype=np.int64), q_ned_frd)
         R = matrix_from_quat(q_ned_frd)
         R_enu = M @ R @ M
         q = quat_from_matrix(R_enu)
@@ -84,6 +110,26 @@ def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
     if len(t_us) > 1 and np.any(np.diff(t_us) < 0):
         raise UserError("sensor_combined timestamps go backwards", path=path)
     return stream, truth
+
+
+def _check_attitude(path, t_us: np.ndarray, q: np.ndarray) -> None:
+    """The truth is interpolated between its stamps: they must increase (two attitudes at one
+    time would fail inside scipy's Slerp), and each q a unit quaternion (within 1e-3, as the
+    ROS 2 reader asks)."""
+    if len(t_us) > 1:
+        step = np.diff(t_us)
+        if np.any(step <= 0):
+            k = int(np.argmax(step <= 0))
+            how = "repeats" if step[k] == 0 else "goes backwards"
+            raise UserError(
+                f"vehicle_attitude message {k + 1}: timestamp {int(t_us[k + 1])} us {how}; a truth "
+                "needs increasing timestamps",
+                path=path,
+            )
+    norm = np.linalg.norm(q, axis=1) if len(q) else np.zeros(0)
+    bad = np.flatnonzero(~np.isfinite(norm) | (np.abs(norm - 1.0) > 1e-3))
+    if len(bad):
+        raise UserError(f"vehicle_attitude message {bad[0]}: q is not a unit quaternion", path=path)
 
 
 __all__ = ["MAGIC", "M_FRD_TO_SENSOR", "looks_like_ulog", "read_ulog"]

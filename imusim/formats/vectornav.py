@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from imusim.core.errors import FormatError, UserError, open_input
+from imusim.formats.boundary import reads
 from imusim.formats.razor import checksum, judge_timestamps
 from imusim.core.rotations import matrix_from_quat, quat_from_matrix
 from imusim.core.types import ImuStream
@@ -89,6 +90,7 @@ def _parse_line(line: str):
     return [t, *vals], None, None
 
 
+@reads("$VNQMR file")
 def read_vnqmr(path, *, skip_bad_lines: bool = False) -> ImuStream:
     """Read a ``$VNQMR`` log into an :class:`ImuStream` in the project's sensor frame.
 
@@ -125,6 +127,7 @@ def _lines(fh, limit: int):
         yield raw[:-1] if raw.endswith(b"\n") else raw, False
 
 
+@reads("$VNQMR file", "name")
 def read_vnqmr_fh(fh, name, *, skip_bad_lines: bool = False) -> ImuStream:
     """:func:`read_vnqmr` on an open binary file ``fh`` (read once, front to back: a pipe works);
     errors name ``name``."""

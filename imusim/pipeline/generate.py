@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from imusim import __version__
+from imusim.core.atomic import check_output_folder
 from imusim.core.errors import UserError
 from imusim.formats.dataset import DatasetWriter, check_output_format
 from imusim.sensor.profile import Profile, load_profile
@@ -166,6 +167,7 @@ def generate(
     profile = load_profile(profile)
     check_output_format(format)
     warn_quantization(profile, format)
+    check_output_folder(out_dir)  # a symbolic link loop in --out: one line, before the run
     check_free_space(scenario, profile, out_dir, format)
     sim = _simulation(scenario, profile, chunk_steps)
     model = _sensor_model(scenario, profile, seed, sim)

@@ -54,15 +54,17 @@ from __future__ import annotations
 
 import json
 import os
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from imusim.core.atomic import check_replaceable, write_bytes_atomic
+from imusim.core.atomic import AtomicFile, check_output_folder, check_replaceable
 from imusim.formats.dataset import DatasetRef, LoadedDataset, dataset_paths
 from imusim.core.errors import UserError
 from imusim.core.rotations import rotation_from_euler_zxy
+from imusim.formats.boundary import writing
 from imusim.formats.export import CLOCKS
 
 IMU_TOPIC = "/imu"
@@ -490,6 +492,7 @@ def export_euroc(data: ExportData, out_dir, *, force: bool = False) -> list[Path
     }
     if data.mag_uT is not None:
         files[MAG_CSV] = mag_csv(data)
+    check_output_folder(out_dir)
     existing = [str(out_dir / rel) for rel in files if os.path.lexists(out_dir / rel)]
     if existing and not force:
         raise UserError(
@@ -497,11 +500,21 @@ def export_euroc(data: ExportData, out_dir, *, force: bool = False) -> list[Path
         )
     for p in existing:  # only files (or links to them) are replaced: refuse before writing any
         check_replaceable(p, force=True)
-    written = []
-    for rel, payload in files.items():
-        write_bytes_atomic(out_dir / rel, payload, force=force)
-        written.append(out_dir / rel)
-    return written
+    # every file is written and made durable before the first is published: a full disk
+    # leaves only temporaries (removed), never an IMU file without its truth
+    with writing(out_dir, "EuRoC export"), ExitStack() as stack:
+        staged = []
+        for rel, payload in files.items():
+            (out_dir / rel).parent.mkdir(parents=True, exist_ok=True)
+            f = stack.enter_context(AtomicFile(out_dir / rel))
+            f.write(payload)
+            f.sync()
+            staged.append(f)
+        for f in staged:
+            if force:
+                check_replaceable(f.path, force=True)  # something else may have appeared meanwhile
+            f.commit(replace=force)
+    return [f.path for f in staged]
 
 
 __all__ = [

@@ -34,8 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from imusim.core.atomic import create_temp_dir, fsync_dir
+from imusim.core.atomic import check_output_folder, create_temp_dir, fsync_dir
 from imusim.core.errors import UserError
+from imusim.formats.boundary import reads, writing
 from imusim.formats.export import STORAGES
 from imusim.formats.export.euroc import IMU_TOPIC, ExportData
 
@@ -157,37 +158,44 @@ def export_ros2(data: ExportData, bag_dir, *, force: bool = False, storage: str 
     if storage not in STORAGES:
         raise UserError(f"unknown storage '{storage}'; choose one of {', '.join(STORAGES)}")
     bag_dir = Path(bag_dir)
+    check_output_folder(bag_dir.parent)
     _check_bag_target(bag_dir, force)
-    bag_dir.parent.mkdir(parents=True, exist_ok=True)
+    with writing(bag_dir, "ROS 2 bag"):
+        bag_dir.parent.mkdir(parents=True, exist_ok=True)
     # the bag grows in a private folder beside the target (mode 0o700, unpredictable name): no
     # one else can plant a link among the files the bag writer opens by name
     private = create_temp_dir(bag_dir)
     tmp = private / bag_dir.name
     plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
+    # a full disk ("database or disk is full" from sqlite3, ENOSPC from mcap) is one line naming
+    # the bag; the private folder, with whatever part was written, goes in the finally, and the
+    # old bag (with --force) is moved away only once the new one is complete
     try:
-        with Writer(tmp, version=BAG_VERSION, storage_plugin=plugin) as writer:
-            imu_conn = writer.add_connection(IMU_TOPIC, "sensor_msgs/msg/Imu", typestore=typestore)
-            gt_conn = writer.add_connection(
-                GROUND_TRUTH_TOPIC, "geometry_msgs/msg/PoseStamped", typestore=typestore
-            )
-            topics = [
-                (imu_conn, imu_messages(data, typestore), "sensor_msgs/msg/Imu"),
-                (gt_conn, ground_truth_messages(data, typestore), "geometry_msgs/msg/PoseStamped"),
-            ]
-            if data.mag_uT is not None:
-                mag_conn = writer.add_connection(
-                    MAG_TOPIC, "sensor_msgs/msg/MagneticField", typestore=typestore
+        with writing(bag_dir, "ROS 2 bag"):
+            with Writer(tmp, version=BAG_VERSION, storage_plugin=plugin) as writer:
+                imu_conn = writer.add_connection(IMU_TOPIC, "sensor_msgs/msg/Imu", typestore=typestore)
+                gt_conn = writer.add_connection(
+                    GROUND_TRUTH_TOPIC, "geometry_msgs/msg/PoseStamped", typestore=typestore
                 )
-                topics.append((mag_conn, mag_messages(data, typestore), "sensor_msgs/msg/MagneticField"))
-            for conn, messages, typename in topics:
-                for t, msg in messages:
-                    writer.write(conn, t, typestore.serialize_cdr(msg, typename))
-        # Rename the storage file after the bag, as ros2 bag names it (NAME_0.db3 / .mcap).
-        _check_bag_target(bag_dir, force)
-        if os.path.lexists(bag_dir):  # the old bag moves into the private folder, then goes
-            os.replace(bag_dir, private / ".old")
-        _rename_bag(tmp, bag_dir)
-        fsync_dir(bag_dir.parent)
+                topics = [
+                    (imu_conn, imu_messages(data, typestore), "sensor_msgs/msg/Imu"),
+                    (gt_conn, ground_truth_messages(data, typestore), "geometry_msgs/msg/PoseStamped"),
+                ]
+                if data.mag_uT is not None:
+                    mag_conn = writer.add_connection(
+                        MAG_TOPIC, "sensor_msgs/msg/MagneticField", typestore=typestore
+                    )
+                    topics.append((mag_conn, mag_messages(data, typestore), "sensor_msgs/msg/MagneticField"))
+                for conn, messages, typename in topics:
+                    for t, msg in messages:
+                        writer.write(conn, t, typestore.serialize_cdr(msg, typename))
+            # Rename the storage file after the bag, as ros2 bag names it (NAME_0.db3 / .mcap).
+            _name_storage(tmp, bag_dir.name)
+            _check_bag_target(bag_dir, force)
+            if os.path.lexists(bag_dir):  # the old bag moves into the private folder, then goes
+                os.replace(bag_dir, private / ".old")
+            os.replace(tmp, bag_dir)
+            fsync_dir(bag_dir.parent)
     finally:
         shutil.rmtree(private, ignore_errors=True)
     return bag_dir
@@ -206,19 +214,23 @@ def _check_bag_target(bag_dir: Path, force: bool) -> None:
         raise UserError("exists and is not a ROS 2 bag folder; not overwriting it", path=bag_dir)
 
 
-def _rename_bag(tmp: Path, bag_dir: Path) -> None:
-    """Move ``tmp`` to ``bag_dir``, renaming the storage file and its metadata entry."""
+def _name_storage(tmp: Path, name: str) -> None:
+    """Rename the storage file of the bag folder ``tmp`` to ``NAME_0.SUFFIX`` and its entry in
+    ``metadata.yaml``; the metadata is fsynced (a full disk fails here, not after publishing)."""
     meta = tmp / "metadata.yaml"
     text = meta.read_text()
     for f in tmp.iterdir():
         if f.name != "metadata.yaml":
-            new = f"{bag_dir.name}_0{f.suffix}"
+            new = f"{name}_0{f.suffix}"
             text = text.replace(f.name, new)
             f.rename(tmp / new)
-    meta.write_text(text)
-    os.replace(tmp, bag_dir)
+    with open(meta, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
+@reads("ROS 2 bag", "bag_dir")
 def read_bag(bag_dir) -> dict[str, list[tuple[int, object]]]:
     """Read every message of a ROS 2 bag: topic -> [(t_ns, message), ...] in file order."""
     try:
