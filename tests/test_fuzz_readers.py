@@ -935,3 +935,276 @@ def _report_cases():
     out = os.environ.get("IMU_FUZZ_REPORT")
     if out:
         Path(out).write_text(json.dumps({"total": total, **CASES}) + "\n")
+
+
+# ----------------------------------------------------------------------------- every reader, through the command line
+#
+# Each reader gets a valid seed recording (written by the project's writers or by the reference
+# libraries), which is truncated and mutated byte-wise; ``imu-testbench info`` then runs on it in
+# this process. The only outcomes accepted: exit 0 with a summary (a correct read), or exit 1
+# with exactly one error line that names the file (or the folder holding it) and is not an
+# "internal error". Nothing else: no traceback, no other exit code, no foreign exception.
+
+SLOW_EXAMPLES = max(8, N_EXAMPLES // 20)  # readers that start a library per example
+FAST_EXAMPLES = max(15, N_EXAMPLES // 8)
+
+
+def _run_cli(*argv) -> tuple[int, str, str]:
+    import io
+    from contextlib import redirect_stderr, redirect_stdout
+
+    from imusim.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        rc = main([str(a) for a in argv])
+    return rc, out.getvalue(), err.getvalue()
+
+
+def assert_read_or_one_line_error(rc: int, out: str, err: str, named, command: str = "info") -> None:
+    """The oracle of the command-line fuzz tests (see the section's comment). ``named``: the
+    paths of which the error must name one."""
+    errors = [ln for ln in err.splitlines() if ln.startswith(f"imu-testbench {command}: error: ")]
+    assert "Traceback" not in err, err
+    if rc == 0:
+        assert not errors, err
+        assert re.search(r"^samples\s+[1-9]", out, flags=re.M), out
+        return
+    assert rc == 1, (rc, err)
+    assert len(errors) == 1 and err.strip().splitlines()[-1] == errors[0], err
+    assert "internal error" not in errors[0], errors[0]
+    assert any(str(p) in errors[0] for p in named), (errors[0], [str(p) for p in named])
+
+
+@st.composite
+def mutated(draw, data: bytes, *, keep: int = 0) -> bytes:
+    """``data`` damaged 1 to 3 times: cut, bytes flipped, overwritten, inserted, deleted, zeroed,
+    a run of bytes duplicated; ``keep`` leading bytes (a magic number) are left alone half the time."""
+    lo = keep if draw(st.booleans()) else 0
+    for _ in range(draw(st.integers(1, 3))):
+        n = len(data)
+        if n <= lo:
+            break
+        i = draw(st.integers(lo, n - 1))
+        kind = draw(st.sampled_from(["cut", "flip", "overwrite", "insert", "delete", "zeros", "repeat"]))
+        if kind == "cut":
+            data = data[:i]
+        elif kind == "flip":
+            data = data[:i] + bytes([data[i] ^ (1 << draw(st.integers(0, 7)))]) + data[i + 1 :]
+        elif kind == "overwrite":
+            b = draw(st.binary(min_size=1, max_size=8))
+            data = data[:i] + b + data[i + len(b) :]
+        elif kind == "insert":
+            data = data[:i] + draw(st.binary(min_size=1, max_size=16)) + data[i:]
+        elif kind == "delete":
+            data = data[:i] + data[i + draw(st.integers(1, 64)) :]
+        elif kind == "zeros":
+            data = data[:i] + bytes(min(draw(st.integers(1, 64)), n - i)) + data[i + 64 :]
+        else:
+            k = draw(st.integers(1, 64))
+            data = data[:i] + data[i : i + k] * 2 + data[i + k :]
+    return data
+
+
+_SEEDS: dict = {}
+
+
+def _seed(name: str, build):
+    if name not in _SEEDS:
+        _SEEDS[name] = build()
+    return _SEEDS[name]
+
+
+def _seed_signals(n: int = 40):
+    rng = np.random.default_rng(3)
+    t_us = 1_700_000_000_000_000 + np.arange(n, dtype=np.int64) * 10_000
+    acc = rng.normal(0.0, 1.0, (n, 3)) + [0.0, 0.0, 9.81]
+    gyro = rng.normal(0.0, 0.2, (n, 3))
+    q = rng.normal(size=(n, 4))
+    return t_us, acc, gyro, q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _csv_seed() -> bytes:
+    from imusim.core.types import GroundTruth, ImuStream
+    from imusim.formats.csv_imu import format_csv
+
+    t_us, acc, gyro, q = _seed_signals()
+    stream = ImuStream(t_us / 1e6, acc, gyro)
+    return format_csv(stream, GroundTruth(t_us / 1e6, q))
+
+
+def _razor_ahrs_seed() -> bytes:
+    from imusim.formats.razor_ahrs import format_frames
+
+    t_us, acc, gyro, _ = _seed_signals()
+    c = np.random.default_rng(4).integers(-300, 300, size=(len(t_us), 9))
+    return format_frames(t_us, c[:, :3], c[:, 3:6], c[:, 6:])
+
+
+def _text_seed(kind: str) -> bytes:
+    if kind == "razor":
+        lines = REAL[0][:40] if REAL else None
+        if lines:
+            return b"\r\n".join(lines) + b"\r\n"
+        t_us, _, _, _ = _seed_signals()
+        c = np.random.default_rng(5).integers(-500, 500, size=(len(t_us), 6))
+        return format_lines(t_us / 1e6, c[:, :3], c[:, 3:])
+    if kind == "vnqmr":
+        t_us, acc, gyro, q = _seed_signals()
+        return format_vnqmr(t_us / 1e6, q, np.full((len(t_us), 3), 0.3), acc, gyro).encode("ascii")
+    if kind == "razor_ahrs":
+        return _razor_ahrs_seed()
+    return _csv_seed()
+
+
+@settings(FUZZ, max_examples=FAST_EXAMPLES)
+@given(st.sampled_from(["razor", "vnqmr", "razor_ahrs", "csv"]), st.data())
+def test_fuzz_cli_text_readers(kind, data):
+    """Razor, VectorNav, Razor AHRS and CSV text, damaged byte-wise, through ``info``."""
+    CASES[f"cli_{kind}"] += 1
+    seed = _seed(kind, lambda: _text_seed(kind))
+    blob = data.draw(mutated(seed))
+    p = _tmpfile(blob).with_name("rec.csv" if kind == "csv" else "rec.txt")
+    p.write_bytes(blob)
+    for lenient in ((), ("--skip-bad-lines",)):
+        assert_read_or_one_line_error(*_run_cli("info", p, *lenient), [p])
+
+
+def _euroc_seed_dir() -> Path:
+    import sys as _sys
+
+    _sys.path.insert(0, str(Path(__file__).parent))
+    from test_recording_formats import _write_euroc
+
+    t_us, acc, gyro, q = _seed_signals()
+    d = Path(tempfile.mkdtemp(prefix="euroc-seed-", dir=_TMP_ROOT))
+    n = len(t_us)
+    _write_euroc(d, t_us * 1000, gyro, acc, t_us[::2] * 1000 + 1, np.zeros((n, 3)), q[::2], np.zeros((n, 3)))
+    return d
+
+
+@settings(FUZZ, max_examples=FAST_EXAMPLES)
+@given(st.sampled_from(["mav0/imu0/data.csv", "mav0/state_groundtruth_estimate0/data.csv"]), st.data())
+def test_fuzz_cli_euroc(member, data):
+    """A EuRoC folder with its IMU or truth CSV damaged."""
+    import shutil
+
+    CASES["cli_euroc"] += 1
+    seed = _seed("euroc", _euroc_seed_dir)
+    d = Path(tempfile.mkdtemp(prefix="euroc-", dir=_TMP_ROOT)) / "run"
+    shutil.copytree(seed, d)
+    f = d / member
+    f.write_bytes(data.draw(mutated(f.read_bytes())))
+    assert_read_or_one_line_error(*_run_cli("info", d), [d])
+
+
+def _bag_seed_dir(storage: str) -> Path:
+    pytest.importorskip("rosbags", reason="rosbags is in the test extras")
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    t_us, acc, gyro, q = _seed_signals(20)
+    d = Path(tempfile.mkdtemp(prefix=f"bag-seed-{storage}-", dir=_TMP_ROOT)) / "bag"
+    plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
+    with Writer(d, version=8, storage_plugin=plugin) as w:
+        imu = w.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=ts)
+        pose = w.add_connection("/truth", "geometry_msgs/msg/PoseStamped", typestore=ts)
+        for k, t in enumerate((t_us * 1000).tolist()):
+            header = T["std_msgs/msg/Header"](
+                stamp=T["builtin_interfaces/msg/Time"](sec=t // 10**9, nanosec=t % 10**9), frame_id="imu"
+            )
+            V, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+            msg = T["sensor_msgs/msg/Imu"](
+                header=header,
+                orientation=Q(x=0.0, y=0.0, z=0.0, w=0.0),
+                orientation_covariance=np.array([-1.0] + [0.0] * 8),
+                angular_velocity=V(x=gyro[k, 0], y=gyro[k, 1], z=gyro[k, 2]),
+                angular_velocity_covariance=np.zeros(9),
+                linear_acceleration=V(x=acc[k, 0], y=acc[k, 1], z=acc[k, 2]),
+                linear_acceleration_covariance=np.zeros(9),
+            )
+            w.write(imu, t, ts.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
+            p = T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
+                orientation=Q(w=q[k, 0], x=q[k, 1], y=q[k, 2], z=q[k, 3]),
+            )
+            w.write(
+                pose,
+                t,
+                ts.serialize_cdr(
+                    T["geometry_msgs/msg/PoseStamped"](header=header, pose=p), "geometry_msgs/msg/PoseStamped"
+                ),
+            )
+    return d
+
+
+@settings(FUZZ, max_examples=SLOW_EXAMPLES)
+@given(st.sampled_from(["sqlite3", "mcap"]), st.booleans(), st.data())
+def test_fuzz_cli_ros2(storage, metadata, data):
+    """A ROS 2 bag (sqlite3 or mcap storage) with its storage file or metadata.yaml damaged."""
+    import shutil
+
+    CASES["cli_ros2"] += 1
+    seed = _seed(f"bag-{storage}", lambda: _bag_seed_dir(storage))
+    d = Path(tempfile.mkdtemp(prefix="bag-", dir=_TMP_ROOT)) / "bag"
+    shutil.copytree(seed, d)
+    f = d / "metadata.yaml" if metadata else next(p for p in d.iterdir() if p.name != "metadata.yaml")
+    f.write_bytes(data.draw(mutated(f.read_bytes(), keep=16)))
+    assert_read_or_one_line_error(*_run_cli("info", d), [d])
+
+
+def _ulog_seed() -> bytes:
+    import sys as _sys
+
+    _sys.path.insert(0, str(Path(__file__).parent))
+    from test_recording_formats import _ulog_bytes
+
+    pytest.importorskip("pyulog", reason="pyulog is in the test extras")
+    t_us, acc, gyro, q = _seed_signals()
+    q_ned = np.tile([1.0, 0.0, 0.0, 0.0], (4, 1)).astype(np.float32)
+    return _ulog_bytes(
+        t_us - t_us[0] + 1000,
+        gyro.astype(np.float32),
+        acc.astype(np.float32),
+        t_us[:40:10] - t_us[0] + 1000,
+        q_ned,
+    )
+
+
+def _mat_seed() -> bytes:
+    import io
+
+    import scipy.io
+
+    t_us, acc, gyro, q = _seed_signals()
+    n = len(t_us)
+    buf = io.BytesIO()
+    scipy.io.savemat(
+        buf,
+        {
+            "imu_gyr": gyro,
+            "imu_acc": acc,
+            "imu_mag": np.tile([0.0, 20.0, -40.0], (n, 1)),
+            "opt_quat": q,
+            "opt_pos": np.zeros((n, 3)),
+            "sampling_rate": np.array([[285.714]]),
+            "movement": np.ones((n, 1), np.uint8),
+            "info": "a seed trial",
+        },
+    )
+    return buf.getvalue()
+
+
+@settings(FUZZ, max_examples=FAST_EXAMPLES)
+@given(st.sampled_from(["ulog", "broad"]), st.data())
+def test_fuzz_cli_binary_readers(kind, data):
+    """A PX4 ULog and a BROAD trial (.mat), damaged byte-wise (the magic kept half the time)."""
+    CASES[f"cli_{kind}"] += 1
+    seed = _seed(kind, _ulog_seed if kind == "ulog" else _mat_seed)
+    p = Path(tempfile.mkdtemp(prefix=f"{kind}-", dir=_TMP_ROOT)) / (
+        "log.ulg" if kind == "ulog" else "trial.mat"
+    )
+    p.write_bytes(data.draw(mutated(seed, keep=16 if kind == "ulog" else 128)))
+    assert_read_or_one_line_error(*_run_cli("info", p), [p])

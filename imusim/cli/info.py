@@ -42,10 +42,8 @@ def run(args) -> int:
     )
     print(f"duration      {info['duration_s']:.3f} s")
     print(f"mean rate     {info['rate_hz']:.2f} Hz   ((N-1)/span)")
-    print(
-        f"dt [ms]       median {dt['median']:.3f}  std {dt['std']:.3f}  "
-        f"min {dt['min']:.3f}  max {dt['max']:.3f}"
-    )
+    ms = {k: "n/a" if v is None else f"{v:.3f}" for k, v in dt.items()}  # None: one sample, no step
+    print(f"dt [ms]       median {ms['median']}  std {ms['std']}  min {ms['min']}  max {ms['max']}")
     print(f"{'channel':8s} {'mean counts':>12s} {'std counts':>11s} {'mean SI':>12s} {'std SI':>11s}  unit")
     for c in CHANNELS:
         unit = "m/s^2" if c.startswith("acc") else "rad/s"

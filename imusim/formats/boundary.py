@@ -23,8 +23,10 @@ Which exceptions are the data's, not a bug of ours:
 
 An exception raised by ``imusim``'s own code that is none of those (an ``AttributeError``, a
 ``KeyError`` of our own lookup) stays a bug: the command line reports it as an internal error.
-``MemoryError`` passes through (the command line says "out of memory"), a ``UserError`` passes
-unchanged. The original exception is the new one's ``__cause__``: ``--debug`` shows both.
+A ``UserError`` passes unchanged. A ``MemoryError`` while reading names the file too: a
+damaged size field (an mcap record claiming 2^60 bytes) fails the allocation at once, and a
+file too large for memory is worth naming as well; while writing it passes through (the command
+line says "out of memory"). The original exception is the new one's ``__cause__``: ``--debug`` shows both.
 
 A reader that knows where it is (a line, a topic and message) says so through the :class:`Where`
 the context manager yields, and the error names it.
@@ -53,6 +55,7 @@ _DATA_ERRORS = (
     struct.error,
     zlib.error,
     sqlite3.Error,
+    MemoryError,
 )
 # and while a writer writes its output: the file system's or the storage library's
 _OUTPUT_ERRORS = (OSError, sqlite3.Error)
@@ -106,6 +109,8 @@ def reason(exc: BaseException) -> str:
     (whitespace collapsed, at most 200 characters) and where it comes from."""
     if isinstance(exc, OSError) and exc.strerror:
         return exc.strerror
+    if isinstance(exc, MemoryError):
+        return "out of memory (a damaged size field, or more data than fits in memory)"
     text = re.sub(r"\s+", " ", str(exc)).strip()
     if len(text) > _MESSAGE_CHARS:
         text = text[: _MESSAGE_CHARS - 3] + "..."
@@ -121,8 +126,10 @@ def _within(inner, outer: Path) -> bool:
 
 
 def _mapped(exc: BaseException, classes: tuple) -> bool:
-    if isinstance(exc, (UserError, MemoryError)) or not isinstance(exc, Exception):
+    if isinstance(exc, UserError) or not isinstance(exc, Exception):
         return False
+    if isinstance(exc, MemoryError):
+        return MemoryError in classes
     return isinstance(exc, classes) or _raised_outside_imusim(exc)
 
 

@@ -124,7 +124,7 @@ def read_razor_ahrs(
     ----------
     path : str or Path
     skip_bad_lines : bool
-        Drop malformed lines and incomplete frames (counted in ``meta['bad_lines']``) instead of
+        Drop malformed lines and incomplete frames (counted by reason in ``meta['bad_lines']``) instead of
         raising.
     mag_counts_per_uT : float
         HMC5883L gain [LSB/uT] (default the firmware's 1090 LSB/Gauss).
@@ -162,7 +162,7 @@ def read_razor_ahrs_bytes(
         data = data[3:]
     frames_t, vals = [], {"A": [], "M": [], "G": []}
     pending: list = []
-    bad = 0
+    bad: dict[str, int] = {}  # reason -> lines skipped, like the other text readers'
     timed = None
     for no, raw in enumerate(data.split(b"\n"), start=1):
         line = raw.rstrip(b"\r")
@@ -205,7 +205,9 @@ def read_razor_ahrs_bytes(
                     reason_code=problem[1],
                     text=line.decode("ascii", errors="replace"),
                 )
-            bad += 1 + len(pending)
+            bad[problem[1]] = bad.get(problem[1], 0) + 1
+            if pending:  # the good lines of the frame it broke go too
+                bad["incomplete_frame"] = bad.get("incomplete_frame", 0) + len(pending)
             pending = []
             continue
         timed = mt.group(1) is not None
@@ -218,7 +220,7 @@ def read_razor_ahrs_bytes(
     if pending:
         if not skip_bad_lines:
             raise FormatError("the file ends inside a frame", path=name, reason_code="truncated")
-        bad += len(pending)
+        bad["truncated"] = bad.get("truncated", 0) + len(pending)
     n = len(frames_t)
     if n == 0:
         raise UserError("no complete Razor AHRS #osrt frame (#A-R=, #M-R=, #G-R= lines)", path=name)
