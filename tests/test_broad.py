@@ -71,7 +71,7 @@ def test_reader_rejects_bad_files(tmp_path):
         read_trial(tmp_path / "nope.mat")
     junk = tmp_path / "junk.mat"
     junk.write_text("not matlab")
-    with pytest.raises(UserError, match="readable"):
+    with pytest.raises(UserError, match="junk.mat: cannot read the BROAD trial"):
         read_trial(junk)
     scipy.io.savemat(str(tmp_path / "partial.mat"), {"imu_gyr": np.zeros((3, 3))})
     with pytest.raises(UserError, match="missing imu_acc"):

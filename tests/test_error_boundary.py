@@ -494,3 +494,39 @@ def test_full_disk_in_the_ros2_writer_for_real(dataset, tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     one_line_error((r.returncode, r.stdout, r.stderr), "export", out, "cannot write the ROS 2 bag")
     assert os.listdir(tmp_path) == []
+
+
+def test_non_finite_imu_message_in_a_bag(tmp_path):
+    _, acc, gyro, q = _signals()
+    gyro = gyro.copy()
+    gyro[7, 1] = np.nan
+    path = tmp_path / "bag"
+    _write_bag(path, list(zip(T_NS.tolist(), acc, gyro)), list(zip(T_NS[::5].tolist(), q[::5])))
+    one_line_error(run("info", path), "info", path, "topic /imu, message 7", "non-finite")
+
+
+# ----------------------------------------------------------------------------- the boundary itself
+
+
+def test_the_boundary_maps_foreign_and_data_errors_but_not_our_bugs(tmp_path):
+    """A library's exception (raised in its own code) and a data error class become the one
+    line; an AttributeError of our own code stays a bug (the command line's "internal error")."""
+    import json
+
+    from imusim.core.errors import UserError
+    from imusim.formats.boundary import reading
+
+    with pytest.raises(UserError) as ei:
+        with reading(tmp_path / "x.json", "thing") as where:
+            where.at(line=3)
+            json.loads("{")  # json.decoder raises: foreign
+    assert str(ei.value).startswith(f"{tmp_path / 'x.json'}:3: cannot read the thing: Expecting")
+    assert isinstance(ei.value.__cause__, json.JSONDecodeError)  # --debug shows the origin
+    with pytest.raises(UserError, match=r"x: cannot read the thing: invalid literal .*\(ValueError\)"):
+        with reading(tmp_path / "x", "thing"):
+            int("1e20")
+    from imusim.formats.ros2 import _stamp_ns
+
+    with pytest.raises(AttributeError):
+        with reading(tmp_path / "x", "thing"):
+            _stamp_ns(None)  # raised in imusim's own frame: a bug, not the data's

@@ -961,14 +961,16 @@ def _run_cli(*argv) -> tuple[int, str, str]:
     return rc, out.getvalue(), err.getvalue()
 
 
-def assert_read_or_one_line_error(rc: int, out: str, err: str, named, command: str = "info") -> None:
+def assert_read_or_one_line_error(
+    rc: int, out: str, err: str, named, command: str = "info", ok: str = r"^samples\s+[1-9]"
+) -> None:
     """The oracle of the command-line fuzz tests (see the section's comment). ``named``: the
-    paths of which the error must name one."""
+    paths of which the error must name one; ``ok``: what the output of a success shows."""
     errors = [ln for ln in err.splitlines() if ln.startswith(f"imu-testbench {command}: error: ")]
     assert "Traceback" not in err, err
     if rc == 0:
         assert not errors, err
-        assert re.search(r"^samples\s+[1-9]", out, flags=re.M), out
+        assert re.search(ok, out, flags=re.M), out
         return
     assert rc == 1, (rc, err)
     assert len(errors) == 1 and err.strip().splitlines()[-1] == errors[0], err
@@ -1208,3 +1210,31 @@ def test_fuzz_cli_binary_readers(kind, data):
     )
     p.write_bytes(data.draw(mutated(seed, keep=16 if kind == "ulog" else 128)))
     assert_read_or_one_line_error(*_run_cli("info", p), [p])
+
+
+def _dataset_seed_dir() -> Path:
+    d = Path(tempfile.mkdtemp(prefix="ds-seed-", dir=_TMP_ROOT))
+    rc, _, err = _run_cli("generate", "pitch55", "--seed", "2", "--duration", "1", "--out", d)
+    assert rc == 0, err
+    return d
+
+
+@settings(FUZZ, max_examples=SLOW_EXAMPLES)
+@given(st.sampled_from(["truth", "meta"]), st.data())
+def test_fuzz_cli_dataset_files(member, data):
+    """A generated dataset with its truth CSV (read by ``score``) or its metadata JSON (read by
+    ``export``) damaged."""
+    import shutil
+
+    CASES[f"cli_dataset_{member}"] += 1
+    seed = _seed("dataset", _dataset_seed_dir)
+    d = Path(tempfile.mkdtemp(prefix="ds-", dir=_TMP_ROOT)) / "ds"
+    shutil.copytree(seed, d)
+    f = d / ("pitch55.truth.csv" if member == "truth" else "pitch55.json")
+    f.write_bytes(data.draw(mutated(f.read_bytes())))
+    if member == "truth":
+        result = _run_cli("score", d / "pitch55.txt", "-e", "gyro")
+        assert_read_or_one_line_error(*result, [f, d], command="score", ok=r"rmse|RMSE")
+    else:
+        result = _run_cli("export", f, "--format", "euroc", "--out", d / "out")
+        assert_read_or_one_line_error(*result, [f, d], command="export", ok=r"IMU samples")

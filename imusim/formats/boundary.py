@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import functools
 import inspect
+import os
 import re
 import sqlite3
 import struct
@@ -180,7 +181,12 @@ def _path_argument(func: Callable, name: str) -> Callable:
 
 def _decorator(boundary, what: str, path_arg: str):
     def wrap(func):
-        get_path = _path_argument(func, path_arg)
+        given = _path_argument(func, path_arg)
+
+        def get_path(args, kwargs):
+            p = given(args, kwargs)  # a path, or an open file: its name
+            return p if isinstance(p, (str, os.PathLike)) else getattr(p, "name", "<stream>")
+
         if inspect.isgeneratorfunction(func):
 
             @functools.wraps(func)

@@ -101,7 +101,7 @@ def read_trial(path: str | Path) -> tuple[ImuStream, GroundTruth]:
 
     path = Path(path)
     if not path.is_file():
-        raise UserError("no such file", path=path)
+        raise UserError("file not found", path=path)
     # scipy raises several types for a damaged file (MatReadError, ValueError, OSError...):
     # the boundary (@reads) names the file
     m = scipy.io.loadmat(str(path))

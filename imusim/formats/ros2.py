@@ -116,6 +116,10 @@ def read_ros2(
         t for t in truth_rows if not (t == imu and truth_topic is None and len(truth_rows) > 1)
     ]
     chosen = _choose(path, "orientation", truth_candidates, truth_topic, "--truth-topic")
+    values = np.column_stack([np.asarray(acc, float), np.asarray(gyro, float)])
+    bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))
+    if len(bad):
+        raise UserError(f"topic {imu}, message {bad[0]}: a non-finite acceleration or rate", path=path)
     order = np.argsort(np.asarray(t_ns, dtype=np.int64), kind="stable")
     t_arr = np.asarray(t_ns, dtype=np.int64)[order]
     stream = ImuStream(

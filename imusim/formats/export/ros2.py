@@ -224,10 +224,12 @@ def _name_storage(tmp: Path, name: str) -> None:
             new = f"{name}_0{f.suffix}"
             text = text.replace(f.name, new)
             f.rename(tmp / new)
-    with open(meta, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
+    meta.write_text(text)
+    fd = os.open(meta, os.O_RDONLY | os.O_NOFOLLOW)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 @reads("ROS 2 bag", "bag_dir")
