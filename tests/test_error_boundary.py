@@ -530,3 +530,23 @@ def test_the_boundary_maps_foreign_and_data_errors_but_not_our_bugs(tmp_path):
     with pytest.raises(AttributeError):
         with reading(tmp_path / "x", "thing"):
             _stamp_ns(None)  # raised in imusim's own frame: a bug, not the data's
+
+
+def test_repeated_truth_stamps_in_a_dataset_truth_csv(dataset, tmp_path):
+    """A truth CSV with two rows at one time, scored on samples that miss a line (so the truth is
+    interpolated, not taken row for row): the project's message, not scipy's."""
+    import shutil
+
+    d = tmp_path / "copy"
+    shutil.copytree(dataset, d)
+    truth = d / "pitch55.truth.csv"
+    rows = truth.read_text().split("\n")
+    cells = rows[5].split(",")
+    cells[0] = rows[4].split(",")[0]
+    rows[5] = ",".join(cells)
+    truth.write_text("\n".join(rows))
+    lines = (d / "pitch55.txt").read_bytes().split(b"\r\n")
+    del lines[10]
+    (d / "pitch55.txt").write_bytes(b"\r\n".join(lines))
+    line = one_line_error(run("score", d / "pitch55.txt", "-e", "gyro"), "score", truth, "repeats at row 4")
+    assert "strictly increasing" not in line

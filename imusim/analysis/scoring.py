@@ -150,6 +150,15 @@ def truth_on_times(
         ok &= (tt[ri] - tt[li]) <= max_gap_s
     if ok.any():
         idx = np.flatnonzero(finite)
+        same = np.flatnonzero(np.diff(tt[idx]) <= 0)
+        if len(same):  # scipy's Slerp would say only "Times must be in strictly increasing order"
+            j, k = int(idx[same[0]]), int(idx[same[0] + 1])
+            how = "repeats" if tt[k] == tt[j] else "goes backwards"
+            raise ValueError(
+                f"the truth{f' {truth.source}' if truth.source else ''}: its time {how} at row {k} "
+                f"(t = {float(tt[k])!r} s); a truth with one row per time is needed to interpolate "
+                "it onto the samples' times"
+            )
         q_out[ok] = slerp_quat(tt[idx], qt[idx], t_s[ok])
     v_out[ok] = tv[li[ok]] & tv[ri[ok]]
     return q_out, v_out
