@@ -550,3 +550,17 @@ def test_repeated_truth_stamps_in_a_dataset_truth_csv(dataset, tmp_path):
     (d / "pitch55.txt").write_bytes(b"\r\n".join(lines))
     line = one_line_error(run("score", d / "pitch55.txt", "-e", "gyro"), "score", truth, "repeats at row 4")
     assert "strictly increasing" not in line
+
+
+@pytest.mark.parametrize("count", ["2147483648", "-2147483648", "9" * 30, "9" * 6000])
+def test_razor_ahrs_count_beyond_32_bits_names_the_line(tmp_path, count):
+    """Like the $SFIMU reader's out_of_range (before: numpy's OverflowError, or Python's 4300-digit
+    limit, without a line)."""
+    frame = f"1.000000,#A-R=1.00,{count}.00,2.00\r\n1.000000,#M-R=1.00,1.00,2.00\r\n1.000000,#G-R=1.00,1.00,2.00\r\n"
+    path = tmp_path / "ahrs.txt"
+    path.write_text(
+        "1.000000,#A-R=1.00,2147483647.00,2.00\r\n1.000000,#M-R=1.00,1.00,2.00\r\n1.000000,#G-R=1.00,1.00,2.00\r\n"
+    )
+    assert run("info", path)[0] == 0  # the largest count still reads
+    path.write_text(frame)
+    one_line_error(run("info", path), "info", f"{path}:1:", "beyond the 32-bit range")

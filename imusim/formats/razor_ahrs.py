@@ -66,6 +66,12 @@ _NUM = rb"(-?\d+\.\d\d)"
 _LINE = re.compile(rb"^(?:(\d+\.\d{6}),)?#([AMG])-([RC])=" + _NUM + b"," + _NUM + b"," + _NUM + b"$")
 
 
+def _in_int32(digits: bytes) -> bool:
+    """``|int(digits)| < 2^31``, decided from the digits (no int of a 10^6-digit field)."""
+    body = digits.lstrip(b"-").lstrip(b"0")
+    return len(body) < 10 or (len(body) == 10 and int(body) < 2**31)
+
+
 def to_firmware_axes(sensor: str, counts_sensor: np.ndarray) -> np.ndarray:
     """(N, 3) sensor-frame counts -> the firmware's (X, Y, Z) values for ``sensor`` 'A'/'M'/'G'."""
     return np.asarray(counts_sensor, dtype=np.int64)[:, _PERM] * _SIGN[sensor]
@@ -192,6 +198,8 @@ def read_razor_ahrs_bytes(
             problem = (f"expected a #{expected}-R= line here (frames are #A, #M, #G)", "order")
         elif any(not v.endswith(b".00") for v in mt.group(4, 5, 6)):
             problem = ("raw values must be whole counts (x.00)", "non_integer")
+        elif not all(_in_int32(v[:-3]) for v in mt.group(4, 5, 6)):  # as the $SFIMU reader
+            problem = ("a count beyond the 32-bit range", "out_of_range")
         elif timed is not None and (mt.group(1) is not None) != timed:
             problem = ("lines with and without host times mixed", "malformed")
         elif pending and mt.group(1) != pending[0][0]:
