@@ -452,27 +452,34 @@ def test_full_disk_in_the_estimate_csv(dataset, tmp_path, monkeypatch):
     assert _visible(tmp_path) == []
 
 
-def test_full_disk_in_the_ros2_writer(dataset, tmp_path, monkeypatch):
-    """sqlite3's own full-disk error, raised by the bag writer after some messages."""
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_full_disk_in_the_ros2_writer(dataset, tmp_path, monkeypatch, storage):
+    """The storage's own full-disk error (sqlite3's OperationalError, mcap's ENOSPC), raised by
+    the bag writer after some messages."""
     pytest.importorskip("rosbags", reason="rosbags is in the test extras")
     from rosbags.rosbag2 import Writer
 
     real = Writer.write
     count = {"n": 0}
+    full = (
+        sqlite3.OperationalError("database or disk is full")
+        if storage == "sqlite3"
+        else OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    )
 
     def write(self, *a, **k):
         count["n"] += 1
         if count["n"] > 50:
-            raise sqlite3.OperationalError("database or disk is full")
+            raise full
         return real(self, *a, **k)
 
     monkeypatch.setattr(Writer, "write", write)
     out = tmp_path / "bag"
     one_line_error(
-        run("export", dataset / "pitch55.json", "--format", "ros2", "--out", out),
+        run("export", dataset / "pitch55.json", "--format", "ros2", "--storage", storage, "--out", out),
         "export",
         out,
-        "database or disk is full",
+        "database or disk is full" if storage == "sqlite3" else "No space left on device",
     )
     assert os.listdir(tmp_path) == []  # neither the bag nor its private temporary folder
 
