@@ -1,4 +1,7 @@
-"""Fuzz suite for the IMU file readers (Razor ``$SFIMU`` and VectorNav ``$VNQMR``).
+"""Fuzz suite for the IMU file readers: Razor ``$SFIMU`` and VectorNav ``$VNQMR`` against an
+oracle of the format spec (below), and every reader of imusim/formats through the command line
+(the last section: Razor, VectorNav, Razor AHRS, CSV, EuRoC, ROS 2, ULog, BROAD, a dataset's
+truth CSV and metadata; a correct read or one error line naming the file, nothing else).
 
 Files are built from real recorded lines and from lines the project writes (``format_lines``,
 ``format_vnqmr``), then damaged: truncated lines, wrong checksums, non-numeric fields, huge
