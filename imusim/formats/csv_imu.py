@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from imusim.core.errors import FormatError, UserError
+from imusim.formats.boundary import read_later, reads
 from imusim.core.types import GroundTruth, ImuStream
 
 # scale to SI per unit spelling, per quantity
@@ -166,6 +167,7 @@ def looks_like_csv(head: bytes) -> bool:
     return {"time", "acc", "gyro"} <= kinds
 
 
+@reads("IMU CSV")
 def read_csv_imu(
     path, text: bytes | None = None, *, units: dict[str, str] | None = None, supported: str = ""
 ) -> tuple[ImuStream, GroundTruth | None]:
@@ -203,6 +205,7 @@ def read_csv_imu(
     return stream, None if truth is None else truth()
 
 
+@reads("IMU CSV")
 def read_csv_imu_lazy(
     path, text: bytes | None = None, *, units: dict[str, str] | None = None, supported: str = ""
 ) -> tuple[ImuStream, Callable[[], GroundTruth] | None]:
@@ -268,7 +271,7 @@ def read_csv_imu_lazy(
         else:
             stream.meta["mag_uT"] = mag
     quat = take("quat", 4)
-    truth = None if quat is None else (lambda: _quaternion_truth(path, t_s, quat))
+    truth = None if quat is None else read_later(path, "IMU CSV", lambda: _quaternion_truth(path, t_s, quat))
     _check_time(path, t_s)
     return stream, truth
 

@@ -41,6 +41,7 @@ from numba.core import types
 from numba.extending import intrinsic
 
 from imusim.core.errors import FormatError, UserError, open_input
+from imusim.formats.boundary import reads, writes
 from imusim.core.types import LINE_BAD_CHECKSUM, LINE_OK, LINE_TRUNCATED, ImuStream
 from imusim.sensor.razor_counts import ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT
 
@@ -990,6 +991,7 @@ class _Gather:
         )
 
 
+@reads("Razor file")
 def iter_razor_chunks(
     path,
     *,
@@ -1029,6 +1031,7 @@ def iter_razor_fh_chunks(
     )
 
 
+@reads("Razor file")
 def read_razor(
     path,
     *,
@@ -1120,6 +1123,7 @@ def judge_timestamps(
     return index[:w].copy(), bad, first
 
 
+@reads("Razor file", "name")
 def read_razor_fh(
     fh,
     name,
@@ -1218,6 +1222,7 @@ def format_lines(t_s, acc_counts, gyro_counts) -> bytes:
     )
 
 
+@writes("Razor file", "dest")
 def write_razor(dest, t_s, acc_counts, gyro_counts) -> int:
     """Write (or append to an open binary file) ``$SFIMU`` lines; returns the bytes written.
 
@@ -1287,6 +1292,7 @@ def razor_bytes(stream: ImuStream) -> bytes:
     return data
 
 
+@reads("Razor file", "name")
 def read_razor_bytes(
     data: bytes,
     name: str = "<bytes>",

@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from imusim.core.errors import FormatError, UserError, open_input
+from imusim.formats.boundary import reads, writes
 from imusim.core.types import ImuStream
 from imusim.formats.razor import ACC_M_S2_PER_COUNT, GYRO_RAD_S_PER_COUNT
 
@@ -63,6 +64,12 @@ _PERM = [1, 0, 2]
 _SIGN = {"A": np.array([-1, -1, 1]), "M": np.array([1, 1, -1]), "G": np.array([1, 1, -1])}
 _NUM = rb"(-?\d+\.\d\d)"
 _LINE = re.compile(rb"^(?:(\d+\.\d{6}),)?#([AMG])-([RC])=" + _NUM + b"," + _NUM + b"," + _NUM + b"$")
+
+
+def _in_int32(digits: bytes) -> bool:
+    """``|int(digits)| < 2^31``, decided from the digits (no int of a 10^6-digit field)."""
+    body = digits.lstrip(b"-").lstrip(b"0")
+    return len(body) < 10 or (len(body) == 10 and int(body) < 2**31)
 
 
 def to_firmware_axes(sensor: str, counts_sensor: np.ndarray) -> np.ndarray:
@@ -113,6 +120,7 @@ def stream_frames(stream: ImuStream) -> bytes:
     return format_frames(t_us, stream.acc_counts, stream.meta["mag_counts"], stream.gyro_counts)
 
 
+@reads("Razor AHRS file")
 def read_razor_ahrs(
     path, *, skip_bad_lines: bool = False, mag_counts_per_uT: float = MAG_COUNTS_PER_UT
 ) -> ImuStream:
@@ -122,7 +130,7 @@ def read_razor_ahrs(
     ----------
     path : str or Path
     skip_bad_lines : bool
-        Drop malformed lines and incomplete frames (counted in ``meta['bad_lines']``) instead of
+        Drop malformed lines and incomplete frames (counted by reason in ``meta['bad_lines']``) instead of
         raising.
     mag_counts_per_uT : float
         HMC5883L gain [LSB/uT] (default the firmware's 1090 LSB/Gauss).
@@ -147,6 +155,7 @@ def read_razor_ahrs(
     )
 
 
+@reads("Razor AHRS file", "name")
 def read_razor_ahrs_bytes(
     data: bytes,
     name: str = "<bytes>",
@@ -159,7 +168,7 @@ def read_razor_ahrs_bytes(
         data = data[3:]
     frames_t, vals = [], {"A": [], "M": [], "G": []}
     pending: list = []
-    bad = 0
+    bad: dict[str, int] = {}  # reason -> lines skipped, like the other text readers'
     timed = None
     for no, raw in enumerate(data.split(b"\n"), start=1):
         line = raw.rstrip(b"\r")
@@ -189,6 +198,8 @@ def read_razor_ahrs_bytes(
             problem = (f"expected a #{expected}-R= line here (frames are #A, #M, #G)", "order")
         elif any(not v.endswith(b".00") for v in mt.group(4, 5, 6)):
             problem = ("raw values must be whole counts (x.00)", "non_integer")
+        elif not all(_in_int32(v[:-3]) for v in mt.group(4, 5, 6)):  # as the $SFIMU reader
+            problem = ("a count beyond the 32-bit range", "out_of_range")
         elif timed is not None and (mt.group(1) is not None) != timed:
             problem = ("lines with and without host times mixed", "malformed")
         elif pending and mt.group(1) != pending[0][0]:
@@ -202,7 +213,9 @@ def read_razor_ahrs_bytes(
                     reason_code=problem[1],
                     text=line.decode("ascii", errors="replace"),
                 )
-            bad += 1 + len(pending)
+            bad[problem[1]] = bad.get(problem[1], 0) + 1
+            if pending:  # the good lines of the frame it broke go too
+                bad["incomplete_frame"] = bad.get("incomplete_frame", 0) + len(pending)
             pending = []
             continue
         timed = mt.group(1) is not None
@@ -215,7 +228,7 @@ def read_razor_ahrs_bytes(
     if pending:
         if not skip_bad_lines:
             raise FormatError("the file ends inside a frame", path=name, reason_code="truncated")
-        bad += len(pending)
+        bad["truncated"] = bad.get("truncated", 0) + len(pending)
     n = len(frames_t)
     if n == 0:
         raise UserError("no complete Razor AHRS #osrt frame (#A-R=, #M-R=, #G-R= lines)", path=name)
@@ -257,6 +270,7 @@ def read_razor_ahrs_bytes(
     )
 
 
+@writes("Razor AHRS file")
 def write_razor_ahrs(path, stream: ImuStream, *, force: bool = False) -> None:
     """Write a stream with magnetometer counts as a host-timed ``#osrt`` file, atomically."""
     from imusim.core.atomic import write_bytes_atomic

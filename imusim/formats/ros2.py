@@ -23,6 +23,7 @@ import numpy as np
 
 from imusim.core.errors import UserError
 from imusim.core.types import GroundTruth, ImuStream
+from imusim.formats.boundary import read_later, reading
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 TRUTH_TYPES = ("geometry_msgs/msg/PoseStamped", "nav_msgs/msg/Odometry", IMU_TYPE)
@@ -101,7 +102,7 @@ def read_ros2_lazy(
     from imusim.formats.euroc import ns_to_s
     from imusim.formats.hold import hold_on_samples
 
-    with _reader(path) as reader:
+    with reading(path, "ROS 2 bag") as where, _reader(path) as reader:
         by_type: dict[str, list[str]] = {}
         for conn in reader.connections:
             by_type.setdefault(conn.msgtype, [])
@@ -121,6 +122,7 @@ def read_ros2_lazy(
         t_ns, acc, gyro = [], [], []
         mag_t_ns, mag_T = [], []
         truth_rows: dict[str, list] = {}
+        seen: dict[str, int] = {}
         for conn, _, raw in reader.messages():
             if conn.msgtype == MAG_TYPE and conn.topic == mag_topic:
                 msg = reader.deserialize(raw, conn.msgtype)
@@ -130,6 +132,8 @@ def read_ros2_lazy(
                 continue
             if conn.msgtype not in TRUTH_TYPES:
                 continue
+            seen[conn.topic] = seen.get(conn.topic, -1) + 1
+            where.at(topic=conn.topic, message=seen[conn.topic])
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == imu:
                 t_ns.append(_stamp_ns(msg))
@@ -139,12 +143,17 @@ def read_ros2_lazy(
             q = _orientation(msg, conn.msgtype)
             if q is not None:
                 truth_rows.setdefault(conn.topic, []).append((_stamp_ns(msg), q))
+        where.at()
     if not t_ns:
         raise UserError(f"topic {imu} has no messages", path=path)
     truth_candidates = [
         t for t in truth_rows if not (t == imu and truth_topic is None and len(truth_rows) > 1)
     ]
     chosen = _choose(path, "orientation", truth_candidates, truth_topic, "--truth-topic")
+    values = np.column_stack([np.asarray(acc, float), np.asarray(gyro, float)])
+    bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))
+    if len(bad):
+        raise UserError(f"topic {imu}, message {bad[0]}: a non-finite acceleration or rate", path=path)
     order = np.argsort(np.asarray(t_ns, dtype=np.int64), kind="stable")
     t_arr = np.asarray(t_ns, dtype=np.int64)[order]
     meta = {"format": "ros2", "t_ns": t_arr, "topic": imu}
@@ -163,7 +172,7 @@ def read_ros2_lazy(
     )
     if chosen is None:
         return stream, None
-    return stream, lambda: _truth_of(path, chosen, truth_rows[chosen])
+    return stream, read_later(path, "ROS 2 bag", lambda: _truth_of(path, chosen, truth_rows[chosen]))
 
 
 def _truth_of(path, topic: str, rows: list) -> GroundTruth:
@@ -174,6 +183,7 @@ def _truth_of(path, topic: str, rows: list) -> GroundTruth:
     rows = sorted(rows, key=lambda r: r[0])
     tq = np.array([r[0] for r in rows], dtype=np.int64)
     q = np.array([r[1] for r in rows], dtype=np.float64)
+    _check_truth_stamps(path, topic, tq)
     q_unit, k, norm = unit_rows(q)
     if k is not None:
         raise UserError(
@@ -188,6 +198,18 @@ def _truth_of(path, topic: str, rows: list) -> GroundTruth:
         source=f"{path}:{topic}",
         meta={"format": "ros2", "t_ns": tq, "topic": topic},
     )
+
+
+def _check_truth_stamps(path, topic: str, t_ns: np.ndarray) -> None:
+    """A truth is interpolated between its stamps: two orientations at one stamp are refused
+    (scoring would otherwise fail inside scipy's Slerp)."""
+    same = np.flatnonzero(np.diff(t_ns) == 0)
+    if len(same):
+        raise UserError(
+            f"topic {topic}: {len(same)} repeated header stamp(s), first {int(t_ns[same[0]])} ns; "
+            "a truth needs one orientation per stamp",
+            path=path,
+        )
 
 
 def _orientation(msg, msgtype: str):

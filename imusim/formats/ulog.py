@@ -20,6 +20,7 @@ import numpy as np
 from imusim.core.errors import UserError
 from imusim.core.rotations import matrix_from_quat, quat_from_matrix
 from imusim.core.types import GroundTruth, ImuStream
+from imusim.formats.boundary import read_later, reads
 
 MAGIC = b"ULog\x01\x12\x35"
 M_FRD_TO_SENSOR = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -30,6 +31,31 @@ def looks_like_ulog(head: bytes) -> bool:
     return head.startswith(MAGIC)
 
 
+# the fields read from each topic: (name, number of elements; 0: a scalar)
+_FIELDS = {
+    "sensor_combined": (("timestamp", 0), ("gyro_rad", 3), ("accelerometer_m_s2", 3)),
+    "vehicle_attitude": (("timestamp", 0), ("q", 4)),
+}
+
+
+def _columns(path, topic: str, data: dict) -> dict[str, np.ndarray]:
+    """The fields of ``topic`` that the reader needs, as arrays ((N,) or (N, k)); a missing
+    field is named with the fields the topic has."""
+    out, missing = {}, []
+    for name, k in _FIELDS[topic]:
+        keys = [name] if k == 0 else [f"{name}[{i}]" for i in range(k)]
+        if not all(key in data for key in keys):
+            missing.append(name if k == 0 else f"{name}[{k}]")
+            continue
+        cols = [np.asarray(data[key]) for key in keys]
+        out[name] = cols[0] if k == 0 else np.column_stack(cols)
+    if missing:
+        have = ", ".join(sorted({key.split("[")[0] for key in data})) or "none"
+        raise UserError(f"topic {topic} has no field {', '.join(missing)} (its fields: {have})", path=path)
+    return out
+
+
+@reads("PX4 ULog")
 def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
     """Read ``sensor_combined`` as the stream and ``vehicle_attitude`` as the truth.
 
@@ -46,6 +72,7 @@ def read_ulog(path) -> tuple[ImuStream, GroundTruth | None]:
     return stream, None if truth is None else truth()
 
 
+@reads("PX4 ULog")
 def read_ulog_lazy(path) -> tuple[ImuStream, Callable[[], GroundTruth] | None]:
     """:func:`read_ulog` with the truth converted and checked only when it is asked for (a
     function returning it; None without ``vehicle_attitude``). A non-finite attitude quaternion
@@ -63,10 +90,9 @@ def read_ulog_lazy(path) -> tuple[ImuStream, Callable[[], GroundTruth] | None]:
         raise UserError(
             "reading a PX4 ULog needs pyulog: pip install 'imu-testbench[ulog]'", path=path
         ) from None
-    try:
-        log = ULog(str(path), ["sensor_combined", "vehicle_attitude", "vehicle_magnetometer"])
-    except Exception as exc:  # noqa: BLE001 - pyulog raises bare exceptions on damaged files
-        raise UserError(f"not a readable ULog ({type(exc).__name__}: {exc})", path=path) from None
+    # pyulog raises bare exceptions (struct.error, IndexError, ...) on a damaged file: the
+    # boundary (@reads) turns them into one line naming the file
+    log = ULog(str(path), ["sensor_combined", "vehicle_attitude", "vehicle_magnetometer"])
     topics = {d.name: d for d in log.data_list if d.multi_id == 0}
     if "sensor_combined" not in topics:
         raise UserError(
@@ -74,10 +100,10 @@ def read_ulog_lazy(path) -> tuple[ImuStream, Callable[[], GroundTruth] | None]:
             f"{', '.join(sorted(d.name for d in log.data_list)) or 'none'})",
             path=path,
         )
-    sc = topics["sensor_combined"].data
+    sc = _columns(path, "sensor_combined", topics["sensor_combined"].data)
     t_us = np.asarray(sc["timestamp"], dtype=np.int64)
-    gyro_frd = np.column_stack([sc[f"gyro_rad[{i}]"] for i in range(3)]).astype(np.float64)
-    acc_frd = np.column_stack([sc[f"accelerometer_m_s2[{i}]"] for i in range(3)]).astype(np.float64)
+    gyro_frd = sc["gyro_rad"].astype(np.float64)
+    acc_frd = sc["accelerometer_m_s2"].astype(np.float64)
     M = M_FRD_TO_SENSOR
     mag_uT = None
     vm = topics.get("vehicle_magnetometer")
@@ -102,7 +128,7 @@ def read_ulog_lazy(path) -> tuple[ImuStream, Callable[[], GroundTruth] | None]:
     if "vehicle_attitude" not in topics:
         return stream, None
     va = topics["vehicle_attitude"].data
-    return stream, lambda: _attitude_truth(path, va)
+    return stream, read_later(path, "PX4 ULog", lambda: _attitude_truth(path, va))
 
 
 def _attitude_truth(path, va: dict) -> GroundTruth:
@@ -110,7 +136,9 @@ def _attitude_truth(path, va: dict) -> GroundTruth:
     from imusim.formats.quaternions import unit_rows
 
     q_ned_frd = np.column_stack([va[f"q[{i}]"] for i in range(4)]).astype(np.float64)
-    t_s = np.asarray(va["timestamp"], dtype=np.int64) * 1e-6
+    t_us = np.asarray(va["timestamp"], dtype=np.int64)
+    _check_stamps(path, t_us)
+    t_s = t_us * 1e-6
     q_unit, k, norm = unit_rows(q_ned_frd)
     if k is not None:
         raise UserError(
@@ -124,6 +152,21 @@ def _attitude_truth(path, va: dict) -> GroundTruth:
     if finite.any():
         q[finite] = quat_from_matrix(M @ matrix_from_quat(q_ned_frd[finite]) @ M)
     return GroundTruth(t_s, q, source=f"{path}:vehicle_attitude", meta={"format": "ulog"})
+
+
+def _check_stamps(path, t_us: np.ndarray) -> None:
+    """The truth is interpolated between its stamps: they must increase (two attitudes at one
+    time would fail inside scipy's Slerp)."""
+    if len(t_us) > 1:
+        step = np.diff(t_us)
+        if np.any(step <= 0):
+            k = int(np.argmax(step <= 0))
+            how = "repeats" if step[k] == 0 else "goes backwards"
+            raise UserError(
+                f"vehicle_attitude message {k + 1}: timestamp {int(t_us[k + 1])} us {how}; a truth "
+                "needs increasing timestamps",
+                path=path,
+            )
 
 
 __all__ = ["GAUSS_TO_UT", "MAGIC", "M_FRD_TO_SENSOR", "looks_like_ulog", "read_ulog", "read_ulog_lazy"]
