@@ -150,7 +150,7 @@ def sweep(
     from imusim.analysis import sweep as sw
     from imusim.analysis.evaluate import get_spec
 
-    spec = estimator if not isinstance(estimator, str) else get_spec(estimator)
+    spec = get_spec(estimator)  # a plain function too: it has no .name of its own
     axes = [sw.parse_grid(g) for g in ([grid] if isinstance(grid, str) else grid)]
     fixed = dict(params or {})
     values = sw.sweep_stream(

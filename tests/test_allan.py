@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from error_model_helpers import still_chunk
+from helpers.error_model import still_chunk
 
 from imusim.analysis.allan import allan_deviation, octave_taus, white_noise_density
 from imusim.sensor.profile import load_profile, low_frequency_noise_density
@@ -122,7 +122,7 @@ def test_real_static_recording_gives_the_densities_fit_profile_found(real_static
     low-frequency density (the per-sample value is 3-7 % below what the -1/2 line reads)."""
     import json
 
-    from _cli import cli
+    from helpers.cli import cli
 
     rc, text = cli("allan", real_static, "--out", tmp_path)
     assert rc == 0 and "gyro_x" in text

@@ -241,7 +241,7 @@ def _write_replay(tmp_path: Path, replay: str, model_extra: str = "") -> Path:
 
 
 def test_generate_replays_a_control_csv_through_the_ant(tmp_path):
-    from tests._cli import cli
+    from helpers.cli import cli
 
     rng = np.random.default_rng(5)
     t = np.arange(0, 0.52, 0.02)

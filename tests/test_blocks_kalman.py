@@ -22,7 +22,7 @@ from imusim.core.types import ImuStream
 from imusim.estimators.registry import REGISTRY, AttitudeEstimate, estimator
 from imusim.formats.estimate_csv import iter_estimate_csv, iter_estimates_csv
 from imusim.formats.razor import read_razor
-from _cli import cli
+from helpers.cli import cli
 
 # (estimator, parameters): every branch that computes something differently
 CASES = [

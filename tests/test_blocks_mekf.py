@@ -26,7 +26,7 @@ from imusim.estimators._quat_kernels import MEKF_D2, MEKF_G_REF, mekf_initial_st
 from imusim.estimators._util import time_step_blocks_s
 from imusim.estimators.registry import REGISTRY, AttitudeEstimate
 from imusim.formats.razor import read_razor
-from _cli import cli
+from helpers.cli import cli
 
 BLOCK_ROWS = (1, 100, 333)
 SIX_AXIS = (

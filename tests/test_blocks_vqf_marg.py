@@ -21,7 +21,7 @@ from imusim.formats.broad import list_trials, read_trial
 from imusim.formats.estimate_csv import iter_estimate_csv, iter_estimates_csv
 from imusim.formats.razor import read_razor
 from imusim.formats.recording import read_recording
-from _cli import cli
+from helpers.cli import cli
 
 SIX_AXIS = ("vqf6d",)
 NINE_AXIS = ("vqf9d", "madgwick_marg", "mahony_marg")

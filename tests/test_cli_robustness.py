@@ -4,8 +4,8 @@ shows the traceback; never a traceback otherwise -- also for operating-system er
 (permission, full disk) and for bugs ("internal error").
 
 Every command ``imu-testbench --help`` lists is exercised (``--help``, an unknown option); the
-commands that exist get bad files and bad options. Commands land as other engineers finish them:
-cases for a command that does not exist yet are skipped with the reason.
+commands get bad files and bad options. A case for a command that --help does not list fails: every
+command here is the project's own.
 """
 
 from __future__ import annotations
@@ -133,8 +133,8 @@ def files(tmp_path_factory):
 
 
 def _needs(command):
-    if command not in COMMANDS:
-        pytest.skip(f"command '{command}' does not exist yet (imusim/cli/)")
+    # A command of the project's that --help does not list is a failure, not a reason to skip.
+    assert command in COMMANDS, f"command '{command}' is not listed by imu-testbench --help (imusim/cli/)"
 
 
 # (command, args with {placeholders}, fragments the error line must contain)
@@ -339,11 +339,11 @@ def test_unexpected_errors_have_no_traceback(what, message):
 def test_broken_pipe_is_quiet():
     r = subprocess.run([sys.executable, "-c", _FAKE, "pipe", "fake"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stderr == ""
-    if "estimators" in COMMANDS:  # a real pipe closed early
-        p = subprocess.run(
-            " ".join(CLI) + " estimators | head -c 10 > /dev/null", shell=True, capture_output=True, text=True
-        )
-        assert "Traceback" not in p.stderr and "Exception ignored" not in p.stderr, p.stderr
+    _needs("estimators")  # a real pipe closed early
+    p = subprocess.run(
+        " ".join(CLI) + " estimators | head -c 10 > /dev/null", shell=True, capture_output=True, text=True
+    )
+    assert "Traceback" not in p.stderr and "Exception ignored" not in p.stderr, p.stderr
 
 
 def test_broken_command_module_does_not_break_the_others(tmp_path):

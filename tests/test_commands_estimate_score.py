@@ -18,7 +18,7 @@ from imusim import estimators
 from imusim.formats.dataset import read_truth_csv
 from imusim.formats.razor import ACC_M_S2_PER_COUNT
 from imusim.core.types import ImuStream
-from _cli import cli
+from helpers.cli import cli
 
 G = 9.81  # the simulation's gravity (models/, ModelSettings default)
 

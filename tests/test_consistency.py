@@ -213,7 +213,7 @@ def test_score_reports_nees_and_nis(white_rw_profile, tmp_path):
     """score --json has a 'consistency' entry for a Kalman-type estimator only; the text too."""
     import json
 
-    from _cli import cli
+    from helpers.cli import cli
     from imusim.sensor.profile import profile_to_toml
 
     prof_path = tmp_path / "white_rw.toml"

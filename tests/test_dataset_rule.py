@@ -15,7 +15,7 @@ from imusim.core.errors import UserError
 from imusim.core.paths import profiles_dir
 from imusim.formats.dataset import DatasetRef, dataset_name
 from imusim.sensor.profile import load_profile
-from _cli import cli
+from helpers.cli import cli
 
 GRID = ["--grid", "gyro_var=1e-8:1e-4:3:log", "--grid", "acc_var=1e-5:1e-2:3:log"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from error_model_helpers import G_M_S2, rotating_chunk, run, split, still_chunk
+from helpers.error_model import G_M_S2, rotating_chunk, run, split, still_chunk
 
 from imusim.core.types import LINE_BAD_CHECKSUM, LINE_OK, LINE_TRUNCATED
 from imusim.formats.razor import damage_lines

@@ -11,7 +11,7 @@ import re
 
 import numpy as np
 import pytest
-from error_model_helpers import pitch_hold_chunk
+from helpers.error_model import pitch_hold_chunk
 
 from imusim.analysis.fit_profile import implied_true_pitch_deg, tilt_deg
 from imusim.sensor.profile import load_profile

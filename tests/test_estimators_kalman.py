@@ -3,7 +3,7 @@ kernel, and the 2-state (angle + bias) filter against filterpy."""
 
 import numpy as np
 import pytest
-from _estimators_synth import G_M_S2, load_razor, single_axis
+from helpers.estimators_synth import G_M_S2, load_razor, single_axis
 from filterpy.kalman import KalmanFilter
 from scipy.spatial.transform import Rotation
 

@@ -6,7 +6,7 @@ synthetic checks build exact specific force and body rate from known rotations.
 
 import numpy as np
 import pytest
-from _estimators_synth import G_M_S2, body_rate_zxy, load_razor, single_axis, trajectory
+from helpers.estimators_synth import G_M_S2, body_rate_zxy, load_razor, single_axis, trajectory
 from scipy import signal
 from scipy.spatial.transform import Rotation
 

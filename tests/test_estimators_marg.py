@@ -15,7 +15,7 @@ import doctest
 
 import numpy as np
 import pytest
-from _estimators_synth import trajectory
+from helpers.estimators_synth import trajectory
 from scipy.spatial.transform import Rotation
 
 from imusim import estimators

@@ -16,7 +16,7 @@ ahrs uses its fixed ``Dt`` unless ``dt`` is passed: we pass each step's ``t[k] -
 
 import numpy as np
 import pytest
-from _estimators_synth import G_M_S2, inclination_error_rad, load_razor, trajectory
+from helpers.estimators_synth import G_M_S2, inclination_error_rad, load_razor, trajectory
 from filterpy.kalman import KalmanFilter
 from scipy.spatial.transform import Rotation
 

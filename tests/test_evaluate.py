@@ -20,7 +20,7 @@ from imusim.estimators.registry import AttitudeEstimate
 from imusim.analysis.evaluate import Evaluation, evaluate, get_spec, run_estimator
 from imusim.core.errors import UserError
 from imusim.core.types import GroundTruth, ImuStream
-from _cli import cli
+from helpers.cli import cli
 
 FS_HZ, N = 100.0, 1000
 

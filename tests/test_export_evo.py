@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _cli import cli
+from helpers.cli import cli
 
 
 def _evo_traj() -> str:

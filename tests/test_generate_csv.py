@@ -21,7 +21,7 @@ from imusim.pipeline.generate import QuantizationWarning, generate, simulate_in_
 from imusim.sensor.profile import load_profile
 from imusim.sim.scenario import load_scenario
 
-from _cli import cli
+from helpers.cli import cli
 
 # The profile: white gyro noise of 8.7e-4 rad/s std at the Razor's 101.5 Hz
 # (noise_density = 8.7e-4 / sqrt(101.5)), unrounded; everything else ideal.

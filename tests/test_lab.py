@@ -12,7 +12,7 @@ import pytest
 
 from imusim.lab import analyses as lab
 from imusim.sensor.profile import load_profile
-from _cli import cli
+from helpers.cli import cli
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import pytest
 
 from imusim.analysis import montecarlo as mc
 from imusim.formats.dataset import DatasetRef
-from _cli import cli, write_white_profile
+from helpers.cli import cli, write_white_profile
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _cli import cli
+from helpers.cli import cli
 from imusim.core import atomic
 from imusim.core.atomic import check_replaceable, write_bytes_atomic
 from imusim.core.errors import UserError

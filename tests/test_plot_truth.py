@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 
 import numpy as np
-from _cli import cli
+from helpers.cli import cli
 
 from imusim.viz.plots import DPI
 

@@ -8,7 +8,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from _cli import cli
+from helpers.cli import cli
 from imusim.analysis.evaluate import iter_estimate_blocks
 from imusim.formats.razor import read_razor
 

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _cli import cli
+from helpers.cli import cli
 from imusim.core.errors import UserError
 
 RAZOR_LINE = "{t:.6f},$SFIMU,{a},{b},{c},{d},{e},{f}*{cs:02X}"

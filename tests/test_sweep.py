@@ -14,7 +14,7 @@ from imusim.analysis import sweep as sw
 from imusim.core.errors import UserError
 from imusim.analysis.montecarlo import Twin, simulate
 from imusim.sensor.profile import load_profile
-from _cli import cli, write_white_profile
+from helpers.cli import cli, write_white_profile
 
 
 @pytest.fixture(scope="module")

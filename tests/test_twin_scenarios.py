@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from _cli import cli
+from helpers.cli import cli
 
 from imusim.estimators.tilt import tilt_from_acc
 from imusim.core.paths import scenarios_dir

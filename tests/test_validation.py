@@ -7,7 +7,7 @@ names the file and the key. Estimators must never return NaN or inf silently: fo
 seconds, saturated and zero (free-fall) samples they either give finite output or raise. The
 ``flip`` scenario runs through the whole chain with finite values.
 
-The modules belong to other engineers; the tests skip with the reason while one is missing.
+A missing module, shipped profile or scenario is a failure: all of them are the project's own.
 """
 
 from __future__ import annotations
@@ -22,13 +22,8 @@ import pytest
 from imusim.core.errors import UserError
 from imusim.core.paths import profiles_dir, scenarios_dir
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def _module(name: str):
-    path = ROOT / (name.replace(".", "/") + ".py")
-    if not path.is_file() and not (ROOT / name.replace(".", "/") / "__init__.py").is_file():
-        pytest.skip(f"{name} does not exist yet (another engineer's)")
     return importlib.import_module(name)
 
 
@@ -47,8 +42,7 @@ def _expect_error(load, path: Path, *fragments: str):
 
 def _profile_text() -> str:
     p = profiles_dir() / "razor.toml"
-    if not p.is_file():
-        pytest.skip(f"{p} does not exist yet")
+    assert p.is_file(), f"the shipped profile {p} is missing"
     return p.read_text()
 
 
@@ -135,8 +129,7 @@ def test_shipped_profiles_load():
 
 def _scenario_text(name: str) -> str:
     p = scenarios_dir() / f"{name}.toml"
-    if not p.is_file():
-        pytest.skip(f"{p} does not exist yet")
+    assert p.is_file(), f"the shipped scenario {p} is missing"
     return p.read_text()
 
 
@@ -236,11 +229,7 @@ def _static(n=300, rate=100.0):
 
 def _float_params():
     out = []
-    try:
-        reg = _registry()
-    except pytest.skip.Exception:
-        return [pytest.param(None, None, marks=pytest.mark.skip(reason="no estimators yet"))]
-    for name, spec in sorted(reg.items()):
+    for name, spec in sorted(_registry().items()):
         for p in spec.params:
             if isinstance(p.default, float) and not isinstance(p.default, bool):
                 out.append((name, p.name))
@@ -322,10 +311,7 @@ CONDITIONS = {
 
 
 def _estimator_names():
-    try:
-        return sorted(_registry())
-    except pytest.skip.Exception:
-        return [pytest.param(None, marks=pytest.mark.skip(reason="no estimators yet"))]
+    return sorted(_registry())
 
 
 @pytest.mark.parametrize("estimator", _estimator_names())

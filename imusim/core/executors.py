@@ -78,9 +78,12 @@ import sys
 import threading
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from imusim.core.errors import UserError
+
+if TYPE_CHECKING:  # dask is an optional extra: imported where a DaskExecutor is made
+    from dask.distributed import Client
 
 KINDS = ("process", "dask")
 _FORKSERVER_PRELOAD = [
@@ -452,6 +455,7 @@ class DaskExecutor(Executor):
 
         self.scheduler = scheduler
         self._cluster = None
+        self.client: Client | None = None  # None once closed
         try:
             if scheduler is None:
                 self._cluster = LocalCluster(
@@ -461,20 +465,21 @@ class DaskExecutor(Executor):
                     dashboard_address=None,
                     silence_logs=logging.WARNING,
                 )
-                self.client = Client(self._cluster)
+                client = Client(self._cluster)
             else:
-                self.client = Client(scheduler, timeout=connect_timeout_s)
+                client = Client(scheduler, timeout=connect_timeout_s)
         except (OSError, TimeoutError, ValueError) as exc:
             self._close_cluster()
             where = f"scheduler {scheduler}" if scheduler else "a local Dask cluster"
             raise UserError(f"cannot connect to {where}: {exc}") from None
-        self.workers = max(1, sum(self.client.nthreads().values()))
-        self._check_worker_versions()
+        self.client = client
+        self.workers = max(1, sum(client.nthreads().values()))
+        self._check_worker_versions(client)
 
-    def _check_worker_versions(self) -> None:
+    def _check_worker_versions(self, client: Client) -> None:
         mine = _versions()
         try:
-            theirs = self.client.run(_versions)
+            theirs = client.run(_versions)
         except Exception as exc:  # noqa: BLE001 - e.g. workers that cannot import imusim
             self.close()
             raise UserError(
@@ -491,16 +496,19 @@ class DaskExecutor(Executor):
     def map(self, fn, items, *, on_done=None) -> list:
         from dask.distributed import as_completed as dask_as_completed
 
+        client = self.client
+        if client is None:
+            raise RuntimeError("this DaskExecutor is closed")
         items = list(items)
         if not items:
             return []
         # pure=False: every item is a task of its own, even when two items are equal.
-        futures = self.client.map(fn, items, pure=False)
+        futures = client.map(fn, items, pure=False)
         try:
             if on_done is not None:
                 for n, _ in enumerate(dask_as_completed(futures), start=1):
                     on_done(n)
-            return self.client.gather(futures)
+            return client.gather(futures)
         finally:
             for fut in futures:
                 fut.release()

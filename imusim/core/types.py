@@ -46,9 +46,14 @@ def _as_float_array(name: str, value, shape_tail: tuple[int, ...]) -> np.ndarray
 
 
 def _cat(parts: list, name: str) -> np.ndarray | None:
-    """``name`` of every part concatenated, or None if any part lacks it."""
+    """Optional array ``name`` of every part concatenated, or None if any part lacks it."""
     arrays = [getattr(x, name) for x in parts]
     return None if any(a is None for a in arrays) else np.concatenate(arrays)
+
+
+def _cat_required(parts: list, name: str) -> np.ndarray:
+    """Array ``name``, which every part has, concatenated."""
+    return np.concatenate([getattr(x, name) for x in parts])
 
 
 @dataclass
@@ -160,9 +165,9 @@ class ImuStream:
         for key in meta_arrays:
             meta[key] = np.concatenate([p.meta[key] for p in parts])
         return cls(
-            _cat(parts, "t_s"),
-            _cat(parts, "acc_m_s2"),
-            _cat(parts, "gyro_rad_s"),
+            _cat_required(parts, "t_s"),
+            _cat_required(parts, "acc_m_s2"),
+            _cat_required(parts, "gyro_rad_s"),
             _cat(parts, "acc_counts"),
             _cat(parts, "gyro_counts"),
             parts[0].source if source is None else source,
@@ -247,8 +252,8 @@ class GroundTruth:
         if not parts:
             raise ValueError("GroundTruth.concat needs at least one part")
         return cls(
-            _cat(parts, "t_s"),
-            _cat(parts, "q_world_sensor"),
+            _cat_required(parts, "t_s"),
+            _cat_required(parts, "q_world_sensor"),
             gyro_true_rad_s=_cat(parts, "gyro_true_rad_s"),
             acc_true_m_s2=_cat(parts, "acc_true_m_s2"),
             gyro_bias_rad_s=_cat(parts, "gyro_bias_rad_s"),
@@ -331,12 +336,12 @@ class PhysicsChunk:
         if not parts:
             raise ValueError("PhysicsChunk.concat needs at least one part")
         return cls(
-            _cat(parts, "t_s"),
-            _cat(parts, "acc_m_s2"),
-            _cat(parts, "gyro_rad_s"),
-            _cat(parts, "mag"),
-            _cat(parts, "q_world_sensor"),
-            _cat(parts, "pos_world_m"),
+            _cat_required(parts, "t_s"),
+            _cat_required(parts, "acc_m_s2"),
+            _cat_required(parts, "gyro_rad_s"),
+            _cat_required(parts, "mag"),
+            _cat_required(parts, "q_world_sensor"),
+            _cat_required(parts, "pos_world_m"),
             parts[0].dt_s,
             _cat(parts, "vel_world_m_s"),
             _cat(parts, "rotor_thrust_N"),

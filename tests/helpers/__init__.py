@@ -1,0 +1,1 @@
+"""Modules the tests import (not test modules): pytest collects nothing here."""
