@@ -41,6 +41,7 @@ def test_shapes_and_taus():
         allan_deviation(np.zeros((2, 2, 2)), 1.0)
 
 
+@pytest.mark.slow
 def test_one_simulated_hour_of_a_still_gyro_gives_the_density():
     prof = load_profile("razor").switch_off("gyroscope.quantize")
     model = SensorModel(prof, seed=3600, physics_dt_s=1e-3)
@@ -72,6 +73,7 @@ def _white_rw_profile():
     )
 
 
+@pytest.mark.slow
 def test_two_simulated_hours_round_trip_the_noise_parameters():
     """The error model alone on a still board (no physics): 2 h at the razor's rate. The fitted
     N is within 5 % of the profile's low-frequency density (the integer counts add ~2 %; the
@@ -115,6 +117,7 @@ def test_fit_recovers_each_slope_of_a_synthetic_deviation():
     assert f.random_walk == pytest.approx(K, rel=0.01)
 
 
+@pytest.mark.slow
 def test_real_static_recording_gives_the_densities_fit_profile_found(real_static, tmp_path):
     """The Allan white-noise densities of the 58 s static recording against what fit-profile
     wrote into data/profiles/razor.toml (1-sigma ~1 %): its per-sample noise for the gyro, and for

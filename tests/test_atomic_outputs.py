@@ -100,6 +100,7 @@ _SLOW_WRITER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_datasetwriter_killed_mid_write_leaves_nothing_complete(tmp_path):
     out = tmp_path / "out"
     script = _SLOW_WRITER.format(tests=str(Path(__file__).parent))
@@ -168,6 +169,7 @@ def test_metadata_records_sha256_and_size(tmp_path):
 @pytest.mark.parametrize(
     "tamper", ["append", "flip", "truncate", "delete", "bad_json", "bad_entry", "escape"]
 )
+@pytest.mark.slow
 def test_verify_reports_tampering(tmp_path, tamper):
     _write_dataset(tmp_path, "d")
     txt = tmp_path / "d.txt"
@@ -208,6 +210,7 @@ def test_verify_reports_tampering(tmp_path, tamper):
     assert f"{tmp_path}: " in r.stderr and "problem(s) found" in r.stderr
 
 
+@pytest.mark.slow
 def test_verify_clean_and_usage(tmp_path):
     _write_dataset(tmp_path, "a")
     _write_dataset(tmp_path, "b")
@@ -253,6 +256,7 @@ def test_write_bytes_atomic(tmp_path, monkeypatch):
 # ----------------------------------------------------------------------------- generate
 
 
+@pytest.mark.slow
 def test_generate_killed_with_sigkill_leaves_nothing_complete(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen(
@@ -276,6 +280,7 @@ def test_generate_killed_with_sigkill_leaves_nothing_complete(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+@pytest.mark.slow
 def test_generate_refuses_to_overwrite_and_verify_sees_tampering(tmp_path):
     out = tmp_path / "out"
     r = _cli("generate", "hover", "--duration", "1", "--out", out)
@@ -298,6 +303,7 @@ def _limit_file_size():
     resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
 
 
+@pytest.mark.slow
 def test_generate_on_a_full_disk_is_a_clean_error(tmp_path):
     """A write failing part-way (here: a file size limit, like a full disk) is reported with the
     file and leaves no partial or complete-looking files."""
@@ -315,6 +321,7 @@ def test_generate_on_a_full_disk_is_a_clean_error(tmp_path):
     assert not list(out.glob("*")) and not list(out.glob(".*")), list(out.iterdir())
 
 
+@pytest.mark.slow
 def test_truth_file_errors_name_the_line(tmp_path):
     """A damaged truth file is named with the line and the problem, like the Razor reader."""
     from imusim.formats.dataset import read_truth_csv

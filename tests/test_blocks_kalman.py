@@ -105,12 +105,14 @@ def flip_streams() -> dict[str, ImuStream]:
     return {"flip": stream, "flip with a gap": cut}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "params"), CASES, ids=CASE_IDS)
 @pytest.mark.parametrize("key", ["pitch55", "roll65"])
 def test_blocks_on_a_real_recording_are_the_one_run_estimate(real_razor_files, key, name, params):
     _run_all_sizes(read_razor(real_razor_files[key]), name, params)
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::imusim.analysis.guards.TimeGapWarning")
 @pytest.mark.parametrize(("name", "params"), CASES, ids=CASE_IDS)
 @pytest.mark.parametrize("key", ["flip", "flip with a gap"])

@@ -125,6 +125,7 @@ def test_blocks_on_the_razor_recording_are_the_one_run_estimate(pitch_stream, na
     _check(pitch_stream, name, params, block_rows)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("block_rows", BLOCK_ROWS)
 @pytest.mark.parametrize("name, params", ALL)
 def test_blocks_on_a_broad_trial_are_the_one_run_estimate(rotation_trial, name, params, block_rows):

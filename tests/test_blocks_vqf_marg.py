@@ -95,6 +95,7 @@ def test_vqf6d_blocks_with_latency(real_pitch):
     assert_same_estimate(list(iter_estimate_blocks(spec, stream, params, block_rows=100)), whole, 100)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("block_rows", BLOCK_ROWS)
 @pytest.mark.parametrize("name", NINE_AXIS)
 def test_marg_blocks_on_a_broad_trial(broad_stream, name, block_rows):
@@ -105,6 +106,7 @@ def test_marg_blocks_on_a_broad_trial(broad_stream, name, block_rows):
     assert_same_estimate(parts, whole, block_rows)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("block_rows", BLOCK_ROWS)
 @pytest.mark.parametrize("name", NINE_AXIS)
 def test_marg_blocks_on_a_disturbed_razor9_stream(razor9_file, name, block_rows):

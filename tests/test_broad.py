@@ -78,6 +78,7 @@ def test_reader_rejects_bad_files(tmp_path):
         read_trial(tmp_path / "partial.mat")
 
 
+@pytest.mark.slow
 def test_command_json_table_and_plots(tmp_path, capsys):
     data = tmp_path / "trials"
     data.mkdir()
@@ -147,6 +148,7 @@ def test_parse_values_and_params():
         parse_params(["tau_acc_s=1", "tau_acc_s=2"], spec)
 
 
+@pytest.mark.slow
 def test_our_madgwick_matches_ahrs_on_broad(broad_dir):
     """Issue 9: our Madgwick within 0.3 deg of ahrs's Madgwick (beta 0.12, same trial, same metric)."""
     spec = estimators.get("madgwick")  # registered: a missing estimator is a failure, not a skip
@@ -164,6 +166,7 @@ def test_our_madgwick_matches_ahrs_on_broad(broad_dir):
     assert abs(a - b) <= 0.3, f"ours {a:.3f} deg vs ahrs {b:.3f} deg"
 
 
+@pytest.mark.slow
 def test_command_scores_heading_of_nine_axis_estimators(tmp_path, capsys):
     """The synthetic trial's field [20, 0, -40] uT, seen through the true attitude (3 deg about x),
     points atan2(m_x, m_y) = 84 deg east of the truth's north. A 9-axis estimator turns the field

@@ -160,6 +160,7 @@ def _steady_state_tilt_var(theory: dict, rate_hz: float) -> float:
     return p
 
 
+@pytest.mark.slow
 def test_why_inflate_q_vibration_rows_follow_the_accelerometer_physics():
     """The vibration rows: rotor vibration on and off on the same flight and seed, white noise
     through the chip's sampling path. What each row must show follows from what the chip passes

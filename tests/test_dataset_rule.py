@@ -58,6 +58,7 @@ def test_names_and_paths():
         DatasetRef.open("d/rec.vn.csv")
 
 
+@pytest.mark.slow
 def test_custom_profile_file_is_found_by_every_command(custom, tmp_path):
     data, prof = custom
     ref = DatasetRef.beside(data)

@@ -21,6 +21,7 @@ PUBLIC_MODULES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PUBLIC_MODULES)
 def test_docstring_examples(name):
     module = importlib.import_module(name)

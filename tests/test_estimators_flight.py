@@ -35,6 +35,7 @@ def figure8_ideal():
     }
 
 
+@pytest.mark.slow
 def test_translation_fools_madgwick_not_vqf6d(figure8_ideal):
     # figure8 accelerates at up to 4 m/s^2: atan(4 / 9.81) = 22 deg of apparent tilt at the peaks
     assert figure8_ideal["madgwick"] > 3.0

@@ -94,6 +94,7 @@ def test_kalman_lab_equals_the_labs_loop():
     assert np.max(np.abs(est.roll_rad - ref)) < 1e-9
 
 
+@pytest.mark.slow
 def test_grid_full_and_stats_equal_single_pair_kalman():
     t = jittery_times(3000, seed=4)
     acc, gyro, ang = noisy_single_axis(t, "pitch", seed=4)

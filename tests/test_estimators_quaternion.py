@@ -224,6 +224,7 @@ def inclination_rmse_deg(q_est, q_true, movement):
     return float(np.degrees(np.sqrt(np.nanmean(e**2))))
 
 
+@pytest.mark.slow
 def test_madgwick_matches_ahrs_inclination_rmse_on_broad():
     t, acc, gyro, q_true, movement, rate = load_trial(broad_trials()[0])
     ours = estimators.get("madgwick").run(t, acc, gyro, beta=0.12).q_world_sensor

@@ -88,6 +88,7 @@ def test_bad_arguments():
         make_executor("process", jobs=2, scheduler="tcp://127.0.0.1:8786")
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_and_address_identical(reference):
     pytest.importorskip(
         "dask.distributed",

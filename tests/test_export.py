@@ -253,6 +253,7 @@ def test_ros2_bag_read_back_gives_the_same_messages(dataset, tmp_path, capsys):
     assert (other / "notes.txt").read_text() == "keep me"
 
 
+@pytest.mark.slow
 def test_generated_flight_exports_position_and_velocity(tmp_path):
     """A generated flight's truth holds the IMU's world position and velocity (MuJoCo framepos,
     framelinvel): EuRoC's p_RS_R and v_RS_R are then known, and v is the derivative of p."""

@@ -25,6 +25,7 @@ def _evo_traj() -> str:
     return found
 
 
+@pytest.mark.slow
 def test_evo_full_check_passes_and_speeds_are_the_flights(tmp_path):
     evo_traj = _evo_traj()
     out = tmp_path / "out"

@@ -30,6 +30,7 @@ def _assert_same_profile_text(written: str, shipped: str) -> None:
     np.testing.assert_allclose(a, b, rtol=1e-9, atol=0.0)
 
 
+@pytest.mark.slow
 def test_shipped_razor_profile_is_fit_profile_output(real_razor_files, tmp_path, capsys):
     d = real_razor_files["static"].parent
     out = tmp_path / "razor.toml"

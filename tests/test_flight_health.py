@@ -73,6 +73,7 @@ def _files(folder):
 # ------------------------------------------------------------------ the physics
 
 
+@pytest.mark.slow
 def test_shipped_flights_pass_their_health_limits():
     flights = [p.stem for p in list_scenarios() if load_scenario(p.stem).kind == "flight"]
     assert len(flights) >= 10
@@ -219,6 +220,7 @@ def test_strict_passes_a_healthy_flight_and_stands_have_no_flight_health(tmp_pat
     assert "flight_health" not in json.loads((out / "static.json").read_text())
 
 
+@pytest.mark.slow
 def test_monte_carlo_runs_carry_health_and_the_warning_summarises(drift_path, tmp_path, capsys):
     base = ["generate", str(drift_path), "--duration", "9", "--runs", "2"]
     assert main(base + ["--out", str(tmp_path / "j1"), "--jobs", "1"]) == 0

@@ -595,6 +595,7 @@ def damaged_file(draw, seed_st) -> bytes:
 # ----------------------------------------------------------------------------- the fuzz tests
 
 
+@pytest.mark.slow
 @FUZZ
 @given(damaged_file(sfimu_seed()))
 @example(b"")

@@ -155,6 +155,7 @@ def test_new_clock_keys_are_validated_and_round_trip():
     assert prof.clock.wander_sigma_s > 0 and prof.clock.sawtooth_drop_s > 0
 
 
+@pytest.mark.slow
 def test_fit_recovers_a_known_host_delay():
     import dataclasses
 

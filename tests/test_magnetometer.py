@@ -263,6 +263,7 @@ def test_exports_carry_the_magnetometer(tmp_path):
     assert not any(MAG_CSV == p.relative_to(tmp_path / "pe") for p in export_euroc(plain, tmp_path / "pe"))
 
 
+@pytest.mark.slow
 def test_fit_profile_learns_the_magnetometer_from_a_tumble(tmp_path):
     import os
 

@@ -48,6 +48,7 @@ def test_one_run_reproduces_the_generated_file(noisy_dataset):
     assert len(truth) == len(ref)
 
 
+@pytest.mark.slow
 def test_score_runs_identical_for_jobs_1_and_2(noisy_dataset):
     path, prof = noisy_dataset
     base = [
@@ -79,6 +80,7 @@ def test_score_runs_identical_for_jobs_1_and_2(noisy_dataset):
     assert doc["std"]["rmse_deg"]["pitch"] == pytest.approx(np.std(per, ddof=1), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_sweep_runs_identical_for_jobs_1_and_2(noisy_dataset, tmp_path):
     path, prof = noisy_dataset
     base = [
@@ -107,6 +109,7 @@ def test_runs_need_a_generated_dataset(real_pitch):
     assert cli("score", real_pitch, "-e", "tilt", "--runs", 2)[0] == 1
 
 
+@pytest.mark.slow
 def test_eight_runs_identical_on_process_pool_and_dask(noisy_dataset):
     """Issue 10: a Monte Carlo of 8 runs gives identical metrics on the local process pool and on
     a Dask LocalCluster (each run carries its own seed, nothing depends on the worker)."""

@@ -8,7 +8,10 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
 
+
+@pytest.mark.slow
 def test_own_estimators_module_in_the_working_folder(tmp_path):
     (tmp_path / "estimators.py").write_text("def get(name):\n    return 'mine: ' + name\n")
     script = (

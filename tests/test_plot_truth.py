@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 
 import numpy as np
+import pytest
 from helpers.cli import cli
 
 from imusim.viz.plots import DPI
@@ -16,6 +17,7 @@ def _image(path):
     return matplotlib.image.imread(io.BytesIO(path.read_bytes()), format="png")
 
 
+@pytest.mark.slow
 def test_plot_truth_of_a_dataset_and_of_its_scenario(tmp_path):
     rc, _ = cli("generate", "pitch55", "--profile", "ideal", "--seed", "1", "--out", tmp_path)
     assert rc == 0

@@ -121,6 +121,7 @@ def dataset(tmp_path_factory) -> Path:
     return out / "pitch55.txt"
 
 
+@pytest.mark.slow
 def test_installed_command_lists_the_plugin(venv, tmp_path):
     res = _run([str(venv / "bin" / "imu-testbench"), "estimators"], cwd=tmp_path)
     assert res.returncode == 0, res.stderr
@@ -140,6 +141,7 @@ def test_installed_command_lists_the_plugin(venv, tmp_path):
     assert "has no attribute 'not_there'" in res.stderr
 
 
+@pytest.mark.slow
 def test_installed_command_scores_with_the_plugin(venv, dataset, tmp_path):
     cli = str(venv / "bin" / "imu-testbench")
     res = _run([cli, "score", str(dataset), "-e", "myfilter", "-p", "gain=2", "--json"], cwd=tmp_path)

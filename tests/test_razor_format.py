@@ -206,6 +206,7 @@ def test_info_json_on_real_file(real_static):
     assert info["counts"]["gyro_x"]["mean"] == pytest.approx(62.01, abs=0.005)
 
 
+@pytest.mark.slow
 def test_cli_errors_are_clean(tmp_path):
     r = _cli("info", str(tmp_path / "missing.txt"))
     assert r.returncode == 1 and "Traceback" not in r.stderr and "no such file" in r.stderr

@@ -342,6 +342,7 @@ def test_missing_input_says_no_such_file(tmp_path):
     assert rc == 1 and "no such file" in err
 
 
+@pytest.mark.slow
 def test_estimate_reads_a_pipe_once(two_datasets, tmp_path):
     import subprocess
     import sys
@@ -374,6 +375,7 @@ def test_a_euroc_export_is_scored_against_its_own_truth(two_datasets, tmp_path):
     assert a["rmse_deg"]["pitch"] == pytest.approx(b["rmse_deg"]["pitch"], abs=0.2)
 
 
+@pytest.mark.slow
 def test_estimate_and_score_plots(two_datasets, tmp_path):
     imu = two_datasets / "pitch55.txt"
     png = tmp_path / "score.png"

@@ -24,6 +24,7 @@ def _mypy(*args: str, cache_dir: Path) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_mypy_is_clean(tmp_path):
     proc = _mypy(cache_dir=tmp_path / "cache")
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -31,6 +32,7 @@ def test_mypy_is_clean(tmp_path):
     assert "Success: no issues found in" in proc.stdout, proc.stdout
 
 
+@pytest.mark.slow
 def test_mypy_bites(tmp_path):
     bad = tmp_path / "bad.py"
     # Both errors only under the project's config: an unannotated function is checked
