@@ -22,6 +22,9 @@ import pytest
 
 from imusim.core.paths import REAL_RAZOR_FILES, razor_data_dir
 
+# Every case is a command run in a subprocess of its own (about 1 s of CPU each, 2 min in all).
+pytestmark = pytest.mark.slow
+
 CLI = [sys.executable, "-m", "imusim"]
 COMMANDS_DIR = Path(__file__).resolve().parents[1] / "imusim" / "cli"
 

@@ -15,6 +15,10 @@ from imusim.sensor.profile import load_profile
 from helpers.cli import cli
 
 
+# Every test reads the one lab run of the module fixture (about 40 s of CPU).
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory, request):
     from imusim.core.paths import razor_data_dir
@@ -28,7 +32,6 @@ def report(tmp_path_factory, request):
     return out, json.loads((out / "metrics.json").read_text())
 
 
-@pytest.mark.slow
 def test_report_is_self_contained_with_all_figures(report):
     out, m = report
     html = (out / "report.html").read_text()
@@ -120,7 +123,6 @@ def test_sweep_best_point_shift(report):
     assert by["full razor profile"]["best"]["pitch_rmse"] > 10 * white["best"]["pitch_rmse"]
 
 
-@pytest.mark.slow
 def test_run_lab_as_a_library_without_the_recordings(report, tmp_path, monkeypatch):
     """run_lab without real recordings: typed results, twin numbers equal to the full run's, and
     a report that says how to point the lab at the recordings."""

@@ -121,6 +121,7 @@ def _check(doc: dict, expected: dict) -> None:
     np.testing.assert_allclose(two["sweep"]["pitch_rmse"], expected["sweep"], rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_python_on_standard_input(dataset, expected):
     res = subprocess.run(
         [sys.executable, "-"], input=_code(dataset), capture_output=True, text=True, env=_env(), timeout=300
@@ -157,6 +158,7 @@ def test_jupyter_kernel(dataset, expected, tmp_path):
     _check(_result(text), expected)
 
 
+@pytest.mark.slow
 def test_module_reference_on_the_command_line_with_jobs(dataset, tmp_path, monkeypatch):
     """``score --runs 2 --jobs 2 -e mymod:function`` from the folder that holds mymod.py: the
     same numbers as the same runs in this process, and the estimator is named by the reference."""
@@ -243,6 +245,7 @@ def test_plain_function_parameters_are_coerced_like_builtins(tmp_path, monkeypat
         parse_params(["steps=2.5"], spec)
 
 
+@pytest.mark.slow
 def test_sweep_of_a_module_estimator_labels_axes_with_its_param_units(dataset, tmp_path):
     """``sweep -e mod:spec --grid``: the axis is checked against the spec's Params and labelled
     with the Param's unit in sweep.csv and sweep.json."""
@@ -356,6 +359,7 @@ def test_docstring_examples_run():
         assert res.attempted > 0 and res.failed == 0, mod.__name__
 
 
+@pytest.mark.slow
 def test_pool_from_a_folder_with_a_users_estimators_py(dataset, tmp_path):
     """The forkserver imports the modules this process runs, not the current folder's: from a
     folder holding a user's ``estimators.py`` (a likely name in an estimation course), an

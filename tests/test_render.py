@@ -128,6 +128,7 @@ def test_view_without_screen_says_so(monkeypatch, capsys):
     assert "no screen" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_frame_png(gl, tmp_path, capsys):
     import matplotlib.image
 
@@ -143,6 +144,7 @@ def test_frame_png(gl, tmp_path, capsys):
     assert "after the end of the run" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_video_has_one_frame_per_tick_and_shows_the_motion(gl, tmp_path):
     imageio = pytest.importorskip(
         "imageio.v2",

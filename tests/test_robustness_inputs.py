@@ -72,6 +72,7 @@ def test_cut_first_line_is_a_bad_line_naming_file_and_line(tmp_path):
     assert rc == 0 and '"time_jump": 1' in out and '"samples": 49' in out
 
 
+@pytest.mark.slow
 def test_estimate_from_stdin_pipe_keeps_every_sample(tmp_path):
     import subprocess
     import sys

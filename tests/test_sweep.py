@@ -77,6 +77,7 @@ def test_theory_units_match_the_simulated_noise(white_profile):
     assert np.mean(incr**2) / np.mean(dt) == pytest.approx(th["gyro_var_rad2_s"], rel=0.1)
 
 
+@pytest.mark.slow
 def test_white_noise_sweep_finds_the_theoretical_optimum(white_profile, tmp_path):
     """A long white-noise-only stand run: the likelihood sweep's best point is within a factor 3
     of the theory in each variance; the RMSE sweep (which only sees the ratio) in the ratio."""

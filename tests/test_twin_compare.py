@@ -30,6 +30,7 @@ def razor_draws():
     return draw_timing(load_profile("razor"), 5924, N_DRAWS)
 
 
+@pytest.mark.slow
 def test_razor_twin_passes_on_eight_seeds(real_static, razor_draws):
     # Family-wise level 0.05 (Holm over the 8 tested rows): a correct twin fails on at most 5 %
     # of seeds. Measured: seeds 0-31 all pass (before the accelerometer's noise bandwidth and
@@ -60,6 +61,7 @@ def test_white_accelerometer_noise_fails_on_the_accelerometer_allan_deviation(re
     assert compare_streams(real, _twin(prof, 0), prof, timing_draws=razor_draws).passed
 
 
+@pytest.mark.slow
 def test_twin_against_twin_fails_at_most_at_the_family_wise_level(razor_draws):
     # Two twins of one profile: every failure is a false alarm. At level 0.05 over 20 pairs,
     # Binomial(20, 0.05) exceeds 3 with probability 1.6 %. Measured on these pairs: 1 (on 100
@@ -81,6 +83,7 @@ def test_holm_adjust_by_its_definition():
     assert 2.0 / (N_DRAWS + 1) < ALPHA / 8
 
 
+@pytest.mark.slow
 def test_timing_model_off_fails_on_the_timestamps(real_static):
     real = read_razor(real_static)
     off = load_profile("razor").switch_off("clock.host_delay")
@@ -113,6 +116,7 @@ def test_edf_of_white_noise_matches_the_spread_of_allan_variances():
     np.testing.assert_allclose(edf_seen, adev_edf(n + 1, m), rtol=0.2)
 
 
+@pytest.mark.slow
 def test_compare_command(real_static, tmp_path, capsys):
     from imusim.cli import main
     from imusim.pipeline.generate import generate
