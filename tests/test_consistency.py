@@ -165,6 +165,7 @@ def _steady_state_tilt_var(theory: dict, rate_hz: float) -> float:
     return p
 
 
+@pytest.mark.slow
 def test_why_inflate_q_vibration_rows_follow_the_accelerometer_physics():
     """The vibration rows: rotor vibration on and off on the same flight and seed, white noise
     through the chip's sampling path. What each row must show follows from what the chip passes
@@ -218,7 +219,7 @@ def test_score_reports_nees_and_nis(white_rw_profile, tmp_path):
     """score --json has a 'consistency' entry for a Kalman-type estimator only; the text too."""
     import json
 
-    from _cli import cli
+    from helpers.cli import cli
     from imusim.sensor.profile import profile_to_toml
 
     prof_path = tmp_path / "white_rw.toml"

@@ -16,7 +16,7 @@ ahrs uses its fixed ``Dt`` unless ``dt`` is passed: we pass each step's ``t[k] -
 
 import numpy as np
 import pytest
-from _estimators_synth import G_M_S2, inclination_error_rad, load_razor, trajectory
+from helpers.estimators_synth import G_M_S2, inclination_error_rad, load_razor, trajectory
 from filterpy.kalman import KalmanFilter
 from scipy.spatial.transform import Rotation
 
@@ -224,6 +224,7 @@ def inclination_rmse_deg(q_est, q_true, movement):
     return float(np.degrees(np.sqrt(np.nanmean(e**2))))
 
 
+@pytest.mark.slow
 def test_madgwick_matches_ahrs_inclination_rmse_on_broad():
     t, acc, gyro, q_true, movement, rate = load_trial(broad_trials()[0])
     ours = estimators.get("madgwick").run(t, acc, gyro, beta=0.12).q_world_sensor

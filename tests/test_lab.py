@@ -12,7 +12,11 @@ import pytest
 
 from imusim.lab import analyses as lab
 from imusim.sensor.profile import load_profile
-from _cli import cli
+from helpers.cli import cli
+
+
+# Every test reads the one lab run of the module fixture (about 40 s of CPU).
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
