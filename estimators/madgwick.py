@@ -3,7 +3,7 @@
 Math (S. O. H. Madgwick, "An efficient orientation filter for inertial and inertial/magnetic
 sensor arrays", report, University of Bristol, 2010; Madgwick, Harrison, Vaidyanathan, "Estimation
 of IMU and MARG orientation using a gradient descent algorithm", IEEE ICORR 2011). With q the
-sensor-to-world quaternion [w x y z] (world z up) and a the normalised specific force:
+sensor-to-world quaternion [w x y z] (world z up) and a the normalised specific force::
 
     f(q)    = R(q)^T e_z - a = [2(xz - wy) - a_x, 2(wx + yz) - a_y, 1 - 2(x^2 + y^2) - a_z]
     J(q)    = df/dq = [[-2y, 2z, -2w, 2x], [2x, 2w, 2z, 2y], [0, -4x, -4y, 0]]
@@ -16,7 +16,7 @@ heading is the integrated gyro: yaw starts at 0 and drifts.
 
 Timing: as in Madgwick's code (and ahrs), the correction at sample k is evaluated at q[k-1] with
 a[k], one sample apart; on exact data a rotating sensor's estimate therefore leads the truth by up
-to one step's rotation, |omega| dt (0.3 deg at 0.6 rad/s and 100 Hz).
+to one step's rotation, ``|omega| dt`` (0.3 deg at 0.6 rad/s and 100 Hz).
 
 Edge cases: a = 0 (free fall) skips the correction; J^T f = 0 (already aligned) skips it too;
 dt = 0 leaves q unchanged; a zero-norm update keeps the previous q. Unlike ahrs 0.4.0, a sample

@@ -3,7 +3,7 @@
 Math (S. O. H. Madgwick, "An efficient orientation filter for inertial and inertial/magnetic
 sensor arrays", report, University of Bristol, 2010, section 3.3-3.4 and eqs. 31-34, 45-46). With q
 the sensor-to-world quaternion [w x y z] in Madgwick's world (north on x, west on y, z up), a and m
-the normalised specific force and field:
+the normalised specific force and field::
 
     h       = R(q) m,   b = [sqrt(h_x^2 + h_y^2), 0, h_z]      (eqs. 45-46: the measured field in
                                                                the world, turned to north)

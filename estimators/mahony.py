@@ -3,7 +3,7 @@
 Math (R. Mahony, T. Hamel, J.-M. Pflimlin, "Nonlinear complementary filters on the special
 orthogonal group", IEEE Trans. Automatic Control 53(5), 2008, the explicit complementary filter
 with bias correction, eq. (32) / (48)). With q sensor-to-world (world z up), a the normalised
-specific force and v = R(q)^T e_z its prediction:
+specific force and v = R(q)^T e_z its prediction::
 
     omega_mes = a x v                               (innovation, sensor frame)
     b         = b - k_i * omega_mes * dt            (bias integral)
@@ -15,7 +15,7 @@ The bias is updated before it is used on the same sample (as ahrs 0.4.0 does). W
 magnetometer the z bias is barely observable and the heading is the integrated gyro.
 
 Timing: the innovation at sample k uses q[k-1] with a[k] (as ahrs), so on exact data a rotating
-sensor's estimate leads the truth by up to |omega| dt.
+sensor's estimate leads the truth by up to ``|omega| dt``.
 
 Edge cases: a = 0 skips the correction and the bias update; dt = 0 leaves q unchanged.
 Start: accelerometer tilt with yaw 0 (or ``q0``), bias ``b0`` (default 0).

@@ -4,7 +4,7 @@ gyro-bias integral.
 Math (R. Mahony, T. Hamel, J.-M. Pflimlin, "Nonlinear complementary filters on the special
 orthogonal group", IEEE Trans. Automatic Control 53(5), 2008, the explicit complementary filter
 with bias correction for several vector measurements, eqs. (32) and (47)-(48), both weights 1).
-With q sensor-to-world (world ENU), a and m the normalised specific force and field:
+With q sensor-to-world (world ENU), a and m the normalised specific force and field::
 
     v_a       = R(q)^T e_z                                  (predicted gravity direction)
     h         = R(q) m,   v_m = R(q)^T [0, |h_xy|, h_z] / |.|   (predicted field direction, the

@@ -5,7 +5,7 @@ Control, and Dynamics 26(2), 2003; J. Sola, "Quaternion kinematics for the error
 filter", arXiv:1711.02508, 2017, sections 5-7, local-error convention). Nominal state: the
 quaternion q (sensor-to-world, world z up) and the gyro bias b. Error state (filterpy's ``x``):
 ``x = [dtheta, db]`` (6,), with ``q_true = q (x) Exp(dtheta)`` (dtheta in the sensor frame)
-and ``b_true = b + db``.
+and ``b_true = b + db``. Per sample::
 
     predict   omega = gyro - b;   q = q (x) Exp(omega dt)
               F = [[R(omega dt)^T, -I dt], [0, I]],   Q = diag(gyro_var dt I, bias_var dt I)
@@ -22,16 +22,16 @@ walk density squared), acc_var [rad^2] (variance of the measured gravity directi
 sample: noise plus the non-gravity acceleration the filter should ignore).
 
 Specific-force guard (adaptive R). The accelerometer measures gravity only when the sensor does
-not accelerate; any other specific force a_n turns the measured direction by up to |a_n| / g.
-Its norm shows part of it, | |acc| - g | <= |a_n|, so the guard low-passes the squared relative
-deviation d^2 = ((|acc| - g) / g)^2 (first order, time constant ``acc_guard_tau_s``, on each
-sample's own dt) and multiplies R by
+not accelerate; any other specific force a_n turns the measured direction by up to ``|a_n| / g``.
+Its norm shows part of it, ``| |acc| - g | <= |a_n|``, so the guard low-passes the squared relative
+deviation ``d^2 = ((|acc| - g) / g)^2`` (first order, time constant ``acc_guard_tau_s``, on each
+sample's own dt) and multiplies R by::
 
     gamma = min(1 + LP(d^2) / acc_guard_tol^2, acc_guard_max).
 
 Here g is the sensor's own reading of gravity, the norm low-passed with the time constant
 ``acc_guard_ref_tau_s`` (10 s, started at the first sample): a scale error does not look like
-motion (the Razor's ADXL345 reads |acc| = 8.1 m/s^2 at rest, which against 9.81 would hold the
+motion (the Razor's ADXL345 reads ``|acc|`` = 8.1 m/s^2 at rest, which against 9.81 would hold the
 guard at its maximum). At rest (and on exact synthetic data) gamma = 1 and the filter is the
 plain MEKF; while the sensor moves, the norm fluctuates and R grows up to ``acc_guard_max`` times,
 so sustained accelerations (translation, whose direction error the norm shows only in part: a
@@ -40,7 +40,7 @@ attitude. The low-pass is what makes it work: with a per-sample d^2 the guard is
 the samples of a motion where the norm happens to pass through g. Per-sample forms tried on the
 BROAD trials did worse: a capped multiplicative or an additive R = acc_var + k d^2 left the mean
 inclination RMSE at 1.4-2.6 deg (acc_var 0.01), and with a larger acc_var (1 rad^2: 0.84 deg
-without any guard) every per-sample guard, and every hard gate at | |acc| - g | > 0.5-5 m/s^2,
+without any guard) every per-sample guard, and every hard gate at ``| |acc| - g | > 0.5-5`` m/s^2,
 made it worse (0.89-1.37 deg): on the fast-rotation trial the norm deviates most (centripetal
 acceleration) exactly when the gyro (at ~460 deg/s there) needs the accelerometer most. A larger
 constant acc_var alone (1 rad^2) reaches the same mean on these trials, but slows the levelling

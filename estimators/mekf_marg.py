@@ -2,7 +2,7 @@
 
 Math. Prediction, accelerometer update and its specific-force guard exactly as in
 estimators/mekf.py (error state x = [dtheta, db], q_true = q (x) Exp(dtheta), dtheta in the sensor
-frame). After the accelerometer update each sample gets a scalar heading update:
+frame). After the accelerometer update each sample gets a scalar heading update::
 
     m_w   = R(q) m                                   field in the world (ENU)
     z     = 0,   h = atan2(m_w,x, m_w,y)             heading of its horizontal part, east of north

@@ -123,11 +123,15 @@ class AttitudeEstimate:
         )
 
 
+#: The sensors an estimator may use (:attr:`EstimatorSpec.inputs`).
 SENSOR_INPUTS = ("gyro", "acc", "mag")
 
 
 @dataclass(frozen=True)
 class EstimatorSpec:
+    """A registered estimator: its function, one-line summary, :class:`Param` declarations, the
+    outputs it gives and the sensors it uses; :meth:`run` calls it with the defaults filled in."""
+
     name: str
     func: Callable[..., AttitudeEstimate]
     summary: str
@@ -144,6 +148,7 @@ class EstimatorSpec:
         return "mag" in self.inputs
 
     def defaults(self) -> dict:
+        """``{name: default}`` of every parameter."""
         return {p.name: p.default for p in self.params}
 
     def _keywords(self, mag_uT, params: dict) -> dict:
@@ -178,6 +183,7 @@ class EstimatorSpec:
         yield from self.blocks(t_s, acc_m_s2, gyro_rad_s, block_rows=block_rows, **kw)
 
 
+#: Every built-in estimator by name, filled by the ``@register`` of each module of this package.
 REGISTRY: dict[str, EstimatorSpec] = {}
 
 
@@ -206,6 +212,7 @@ def register(
     return deco
 
 
+#: What an estimate can carry (:attr:`EstimatorSpec.outputs`).
 OUTPUT_NAMES = ("yaw", "pitch", "roll", "quaternion")
 
 
@@ -317,6 +324,7 @@ def estimator(
 
 
 def get(name: str) -> EstimatorSpec:
+    """The built-in estimator registered as ``name``; KeyError naming the closest known name."""
     if name not in REGISTRY:
         import difflib
 

@@ -3,9 +3,9 @@ format carries one) the truth come back as one :class:`Recording`.
 
 Formats, in the order they are recognised:
 
-=========  =====================================================================================
+========== =====================================================================================
 name       what
-=========  =====================================================================================
+========== =====================================================================================
 ros2       a ROS 2 bag folder (``metadata.yaml``): ``sensor_msgs/msg/Imu``, truth from an
            orientation topic (:mod:`imusim.formats.ros2`)
 euroc      a EuRoC / ASL folder (``mav0/imu0/data.csv``, truth in ``state_groundtruth_estimate0``)
@@ -16,7 +16,7 @@ csv        a CSV with a header naming its columns (:mod:`imusim.formats.csv_imu`
 razor      SparkFun Razor ``$SFIMU`` text (the SDU firmware); its truth, for a generated
            dataset, is the ``.truth.csv`` beside it (:mod:`imusim.formats.dataset`)
 razor_ahrs the Razor AHRS firmware's ``#osrt`` text (9-axis, :mod:`imusim.formats.razor_ahrs`)
-=========  =====================================================================================
+========== =====================================================================================
 
 A file is opened once: its first bytes pick the format and are handed, with the rest of the same
 handle, to the reader (streamed where the reader streams), so a pipe or ``/dev/stdin`` loses
