@@ -1,6 +1,6 @@
 """imu-testbench: a physics-simulated IMU testbench.
 
-``import imusim as im`` gives the public API (:mod:`imusim.api`, docs/api.md): simulate a scenario
+``import imusim as im`` gives the public API (:mod:`imusim.api`, docs/library.md): simulate a scenario
 through a sensor profile, read any supported recording, run and score an estimator (a built-in one
 or your own function), sweep its parameters, run a Monte Carlo. The names load on first use, so
 importing the package costs nothing.

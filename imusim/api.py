@@ -1,6 +1,6 @@
 """The public Python API: the few calls behind ``import imusim as im``.
 
-Each call is a thin, stable front to the stage packages (docs/api.md has the whole tour):
+Each call is a thin, stable front to the stage packages (docs/library.md has the whole tour):
 
 =======================  ========================================================================
 call                     what it returns

@@ -1,5 +1,6 @@
 """The documentation's examples run: every ``>>>`` example of the public modules and every Python
-block of docs/api.md and the README (a failing example is a failing test, so the docs cannot drift)."""
+block of docs/library.md (the tour) and the README (a failing example is a failing test, so the docs
+cannot drift)."""
 
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ def _python_blocks(md: Path) -> list[str]:
 
 
 _BLOCKS = [
-    (page, i) for page in ("docs/api.md", "README.md") for i in range(len(_python_blocks(ROOT / page)))
+    (page, i) for page in ("docs/library.md", "README.md") for i in range(len(_python_blocks(ROOT / page)))
 ]
 
 
@@ -46,4 +47,5 @@ _BLOCKS = [
 def test_python_blocks_of_the_docs_run(page, index, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code = _python_blocks(ROOT / page)[index]
-    exec(compile(code, f"{page} block {index + 1}", "exec"), {"__name__": "__docs__"})
+    # run as a script: a block guarded by `if __name__ == "__main__"` (a process pool) runs too
+    exec(compile(code, f"{page} block {index + 1}", "exec"), {"__name__": "__main__"})
