@@ -1,7 +1,7 @@
 """Complementary filter per axis: high-pass the gyro-integrated angle, low-pass the accelerometer's.
 
 Math (W. Higgins, "A comparison of complementary and Kalman filtering", IEEE Trans. Aerospace
-and Electronic Systems AES-11(3), 1975; the usual discrete form):
+and Electronic Systems AES-11(3), 1975; the usual discrete form)::
 
     theta[k] = alpha * (theta[k-1] + u[k] * dt[k]) + (1 - alpha) * z[k]
 

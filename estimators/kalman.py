@@ -3,7 +3,7 @@
 Model (filterpy's ``KalmanFilter`` with dim_x = dim_z = 1, R. Labbe, "Kalman and Bayesian Filters
 in Python", chapters 4 and 6; the SDU lab's model). Per axis, with the gyro as control input
 (pitch: u = gyro_x, roll: u = gyro_y; the per-axis model of the lab) and the accelerometer angle
-(:func:`imusim.estimators.tilt.tilt_from_acc`) as the measurement z:
+(:func:`imusim.estimators.tilt.tilt_from_acc`) as the measurement z::
 
     predict   x = F x + B u,     F = 1, B = dt[k], u = gyro[k]
               P = F P F^T + Q,   Q = gyro_var * dt[k]

@@ -1,7 +1,7 @@
 """2-state Kalman filter per axis: the angle and the gyro bias.
 
 Model (R. Labbe, "Kalman and Bayesian Filters in Python", chapter 6; filterpy's names). Per axis
-(pitch: gyro_x, roll: gyro_y), state ``x = [angle, bias]``, the gyro reading u = rate + bias:
+(pitch: gyro_x, roll: gyro_y), state ``x = [angle, bias]``, the gyro reading u = rate + bias::
 
     predict   x = F x + B u,   F = [[1, -dt], [0, 1]],   B = [dt, 0]
               P = F P F^T + Q, Q = diag(gyro_var * dt, bias_var * dt)

@@ -3,7 +3,7 @@
 Math (the seed's equations 1 and 2, docs/conventions.md, "Frames and angles"). At rest the accelerometer measures the
 gravity reaction, ``f = R^T [0, 0, g]`` in the sensor frame, with ``R = Rz(yaw) Rx(pitch) Ry(roll)``
 (intrinsic Z-X-Y). Writing out ``R^T e_z`` gives ``f / g = (-cos(pitch) sin(roll), sin(pitch),
-cos(pitch) cos(roll))``, hence
+cos(pitch) cos(roll))``, hence::
 
     pitch = atan2(f_y, sqrt(f_x^2 + f_z^2))        (equation 1)
     roll  = atan2(-f_x, f_z)                        (equation 2)
