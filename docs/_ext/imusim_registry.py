@@ -20,9 +20,10 @@ from sphinx.util.docutils import SphinxDirective
 from sphinx.util.nodes import nested_parse_with_titles
 
 
-def _first_line(obj) -> str:
+def _first_paragraph(obj) -> str:
+    """The first paragraph of ``obj``'s docstring."""
     doc = inspect.getdoc(obj) or ""
-    return doc.strip().split("\n\n")[0].replace("\n", " ")
+    return doc.strip().split("\n\n")[0]
 
 
 def _autodoc(target: str, obj) -> list[str]:
@@ -80,7 +81,9 @@ class ImusimApi(_Generated):
         for name in sorted(imusim._API, key=str.lower):
             module = imusim._API[name]
             obj = getattr(importlib.import_module(module), name)
-            lines += [f"   * - :py:obj:`~{module}.{name}`", f"     - {_cell(_first_line(obj))}"]
+            # the docstring's own reST, on one line
+            summary = " ".join(_first_paragraph(obj).split()) or "\\ "
+            lines += [f"   * - :py:obj:`~{module}.{name}`", f"     - {summary}"]
             if module not in elsewhere:
                 here.append((module, name, obj))
         lines.append("")
