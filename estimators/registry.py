@@ -128,6 +128,7 @@ class AttitudeEstimate:
         )
 
 
+#: The sensors an estimator may use (:attr:`EstimatorSpec.inputs`).
 SENSOR_INPUTS = ("gyro", "acc", "mag")
 
 
@@ -194,6 +195,7 @@ class EstimatorSpec:
         return "mag" in self.inputs
 
     def defaults(self) -> dict:
+        """``{name: default}`` of every parameter."""
         return {p.name: p.default for p in self.params}
 
     def _keywords(self, mag_uT, params: dict) -> dict:
@@ -230,9 +232,11 @@ class EstimatorSpec:
         yield from self.blocks(t_s, acc_m_s2, gyro_rad_s, block_rows=block_rows, **kw)
 
 
+#: Every built-in estimator by name, filled by the ``@register`` of each module of this package.
 REGISTRY: dict[str, EstimatorSpec] = {}
 
 
+#: What an estimate can carry (:attr:`EstimatorSpec.outputs`).
 OUTPUT_NAMES = ("yaw", "pitch", "roll", "quaternion")
 
 
@@ -392,6 +396,7 @@ def _check_signature(name: str, func, keywords: list[str], *, exact: bool) -> No
 
 
 def get(name: str) -> EstimatorSpec:
+    """The built-in estimator registered as ``name``; KeyError naming the closest known name."""
     if name not in REGISTRY:
         import difflib
 
