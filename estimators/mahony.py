@@ -83,16 +83,17 @@ from .registry import AttitudeEstimate, Param, estimator
 
 NO_MAG = np.zeros((0, 3))  # the magnetometer argument of the shared loop: none
 
+# the gains of both forms (the MARG form's direction errors: the acc's and the field's)
+GAINS = (
+    Param("k_p", 1.0, "1/s", "proportional gain on the direction errors (BROAD's baseline 0.74)"),
+    Param("k_i", 0.3, "1/s^2", "integral gain of the bias estimate (BROAD's baseline 0.0012)"),
+)
+
 
 @estimator(
     "mahony",
     "Mahony explicit complementary filter (IMU form) with gyro-bias integral",
-    params=(
-        Param("k_p", 1.0, "1/s", "proportional gain on the acc-direction error (BROAD's baseline 0.74)"),
-        Param("k_i", 0.3, "1/s^2", "integral gain of the bias estimate (BROAD's baseline 0.0012)"),
-        Q0,
-        B0,
-    ),
+    params=(*GAINS, Q0, B0),
     outputs=("quaternion",),
     block_form=True,
     register=True,
@@ -126,12 +127,7 @@ def mahony(t_s, acc_m_s2, gyro_rad_s, *, k_p, k_i, q0, b0, block_rows):
 @estimator(
     "mahony_marg",
     "Mahony explicit complementary filter, MARG form (gyro, acc and magnetometer) with gyro-bias integral",
-    params=(
-        Param("k_p", 1.0, "1/s", "proportional gain on the direction errors (BROAD's baseline 0.74)"),
-        Param("k_i", 0.3, "1/s^2", "integral gain of the bias estimate (BROAD's baseline 0.0012)"),
-        Q0_MARG,
-        B0,
-    ),
+    params=(*GAINS, Q0_MARG, B0),
     outputs=("quaternion",),
     inputs=("gyro", "acc", "mag"),
     block_form=True,
