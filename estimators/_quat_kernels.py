@@ -260,6 +260,20 @@ def mekf_loop(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0):
     specific-force guard) and estimators/mekf.py (mekf_marg; the heading update: mag (N, 3) or (0, 3)
     for none, gyr_lp_norm (N,) [rad/s]). The next block continues exactly from the returned
     state: the scratch matrices below are rewritten before every use."""
+    # no history kept (the causal filter); made here, not a module constant, which numba would
+    # freeze read-only
+    none = (np.zeros((0, 4)), np.zeros((0, 3, 3)), np.zeros((0, 6, 6)), np.zeros((0, 6, 6)))
+    return mekf_steps(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0, none)
+
+
+@nb.njit(cache=True)
+def mekf_steps(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0, history):
+    """:func:`mekf_loop`, also keeping in ``history`` what a smoother's backward pass needs of
+    each sample k, when its arrays have N rows (nothing kept when they have 0): ``(q_pred (N,
+    4), rt (N, 3, 3), p_pred (N, 6, 6), p_filt (N, 6, 6))``, the predicted quaternion before the
+    updates, the attitude block R(omega dt)^T of the transition F from sample k - 1 (its bias
+    block is -dt I, dt = ``dt_s[k]``), the predicted and the filtered (after every update and
+    reset) error-state covariances. The numbers of the filter are the same either way."""
     gyro_var, bias_var, acc_var = par.gyro_var, par.bias_var, par.acc_var
     guard_tol, guard_max = par.guard_tol, par.guard_max
     guard_tau, guard_ref_tau = par.guard_tau_s, par.guard_ref_tau_s
@@ -293,6 +307,8 @@ def mekf_loop(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0):
     A = np.empty((6, 6))
     Rt = np.empty((3, 3))
     dx = np.empty(6)
+    q_pred, rt_hist, p_pred, p_filt = history
+    keep = q_pred.shape[0] == n
     for k in range(n):
         dt = dt_s[k]
         # ---- predict: nominal state, then P = F P F^T + Q
@@ -312,6 +328,10 @@ def mekf_loop(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0):
         for i in range(3):
             P[i, i] += gyro_var * dt
             P[i + 3, i + 3] += bias_var * dt
+        if keep:
+            store_quat(q_pred, k, w, x, y, z)
+            rt_hist[k] = Rt
+            p_pred[k] = P
         # ---- update with the accelerometer direction
         ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
         an = np.sqrt(ax * ax + ay * ay + az * az)
@@ -420,6 +440,8 @@ def mekf_loop(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0):
         for i in range(6):
             pdiag[k, i] = P[i, i]
         p_att[k] = P[:3, :3]
+        if keep:
+            p_filt[k] = P
     state = np.empty(1, dtype=state0.dtype)
     s1 = state[0]
     s1.q[0], s1.q[1], s1.q[2], s1.q[3] = w, x, y, z

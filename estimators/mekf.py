@@ -385,39 +385,40 @@ def mekf_marg(
         ``info['gyro_bias_rad_s']`` (rows, 3); ``info['P_diag']`` (rows, 6); ``diagnostics`` as
         :func:`mekf`'s.
     """
-    args = filter_args(
-        gyro_var,
-        bias_var,
-        acc_var,
-        acc_guard_tol,
-        acc_guard_max,
-        acc_guard_tau_s,
-        acc_guard_ref_tau_s,
-        P0_att,
-        P0_bias,
-        b0,
+    t, acc, gyro, mag, gyr_lp_norm, params, state = marg_setup(
+        t_s,
+        acc_m_s2,
+        gyro_rad_s,
+        mag_uT,
+        filter_args(
+            gyro_var,
+            bias_var,
+            acc_var,
+            acc_guard_tol,
+            acc_guard_max,
+            acc_guard_tau_s,
+            acc_guard_ref_tau_s,
+            P0_att,
+            P0_bias,
+            b0,
+        ),
+        q0,
+        mag_var,
+        mag_rejection,
+        gyro_filter_tau_s,
+        (
+            mag_current_tau_s,
+            mag_ref_tau_s,
+            mag_norm_th,
+            mag_dip_th_deg,
+            mag_new_t_s,
+            mag_new_first_t_s,
+            mag_new_min_gyr_deg_s,
+            mag_min_undisturbed_t_s,
+            mag_max_reject_t_s,
+            mag_reject_factor,
+        ),
     )
-    r_mag = check_positive("mag_var", mag_var)
-    gyr_tau = check_positive("gyro_filter_tau_s", gyro_filter_tau_s)
-    detector = DetectorSettings.checked(
-        mag_current_tau_s,
-        mag_ref_tau_s,
-        mag_norm_th,
-        mag_dip_th_deg,
-        mag_new_t_s,
-        mag_new_first_t_s,
-        mag_new_min_gyr_deg_s,
-        mag_min_undisturbed_t_s,
-        mag_max_reject_t_s,
-        mag_reject_factor,
-    )
-    t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
-    ts = nominal_step_s(t, default=0.01)
-    det, _ = detector.compile(ts, gyro[:0], gyr_tau)  # its settings; the norm: below
-    b_g, a_g = butterworth_tau(gyr_tau, ts, "gyro_filter_tau_s")
-    gyr_lp_norm = LowPassNorm(b_g, a_g, gyro[0])
-    state = mekf_initial_state(start, args[3], args[4])
-    params = MekfParams(*args[:3], *args[5:], mag_var=r_mag, mag_rejection=bool(mag_rejection), detector=det)
     for lo, hi, dt in time_step_blocks_s(t, block_rows):
         norm = gyr_lp_norm(gyro[lo:hi])
         *rows, state = mekf_loop(dt, acc[lo:hi], gyro[lo:hi], mag[lo:hi], norm, params, state)
@@ -425,3 +426,25 @@ def mekf_marg(
         # innovations, as in mekf
         yield mekf_estimate(t[lo:hi], *rows, heading_meaningful=True)
         del rows  # (before the next block: one block's estimate at a time)
+
+
+def marg_setup(
+    t_s, acc_m_s2, gyro_rad_s, mag_uT, args, q0, mag_var, mag_rejection, gyro_filter_tau_s, mag_detector
+):
+    """What :func:`mekf_marg` computes from the whole input before its first block (shared with
+    the smoother, estimators/smoother.py): the checked contiguous (t, acc, gyro, mag), the gyro
+    low-pass whose norm the detector reads (a :class:`LowPassNorm` at its start), the
+    :class:`MekfParams` and the (1,) MEKF_STATE before the first sample. ``args``: of
+    :func:`filter_args`; ``mag_detector``: the ten ``mag_*`` detector settings in
+    :data:`imusim.estimators.vqf.DETECTOR_PARAMS`' order."""
+    r_mag = check_positive("mag_var", mag_var)
+    gyr_tau = check_positive("gyro_filter_tau_s", gyro_filter_tau_s)
+    detector = DetectorSettings.checked(*mag_detector)
+    t, acc, gyro, mag, start = prepare_marg_inputs(t_s, acc_m_s2, gyro_rad_s, mag_uT, q0)
+    ts = nominal_step_s(t, default=0.01)
+    det, _ = detector.compile(ts, gyro[:0], gyr_tau)  # its settings; the norm: by the caller
+    b_g, a_g = butterworth_tau(gyr_tau, ts, "gyro_filter_tau_s")
+    gyr_lp_norm = LowPassNorm(b_g, a_g, gyro[0])
+    state = mekf_initial_state(start, args[3], args[4])
+    params = MekfParams(*args[:3], *args[5:], mag_var=r_mag, mag_rejection=bool(mag_rejection), detector=det)
+    return t, acc, gyro, mag, gyr_lp_norm, params, state

@@ -167,6 +167,9 @@ class EstimatorSpec:
     acc_m_s2, gyro_rad_s, *, block_rows, **params) -> Iterator[AttitudeEstimate]``; None when
     there is no such form. Call it as :meth:`run` (or the spec itself), :meth:`run_blocks`.
     A registered spec pickles as its name (the worker finds it in its own :data:`REGISTRY`).
+    ``acausal``: each output sample depends on later input samples too (an offline smoother);
+    such an estimator cannot stream (its block form needs the whole record before its first
+    block) and is no stand-in for a real-time filter.
     """
 
     name: str
@@ -176,6 +179,7 @@ class EstimatorSpec:
     outputs: tuple[str, ...]  # subset of ("yaw", "pitch", "roll", "quaternion")
     inputs: tuple[str, ...] = ("gyro", "acc")  # subset of SENSOR_INPUTS
     blocks: Callable[..., Iterator[AttitudeEstimate]] | None = None
+    acausal: bool = False
 
     def __post_init__(self):
         if self.func is None:
@@ -246,6 +250,7 @@ def estimator(
     *,
     block_form: bool = False,
     register: bool = False,
+    acausal: bool = False,
 ):
     """Decorator: turn ``func`` into an :class:`EstimatorSpec`; the one way to declare an estimator.
 
@@ -287,6 +292,11 @@ def estimator(
         then keyword parameters that are its Params (and ``mag_uT`` for a 9-axis estimator,
         ``block_rows`` for a block form), none with a default, since the defaults are the
         Params' alone.
+    acausal : bool
+        Its output at a sample depends on later samples (an offline smoother): shown by
+        ``imu-testbench estimators`` and in the results (:attr:`EstimatorSpec.acausal`). Its
+        block form takes the whole record and yields blocks of the result of a whole-record
+        pass, so ``estimate -o`` then holds the whole estimate.
 
     Returns
     -------
@@ -341,9 +351,9 @@ def estimator(
     def deco(func) -> EstimatorSpec:
         _check_signature(name, func, keywords, exact=register)
         if block_form:
-            spec = EstimatorSpec(name, None, summary, params, outputs, inputs, func)
+            spec = EstimatorSpec(name, None, summary, params, outputs, inputs, func, bool(acausal))
         else:
-            spec = EstimatorSpec(name, func, summary, params, outputs, inputs, blocks)
+            spec = EstimatorSpec(name, func, summary, params, outputs, inputs, blocks, bool(acausal))
         if register:
             if name in REGISTRY:
                 raise RuntimeError(f"estimator '{name}' registered twice")
