@@ -5,7 +5,9 @@ The estimator runs through :func:`imusim.analysis.scoring.evaluate.run_estimator
 as text). Into a file without ``--plot``, an estimator with a block form (its state carried from
 block to block; ``EstimatorSpec.blocks``) runs block by block as the CSV is written
 (:func:`imusim.analysis.scoring.evaluate.estimate_csv` decides), so its whole estimate is never held
-either; a failing guard then drops the unfinished file.
+either; a failing guard then drops the unfinished file. An acausal (offline) estimator's block form
+runs the whole record before its first block (``mekf_rts``: estimators/smoother.py), so for it the
+whole estimate is held.
 """
 
 from __future__ import annotations
@@ -69,7 +71,8 @@ def run(args) -> int:
     )
     if args.out:
         write_bytes_atomic(args.out, run.blocks, force=args.force)
-        print(f"wrote {args.out} ({run.n_samples} samples, estimator {spec.name})", file=sys.stderr)
+        offline = ", acausal: offline" if spec.acausal else ""
+        print(f"wrote {args.out} ({run.n_samples} samples, estimator {spec.name}{offline})", file=sys.stderr)
     else:
         for block in run.blocks:
             sys.stdout.write(block.decode("ascii"))

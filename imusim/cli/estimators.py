@@ -28,7 +28,8 @@ def format_text(items: list[dict]) -> str:
     for e in items:
         nine = "  (9-axis: needs the magnetometer)" if "mag" in e.get("inputs", ()) else ""
         origin = "" if e.get("source", "built-in") == "built-in" else f"  {e['source']}"
-        lines.append(f"{e['name']}  [{', '.join(e['outputs'])}]{nine}{origin}")
+        offline = "  (acausal: offline, each sample uses later ones)" if e.get("acausal") else ""
+        lines.append(f"{e['name']}  [{', '.join(e['outputs'])}]{nine}{offline}{origin}")
         lines.append(f"    {e['summary']}")
         if not e["params"]:
             lines.append("    (no parameters)")

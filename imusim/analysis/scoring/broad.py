@@ -102,6 +102,7 @@ class BroadRun:
     defaults : dict          the estimator's defaults
     folder : Path            where the trials are
     trials : list[TrialResult]
+    acausal : bool           an offline estimator (``"acausal": true`` in the JSON)
     """
 
     estimator: str
@@ -109,6 +110,7 @@ class BroadRun:
     defaults: dict
     folder: Path
     trials: list
+    acausal: bool = False
 
     def means(self) -> dict:
         """:data:`MEAN_KEYS` -> mean over the trials [deg] (None where a trial has none)."""
@@ -119,6 +121,7 @@ class BroadRun:
         folder, each trial's scores and their mean."""
         return {
             "estimator": self.estimator,
+            **({"acausal": True} if self.acausal else {}),  # (the causal ones' JSON unchanged)
             "params": {**self.defaults, **self.params},
             "dir": str(self.folder),
             "trials": [r.to_dict() for r in self.trials],
@@ -146,4 +149,4 @@ def score_folder(estimator, folder=None, params: dict | None = None, *, on_trial
         results.append(res)
         if on_trial is not None:
             on_trial(res)
-    return BroadRun(spec.name, params, spec.defaults(), folder, results)
+    return BroadRun(spec.name, params, spec.defaults(), folder, results, spec.acausal)

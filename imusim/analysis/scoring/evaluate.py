@@ -261,6 +261,8 @@ class Evaluation:
     consistency : dict or None
         A Kalman-type filter's NEES and NIS with their 95 % bands and hit rates; None for the
         other estimators.
+    acausal : bool
+        The estimator is offline (:attr:`EstimatorSpec.acausal`): ``"acausal": true`` in the JSON.
     """
 
     estimator: str
@@ -270,6 +272,7 @@ class Evaluation:
     estimate: AttitudeEstimate
     score: Score
     consistency: dict | None = None
+    acausal: bool = False
 
     def to_dict(self) -> dict:
         """The ``imu-testbench score --json`` document: file, estimator, params, truth, then
@@ -278,6 +281,7 @@ class Evaluation:
         doc = {
             "file": self.file,
             "estimator": self.estimator,
+            **({"acausal": True} if self.acausal else {}),  # (the causal ones' JSON unchanged)
             "params": self.params,
             "truth": self.truth_source,
             **self.score.to_dict(),
@@ -374,4 +378,5 @@ def evaluate(
         estimate=est,
         score=sc,
         consistency=extra.get("consistency"),
+        acausal=bool(getattr(estimator, "acausal", False)),
     )

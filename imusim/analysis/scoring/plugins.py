@@ -311,6 +311,8 @@ def _entry(spec, source: str) -> dict:
             for p in spec.params
         ],
     }
+    if spec.acausal:  # only then: the other estimators' JSON stays what it was
+        entry["acausal"] = True
     if source != "built-in":
         entry["source"] = source
     return entry
