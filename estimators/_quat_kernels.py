@@ -263,17 +263,19 @@ def mekf_loop(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0):
     # no history kept (the causal filter); made here, not a module constant, which numba would
     # freeze read-only
     none = (np.zeros((0, 4)), np.zeros((0, 3, 3)), np.zeros((0, 6, 6)), np.zeros((0, 6, 6)))
-    return mekf_steps(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0, none)
+    return mekf_steps(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0, none, np.zeros(0))
 
 
 @nb.njit(cache=True)
-def mekf_steps(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0, history):
+def mekf_steps(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0, history, guard_factor):
     """:func:`mekf_loop`, also keeping in ``history`` what a smoother's backward pass needs of
     each sample k, when its arrays have N rows (nothing kept when they have 0): ``(q_pred (N,
     4), rt (N, 3, 3), p_pred (N, 6, 6), p_filt (N, 6, 6))``, the predicted quaternion before the
     updates, the attitude block R(omega dt)^T of the transition F from sample k - 1 (its bias
     block is -dt I, dt = ``dt_s[k]``), the predicted and the filtered (after every update and
-    reset) error-state covariances. The numbers of the filter are the same either way."""
+    reset) error-state covariances. The numbers of the filter are the same either way.
+    ``guard_factor`` (N,) [1], when given (else (0,)), is the factor on acc_var of each sample in
+    place of the specific-force guard's own (the smoother's guard that also looks ahead)."""
     gyro_var, bias_var, acc_var = par.gyro_var, par.bias_var, par.acc_var
     guard_tol, guard_max = par.guard_tol, par.guard_max
     guard_tau, guard_ref_tau = par.guard_tau_s, par.guard_ref_tau_s
@@ -309,6 +311,7 @@ def mekf_steps(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0, history):
     dx = np.empty(6)
     q_pred, rt_hist, p_pred, p_filt = history
     keep = q_pred.shape[0] == n
+    given_guard = guard_factor.shape[0] == n
     for k in range(n):
         dt = dt_s[k]
         # ---- predict: nominal state, then P = F P F^T + Q
@@ -352,7 +355,9 @@ def mekf_steps(dt_s, acc, gyro, mag, gyr_lp_norm, par, state0, history):
             # guard against specific force that is not gravity: R grows with the norm's deviation
             # (low-passed squared deviation of the norm from its own slow mean: the sensor moves)
             r_acc = acc_var
-            if guard_tol > 0.0:
+            if given_guard:
+                r_acc = acc_var * guard_factor[k]
+            elif guard_tol > 0.0:
                 if g_ref == 0.0:
                     g_ref = an
                 g_ref += (1.0 - np.exp(-dt / guard_ref_tau)) * (an - g_ref)

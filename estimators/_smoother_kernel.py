@@ -144,3 +144,53 @@ def rts_backward(dt_s, q_filt, b_filt, q_pred, rt, p_pred, p_filt):
                 p_s[k, i, j] = s
                 p_s[k, j, i] = s
     return q_s, b_s, p_s
+
+
+@nb.njit(cache=True)
+def _low_pass_both_ways(dt_s, x, has, tau_s, start_first):
+    """First-order low-pass (time constant ``tau_s`` [s], each sample's own step) of x (N,) run
+    forward and then backward over the forward output (zero phase); samples where ``has`` is
+    False keep the state. ``start_first``: the forward pass starts at its first valid sample
+    (else at 0)."""
+    n = len(x)
+    y = np.empty(n)
+    s = 0.0
+    started = not start_first
+    for k in range(n):
+        if has[k]:
+            if not started:
+                s = x[k]
+                started = True
+            s += (1.0 - np.exp(-dt_s[k] / tau_s)) * (x[k] - s)
+        y[k] = s
+    for k in range(n - 2, -1, -1):
+        # backward: the step from k + 1 to k is dt_s[k + 1]
+        if has[k]:
+            s += (1.0 - np.exp(-dt_s[k + 1] / tau_s)) * (y[k] - s)
+            y[k] = s
+        else:
+            y[k] = s
+    return y
+
+
+@nb.njit(cache=True)
+def two_sided_guard(dt_s, acc, guard_tol, guard_max, guard_tau_s, guard_ref_tau_s):
+    """(N,) factor [1] on acc_var per sample: the MEKF's specific-force guard (estimators/mekf.py)
+    with both of its low-passes run forward and backward, so that R grows before a motion as
+    well as after it. ``acc`` (N, 3) [m/s^2]; factor 1 where |acc| is 0 (no update there)."""
+    n = len(dt_s)
+    an = np.empty(n)
+    has = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        an[k] = np.sqrt(acc[k, 0] ** 2 + acc[k, 1] ** 2 + acc[k, 2] ** 2)
+        has[k] = an[k] > 0.0
+    g_ref = _low_pass_both_ways(dt_s, an, has, guard_ref_tau_s, True)
+    dev2 = np.zeros(n)
+    for k in range(n):
+        if has[k]:
+            dev2[k] = ((an[k] - g_ref[k]) / g_ref[k]) ** 2
+    d2 = _low_pass_both_ways(dt_s, dev2, has, guard_tau_s, False)
+    out = np.ones(n)
+    for k in range(n):
+        out[k] = min(1.0 + d2[k] / (guard_tol * guard_tol), guard_max)
+    return out

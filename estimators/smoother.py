@@ -80,21 +80,39 @@ import numpy as np
 
 from ._quat_common import prepare_inputs
 from ._quat_kernels import MekfParams, mekf_initial_state, mekf_steps
-from ._smoother_kernel import rts_backward
+from ._smoother_kernel import rts_backward, two_sided_guard
 from ._util import row_blocks, time_step_blocks_s
 from .mekf import MARG_PARAMS, NO_MAG, PARAMS, filter_args, marg_setup, mekf_estimate
-from .registry import AttitudeEstimate, estimator
+from .registry import AttitudeEstimate, Param, estimator
+
+TWO_SIDED = Param(
+    "acc_guard_two_sided",
+    False,
+    "bool",
+    "run the specific-force guard's two low-passes forward and backward "
+    "(R grows before a motion too); false: the MEKF's causal guard",
+)
+SMOOTHER_PARAMS = PARAMS + (TWO_SIDED,)
+SMOOTHER_MARG_PARAMS = MARG_PARAMS + (TWO_SIDED,)
 
 
-def smoothed(t, acc, gyro, mag, gyr_lp_norm, params, state) -> tuple:
+def smoothed(t, acc, gyro, mag, gyr_lp_norm, params, state, two_sided) -> tuple:
     """The forward MEKF over the whole record from ``state`` (1,) MEKF_STATE with ``params``
     (MekfParams; ``mag`` (N, 3) and ``gyr_lp_norm`` (N,) [rad/s], or (0, 3) and (0,) for none),
     then the backward pass: (q_s (N, 4), b_s (N, 3) [rad/s], P_s (N, 6, 6), the forward
-    innovations (N, 3) and their covariances S (N, 3, 3))."""
+    innovations (N, 3) and their covariances S (N, 3, 3)). ``two_sided``: the guard's factor
+    from :func:`imusim.estimators._smoother_kernel.two_sided_guard` (when the guard is on)."""
     n = len(t)
     ((_, _, dt),) = time_step_blocks_s(t, None)
+    p = params
+    if two_sided and p.guard_tol > 0.0:
+        factor = two_sided_guard(dt, acc, p.guard_tol, p.guard_max, p.guard_tau_s, p.guard_ref_tau_s)
+    else:
+        factor = np.zeros(0)
     history = (np.empty((n, 4)), np.empty((n, 3, 3)), np.empty((n, 6, 6)), np.empty((n, 6, 6)))
-    q_f, b_f, _, _, innov, innov_cov, _ = mekf_steps(dt, acc, gyro, mag, gyr_lp_norm, params, state, history)
+    q_f, b_f, _, _, innov, innov_cov, _ = mekf_steps(
+        dt, acc, gyro, mag, gyr_lp_norm, params, state, history, factor
+    )
     q_p, rt, p_p, p_f = history
     q_s, b_s, p_s = rts_backward(dt, q_f, b_f, q_p, rt, p_p, p_f)
     return q_s, b_s, p_s, innov, innov_cov
@@ -121,7 +139,7 @@ def _blocks(t, q_s, b_s, p_s, innov, innov_cov, block_rows, heading_meaningful):
     "mekf_rts",
     "Offline (acausal) MEKF smoother: forward MEKF + Rauch-Tung-Striebel backward pass on the "
     "error state (attitude and gyro bias), acc direction only",
-    params=PARAMS,
+    params=SMOOTHER_PARAMS,
     outputs=("quaternion",),
     block_form=True,
     register=True,
@@ -143,6 +161,7 @@ def mekf_rts(
     P0_bias,
     q0,
     b0,
+    acc_guard_two_sided,
     block_rows,
 ):
     """Smoothed attitude and gyro bias (6-axis) of the whole record, yielded in consecutive
@@ -175,7 +194,8 @@ def mekf_rts(
         b0,
     )
     state = mekf_initial_state(start, args[3], args[4])
-    result = smoothed(t, acc, gyro, *NO_MAG, MekfParams(*args[:3], *args[5:]), state)
+    two_sided = bool(acc_guard_two_sided)
+    result = smoothed(t, acc, gyro, *NO_MAG, MekfParams(*args[:3], *args[5:]), state, two_sided)
     yield from _blocks(t, *result, block_rows, heading_meaningful=False)
 
 
@@ -183,7 +203,7 @@ def mekf_rts(
     "mekf_rts_marg",
     "Offline (acausal) MEKF smoother with the magnetometer: forward mekf_marg (heading-only "
     "update, disturbance rejection) + Rauch-Tung-Striebel backward pass on the error state",
-    params=MARG_PARAMS,
+    params=SMOOTHER_MARG_PARAMS,
     outputs=("quaternion",),
     inputs=("gyro", "acc", "mag"),
     block_form=True,
@@ -220,6 +240,7 @@ def mekf_rts_marg(
     mag_min_undisturbed_t_s,
     mag_max_reject_t_s,
     mag_reject_factor,
+    acc_guard_two_sided,
     block_rows,
 ):
     """Smoothed attitude (heading from magnetic north) and gyro bias of the whole record, yielded
@@ -270,7 +291,7 @@ def mekf_rts_marg(
             mag_reject_factor,
         ),
     )
-    result = smoothed(t, acc, gyro, mag, gyr_lp_norm(gyro), params, state)
+    result = smoothed(t, acc, gyro, mag, gyr_lp_norm(gyro), params, state, bool(acc_guard_two_sided))
     yield from _blocks(t, *result, block_rows, heading_meaningful=True)
 
 
