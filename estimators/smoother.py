@@ -76,6 +76,8 @@ True
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 
 from ._quat_common import prepare_inputs
@@ -84,6 +86,7 @@ from ._smoother_kernel import rts_backward, two_sided_guard
 from ._util import row_blocks, time_step_blocks_s
 from .mekf import MARG_PARAMS, NO_MAG, PARAMS, filter_args, marg_setup, mekf_estimate
 from .registry import AttitudeEstimate, Param, estimator
+from .vqf import DETECTOR_PARAMS
 
 TWO_SIDED = Param(
     "acc_guard_two_sided",
@@ -92,6 +95,15 @@ TWO_SIDED = Param(
     "run the specific-force guard's two low-passes forward and backward "
     "(R grows before a motion too); false: the MEKF's causal guard",
 )
+# the MEKF's parameters are taken by name and handed on: the smoother is the MEKF's forward pass
+_FILTER_ARG_NAMES = tuple(inspect.signature(filter_args).parameters)
+
+
+def _filter_args_of(mekf_params: dict) -> tuple:
+    """:func:`imusim.estimators.mekf.filter_args` of the MEKF parameters given by name."""
+    return filter_args(*(mekf_params[name] for name in _FILTER_ARG_NAMES))
+
+
 SMOOTHER_PARAMS = PARAMS + (TWO_SIDED,)
 SMOOTHER_MARG_PARAMS = MARG_PARAMS + (TWO_SIDED,)
 
@@ -150,19 +162,9 @@ def mekf_rts(
     acc_m_s2,
     gyro_rad_s,
     *,
-    gyro_var,
-    bias_var,
-    acc_var,
-    acc_guard_tol,
-    acc_guard_max,
-    acc_guard_tau_s,
-    acc_guard_ref_tau_s,
-    P0_att,
-    P0_bias,
-    q0,
-    b0,
     acc_guard_two_sided,
     block_rows,
+    **mekf_params,
 ):
     """Smoothed attitude and gyro bias (6-axis) of the whole record, yielded in consecutive
     blocks of at most ``block_rows`` rows (None: one) after the whole-record pass.
@@ -170,7 +172,9 @@ def mekf_rts(
     Parameters
     ----------
     t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
-    gyro_var, ..., b0 : as :func:`imusim.estimators.mekf.mekf` (the same defaults)
+    acc_guard_two_sided : bool, the guard on both sides of each sample (module docstring)
+    **mekf_params
+        The parameters of :func:`imusim.estimators.mekf.mekf`, by name (the same defaults).
 
     Yields
     ------
@@ -180,19 +184,8 @@ def mekf_rts(
         rad^2/s^2]; ``diagnostics``: the smoothed attitude covariance (rows, 3, 3), the forward
         innovations (rows, 3) and their S (rows, 3, 3).
     """
-    t, acc, gyro, start = prepare_inputs(t_s, acc_m_s2, gyro_rad_s, q0)
-    args = filter_args(
-        gyro_var,
-        bias_var,
-        acc_var,
-        acc_guard_tol,
-        acc_guard_max,
-        acc_guard_tau_s,
-        acc_guard_ref_tau_s,
-        P0_att,
-        P0_bias,
-        b0,
-    )
+    t, acc, gyro, start = prepare_inputs(t_s, acc_m_s2, gyro_rad_s, mekf_params["q0"])
+    args = _filter_args_of(mekf_params)
     state = mekf_initial_state(start, args[3], args[4])
     two_sided = bool(acc_guard_two_sided)
     result = smoothed(t, acc, gyro, *NO_MAG, MekfParams(*args[:3], *args[5:]), state, two_sided)
@@ -216,32 +209,9 @@ def mekf_rts_marg(
     gyro_rad_s,
     *,
     mag_uT,
-    gyro_var,
-    bias_var,
-    acc_var,
-    acc_guard_tol,
-    acc_guard_max,
-    acc_guard_tau_s,
-    acc_guard_ref_tau_s,
-    P0_att,
-    P0_bias,
-    q0,
-    b0,
-    mag_var,
-    mag_rejection,
-    gyro_filter_tau_s,
-    mag_current_tau_s,
-    mag_ref_tau_s,
-    mag_norm_th,
-    mag_dip_th_deg,
-    mag_new_t_s,
-    mag_new_first_t_s,
-    mag_new_min_gyr_deg_s,
-    mag_min_undisturbed_t_s,
-    mag_max_reject_t_s,
-    mag_reject_factor,
     acc_guard_two_sided,
     block_rows,
+    **mekf_marg_params,
 ):
     """Smoothed attitude (heading from magnetic north) and gyro bias of the whole record, yielded
     in consecutive blocks of at most ``block_rows`` rows (None: one) after the whole-record pass.
@@ -250,46 +220,27 @@ def mekf_rts_marg(
     ----------
     t_s : (N,) [s]; acc_m_s2 : (N, 3) [m/s^2]; gyro_rad_s : (N, 3) [rad/s]
     mag_uT : (N, 3) [uT], sensor frame; required (zero rows: no sample)
-    gyro_var, ..., mag_reject_factor : as :func:`imusim.estimators.mekf.mekf_marg`
+    acc_guard_two_sided : bool, as :func:`mekf_rts`'s
+    **mekf_marg_params
+        The parameters of :func:`imusim.estimators.mekf.mekf_marg`, by name (the same defaults).
 
     Yields
     ------
     AttitudeEstimate
         As :func:`mekf_rts`'s, ``heading_meaningful`` True.
     """
+    p = mekf_marg_params
     t, acc, gyro, mag, gyr_lp_norm, params, state = marg_setup(
         t_s,
         acc_m_s2,
         gyro_rad_s,
         mag_uT,
-        filter_args(
-            gyro_var,
-            bias_var,
-            acc_var,
-            acc_guard_tol,
-            acc_guard_max,
-            acc_guard_tau_s,
-            acc_guard_ref_tau_s,
-            P0_att,
-            P0_bias,
-            b0,
-        ),
-        q0,
-        mag_var,
-        mag_rejection,
-        gyro_filter_tau_s,
-        (
-            mag_current_tau_s,
-            mag_ref_tau_s,
-            mag_norm_th,
-            mag_dip_th_deg,
-            mag_new_t_s,
-            mag_new_first_t_s,
-            mag_new_min_gyr_deg_s,
-            mag_min_undisturbed_t_s,
-            mag_max_reject_t_s,
-            mag_reject_factor,
-        ),
+        _filter_args_of(p),
+        p["q0"],
+        p["mag_var"],
+        p["mag_rejection"],
+        p["gyro_filter_tau_s"],
+        tuple(p[d.name] for d in DETECTOR_PARAMS),
     )
     result = smoothed(t, acc, gyro, mag, gyr_lp_norm(gyro), params, state, bool(acc_guard_two_sided))
     yield from _blocks(t, *result, block_rows, heading_meaningful=True)

@@ -21,7 +21,7 @@ from imusim.analysis.scoring import broad
 from imusim.analysis.scoring.evaluate import evaluate, iter_estimate_blocks, run_estimator
 from imusim.analysis.scoring.scoring import broad_rmse_deg
 from imusim.estimators.registry import REGISTRY
-from _cli import cli
+from helpers.cli import cli
 from test_blocks_mekf import assert_blocks_equal_whole
 
 SMOOTHERS = ("mekf_rts", "mekf_rts_marg")
