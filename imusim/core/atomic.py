@@ -489,3 +489,183 @@ def publish(tmp, path, *, force: bool) -> Path:
         raise UserError(f"cannot write: {exc.strerror or exc}", path=path) from exc
     fsync_dir(path.parent)
     return path
+
+
+class FileSet:
+    """Several output files published as one: the new set whole, or the old set left whole.
+
+    Files that belong together (a dataset's samples, truth and metadata; an export's IMU and
+    ground-truth files; a report and its figures) must never be seen mixed: a new IMU file beside
+    the old ground truth scores with exit 0 and means nothing. The commit step:
+
+    1. **stage**: every file is written to its own exclusive temporary in its target folder
+       (:meth:`stage`, an :class:`AtomicFile`); nothing final is touched;
+    2. **validate** (:meth:`commit`): every temporary is made durable (``fsync``: a full disk
+       fails here) and every target checked (:func:`check_replaceable`, under ``force``);
+    3. **move the old set aside**: each existing target, and each old file named by
+       :meth:`drop`, is renamed to a temporary of its own, in the reverse of the publishing order,
+       so the file that ties the old set (its metadata, staged last) goes first and no
+       complete-looking old set remains while the new one appears;
+    4. **publish** the staged files in the order staged, by a hard link that fails if anything
+       appeared at the name (so a racing writer is never overwritten), the tying file last;
+    5. only then **remove the old set**.
+
+    A failure (or an interrupt: ``KeyboardInterrupt``, which SIGTERM and SIGHUP raise too) in
+    any step removes what this set published and staged and renames the old files back, tying
+    file last: the folder is as it was. Only a SIGKILL inside steps 3-5 can leave the old files
+    under their ``.NAME.partial-PID-…`` names, which ``verify`` reports.
+    """
+
+    def __init__(self, *, force: bool):
+        self.force = force
+        self._staged: list[AtomicFile] = []
+        self._drop: list[Path] = []
+        self._aside: list[tuple[Path, Path]] = []  # (final name, where the old file is now)
+        self._published: list[tuple[Path, tuple[int, int]]] = []
+        self._done = False
+
+    def stage(self, path) -> AtomicFile:
+        """A temporary for ``path`` (its folder is created); write it, then :meth:`commit`."""
+        path = Path(path)
+        check_output_folder(path.parent)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"cannot create the folder: {exc.strerror or exc}", path=path.parent) from exc
+        f = AtomicFile(path)
+        self._staged.append(f)
+        return f
+
+    def drop(self, path) -> None:
+        """Remove the old file at ``path`` with the commit (one of the old set that the new set
+        has no file for); it is restored if the commit fails."""
+        self._drop.append(Path(path))
+
+    @property
+    def paths(self) -> list[Path]:
+        """The final names of the staged files, in publishing order."""
+        return [f.path for f in self._staged]
+
+    def commit(self) -> list[Path]:
+        """Publish every staged file (steps 2-5 above); returns their final names.
+
+        Raises
+        ------
+        UserError
+            A target exists without ``force`` or is not replaceable, a write or rename fails;
+            the folder is then as it was before the commit.
+        """
+        try:
+            for f in self._staged:
+                f.sync()
+                check_replaceable(f.path, force=self.force)
+            targets = {f.path for f in self._staged}
+            old = [p for p in self._drop if p not in targets and os.path.lexists(p)]
+            old += [f.path for f in self._staged if os.path.lexists(f.path)]
+            for p in reversed(old):  # the tying file of the old set first
+                self._move_aside(p)
+            for f in self._staged:
+                f.commit(replace=False)
+                self._published.append((f.path, f._ident))
+        except BaseException:
+            self._rollback()
+            raise
+        self._done = True
+        for _, aside in self._aside:
+            _unlink_quietly(aside)
+        for folder in {p.parent for p, _ in self._aside}:
+            fsync_dir(folder)
+        return self.paths
+
+    def _move_aside(self, path: Path) -> None:
+        # an exclusive temporary of ours is created first and then replaced by the old file:
+        # the rename can never land on a name someone else planted
+        fd, aside = create_temp(path, suffix=".old")
+        os.close(fd)
+        try:
+            os.replace(path, aside)
+        except OSError as exc:
+            _unlink_quietly(aside)
+            raise UserError(f"cannot replace: {exc.strerror or exc}", path=path) from exc
+        self._aside.append((path, aside))
+
+    def _rollback(self) -> None:
+        for path, ident in reversed(self._published):
+            try:
+                st = os.lstat(path)
+                if (st.st_dev, st.st_ino) == ident:  # still the file we published
+                    os.unlink(path)
+            except OSError:
+                pass
+        self._published.clear()
+        for f in self._staged:
+            f.discard()
+        for path, aside in reversed(self._aside):  # the old tying file comes back last
+            try:
+                if not os.path.lexists(path):
+                    os.replace(aside, path)
+            except OSError:
+                pass  # left under its temporary name: verify reports it
+        self._aside.clear()
+
+    def discard(self) -> None:
+        """Remove the staged temporaries (nothing once committed)."""
+        if not self._done:
+            self._rollback()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.discard()
+        return False
+
+
+def _unlink_quietly(path: Path) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def lock_held(folder, name: str) -> bool:
+    """Does a live process hold :class:`OutputLock` ``.NAME.lock`` in ``folder`` now?
+
+    The lock file is opened read-only without following links and without creating it, and a
+    shared lock is tried without waiting: refused means a writer holds it. A missing lock file,
+    a link or anything else that is not a lock file means no live writer."""
+    path = Path(folder) / f".{name}.lock"
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError:
+        return False
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return False
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
+
+
+def partial_writer_pid(partial) -> int | None:
+    """The process id in a temporary's name ``.NAME.partial-PID-RANDOM`` (None if none)."""
+    _, tag, rest = Path(partial).name.rpartition(PARTIAL_TAG)
+    pid = rest.split("-", 1)[0]
+    return int(pid) if tag and pid.isdigit() else None
+
+
+def partial_target(partial) -> str:
+    """The final name ``NAME`` a temporary ``.NAME.partial-PID-RANDOM`` is written for."""
+    stem = Path(partial).name.rpartition(PARTIAL_TAG)[0]
+    return stem[1:] if stem.startswith(".") else stem
+
+
+def writer_alive(pid: int | None) -> bool:
+    """Is the process ``pid`` (a temporary's writer) still running? (True for another user's:
+    it cannot be asked, so its files are left alone.)"""
+    return pid is not None and _pid_alive(pid)

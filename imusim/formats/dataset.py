@@ -48,7 +48,12 @@ from imusim.formats.razor import razor_bytes as format_razor_bytes
 from imusim.core.atomic import (
     PARTIAL_TAG,
     AtomicFile,
+    FileSet,
     OutputLock,
+    lock_held,
+    partial_target,
+    partial_writer_pid,
+    writer_alive,
     check_output_folder,
     check_replaceable,
     remove_stale_partials,
@@ -291,7 +296,9 @@ def metadata_sum_path(meta_path) -> Path:
 
 
 def _metadata_sum_line(meta_path: Path, data: bytes) -> bytes:
-    return f"{hashlib.sha256(data).hexdigest()}  {meta_path.name}\n".encode("ascii")
+    # the name as the file system spells it (sha256sum's format is bytes): a dataset named
+    # with any character a file name can hold gets its checksum line
+    return hashlib.sha256(data).hexdigest().encode("ascii") + b"  " + os.fsencode(meta_path.name) + b"\n"
 
 
 # The Razor format's count range: the reader refuses |count| >= 2^31 (imusim/formats/razor.py).
@@ -423,6 +430,7 @@ class DatasetWriter:
         self.force = force
         self._done = False
         self._files: dict[str, AtomicFile] = {}
+        self._set = FileSet(force=force)
         self._lock = None
         self.samples = 0
         self._check_targets("exists")
@@ -435,7 +443,7 @@ class DatasetWriter:
             self._check_targets("exists")  # again, now that no writer of ours can race
             remove_stale_partials(out, [p.name for p in self._outputs()])
             for k in self._data_keys:
-                self._files[k] = AtomicFile(self.paths[k])
+                self._files[k] = self._set.stage(self.paths[k])
             self._hash = {k: hashlib.sha256() for k in self._data_keys}
             columns = TRUTH_COLUMNS + (ROTOR_SPEED_COLUMNS if rotor_speeds else [])
             self._write("truth", (",".join(columns) + "\n").encode("ascii"))
@@ -500,9 +508,11 @@ class DatasetWriter:
         """Move the data files into place, then ``NAME.json`` (metadata + sha256s) and
         ``NAME.json.sha256`` (the metadata's own sha256), under the lock.
 
-        Everything a full disk can fail (the metadata's bytes, every file's ``fsync``) is done
-        before the first file is published: a failure leaves only temporaries (removed), never
-        data files without their metadata."""
+        One commit step (:class:`~imusim.core.atomic.FileSet`): everything a full disk can fail
+        (the metadata's bytes, every file's ``fsync``) is done before the first file is
+        published, and a failure at any point, a rename included, removes what was published and
+        puts an overwritten dataset's files back: never data files without their metadata, never
+        new files beside old ones."""
         self._check_targets("appeared while writing")
         meta_path, sum_path = self.paths["meta"], metadata_sum_path(self.paths["meta"])
         meta = dict(metadata)
@@ -513,23 +523,17 @@ class DatasetWriter:
             for k in self._data_keys
         }
         body = (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode()
-        with (
-            writing(meta_path.parent, f"dataset '{self.name}'"),
-            AtomicFile(meta_path) as meta_file,
-            AtomicFile(sum_path) as sum_file,
-        ):
-            meta_file.write(body)
-            sum_file.write(_metadata_sum_line(meta_path, body))
-            for f in (*self._files.values(), meta_file, sum_file):
-                f.sync()
-            for p in (sum_path, meta_path):  # never leave an old, complete-looking metadata file
-                if os.path.lexists(p):
-                    os.unlink(p)
+        # one commit step (imusim.core.atomic.FileSet): the data files, then NAME.json, then
+        # NAME.json.sha256 that ties them; an old dataset's files are moved aside first (its
+        # checksum and metadata before its data) and removed only once the new set is in place;
+        # any failure leaves the old dataset whole
+        with writing(meta_path.parent, f"dataset '{self.name}'"):
+            self._set.stage(meta_path).write(body)
+            self._set.stage(sum_path).write(_metadata_sum_line(meta_path, body))
             for k in ("ahrs", "razor", "csv"):  # files of an overwritten run are not this run's
-                if k not in self._files and os.path.lexists(self.paths[k]):
-                    os.unlink(self.paths[k])
-            for f in (*(self._files[k] for k in self._data_keys), meta_file, sum_file):
-                f.commit(replace=self.force)
+                if k not in self._files:
+                    self._set.drop(self.paths[k])
+            self._set.commit()
         self._done = True
         self._release()
         return meta
@@ -541,8 +545,7 @@ class DatasetWriter:
 
     def abort(self) -> None:
         """Remove the partial files (the final files are untouched) and release the lock."""
-        for f in self._files.values():
-            f.discard()
+        self._set.discard()
         self._release()
 
     def __enter__(self):
@@ -651,6 +654,19 @@ def _verify_one(out_dir: Path, mp: Path, meta, data: bytes, listed: set[str]) ->
     return problems
 
 
+def _partial_problem(out_dir: Path, partial: Path) -> str:
+    """What a temporary ``.NAME.partial-PID-RANDOM`` in ``out_dir`` is: a live writer's (the
+    dataset's lock ``.NAME.lock`` is held, or its process runs) or left by an interrupted run."""
+    target = partial_target(partial)
+    name = dataset_name(target[: -len(".sha256")] if target.endswith(".json.sha256") else target)
+    pid = partial_writer_pid(partial)
+    if lock_held(out_dir, name):
+        return f"being written by a live run (it holds .{name}.lock); verify again when it has finished"
+    if pid is not None and pid != os.getpid() and writer_alive(pid):
+        return f"being written by a live process (pid {pid}); verify again when it has finished"
+    return "left over from an interrupted run"
+
+
 def verify_dir(out_dir) -> list[tuple[str, str]]:
     """Check every ``*.json`` dataset in ``out_dir``; returns (file, problem) pairs (empty = ok).
 
@@ -658,7 +674,8 @@ def verify_dir(out_dir) -> list[tuple[str, str]]:
     metadata not listing its samples file (``NAME.txt``, or ``NAME.imu.csv`` for the recorded
     ``format = "csv"``) and ``NAME.truth.csv`` with their sha256; a listed file
     missing, not a regular file, of another size, or with another sha256 than recorded;
-    unreadable metadata; ``.partial`` files left by an interrupted run; a ``NAME.txt`` (or
+    unreadable metadata; ``.partial`` files, each told as a live writer's (its dataset's lock is
+    held, or its process runs) or as left by an interrupted run; a ``NAME.txt`` (or
     ``NAME.imu.csv``) + ``NAME.truth.csv`` pair without its ``NAME.json`` (an incomplete
     dataset). No file is opened in a way that blocks (a FIFO named ``*.json`` is reported, not
     read).
@@ -692,7 +709,7 @@ def verify_dir(out_dir) -> list[tuple[str, str]]:
         found += 1
         problems += _verify_one(out_dir, mp, meta, data, listed)
     for partial in sorted(out_dir.glob(f".*{PARTIAL_TAG}*")):
-        problems.append((partial.name, "left over from an interrupted run"))
+        problems.append((partial.name, _partial_problem(out_dir, partial)))
     for suffix in (".txt", ".imu.csv"):
         for samples in sorted(out_dir.glob(f"*{suffix}")):
             name = samples.name[: -len(suffix)]
