@@ -4,7 +4,11 @@ Each sub-command lives in its own module of this package and defines ``NAME``,
 ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``; modules are discovered, so adding a
 command touches no other file. Exit codes: 0 success, 1 data or settings error
 (:class:`~imusim.core.errors.UserError`, and operating-system errors such as a permission problem or
-a full disk, reported with the file), 2 usage error (argparse, :class:`~imusim.core.errors.UsageError`).
+a full disk, reported with the file), 2 usage error (argparse, :class:`~imusim.core.errors.UsageError`),
+128 + the signal's number when a run is stopped: 130 for SIGINT (Ctrl-C), 143 for SIGTERM, 129
+for SIGHUP. The three take one path (:func:`_stop_signals`): the run's ``KeyboardInterrupt``
+unwinds it, every writer removes its temporaries and releases its lock on the way out, and the
+folder is left as it was (docs/robustness.md, "Stopping a run").
 Errors go to stderr as one line, never as a traceback; ``--debug`` shows the traceback. An
 unexpected exception (a bug) is reported as an internal error, exit code 1.
 """
@@ -12,10 +16,13 @@ unexpected exception (a bug) is reported as an internal error, exit code 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import pkgutil
+import signal
 import sys
+import threading
 import types
 import warnings
 
@@ -88,6 +95,47 @@ def _warning_line(command: str):
     return show
 
 
+class Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP during a run: raised in the main thread like Ctrl-C's
+    ``KeyboardInterrupt``, so that the same clean-up runs; ``signum`` sets the exit code."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+_STOP_SIGNALS = ("SIGTERM", "SIGHUP")
+
+
+@contextlib.contextmanager
+def _stop_signals():
+    """SIGTERM and SIGHUP raise :class:`Stopped` in the main thread while a command runs (the
+    previous handlers come back after it). A repeated signal during the clean-up is ignored, so
+    the clean-up it would interrupt finishes. Outside the main thread (a library caller's worker
+    thread), nothing is installed: only the main thread may set handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    stopping = []
+
+    def handler(signum, frame):
+        if stopping:
+            return
+        stopping.append(signum)
+        raise Stopped(signum)
+
+    previous = {}
+    for name in _STOP_SIGNALS:
+        num = getattr(signal, name, None)
+        if num is not None:
+            previous[num] = signal.signal(num, handler)
+    try:
+        yield
+    finally:
+        for num, old in previous.items():
+            signal.signal(num, old)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
@@ -98,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        with warnings.catch_warnings():
+        with _stop_signals(), warnings.catch_warnings():
             warnings.simplefilter("always", UserWarning)
             warnings.showwarning = _warning_line(args.command)
             return int(args._run(args) or 0)
@@ -107,6 +155,9 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _error(args.command, str(exc))
         return exc.exit_code
+    except Stopped as exc:
+        print(f"imu-testbench {args.command}: stopped by {signal.Signals(exc.signum).name}", file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         print(f"imu-testbench {args.command}: interrupted", file=sys.stderr)
         return 130

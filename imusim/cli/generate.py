@@ -6,6 +6,7 @@ import math
 import sys
 
 from imusim.cli._options import add_executor_arguments, executor_from_args
+from imusim.core import budget
 from imusim.core.errors import UsageError
 
 NAME = "generate"
@@ -125,6 +126,7 @@ def _run_many(args) -> int:
     this process's own (the scenario, the pipeline: about a second each), not after them."""
     if args.runs < 1:  # before the pool starts
         raise UsageError(f"--runs must be >= 1, got {args.runs}")
+    budget.check_runs(args.runs)
     with executor_from_args(args) as executor:
         executor.start()
         from imusim.analysis.studies.montecarlo import generate_runs

@@ -36,7 +36,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from imusim.analysis.studies.montecarlo import dumps
-    from imusim.core.atomic import check_replaceable, write_bytes_atomic
+    from imusim.core.atomic import check_replaceable
     from imusim.lab import report
     from imusim.lab.run import run_lab
 
@@ -54,13 +54,8 @@ def run(args) -> int:
     )
     rep = report.build(result)
     note(f"{len(rep.figures)} figures drawn")
-    for f in rep.figures:
-        write_bytes_atomic(out / f.file, f.png, force=args.force)
     elapsed = time.perf_counter() - t0
-    write_bytes_atomic(
-        out / "metrics.json", dumps(result.metrics(runtime_s=elapsed)).encode(), force=args.force
-    )
-    write_bytes_atomic(out / "report.html", rep.html.encode("utf-8"), force=args.force)
+    report.publish(rep, out, dumps(result.metrics(runtime_s=elapsed)).encode(), force=args.force)
     q = result.question.real or result.question.twin
     worst = max(q.settings, key=lambda s: s.tau_s)
     print(

@@ -168,6 +168,7 @@ def run(args) -> int:
     if args.runs is not None:
         from imusim.analysis.studies import montecarlo
 
+        montecarlo.check_runs(args.runs)  # the work budget, before the pool starts
         with executor_from_args(args) as executor:
             doc = montecarlo.score_dataset_runs(
                 dataset,

@@ -88,7 +88,7 @@ def run(args) -> int:
 
     from imusim.analysis.scoring.evaluate import get_spec
     from imusim.analysis.studies.sweep.run import check_request, lab_points, run_sweep
-    from imusim.core.atomic import check_replaceable, write_bytes_atomic
+    from imusim.core.atomic import check_replaceable
     from imusim.viz.plots import sweep_figure
 
     spec = get_spec(args.estimator)
@@ -103,6 +103,10 @@ def run(args) -> int:
     for n in existing:  # only files (or links to them) are replaced: refuse now, not half-way
         check_replaceable(out / n, force=True)
     npts = int(np.prod([a.n for a in axes]))
+    if args.runs is not None:
+        from imusim.analysis.studies.montecarlo import check_runs
+
+        check_runs(args.runs)  # the work budget, before the pool starts
     with (
         executor_from_args(args) if args.runs is not None else nullcontext() as executor,
         tqdm(
@@ -137,8 +141,7 @@ def run(args) -> int:
         title=f"{result.estimator} on {Path(result.source['file']).name}: {result.metric}"
         + (f" (mean of {result.runs} runs)" if result.runs > 1 else ""),
     )
-    result.write(out, force=args.force)
-    write_bytes_atomic(out / "sweep.png", png, force=args.force)
+    result.write(out, force=args.force, extra={"sweep.png": png})
     for line in result.lines():
         print(line)
     print(f"wrote {out}/sweep.csv, sweep.png, sweep.json", file=sys.stderr)

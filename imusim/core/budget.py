@@ -38,45 +38,49 @@ MAX_SAMPLES = 1_000_000_000
 MAX_OUTPUT_BYTES = 1_000_000_000_000
 
 
-def _check(value: float, limit: int, what: str, hint: str) -> None:
+def _count(value) -> str:
+    return f"{value:,}" if isinstance(value, int) else f"{value:.4g}"
+
+
+def _check(value, limit: int, name: str, claim: str, hint: str) -> None:
     # NaN compares false with everything: refused like an excess
-    if not (value <= limit) or math.isnan(value):
+    if not value <= limit:
         raise UsageError(
-            f"{what} is {value:.6g}, more than the work budget allows ({limit:,} at most; "
+            f"{claim}, more than the work budget allows ({name} = {limit:,}; "
             f"docs/robustness.md, Limits): {hint}"
         )
 
 
 def check_runs(runs: int, what: str = "--runs") -> int:
     """``runs`` if at most :data:`MAX_RUNS`, else a :class:`UsageError` naming the limit."""
-    _check(runs, MAX_RUNS, what, "split the study into several")
+    _check(runs, MAX_RUNS, "MAX_RUNS", f"{what} {_count(runs)}", "split the study into several")
     return runs
 
 
 def check_grid_points(sizes, what: str = "the sweep grid") -> int:
-    """The number of points of a grid whose axes have ``sizes`` points each (the product, exact
-    integers), if at most :data:`MAX_GRID_POINTS`, else a :class:`UsageError` naming the limit."""
-    points = math.prod(int(n) for n in sizes)
-    _check(
-        points,
-        MAX_GRID_POINTS,
-        f"{what} ({' x '.join(str(int(n)) for n in sizes)} points)",
-        "use fewer points per axis",
-    )
+    """The number of points of a grid whose axes have ``sizes`` points each (their product, an
+    exact integer), if at most :data:`MAX_GRID_POINTS`, else a :class:`UsageError` naming the
+    limit."""
+    sizes = [int(n) for n in sizes]
+    points = math.prod(sizes)
+    claim = f"{what} has {' x '.join(map(_count, sizes))} = {_count(points)} points"
+    _check(points, MAX_GRID_POINTS, "MAX_GRID_POINTS", claim, "use fewer points per axis")
     return points
 
 
 def check_samples(samples: float, what: str = "the run") -> float:
     """``samples`` (one run's IMU samples) if at most :data:`MAX_SAMPLES`, else a
     :class:`UsageError` naming the limit."""
-    _check(samples, MAX_SAMPLES, f"{what}'s sample count", "shorten --duration or lower the rate")
+    claim = f"{what} has {_count(samples)} samples"
+    _check(samples, MAX_SAMPLES, "MAX_SAMPLES", claim, "shorten --duration or lower the sample rate")
     return samples
 
 
-def check_output_bytes(nbytes: float, what: str = "the output") -> float:
-    """``nbytes`` (what one request writes, all runs) if at most :data:`MAX_OUTPUT_BYTES`, else a
-    :class:`UsageError` naming the limit."""
-    _check(nbytes, MAX_OUTPUT_BYTES, f"{what}'s size in bytes", "write fewer or shorter runs")
+def check_output_bytes(nbytes: float, what: str = "the request") -> float:
+    """``nbytes`` (what one request writes, all its runs) if at most :data:`MAX_OUTPUT_BYTES`,
+    else a :class:`UsageError` naming the limit."""
+    claim = f"{what} would write about {_count(nbytes)} bytes"
+    _check(nbytes, MAX_OUTPUT_BYTES, "MAX_OUTPUT_BYTES", claim, "write fewer or shorter runs")
     return nbytes
 
 

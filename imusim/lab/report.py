@@ -4,8 +4,8 @@ base64 PNGs).
 
 The page: a short introduction, a note on how to point the lab at the real recordings when some
 are missing, a contents list, then one section per part of the lab with a sentence or two, a
-small table of its numbers and numbered figures with captions. Nothing here computes a metric or
-writes a file: :mod:`imusim.cli.lab` writes what :func:`build` returns.
+small table of its numbers and numbered figures with captions. Nothing here computes a metric;
+:func:`publish` writes the report folder (the PNGs, ``metrics.json``, ``report.html``) as one set.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import base64
 import html
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from string import Template
 
 from imusim.lab.results import LabResult, Pair
@@ -42,6 +43,27 @@ class Report:
     @property
     def pngs(self) -> dict[str, bytes]:
         return {f.file: f.png for f in self.figures}
+
+
+def publish(report: Report, out_dir, metrics_json: bytes, *, force: bool = False) -> list[Path]:
+    """Write the report folder ``out_dir`` as one set (:class:`imusim.core.atomic.FileSet`): the
+    figures' PNGs, ``metrics.json`` (``metrics_json``, its bytes) and ``report.html`` last, which
+    names the rest; on any failure an old report is left whole. Returns the paths written.
+
+    Raises
+    ------
+    UserError
+        A file exists without ``force``, is not replaceable, or a write fails.
+    """
+    from imusim.core.atomic import FileSet
+
+    out_dir = Path(out_dir)
+    with FileSet(force=force) as fileset:
+        for name, png in report.pngs.items():
+            fileset.stage(out_dir / name).write(png)
+        fileset.stage(out_dir / "metrics.json").write(metrics_json)
+        fileset.stage(out_dir / "report.html").write(report.html.encode("utf-8"))
+        return fileset.commit()
 
 
 PAGE = Template("""<!DOCTYPE html>

@@ -53,6 +53,18 @@ def expected_bytes(scenario: Scenario, profile: Profile, format: str = "razor") 
     return scenario.duration_s * profile.rate_hz * (1.0 + ppm * 1e-6) * _BYTES_PER_SAMPLE[format]
 
 
+def check_work_budget(scenario: Scenario, profile: Profile, format: str = "razor", runs: int = 1) -> None:
+    """:class:`~imusim.core.errors.UsageError` naming the limit (:mod:`imusim.core.budget`)
+    before ``runs`` runs of ``scenario`` whose samples or bytes exceed the work budget."""
+    from imusim.core import budget
+
+    budget.check_runs(runs)
+    samples = scenario.duration_s * profile.rate_hz
+    budget.check_samples(samples, f"a run of {scenario.duration_s:g} s at {profile.rate_hz:g} Hz")
+    what = "the run" if runs == 1 else f"{runs} runs"
+    budget.check_output_bytes(runs * expected_bytes(scenario, profile, format), what)
+
+
 def check_free_space(scenario: Scenario, profile: Profile, out_dir, format: str = "razor") -> None:
     """:class:`~imusim.core.errors.UserError` before a run whose files would not fit on the disk
     of ``out_dir`` (its nearest existing folder)."""
@@ -169,6 +181,7 @@ def generate(
     check_output_format(format)
     warn_quantization(profile, format)
     check_output_folder(out_dir)  # a symbolic link loop in --out: one line, before the run
+    check_work_budget(scenario, profile, format)
     check_free_space(scenario, profile, out_dir, format)
     sim = simulation(scenario, profile, chunk_steps)
     model = sensor_model(scenario, profile, seed, sim)

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from imusim.core import budget
 from imusim.core.errors import UsageError, UserError
 from imusim.core.executors import Executor, SerialExecutor, seeds_for_runs
 from imusim.formats.dataset import DatasetRef, Twin
@@ -111,9 +112,11 @@ def dumps(doc) -> str:
 
 
 def check_runs(runs: int) -> None:
-    """``runs`` must be a whole number >= 1 (a usage error otherwise)."""
+    """``runs`` must be a whole number >= 1 and within the work budget
+    (:data:`imusim.core.budget.MAX_RUNS`): a usage error otherwise, before any run is planned."""
     if runs < 1:
         raise UsageError(f"--runs must be >= 1, got {runs}")
+    budget.check_runs(runs)
 
 
 def base_seed(dataset: DatasetRef, seed: int | None = None) -> int:
@@ -377,11 +380,17 @@ def generate_runs(
     only, so every run flies the same flight and gets the same verdict: a strict failure stops
     each run before it publishes.
     """
-    from imusim.pipeline.generate import warn_quantization
+    from imusim.pipeline.generate import check_work_budget, warn_quantization
     from imusim.sensor.profile import load_profile
+    from imusim.sim.scenario import load_scenario
 
     check_runs(runs)
-    warn_quantization(load_profile(twin.profile), twin.format)
+    profile = load_profile(twin.profile)
+    scenario = load_scenario(twin.scenario)
+    if twin.duration_s is not None:
+        scenario = scenario.with_duration(twin.duration_s)
+    check_work_budget(scenario, profile, twin.format, runs)  # all the runs' bytes, before the first
+    warn_quantization(profile, twin.format)
     stem = Path(twin.scenario).stem
     seeds = seeds_for_runs(base_seed, runs)
     items = [(twin, s, str(out_dir), f"{stem}_run{i:03d}", force, strict) for i, s in enumerate(seeds)]

@@ -54,13 +54,12 @@ from __future__ import annotations
 
 import json
 import os
-from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from imusim.core.atomic import AtomicFile, check_output_folder, check_replaceable
+from imusim.core.atomic import FileSet, check_output_folder, check_replaceable
 from imusim.formats.dataset import DatasetRef, LoadedDataset, dataset_paths
 from imusim.core.errors import UserError
 from imusim.core.rotations import rotation_from_euler_zxy
@@ -500,21 +499,15 @@ def export_euroc(data: ExportData, out_dir, *, force: bool = False) -> list[Path
         )
     for p in existing:  # only files (or links to them) are replaced: refuse before writing any
         check_replaceable(p, force=True)
-    # every file is written and made durable before the first is published: a full disk
-    # leaves only temporaries (removed), never an IMU file without its truth
-    with writing(out_dir, "EuRoC export"), ExitStack() as stack:
-        staged = []
+    # one commit step (imusim.core.atomic.FileSet): every file staged and made durable, the old
+    # export moved aside, the new one published with info.json (which ties the set) last; a
+    # failure at any point, a full disk or a rename, leaves the old export whole, never a new
+    # IMU file beside the old ground truth
+    files[INFO_JSON] = files.pop(INFO_JSON)
+    with writing(out_dir, "EuRoC export"), FileSet(force=force) as fileset:
         for rel, payload in files.items():
-            (out_dir / rel).parent.mkdir(parents=True, exist_ok=True)
-            f = stack.enter_context(AtomicFile(out_dir / rel))
-            f.write(payload)
-            f.sync()
-            staged.append(f)
-        for f in staged:
-            if force:
-                check_replaceable(f.path, force=True)  # something else may have appeared meanwhile
-            f.commit(replace=force)
-    return [f.path for f in staged]
+            fileset.stage(out_dir / rel).write(payload)
+        return fileset.commit()
 
 
 __all__ = [

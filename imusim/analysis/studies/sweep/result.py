@@ -146,18 +146,22 @@ class SweepResult:
         header = ",".join(self.column_names(self.units or {})) + "\n"
         return header + "".join(",".join(f"{v:.9g}" for v in row) + "\n" for row in self.rows())
 
-    def write(self, folder, *, force: bool = False) -> list[Path]:
-        """Write ``sweep.csv`` and ``sweep.json`` into ``folder`` (atomically; an existing file
-        only with ``force``); returns their paths."""
+    def write(self, folder, *, force: bool = False, extra: dict | None = None) -> list[Path]:
+        """Write ``sweep.csv``, the ``extra`` files (name -> bytes, e.g. ``{"sweep.png": png}``)
+        and ``sweep.json`` into ``folder`` as one set (:class:`imusim.core.atomic.FileSet`):
+        all published, ``sweep.json`` last, or, on any failure, an old sweep left whole; an
+        existing file is replaced only with ``force``. Returns the paths, in that order."""
         from pathlib import Path
 
-        from imusim.core.atomic import write_bytes_atomic
+        from imusim.core.atomic import FileSet
 
         folder = Path(folder)
-        out = [folder / "sweep.csv", folder / "sweep.json"]
-        write_bytes_atomic(out[0], self.to_csv().encode("ascii"), force=force)
-        write_bytes_atomic(out[1], self.to_json().encode(), force=force)
-        return out
+        files = {"sweep.csv": self.to_csv().encode("ascii"), **(extra or {})}
+        files["sweep.json"] = self.to_json().encode()
+        with FileSet(force=force) as fileset:
+            for name, data in files.items():
+                fileset.stage(folder / name).write(data)
+            return fileset.commit()
 
     def lines(self) -> list[str]:
         """What ``imu-testbench sweep`` prints: the best point, the theory and the summary."""

@@ -22,13 +22,15 @@ from imusim.analysis.studies.sweep.metrics import lab_settings_metrics, sweep_st
 from imusim.analysis.studies.sweep.result import SweepResult
 from imusim.analysis.studies.sweep.theory import theoretical_optimum
 from imusim.analysis.studies.sweep.valley import summarise_sweep
+from imusim.core import budget
 from imusim.core.errors import UsageError, UserError, suggest
 
 
 def check_request(spec, grid, fixed: dict, metric: str) -> list[GridAxis]:
     """The grid's axes, checked against the estimator: one or two distinct parameters of
     ``spec``, none also fixed, and a ``metric`` the grid's path computes (the variance kernel's
-    or the generic loop's, and the consistency metrics).
+    or the generic loop's, and the consistency metrics), and a grid within the work budget
+    (:data:`imusim.core.budget.MAX_GRID_POINTS`).
 
     ``grid``: ``"NAME=LO:HI:N:log|lin"`` strings or :class:`GridAxis`, one or two.
 
@@ -55,6 +57,7 @@ def check_request(spec, grid, fixed: dict, metric: str) -> list[GridAxis]:
             raise UsageError(f"'{a.name}' is both swept (--grid) and fixed (-p)")
     if len({a.name for a in axes}) != len(axes):
         raise UsageError("the two --grid axes must be different parameters")
+    budget.check_grid_points([a.n for a in axes])  # before any grid array is made
     choices = (KALMAN_METRICS if is_variance_grid(spec.name, axes) else GENERIC_METRICS) + CONSISTENCY_METRICS
     if metric not in choices:
         raise UsageError(f"--metric '{metric}' is not one of {', '.join(choices)}{suggest(metric, choices)}")
