@@ -242,27 +242,24 @@ def test_the_lab_report_folder_is_published_as_one_set(tmp_path, monkeypatch):
 
 
 def test_a_bag_swap_failing_puts_the_old_bag_back(tmp_path, monkeypatch):
-    from imusim.formats.export import ros2
-
     bag, new, private = tmp_path / "bag", tmp_path / "new", tmp_path / "private"
     for d, tag in ((bag, b"old"), (new, b"new")):
         d.mkdir()
         (d / "metadata.yaml").write_bytes(tag)
     private.mkdir()
-    real, calls = os.replace, []
+    real = os.replace
 
     def replace(src, dst):
-        calls.append(Path(dst))
         if Path(dst) == bag and Path(src) == new:
             raise OSError(errno.EIO, "Input/output error")
         return real(src, dst)
 
-    monkeypatch.setattr(ros2.os, "replace", replace)
+    monkeypatch.setattr(atomic.os, "replace", replace)
     with pytest.raises(OSError):
-        ros2._swap_in(new, bag, private / ".old")
+        atomic.publish_folder(new, bag, private / ".old")
     assert (bag / "metadata.yaml").read_bytes() == b"old"  # before: removed with the private folder
     monkeypatch.undo()
-    ros2._swap_in(new, bag, private / ".old")
+    atomic.publish_folder(new, bag, private / ".old")
     assert (bag / "metadata.yaml").read_bytes() == b"new"
 
 

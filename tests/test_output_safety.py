@@ -209,8 +209,6 @@ def test_every_writer_goes_through_core_atomic():
     allowed = {
         ("imusim/formats/export/ros2.py", "f.rename(tmp / new)"),  # inside the private folder
         ("imusim/formats/export/ros2.py", "meta.write_text(text)"),  # inside the private folder
-        ("imusim/formats/export/ros2.py", "os.replace(tmp, bag_dir)"),  # the publishing rename
-        ("imusim/formats/export/ros2.py", 'os.replace(bag_dir, private / ".old")'),
         ("imusim/viz/render.py", "Path(argv[1]).write_text(json.dumps(result))"),  # mkstemp file
     }
     found = set()

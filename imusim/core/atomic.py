@@ -17,7 +17,10 @@ Every file the testbench writes goes through this module (docs/robustness_output
   ``force`` anything at the name, even a dangling link, is refused.
 * **Locking**: :class:`OutputLock` takes ``fcntl.flock`` on ``.NAME.lock`` in the output folder
   (opened without following links), without waiting: a second writer of the same output is refused
-  at once, with a clear error, instead of racing the first.
+  at once, with a clear error, instead of racing the first. :func:`lock_held` tells, without
+  taking it, whether a live writer holds a lock (``verify``).
+* **Sets of files** (a dataset, an export, a sweep or report folder): :class:`FileSet`, one
+  commit step that publishes every file or, on any failure, leaves the old set whole.
 """
 
 from __future__ import annotations
@@ -470,6 +473,27 @@ def create_temp_dir(path) -> Path:
         except OSError as exc:
             raise UserError(f"cannot write: {exc.strerror or exc}", path=path) from exc
     raise UserError(f"cannot create a temporary folder ({_TEMP_ATTEMPTS} names taken)", path=path)
+
+
+def publish_folder(new, path, old) -> Path:
+    """Publish the finished folder ``new`` (made in a :func:`create_temp_dir` folder) at
+    ``path``: whatever is at ``path`` (checked by the caller) moves to ``old`` (a name inside the
+    same private folder, removed with it), then ``new`` is renamed into place; if that rename
+    fails or is interrupted, the old folder is moved back, whole. One rename publishes the whole
+    folder, so a reader sees the old one or the new one."""
+    new, path, old = Path(new), Path(path), Path(old)
+    moved = False
+    try:
+        if os.path.lexists(path):
+            os.replace(path, old)
+            moved = True
+        os.replace(new, path)
+    except BaseException:
+        if moved and not os.path.lexists(path):
+            os.replace(old, path)
+        raise
+    fsync_dir(path.parent)
+    return path
 
 
 def publish(tmp, path, *, force: bool) -> Path:

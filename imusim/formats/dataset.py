@@ -10,7 +10,8 @@ With a magnetometer profile also ``NAME.9dof.txt``: the same samples as Razor AH
 
 Written atomically and in chunks (:mod:`imusim.core.atomic`): the two data files grow as
 exclusive, unpredictably named ``.NAME.*.partial-PID-RANDOM`` files in the target folder and are
-renamed into place by :meth:`DatasetWriter.finish`, which writes the JSON metadata (with each
+renamed into place by :meth:`DatasetWriter.finish`, as one set (:class:`~imusim.core.atomic.FileSet`: all
+files or, on any failure, the old dataset whole), which writes the JSON metadata (with each
 file's sha256) and then ``NAME.json.sha256`` (the metadata's own sha256) last. A run killed mid-way
 therefore leaves only ``.partial`` files and no ``NAME.json``: nothing that looks complete. An
 existing dataset is never overwritten unless ``force`` is given; a second writer of the same

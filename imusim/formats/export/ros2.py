@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imusim.core.atomic import check_output_folder, create_temp_dir, fsync_dir
+from imusim.core.atomic import check_output_folder, create_temp_dir, publish_folder
 from imusim.core.errors import UserError
 from imusim.formats.boundary import reads, writing
 from imusim.formats.export import STORAGES
@@ -192,27 +192,12 @@ def export_ros2(data: ExportData, bag_dir, *, force: bool = False, storage: str 
             # Rename the storage file after the bag, as ros2 bag names it (NAME_0.db3 / .mcap).
             _name_storage(tmp, bag_dir.name)
             _check_bag_target(bag_dir, force)
-            _swap_in(tmp, bag_dir, private / ".old")
+            # the old bag moves into the private folder (removed with it) only as the new one
+            # comes in, and back if that rename fails
+            publish_folder(tmp, bag_dir, private / ".old")
     finally:
         shutil.rmtree(private, ignore_errors=True)
     return bag_dir
-
-
-def _swap_in(new: Path, bag_dir: Path, old: Path) -> None:
-    """Publish the finished bag folder ``new`` at ``bag_dir``: the old bag (if any) moves to
-    ``old`` (inside the private folder, removed with it) and the new one is renamed into place;
-    if that rename fails or is interrupted, the old bag is moved back, whole."""
-    moved = False
-    try:
-        if os.path.lexists(bag_dir):
-            os.replace(bag_dir, old)
-            moved = True
-        os.replace(new, bag_dir)
-    except BaseException:
-        if moved and not os.path.lexists(bag_dir):
-            os.replace(old, bag_dir)
-        raise
-    fsync_dir(bag_dir.parent)
 
 
 def _check_bag_target(bag_dir: Path, force: bool) -> None:
