@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imusim.core.atomic import check_output_folder, create_temp_dir, fsync_dir
+from imusim.core.atomic import check_output_folder, create_temp_dir, publish_folder
 from imusim.core.errors import UserError
 from imusim.formats.boundary import reads, writing
 from imusim.formats.export import STORAGES
@@ -192,10 +192,9 @@ def export_ros2(data: ExportData, bag_dir, *, force: bool = False, storage: str 
             # Rename the storage file after the bag, as ros2 bag names it (NAME_0.db3 / .mcap).
             _name_storage(tmp, bag_dir.name)
             _check_bag_target(bag_dir, force)
-            if os.path.lexists(bag_dir):  # the old bag moves into the private folder, then goes
-                os.replace(bag_dir, private / ".old")
-            os.replace(tmp, bag_dir)
-            fsync_dir(bag_dir.parent)
+            # the old bag moves into the private folder (removed with it) only as the new one
+            # comes in, and back if that rename fails
+            publish_folder(tmp, bag_dir, private / ".old")
     finally:
         shutil.rmtree(private, ignore_errors=True)
     return bag_dir
