@@ -51,10 +51,28 @@ def _fmt(x) -> str:
     return "-" if x is None else f"{x:.3f}"
 
 
-def format_table(name: str, params: dict, results, means: dict) -> str:
-    """The stdout table (plain text)."""
+def _fmt_offset(doc) -> str:
+    """A trial's truth offset as ``+4.131 +- 0.030`` [ms], '-' when not determinable."""
+    if doc is None or not doc["determinable"]:
+        return "-"
+    return f"{doc['offset_ms']:+.3f} +- {doc['std_ms']:.3f}"
+
+
+def _fmt_aligned(doc) -> str:
+    """The RMSE with the offset applied [deg] and the share of the mean square it explains."""
+    err = None if doc is None else doc.get("error")
+    if err is None:
+        return "-"
+    return f"{err['aligned_deg']:.3f} ({100 * err['explained']:+.1f} %)"
+
+
+def format_table(name: str, params: dict, results, means: dict, offsets: dict | None = None) -> str:
+    """The stdout table (plain text); ``offsets``: :meth:`BroadRun.offset_spread`."""
     width = max([len("mean")] + [len(r.trial) for r in results])
-    head = f"{'trial':<{width}}  {'incl [deg]':>10}  {'head [deg]':>10}  {'total [deg]':>11}  {'samples':>7}"
+    head = (
+        f"{'trial':<{width}}  {'incl [deg]':>10}  {'head [deg]':>10}  {'total [deg]':>11}  {'samples':>7}"
+        f"  {'truth offset [ms]':>17}  {'aligned [deg]':>17}"
+    )
     lines = [
         f"estimator {name}"
         + (f" ({', '.join(f'{k}={v}' for k, v in params.items())})" if params else " (defaults)"),
@@ -65,6 +83,7 @@ def format_table(name: str, params: dict, results, means: dict) -> str:
         lines.append(
             f"{r.trial:<{width}}  {_fmt(r.inclination_rmse_deg):>10}  "
             f"{_fmt(r.heading_rmse_deg):>10}  {_fmt(r.total_rmse_deg):>11}  {r.n_samples:>7}"
+            f"  {_fmt_offset(r.time_offset):>17}  {_fmt_aligned(r.time_offset):>17}"
         )
     lines.append("-" * len(head))
     lines.append(
@@ -75,6 +94,14 @@ def format_table(name: str, params: dict, results, means: dict) -> str:
         "RMSE over the movement samples (BROAD's definitions); heading and total only for "
         "estimators with a magnetometer ('-': the heading is free)."
     )
+    if offsets is not None and offsets["n_trials"]:
+        spread = "" if offsets["std_ms"] is None else f", std {offsets['std_ms']:.3f}"
+        lines.append(
+            f"truth offset over {offsets['n_trials']} trials [ms]: mean {offsets['mean_ms']:+.3f}{spread} "
+            f"(range {offsets['min_ms']:+.3f}..{offsets['max_ms']:+.3f}); gyro vs the truth's angular "
+            "rate, positive: the IMU runs behind the truth. 'aligned': the RMSE (total, else "
+            "inclination) with the truth shifted by it, and the share of its mean square it explains."
+        )
     return "\n".join(lines)
 
 
@@ -106,7 +133,7 @@ def run(args) -> int:
         json.dump(doc, sys.stdout, indent=2)
         print()
     else:
-        print(format_table(spec.name, params, run.trials, run.means()))
+        print(format_table(spec.name, params, run.trials, run.means(), run.offset_spread()))
         if out_dir is not None:
             print(f"plots: {out_dir}/<trial>_inclination.png ({len(run.trials)} files)")
     return 0

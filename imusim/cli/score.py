@@ -9,6 +9,7 @@ the runs are reported (:mod:`imusim.analysis.studies.montecarlo`).
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -69,10 +70,11 @@ def add_arguments(p) -> None:
     )
     p.add_argument(
         "--truth-offset",
-        type=float,
+        type=_offset_value,
         default=0.0,
-        metavar="S",
-        help="a truth on another clock: its row stamped T describes sample time T + S [s]",
+        metavar="S|auto",
+        help="a truth on another clock: its row stamped T describes sample time T + S [s]; "
+        "'auto': S estimated from the gyro against the truth's angular rate (always reported)",
     )
     p.add_argument(
         "--max-truth-gap",
@@ -113,6 +115,16 @@ def add_arguments(p) -> None:
         "--profile", default=None, help="with --runs: sensor profile (default: the one in FILE's .json)"
     )
     add_executor_arguments(p)
+
+
+def _offset_value(text: str):
+    """``--truth-offset``: seconds, or ``auto``."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds or 'auto', got {text!r}") from None
 
 
 def _fmt(x, spec=".3f") -> str:
@@ -158,6 +170,7 @@ def format_score(doc: dict, std: dict | None = None) -> str:
 
 def run(args) -> int:
     from imusim.analysis.scoring.evaluate import evaluate, get_spec
+    from imusim.analysis.scoring.time_offset import format_time_offset
     from imusim.formats.dataset import DatasetRef
 
     spec = get_spec(args.estimator)
@@ -189,6 +202,7 @@ def run(args) -> int:
                 f"profile {doc['profile']}, base seed {doc['base_seed']}): mean +- std over runs"
             )
             print(format_score(doc["mean"], doc["std"]))
+            _print_offset_over_runs(doc)
             _print_consistency(doc["mean"])
         return 0
 
@@ -199,7 +213,7 @@ def run(args) -> int:
     rec = read_with_truth(args.file, truth=args.truth, any_truth=args.any_truth)
     for name in ("truth_offset", "max_truth_gap"):
         value = getattr(args, name)
-        if value is not None and not math.isfinite(value):
+        if value is not None and value != "auto" and not math.isfinite(value):
             raise UsageError(f"--{name.replace('_', '-')} must be a finite number of seconds")
     if args.max_truth_gap is not None and args.max_truth_gap <= 0:
         raise UsageError("--max-truth-gap must be positive")
@@ -220,6 +234,8 @@ def run(args) -> int:
     else:
         print(f"{spec.name} on {dataset.imu_path} (truth {rec.truth.source})")
         print(format_score(result.score.to_dict()))
+        if result.score.time_offset is not None:
+            print(format_time_offset(result.score.time_offset))
         _print_consistency(result.to_dict())
     if args.plot:
         from imusim.core.atomic import write_bytes_atomic
@@ -242,3 +258,10 @@ def _print_consistency(doc: dict) -> None:
 
     if doc.get("consistency"):
         print(format_consistency(doc["consistency"]))
+
+
+def _print_offset_over_runs(doc: dict) -> None:
+    mean = (doc["mean"].get("time_offset") or {}).get("offset_ms")
+    std = (doc["std"].get("time_offset") or {}).get("offset_ms")
+    if mean is not None:
+        print(f"truth offset [ms] (gyro vs the truth's rate): {mean:+.3f} +- {_fmt(std)} over runs")

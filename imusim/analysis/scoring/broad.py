@@ -29,6 +29,8 @@ class TrialResult:
     t_s : (N,) float64             time [s]
     inclination_err_deg : (N,) float64   per-sample inclination error [deg] (NaN where no truth)
     valid : (N,) bool              movement mask
+    time_offset : dict or None     the truth's time offset found from the gyro, and the RMSE with
+                                   it applied (:func:`trial_time_offset`); None: not looked for
     """
 
     trial: str
@@ -39,15 +41,19 @@ class TrialResult:
     t_s: np.ndarray
     inclination_err_deg: np.ndarray
     valid: np.ndarray
+    time_offset: dict | None = None
 
     def to_dict(self) -> dict:
-        return {
+        doc = {
             "trial": self.trial,
             "inclination_rmse_deg": self.inclination_rmse_deg,
             "total_rmse_deg": self.total_rmse_deg,
             "heading_rmse_deg": self.heading_rmse_deg,
             "n_samples": self.n_samples,
         }
+        if self.time_offset is not None:
+            doc["time_offset"] = self.time_offset
+        return doc
 
 
 def score_trial(spec, stream: ImuStream, truth: GroundTruth, params: dict | None = None) -> TrialResult:
@@ -77,6 +83,26 @@ def score_estimate(est, stream: ImuStream, truth: GroundTruth) -> TrialResult:
         stream.t_s,
         inc,
         valid,
+    )
+
+
+def trial_time_offset(est, stream: ImuStream, truth: GroundTruth, result: TrialResult) -> dict:
+    """The truth's time offset on a trial (:func:`imusim.analysis.scoring.time_offset.time_offset_of`)
+    and BROAD's RMSE of ``est`` with the truth shifted by it (slerp onto the shifted times,
+    :func:`imusim.analysis.scoring.scoring.truth_on_times`) against ``result``'s: the
+    :func:`~imusim.analysis.scoring.time_offset.alignment_report` dict."""
+    from imusim.analysis.scoring.scoring import truth_on_times
+    from imusim.analysis.scoring.time_offset import alignment_report, time_offset_of
+
+    found = time_offset_of(stream, truth)
+    if not found.determinable:
+        return alignment_report(found, applied_s=0.0)
+    q_true, valid = truth_on_times(truth, stream.t_s, offset_s=found.offset_s)
+    aligned = broad_rmse_deg(est.quaternion(), q_true, valid)
+    if result.heading_rmse_deg is None:
+        aligned["total_rmse_deg"] = aligned["heading_rmse_deg"] = None  # a free heading: no error
+    return alignment_report(
+        found, applied_s=0.0, reference_s=0.0, unaligned=result.to_dict(), aligned=aligned
     )
 
 
@@ -114,22 +140,46 @@ class BroadRun:
         """:data:`MEAN_KEYS` -> mean over the trials [deg] (None where a trial has none)."""
         return {k: mean_of(self.trials, k) for k in MEAN_KEYS}
 
+    def offset_spread(self) -> dict:
+        """The truth offsets found over the trials: ``n_trials`` (those determinable),
+        ``mean_ms``, ``std_ms`` (sample std over the trials; None for fewer than two),
+        ``min_ms``, ``max_ms``."""
+        found = [
+            r.time_offset["offset_ms"]
+            for r in self.trials
+            if r.time_offset is not None and r.time_offset["determinable"]
+        ]
+        if not found:
+            return {"n_trials": 0, "mean_ms": None, "std_ms": None, "min_ms": None, "max_ms": None}
+        return {
+            "n_trials": len(found),
+            "mean_ms": float(np.mean(found)),
+            "std_ms": float(np.std(found, ddof=1)) if len(found) > 1 else None,
+            "min_ms": float(np.min(found)),
+            "max_ms": float(np.max(found)),
+        }
+
     def to_dict(self) -> dict:
         """The ``imu-testbench broad --json`` document: estimator, params (defaults filled in),
-        folder, each trial's scores and their mean."""
+        folder, each trial's scores (with its truth offset), their mean and the offsets'
+        spread."""
         return {
             "estimator": self.estimator,
             "params": {**self.defaults, **self.params},
             "dir": str(self.folder),
             "trials": [r.to_dict() for r in self.trials],
             "mean": self.means(),
+            "time_offset": self.offset_spread(),
         }
 
 
-def score_folder(estimator, folder=None, params: dict | None = None, *, on_trial=None) -> BroadRun:
+def score_folder(
+    estimator, folder=None, params: dict | None = None, *, on_trial=None, time_offset: bool = True
+) -> BroadRun:
     """Run ``estimator`` (anything :func:`imusim.analysis.scoring.evaluate.get_spec` takes) on every
     BROAD trial in ``folder`` (None: :func:`imusim.core.paths.broad_data_dir`) and score each as
-    BROAD does; ``on_trial(result)`` is called as each trial is scored (to write its figure)."""
+    BROAD does; ``on_trial(result)`` is called as each trial is scored (to write its figure).
+    ``time_offset``: find each trial's truth offset too (:func:`trial_time_offset`)."""
     from imusim.analysis.scoring.evaluate import get_spec, run_estimator
     from imusim.core.paths import broad_data_dir
     from imusim.formats.broad import list_trials
@@ -142,7 +192,11 @@ def score_folder(estimator, folder=None, params: dict | None = None, *, on_trial
     for f in list_trials(folder):
         rec = read_recording(f, format="broad")  # the one door (the truth read with the trial)
         stream, truth = rec.stream, rec.truth
-        res = score_estimate(run_estimator(spec, stream, params, path=f), stream, truth)
+        est = run_estimator(spec, stream, params, path=f)
+        res = score_estimate(est, stream, truth)
+        if time_offset:
+            res.time_offset = trial_time_offset(est, stream, truth, res)
+        del est
         results.append(res)
         if on_trial is not None:
             on_trial(res)

@@ -296,9 +296,10 @@ def evaluate(
     window_s: tuple[float, float] | None = None,
     settle_s: float = 0.0,
     heading_free: bool = False,
-    truth_offset_s: float = 0.0,
+    truth_offset_s: float | str = 0.0,
     max_truth_gap_s: float | None = None,
     path=None,
+    time_offset: bool = True,
 ) -> Evaluation:
     """Run ``estimator`` on ``stream`` and score it against ``truth``.
 
@@ -318,12 +319,19 @@ def evaluate(
         Leave out the first ``settle_s`` seconds [s], >= 0.
     heading_free : bool
         The estimator has no heading reference: yaw and heading metrics are None.
-    truth_offset_s, max_truth_gap_s : float
-        A truth on another clock: its offset [s] and the largest gap between truth rows to
-        interpolate across [s] (:func:`imusim.analysis.scoring.scoring.truth_on_times`).
+    truth_offset_s : float or ``"auto"``
+        A truth on another clock: its offset [s]
+        (:func:`imusim.analysis.scoring.scoring.truth_on_times`); ``"auto"``: the offset
+        estimated from the gyro (:mod:`imusim.analysis.scoring.time_offset`).
+    max_truth_gap_s : float or None
+        The largest gap between truth rows to interpolate across [s].
     path : str or Path, optional
         The stream's file, for messages and :attr:`Evaluation.file` (default
         ``stream.source``).
+    time_offset : bool
+        Estimate the truth's time offset from the gyro and report it in ``score.time_offset``
+        with how much of the error it explains (the score once more with the other alignment);
+        always done for ``"auto"``.
 
     Returns
     -------
@@ -332,22 +340,43 @@ def evaluate(
     Raises
     ------
     UserError
-        An estimator error, a bad window or settling time, or no sample left to score.
+        An estimator error, a bad window or settling time, no sample left to score, or
+        ``"auto"`` when the offset is not determinable (the reason given).
     """
     if isinstance(estimator, str):
         estimator = get_spec(estimator)
     where = stream.source if path is None else path
+    auto = isinstance(truth_offset_s, str)
+    if auto and truth_offset_s != "auto":
+        raise ValueError(f"truth_offset_s must be a number of seconds or 'auto', got {truth_offset_s!r}")
+    found = None
+    if time_offset or auto:
+        from imusim.analysis.scoring.time_offset import time_offset_of
+
+        found = time_offset_of(stream, truth, max_truth_gap_s=max_truth_gap_s)
+        if auto and not found.determinable:
+            raise UserError(
+                f"the truth's time offset is not determinable ({found.reason}); give it in seconds",
+                path=where,
+            )
+    applied_s = found.offset_s if auto else float(truth_offset_s)
     est = run_estimator(estimator, stream, params, path=where)
-    try:
-        sc = score(
+
+    def score_at(offset_s: float):
+        return score(
             est,
             truth,
             window_s=window_s,
             settle_s=settle_s,
             heading_free=heading_free,
-            truth_offset_s=truth_offset_s,
+            truth_offset_s=offset_s,
             max_truth_gap_s=max_truth_gap_s,
         )
+
+    try:
+        sc = score_at(applied_s)
+        if found is not None:
+            sc.time_offset = _offset_report(found, sc, score_at, applied_s, auto)
     except ValueError as exc:
         raise UserError(str(exc), path=where) from None
     if sc.n_samples == 0:
@@ -363,7 +392,7 @@ def evaluate(
         truth,
         window_s=window_s,
         settle_s=settle_s,
-        truth_offset_s=truth_offset_s,
+        truth_offset_s=applied_s,
         max_truth_gap_s=max_truth_gap_s,
     )
     return Evaluation(
@@ -374,4 +403,21 @@ def evaluate(
         estimate=est,
         score=sc,
         consistency=extra.get("consistency"),
+    )
+
+
+def _offset_report(found, sc: Score, score_at, applied_s: float, auto: bool) -> dict:
+    """:func:`~imusim.analysis.scoring.time_offset.alignment_report` of ``found`` for the score
+    ``sc`` made at ``applied_s``: scored once more at the other alignment (at 0 for ``auto``, else
+    at the offset found) to say how much of the error the offset explains."""
+    from imusim.analysis.scoring.time_offset import alignment_report
+
+    if not found.determinable:
+        return alignment_report(found, applied_s=applied_s)
+    reference_s = 0.0 if auto else applied_s
+    other = score_at(reference_s if auto else found.offset_s).to_dict()
+    here = sc.to_dict()
+    unaligned, aligned = (other, here) if auto else (here, other)
+    return alignment_report(
+        found, applied_s=applied_s, reference_s=reference_s, unaligned=unaligned, aligned=aligned
     )

@@ -360,6 +360,10 @@ class Score:
         Slope of each angle's wrapped error over time [deg/s].
     window_s : [a, b] or None, settle_s : float
         The scoring window [s from the first sample] and the settling time left out [s].
+    time_offset : dict or None
+        The truth's time offset estimated from the gyro, with its uncertainty and how much of
+        the error it explains (:func:`imusim.analysis.scoring.time_offset.alignment_report`); set
+        by :func:`imusim.analysis.scoring.evaluate.evaluate`, which has the gyro; None here.
     """
 
     n_samples: int
@@ -377,6 +381,7 @@ class Score:
     window_s: list | None = None
     settle_s: float = 0.0
     extra: dict = field(default_factory=dict)
+    time_offset: dict | None = None
 
     def to_dict(self) -> dict:
         """Plain dict (floats, None, lists); NaN never appears."""
