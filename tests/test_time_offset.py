@@ -47,6 +47,14 @@ def _planted(truth: GroundTruth, offset_s: float) -> GroundTruth:
     return GroundTruth(truth.t_s - offset_s, truth.q_world_sensor, source=truth.source)
 
 
+def _gyro_lowpass_delay_s(prof) -> float:
+    """The group delay [s] at 1 Hz of the profile's on-chip gyro Butterworth (at its internal rate)."""
+    chip = prof.gyro
+    sos = signal.butter(chip.lowpass_order, chip.bandwidth_hz[0], fs=chip.internal_rate_hz, output="sos")
+    _, gd = signal.group_delay(signal.sos2tf(sos), w=[1.0], fs=chip.internal_rate_hz)
+    return float(gd[0]) / chip.internal_rate_hz
+
+
 @pytest.fixture(scope="module", params=sorted(TOLERANCE_S))
 def ideal_steps(request):
     """(rate, stream, truth) of attitude_steps through the ideal profile at 100 and 286 Hz."""
@@ -96,10 +104,7 @@ def test_razor_gyro_delay_is_its_lowpass(rate_hz):
     """The razor gyro (42 Hz second-order Butterworth at 1 kHz on chip), host timing effects off:
     the offset is half a step plus the filter's group delay (5.33 ms at 1 Hz)."""
     prof = _profile("razor", rate_hz, "clock.host_delay", "clock.delay_spread_s", "clock.stall_rate")
-    chip = prof.gyro
-    sos = signal.butter(chip.lowpass_order, chip.bandwidth_hz[0], fs=chip.internal_rate_hz, output="sos")
-    _, gd = signal.group_delay(signal.sos2tf(sos), w=[1.0], fs=chip.internal_rate_hz)
-    expected = HALF_STEP_S + gd[0] / chip.internal_rate_hz
+    expected = HALF_STEP_S + _gyro_lowpass_delay_s(prof)
     stream, truth = simulate("attitude_steps", prof, seed=1, cache_physics=True)
     for planted_s in (0.0, 20e-3, -20e-3):
         found = time_offset_of(stream, _planted(truth, planted_s))
@@ -112,12 +117,20 @@ def test_razor_host_timing_within_its_uncertainty():
     its uncertainty says by how much (the same expectation as above)."""
     prof = load_profile("razor")
     stream, truth = simulate("attitude_steps", prof, seed=1, cache_physics=True)
-    chip = prof.gyro
-    sos = signal.butter(chip.lowpass_order, chip.bandwidth_hz[0], fs=chip.internal_rate_hz, output="sos")
-    _, gd = signal.group_delay(signal.sos2tf(sos), w=[1.0], fs=chip.internal_rate_hz)
     found = time_offset_of(stream, truth)
     assert found.determinable, found.reason
-    assert abs(found.offset_s - HALF_STEP_S - gd[0] / chip.internal_rate_hz) < 3 * found.std_s
+    assert abs(found.offset_s - HALF_STEP_S - _gyro_lowpass_delay_s(prof)) < 3 * found.std_s
+
+
+def test_slow_motion_on_jittered_stamps_refused():
+    """figure8 through the razor profile: slow turns (0.18 rad/s RMS) on a truth that shares the
+    host's jittered stamps (stalls, buffered lines). The fit misses, and its uncertainty says
+    so: refused, the miss inside three of its standard uncertainties."""
+    prof = load_profile("razor")
+    stream, truth = simulate("figure8", prof, seed=1)
+    found = time_offset_of(stream, truth)
+    assert not found.determinable and "uncertainty" in found.reason
+    assert abs(found.offset_s - HALF_STEP_S - _gyro_lowpass_delay_s(prof)) < 3 * found.std_s
 
 
 def test_gyro_bias_does_not_move_it(ideal_steps):

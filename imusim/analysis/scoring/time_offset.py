@@ -491,7 +491,7 @@ def estimate_time_offset(
     elif not std <= MAX_STD_STEPS * dt:
         reason = (
             f"its uncertainty {1e3 * std:.2f} ms exceeds {MAX_STD_STEPS:g} sample step "
-            f"({1e3 * MAX_STD_STEPS * dt:.2f} ms): too little motion"
+            f"({1e3 * MAX_STD_STEPS * dt:.2f} ms): too little motion for the noise"
         )
     return TimeOffset(not reason, reason, **common)
 
