@@ -200,6 +200,46 @@ def test_score_command_prints_and_applies(tmp_path):
     )
 
 
+def test_broad_command_reports_a_planted_offset(tmp_path):
+    """A BROAD-layout trial made from attitude_steps at 286 Hz (ideal profile), the row of sample
+    time T holding the attitude of T + 6 ms (the IMU 6 ms behind its truth, as BROAD's own 4 ms:
+    offset +6 ms): ``broad`` prints the offset and the spread, ``--json`` holds it per trial."""
+    scipy_io = pytest.importorskip("scipy.io")
+    from imusim.core.rotations import slerp_quat
+
+    stream, truth = simulate("attitude_steps", _profile("ideal", BROAD_RATE_HZ), cache_physics=True)
+    t = np.arange(len(stream)) / BROAD_RATE_HZ
+    t_truth = truth.t_s - truth.t_s[0]
+    ahead = np.full((len(t), 4), np.nan)
+    inside = t + 6e-3 <= t_truth[-1]
+    ahead[inside] = slerp_quat(t_truth, truth.q_world_sensor, t[inside] + 6e-3)
+    (tmp_path / "trials").mkdir()
+    scipy_io.savemat(
+        str(tmp_path / "trials" / "01_planted.mat"),
+        {
+            "imu_gyr": stream.gyro_rad_s,
+            "imu_acc": stream.acc_m_s2,
+            "imu_mag": np.tile([20.0, 0.0, -40.0], (len(t), 1)),
+            "opt_quat": ahead,
+            "opt_pos": np.zeros((len(t), 3)),
+            "sampling_rate": np.array([[BROAD_RATE_HZ]]),
+            "movement": np.ones((len(t), 1), np.uint8),
+            "info": np.array(["attitude_steps, the IMU 6 ms behind the truth"]),
+        },
+    )
+    rc, out = cli("broad", tmp_path / "trials", "-e", "vqf6d", "--json")
+    assert rc == 0
+    doc = json.loads(out)
+    trial = doc["trials"][0]["time_offset"]
+    assert trial["determinable"]
+    assert trial["offset_ms"] - 6.0 == pytest.approx(1e3 * HALF_STEP_S, abs=1e3 * TOLERANCE_S[BROAD_RATE_HZ])
+    assert doc["time_offset"]["n_trials"] == 1 and doc["time_offset"]["mean_ms"] == trial["offset_ms"]
+    assert trial["error"]["metric"] == "inclination_rmse_deg"
+    assert trial["error"]["unaligned_deg"] == doc["trials"][0]["inclination_rmse_deg"]
+    rc, text = cli("broad", tmp_path / "trials", "-e", "vqf6d")
+    assert rc == 0 and f"{trial['offset_ms']:+.3f} +- " in text and "truth offset over 1 trials" in text
+
+
 def test_broad_trials_consistent(broad_dir):
     """The four given trials: each offset determinable, every pair within 4 combined standard
     uncertainties, their mean near the 4 ms the accuracy issue measured (by cross-correlation)."""
