@@ -17,6 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import scipy.io
 from scipy import signal
 from scipy.spatial.transform import Rotation
 
@@ -204,7 +205,6 @@ def test_broad_command_reports_a_planted_offset(tmp_path):
     """A BROAD-layout trial made from attitude_steps at 286 Hz (ideal profile), the row of sample
     time T holding the attitude of T + 6 ms (the IMU 6 ms behind its truth, as BROAD's own 4 ms:
     offset +6 ms): ``broad`` prints the offset and the spread, ``--json`` holds it per trial."""
-    scipy_io = pytest.importorskip("scipy.io")
     from imusim.core.rotations import slerp_quat
 
     stream, truth = simulate("attitude_steps", _profile("ideal", BROAD_RATE_HZ), cache_physics=True)
@@ -214,7 +214,7 @@ def test_broad_command_reports_a_planted_offset(tmp_path):
     inside = t + 6e-3 <= t_truth[-1]
     ahead[inside] = slerp_quat(t_truth, truth.q_world_sensor, t[inside] + 6e-3)
     (tmp_path / "trials").mkdir()
-    scipy_io.savemat(
+    scipy.io.savemat(
         str(tmp_path / "trials" / "01_planted.mat"),
         {
             "imu_gyr": stream.gyro_rad_s,
