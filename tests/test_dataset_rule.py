@@ -17,7 +17,7 @@ from imusim.formats.dataset import DatasetRef, dataset_name
 from imusim.sensor.profile import load_profile
 from _cli import cli
 
-GRID = ["--grid", "gyro_var=1e-8:1e-4:3:log", "--grid", "acc_var=1e-5:1e-2:3:log"]
+GRID = ["-e", "kalman", "--grid", "gyro_var=1e-8:1e-4:3:log", "--grid", "acc_var=1e-5:1e-2:3:log"]
 
 
 @pytest.fixture(scope="module")

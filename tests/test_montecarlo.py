@@ -84,6 +84,8 @@ def test_sweep_runs_identical_for_jobs_1_and_2(noisy_dataset, tmp_path):
     base = [
         "sweep",
         path,
+        "-e",
+        "kalman",
         "--grid",
         "gyro_var=1e-9:1e-5:5:log",
         "--grid",

@@ -82,7 +82,7 @@ def test_white_noise_sweep_finds_the_theoretical_optimum(white_profile, tmp_path
     of the theory in each variance; the RMSE sweep (which only sees the ratio) in the ratio."""
     assert cli("generate", "static", "--profile", white_profile, "--duration", 600, "--out", tmp_path)[0] == 0
     data = tmp_path / "static.txt"
-    grid = ["--grid", "gyro_var=1e-10:1e-5:21:log", "--grid", "acc_var=1e-6:1e-3:19:log"]
+    grid = ["-e", "kalman", "--grid", "gyro_var=1e-10:1e-5:21:log", "--grid", "acc_var=1e-6:1e-3:19:log"]
     rc, text = cli(
         "sweep", data, *grid, "--metric", "pitch_nll", "--profile", white_profile, "--out", tmp_path / "nll"
     )
@@ -118,6 +118,8 @@ def test_sweep_runs_on_a_real_recording_without_truth(real_static, tmp_path):
     rc, text = cli(
         "sweep",
         real_static,
+        "-e",
+        "kalman",
         "--grid",
         "gyro_var=1e-8:1e-2:7:log",
         "--grid",
@@ -135,6 +137,8 @@ def test_sweep_runs_on_a_real_recording_without_truth(real_static, tmp_path):
         cli(
             "sweep",
             real_static,
+            "-e",
+            "kalman",
             "--grid",
             "gyro_var=1e-8:1e-2:3:log",
             "--grid",
@@ -154,7 +158,18 @@ def test_the_library_sweep_is_what_the_command_writes(real_static, tmp_path):
     from imusim.formats.recording import read_recording
 
     grid = ["gyro_var=1e-8:1e-2:7:log", "acc_var=1e-5:1e-1:5:log"]
-    argv = ["sweep", real_static, "--grid", grid[0], "--grid", grid[1], "--metric", "roll_nll"]
+    argv = [
+        "sweep",
+        real_static,
+        "-e",
+        "kalman",
+        "--grid",
+        grid[0],
+        "--grid",
+        grid[1],
+        "--metric",
+        "roll_nll",
+    ]
     assert cli(*argv, "--profile", "razor", "--out", tmp_path)[0] == 0
     stream = read_recording(real_static).stream
     res = im.sweep("kalman", stream, None, grid, metric="roll_nll", profile="razor")

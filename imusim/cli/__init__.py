@@ -20,7 +20,21 @@ import types
 import warnings
 
 from imusim import __version__
+from imusim.cli._options import did_you_mean
 from imusim.core.errors import UserError, from_os_error
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with "did you mean" for a misspelt command or choice (Python 3.11's argparse has
+    none; 3.14's ``suggest_on_error`` is not available here). Sub-parsers inherit the class."""
+
+    def _check_value(self, action, value):
+        if action.choices is not None and value not in action.choices:
+            choices = ", ".join(map(repr, action.choices))
+            raise argparse.ArgumentError(
+                action,
+                f"invalid choice: {value!r}{did_you_mean(value, action.choices)} (choose from {choices})",
+            )
 
 
 def _broken_command(name: str, exc: BaseException) -> types.ModuleType:
@@ -56,7 +70,7 @@ def _command_modules():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="imu-testbench",
         description="Physics-simulated IMU testbench: simulate, write Razor streams, estimate, score.",
     )
@@ -93,7 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     args, extra = parser.parse_known_args(argv)
     if extra:  # report an unknown option with the command's own usage, not the top level's
         sub = parser._command_parsers.get(getattr(args, "command", None), parser)
-        sub.error(f"unrecognized arguments: {' '.join(extra)}")
+        known = sub._option_string_actions
+        hints = "".join(did_you_mean(a, known) for a in extra if a.startswith("-"))
+        sub.error(f"unrecognized arguments: {' '.join(extra)}{hints}")
     if not getattr(args, "_run", None):
         parser.print_help(sys.stderr)
         return 2

@@ -41,6 +41,7 @@ def add_executor_arguments(parser: argparse.ArgumentParser, *, default_jobs_help
         "--jobs",
         type=int,
         default=None,
+        metavar="N",
         help=f"parallel workers (default: {default_jobs_help}); 1 runs in this "
         "process; with --scheduler the cluster's size is used instead",
     )
@@ -77,3 +78,49 @@ def check_settle(settle_s: float) -> None:
     """``--settle`` must be a finite number of seconds >= 0 (a usage error otherwise)."""
     if not (settle_s >= 0 and math.isfinite(settle_s)):
         raise UsageError(f"--settle must be >= 0 seconds, got {settle_s}")
+
+
+# The option vocabulary every command follows (docs/cli.md, "One vocabulary"): a concept's visible
+# spellings and its dest; tests/test_cli_vocabulary.py holds every command's parser to it.
+VOCABULARY: dict[str, tuple[tuple[str, ...], str]] = {
+    "estimator": (("-e", "--estimator"), "estimator"),
+    "param": (("-p", "--param"), "param"),
+    "out": (("-o", "--out"), "out"),
+    "plot": (("--plot",), "plot"),
+    "json": (("--json",), "json"),
+    "force": (("--force",), "force"),
+    "runs": (("--runs",), "runs"),
+    "jobs": (("--jobs",), "jobs"),
+    "seed": (("--seed",), "seed"),
+    "profile": (("--profile",), "profile"),
+}
+
+
+def add_hidden_alias(parser: argparse.ArgumentParser, action: argparse.Action, *option_strings: str) -> None:
+    """Let ``parser`` accept ``option_strings`` as old spellings of ``action``, left out of ``--help``.
+
+    The alias is the same action (not a second one with the same dest), so ``required=True`` and
+    the value are shared: ``fit-profile --output P`` is exactly ``fit-profile -o P``.
+    """
+    for s in option_strings:
+        if s in parser._option_string_actions:
+            raise ValueError(f"{s} is already an option of {parser.prog}")
+        parser._option_string_actions[s] = action
+
+
+def option_strings(parser: argparse.ArgumentParser) -> list[str]:
+    """Every option spelling ``parser`` accepts, hidden aliases included."""
+    return sorted(parser._option_string_actions)
+
+
+def did_you_mean(word: str, choices) -> str:
+    """``" (did you mean X?)"`` for the closest of ``choices`` to a misspelt ``word``, else ``""``.
+
+    difflib's ratio with a 0.6 cut-off: ``--profle`` finds ``--profile``, ``scor`` finds ``score``,
+    an unrelated word finds nothing rather than a random suggestion.
+    """
+    import difflib
+
+    key = word.split("=", 1)[0]
+    close = difflib.get_close_matches(key, [str(c) for c in choices], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""

@@ -28,6 +28,7 @@ def add_arguments(p) -> None:
         "ROS 2 bag, ULog, BROAD), or /dev/stdin for a pipe",
     )
     p.add_argument(
+        "-o",
         "--out",
         metavar="DIR",
         default=None,

@@ -40,6 +40,7 @@ def add_arguments(parser) -> None:
     add_param_argument(parser)
     parser.add_argument("--json", action="store_true", help="print JSON instead of the table")
     parser.add_argument(
+        "-o",
         "--out",
         metavar="DIR",
         default=None,

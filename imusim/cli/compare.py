@@ -30,7 +30,11 @@ def add_arguments(p):
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
-        "--out", default=None, metavar="DIR", help="write DIR/twin_compare.png and DIR/twin_compare.json"
+        "-o",
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="write DIR/twin_compare.png and DIR/twin_compare.json",
     )
     p.add_argument("--force", action="store_true", help="overwrite files in --out")
 

@@ -30,6 +30,7 @@ def add_arguments(p):
         help="euroc: EuRoC/ASL folder; ros2: ROS 2 bag (rosbags)",
     )
     p.add_argument(
+        "-o",
         "--out",
         required=True,
         metavar="DIR",

@@ -6,6 +6,7 @@ import math
 import sys
 from pathlib import Path
 
+from imusim.cli._options import add_hidden_alias
 from imusim.core.atomic import check_replaceable, write_bytes_atomic
 from imusim.core.errors import UsageError
 from imusim.sensor.profile import G_SIM_M_S2, ODENSE_INTENSITY_UT
@@ -49,7 +50,8 @@ def add_arguments(p):
         metavar="UT",
         help=f"the local field's intensity [uT] (default the lab's site, Odense, WMM: {ODENSE_INTENSITY_UT})",
     )
-    p.add_argument("-o", "--output", required=True, help="profile TOML file to write")
+    out = p.add_argument("-o", "--out", required=True, metavar="FILE", help="profile TOML file to write")
+    add_hidden_alias(p, out, "--output")  # the spelling before docs/cli.md's vocabulary
     p.add_argument("--force", action="store_true", help="overwrite the output file")
     p.add_argument("--name", default=None, help="profile name (default: the output file's stem)")
     p.add_argument(
@@ -71,7 +73,7 @@ def run(args) -> int:
         raise UsageError(
             f"--mag-intensity must be a field intensity in uT (1 to 1000), got {args.mag_intensity}"
         )
-    out = Path(args.output)
+    out = Path(args.out)
     check_replaceable(out, force=args.force)
     fit = fit_recordings(
         args.static_file,

@@ -42,7 +42,7 @@ def add_arguments(p):
     p.add_argument(
         "--profile", default="ideal", help="sensor profile: ideal, razor or a profile .toml (default: ideal)"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor errors (default: 0)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the sensor errors (default: 0)")
     p.add_argument(
         "--duration",
         type=float,
@@ -50,7 +50,7 @@ def add_arguments(p):
         metavar="S",
         help="simulated seconds (default: the scenario's duration)",
     )
-    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
+    p.add_argument("-o", "--out", default="out", metavar="DIR", help="output folder (default: out)")
     p.add_argument("--force", action="store_true", help="overwrite an existing dataset")
     p.add_argument(
         "--format",

@@ -28,9 +28,13 @@ def add_arguments(p) -> None:
         "$IMU_TESTBENCH_DATA/razor, else ../shared/data/razor); figures without "
         "them show the twins only",
     )
-    p.add_argument("--out", default="lab_report", metavar="DIR", help="output folder (default: ./lab_report)")
+    p.add_argument(
+        "-o", "--out", default="lab_report", metavar="DIR", help="output folder (default: ./lab_report)"
+    )
     p.add_argument("--profile", default="razor", help="sensor profile of the twins (default razor)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the twins' sensor errors (default 0)")
+    p.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="seed of the twins' sensor errors (default 0)"
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing report")
 
 

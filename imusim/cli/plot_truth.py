@@ -22,7 +22,9 @@ def add_arguments(p):
         metavar="DATASET_OR_SCENARIO",
         help="a dataset's NAME.txt / NAME.json / NAME.truth.csv, or a scenario name or .toml",
     )
-    p.add_argument("--out", default=None, metavar="PNG", help="PNG to write (default: ./<name>_truth.png)")
+    p.add_argument(
+        "-o", "--out", default=None, metavar="PNG", help="PNG to write (default: ./<name>_truth.png)"
+    )
     p.add_argument(
         "--window",
         type=float,

@@ -19,7 +19,13 @@ def add_arguments(p):
         metavar="SCENARIO_OR_DATASET",
         help="scenario name or .toml, or a dataset's NAME.txt / NAME.json",
     )
-    p.add_argument("--out", required=True, help="output .mp4 (or .mkv/.mov/.avi); .png with --frame")
+    p.add_argument(
+        "-o",
+        "--out",
+        required=True,
+        metavar="FILE",
+        help="output .mp4 (or .mkv/.mov/.avi); .png with --frame",
+    )
     p.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
     p.add_argument("--width", type=int, default=640, help="image width [px], even (default 640)")
     p.add_argument("--height", type=int, default=480, help="image height [px], even (default 480)")

@@ -107,6 +107,7 @@ def add_arguments(p) -> None:
         "--seed",
         type=int,
         default=None,
+        metavar="N",
         help="with --runs: base seed of the N run seeds (default: the dataset's seed)",
     )
     p.add_argument(

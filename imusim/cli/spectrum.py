@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from imusim.cli._options import add_hidden_alias
+
 NAME = "spectrum"
 HELP = "Welch PSD per axis, rotor-harmonic peaks, vibration level and clip counts of an IMU file"
 
@@ -15,9 +17,10 @@ def add_arguments(p):
         help="recording in any supported format (a dataset's file adds rotor speeds and the range "
         "from NAME.json)",
     )
-    p.add_argument("--out", metavar="PNG", help="write the PSD (and spectrogram) figure here")
+    plot = p.add_argument("--plot", metavar="PNG", help="write the PSD (and spectrogram) figure here")
+    add_hidden_alias(p, plot, "--out")  # the spelling before docs/cli.md's vocabulary
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--force", action="store_true", help="overwrite --out")
+    p.add_argument("--force", action="store_true", help="overwrite the --plot PNG")
     p.add_argument("--skip-bad-lines", action="store_true", help="skip malformed lines")
 
 
@@ -25,16 +28,16 @@ def run(args) -> int:
     from imusim.analysis.signals.spectrum import analyse_recording
     from imusim.core.atomic import check_replaceable, write_bytes_atomic
 
-    if args.out:  # before the work: an existing (or non-replaceable) output is refused now
-        check_replaceable(args.out, force=args.force)
+    if args.plot:  # before the work: an existing (or non-replaceable) output is refused now
+        check_replaceable(args.plot, force=args.force)
     spec = analyse_recording(args.file, skip_bad_lines=args.skip_bad_lines)
-    if args.out:
+    if args.plot:
         from imusim.viz.spectrum import spectrum_png
 
-        write_bytes_atomic(args.out, spectrum_png(spec, Path(args.file).name), force=args.force)
+        write_bytes_atomic(args.plot, spectrum_png(spec, Path(args.file).name), force=args.force)
     doc = {"file": str(args.file), **spec.as_dict()}
-    if args.out:
-        doc["figure"] = str(args.out)
+    if args.plot:
+        doc["figure"] = str(args.plot)
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0
@@ -63,6 +66,6 @@ def run(args) -> int:
         print(f"clipping    output samples at full scale: {spec.clip_samples}")
     if spec.clip_internal is not None:
         print(f"            internal samples clipped by the chip: {spec.clip_internal}")
-    if args.out:
-        print(f"figure      {args.out}")
+    if args.plot:
+        print(f"figure      {args.plot}")
     return 0

@@ -36,9 +36,9 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--estimator",
         "-e",
-        default="kalman",
+        required=True,
         metavar="NAME",
-        help="estimator (default kalman; kalman and kalman_lab over gyro_var x acc_var are vectorised)",
+        help="estimator name, as for score (kalman and kalman_lab over gyro_var x acc_var are vectorised)",
     )
     p.add_argument(
         "--grid",
@@ -75,8 +75,8 @@ def add_arguments(p) -> None:
         help="Monte Carlo: generate the dataset again with N seeds; mean (and std) of "
         "each metric at each point",
     )
-    p.add_argument("--seed", type=int, default=None, help="with --runs: base seed")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--seed", type=int, default=None, metavar="N", help="with --runs: base seed")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite an existing sweep in DIR")
     add_executor_arguments(p)
 

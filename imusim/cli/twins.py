@@ -20,7 +20,7 @@ DESCRIPTION = (
 
 def add_arguments(p):
     p.add_argument("--profile", default="razor", help="sensor profile: name or .toml (default razor)")
-    p.add_argument("--out", required=True, metavar="DIR", help="folder for the four .toml files")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="folder for the four .toml files")
     p.add_argument("--force", action="store_true", help="overwrite existing twin scenarios")
 
 

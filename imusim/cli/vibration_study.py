@@ -21,9 +21,18 @@ def add_arguments(p):
         help="front-right rotor static imbalances [g mm]",
     )
     p.add_argument("--mount", choices=("rigid", "soft"), nargs="+", default=["rigid", "soft"])
-    p.add_argument("--estimator", nargs="+", default=None, help="registered names (default all)")
+    p.add_argument(
+        "-e",
+        "--estimator",
+        nargs="+",
+        action="extend",
+        default=None,
+        metavar="NAME",
+        help="estimators (repeatable; default every registered one): names as for score, or your own "
+        "as MODULE:FUNCTION (docs/plugins.md)",
+    )
     p.add_argument("--duration", type=float, default=14.0, help="simulated seconds per case")
-    p.add_argument("--profile", default="razor")
+    p.add_argument("--profile", default="razor", help="sensor profile (default razor)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 

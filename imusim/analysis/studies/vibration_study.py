@@ -120,14 +120,16 @@ def run_study(
         Front-right rotor static imbalance per case [g mm].
     mounts : sequence of {'rigid', 'soft'}
     profile : str or Profile
-    estimators : sequence of str, optional
-        Registered names (default: all).
+    estimators : sequence of str or EstimatorSpec, optional
+        Anything :func:`~imusim.analysis.scoring.plugins.get_spec` resolves: registered names,
+        plugins, your own ``MODULE:FUNCTION`` (default: every registered estimator).
     duration_s, settle_s : float
         Simulated time and the part left out of the score (take-off) [s].
     seed : int
     """
     from imusim import estimators as est_pkg
 
+    from imusim.analysis.scoring.plugins import get_spec
     from imusim.analysis.signals.spectrum import vibe_levels
     from imusim.sensor.profile import load_profile
     from imusim.sim.scenario import load_scenario
@@ -135,7 +137,8 @@ def run_study(
     prof = load_profile(profile)
     acc_wide = dataclasses.replace(prof.acc, counts_min=-WIDE_RANGE_COUNTS, counts_max=WIDE_RANGE_COUNTS - 1)
     prof_wide = dataclasses.replace(prof, acc=acc_wide)
-    names = list(estimators) if estimators else sorted(est_pkg.REGISTRY)
+    # resolved once, before any simulation: a misspelt or broken estimator fails in a second
+    specs = [get_spec(e) for e in (estimators or sorted(est_pkg.REGISTRY))]
     cases = []
     for mount in mounts:
         base = load_scenario(MOUNT_SCENARIOS[mount]).with_duration(duration_s)
@@ -157,10 +160,9 @@ def run_study(
                     stream.acc_m_s2[scored].mean(axis=0) - stream_w.acc_m_s2[scored].mean(axis=0)
                 ),
             )
-            for name in names:
-                spec = est_pkg.get(name)
-                case.inclination_rmse_deg[name] = _inclination(spec, stream, truth, settle_s)
-                case.inclination_rmse_wide_deg[name] = _inclination(spec, stream_w, truth_w, settle_s)
+            for spec in specs:
+                case.inclination_rmse_deg[spec.name] = _inclination(spec, stream, truth, settle_s)
+                case.inclination_rmse_wide_deg[spec.name] = _inclination(spec, stream_w, truth_w, settle_s)
             cases.append(case)
     return cases
 
