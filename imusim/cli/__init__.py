@@ -113,11 +113,20 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help(sys.stderr)
         return 2
+    from imusim.cli._kernels import announce_compilation
+
+    def say(text):
+        print(f"imu-testbench {args.command}: {text}", file=sys.stderr)
+
+    compiling = announce_compilation(say)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", UserWarning)
             warnings.showwarning = _warning_line(args.command)
-            return int(args._run(args) or 0)
+            rc = int(args._run(args) or 0)
+        if compiling.summary():
+            say(compiling.summary())
+        return rc
     except UserError as exc:
         if args.debug:
             raise
@@ -153,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
             "(this is a bug; run again with --debug for the traceback)",
         )
         return 1
+    finally:
+        compiling.close()
 
 
 if __name__ == "__main__":

@@ -46,6 +46,13 @@ def add_arguments(p) -> None:
     )
     add_param_argument(p)
     p.add_argument(
+        "--theory",
+        metavar="PROFILE",
+        default=None,
+        help="a Kalman-type filter (kalman, kalman_lab, kalman2, mekf) with the Q and R this sensor "
+        "profile's noise implies (docs/variances.md); -p still sets a parameter",
+    )
+    p.add_argument(
         "--truth",
         metavar="TRUTH.csv",
         default=None,
@@ -116,6 +123,24 @@ def add_arguments(p) -> None:
     add_executor_arguments(p)
 
 
+def theory_params(estimator: str, profile: str, explicit: dict) -> dict:
+    """The white-noise theory's Q, R and start for ``estimator`` from ``profile``
+    (:func:`imusim.analysis.studies.kalman_theory.recommend`, at the profile's rate), under the
+    explicit ``-p`` values; printed on stderr so a --json stdout stays one object."""
+    from imusim.analysis.studies.kalman_theory import THEORY_ESTIMATORS, recommend
+    from imusim.sensor.profile import load_profile
+
+    if estimator not in THEORY_ESTIMATORS:
+        raise UsageError(
+            f"--theory needs a Kalman-type filter ({', '.join(THEORY_ESTIMATORS)}), not '{estimator}'"
+        )
+    prof = load_profile(profile)
+    theory = recommend(prof, estimator).params
+    shown = ", ".join(f"{k}={v:.4g}" for k, v in theory.items() if k not in explicit)
+    print(f"theory of profile {prof.name} at {prof.rate_hz:g} Hz: {shown}", file=sys.stderr)
+    return {**theory, **explicit}
+
+
 def _fmt(x, spec=".3f") -> str:
     return "-" if x is None else format(x, spec)
 
@@ -163,6 +188,8 @@ def run(args) -> int:
 
     spec = get_spec(args.estimator)
     params = parse_params(args.param, spec)
+    if args.theory is not None:
+        params = theory_params(spec.name, args.theory, params)
     window = parse_window(args.window)
     check_settle(args.settle)
     dataset = DatasetRef.beside(args.file)

@@ -287,6 +287,32 @@ def source_profiles(profile) -> dict:
     }
 
 
+def profile_sources(profile) -> tuple[str, ...]:
+    """The :data:`ERROR_SOURCES` that ``profile`` itself sets, in their order: the rows of
+    :func:`inflation_table` that describe this sensor (``sources=profile_sources(p)``).
+
+    A source is set when one of its fields differs from the white-noise-only profile's: any
+    turn-on bias or its spread, any scale factor, any off-diagonal misalignment (the datasheet
+    values :func:`source_profiles` falls back on are not the profile's), ``quantize`` on either
+    triad, a noise bandwidth > 0, or any host-timestamp jitter of the clock.
+    """
+    acc, gyro, clock = profile.acc, profile.gyro, profile.clock
+
+    def any_of(*arrays) -> bool:
+        return any(bool(np.any(np.asarray(a, dtype=np.float64) != 0.0)) for a in arrays)
+
+    has = {
+        "turn-on bias": any_of(acc.bias, acc.bias_sigma, gyro.bias, gyro.bias_sigma),
+        "scale factor": any_of(acc.scale_factor, gyro.scale_factor),
+        "misalignment": any_of(acc.misalignment, gyro.misalignment),
+        "quantisation": bool(acc.quantize or gyro.quantize),
+        "noise bandwidth": any_of(acc.noise_bandwidth_hz, gyro.noise_bandwidth_hz),
+        "timing jitter": any_of(clock.delay_spread_s, clock.stall_rate, clock.stall_mean_s, clock.min_gap_s),
+    }
+    assert tuple(has) == ERROR_SOURCES  # a new source must say here when a profile sets it
+    return tuple(name for name, on in has.items() if on)
+
+
 #: (row name, flight scenario): rotor vibration on and off on the same flight, same seeds
 VIBRATION_CASES = (
     ("rotor vibration, balanced props", "hover_vibration"),

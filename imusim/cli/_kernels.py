@@ -1,0 +1,291 @@
+"""The numba kernels' disk cache, seen from the command line: which kernels are cold, the
+announcement of a compilation while a command runs, and the warm-up that compiles them all.
+
+Not a command (the leading underscore keeps :mod:`imusim.cli`'s discovery away). Nothing here
+guesses: a kernel is *cold* when numba's own index file for it (``NAME-LINE.pyXY.nbi``) is
+missing, from another numba version, stale (the source's stamp changed) or holds no entry for
+this machine's code generator and the function's current bytecode -- exactly the test numba's
+loader applies. A compilation is *announced* when numba signals one (its ``numba:compile``
+event fires on a cache miss only, never on a load), so a warm cache prints nothing.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.abc
+import importlib.util
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+#: Seconds each kernel took to compile from a cold cache (``NUMBA_CACHE_DIR`` empty) on the
+#: project's 2-core reference machine, shared and busy, by ``imu-testbench warmup``; a top-level
+#: kernel's time includes the building blocks it calls. Kernels not listed count as
+#: :data:`UNLISTED_COMPILE_S`. Used only for the "~N s" of the announcement.
+COMPILE_S: dict[str, float] = {}
+UNLISTED_COMPILE_S = 2.0
+#: a step announces itself when it is expected to, or does, take longer than this [s]
+STEP_NOTICE_S = 2.0
+
+_ROOTS = (Path(__file__).resolve().parents[1], Path(__file__).resolve().parents[2] / "estimators")
+
+
+def kernel_name(dispatcher) -> str:
+    """``module:qualname`` of a dispatcher's Python function."""
+    f = dispatcher.py_func
+    return f"{f.__module__}:{f.__qualname__}"
+
+
+def kernel_modules() -> list[str]:
+    """The modules of the package whose source asks numba for a disk cache (``cache=True``),
+    found by reading the source (nothing imported)."""
+    mods = []
+    for root, pkg in ((_ROOTS[0], "imusim"), (_ROOTS[1], "imusim.estimators")):
+        for path in sorted(root.rglob("*.py")):
+            if root == _ROOTS[0] and path.is_relative_to(root / "estimators"):
+                continue  # the link to estimators/: listed once, under its own root
+            if "cache=True" in path.read_text(encoding="utf-8", errors="replace"):
+                rel = path.relative_to(root).with_suffix("")
+                parts = [p for p in rel.parts if p != "__init__"]
+                mods.append(".".join([pkg, *parts]))
+    return mods
+
+
+def cached_kernels(modules=None) -> list:
+    """The cache-enabled numba dispatchers defined in ``modules`` (default
+    :func:`kernel_modules`, imported), without the ``inline="always"`` building blocks: those are
+    inlined into their callers and never compiled (nor cached) on their own."""
+    from numba.core.dispatcher import Dispatcher
+
+    out, seen = [], set()
+    for name in kernel_modules() if modules is None else modules:
+        mod = importlib.import_module(name)
+        for obj in vars(mod).values():
+            if not isinstance(obj, Dispatcher) or id(obj) in seen:
+                continue
+            if obj.py_func.__module__ != mod.__name__ or obj.targetoptions.get("inline") == "always":
+                continue
+            if type(obj._cache).__name__ == "NullCache":
+                continue
+            seen.add(id(obj))
+            out.append(obj)
+    return sorted(out, key=kernel_name)
+
+
+def is_cold(dispatcher) -> bool:
+    """True when numba's index for ``dispatcher`` holds no entry it would load on this machine
+    for the function's current bytecode (missing, other numba version, stale or foreign)."""
+    cache = dispatcher._cache
+    index = cache._cache_file._load_index()  # {} for a missing, stale or other-version index
+    if not index:
+        return True
+    codegen = dispatcher.targetctx.codegen()
+    return not any(cache._index_key(key[0], codegen) == key for key in index)
+
+
+def estimate_s(dispatchers) -> float:
+    """Expected compile time [s] of ``dispatchers`` (:data:`COMPILE_S`)."""
+    return sum(COMPILE_S.get(kernel_name(d), UNLISTED_COMPILE_S) for d in dispatchers)
+
+
+class _CompileNotices:
+    """numba ``numba:compile`` listener: the first top-level compilation prints the
+    announcement once, a top-level step expected or running longer than :data:`STEP_NOTICE_S`
+    prints its own line, and :meth:`summary` the total."""
+
+    def __init__(self, say):
+        self.say = say
+        self.depth = 0
+        self.announced = False
+        self.count = 0
+        self.total_s = 0.0
+        self.times_s: dict[str, float] = {}
+        self._t0 = 0.0
+        self._timer = None
+        self._registered = None
+        self._finder = None
+
+    def register(self) -> None:
+        from numba.core import event
+
+        self._registered = self._listener()
+        event.register("numba:compile", self._registered)
+
+    def close(self) -> None:
+        """Stop listening (a process running several commands, a test, registers one each)."""
+        if self._finder is not None and self._finder in sys.meta_path:
+            sys.meta_path.remove(self._finder)
+        if self._registered is not None:
+            from numba.core import event
+
+            event.unregister("numba:compile", self._registered)
+            self._registered = None
+        if self._timer is not None:
+            self._timer.cancel()
+
+    def _listener(self):
+        from numba.core.event import Listener
+
+        notices = self
+
+        class _L(Listener):
+            def on_start(self, event):
+                notices.start(event.data["dispatcher"])
+
+            def on_end(self, event):
+                notices.end(event.data["dispatcher"])
+
+        return _L()
+
+    def start(self, dispatcher) -> None:
+        self.depth += 1
+        if self.depth > 1:  # a building block compiled inside its caller: the caller's step
+            return
+        name = kernel_name(dispatcher)
+        expect = COMPILE_S.get(name, UNLISTED_COMPILE_S)
+        # a kernel without a disk cache (the simulation's loops hold a pointer to MuJoCo's C
+        # step, which numba cannot cache) compiles in every process: not "first run only"
+        when = "first run only" if type(dispatcher._cache).__name__ != "NullCache" else "each run"
+        if not self.announced and when == "first run only":
+            self.announced = True
+            self.say(f"compiling kernels (first run only, ~{expect:.0f} s)")
+        elif expect > STEP_NOTICE_S:
+            self.say(f"  compiling {name} ({when}, ~{expect:.0f} s)")
+        self._t0 = time.perf_counter()
+        if expect <= STEP_NOTICE_S:  # not announced: say so if it turns out long
+            self._timer = threading.Timer(STEP_NOTICE_S, self.say, args=(f"  compiling {name} ({when}) ...",))
+            self._timer.daemon = True
+            self._timer.start()
+
+    def end(self, dispatcher) -> None:
+        self.depth -= 1
+        if self.depth:
+            return
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+        took = time.perf_counter() - self._t0
+        self.count += 1
+        self.total_s += took
+        self.times_s[kernel_name(dispatcher)] = took
+        if took > STEP_NOTICE_S:
+            self.say(f"  compiled {kernel_name(dispatcher)} in {took:.1f} s")
+
+    def summary(self) -> str | None:
+        if not self.count:
+            return None
+        return f"compiled {self.count} kernels in {self.total_s:.1f} s (cached: the next run starts at once)"
+
+
+class _AfterImport(importlib.abc.MetaPathFinder):
+    """Runs ``then()`` once ``numba`` has been imported: the listener is registered only by a
+    command that uses numba (importing numba up front would cost every command half a second)."""
+
+    def __init__(self, then):
+        self.then = then
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname != "numba":
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(fullname)
+        if spec is None or spec.loader is None:
+            return spec
+        exec_module, then = spec.loader.exec_module, self.then
+
+        def exec_then(module):
+            exec_module(module)
+            then()
+
+        spec.loader.exec_module = exec_then
+        return spec
+
+
+def announce_compilation(say) -> _CompileNotices:
+    """Print (through ``say(text)``) when numba compiles during this process; returns the
+    notices (their :meth:`~_CompileNotices.summary` for the end of the command)."""
+    notices = _CompileNotices(say)
+    if "numba" in sys.modules:
+        notices.register()
+    else:
+        notices._finder = _AfterImport(notices.register)
+        sys.meta_path.insert(0, notices._finder)
+    return notices
+
+
+@dataclass(frozen=True)
+class Warmup:
+    """What :func:`warm_up` did: every cache-enabled kernel and whether it was cold before,
+    the seconds of each step, and the kernels still cold after (none, unless a kernel is
+    reached by no step: then it is named here), and each top-level compilation's seconds."""
+
+    kernels: tuple[str, ...]
+    cold_before: tuple[str, ...]
+    steps_s: tuple[tuple[str, float], ...]
+    still_cold: tuple[str, ...]
+    compiled_s: dict
+
+
+def warm_up(progress=None) -> Warmup:
+    """Compile every kernel once, by running what uses them on a few seconds of data: a
+    9-axis flight with vibration through the error model, the Razor writer and reader; every
+    registered estimator, whole and block by block; the variance sweep grid; Allan deviation.
+    ``progress(text)`` is called before each step."""
+    import warnings
+
+    kernels = cached_kernels()
+    cold = tuple(kernel_name(d) for d in kernels if is_cold(d))
+    steps = []
+
+    def step(label, fn):
+        if progress is not None:
+            progress(label)
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a 2 s flight's warnings are not the user's
+            out = fn()
+        steps.append((label, time.perf_counter() - t0))
+        return out
+
+    timing = _CompileNotices(lambda text: None)
+    timing.register()
+    try:
+        _steps(step)
+    finally:
+        timing.close()
+    still = tuple(kernel_name(d) for d in kernels if is_cold(d))
+    return Warmup(tuple(kernel_name(d) for d in kernels), cold, tuple(steps), still, dict(timing.times_s))
+
+
+def _steps(step) -> None:
+    """The warm-up's steps, each through ``step(label, fn)``."""
+    from imusim.analysis.scoring.evaluate import estimate_csv, run_estimator
+    from imusim.analysis.signals.allan import allan_of_stream
+    from imusim.analysis.studies.sweep.run import run_sweep
+    from imusim.estimators import REGISTRY
+    from imusim.pipeline.memory import simulate
+
+    # in memory: the magnetometer stays (the Razor $SFIMU text has none) for the 9-axis filters
+    stream, truth = step(
+        "simulation with vibration, error model",
+        lambda: simulate("hover_vibration", "razor9", duration_s=2.0),
+    )
+    step("Razor writer and reader", lambda: simulate("static", "razor", duration_s=1.0, format="razor"))
+    for name in sorted(REGISTRY):
+        spec = REGISTRY[name]
+
+        def both(spec=spec):
+            run_estimator(spec, stream)
+            for _ in estimate_csv(spec, stream).blocks:
+                pass
+
+        step(f"estimator {name}", both)
+    step(
+        "variance sweep grid",
+        lambda: run_sweep(
+            "kalman", ["gyro_var=1e-6:1e-4:2:log", "acc_var=1e-4:1e-2:2:log"], stream=stream, truth=truth
+        ),
+    )
+    step("Allan deviation", lambda: allan_of_stream(stream))
