@@ -24,9 +24,15 @@ VALUE_METAVAR = {
 FLAGS = ("json", "force")
 
 
-def _doc_spellings() -> set[tuple[str, ...]]:
+def _doc_table() -> dict[tuple[str, ...], set[str]]:
+    """docs/cli.md's table: the spellings of each row -> the commands its last column names."""
     section = DOC.read_text().split("## One vocabulary", 1)[1].split("\n## ", 1)[0]
-    return {tuple(m.split("/")) for m in re.findall(r"^\| `([^`]+)` \|", section, flags=re.M)}
+    rows = {}
+    for line in section.splitlines():
+        m = re.match(r"^\| `([^`]+)` \|", line)
+        if m:
+            rows[tuple(m.group(1).split("/"))] = set(re.findall(r"`([a-z-]+)`", line.rsplit("|", 2)[1]))
+    return rows
 
 
 def _commands():
@@ -34,7 +40,12 @@ def _commands():
 
 
 def test_the_documented_table_is_the_code_vocabulary():
-    assert _doc_spellings() == {spellings for spellings, _ in VOCABULARY.values()}
+    table = _doc_table()
+    assert set(table) == {spellings for spellings, _ in VOCABULARY.values()}
+    commands = _commands()
+    for spellings, _ in VOCABULARY.values():
+        having = {n for n, p in commands if any(set(a.option_strings) == set(spellings) for a in p._actions)}
+        assert table[spellings] == having, f"docs/cli.md's commands for {'/'.join(spellings)}"
 
 
 @pytest.mark.parametrize("name,parser", _commands(), ids=[n for n, _ in _commands()])
@@ -80,6 +91,7 @@ def test_old_spellings_are_hidden_aliases():
         (["score", "x.txt", "-e", "kalman", "--profle", "razor"], "did you mean --profile?"),
         (["vibration-study", "--mount", "sofft"], "did you mean soft?"),
         (["spectrum", "x.txt", "--jsn"], "did you mean --json?"),
+        (["score", "x.txt", "--estimatr", "kalman"], "did you mean --estimator?"),
     ],
 )
 def test_did_you_mean(argv, hint, capsys):

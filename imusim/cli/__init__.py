@@ -36,6 +36,19 @@ class _Parser(argparse.ArgumentParser):
                 f"invalid choice: {value!r}{did_you_mean(value, action.choices)} (choose from {choices})",
             )
 
+    def error(self, message):
+        # a misspelt option is often reported as another error first ("required: -e" for
+        # --estimatr): the nearest spelling of every option this command does not know
+        if " " in self.prog and "did you mean" not in message:
+            known = self._option_string_actions
+            unknown = [a.split("=", 1)[0] for a in _ARGV if a.startswith("-")]
+            unknown = [a for a in dict.fromkeys(unknown) if a not in known]
+            message += "".join(did_you_mean(a, known) for a in unknown)
+        super().error(message)
+
+
+_ARGV: list[str] = []  # this run's arguments, for the parsers' suggestions
+
 
 def _broken_command(name: str, exc: BaseException) -> types.ModuleType:
     """Stand-in for a command module that fails to import: the other commands keep working, and
@@ -104,12 +117,11 @@ def _warning_line(command: str):
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    _ARGV[:] = sys.argv[1:] if argv is None else [str(a) for a in argv]
     args, extra = parser.parse_known_args(argv)
     if extra:  # report an unknown option with the command's own usage, not the top level's
         sub = parser._command_parsers.get(getattr(args, "command", None), parser)
-        known = sub._option_string_actions
-        hints = "".join(did_you_mean(a, known) for a in extra if a.startswith("-"))
-        sub.error(f"unrecognized arguments: {' '.join(extra)}{hints}")
+        sub.error(f"unrecognized arguments: {' '.join(extra)}")
     if not getattr(args, "_run", None):
         parser.print_help(sys.stderr)
         return 2

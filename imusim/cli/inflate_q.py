@@ -1,4 +1,4 @@
-"""``imu-testbench inflate-q PROFILE -e mekf [--plot PNG] [--json]``: the "why inflate Q" table.
+"""``imu-testbench inflate-q -e mekf [--profile P] [--plot PNG] [--json]``: the "why inflate Q" table.
 
 For each error effect the profile sets, alone on white noise, Monte Carlo runs of a stand
 scenario and the factor on the white-noise theory's Q that makes the filter consistent (mean
@@ -21,7 +21,12 @@ ESTIMATORS = ("kalman2", "mekf")
 
 
 def add_arguments(p) -> None:
-    p.add_argument("profile", metavar="PROFILE", help="sensor profile: a shipped name (razor) or a TOML file")
+    p.add_argument(
+        "--profile",
+        default="razor",
+        metavar="NAME|FILE",
+        help="sensor profile (default razor), or a TOML file",
+    )
     p.add_argument(
         "-e",
         "--estimator",

@@ -39,20 +39,22 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    t0 = time.perf_counter()
+
+    def note(msg):
+        print(f"[{time.perf_counter() - t0:5.1f} s] {msg}", file=sys.stderr)
+
+    out = Path(args.out)
+    if os.path.lexists(out / "report.html") and not args.force:
+        raise UserError("a report exists there; use --force to overwrite", path=out)
+    note("loading the lab (simulation, estimators, figures) and checking the compiled kernels")
     from imusim.analysis.studies.montecarlo import dumps
     from imusim.core.atomic import check_replaceable, write_bytes_atomic
     from imusim.lab import report
     from imusim.lab.run import run_lab
 
-    t0 = time.perf_counter()
-    out = Path(args.out)
-    if os.path.lexists(out / "report.html") and not args.force:
-        raise UserError("a report exists there; use --force to overwrite", path=out)
     check_replaceable(out / "report.html", force=True)  # only a file (or a link to one)
-
-    def note(msg):
-        print(f"[{time.perf_counter() - t0:5.1f} s] {msg}", file=sys.stderr)
-
+    _warm_up_if_cold(note)
     result = run_lab(
         out, real_dir=args.real, profile=args.profile, seed=args.seed, force=args.force, progress=note
     )
@@ -82,3 +84,19 @@ def run(args) -> int:
             f"({s.best_ratio_over_theory:.3g} x theory), pitch RMSE {s.best['pitch_rmse']:.3f} deg"
         )
     return 0
+
+
+def _warm_up_if_cold(note) -> None:
+    """After an install (or a numba upgrade) the lab's first minute would pass in silence,
+    compiling: warm every kernel up first, saying so (:mod:`imusim.cli._kernels`)."""
+    from imusim.cli._kernels import cached_kernels, estimate_s, is_cold, warm_up
+
+    kernels = cached_kernels()
+    cold = [k for k in kernels if is_cold(k)]
+    if not cold:
+        return
+    note(
+        f"{len(cold)} of {len(kernels)} kernels not compiled yet: warming up first "
+        f"(first run only, ~{estimate_s(cold):.0f} s; 'imu-testbench warmup' does this alone)"
+    )
+    warm_up(progress=lambda step: note(f"  warm-up: {step}"))

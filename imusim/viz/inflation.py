@@ -39,7 +39,7 @@ def inflation_png(rows, *, title: str) -> bytes:
     title : str
     """
     n = len(rows)
-    fig, (ax_nees, ax_q) = figure(1, 2, width=12.0, height=1.2 + 0.45 * max(n, 2))
+    fig, (ax_nees, ax_q) = figure(1, 2, width=12.0, height=1.6 + 0.45 * max(n, 2))
     y = np.arange(n)[::-1]
     labels = [r.source for r in rows]
 
@@ -50,7 +50,12 @@ def inflation_png(rows, *, title: str) -> bytes:
         ax_nees.axvline(d, color="k", ls="--", lw=1, label=f"dof = {d} (consistent)")
     ax_nees.set_xscale("log")
     ax_nees.set_yticks(y, labels, fontsize=8)
-    finish_axes(ax_nees, xlabel="pooled mean NEES [-]", ylabel="error source (alone, on white noise)")
+    finish_axes(
+        ax_nees,
+        xlabel="pooled mean NEES [-]",
+        ylabel="error source (alone, on white noise)",
+        legend_loc="lower right",
+    )
 
     q_len, q_note = _bar_values([r.q_factor for r in rows])
     r_len, r_note = _bar_values([r.r_factor for r in rows])
@@ -65,6 +70,8 @@ def inflation_png(rows, *, title: str) -> bytes:
     ax_q.set_xscale("log")
     ax_q.set_xlim(1.0, top * 30.0)
     ax_q.set_yticks(y, [""] * n)
+    for ax in (ax_nees, ax_q):  # an empty row at the bottom: the legends cover no bar
+        ax.set_ylim(-1.6, n - 0.5)
     finish_axes(ax_q, xlabel="factor for mean NEES = dof [-]", ylabel="", legend_loc="lower right")
     fig.suptitle(title, fontsize=10)
     return png_bytes(fig)

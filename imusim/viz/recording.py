@@ -60,6 +60,8 @@ def recording_png(stream, *, title: str, window_s: tuple[float, float] | None = 
             for i, axis in enumerate("xyz"):
                 ax.plot(t_rel, y[:, i], color=AXIS_COLOURS[i], lw=0.8, label=axis)
             what = name
-        finish_axes(ax, xlabel="time from the first sample [s]", ylabel=ylabel, title=what, legend_loc="upper right")
+        finish_axes(
+            ax, xlabel="time from the first sample [s]", ylabel=ylabel, title=what, legend_loc="upper right"
+        )
     fig.suptitle(title, fontsize=10)
     return png_bytes(fig)
