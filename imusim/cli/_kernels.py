@@ -20,11 +20,24 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-#: Seconds each kernel took to compile from a cold cache (``NUMBA_CACHE_DIR`` empty) on the
-#: project's 2-core reference machine, shared and busy, by ``imu-testbench warmup``; a top-level
-#: kernel's time includes the building blocks it calls. Kernels not listed count as
-#: :data:`UNLISTED_COMPILE_S`. Used only for the "~N s" of the announcement.
-COMPILE_S: dict[str, float] = {}
+#: Seconds each kernel took to compile from a cold cache (``NUMBA_CACHE_DIR`` empty), measured by
+#: ``imu-testbench warmup --json`` (``compiled_s``) on the project's 2-core machine while eight
+#: sessions shared it (load ~10: an idle machine is faster); a kernel's time includes the building
+#: blocks it calls. Those under 3 s count as :data:`UNLISTED_COMPILE_S`. Used only for the
+#: "~N s" of the announcement; whether a kernel compiles at all is numba's event, not this table.
+COMPILE_S: dict[str, float] = {
+    "imusim.estimators._quat_kernels:mekf_loop": 96,
+    "imusim.estimators._vqf6d_kernel:run_kernel": 52,
+    "imusim.sim.stepper:_loop_native_vib": 38,
+    "imusim.estimators._linear_kernels:kalman1d_grid_stats": 32,
+    "imusim.analysis.studies.sweep.kernel:_innovation_nll_axes": 29,
+    "imusim.estimators._vqf9d_kernel:heading_kernel": 26,
+    "imusim.formats.razor:_scan_lines": 26,
+    "imusim.estimators._quat_kernels:mahony_loop": 10,
+    "imusim.estimators._quat_kernels:madgwick_loop": 6.5,
+    "imusim.analysis.signals.allan:_adev_kernel": 4.3,
+    "imusim.formats.razor:_judge_times": 3.0,
+}
 UNLISTED_COMPILE_S = 2.0
 #: a step announces itself when it is expected to, or does, take longer than this [s]
 STEP_NOTICE_S = 2.0
@@ -36,6 +49,11 @@ def kernel_name(dispatcher) -> str:
     """``module:qualname`` of a dispatcher's Python function."""
     f = dispatcher.py_func
     return f"{f.__module__}:{f.__qualname__}"
+
+
+def cacheable(dispatcher) -> bool:
+    """Whether numba keeps ``dispatcher``'s compilations on disk (``cache=True`` took)."""
+    return type(dispatcher._cache).__name__ != "NullCache"
 
 
 def kernel_modules() -> list[str]:
@@ -67,7 +85,7 @@ def cached_kernels(modules=None) -> list:
                 continue
             if obj.py_func.__module__ != mod.__name__ or obj.targetoptions.get("inline") == "always":
                 continue
-            if type(obj._cache).__name__ == "NullCache":
+            if not cacheable(obj):
                 continue
             seen.add(id(obj))
             out.append(obj)
@@ -147,7 +165,7 @@ class _CompileNotices:
         expect = COMPILE_S.get(name, UNLISTED_COMPILE_S)
         # a kernel without a disk cache (the simulation's loops hold a pointer to MuJoCo's C
         # step, which numba cannot cache) compiles in every process: not "first run only"
-        when = "first run only" if type(dispatcher._cache).__name__ != "NullCache" else "each run"
+        when = "first run only" if cacheable(dispatcher) else "each run"
         if not self.announced and when == "first run only":
             self.announced = True
             self.say(f"compiling kernels (first run only, ~{expect:.0f} s)")
@@ -167,8 +185,9 @@ class _CompileNotices:
             self._timer.cancel()
             self._timer = None
         took = time.perf_counter() - self._t0
-        self.count += 1
-        self.total_s += took
+        if cacheable(dispatcher):  # the summary promises the next run: cached kernels only
+            self.count += 1
+            self.total_s += took
         self.times_s[kernel_name(dispatcher)] = took
         if took > STEP_NOTICE_S:
             self.say(f"  compiled {kernel_name(dispatcher)} in {took:.1f} s")
@@ -273,6 +292,7 @@ def _steps(step) -> None:
         lambda: simulate("hover_vibration", "razor9", duration_s=2.0),
     )
     step("Razor writer and reader", lambda: simulate("static", "razor", duration_s=1.0, format="razor"))
+    step("CSV formatting", _csv_formatting)
     for name in sorted(REGISTRY):
         spec = REGISTRY[name]
 
@@ -289,3 +309,12 @@ def _steps(step) -> None:
         ),
     )
     step("Allan deviation", lambda: allan_of_stream(stream))
+
+
+def _csv_formatting() -> None:
+    """The fixed-point formatter of the dataset writer's CSV files."""
+    import numpy as np
+
+    from imusim.core.fastfmt import format_fixed
+
+    format_fixed(np.zeros((1, 2)), [6, 9])
