@@ -135,6 +135,9 @@ def test_a_cold_kernel_is_announced_once_and_a_warm_one_never(tmp_path, monkeypa
     )
     import vocab_kernel
 
+    # listed as long steps: each is announced before it compiles (short ones stay silent)
+    monkeypatch.setitem(_kernels.COMPILE_S, "vocab_kernel:plus", 7.0)
+    monkeypatch.setitem(_kernels.COMPILE_S, "vocab_kernel:times", 3.0)
     assert _kernels.is_cold(vocab_kernel.plus) and _kernels.is_cold(vocab_kernel.times)
     said = []
     notices = _kernels.announce_compilation(said.append)
@@ -142,8 +145,12 @@ def test_a_cold_kernel_is_announced_once_and_a_warm_one_never(tmp_path, monkeypa
         assert vocab_kernel.plus(1.0) == 2.0 and vocab_kernel.times(2.0) == 4.0
     finally:
         notices.close()
-    assert said[0].startswith("compiling kernels (first run only, ~")
-    assert sum("first run only, ~" in s for s in said) == 1 and notices.count == 2
+    assert said[:2] == [
+        "compiling kernels (first run only, ~7 s)",
+        "  compiling vocab_kernel:plus (first run only, ~7 s)",
+    ]
+    assert "  compiling vocab_kernel:times (first run only, ~3 s)" in said
+    assert sum(s.startswith("compiling kernels") for s in said) == 1 and notices.count == 2
     assert not _kernels.is_cold(vocab_kernel.plus) and not _kernels.is_cold(vocab_kernel.times)
 
     # a new process's dispatchers (here: the module loaded again) read the cache: no event

@@ -109,9 +109,10 @@ def estimate_s(dispatchers) -> float:
 
 
 class _CompileNotices:
-    """numba ``numba:compile`` listener: the first top-level compilation prints the
-    announcement once, a top-level step expected or running longer than :data:`STEP_NOTICE_S`
-    prints its own line, and :meth:`summary` the total."""
+    """numba ``numba:compile`` listener: a top-level compilation expected (:data:`COMPILE_S`) or
+    found (a timer) to take longer than :data:`STEP_NOTICE_S` prints its line, the first of them
+    after the announcement (once); one over it prints its time when done; :meth:`summary` the
+    total. Short ones stay silent (a blip of half a second needs no notice)."""
 
     def __init__(self, say):
         self.say = say
@@ -166,16 +167,21 @@ class _CompileNotices:
         # a kernel without a disk cache (the simulation's loops hold a pointer to MuJoCo's C
         # step, which numba cannot cache) compiles in every process: not "first run only"
         when = "first run only" if cacheable(dispatcher) else "each run"
-        if not self.announced and when == "first run only":
-            self.announced = True
-            self.say(f"compiling kernels (first run only, ~{expect:.0f} s)")
-        elif expect > STEP_NOTICE_S:
-            self.say(f"  compiling {name} ({when}, ~{expect:.0f} s)")
         self._t0 = time.perf_counter()
-        if expect <= STEP_NOTICE_S:  # not announced: say so if it turns out long
-            self._timer = threading.Timer(STEP_NOTICE_S, self.say, args=(f"  compiling {name} ({when}) ...",))
+        if expect > STEP_NOTICE_S:
+            self._step(name, when, expect)
+        else:  # expected short: silent, unless it turns out long
+            self._timer = threading.Timer(STEP_NOTICE_S, self._step, args=(name, when, None))
             self._timer.daemon = True
             self._timer.start()
+
+    def _step(self, name: str, when: str, expect_s: float | None) -> None:
+        """The announcement (once, before the first step that takes a while) and the step's line."""
+        about = "" if expect_s is None else f", ~{expect_s:.0f} s"
+        if when == "first run only" and not self.announced:
+            self.announced = True
+            self.say(f"compiling kernels (first run only{about})")
+        self.say(f"  compiling {name} ({when}{about})" + ("" if expect_s is not None else " ..."))
 
     def end(self, dispatcher) -> None:
         self.depth -= 1
