@@ -114,3 +114,29 @@ def test_vibration_study_resolves_a_users_estimator_before_simulating(tmp_path, 
     err = capsys.readouterr().err
     assert "KeyError" not in err and "nosuch" in err
     sys.modules.pop("my_est_vib", None)
+
+
+def test_vibration_study_scores_a_users_estimator_like_the_builtin_it_copies(tmp_path, monkeypatch):
+    # the user's function is the accelerometer tilt, which the registered 'tilt' also is: on the
+    # same stream both must score the same inclination RMSE. The study's 16 kHz flights are
+    # replaced by a stand run of the same length (what is under test is the estimator's path).
+    from imusim.analysis.studies import vibration_study as vs
+    from imusim.pipeline.memory import run
+
+    done = run("static", "razor", seed=3, duration_s=8.0)
+    monkeypatch.setattr(
+        vs, "_run_sensor", lambda sc, prof, seed: (done.stream, done.truth, [0, 0, 0], 1, 1e-3)
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    (tmp_path / "my_tilt_vib.py").write_text(
+        "import numpy as np\n"
+        "from imusim.estimators.registry import AttitudeEstimate\n\n\n"
+        "def acc_tilt(t_s, acc_m_s2, gyro_rad_s):\n"
+        "    pitch = np.arctan2(acc_m_s2[:, 1], acc_m_s2[:, 2])\n"
+        "    roll = np.arctan2(-acc_m_s2[:, 0], np.hypot(acc_m_s2[:, 1], acc_m_s2[:, 2]))\n"
+        "    return AttitudeEstimate(t_s, pitch_rad=pitch, roll_rad=roll)\n"
+    )
+    (case,) = vs.run_study([0.0], ["rigid"], estimators=["tilt", "my_tilt_vib:acc_tilt"], duration_s=8.0)
+    mine, builtin = case.inclination_rmse_deg["my_tilt_vib:acc_tilt"], case.inclination_rmse_deg["tilt"]
+    assert mine is not None and mine == pytest.approx(builtin, rel=1e-9)
+    sys.modules.pop("my_tilt_vib", None)

@@ -6,7 +6,10 @@ command touches no other file. Exit codes: 0 success, 1 data or settings error
 (:class:`~imusim.core.errors.UserError`, and operating-system errors such as a permission problem or
 a full disk, reported with the file), 2 usage error (argparse, :class:`~imusim.core.errors.UsageError`).
 Errors go to stderr as one line, never as a traceback; ``--debug`` shows the traceback. An
-unexpected exception (a bug) is reported as an internal error, exit code 1.
+unexpected exception (a bug) is reported as an internal error, exit code 1. A misspelt command,
+option or choice gets the nearest one ("did you mean"); a numba kernel compiled while a command
+runs is announced on stderr (:mod:`imusim.cli._kernels`). The shared options follow one
+vocabulary (docs/cli.md, :data:`imusim.cli._options.VOCABULARY`).
 """
 
 from __future__ import annotations
