@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib
 import importlib.abc
 import importlib.util
+import re
 import sys
 import threading
 import time
@@ -42,8 +43,6 @@ UNLISTED_COMPILE_S = 2.0
 #: a step announces itself when it is expected to, or does, take longer than this [s]
 STEP_NOTICE_S = 2.0
 
-_ROOTS = (Path(__file__).resolve().parents[1], Path(__file__).resolve().parents[2] / "estimators")
-
 
 def kernel_name(dispatcher) -> str:
     """``module:qualname`` of a dispatcher's Python function."""
@@ -56,17 +55,29 @@ def cacheable(dispatcher) -> bool:
     return type(dispatcher._cache).__name__ != "NullCache"
 
 
+#: a numba decorator asking for the disk cache, its arguments over several lines too
+_CACHED_JIT = re.compile(r"jit\([^)]*\bcache\s*=\s*True")
+
+
 def kernel_modules() -> list[str]:
     """The modules of the package whose source asks numba for a disk cache (``cache=True``),
-    found by reading the source (nothing imported)."""
-    mods = []
-    for root, pkg in ((_ROOTS[0], "imusim"), (_ROOTS[1], "imusim.estimators")):
+    found by reading the source files (each once: ``imusim/estimators`` is a link to
+    ``estimators/`` in a checkout, a folder in an installed wheel)."""
+    import imusim
+    import imusim.estimators
+
+    roots = (
+        (Path(imusim.__file__).parent, "imusim"),
+        (Path(imusim.estimators.__file__).parent, "imusim.estimators"),
+    )
+    mods, seen = [], set()
+    for root, pkg in roots:
         for path in sorted(root.rglob("*.py")):
-            if root == _ROOTS[0] and path.is_relative_to(root / "estimators"):
-                continue  # the link to estimators/: listed once, under its own root
-            if "cache=True" in path.read_text(encoding="utf-8", errors="replace"):
-                rel = path.relative_to(root).with_suffix("")
-                parts = [p for p in rel.parts if p != "__init__"]
+            if path.resolve() in seen:
+                continue
+            seen.add(path.resolve())
+            if _CACHED_JIT.search(path.read_text(encoding="utf-8", errors="replace")):
+                parts = [p for p in path.relative_to(root).with_suffix("").parts if p != "__init__"]
                 mods.append(".".join([pkg, *parts]))
     return mods
 
