@@ -326,6 +326,9 @@ def _steps(step) -> None:
         ),
     )
     step("Allan deviation", lambda: allan_of_stream(stream))
+    step(
+        "rare paths (an overlong Razor line, the variance grid's full estimates)", lambda: _rare_paths(stream)
+    )
 
 
 def _csv_formatting() -> None:
@@ -335,3 +338,17 @@ def _csv_formatting() -> None:
     from imusim.core.fastfmt import format_fixed
 
     format_fixed(np.zeros((1, 2)), [6, 9])
+
+
+def _rare_paths(stream) -> None:
+    """Kernels no command reaches on ordinary data, called as their callers call them: the
+    Razor reader's search for the end of an overlong line (a line split across read blocks)
+    and the variance grid's full estimates (``kalman1d_grid`` without a truth, a library call)."""
+    import numpy as np
+
+    from imusim.estimators.kalman import kalman1d_grid
+    from imusim.formats.razor import _first_lf
+
+    _first_lf(np.frombuffer(b"ab\ncd", dtype=np.uint8).copy(), 0, 5)
+    pitch = np.arctan2(stream.acc_m_s2[:, 1], stream.acc_m_s2[:, 2])
+    kalman1d_grid(stream.t_s, stream.gyro_rad_s[:, 0], pitch, np.array([1e-5]), np.array([1e-3]))

@@ -37,7 +37,7 @@ def run(args) -> int:
         return 0
     total = sum(s for _, s in done.steps_s)
     print(
-        f"{len(done.kernels)} kernels: {len(done.cold_before)} were cold, compiled in {total:.1f} s; "
+        f"{len(done.kernels)} kernels: {len(done.cold_before)} were cold; the warm-up took {total:.1f} s; "
         f"{len(done.still_cold)} still cold"
     )
     for name in done.still_cold:
