@@ -38,8 +38,10 @@ def inflation_png(rows, *, title: str) -> bytes:
     rows : sequence of kalman_theory.InflationRow
     title : str
     """
+    from matplotlib.ticker import NullFormatter
+
     n = len(rows)
-    fig, (ax_nees, ax_q) = figure(1, 2, width=12.0, height=1.6 + 0.45 * max(n, 2))
+    fig, (ax_nees, ax_q) = figure(1, 2, width=12.0, height=1.6 + 0.45 * max(n, 5))
     y = np.arange(n)[::-1]
     labels = [r.source for r in rows]
 
@@ -49,6 +51,9 @@ def inflation_png(rows, *, title: str) -> bytes:
     for d in dofs:
         ax_nees.axvline(d, color="k", ls="--", lw=1, label=f"dof = {d} (consistent)")
     ax_nees.set_xscale("log")
+    ax_nees.set_xlim(
+        min(float(np.nanmin(nees)), min(dofs)) / 2.0, max(float(np.nanmax(nees)), max(dofs)) * 2.0
+    )
     ax_nees.set_yticks(y, labels, fontsize=8)
     finish_axes(
         ax_nees,
@@ -72,6 +77,7 @@ def inflation_png(rows, *, title: str) -> bytes:
     ax_q.set_yticks(y, [""] * n)
     for ax in (ax_nees, ax_q):  # an empty row at the bottom: the legends cover no bar
         ax.set_ylim(-1.6, n - 0.5)
+        ax.xaxis.set_minor_formatter(NullFormatter())  # decades only: minor labels collide
     finish_axes(ax_q, xlabel="factor for mean NEES = dof [-]", ylabel="", legend_loc="lower right")
     fig.suptitle(title, fontsize=10)
     return png_bytes(fig)
