@@ -10,7 +10,10 @@ for SIGHUP. The three take one path (:func:`_stop_signals`): the run's ``Keyboar
 unwinds it, every writer removes its temporaries and releases its lock on the way out, and the
 folder is left as it was (docs/robustness.md, "Stopping a run").
 Errors go to stderr as one line, never as a traceback; ``--debug`` shows the traceback. An
-unexpected exception (a bug) is reported as an internal error, exit code 1.
+unexpected exception (a bug) is reported as an internal error, exit code 1. A misspelt command,
+option or choice gets the nearest one ("did you mean"); a numba kernel compiled while a command
+runs is announced on stderr (:mod:`imusim.cli._kernels`). The shared options follow one
+vocabulary (docs/cli.md, :data:`imusim.cli._options.VOCABULARY`).
 """
 
 from __future__ import annotations
@@ -27,7 +30,34 @@ import types
 import warnings
 
 from imusim import __version__
+from imusim.cli._options import did_you_mean
 from imusim.core.errors import UserError, from_os_error
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with "did you mean" for a misspelt command or choice (Python 3.11's argparse has
+    none; 3.14's ``suggest_on_error`` is not available here). Sub-parsers inherit the class."""
+
+    def _check_value(self, action, value):
+        if action.choices is not None and value not in action.choices:
+            choices = ", ".join(map(repr, action.choices))
+            raise argparse.ArgumentError(
+                action,
+                f"invalid choice: {value!r}{did_you_mean(value, action.choices)} (choose from {choices})",
+            )
+
+    def error(self, message):
+        # a misspelt option is often reported as another error first ("required: -e" for
+        # --estimatr): the nearest spelling of every option this command does not know
+        if " " in self.prog and "did you mean" not in message:
+            known = self._option_string_actions
+            unknown = [a.split("=", 1)[0] for a in _ARGV if a.startswith("-")]
+            unknown = [a for a in dict.fromkeys(unknown) if a not in known]
+            message += "".join(did_you_mean(a, known) for a in unknown)
+        super().error(message)
+
+
+_ARGV: list[str] = []  # this run's arguments, for the parsers' suggestions
 
 
 def _broken_command(name: str, exc: BaseException) -> types.ModuleType:
@@ -63,7 +93,7 @@ def _command_modules():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="imu-testbench",
         description="Physics-simulated IMU testbench: simulate, write Razor streams, estimate, score.",
     )
@@ -138,6 +168,7 @@ def _stop_signals():
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    _ARGV[:] = sys.argv[1:] if argv is None else [str(a) for a in argv]
     args, extra = parser.parse_known_args(argv)
     if extra:  # report an unknown option with the command's own usage, not the top level's
         sub = parser._command_parsers.get(getattr(args, "command", None), parser)
@@ -145,11 +176,20 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help(sys.stderr)
         return 2
+    from imusim.cli._kernels import announce_compilation
+
+    def say(text):
+        print(f"imu-testbench {args.command}: {text}", file=sys.stderr)
+
+    compiling = announce_compilation(say)
     try:
         with _stop_signals(), warnings.catch_warnings():
             warnings.simplefilter("always", UserWarning)
             warnings.showwarning = _warning_line(args.command)
-            return int(args._run(args) or 0)
+            rc = int(args._run(args) or 0)
+        if compiling.summary():
+            say(compiling.summary())
+        return rc
     except UserError as exc:
         if args.debug:
             raise
@@ -188,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
             "(this is a bug; run again with --debug for the traceback)",
         )
         return 1
+    finally:
+        compiling.close()
 
 
 if __name__ == "__main__":
