@@ -21,7 +21,8 @@ def heading_of_field_rad(q_world_sensor: np.ndarray, mag: np.ndarray) -> float:
     through the attitude ``q_world_sensor`` (4,) [w x y z]; 0 for a field with no horizontal part."""
     from scipy.spatial.transform import Rotation
 
-    m_world = Rotation.from_quat(q_world_sensor, scalar_first=True).apply(mag)
+    # a copy of the (3,) row: scipy's compiled apply refuses a read-only array (inputs are read-only)
+    m_world = Rotation.from_quat(q_world_sensor, scalar_first=True).apply(np.array(mag, dtype=np.float64))
     if m_world[0] == 0.0 and m_world[1] == 0.0:
         return 0.0
     return float(np.arctan2(m_world[0], m_world[1]))

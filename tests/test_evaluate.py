@@ -72,7 +72,7 @@ def test_callable_errors_name_the_estimator(pitching):
             raise ValueError("gain must be > 0")
         return AttitudeEstimate(t_s, pitch_rad=np.zeros(len(t_s)), roll_rad=np.zeros(len(t_s)))
 
-    with pytest.raises(UserError, match="estimator 'picky': gain must be > 0"):
+    with pytest.raises(UserError, match=rf"estimator 'picky' \(module {__name__}\): gain must be > 0"):
         evaluate(picky, stream, truth, params={"gain": -1.0}, path="rec.txt")
     with pytest.raises(TypeError, match="not an AttitudeEstimate"):
         run_estimator(lambda t, a, g: None, stream)

@@ -269,11 +269,28 @@ def _pickled_task(fn, item) -> bytes:
 
 
 def _run_pickled(blob: bytes):
-    """In a worker: load a :func:`_pickled_task` blob and run it."""
+    """In a worker: load a :func:`_pickled_task` blob and run it (:func:`_run_task`)."""
     import pickle
 
     fn, item = pickle.loads(blob)
-    return fn(item)
+    return _run_task(fn, item)
+
+
+def _run_task(fn, item):
+    """``fn(item)`` as a task of the pool, wherever it runs (a worker, or this process while the
+    pool starts): a ``sys.exit()`` inside it is a :class:`~imusim.core.errors.UserError`. The
+    pool sends a worker's SystemExit back as the task's result, and re-raised in the caller it
+    would end the whole program, silently and with its exit code (0 for ``sys.exit()``).
+    KeyboardInterrupt and every other exception pass through as they are."""
+    try:
+        return fn(item)
+    except SystemExit as exc:
+        name = getattr(fn, "__qualname__", type(fn).__name__)
+        module = getattr(fn, "__module__", "?")
+        raise UserError(
+            f"a task of the process pool ({module}.{name}) called sys.exit({exc.code!r}); "
+            "a task returns its result or raises an exception"
+        ) from None
 
 
 class _PoolStart:
@@ -399,7 +416,7 @@ class ProcessExecutor(Executor):
         finished = 0
         try:
             for i in start.take_over():
-                results[i] = fn(items[i])
+                results[i] = _run_task(fn, items[i])
                 finished += 1
                 self.ran_here += 1
                 if on_done is not None:

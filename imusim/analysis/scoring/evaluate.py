@@ -8,8 +8,29 @@ plugin's; or a reference ``'package.module:function'``, resolved by :func:`get_s
 estimator's parameters are checked and completed with its defaults; a plain callable gets
 ``params`` as they are. The scoring is :func:`imusim.analysis.scoring.scoring.score`.
 
-An estimator's ``ValueError`` (bad parameter, bad input) becomes a
-:class:`~imusim.core.errors.UserError` naming the estimator and the file.
+The contract
+------------
+Every estimator, built-in, ``module:function``, installed plugin or a Python object of the API,
+runs through :func:`run_estimator` (or :func:`iter_estimate_blocks`, the same checks block by
+block), and its result is held to one contract before anything scores or writes it:
+
+* one row per input sample, on the input's own times: ``t_s`` equal to the input's rows
+  (float64, not shifted, not resampled), the whole input covered (block forms: each block the
+  next rows);
+* every array float64, of the estimate's length (angles (N,), the quaternion (N, 4)), finite,
+  the quaternion a unit one (:func:`imusim.analysis.scoring.guards.check_estimate`);
+* the outputs it declares (``EstimatorSpec.outputs``) present; a plain function declares none, and
+  must give at least one of yaw, pitch, roll or the quaternion.
+
+A result that breaks it is an :class:`EstimatorError` (a
+:class:`~imusim.core.errors.UserError`): no score, no file. The estimator's code runs inside a
+boundary: its inputs are read-only views (it cannot change the stream that the next sweep point
+or Monte Carlo run gets), what it prints goes to standard error (``score --json`` and a CSV on
+standard output stay machine-readable), ``sys.exit()`` inside it is an :class:`EstimatorError`
+instead of the end of the program, ``KeyboardInterrupt`` passes through, and an exception of a
+user's estimator (any estimator whose code is not imusim's own) is an :class:`EstimatorError`
+naming the estimator and its module; a ``ValueError`` (bad parameter, bad input) is one for
+every estimator, a built-in's included.
 
 Examples
 --------
@@ -31,15 +52,30 @@ A user's own estimator, here one that always says "level", scored on a still, le
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
+
+import numpy as np
 
 from imusim.estimators.registry import AttitudeEstimate, EstimatorSpec
 from imusim.analysis.scoring.scoring import Score, score
 from imusim.core.errors import UserError
 from imusim.core.types import GroundTruth, ImuStream
 
-from imusim.analysis.scoring.plugins import EstimatorLike, get_spec  # re-exported: callers resolve names here
+from imusim.analysis.scoring.plugins import EstimatorLike, declares_outputs, get_spec  # get_spec re-exported
+
+
+class EstimatorError(UserError):
+    """An estimator failed, or broke the contract of the module docstring: the message names the
+    estimator (and, for one that is not imusim's own, its module)."""
+
+
+class EstimatorTypeError(EstimatorError, TypeError):
+    """An estimator returned something other than an
+    :class:`~imusim.estimators.registry.AttitudeEstimate` (a TypeError too, as it always was)."""
 
 
 def estimator_name(estimator: EstimatorLike) -> str:
@@ -49,6 +85,35 @@ def estimator_name(estimator: EstimatorLike) -> str:
     if isinstance(estimator, EstimatorSpec):
         return estimator.name
     return getattr(estimator, "__name__", type(estimator).__name__)
+
+
+def estimator_module(estimator: EstimatorLike) -> str | None:
+    """The module that holds the estimator's code (a spec's ``func``, a callable's own; a
+    ``functools.partial``'s function's), None when it has none."""
+    if isinstance(estimator, str):
+        estimator = get_spec(estimator)
+    code = estimator.func if isinstance(estimator, EstimatorSpec) else estimator
+    while isinstance(code, functools.partial):
+        code = code.func
+    module = getattr(code, "__module__", None)
+    return module if isinstance(module, str) else type(code).__module__
+
+
+def is_own_code(module: str | None) -> bool:
+    """Whether ``module`` is imusim's (the built-ins live in ``imusim.estimators``): an exception
+    other than ValueError from there is a bug of this program, from anywhere else the user's."""
+    return module is not None and (module == "imusim" or module.startswith("imusim."))
+
+
+def estimator_label(estimator: EstimatorLike) -> str:
+    """``estimator 'NAME'`` for one of imusim's own, ``estimator 'NAME' (module MODULE)`` for
+    any other (a plugin, ``module:function``, a function of a notebook: ``__main__``), as the
+    errors of :func:`run_estimator` name it."""
+    name = estimator_name(estimator)
+    module = estimator_module(estimator)
+    if is_own_code(module):
+        return f"estimator '{name}'"
+    return f"estimator '{name}' (module {module or '?'})"
 
 
 def effective_params(estimator: EstimatorLike, params: dict | None = None) -> dict:
@@ -138,46 +203,194 @@ def iter_estimate_blocks(
 
 def _guarded_blocks(estimator, stream: ImuStream, params, path, block_rows: int | None):
     """The estimator's blocks (``block_rows`` None: one, its :meth:`EstimatorSpec.run`), each
-    checked by :func:`imusim.analysis.scoring.guards.check_estimate`; ValueError becomes UserError."""
+    held to the contract of the module docstring as it comes; the estimator's code runs inside
+    the boundary there (:func:`_user_code`)."""
     from imusim.analysis.scoring.guards import check_estimate
 
     name = estimator_name(estimator)
+    label = estimator_label(estimator)
+    own = is_own_code(estimator_module(estimator))
+    # read-only views: an estimator that writes into its input would change the stream the next
+    # sweep point, Monte Carlo run or estimator is given; a copy of a long record would double it
+    t_s, acc, gyro = (_read_only(a) for a in (stream.t_s, stream.acc_m_s2, stream.gyro_rad_s))
 
     def produce():
         if isinstance(estimator, EstimatorSpec):
             # a 9-axis estimator gets the stream's magnetometer (an error names it when absent)
-            mag = stream.mag_uT if estimator.uses_mag else None
+            mag = _read_only(stream.mag_uT) if estimator.uses_mag else None
             if block_rows is None:
-                yield estimator.run(
-                    stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, mag_uT=mag, **(params or {})
-                )
+                yield estimator.run(t_s, acc, gyro, mag_uT=mag, **(params or {}))
             else:
                 yield from estimator.run_blocks(
-                    stream.t_s,
-                    stream.acc_m_s2,
-                    stream.gyro_rad_s,
-                    mag_uT=mag,
-                    block_rows=block_rows,
-                    **(params or {}),
+                    t_s, acc, gyro, mag_uT=mag, block_rows=block_rows, **(params or {})
                 )
         else:
-            yield estimator(stream.t_s, stream.acc_m_s2, stream.gyro_rad_s, **(params or {}))
+            yield estimator(t_s, acc, gyro, **(params or {}))
 
+    declared = _declared_outputs(estimator)
+    n_input = len(stream.t_s)
     blocks = produce()
     first = 0
     while True:
-        try:
-            est = next(blocks)
-        except StopIteration:
-            return
-        except ValueError as exc:
-            raise UserError(f"estimator '{name}': {exc}", path=path) from None
+        with _user_code(label, own, path):
+            est = next(blocks, _DONE)
+        if est is _DONE:
+            break
         if not isinstance(est, AttitudeEstimate):
-            raise TypeError(f"estimator '{name}' returned {type(est).__name__}, not an AttitudeEstimate")
-        check_estimate(est, name, path=path, first_sample=first)
+            raise EstimatorTypeError(
+                f"{label} returned {type(est).__name__}, not an AttitudeEstimate", path=path
+            )
+        _check_contract(est, label, stream.t_s, first, declared, whole=block_rows is None, path=path)
+        try:
+            check_estimate(est, name, path=path, first_sample=first)
+        except UserError as exc:  # its message names the estimator: by the label, with its module
+            raise EstimatorError(exc.reason.replace(f"estimator '{name}'", label, 1), path=path) from None
         first += len(est.t_s)
         yield est
         del est  # (before the next block: one block's estimate at a time)
+    if first != n_input:
+        raise EstimatorError(
+            f"{label} returned {first} rows for {n_input} input samples: an estimate has one row "
+            "per input sample; no output written",
+            path=path,
+        )
+
+
+_DONE = object()  # the end of an estimator's blocks (None is what a broken estimator may return)
+
+
+def _read_only(a):
+    """A read-only view of the array ``a`` (None stays None); the data is not copied."""
+    if a is None:
+        return None
+    view = np.asarray(a).view()
+    view.flags.writeable = False
+    return view
+
+
+def _declared_outputs(estimator) -> tuple[str, ...] | None:
+    """The outputs the estimator must give: a spec's declared ones; None (at least one of them,
+    any) for a plain function, which declares none."""
+    if isinstance(estimator, EstimatorSpec) and declares_outputs(estimator):
+        return estimator.outputs
+    return None
+
+
+@contextlib.contextmanager
+def _user_code(label: str, own: bool, path):
+    """The boundary around the estimator's code: what it prints goes to standard error (standard
+    output carries ``--json`` and CSV), ``sys.exit()`` and its exceptions become an
+    :class:`EstimatorError` naming it (a built-in's exception other than ValueError is left as it
+    is: a bug of imusim's), ``KeyboardInterrupt`` passes through untouched."""
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    except SystemExit as exc:
+        raise EstimatorError(
+            f"{label} called sys.exit({exc.code!r}): an estimator returns its estimate or raises "
+            "an exception (ValueError for a bad input or setting); no output written",
+            path=path,
+        ) from None
+    except ValueError as exc:
+        hint = ""
+        if "read-only" in str(exc):
+            hint = (
+                " (its inputs are read-only: an estimator that changes an input array must work "
+                "on a copy, e.g. np.array(acc_m_s2))"
+            )
+        raise EstimatorError(f"{label}: {exc}{hint}", path=path) from (None if own else exc)
+    except Exception as exc:
+        if own or isinstance(exc, EstimatorError):
+            raise
+        raise EstimatorError(
+            f"{label} raised {type(exc).__name__}: {exc} (an error in the estimator's code; "
+            "--debug shows its traceback)",
+            path=path,
+        ) from exc
+
+
+_ANGLES = ("yaw", "pitch", "roll")
+_COMPARE_ROWS = 1 << 20  # rows compared at a time (no full-size temporaries)
+
+
+def _check_contract(est, label: str, t_in, first: int, declared, *, whole: bool, path) -> None:
+    """:class:`EstimatorError` unless the estimate block ``est`` is rows ``first, first + n`` of
+    the input (``t_in`` (N,) [s], float64): its own times, float64 arrays of its length, the
+    ``declared`` outputs present (None: at least one). ``whole``: the block must be all of it."""
+    t = est.t_s
+    if not isinstance(t, np.ndarray) or t.ndim != 1:
+        got = f"a {t.ndim}-d array" if isinstance(t, np.ndarray) else f"{type(t).__name__}"
+        raise EstimatorError(
+            f"{label} returned t_s as {got}: t_s is the input's (N,) float64 times", path=path
+        )
+    n, n_in = len(t), len(t_in)
+    if (whole and n != n_in) or first + n > n_in:
+        raise EstimatorError(
+            f"{label} returned {first + n} rows for {n_in} input samples: an estimate has one row "
+            "per input sample; no output written",
+            path=path,
+        )
+    if t.dtype != np.float64:
+        raise EstimatorError(
+            f"{label} returned t_s as {t.dtype}: an estimate's times are the input's own float64 "
+            "t_s (float32 rounds a Unix time to a multiple of 128 s); no output written",
+            path=path,
+        )
+    k = _first_difference(t, t_in[first : first + n])
+    if k is not None:
+        raise EstimatorError(
+            f"{label} returned t_s = {float(t[k])!r} s at sample {first + k} where the input has "
+            f"{float(t_in[first + k])!r} s: an estimate is on the input's own times (shifted, resampled "
+            "or reordered times are refused); no output written",
+            path=path,
+        )
+    present = []
+    for angle in _ANGLES:
+        values = getattr(est, f"{angle}_rad")
+        if values is not None:
+            _check_array(values, f"{angle}_rad", (n,), label, path)
+            present.append(angle)
+    if est.q_world_sensor is not None:
+        _check_array(est.q_world_sensor, "q_world_sensor", (n, 4), label, path)
+        present.append("quaternion")
+    if declared is not None:
+        missing = [o for o in declared if o not in present]
+        if missing:
+            raise EstimatorError(
+                f"{label} returned no {' and no '.join(missing)}, which it declares (outputs="
+                f"{tuple(declared)}); no output written",
+                path=path,
+            )
+    elif not present:
+        raise EstimatorError(
+            f"{label} returned no angle and no quaternion: an estimate gives at least one of "
+            "yaw_rad, pitch_rad, roll_rad, q_world_sensor; no output written",
+            path=path,
+        )
+
+
+def _check_array(values, field: str, shape: tuple, label: str, path) -> None:
+    if not isinstance(values, np.ndarray) or values.dtype != np.float64 or values.shape != shape:
+        got = (
+            f"a {values.dtype} array of shape {values.shape}"
+            if isinstance(values, np.ndarray)
+            else type(values).__name__
+        )
+        raise EstimatorError(
+            f"{label} returned {field} as {got}: expected float64 of shape {shape}; no output written",
+            path=path,
+        )
+
+
+def _first_difference(a, b) -> int | None:
+    """The first index where the (N,) arrays ``a`` and ``b`` differ, None if they are equal."""
+    if a is b:
+        return None
+    for lo in range(0, len(a), _COMPARE_ROWS):
+        x, y = a[lo : lo + _COMPARE_ROWS], b[lo : lo + _COMPARE_ROWS]
+        if not np.array_equal(x, y):
+            return lo + int(np.argmax(x != y))
+    return None
 
 
 def _warn_gaps(gaps, path) -> None:

@@ -48,9 +48,11 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib
 import inspect
+import sys
 from dataclasses import dataclass
 
 from collections.abc import Callable
@@ -74,6 +76,22 @@ def is_reference(text: str) -> bool:
     return ":" in text
 
 
+class _Undeclared(tuple):
+    """The outputs of a spec made from a plain function: all four may come, none is promised
+    (:func:`declares_outputs`). A tuple like any other everywhere else."""
+
+    __slots__ = ()
+
+
+_UNDECLARED_OUTPUTS = _Undeclared(OUTPUT_NAMES)
+
+
+def declares_outputs(spec: EstimatorSpec) -> bool:
+    """Whether ``spec.outputs`` is a promise (an ``@estimator`` declaration, whose outputs must
+    all come) rather than :func:`spec_from_function`'s "any of them" for a plain function."""
+    return not isinstance(spec.outputs, _Undeclared)
+
+
 def spec_from_function(func, name: str | None = None) -> EstimatorSpec:
     """An :class:`EstimatorSpec` for a plain estimator function.
 
@@ -89,8 +107,8 @@ def spec_from_function(func, name: str | None = None) -> EstimatorSpec:
     EstimatorSpec
         The built-in's own spec when ``func`` is a registered built-in; else one whose params are
         ``func``'s keyword parameters that have defaults (unit ``-``, no description), summary the
-        first line of its docstring, outputs all four (what a plain function returns is not known
-        before it runs); a function with a ``mag_uT`` parameter is 9-axis (it is given the
+        first line of its docstring, outputs all four but none promised (what a plain function
+        returns is not known before it runs: :func:`declares_outputs` is False); a function with a ``mag_uT`` parameter is 9-axis (it is given the
         recording's magnetometer [uT], and ``mag_uT`` is not a tunable parameter).
 
     Raises
@@ -107,7 +125,7 @@ def spec_from_function(func, name: str | None = None) -> EstimatorSpec:
     try:
         sig = inspect.signature(func)
     except (TypeError, ValueError):  # some builtins have none: take them as they are
-        return EstimatorSpec(label, func, _summary(func), (), OUTPUT_NAMES)
+        return EstimatorSpec(label, func, _summary(func), (), _UNDECLARED_OUTPUTS)
     positional = [
         p for p in sig.parameters.values() if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
     ]
@@ -124,7 +142,7 @@ def spec_from_function(func, name: str | None = None) -> EstimatorSpec:
     ]
     params = tuple(Param(p.name, p.default, "-", "") for p in tunable)
     inputs = ("gyro", "acc", "mag") if _MAG in sig.parameters else ("gyro", "acc")
-    return EstimatorSpec(label, func, _summary(func), params, OUTPUT_NAMES, inputs)
+    return EstimatorSpec(label, func, _summary(func), params, _UNDECLARED_OUTPUTS, inputs)
 
 
 def _summary(func) -> str:
@@ -158,7 +176,15 @@ def _import_target(ref: str):
         raise UserError(f"estimator '{ref}': a reference is MODULE:FUNCTION, e.g. mypackage.filters:myfilter")
     _current_folder_on_path()
     try:
-        module = importlib.import_module(modname)
+        # the user's module runs here: what it prints goes to standard error (standard output
+        # carries `estimators --json`, `score --json`, a CSV), and its sys.exit() ends nothing
+        with contextlib.redirect_stdout(sys.stderr):
+            module = importlib.import_module(modname)
+    except SystemExit as exc:
+        raise UserError(
+            f"estimator '{ref}': importing module '{modname}' called sys.exit({exc.code!r}); a "
+            "module of estimators defines them and raises an exception if it cannot"
+        ) from None
     except ModuleNotFoundError as exc:
         if exc.name and (modname == exc.name or modname.startswith(exc.name + ".")):
             raise UserError(
