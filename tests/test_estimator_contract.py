@@ -162,6 +162,16 @@ import sys
 sys.exit(0)
 """
 
+PRINT_ON_IMPORT = f"""
+print("PRINTED ON IMPORT")
+from {MODULE} import _good
+
+
+def fine(t_s, acc_m_s2, gyro_rad_s):
+    print("{PRINTED}")
+    return _good(t_s, acc_m_s2)
+"""
+
 # misbehaviour -> (exit code, the message after the estimator's label; None: the command succeeds)
 BAD = {
     "short": (1, "returned {n_short} rows for {n} input samples"),
@@ -188,6 +198,7 @@ def bad_folder(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("contract")
     (d / f"{MODULE}.py").write_text(BAD_CODE)
     (d / "contract_exits_on_import.py").write_text(EXIT_ON_IMPORT)
+    (d / "contract_prints_on_import.py").write_text(PRINT_ON_IMPORT)
     info = d / "contract_bad_plugins-0.1.dist-info"
     info.mkdir()
     (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {DIST}\nVersion: 0.1\n")
@@ -375,20 +386,19 @@ def _subprocess(argv, cwd) -> subprocess.CompletedProcess:
     )
 
 
-def test_monte_carlo_workers_print_to_stderr_and_exit_is_an_error(bad_folder, dataset, run_facts):
-    """In processes of their own (a worker writes to its own file descriptors): a worker's print
-    reaches standard error, the JSON alone is on standard output; a worker's sys.exit(0) is an
-    error with exit status 1, not a silent 0."""
-    res = _subprocess(
-        ["score", dataset, "-e", f"{MODULE}:prints", "--runs", 2, "--jobs", 2, "--json"], bad_folder
-    )
+def test_monte_carlo_workers_print_to_stderr(bad_folder, dataset):
+    """In a process of its own (a worker writes to its own file descriptors, which capsys does not
+    see): what a worker prints, on importing the estimator's module (a plain function travels by
+    reference: each worker imports it) and in the estimator, reaches standard error; the JSON
+    alone is on standard output."""
+    name = "contract_prints_on_import:fine"
+    res = _subprocess(["score", dataset, "-e", name, "--runs", 2, "--jobs", 2, "--json"], bad_folder)
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
-    assert doc["estimator"] == f"{MODULE}:prints" and len(doc["per_run"]) == 2
-    assert PRINTED in res.stderr and PRINTED not in res.stdout
-    name = f"{MODULE}:exits"
-    res = _subprocess(["score", dataset, "-e", name, "--runs", 2, "--jobs", 2, "--json"], bad_folder)
-    _check_failure(res.returncode, res.stdout, res.stderr, "exits", name, run_facts)
+    assert doc["estimator"] == name and len(doc["per_run"]) == 2
+    assert res.stderr.count("PRINTED ON IMPORT") >= 2  # this process's import and a worker's
+    assert res.stderr.count(PRINTED) == 2  # once per run, both in workers
+    assert PRINTED not in res.stdout
 
 
 # ---------------------------------------------------------------------------------------------
@@ -568,3 +578,22 @@ def test_names_in_messages(bad):
     assert estimator_label(bad.fine) == _label("fine")
     assert estimator_label(bad.short) == _label("short")
     assert estimator_label(textwrap.dedent) == "estimator 'dedent' (module textwrap)"
+
+
+def test_command_line_refuses_a_silent_exit_from_inside_a_command(monkeypatch, capsys):
+    """The last boundary: a ``sys.exit(0)`` that reaches the command line from inside a command
+    (only user code calls it there) is an error, exit 1, not a silent success; another exit code
+    is kept."""
+    import imusim.cli.scenarios as scenarios
+
+    monkeypatch.setattr(scenarios, "run", lambda args: sys.exit(0))
+    rc, out, err = _cli(capsys, "scenarios")
+    assert rc == 1 and out == ""
+    assert (
+        err
+        == "imu-testbench scenarios: error: sys.exit(0) was called before the command finished (by user code?)\n"
+    )
+    monkeypatch.setattr(scenarios, "run", lambda args: sys.exit(3))
+    with pytest.raises(SystemExit) as info:
+        _cli(capsys, "scenarios")
+    assert info.value.code == 3

@@ -6,7 +6,9 @@ command touches no other file. Exit codes: 0 success, 1 data or settings error
 (:class:`~imusim.core.errors.UserError`, and operating-system errors such as a permission problem or
 a full disk, reported with the file), 2 usage error (argparse, :class:`~imusim.core.errors.UsageError`).
 Errors go to stderr as one line, never as a traceback; ``--debug`` shows the traceback. An
-unexpected exception (a bug) is reported as an internal error, exit code 1.
+unexpected exception (a bug) is reported as an internal error, exit code 1; an estimator's
+exception is the estimator's (:mod:`imusim.analysis.scoring.evaluate`), and ``sys.exit(0)`` inside
+a command, which only user code can call, is an error, exit code 1.
 """
 
 from __future__ import annotations
@@ -110,6 +112,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"imu-testbench {args.command}: interrupted", file=sys.stderr)
         return 130
+    except SystemExit as exc:
+        # nothing of imusim's exits inside a command, and an estimator's sys.exit is an error of
+        # the runner's: this is other user code (a plugin's, ...), and exit 0 would pass for success
+        if exc.code not in (None, 0) or args.debug:
+            raise
+        _error(args.command, f"sys.exit({exc.code!r}) was called before the command finished (by user code?)")
+        return 1
     except BrokenPipeError:
         # stdout closed early (| head): not an error; keep Python from complaining at exit
         try:

@@ -269,11 +269,15 @@ def _pickled_task(fn, item) -> bytes:
 
 
 def _run_pickled(blob: bytes):
-    """In a worker: load a :func:`_pickled_task` blob and run it (:func:`_run_task`)."""
+    """In a worker: load a :func:`_pickled_task` blob and run it (:func:`_run_task`). The
+    worker's standard output is the caller's (``score --runs --json`` writes its JSON there), so
+    whatever the task prints, or a user's module imported by the loading, goes to standard error;
+    the result travels back through the pool."""
     import pickle
 
-    fn, item = pickle.loads(blob)
-    return _run_task(fn, item)
+    with contextlib.redirect_stdout(sys.stderr):
+        fn, item = pickle.loads(blob)
+        return _run_task(fn, item)
 
 
 def _run_task(fn, item):
