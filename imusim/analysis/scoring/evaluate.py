@@ -147,11 +147,16 @@ def run_estimator(
     Raises
     ------
     UserError
-        Unknown name, the estimator raised ``ValueError``, or its result is not finite (or its
-        quaternion not a unit one): :mod:`imusim.analysis.scoring.guards`. A gap in time issues a
+        Unknown name. :class:`EstimatorError`: the estimator raised ``ValueError`` (a user's
+        estimator: any exception), called ``sys.exit()``, or its result breaks the contract of
+        the module docstring (its length, times, dtypes, declared outputs; not finite, or its
+        quaternion not a unit one: :mod:`imusim.analysis.scoring.guards`). A gap in time issues a
         :class:`~imusim.analysis.scoring.guards.TimeGapWarning`.
     TypeError
-        A callable that does not return an :class:`~imusim.estimators.registry.AttitudeEstimate`.
+        :class:`EstimatorTypeError` (an EstimatorError too): a callable that does not return an
+        :class:`~imusim.estimators.registry.AttitudeEstimate`.
+    KeyboardInterrupt
+        As it came.
     """
     from imusim.analysis.scoring.guards import find_gaps
 
@@ -173,8 +178,9 @@ def iter_estimate_blocks(
 ):
     """:func:`run_estimator`'s estimate as consecutive blocks of at most ``block_rows`` rows
     (default :data:`BLOCK_ROWS`), each
-    an :class:`~imusim.estimators.registry.AttitudeEstimate` checked by the same guards as it
-    comes (a message names the sample of the whole). An estimator with a block form
+    an :class:`~imusim.estimators.registry.AttitudeEstimate` held to the same contract as it
+    comes (its times the input's next rows; a message names the sample of the whole; the rows
+    counted after the last block). An estimator with a block form
     (:attr:`~imusim.estimators.registry.EstimatorSpec.blocks`: its state carried from block to
     block, the same numbers) never holds its whole estimate; any other gives one block, its whole
     estimate. The gap warning comes after the last block.
