@@ -261,7 +261,7 @@ def _check_failure(rc: int, out: str, err: str, bad_name: str, name: str, facts)
     assert "internal error" not in err and "Traceback" not in err, err
     assert rc == code, (rc, err)
     if code == 130:
-        assert "interrupted" in err
+        assert err.splitlines()[-1].endswith(": interrupted"), err
     else:
         line = [ln for ln in err.splitlines() if "error:" in ln]
         assert len(line) == 1, err
@@ -271,12 +271,11 @@ def _check_failure(rc: int, out: str, err: str, bad_name: str, name: str, facts)
     assert out == "", out
 
 
-def _check_printing(rc: int, out: str, err: str) -> None:
-    """A printing estimator: the command succeeds, its JSON alone on standard output, the text
-    on standard error."""
+def _check_printing(rc: int, out: str, err: str, expected: dict) -> None:
+    """A printing estimator: the command succeeds, its JSON alone on standard output with the
+    scores of the same formula without the print (``expected``), the text on standard error."""
     assert rc == 0, err
-    doc = json.loads(out)
-    assert doc["rmse_deg"]["pitch"] > 0
+    assert json.loads(out)["rmse_deg"] == expected["rmse_deg"]
     assert PRINTED not in out and PRINTED in err
 
 
@@ -321,7 +320,9 @@ def test_score_command(way, bad_name, bad, dataset, facts, capsys, monkeypatch):
         name = ENTRY_POINT_PREFIX + bad_name
     rc, out, err = _cli(capsys, "score", dataset, "-e", name, "--json")
     if bad_name == "prints":
-        _check_printing(rc, out, err)
+        rc_fine, out_fine, _ = _cli(capsys, "score", dataset, "-e", f"{MODULE}:fine", "--json")
+        assert rc_fine == 0
+        _check_printing(rc, out, err, json.loads(out_fine))
     else:
         _check_failure(rc, out, err, bad_name, name, facts)
 
