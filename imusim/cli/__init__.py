@@ -10,10 +10,12 @@ for SIGHUP. The three take one path (:func:`_stop_signals`): the run's ``Keyboar
 unwinds it, every writer removes its temporaries and releases its lock on the way out, and the
 folder is left as it was (docs/robustness.md, "Stopping a run").
 Errors go to stderr as one line, never as a traceback; ``--debug`` shows the traceback. An
-unexpected exception (a bug) is reported as an internal error, exit code 1. A misspelt command,
-option or choice gets the nearest one ("did you mean"); a numba kernel compiled while a command
-runs is announced on stderr (:mod:`imusim.cli._kernels`). The shared options follow one
-vocabulary (docs/cli.md, :data:`imusim.cli._options.VOCABULARY`).
+unexpected exception (a bug) is reported as an internal error, exit code 1; an estimator's
+exception is the estimator's (:mod:`imusim.analysis.scoring.evaluate`), and ``sys.exit(0)`` inside
+a command, which only user code can call, is an error, exit code 1. A misspelt command, option or
+choice gets the nearest one ("did you mean"); a numba kernel compiled while a command runs is
+announced on stderr (:mod:`imusim.cli._kernels`). The shared options follow one vocabulary
+(docs/cli.md, :data:`imusim.cli._options.VOCABULARY`).
 """
 
 from __future__ import annotations
@@ -201,6 +203,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"imu-testbench {args.command}: interrupted", file=sys.stderr)
         return 130
+    except SystemExit as exc:
+        # nothing of imusim's exits inside a command, and an estimator's sys.exit is an error of
+        # the runner's: this is other user code (a plugin's, ...), and exit 0 would pass for success
+        if exc.code not in (None, 0) or args.debug:
+            raise
+        _error(args.command, f"sys.exit({exc.code!r}) was called before the command finished (by user code?)")
+        return 1
     except BrokenPipeError:
         # stdout closed early (| head): not an error; keep Python from complaining at exit
         try:
