@@ -4,9 +4,11 @@ For each triad (docs/conventions.md, "Sensor error model"; ``dt = 1/fs`` the sam
 
     x_lp[j] = lowpass(x_true + G @ f_true)[j]        physics rate (G: gyro g-sensitivity only)
     y[k]    = (I + S + M) @ x_lp[j(k)] + b[k] + n[k]  sample rate, j(k) the row at or before t[k]
-    b[k]    = b_turn_on + b_rw[k] + b_gm[k]
+    b[k]    = b_turn_on + b_rw[k] + b_gm[k] + b_fl[k]
     b_rw[k] = b_rw[k-1] + K sqrt(dt) w[k]
     b_gm[k] = exp(-dt/tau) b_gm[k-1] + B sqrt(1 - exp(-2 dt/tau)) w[k],  b_gm[-1] ~ N(0, B^2)
+    b_fl[k] = sum_i b_i[k], each b_i a Gauss-Markov process as b_gm of (sigma_i, T_i)
+              (the flicker floor ``bias_instability_B``: :func:`flicker_bank`)
     n[k]    = N / sqrt(dt) w[k]                      (noise_bandwidth_hz = 0: white)
     n[k]    = a n[k-1] + sqrt(1 - a^2) N / sqrt(dt) w[k],  a = exp(-2 pi f_n dt),  n[0] = N / sqrt(dt) w[0]
     counts  = clip(round(y * counts_per_unit), counts_min, counts_max)
@@ -72,10 +74,70 @@ _STREAMS = (
     "corrupt",
     "host_wander",
     "host_sawtooth",
+    "acc_flicker",
+    "gyro_flicker",
 )
 
 # a sample instant within this fraction of a physics step after a row counts as "at" that row
 _ROW_TOL = 1e-6
+
+
+#: Gauss-Markov processes of the flicker bank per decade of correlation time, and the decades
+#: the bank reaches beyond the stated cluster-time range at each end (see :func:`flicker_bank`)
+FLICKER_PER_DECADE = 2
+FLICKER_MARGIN_DECADES = 1.5
+#: the largest deviation of the bank's Allan deviation from 0.664 B over the stated range
+#: (tests/test_flicker.py computes it from the exact sampled-process formula)
+FLICKER_RIPPLE = 0.015
+
+
+def flicker_bank(B, tau_range_s, sample_dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The Gauss-Markov processes whose sum has the flicker floor ``B`` over ``tau_range_s``.
+
+    Flicker (1/f) rate noise has the PSD ``S(f) = B^2 / (2 pi f)`` and the Allan variance floor
+    ``(2 ln 2 / pi) B^2`` (ADEV ``0.664 B``; IEEE Std 952-1997, Annex C, "bias instability",
+    with ``S`` the PSD whose integral over f > 0 times 2 is the variance, the convention in
+    which white noise of density N has ``S = N^2``). A first-order Gauss-Markov process of
+    stationary variance ``s^2`` and correlation time ``T`` has ``S(f) = 2 s^2 T / (1 + (2 pi f
+    T)^2)``; on a log-uniform grid of T with ratio ``r`` and equal variances, the sum approximates
+    the integral over ``ln T`` divided by ``ln r``, and ``int_0^inf 2 s^2 T / (1 + (2 pi f T)^2)
+    dT / T = s^2 / (2 f)``; so ``s^2 = B^2 ln(r) / pi`` gives ``B^2 / (2 pi f)``. With
+    ``FLICKER_PER_DECADE = 2`` (``r = sqrt(10)``) the grid's ripple is ``2 sech(pi^2 / ln r)``
+    = 8e-4 of the PSD (Poisson summation of the 1 / cosh shape of each process in ``ln f``):
+    the error is at the ends. The grid runs from ``lo`` to ``hi`` of ``tau_range_s`` widened by
+    ``FLICKER_MARGIN_DECADES`` (1.5) at each end, so the Allan deviation is within
+    ``FLICKER_RIPPLE`` (1.5 %) of ``0.664 B`` over the cluster times in ``[lo, hi]``; beyond
+    ``hi`` it falls off (a bounded variance, ``B^2 ln(r) / pi`` per process) and below ``lo`` it
+    falls as the white floor takes over. Processes whose T would be below a third of the sample
+    period are left out (white noise at the sample rate, not flicker), so the floor holds from
+    ``max(lo, 30 dt)`` on (``dt`` the sample period): the worst deviation over rates of 10 Hz to 1 kHz and ranges from 1 ms
+    to 1e5 s is 1.25 % (the exact Allan variance of the sampled processes).
+
+    Parameters
+    ----------
+    B : (3,) float
+        Flicker floor per axis [u] (0 on an axis: that axis's sigmas are 0).
+    tau_range_s : (float, float)
+        ``(lo, hi)`` cluster times [s] over which the floor is flat.
+    sample_dt_s : float
+        Sample period [s].
+
+    Returns
+    -------
+    tau_c_s : (P,) float
+        Correlation times [s], ascending.
+    sigma : (3, P) float
+        Stationary std of each process per axis [u].
+    """
+    lo, hi = (float(x) for x in tau_range_s)
+    step = 1.0 / FLICKER_PER_DECADE
+    start, stop = np.log10(lo) - FLICKER_MARGIN_DECADES, np.log10(hi) + FLICKER_MARGIN_DECADES
+    count = int(np.ceil((stop - start) / step - 1e-9)) + 1
+    tau_c = 10.0 ** (start + step * np.arange(count))
+    tau_c = tau_c[tau_c >= sample_dt_s / 3.0]
+    sigma_per_B = np.sqrt(np.log(10.0) * step / np.pi)
+    sigma = np.asarray(B, dtype=np.float64)[:, None] * sigma_per_B * np.ones((1, len(tau_c)))
+    return tau_c, sigma
 
 
 def _streams(seed: int) -> dict:
@@ -136,6 +198,14 @@ class _Triad:
         # from the first sample on (a start at 0 would leave it near 0 for about tau)
         b_gm_init = tri.bias_instability * self.rng_gm.standard_normal(3) if self.has_gm else np.zeros(3)
         self.gm_zi = (self.gm_a * b_gm_init).reshape(3, 1)  # lfilter state per axis
+        self.rng_fl = rngs[prefix + "_flicker"]
+        self.has_flicker = bool(np.any(tri.bias_instability_B > 0))
+        if self.has_flicker:
+            tau_c, sigma = flicker_bank(tri.bias_instability_B, tri.flicker_tau_range_s, sample_dt_s)
+            self.fl_a = np.exp(-sample_dt_s / tau_c)  # (P,)
+            self.fl_b = sigma * np.sqrt(1.0 - self.fl_a**2)  # (3, P)
+            # stationary start of every process, as for b_gm
+            self.fl_zi = self.fl_a * sigma * self.rng_fl.standard_normal(sigma.shape)  # (3, P)
         self.gain = tri.gain_matrix
         self.has_gain = not np.array_equal(self.gain, np.eye(3))
         self.has_gsens = bool(np.any(tri.g_sensitivity != 0))
@@ -185,7 +255,23 @@ class _Triad:
                     [self.gm_b[ax]], [1.0, -self.gm_a[ax]], w[:, ax], zi=self.gm_zi[ax]
                 )
             b = b + gm
+        if self.has_flicker:
+            b = b + self._flicker(n)
         return b
+
+    def _flicker(self, n: int) -> np.ndarray:
+        """(n, 3) the flicker bank's sum for the next n samples [u], state carried; the draws
+        are (n, 3, P) in sample order, so the output does not depend on the chunking."""
+        w = self.rng_fl.standard_normal((n,) + self.fl_b.shape)
+        out = np.zeros((n, 3))
+        for ax in range(3):
+            for i, a in enumerate(self.fl_a):
+                x, zi = signal.lfilter(
+                    [self.fl_b[ax, i]], [1.0, -a], w[:, ax, i], zi=self.fl_zi[ax, i : i + 1]
+                )
+                self.fl_zi[ax, i] = zi[0]
+                out[:, ax] += x
+        return out
 
     def sense(self, x: np.ndarray, bias: np.ndarray) -> np.ndarray:
         """(n, 3) input at the sample rows -> (n, 3) sensed value [u] before the ADC."""
@@ -478,4 +564,4 @@ class SensorModel:
         return stream, truth
 
 
-__all__ = ["DEFAULT_START_UNIX_S", "SensorModel", "sample_clock"]
+__all__ = ["DEFAULT_START_UNIX_S", "FLICKER_RIPPLE", "SensorModel", "flicker_bank", "sample_clock"]

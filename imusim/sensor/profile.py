@@ -22,6 +22,12 @@ key                        unit                   effect
 ``bias_random_walk``       [u]*sqrt(Hz) = [u]/s^0.5  ``b[k] = b[k-1] + K sqrt(dt) w[k]``
 ``bias_instability``       [u]                    Gauss-Markov steady-state sigma B
 ``bias_instability_tau_s`` s                      its correlation time (finite, > 0)
+``bias_instability_B``     [u]                    flicker floor, the Allan "B": ADEV = 0.664 B
+                                                  flat over ``flicker_tau_range_s`` (a bank of
+                                                  Gauss-Markov processes, see
+                                                  :func:`imusim.sensor.error_model.flicker_bank`)
+``flicker_tau_range_s``    s, [lo, hi]            the cluster times over which that floor is
+                                                  flat (one pair per triad; default [0.1, 1e4])
 ``scale_factor``           1                      diagonal S of ``y = (I + S + M) x``
 ``misalignment``           1, 3x3                 off-diagonal M (cross-axis sensitivity)
 ``g_sensitivity``          (rad/s)/(m/s^2), 3x3   gyroscope only: ``G @ specific_force`` added
@@ -86,7 +92,13 @@ MAX_CLOCK_DELAY_S = (
     3600.0  # host delays and gaps: an hour  # an internal low-pass narrower than this is a singular filter
 )
 
-_PER_AXIS_SIGMAS = ("noise_density", "bias_sigma", "bias_random_walk", "bias_instability")
+_PER_AXIS_SIGMAS = (
+    "noise_density",
+    "bias_sigma",
+    "bias_random_walk",
+    "bias_instability",
+    "bias_instability_B",
+)
 _PER_AXIS_KEYS = _PER_AXIS_SIGMAS + (
     "bias",
     "bias_instability_tau_s",
@@ -103,7 +115,12 @@ _TRIAD_KEYS = (
     + _MATRIX_KEYS
     + ("lowpass_order", "quantize", "counts_min", "counts_max")
     + _CHIP_RATE_KEYS
+    + ("flicker_tau_range_s",)
 )
+#: Default cluster-time range [s] of the flicker floor, and the widest range accepted (its bank
+#: holds 2 Gauss-Markov processes per decade of it, plus 6 at the ends: its cost)
+FLICKER_TAU_RANGE_S = (0.1, 1e4)
+MAX_FLICKER_DECADES = 10.0
 _CLOCK_KEYS = (
     "rate_hz",
     "clock_error_ppm",
@@ -134,6 +151,7 @@ _NOT_WHITE = (
     "bias_sigma",
     "bias_random_walk",
     "bias_instability",
+    "bias_instability_B",
     "scale_factor",
     "misalignment",
     "bandwidth_hz",
@@ -162,6 +180,8 @@ class TriadProfile:
     bias, bias_sigma : (3,) float   [u]
     bias_random_walk : (3,) float   [u]/sqrt(s)
     bias_instability : (3,) float   [u]; ``bias_instability_tau_s`` (3,) s
+    bias_instability_B : (3,) float [u], the flicker floor B (0 = none)
+    flicker_tau_range_s : (float, float)  cluster times [s] over which that floor is flat
     scale_factor : (3,) float       dimensionless
     misalignment : (3, 3) float     dimensionless, zero diagonal
     g_sensitivity : (3, 3) float    (rad/s)/(m/s^2); zero for the accelerometer
@@ -192,6 +212,8 @@ class TriadProfile:
     internal_rate_hz: float = 0.0
     output_data_rate_hz: float = 0.0
     noise_bandwidth_hz: np.ndarray = field(default_factory=_zeros3)
+    bias_instability_B: np.ndarray = field(default_factory=_zeros3)
+    flicker_tau_range_s: tuple[float, float] = FLICKER_TAU_RANGE_S
 
     @property
     def gain_matrix(self) -> np.ndarray:
@@ -568,7 +590,26 @@ def _triad_from_dict(d: dict, table: str, path) -> TriadProfile:
                 )
         kw["counts_min"], kw["counts_max"] = lo, hi
     kw.update(_chip_rates(d, table, path))
+    if "flicker_tau_range_s" in d:
+        kw["flicker_tau_range_s"] = _flicker_range(
+            d["flicker_tau_range_s"], path, f"{table}.flicker_tau_range_s"
+        )
     return TriadProfile(**kw)
+
+
+def _flicker_range(v, path, key) -> tuple[float, float]:
+    """``[lo, hi]`` cluster times [s] of the flicker floor, checked (0 < lo < hi, finite, at
+    most :data:`MAX_FLICKER_DECADES` decades: the bank's size grows with it)."""
+    if not (isinstance(v, list) and len(v) == 2):
+        raise UserError("must be [lo, hi] (two cluster times in s)", path=path, key=key)
+    lo, hi = (_number(x, path, key) for x in v)
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise UserError(f"must be finite with 0 < lo < hi, got [{lo:g}, {hi:g}]", path=path, key=key)
+    if math.log10(hi / lo) > MAX_FLICKER_DECADES:
+        raise UserError(
+            f"spans {math.log10(hi / lo):.1f} decades: at most {MAX_FLICKER_DECADES:g}", path=path, key=key
+        )
+    return (lo, hi)
 
 
 def _chip_rates(d: dict, table: str, path) -> dict:
@@ -998,6 +1039,19 @@ def profile_to_toml(profile: Profile, header: str = "", comments: dict[str, str]
             _fmt_axes(t.bias_instability_tau_s),
             "s, Gauss-Markov correlation time",
         )
+        if np.any(t.bias_instability_B > 0):  # (absent when off: older files stay as they were)
+            line(
+                table,
+                "bias_instability_B",
+                _fmt_axes(t.bias_instability_B),
+                f"{u}, flicker floor B (ADEV = 0.664 B)",
+            )
+            line(
+                table,
+                "flicker_tau_range_s",
+                _fmt_axes(t.flicker_tau_range_s),
+                "s, cluster times over which that floor is flat",
+            )
         line(table, "scale_factor", _fmt_axes(t.scale_factor), "1, gain = 1 + scale_factor")
         line(table, "misalignment", _fmt_matrix(t.misalignment), "1, off-diagonal cross-axis")
         if attr == "gyro":

@@ -43,9 +43,20 @@ What is identified, and how:
   in LSB/uT), an upper bound (disturbances add to it). Only when the recording identifies the
   ellipsoid (its field directions span three dimensions).
 
+* **slow terms** (``bias_instability_B``, the flicker floor, and ``bias_random_walk``): the
+  Allan variance of each axis fitted as ``N^2 / tau + (2 ln 2 / pi) B^2 + K^2 tau / 3`` by
+  :func:`imusim.analysis.signals.allan.fit_allan_terms` (GLS with the overlapping estimator's
+  covariance; a term identified above 2 sigma, and only if it fits the slow part better than the
+  other), its goodness of fit a Monte-Carlo p among 99 records of the fitted model. A term
+  enters the profile on an axis only if identified there with p >= :data:`ALLAN_FIT_MIN_P`;
+  ``flicker_tau_range_s`` is then the fitted cluster times. The 58 s static recording
+  identifies neither (docs/slow_errors.md): gyro x and y rise above the white line at 7-29 s, but
+  N + B fits that rise worse than N + K, K is not above 2 sigma, and white noise alone is
+  rejected (p = 0.01); z and the accelerometer are white within the bounds the report prints.
+
 Not identified by a 58 s still recording and left at their datasheet or firmware values (see
-:data:`RAZOR_ASSUMED`): bias random walk and instability (0), misalignment and g-sensitivity (0),
-internal low-pass bandwidths, ADC ranges.
+:data:`RAZOR_ASSUMED`): the Gauss-Markov bias instability (0), misalignment and g-sensitivity
+(0), internal low-pass bandwidths, ADC ranges.
 """
 
 from __future__ import annotations
@@ -58,7 +69,12 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
-from imusim.analysis.signals.allan import white_noise_density
+from imusim.analysis.signals.allan import (
+    AllanTermsFit,
+    fit_allan_terms,
+    terms_fit_p_values,
+    white_noise_density,
+)
 from imusim.analysis.signals.host_delay_fit import HostDelayFit, fit_host_delay
 from imusim.analysis.calibration.mag_calibration import MagCalibration, distinct_readings, fit_ellipsoid
 from imusim.sensor.profile import (
@@ -133,6 +149,24 @@ class StaticFit:
     gyro_adev_1s_counts: np.ndarray  # Allan deviation at tau = 1 s (check of white noise)
     acc_lag1: Fitted = None  # (3,) lag-1 autocorrelation of the noise, rounding removed
     gyro_lag1: Fitted = None
+    # the Allan fits (N, B, K) of each axis [SI units] and their Monte-Carlo goodness of fit
+    gyro_allan: list[AllanTermsFit] | None = None
+    acc_allan: list[AllanTermsFit] | None = None
+    gyro_allan_p: np.ndarray | None = None  # (3,)
+    acc_allan_p: np.ndarray | None = None
+
+
+#: a slow term goes into the profile only when the record identifies it (its coefficient above
+#: 2 sigma, allan.fit_allan_terms) and the fitted model describes the record (Monte-Carlo p of
+#: its chi-squared at least this)
+ALLAN_FIT_MIN_P = 0.05
+
+
+def allan_term_accepted(fit: AllanTermsFit, p: float, term: str) -> bool:
+    """Whether ``term`` (``"flicker"`` or ``"random_walk"``) of one axis's Allan fit goes into the
+    profile: identified, and the fit's p at least :data:`ALLAN_FIT_MIN_P`."""
+    identified = fit.flicker_identified if term == "flicker" else fit.random_walk_identified
+    return bool(identified and p >= ALLAN_FIT_MIN_P)
 
 
 @dataclass
@@ -240,6 +274,14 @@ def fit_static(stream: ImuStream) -> StaticFit:
         )
 
     adev1 = np.asarray(white_noise_density(gyro, rate, 1.0))
+    # the slow terms from the Allan variance, in SI units (one estimator covariance for six)
+    try:
+        allan = fit_allan_terms(
+            np.column_stack([gyro / GYRO_COUNTS_PER_RAD_S, acc / ACC_COUNTS_PER_M_S2]), rate
+        )
+        allan_p = terms_fit_p_values(allan, n, rate)
+    except ValueError:  # too short for four octaves: no slow term is fitted
+        allan, allan_p = [None] * 6, np.full(6, np.nan)
     return StaticFit(
         n_samples=n,
         span_s=span,
@@ -261,6 +303,10 @@ def fit_static(stream: ImuStream) -> StaticFit:
         gyro_adev_1s_counts=adev1,
         acc_lag1=lag1(acc, acc_std, acc_sig),
         gyro_lag1=lag1(gyro, gyro_std, gyro_sig),
+        gyro_allan=allan[:3] if allan[0] is not None else None,
+        acc_allan=allan[3:] if allan[0] is not None else None,
+        gyro_allan_p=allan_p[:3],
+        acc_allan_p=allan_p[3:],
     )
 
 
@@ -542,6 +588,10 @@ def build_profile(
     gyro_b_sig = static.gyro_mean_counts.sigma / GYRO_COUNTS_PER_RAD_S
     acc_nbw = noise_bandwidth(static.acc_lag1, rate)
     gyro_nbw = noise_bandwidth(static.gyro_lag1, rate)
+    acc_slow, gyro_slow = (
+        _slow_terms(fits, p, static.span_s)
+        for fits, p in ((static.acc_allan, static.acc_allan_p), (static.gyro_allan, static.gyro_allan_p))
+    )
 
     clock_keys = {"delay_spread_s": float(static.delay_spread_s.value)}
     clock_keys.update(_host_clock_keys(host))  # the host fit's jitter replaces the i.i.d. one
@@ -570,6 +620,7 @@ def build_profile(
         internal_rate_hz=float(assumed.get("acc_internal_rate_hz", 0.0)),
         output_data_rate_hz=float(assumed.get("acc_output_data_rate_hz", 0.0)),
         noise_bandwidth_hz=np.full(3, float(acc_nbw.value)),
+        **acc_slow["keys"],
     )
     gyro = TriadProfile(
         unit="rad/s",
@@ -584,6 +635,7 @@ def build_profile(
         internal_rate_hz=float(assumed.get("gyro_internal_rate_hz", 0.0)),
         output_data_rate_hz=float(assumed.get("gyro_output_data_rate_hz", 0.0)),
         noise_bandwidth_hz=np.full(3, float(gyro_nbw.value)),
+        **gyro_slow["keys"],
     )
 
     def pm(v, s, fmt="{:.4g}"):
@@ -621,8 +673,10 @@ def build_profile(
         "accelerometer.output_data_rate_hz": "assumed: BW_RATE 0x0A, ODR 100 Hz",
         "gyroscope.internal_rate_hz": "ITG-3200 datasheet: 1 kHz with DLPF_CFG = 1..6",
         "gyroscope.output_data_rate_hz": "assumed: SMPLRT_DIV = 0",
-        "gyroscope.bias_random_walk": "not identifiable from 58 s",
-        "accelerometer.bias_random_walk": "not identifiable from 58 s",
+        "gyroscope.bias_random_walk": gyro_slow["random_walk"],
+        "accelerometer.bias_random_walk": acc_slow["random_walk"],
+        "gyroscope.bias_instability_B": gyro_slow["flicker"],
+        "accelerometer.bias_instability_B": acc_slow["flicker"],
     }
     comments.update(_host_comments(host, pm))
     prof = Profile(
@@ -634,6 +688,65 @@ def build_profile(
         "to the 2015 course recordings",
     )
     return prof, comments
+
+
+def _slow_terms(fits: list[AllanTermsFit] | None, p, span_s: float) -> dict:
+    """The profile keys of the slow terms the record identifies (:func:`allan_term_accepted`) and
+    the comments of ``bias_random_walk`` and ``bias_instability_B``."""
+    if fits is None:
+        return {"keys": {}, "random_walk": "not fitted", "flicker": "not fitted"}
+    out: dict = {"keys": {}}
+    for term, attr, key in (
+        ("random_walk", "random_walk", "bias_random_walk"),
+        ("flicker", "flicker_B", "bias_instability_B"),
+    ):
+        ok = [allan_term_accepted(f, float(pi), term) for f, pi in zip(fits, p)]
+        if not any(ok):
+            out[term] = f"not identifiable from {span_s:.0f} s"
+            continue
+        out["keys"][key] = np.array([getattr(f, attr) if o else 0.0 for f, o in zip(fits, ok)])
+        out[term] = "fit (Allan GLS) " + ", ".join(
+            f"{getattr(f, attr):.4g} +- {getattr(f, attr + '_sigma'):.2g}" if o else "not identified"
+            for f, o in zip(fits, ok)
+        )
+        if term == "flicker":  # the floor is seen from the first fitted cluster time to the last
+            taus = fits[0].taus_s
+            out["keys"]["flicker_tau_range_s"] = (float(taus[0]), float(taus[-1]))
+    return out
+
+
+def allan_report_lines(static: StaticFit) -> list[str]:
+    """The Allan fits of the static record: N, B, K per axis with 1-sigma, or the bound of a term
+    the record does not identify, and the fit's Monte-Carlo p."""
+    if static.gyro_allan is None:
+        return []
+    fits0 = static.gyro_allan[0]
+    out = [
+        f"Allan fit (GLS on {len(fits0.taus_s)} octaves, {fits0.taus_s[0]:.2f}-{fits0.taus_s[-1]:.1f} s; "
+        f"identified above {fits0.z:g} sigma; p: Monte-Carlo goodness of fit, "
+        f">= {ALLAN_FIT_MIN_P:g} to enter the profile):"
+    ]
+    for label, fits, ps, u in (
+        ("gyro", static.gyro_allan, static.gyro_allan_p, "rad/s"),
+        ("acc", static.acc_allan, static.acc_allan_p, "m/s^2"),
+    ):
+        for ax, f, p in zip("xyz", fits, ps):
+            b = (
+                f"B {f.flicker_B:.3g} +- {f.flicker_B_sigma:.2g}"
+                if f.flicker_identified
+                else f"B not identified (< {f.flicker_B_bound:.2g})"
+            )
+            k = (
+                f"K {f.random_walk:.3g} +- {f.random_walk_sigma:.2g}"
+                if f.random_walk_identified
+                else f"K not identified (< {f.random_walk_bound:.2g})"
+            )
+            out.append(
+                f"  {label}_{ax:<4} N {f.white_density:.4g} +- {f.white_density_sigma:.2g}, {b}, {k} "
+                f"[{u}]; chi2/dof {f.chi2_per_dof:.2f}, p {p:.2f}"
+                + ("" if p >= ALLAN_FIT_MIN_P else ": the slow part is not N + B + K")
+            )
+    return out
 
 
 def _nbw_comment(fit: Fitted, pm) -> str:
@@ -890,7 +1003,10 @@ __all__ = [
     "ScaleFit",
     "StaticFit",
     "TiltObservation",
+    "ALLAN_FIT_MIN_P",
     "acc_bias_counts",
+    "allan_report_lines",
+    "allan_term_accepted",
     "build_profile",
     "fit_acc_scale",
     "fit_host",
@@ -971,7 +1087,8 @@ def fit_recordings(
             scale = fit_acc_scale(static, observations, g_m_s2)
         except ValueError as exc:
             raise UserError(str(exc)) from None
-    lines = report_lines(static, scale, Path(static_file).name, g_m_s2) + host_report_lines(host)
+    lines = report_lines(static, scale, Path(static_file).name, g_m_s2) + allan_report_lines(static)
+    lines += host_report_lines(host)
     mag_fit = None
     if mag_file is not None:
         try:

@@ -274,6 +274,374 @@ def fit_noise(
     )
 
 
+def allan_edf(n_samples: int, m, noise: str) -> np.ndarray:
+    """Equivalent degrees of freedom of the overlapping Allan variance at cluster size ``m``.
+
+    The formulas of D. A. Howe, D. W. Allan, J. A. Barnes, "Properties of signal sources and
+    measurement methods", Proc. 35th Frequency Control Symposium (1981), as tabulated in
+    NIST SP 1065 (W. J. Riley, 2008, Table 12), with ``N = n_samples + 1`` points of the integrated
+    signal (the "phase"); ``noise`` names the rate noise (the frequency noise of those texts):
+
+    * ``"white"`` (N^2 / tau): ``(3 (N - 1) / (2 m) - 2 (N - 2) / N) 4 m^2 / (4 m^2 + 5)``;
+    * ``"flicker"`` (the floor of B): ``5 N^2 / (4 m (N + 3 m))``, and ``2 (N - 2)^2 / (2.3 N - 4.9)``
+      at m = 1;
+    * ``"random_walk"`` (K^2 tau / 3): ``(N - 2) / m ((N - 1)^2 - 3 m (N - 1) + 4 m^2) / (N - 3)^2``.
+
+    ``AVAR_hat * edf / AVAR`` is then chi-squared with ``edf`` degrees of freedom, so
+    ``var(AVAR_hat) = 2 AVAR^2 / edf``. Returned as (T,) float, at least 1.
+    """
+    big_n = float(n_samples) + 1.0
+    m = np.asarray(m, dtype=np.float64)
+    if noise == "white":
+        edf = (
+            (3.0 * (big_n - 1.0) / (2.0 * m) - 2.0 * (big_n - 2.0) / big_n)
+            * 4.0
+            * m
+            * m
+            / (4.0 * m * m + 5.0)
+        )
+    elif noise == "flicker":
+        edf = np.where(
+            m == 1,
+            2.0 * (big_n - 2.0) ** 2 / (2.3 * big_n - 4.9),
+            5.0 * big_n**2 / (4.0 * m * (big_n + 3.0 * m)),
+        )
+    elif noise == "random_walk":
+        edf = (
+            (big_n - 2.0)
+            / m
+            * ((big_n - 1.0) ** 2 - 3.0 * m * (big_n - 1.0) + 4.0 * m * m)
+            / (big_n - 3.0) ** 2
+        )
+    else:
+        raise ValueError(f"noise must be 'white', 'flicker' or 'random_walk', got {noise!r}")
+    return np.maximum(edf, 1.0)
+
+
+#: the three terms of the Allan variance model, in the order of :func:`fit_allan_terms`
+_TERMS = ("white", "flicker", "random_walk")
+
+
+@dataclass(frozen=True)
+class AllanTermsFit:
+    """White noise N, flicker floor B and rate random walk K of one axis, from
+    :func:`fit_allan_terms`; each with its 1-sigma and whether the record identifies it.
+
+    Attributes
+    ----------
+    white_density, white_density_sigma : float   N [u/sqrt(Hz)]
+    flicker_B, flicker_B_sigma : float           B [u] (ADEV floor 0.664 B); 0 when not identified
+    flicker_identified : bool
+    flicker_B_bound : float                      not identified: the upper bound (value + z sigma
+                                                 of the fit that kept the term) [u]; else 0
+    random_walk, random_walk_sigma : float       K [u/sqrt(s)]; 0 when not identified
+    random_walk_identified : bool
+    random_walk_bound : float                    as ``flicker_B_bound`` [u/sqrt(s)]
+    taus_s : (T,) float                          the cluster times fitted [s]
+    edf : (T,) float                             their equivalent degrees of freedom
+    chi2_per_dof : float                         sum of squared normalised residuals / (T - terms)
+    z : float                                    the identification threshold [sigma]
+    """
+
+    white_density: float
+    white_density_sigma: float
+    flicker_B: float
+    flicker_B_sigma: float
+    flicker_identified: bool
+    flicker_B_bound: float
+    random_walk: float
+    random_walk_sigma: float
+    random_walk_identified: bool
+    random_walk_bound: float
+    taus_s: np.ndarray
+    edf: np.ndarray
+    chi2_per_dof: float
+    z: float
+
+
+def octave_cluster_sizes(n_samples: int, min_m: int) -> np.ndarray:
+    """(T,) int cluster sizes one octave apart, anchored at the longest, ``(N - 1) // 2``, down
+    to ``min_m``: the longest cluster times carry the slow terms, so none is left out."""
+    m_max = (int(n_samples) - 1) // 2
+    out = []
+    m = m_max
+    while m >= max(int(min_m), 1):
+        out.append(m)
+        m //= 2
+    return np.array(out[::-1], dtype=np.int64)
+
+
+def _generalised_covariances(h, tau0_s: float, n_samples: int) -> np.ndarray:
+    """(3, H) generalised covariance ``G(h)`` of the integrated signal ``theta`` at lags ``h``
+    [samples] for unit coefficients (N^2 = 1, B^2 = 1, K^2 = 1) of the three terms.
+
+    For weights that sum to zero and have zero first moment (a second difference),
+    ``Cov(sum a_i theta(t_i), sum b_j theta(s_j)) = sum a_i b_j G(t_i - s_j)``. White rate noise
+    (per-sample variance N^2 / tau0, ``theta = tau0 cumsum(y)``): ``G = -N^2 tau0 |h| / 2``. The
+    random walk of density K (theta'' white): ``G = K^2 (tau0 |h|)^3 / 12``. The flicker floor:
+    ``-D / 2`` of the sampled Gauss-Markov bank of :func:`imusim.sensor.error_model.flicker_bank`
+    over the record's cluster times, ``D(h) = tau0^2 s^2 (h + 2 a (h (1 - a) - (1 - a^h)) /
+    (1 - a)^2)`` per process (written with expm1: ``1 - a`` is tiny for the long ones).
+    """
+    from imusim.sensor.error_model import flicker_bank
+
+    h = np.abs(np.asarray(h, dtype=np.float64))
+    out = np.empty((3, len(h)))
+    out[0] = -0.5 * tau0_s * h
+    out[2] = (tau0_s * h) ** 3 / 12.0
+    tau_c, sigma = flicker_bank(np.ones(1), (10.0 * tau0_s, max(n_samples, 100) * tau0_s), tau0_s)
+    d = np.zeros(len(h))
+    for tc, sg in zip(tau_c, sigma[0]):
+        x = tau0_s / tc
+        u = -math.expm1(-x)  # 1 - a
+        v = -np.expm1(-h * x)  # 1 - a^h
+        # h u - v = (h^2 - h) x^2 / 2 - (h^3 - h) x^3 / 6 + (h^4 - h) x^4 / 24 - ...: the
+        # difference cancels when h x is small, where the series is exact to 1e-12
+        series = (h * h - h) * x * x / 2.0 - (h**3 - h) * x**3 / 6.0 + (h**4 - h) * x**4 / 24.0
+        diff = np.where(h * x < 1e-3, series, h * u - v)
+        d += tau0_s**2 * sg * sg * (h + 2.0 * (1.0 - u) * diff / (u * u))
+    out[1] = -0.5 * d
+    return out
+
+
+def allan_covariance_terms(m, n_samples: int, rate_hz: float, max_lags: int = 4001) -> np.ndarray:
+    """(3, 3, T, T) covariance of the overlapping AVAR estimates at cluster sizes ``m`` (T,) per
+    pair of unit terms: ``Cov(AVAR_hat) = sum_ab c_a c_b G[a, b]`` for a model with coefficients
+    ``c = (N^2, B^2, K^2)`` (Gaussian noise; the terms independent).
+
+    ``AVAR_hat(m) = sum_k d_m(k)^2 / (2 tau^2 L_m)`` over the ``L_m = n + 1 - 2m`` second
+    differences ``d_m(k) = theta[k + 2m] - 2 theta[k + m] + theta[k]``; for a Gaussian process
+    (Isserlis) ``Cov(AVAR_hat(m), AVAR_hat(p)) = sum_h N(h) c_mp(h)^2 / (2 tau_m^2 tau_p^2 L_m
+    L_p)``, ``c_mp(h) = Cov(d_m(k + h), d_p(k))`` from the generalised covariances
+    (:func:`_generalised_covariances`) and ``N(h)`` the pairs at lag h. White noise and the random
+    walk give ``c_mp(h) = 0`` beyond ``|h| > 2 (m + p)``; the flicker's falls as ``h^-2``: the sum
+    is cut at ``8 (m + p)``, and taken on at most ``max_lags`` lags (a stride of whole samples,
+    each standing for its stride). Its diagonal gives the equivalent degrees of freedom
+    ``2 AVAR^2 / Var``: within a few % of :func:`allan_edf` (tests/test_flicker.py).
+    """
+    m = np.asarray(m, dtype=np.int64)
+    tau0 = 1.0 / float(rate_hz)
+    n = int(n_samples)
+    T = len(m)
+    out = np.zeros((3, 3, T, T))
+    w = np.array([1.0, -2.0, 1.0])
+    for i in range(T):
+        for j in range(i, T):
+            mi, pj = int(m[i]), int(m[j])
+            li, lj = n + 1 - 2 * mi, n + 1 - 2 * pj
+            reach = 8 * (mi + pj)
+            lo, hi = max(-(lj - 1), -reach), min(li - 1, reach)
+            stride = max(1, int(math.ceil((hi - lo + 1) / max_lags)))
+            h = np.arange(lo, hi + 1, stride, dtype=np.float64)
+            pairs = np.maximum(0.0, np.minimum(lj, li - h) - np.maximum(0.0, -h)) * stride
+            offsets = (
+                np.array([0.0, mi, 2.0 * mi])[:, None] - np.array([0.0, pj, 2.0 * pj])[None, :]
+            ).ravel()
+            weights = np.outer(w, w).ravel()
+            lags = h[None, :] + offsets[:, None]  # (9, H)
+            g = _generalised_covariances(lags.ravel(), tau0, n).reshape(3, 9, len(h))
+            c = np.einsum("o,toh->th", weights, g)  # (3, H)
+            norm = 2.0 * (mi * tau0) ** 2 * (pj * tau0) ** 2 * li * lj
+            block = np.einsum("ah,bh,h->ab", c, c, pairs) / norm
+            out[:, :, i, j] = block
+            out[:, :, j, i] = block.T
+    return out
+
+
+def _gls_terms(t, avar, G, use, iterations):
+    """Non-negative generalised least squares of the terms ``use`` (bool (3,)) on AVAR, with the
+    estimator's covariance ``sum_ab c_a c_b G[a, b]`` at the current model (iterated: the
+    covariance of the data would favour points that came out low)."""
+    from scipy.optimize import nnls
+
+    A_all = np.column_stack([1.0 / t, np.full_like(t, FLICKER_FLOOR**2), t / 3.0])
+    A = A_all[:, use]
+
+    def whitened(coef):
+        # the model and the Cholesky factor of the estimator's covariance at these coefficients
+        full = np.zeros(3)
+        full[use] = coef
+        cov = np.einsum("a,b,abij->ij", full, full, G)
+        return A_all @ full, cov, np.linalg.cholesky(cov + np.diag(np.diag(cov)) * 1e-12)
+
+    # a start: each point weighted by its own value (relative errors alike)
+    coef, _ = nnls(A / avar[:, None], np.ones_like(avar))
+    for _ in range(iterations):
+        _, _, chol = whitened(coef)
+        coef, _ = nnls(np.linalg.solve(chol, A), np.linalg.solve(chol, avar))
+    model, cov, chol = whitened(coef)
+    Aw = np.linalg.solve(chol, A)
+    coef_cov = np.linalg.pinv(Aw.T @ Aw)
+    r = np.linalg.solve(chol, avar - model)
+    edf = 2.0 * model**2 / np.diag(cov)
+    return coef, coef_cov, edf, float(r @ r)
+
+
+def fit_allan_terms(
+    y,
+    rate_hz: float,
+    *,
+    min_tau_samples: int = 10,
+    z: float = 2.0,
+    iterations: int = 10,
+) -> AllanTermsFit | list[AllanTermsFit]:
+    """Fit ``AVAR(tau) = N^2 / tau + (2 ln 2 / pi) B^2 + K^2 tau / 3`` to one axis of a still record.
+
+    The overlapping Allan variance is taken at cluster sizes an octave apart
+    (:func:`octave_cluster_sizes`, from ``min_tau_samples`` on, as :func:`fit_noise` for the noise's
+    low-pass bend) and fitted by generalised least squares with the estimator's own covariance at
+    the fitted model (:func:`allan_covariance_terms`, iterated; non-negative coefficients): its
+    diagonal is the variance ``2 AVAR^2 / edf`` of the equivalent degrees of freedom
+    (:func:`allan_edf`), its off-diagonal the correlation of neighbouring octaves (0.5 for white
+    noise, 0.7 for flicker), which a fit taking the points as independent misses (its sigma of B
+    came out 1.6 to 2.6 times too small over seeds). The 1-sigma of the coefficients is the GLS
+    covariance: over 40 seeds of 2 h of white noise and flicker (N 1.8e-4, B 1e-4 at 101.5 Hz) the
+    spread of B over seeds was 1.03 of it and that of N 0.93 (tests/test_flicker.py checks the
+    spread over seeds against it). A term is identified when its coefficient exceeds ``z`` of its sigma. The
+    models N + B + K, N + B, N + K and N alone are fitted; N + B + K is kept if both slow terms are
+    identified, else the one of N + B and N + K with the smaller chi-squared if its slow term is
+    (a slow part that either describes is attributed to the one that fits it better, or to
+    neither), else N alone. A dropped
+    term is reported as 0 with its upper bound (coefficient + ``z`` sigma of the fit with it
+    added). N is always kept.
+
+    Parameters
+    ----------
+    y : (n,) or (n, C) float
+        Rate samples [u] at a constant rate (a still record; its mean is removed); (n, C): one
+        fit per column, returned as a list (the estimator's covariance is computed once).
+    rate_hz : float
+        Sample rate [Hz].
+    min_tau_samples : int
+        Shortest cluster size fitted [samples].
+    z : float
+        Identification threshold [sigma] (2: about 95 %).
+
+    Raises
+    ------
+    ValueError
+        Fewer than 4 cluster times above ``min_tau_samples`` (too short a record).
+    """
+    y = np.asarray(y, dtype=np.float64)
+    n = len(y)
+    m = octave_cluster_sizes(n, min_tau_samples)
+    if len(m) < 4:
+        raise ValueError(
+            f"too short for the Allan fit: {n} samples give {len(m)} octaves from {min_tau_samples}"
+        )
+    taus, adev = allan_deviation(y, rate_hz, m / rate_hz)
+    G = allan_covariance_terms(np.round(taus * rate_hz).astype(np.int64), n, rate_hz)
+    if adev.ndim == 2:
+        return [_fit_terms_one(taus, adev[:, c] ** 2, G, z, iterations) for c in range(adev.shape[1])]
+    return _fit_terms_one(taus, adev**2, G, z, iterations)
+
+
+def _fit_terms_one(t, avar, G, z: float, iterations: int) -> AllanTermsFit:
+    """:func:`fit_allan_terms` of one channel's AVAR at cluster times ``t`` [s]."""
+    fits = {}
+    for use in ((True, True, True), (True, True, False), (True, False, True), (True, False, False)):
+        coef, cov, edf, chi2 = _gls_terms(t, avar, G, np.array(use), iterations)
+        sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        fits[use] = (coef, sig, edf, chi2, bool(np.all(coef[1:] > z * sig[1:])))
+    # both slow terms, if both are identified; else the better of the one-slow-term models (a
+    # slow part fitted by either: the record says which only if that one fits better), if its
+    # term is identified; else white noise alone
+    if fits[(True, True, True)][4]:
+        chosen = (True, True, True)
+    else:
+        chosen = min(((True, True, False), (True, False, True)), key=lambda u: fits[u][3])
+        if not fits[chosen][4]:
+            chosen = (True, False, False)
+    coef, sig, edf, chi2, _ = fits[chosen]
+    use = np.array(chosen)
+    bounds = np.zeros(3)
+    for term in (1, 2):
+        if not use[term]:  # the chosen model with this term added: its value + z sigma
+            with_term = tuple(bool(use[k] or k == term) for k in range(3))
+            c, sg = fits[with_term][0], fits[with_term][1]
+            at = int(np.count_nonzero(np.array(with_term)[:term]))
+            bounds[term] = max(float(c[at]), 0.0) + z * float(sg[at])
+    full = np.zeros(3)
+    full_sig = np.zeros(3)
+    full[use], full_sig[use] = coef, sig
+
+    def root(c, s):
+        # x = sqrt(c): sigma_x = sigma_c / (2 x)
+        return (math.sqrt(c), s / (2.0 * math.sqrt(c))) if c > 0 else (0.0, 0.0)
+
+    n_d, n_s = root(full[0], full_sig[0])
+    b, b_s = root(full[1], full_sig[1])
+    k, k_s = root(full[2], full_sig[2])
+    dof = max(len(t) - int(np.count_nonzero(use)), 1)
+    return AllanTermsFit(
+        white_density=n_d,
+        white_density_sigma=n_s,
+        flicker_B=b,
+        flicker_B_sigma=b_s,
+        flicker_identified=bool(use[1]),
+        flicker_B_bound=math.sqrt(bounds[1]) if not use[1] else 0.0,
+        random_walk=k,
+        random_walk_sigma=k_s,
+        random_walk_identified=bool(use[2]),
+        random_walk_bound=math.sqrt(bounds[2]) if not use[2] else 0.0,
+        taus_s=t,
+        edf=edf,
+        chi2_per_dof=chi2 / dof,
+        z=float(z),
+    )
+
+
+def simulate_terms(n_samples: int, rate_hz: float, N, B, K, rng: np.random.Generator) -> np.ndarray:
+    """(n, C) still records of the Allan model: white noise N [u/sqrt(Hz)], the flicker floor B
+    [u] (the Gauss-Markov bank of :func:`imusim.sensor.error_model.flicker_bank` over the
+    record's cluster times) and the rate random walk K [u/sqrt(s)], one column per entry of the
+    (C,) arrays ``N``, ``B``, ``K``."""
+    from scipy import signal
+
+    from imusim.sensor.error_model import flicker_bank
+
+    n = int(n_samples)
+    dt = 1.0 / float(rate_hz)
+    N, B, K = (np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (N, B, K))
+    y = N / math.sqrt(dt) * rng.standard_normal((n, len(N)))
+    y += np.cumsum(K * math.sqrt(dt) * rng.standard_normal((n, len(N))), axis=0)
+    tau_c, sigma = flicker_bank(B, (10.0 * dt, max(n, 100) * dt), dt)
+    for i, tc in enumerate(tau_c):
+        a = math.exp(-dt / tc)
+        for c in range(len(N)):
+            if sigma[c, i] > 0:
+                w = rng.standard_normal(n)
+                zi = [a * sigma[c, i] * rng.standard_normal()]
+                y[:, c] += signal.lfilter([sigma[c, i] * math.sqrt(1.0 - a * a)], [1.0, -a], w, zi=zi)[0]
+    return y
+
+
+def terms_fit_p_values(fits, n_samples: int, rate_hz: float, *, draws: int = 99, seed: int = 0) -> np.ndarray:
+    """(C,) goodness of fit of :func:`fit_allan_terms` fits of C channels: the Monte-Carlo p of
+    each chi-squared among ``draws`` records of its own fitted model, fitted alike
+    (``(1 + #{chi2_draw >= chi2}) / (1 + draws)``). The chi-squared of a short record is far from
+    its nominal law (a handful of degrees of freedom at the longest cluster times), so its
+    p comes from simulation; a small p says the record's slow part is not N + B + K (a drift,
+    a warm-up) and its fitted B and K mean nothing."""
+    fits = list(fits)
+    rng = np.random.default_rng(seed)
+    chi2 = np.array([f.chi2_per_dof for f in fits])
+    exceed = np.zeros(len(fits))
+    N = np.array([f.white_density for f in fits])
+    B = np.array([f.flicker_B for f in fits])
+    K = np.array([f.random_walk for f in fits])
+    batch = 33
+    done = 0
+    while done < draws:
+        k = min(batch, draws - done)
+        y = simulate_terms(n_samples, rate_hz, np.repeat(N, k), np.repeat(B, k), np.repeat(K, k), rng)
+        sim = fit_allan_terms(y, rate_hz, z=fits[0].z)
+        c_sim = np.array([f.chi2_per_dof for f in sim]).reshape(len(fits), k)
+        exceed += np.sum(c_sim >= chi2[:, None], axis=1)
+        done += k
+    return (1.0 + exceed) / (1.0 + draws)
+
+
 AXES = ("x", "y", "z")
 
 
@@ -508,6 +876,13 @@ def format_fits(result: AllanResult) -> str:
 
 __all__ = [
     "AllanResult",
+    "AllanTermsFit",
+    "allan_covariance_terms",
+    "simulate_terms",
+    "terms_fit_p_values",
+    "allan_edf",
+    "fit_allan_terms",
+    "octave_cluster_sizes",
     "format_fits",
     "NoiseFit",
     "adev_relative_sigma",
