@@ -107,11 +107,12 @@ def flicker_bank(B, tau_range_s, sample_dt_s: float) -> tuple[np.ndarray, np.nda
     the error is at the ends. The grid runs from ``lo`` to ``hi`` of ``tau_range_s`` widened by
     ``FLICKER_MARGIN_DECADES`` (1.5) at each end, so the Allan deviation is within
     ``FLICKER_RIPPLE`` (1.5 %) of ``0.664 B`` over the cluster times in ``[lo, hi]``; beyond
-    ``hi`` it falls off (a bounded variance, ``B^2 ln(r) / pi`` per process) and below ``lo`` it
-    falls as the white floor takes over. Processes whose T would be below a third of the sample
+    ``hi`` it falls off (a bounded variance, ``B^2 ln(r) / pi`` per process), and below ``lo``
+    too (where the white line is usually above it). Processes whose T would be below a third of the sample
     period are left out (white noise at the sample rate, not flicker), so the floor holds from
-    ``max(lo, 30 dt)`` on (``dt`` the sample period): the worst deviation over rates of 10 Hz to 1 kHz and ranges from 1 ms
-    to 1e5 s is 1.25 % (the exact Allan variance of the sampled processes).
+    ``max(lo, 30 dt)`` on (``dt`` the sample period): the worst deviation over rates of 10 Hz to
+    1 kHz and ranges from 1 ms to 1e5 s is 1.25 % (the exact Allan variance of the sampled
+    processes; tests/test_flicker.py).
 
     Parameters
     ----------

@@ -493,9 +493,10 @@ def fit_allan_terms(
     the fitted model (:func:`allan_covariance_terms`, iterated; non-negative coefficients): its
     diagonal is the variance ``2 AVAR^2 / edf`` of the equivalent degrees of freedom
     (:func:`allan_edf`), its off-diagonal the correlation of neighbouring octaves (0.5 for white
-    noise, 0.7 for flicker), which a fit taking the points as independent misses (its sigma of B
-    came out 1.6 to 2.6 times too small over seeds). The 1-sigma of the coefficients is the GLS
-    covariance: over 40 seeds of 2 h of white noise and flicker (N 1.8e-4, B 1e-4 at 101.5 Hz) the
+    noise, 0.7 for flicker, 0.9 for the random walk), which a fit taking the points as
+    independent misses (its sigma of B came out 1.6 to 2.6 times too small over seeds). The
+    1-sigma of the coefficients is the GLS covariance: over 40 seeds of 2 h of white noise and
+    flicker (N 1.8e-4, B 1e-4 at 101.5 Hz) the
     spread of B over seeds was 1.03 of it and that of N 0.93 (tests/test_flicker.py checks the
     spread over seeds against it). A term is identified when its coefficient exceeds ``z`` of its sigma. The
     models N + B + K, N + B, N + K and N alone are fitted; N + B + K is kept if both slow terms are
