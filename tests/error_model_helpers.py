@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from imusim.core.types import PhysicsChunk
+from imusim.core.types import ImuStream, PhysicsChunk
 
 G_M_S2 = 9.81
 
@@ -97,3 +97,17 @@ def run(model, chunks):
         "gyro_bias": cat(lambda s, g: g.gyro_bias_rad_s),
         "acc_bias": cat(lambda s, g: g.acc_bias_m_s2),
     }
+
+
+def still_stream(model, minutes: int, dt_s: float = 0.005) -> ImuStream:
+    """The samples of ``model`` (a SensorModel of physics step ``dt_s``) on a still board for
+    ``minutes`` (whole tens), ten minutes per chunk, as one stream without counts."""
+    parts = [model.process(still_chunk(600.0, dt_s=dt_s, t0_s=600.0 * k))[0] for k in range(minutes // 10)]
+    return ImuStream(
+        t_s=np.concatenate([p.t_s for p in parts]),
+        acc_m_s2=np.concatenate([p.acc_m_s2 for p in parts]),
+        gyro_rad_s=np.concatenate([p.gyro_rad_s for p in parts]),
+        acc_counts=None,
+        gyro_counts=None,
+        source="sim",
+    )

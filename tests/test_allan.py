@@ -74,21 +74,13 @@ def test_two_simulated_hours_round_trip_the_noise_parameters():
     """The error model alone on a still board (no physics): 2 h at the razor's rate. The fitted
     N is within 5 % of the profile's low-frequency density (the integer counts add ~2 %; the
     accelerometer's noise is first-order at its fitted bandwidth), K within 20 %."""
+    from error_model_helpers import still_stream
+
     from imusim.analysis.signals.allan import allan_of_stream
-    from imusim.core.types import ImuStream
 
     prof = _white_rw_profile()
     dt = 0.005  # no internal low-pass in this profile: a coarse physics step is exact
-    model = SensorModel(prof, seed=7200, physics_dt_s=dt)
-    parts = [model.process(still_chunk(600.0, dt_s=dt, t0_s=600.0 * k))[0] for k in range(12)]
-    stream = ImuStream(
-        t_s=np.concatenate([p.t_s for p in parts]),
-        acc_m_s2=np.concatenate([p.acc_m_s2 for p in parts]),
-        gyro_rad_s=np.concatenate([p.gyro_rad_s for p in parts]),
-        acc_counts=None,
-        gyro_counts=None,
-        source="sim",
-    )
+    stream = still_stream(SensorModel(prof, seed=7200, physics_dt_s=dt), minutes=120, dt_s=dt)
     assert stream.t_s[-1] - stream.t_s[0] == pytest.approx(7200.0, abs=1.0)
     r = allan_of_stream(stream)
     for fits, tri in ((r.gyro_fit, prof.gyro), (r.acc_fit, prof.acc)):

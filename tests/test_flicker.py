@@ -14,7 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from error_model_helpers import still_chunk
+from error_model_helpers import still_chunk, still_stream
 
 from imusim.analysis.signals.allan import (
     FLICKER_FLOOR,
@@ -82,17 +82,8 @@ def _flicker_profile(gyro_B, acc_B, tau_range_s=(0.1, 1e4)):
     )
 
 
-def _still_stream(prof, seed: int, minutes: int, dt: float = 0.005) -> ImuStream:
-    model = SensorModel(prof, seed=seed, physics_dt_s=dt)
-    parts = [model.process(still_chunk(600.0, dt_s=dt, t0_s=600.0 * k))[0] for k in range(minutes // 10)]
-    return ImuStream(
-        t_s=np.concatenate([p.t_s for p in parts]),
-        acc_m_s2=np.concatenate([p.acc_m_s2 for p in parts]),
-        gyro_rad_s=np.concatenate([p.gyro_rad_s for p in parts]),
-        acc_counts=None,
-        gyro_counts=None,
-        source="sim",
-    )
+def _still_stream(prof, seed: int, minutes: int) -> ImuStream:
+    return still_stream(SensorModel(prof, seed=seed, physics_dt_s=0.005), minutes)
 
 
 def test_two_simulated_hours_recover_B_within_10_and_N_within_3_percent():
