@@ -239,3 +239,21 @@ def test_real_static_recording_identifies_no_flicker_floor(real_static):
     assert np.all(prof.gyro.bias_instability_B == 0)
     text = "\n".join(allan_report_lines(static))
     assert "B not identified" in text and "the slow part is not N + B + K" in text
+    # were z's floor identified (here: set by hand), only that axis would get it, with the
+    # fitted cluster times as its range, and the profile written would load back
+    import tomllib
+
+    from imusim.analysis.calibration.fit_profile import build_profile
+
+    ident = replace(gz, flicker_B=3e-5, flicker_B_sigma=5e-6, flicker_identified=True, flicker_B_bound=0.0)
+    marked = replace(static, gyro_allan=[*static.gyro_allan[:2], ident])
+    prof, comments = build_profile(marked, None)
+    np.testing.assert_array_equal(prof.gyro.bias_instability_B, [0.0, 0.0, 3e-5])
+    assert prof.gyro.flicker_tau_range_s == (gz.taus_s[0], gz.taus_s[-1])
+    assert np.all(prof.acc.bias_instability_B == 0) and np.all(prof.gyro.bias_random_walk == 0)
+    assert comments["gyroscope.bias_instability_B"].endswith("3e-05 +- 5e-06")
+    back = profile_from_dict(tomllib.loads(profile_to_toml(prof, comments=comments)))
+    np.testing.assert_array_equal(back.gyro.bias_instability_B, prof.gyro.bias_instability_B)
+    # with a p below the threshold the same fit is left out
+    rejected = replace(marked, gyro_allan_p=np.array([0.5, 0.5, 0.01]))
+    assert np.all(build_profile(rejected, None)[0].gyro.bias_instability_B == 0)

@@ -742,7 +742,7 @@ def allan_report_lines(static: StaticFit) -> list[str]:
                 else f"K not identified (< {f.random_walk_bound:.2g})"
             )
             out.append(
-                f"  {label}_{ax:<4} N {f.white_density:.4g} +- {f.white_density_sigma:.2g}, {b}, {k} "
+                f"  {label + '_' + ax:<7} N {f.white_density:.4g} +- {f.white_density_sigma:.2g}, {b}, {k} "
                 f"[{u}]; chi2/dof {f.chi2_per_dof:.2f}, p {p:.2f}"
                 + ("" if p >= ALLAN_FIT_MIN_P else ": the slow part is not N + B + K")
             )
