@@ -76,7 +76,7 @@ def test_two_simulated_hours_round_trip_the_noise_parameters():
     """The error model alone on a still board (no physics): 2 h at the razor's rate. The fitted
     N is within 5 % of the profile's low-frequency density (the integer counts add ~2 %; the
     accelerometer's noise is first-order at its fitted bandwidth), K within 20 %."""
-    from error_model_helpers import still_stream
+    from helpers.error_model import still_stream
 
     from imusim.analysis.signals.allan import allan_of_stream
 

@@ -14,7 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from error_model_helpers import still_chunk, still_stream
+from helpers.error_model import still_chunk, still_stream
 
 from imusim.analysis.signals.allan import (
     FLICKER_FLOOR,
