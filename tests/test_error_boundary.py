@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import errno
 import io
+import json
 import os
 import sqlite3
 import struct
@@ -571,3 +572,18 @@ def test_razor_ahrs_count_beyond_32_bits_names_the_line(tmp_path, count):
     assert run("info", path)[0] == 0  # the largest count still reads
     path.write_text(frame)
     one_line_error(run("info", path), "info", f"{path}:1:", "beyond the 32-bit range")
+
+
+def test_ulog_reader_keeps_pyulog_prints_out_of_machine_output(tmp_path):
+    """pyulog prints its warnings about a damaged log to stdout: the reader sends them to
+    stderr, so ``info --json`` stays one JSON document."""
+    pytest.importorskip("pyulog", reason="pyulog is in the test extras")
+    path = _ulog(tmp_path, 1_000_000 + np.arange(0, N, 10) * 4000)
+    data = bytearray(path.read_bytes())
+    data[7] = 0xFF  # an unknown file version: pyulog prints a warning and reads on
+    path.write_bytes(bytes(data))
+    rc, out, err = run("info", path, "--json")
+    if rc == 0:
+        json.loads(out)
+    else:
+        one_line_error((rc, out, err), "info", path)

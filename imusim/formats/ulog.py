@@ -13,6 +13,9 @@ right-forward-up and NED to ENU, and ``M = M^T = M^-1``): vectors become ``M v``
 
 from __future__ import annotations
 
+import contextlib
+import sys
+
 from collections.abc import Callable
 
 import numpy as np
@@ -92,7 +95,10 @@ def read_ulog_lazy(path) -> tuple[ImuStream, Callable[[], GroundTruth] | None]:
         ) from None
     # pyulog raises bare exceptions (struct.error, IndexError, ...) on a damaged file: the
     # boundary (@reads) turns them into one line naming the file
-    log = ULog(str(path), ["sensor_combined", "vehicle_attitude", "vehicle_magnetometer"])
+    # and prints its warnings ("File corruption detected") to stdout, which is a command's
+    # machine output (--json, CSV): they go to stderr
+    with contextlib.redirect_stdout(sys.stderr):
+        log = ULog(str(path), ["sensor_combined", "vehicle_attitude", "vehicle_magnetometer"])
     topics = {d.name: d for d in log.data_list if d.multi_id == 0}
     if "sensor_combined" not in topics:
         raise UserError(
