@@ -16,7 +16,7 @@ predicted and filtered (after every update and reset) error-state covariances P_
 Backward (H. E. Rauch, F. Tung, C. T. Striebel, "Maximum likelihood estimates of linear dynamic
 systems", AIAA Journal 3(8), 1965, 1445-1450; on the multiplicative error state as Markley's
 MEKF defines it: F. L. Markley, J. Guidance, Control, and Dynamics 26(2), 2003), for k = N - 2
-down to 0 (:func:`imusim.estimators._smoother_kernel.rts_backward`):
+down to 0 (:func:`imusim.estimators._smoother_kernel.rts_backward`)::
 
     C_k      = P_f[k] F_{k+1}^T P_p[k+1]^-1
     x_p      = [Log(q_p[k+1]^-1 (x) q_s[k+1]), b_s[k+1] - b_f[k]]   smoothed state at k + 1
