@@ -377,6 +377,14 @@ def test_info(recordings, fmt):
         assert abs(doc["si"]["gyro_x"]["mean"]) < 2e-3
     else:
         assert doc["samples"] > 400 and doc["rate_hz"] == pytest.approx(101.5, rel=0.02)
+    # the magnetometer is summarised where the format carries one, and nothing prints NaN
+    assert ("mag_uT" in doc) == FORMATS[fmt][0]
+    if "mag_uT" in doc:
+        assert doc["mag_samples"] > 0
+        assert all(np.isfinite(v["mean"]) and np.isfinite(v["std"]) for v in doc["mag_uT"].values())
+    text, _ = _run("info", recordings[fmt])
+    assert "nan" not in text.lower()
+    assert ("mag_x" in text) == FORMATS[fmt][0]
 
 
 @pytest.mark.parametrize("fmt", FORMATS)

@@ -53,9 +53,14 @@ def run(args) -> int:
     print(f"{'channel':8s} {'mean counts':>12s} {'std counts':>11s} {'mean SI':>12s} {'std SI':>11s}  unit")
     for c in CHANNELS:
         unit = "m/s^2" if c.startswith("acc") else "rad/s"
-        cnt = info["counts"][c] if info["counts"] else {"mean": float("nan"), "std": float("nan")}
+        cnt = info["counts"][c] if info["counts"] else None  # a format of SI values: no counts
+        counts = f"{cnt['mean']:12.4f} {cnt['std']:11.4f}" if cnt else f"{'-':>12s} {'-':>11s}"
         si = info["si"][c]
-        print(f"{c:8s} {cnt['mean']:12.4f} {cnt['std']:11.4f} {si['mean']:12.6f} {si['std']:11.6f}  {unit}")
+        print(f"{c:8s} {counts} {si['mean']:12.6f} {si['std']:11.6f}  {unit}")
+    for c, m in info.get("mag_uT", {}).items():
+        print(f"{c:8s} {'-':>12s} {'-':>11s} {m['mean']:12.6f} {m['std']:11.6f}  uT")
+    if "mag_uT" in info:
+        print(f"magnetometer  {info['mag_samples']} readings")
     g = info["gyro_integrated_deg"]
     print(
         f"gyro integrated to the end, no bias removed [deg]: "

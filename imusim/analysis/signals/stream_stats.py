@@ -12,6 +12,7 @@ from imusim.core.errors import UserError
 from imusim.core.types import ImuStream
 
 CHANNELS = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z")
+MAG_CHANNELS = ("mag_x", "mag_y", "mag_z")
 
 
 @dataclass
@@ -39,6 +40,10 @@ class StreamSummary:
     _mean_counts: np.ndarray = field(default_factory=lambda: np.zeros(6))
     _m2_counts: np.ndarray = field(default_factory=lambda: np.zeros(6))
     has_counts: bool = True
+    # the magnetometer's moments over the rows that hold a reading (a zero row: none)
+    mag_samples: int = 0
+    _mean_mag: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    _m2_mag: np.ndarray = field(default_factory=lambda: np.zeros(3))
     gyro_angle_rad: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @staticmethod
@@ -107,6 +112,13 @@ class StreamSummary:
             )
         else:
             self.has_counts = False
+        if s.mag_uT is not None:
+            mag = s.mag_uT[np.any(s.mag_uT != 0.0, axis=1)]
+            if len(mag):
+                self._mean_mag, self._m2_mag = self._merge(
+                    self.mag_samples, self._mean_mag, self._m2_mag, mag
+                )
+                self.mag_samples += len(mag)
         self.samples += len(s)
         self.t_last = float(s.t_s[-1])
 
@@ -137,6 +149,13 @@ class StreamSummary:
             "gyro_integrated_deg": dict(zip("xyz", np.degrees(self.gyro_angle_rad).tolist())),
         }
         out["counts"] = chans(self._mean_counts, self._m2_counts) if self.has_counts else None
+        if self.mag_samples:
+            ddof_mag = max(self.mag_samples - 1, 1)
+            out["mag_samples"] = self.mag_samples
+            out["mag_uT"] = {
+                c: {"mean": float(self._mean_mag[i]), "std": float(np.sqrt(self._m2_mag[i] / ddof_mag))}
+                for i, c in enumerate(MAG_CHANNELS)
+            }
         return out
 
 
