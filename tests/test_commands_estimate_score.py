@@ -99,14 +99,17 @@ def test_ideal_stand_tilt_at_the_quantisation_limit_and_exact_on_true_force(idea
 
 
 def test_score_window_settle_and_errors(ideal_pitch, tmp_path):
-    rc, text = cli("score", ideal_pitch, "-e", "gyro", "--window", "5.2:7.2", "--json")
+    rc, text = cli("score", ideal_pitch, "-e", "gyro", "--window", "5.2:7.2", "--json", "--heading")
     assert rc == 0
     doc = json.loads(text)
     rate = 101.5  # the profile's nominal rate
     assert abs(doc["n_samples"] - 2.0 * rate) <= 2
     assert doc["window_s"] == [5.2, 7.2]
-    # yaw is held at 0 by the stand: the gyro's yaw error is zero to the gyro's count
+    # yaw is held at 0 by the stand: the gyro's yaw error is zero to the gyro's count (asked
+    # for: a 6-axis estimator's heading is left out unless --heading)
     assert doc["rmse_deg"]["yaw"] < 0.01
+    rc, text = cli("score", ideal_pitch, "-e", "gyro", "--window", "5.2:7.2", "--json")
+    assert rc == 0 and json.loads(text)["rmse_deg"]["yaw"] is None
     assert cli("score", ideal_pitch, "-e", "tilt", "--window", "7:5")[0] == 2  # usage error
     lone = tmp_path / "lone.txt"
     lone.write_bytes(ideal_pitch.read_bytes())

@@ -77,3 +77,48 @@ def check_settle(settle_s: float) -> None:
     """``--settle`` must be a finite number of seconds >= 0 (a usage error otherwise)."""
     if not (settle_s >= 0 and math.isfinite(settle_s)):
         raise UsageError(f"--settle must be >= 0 seconds, got {settle_s}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading a recording: units and their plausibility (imusim/formats/units.py, plausibility.py)
+# ---------------------------------------------------------------------------------------------
+
+
+def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--units QUANTITY=UNIT,...`` (repeatable) and ``--strict``, the options of every
+    command that reads a recording; read them back with :func:`recording_options`."""
+    parser.add_argument(
+        "--units",
+        action="append",
+        default=[],
+        metavar="Q=UNIT,...",
+        help="units of a CSV without them in its header, e.g. time=ms,acc=g,gyro=deg/s "
+        "(time: s ms us ns; acc: m/s^2 g mg; gyro: rad/s deg/s; mag: uT nT mT G mG); "
+        "default SI",
+    )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="units that look wrong (gravity at rest far from 9.81 m/s^2, gyro peaks beyond "
+        "any IMU's range, time steps that are not seconds) are an error, not a warning",
+    )
+
+
+def recording_options(args: argparse.Namespace) -> dict:
+    """The keywords of :func:`imusim.formats.recording.read_recording` that
+    :func:`add_recording_arguments` sets: ``units`` (checked: each unit of its quantity) and
+    ``strict``."""
+    from imusim.formats.units import parse_units
+
+    return {"units": parse_units(args.units) or None, "strict": bool(args.strict)}
+
+
+def add_heading_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--heading``: score a 6-axis estimator's heading too (the rule of
+    :func:`imusim.analysis.scoring.broad.scores_heading`, the same in ``score`` and ``broad``)."""
+    parser.add_argument(
+        "--heading",
+        action="store_true",
+        help="score the heading of a 6-axis estimator too (by default only a 9-axis "
+        "estimator's heading is scored: a 6-axis one's is free)",
+    )

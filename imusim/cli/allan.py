@@ -10,6 +10,8 @@ model: continuous-time densities), ``DIR/noise.toml`` (a profile fragment) and
 
 from __future__ import annotations
 
+from imusim.cli._options import add_recording_arguments, recording_options
+
 import os
 import sys
 from pathlib import Path
@@ -36,6 +38,7 @@ def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs in DIR")
     p.add_argument("--skip-bad-lines", action="store_true", help="skip malformed input lines")
+    add_recording_arguments(p)
 
 
 def run(args) -> int:
@@ -48,7 +51,7 @@ def run(args) -> int:
         existing = [n for n in OUTPUTS if os.path.lexists(out / n)]
         if existing:
             raise UserError(f"exists ({', '.join(existing)}); use --force to overwrite", path=out)
-    result = al.allan_of_recording(args.file, skip_bad_lines=args.skip_bad_lines)
+    result = al.allan_of_recording(args.file, skip_bad_lines=args.skip_bad_lines, **recording_options(args))
     doc = {"file": str(args.file), **result.to_dict()}
     if out is not None:
         from imusim.viz.allan import allan_figure

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from imusim.analysis.scoring.params import parse_params
-from imusim.cli._options import add_param_argument
+from imusim.cli._options import add_heading_argument, add_param_argument
 from imusim.core.errors import UserError
 
 NAME = "broad"
@@ -16,7 +16,8 @@ DESCRIPTION = (
     "Run an estimator on every BROAD trial (*.mat) in DIR and score it as BROAD does: total, heading "
     "and inclination RMSE [deg] over the movement samples (error quaternion q_est * conj(q_true)). "
     "A 9-axis estimator gets the trials' magnetometer; a 6-axis one has a free heading, so only its "
-    "inclination is scored (heading and total show as '-'). "
+    "inclination is scored (heading and total show as '-') unless --heading is given, the rule of "
+    "'score' too. "
     "Data: Laidig et al., BROAD, Data 6(7):72, 2021 (CC BY 4.0)."
 )
 
@@ -38,6 +39,7 @@ def add_arguments(parser) -> None:
         "MODULE:FUNCTION (docs/plugins.md)",
     )
     add_param_argument(parser)
+    add_heading_argument(parser)
     parser.add_argument("--json", action="store_true", help="print JSON instead of the table")
     parser.add_argument(
         "--out",
@@ -73,7 +75,7 @@ def format_table(name: str, params: dict, results, means: dict) -> str:
     )
     lines.append(
         "RMSE over the movement samples (BROAD's definitions); heading and total only for "
-        "estimators with a magnetometer ('-': the heading is free)."
+        "estimators with a magnetometer or with --heading ('-': the heading is free)."
     )
     return "\n".join(lines)
 
@@ -98,7 +100,9 @@ def run(args) -> int:
         png = inclination_figure(res, spec.name)
         write_bytes_atomic(out_dir / f"{res.trial}_inclination.png", png, force=True)
 
-    run = score_folder(spec, args.dir, params, on_trial=None if out_dir is None else write_figure)
+    run = score_folder(
+        spec, args.dir, params, on_trial=None if out_dir is None else write_figure, heading=args.heading
+    )
     if args.json:
         doc = run.to_dict()
         if out_dir is not None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from imusim.cli._options import add_recording_arguments, recording_options
+
 import json
 from pathlib import Path
 
@@ -33,6 +35,7 @@ def add_arguments(p):
         "--out", default=None, metavar="DIR", help="write DIR/twin_compare.png and DIR/twin_compare.json"
     )
     p.add_argument("--force", action="store_true", help="overwrite files in --out")
+    add_recording_arguments(p)
 
 
 def run(args) -> int:
@@ -48,8 +51,9 @@ def run(args) -> int:
         for name in ("twin_compare.json", "twin_compare.png"):
             if (Path(args.out) / name).exists():
                 raise UserError("exists; use --force to overwrite", path=Path(args.out) / name)
-    real = read_recording(args.real).stream
-    twin = read_recording(args.twin).stream
+    reading = recording_options(args)
+    real = read_recording(args.real, **reading).stream
+    twin = read_recording(args.twin, **reading).stream
     source = DatasetRef.beside(args.twin).profile_source(args.profile, required=False)
     profile = None if source is None else load_profile(source)
     try:

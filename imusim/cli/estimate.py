@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from imusim.analysis.scoring.params import parse_params
-from imusim.cli._options import add_param_argument
+from imusim.cli._options import add_param_argument, add_recording_arguments, recording_options
 
 NAME = "estimate"
 HELP = "run an estimator on an IMU file; write t, yaw, pitch, roll [deg] and the quaternion as CSV"
@@ -46,6 +46,7 @@ def add_arguments(p) -> None:
     )
     p.add_argument("--force", action="store_true", help="overwrite OUT.csv (and the PNG) if it exists")
     p.add_argument("--skip-bad-lines", action="store_true", help="skip malformed input lines")
+    add_recording_arguments(p)
 
 
 def run(args) -> int:
@@ -62,7 +63,9 @@ def run(args) -> int:
     # The stream is not kept here: the whole run frees it before the CSV is made.
     run = estimate_csv(
         spec,
-        read_recording(args.file, skip_bad_lines=args.skip_bad_lines, keep_counts=False).stream,
+        read_recording(
+            args.file, skip_bad_lines=args.skip_bad_lines, keep_counts=False, **recording_options(args)
+        ).stream,
         params,
         path=args.file,
         whole=not args.out or bool(args.plot),

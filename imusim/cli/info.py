@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from imusim.cli._options import add_recording_arguments, recording_options
+
 import json
 
 NAME = "info"
@@ -24,13 +26,14 @@ def add_arguments(p):
         action="store_true",
         help="skip malformed lines and count them by reason (default: stop at the first)",
     )
+    add_recording_arguments(p)
 
 
 def run(args) -> int:
     # imported here: every command's parser imports this module (numpy, scipy, numba)
     from imusim.analysis.signals.stream_stats import CHANNELS, summarise_file
 
-    info = summarise_file(args.file, args.skip_bad_lines).as_dict()
+    info = summarise_file(args.file, args.skip_bad_lines, **recording_options(args)).as_dict()
     if args.json:
         print(json.dumps(info, indent=2))
         return 0

@@ -19,10 +19,13 @@ from imusim.core.errors import UsageError, UserError
 from imusim.analysis.scoring.params import parse_params
 from imusim.cli._options import (
     add_executor_arguments,
+    add_heading_argument,
     add_param_argument,
+    add_recording_arguments,
     check_settle,
     executor_from_args,
     parse_window,
+    recording_options,
 )
 
 NAME = "score"
@@ -84,8 +87,10 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--heading-free",
         action="store_true",
-        help="the estimator has no heading reference: leave yaw and heading out",
+        help="leave yaw and heading out (a 6-axis estimator's are left out unless --heading)",
     )
+    add_heading_argument(p)
+    add_recording_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
         "--plot",
@@ -133,14 +138,18 @@ def format_score(doc: dict, std: dict | None = None) -> str:
         f"{'angle':6s} {'RMSE [deg]':>{w}} {'max [deg]':>{w}} {'mean [deg]':>{w}} "
         f"{'std [deg]':>{w}} {'drift [deg/s]':>{w}} {'lag [ms]':>{w}}"
     ]
+    lock = (doc.get("extra") or {}).get("gimbal_lock")
     for a in ("yaw", "pitch", "roll"):
         if doc["rmse_deg"][a] is None:
             continue
+        label = f"{a}*" if lock else a
         lines.append(
-            f"{a:6s} {cell('rmse_deg', a):>{w}} {cell('max_abs_deg', a):>{w}} "
+            f"{label:6s} {cell('rmse_deg', a):>{w}} {cell('max_abs_deg', a):>{w}} "
             f"{cell('mean_deg', a):>{w}} {cell('std_deg', a):>{w}} "
             f"{cell('drift_deg_s', a, '.5f'):>{w}} {cell('lag_ms_by_angle', a, '.1f'):>{w}}"
         )
+    if lock:
+        lines.append(_gimbal_lock_line(lock))
     lines.append(
         f"quaternion RMSE [deg]: inclination {cell('inclination_rmse_deg', None)}  "
         f"heading {cell('heading_rmse_deg', None)}  total {cell('total_rmse_deg', None)}"
@@ -156,12 +165,33 @@ def format_score(doc: dict, std: dict | None = None) -> str:
     return "\n".join(lines)
 
 
+def _gimbal_lock_line(lock: dict) -> str:
+    """The flag under the Euler rows: the samples they leave out near gimbal lock and, beside
+    the Euler errors there, the quaternion errors (which have no singularity)."""
+    euler = "  ".join(f"{a} {_fmt(v)}" for a, v in lock["euler_rmse_deg"].items())
+    quat = "  ".join(
+        f"{k} {_fmt(lock[f'{k}_rmse_deg'])}"
+        for k in ("inclination", "heading", "total")
+        if lock.get(f"{k}_rmse_deg") is not None
+    )
+    samples = lock["samples"]
+    return (
+        f"* Euler rows leave out {samples} samples{'' if isinstance(samples, int) else ' (mean)'} "
+        f"with the true pitch within {lock['margin_deg']:g} deg of +-90 (gimbal lock); there, "
+        f"RMSE [deg]: Euler {euler}; quaternion {quat or '-'}"
+    )
+
+
 def run(args) -> int:
     from imusim.analysis.scoring.evaluate import evaluate, get_spec
     from imusim.formats.dataset import DatasetRef
 
+    from imusim.analysis.scoring.broad import scores_heading
+
     spec = get_spec(args.estimator)
     params = parse_params(args.param, spec)
+    heading_free = not scores_heading(spec, heading=args.heading, heading_free=args.heading_free)
+    reading = recording_options(args)
     window = parse_window(args.window)
     check_settle(args.settle)
     dataset = DatasetRef.beside(args.file)
@@ -178,7 +208,7 @@ def run(args) -> int:
                 profile=args.profile,
                 window=window,
                 settle_s=args.settle,
-                heading_free=args.heading_free,
+                heading_free=heading_free,
                 executor=executor,
             )
         if args.json:
@@ -196,7 +226,7 @@ def run(args) -> int:
 
     if args.plot and os.path.lexists(args.plot) and not args.force:
         raise UserError("exists; use --force to overwrite", path=args.plot)
-    rec = read_with_truth(args.file, truth=args.truth, any_truth=args.any_truth)
+    rec = read_with_truth(args.file, truth=args.truth, any_truth=args.any_truth, **reading)
     for name in ("truth_offset", "max_truth_gap"):
         value = getattr(args, name)
         if value is not None and not math.isfinite(value):
@@ -210,7 +240,7 @@ def run(args) -> int:
         params=params,
         window_s=window,
         settle_s=args.settle,
-        heading_free=args.heading_free,
+        heading_free=heading_free,
         truth_offset_s=args.truth_offset,
         max_truth_gap_s=args.max_truth_gap,
         path=dataset.imu_path,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from imusim.cli._options import add_recording_arguments, recording_options
+
 import json
 from pathlib import Path
 
@@ -19,6 +21,7 @@ def add_arguments(p):
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--force", action="store_true", help="overwrite --out")
     p.add_argument("--skip-bad-lines", action="store_true", help="skip malformed lines")
+    add_recording_arguments(p)
 
 
 def run(args) -> int:
@@ -27,7 +30,7 @@ def run(args) -> int:
 
     if args.out:  # before the work: an existing (or non-replaceable) output is refused now
         check_replaceable(args.out, force=args.force)
-    spec = analyse_recording(args.file, skip_bad_lines=args.skip_bad_lines)
+    spec = analyse_recording(args.file, skip_bad_lines=args.skip_bad_lines, **recording_options(args))
     if args.out:
         from imusim.viz.spectrum import spectrum_png
 

@@ -42,33 +42,11 @@ import numpy as np
 from imusim.core.errors import FormatError, UserError
 from imusim.formats.boundary import read_later, reads
 from imusim.core.types import GroundTruth, ImuStream
+from imusim.formats.units import SI_UNIT, UNITS, unit_scale
 
-# scale to SI per unit spelling, per quantity
-_UNITS: dict[str, dict[str, float]] = {
-    "time": {"s": 1.0, "sec": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9},
-    "acc": {
-        "m/s^2": 1.0,
-        "m/s2": 1.0,
-        "ms^-2": 1.0,
-        "m s^-2": 1.0,
-        "m_s2": 1.0,
-        "mps2": 1.0,
-        "g": 9.80665,
-        "mg": 9.80665e-3,
-    },
-    "gyro": {
-        "rad/s": 1.0,
-        "rad_s": 1.0,
-        "rads^-1": 1.0,
-        "rad s^-1": 1.0,
-        "rps": 1.0,
-        "deg/s": np.pi / 180.0,
-        "deg_s": np.pi / 180.0,
-        "dps": np.pi / 180.0,
-    },
-    "mag": {"ut": 1.0, "nt": 1e-3, "mt": 1e3, "t": 1e6, "g": 100.0, "gauss": 100.0, "mg": 0.1},
-}
-_SI_UNIT = {"time": "s", "acc": "m/s^2", "gyro": "rad/s", "mag": "uT"}
+# the unit table and the check that a unit belongs to its quantity: imusim/formats/units.py
+_UNITS = UNITS
+_SI_UNIT = SI_UNIT
 
 _AXES = ("x", "y", "z")
 _NAMES = {
@@ -140,22 +118,6 @@ def _classify_stem(name: str, quantity_hint: str | None, unit: str | None = None
                 if name in (f"{stem}{comp}", f"{stem}_{comp}"):
                     return _Column("quat", i, unit)
     return None
-
-
-def _scale(quantity: str, unit: str | None, path, column: str) -> float:
-    if unit is None:
-        return 1.0
-    table = _UNITS[quantity]
-    key = unit.lower().replace(" ", "")
-    if key == "m/s^2" or key in table:
-        return table.get(key, 1.0)
-    if key in {k.replace(" ", "") for k in table}:
-        return next(v for k, v in table.items() if k.replace(" ", "") == key)
-    raise UserError(
-        f"column '{column}': unknown {quantity} unit '{unit}' (known: {', '.join(sorted(table))})",
-        path=path,
-        line=1,
-    )
 
 
 def looks_like_csv(head: bytes) -> bool:
@@ -251,15 +213,24 @@ def read_csv_imu_lazy(
     quat_cols = {i for (q, _), i in found.items() if q == "quat"}
     table = _parse_rows(path, rest, n_fields, skip_finite=quat_cols)
 
+    used_units: dict[str, str] = {}
+
     def take(quantity: str, n: int) -> np.ndarray | None:
         if (quantity, 0) not in found:
             return None
         idx = [found[(quantity, a)] for a in range(n)]
-        col_units = {cols[i].unit for i in idx}
-        unit = units.get(quantity) or (col_units.pop() if len(col_units) == 1 else None)
-        if quantity != "quat" and len({cols[i].unit for i in idx}) > 1 and quantity not in units:
-            raise UserError(f"the {quantity} columns have different units", path=path, line=1)
-        scale = 1.0 if quantity == "quat" else _scale(quantity, unit, path, fields[idx[0]])
+        if quantity == "quat":
+            return table[:, idx]
+        if quantity in units:
+            unit = units[quantity]
+            scale = unit_scale(quantity, unit, path=path)
+        else:
+            # every column's own unit is checked, so a wrong one is named even beside right ones
+            scales = [unit_scale(quantity, cols[i].unit, path=path, column=fields[i]) for i in idx]
+            if len({cols[i].unit for i in idx}) > 1:
+                raise UserError(f"the {quantity} columns have different units", path=path, line=1)
+            unit, scale = cols[idx[0]].unit, scales[0]
+        used_units[quantity] = unit or _SI_UNIT[quantity]
         return table[:, idx] * scale
 
     t_s = take("time", 1)[:, 0]
@@ -272,6 +243,7 @@ def read_csv_imu_lazy(
             stream.meta["mag_uT"] = mag
     quat = take("quat", 4)
     truth = None if quat is None else read_later(path, "IMU CSV", lambda: _quaternion_truth(path, t_s, quat))
+    stream.meta["units"] = dict(used_units)  # what the values were read in (the plausibility checks)
     _check_time(path, t_s)
     return stream, truth
 

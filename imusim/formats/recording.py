@@ -38,6 +38,7 @@ from pathlib import Path
 
 from imusim.core.errors import UserError, open_input
 from imusim.core.types import GroundTruth, ImuStream
+from imusim.formats.units import check_units_apply
 
 FORMATS: dict[str, str] = {
     "razor": "SparkFun Razor $SFIMU text (SDU firmware)",
@@ -176,8 +177,10 @@ def read_recording(
     units: dict[str, str] | None = None,
     imu_topic: str | None = None,
     truth_topic: str | None = None,
+    strict: bool = False,
 ) -> Recording:
-    """Read any supported recording.
+    """Read any supported recording, its units checked for plausibility
+    (:mod:`imusim.formats.plausibility`: gravity at rest, gyro peaks, time steps).
 
     Parameters
     ----------
@@ -191,9 +194,14 @@ def read_recording(
     keep_counts : bool
         Razor files: keep the raw integer counts (False saves 48 bytes a sample).
     units : dict, optional
-        CSV units by quantity (``{"acc": "g", "gyro": "deg/s", "time": "ms"}``).
+        CSV units by quantity (``{"acc": "g", "gyro": "deg/s", "time": "ms"}``, the command
+        line's ``--units``: :func:`imusim.formats.units.parse_units`); refused for the formats
+        that fix their own units.
     imu_topic, truth_topic : str, optional
         ROS 2 topics, where a bag has several candidates.
+    strict : bool
+        Units that look wrong are an error (:class:`UserError`) instead of an
+        :class:`~imusim.formats.plausibility.ImplausibleUnitsWarning`.
 
     Examples
     --------
@@ -212,21 +220,31 @@ def read_recording(
     if not p.exists():
         raise UserError("no such file", path=p)
     if p.is_dir() or euroc_like(p):
-        return _read_by_path(
-            p, format or detect_format(p), units=units, imu_topic=imu_topic, truth_topic=truth_topic
-        )
+        fmt = format or detect_format(p)
+        check_units_apply(fmt, units, p)
+        rec = _read_by_path(p, fmt, imu_topic=imu_topic, truth_topic=truth_topic)
+        return _checked(rec, strict)
     # one handle, read once: a pipe or /dev/stdin loses nothing to the sniffing
     with open_input(p, "recording") as fh:
         head = _read_head(fh, _SNIFF_BYTES)
         fmt = format or detect_format(p, head)
+        check_units_apply(fmt, units, p)
         rec = _read_text(
             p, fh, head, fmt, skip_bad_lines=skip_bad_lines, keep_counts=keep_counts, units=units
         )
         if rec is not None:
-            return rec
+            return _checked(rec, strict)
     if not p.is_file():
         raise UserError(f"a {fmt} recording cannot be read from a pipe: give its path", path=p)
-    return _read_by_path(p, fmt, units=units, imu_topic=imu_topic, truth_topic=truth_topic)
+    return _checked(_read_by_path(p, fmt, imu_topic=imu_topic, truth_topic=truth_topic), strict)
+
+
+def _checked(rec: Recording, strict: bool) -> Recording:
+    """``rec`` once its units look plausible (:func:`imusim.formats.plausibility.check_recording`)."""
+    from imusim.formats.plausibility import check_recording
+
+    check_recording(rec.stream, fmt=rec.format, path=rec.path, strict=strict)
+    return rec
 
 
 def _read_text(p: Path, fh, head: bytes, fmt: str, *, skip_bad_lines, keep_counts, units) -> Recording | None:
@@ -246,7 +264,7 @@ def _read_text(p: Path, fh, head: bytes, fmt: str, *, skip_bad_lines, keep_count
     return None
 
 
-def _read_by_path(p: Path, fmt: str, *, units=None, imu_topic=None, truth_topic=None) -> Recording:
+def _read_by_path(p: Path, fmt: str, *, imu_topic=None, truth_topic=None) -> Recording:
     """The formats whose readers open the path themselves (folders, binary files)."""
     if fmt == "ros2":
         from imusim.formats.ros2 import read_ros2_lazy
@@ -304,22 +322,32 @@ def iter_recording_blocks(
     if not p.exists():
         raise UserError("no such file", path=p)
     fmt = options.pop("format", None)
+    strict = bool(options.get("strict", False))
     if not (p.is_dir() or euroc_like(p)):
         with open_input(p, "recording") as fh:
             head = _read_head(fh, _SNIFF_BYTES)
             fmt = fmt or detect_format(p, head)
             if fmt == "razor":
+                check_units_apply(fmt, options.get("units"), p)
                 stats.format = fmt
                 razor = ReadStats()
                 try:
                     size = os.fstat(fh.fileno()).st_size
                 except OSError:
                     size = 0
-                yield from iter_razor_fh_chunks(
+                first = True
+                for block in iter_razor_fh_chunks(
                     PrefixedInput(head, fh), p, size=size, skip_bad_lines=skip_bad_lines, stats=razor
-                )
+                ):
+                    if first:  # the first block judges the units: bounded memory, one warning
+                        from imusim.formats.plausibility import check_recording
+
+                        check_recording(block, fmt=fmt, path=p, strict=strict)
+                        first = False
+                    yield block
                 stats.lines, stats.bad_lines = razor.lines, dict(razor.bad)
                 return
+            check_units_apply(fmt, options.get("units"), p)
             options.setdefault("keep_counts", True)
             rec = _read_text(
                 p,
@@ -330,6 +358,8 @@ def iter_recording_blocks(
                 keep_counts=options["keep_counts"],
                 units=options.get("units"),
             )
+            if rec is not None:
+                rec = _checked(rec, strict)
     else:
         rec = None
     if rec is None:

@@ -7,7 +7,7 @@ Estimation", Data 6(7):72, 2021, doi:10.3390/data6070072; data CC BY 4.0.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -50,24 +50,27 @@ class TrialResult:
         }
 
 
-def score_trial(spec, stream: ImuStream, truth: GroundTruth, params: dict | None = None) -> TrialResult:
+def score_trial(
+    spec, stream: ImuStream, truth: GroundTruth, params: dict | None = None, *, heading: bool = False
+) -> TrialResult:
     """Run the estimator ``spec`` (an :class:`~imusim.estimators.registry.EstimatorSpec`; a 9-axis one gets
     the magnetometer) on a trial and score its quaternion with BROAD's definitions over the
-    movement samples."""
+    movement samples (``heading``: :func:`score_estimate`)."""
     from imusim.analysis.scoring.evaluate import run_estimator
 
-    return score_estimate(run_estimator(spec, stream, params), stream, truth)
+    return score_estimate(run_estimator(spec, stream, params), stream, truth, heading=heading)
 
 
-def score_estimate(est, stream: ImuStream, truth: GroundTruth) -> TrialResult:
+def score_estimate(est, stream: ImuStream, truth: GroundTruth, *, heading: bool = False) -> TrialResult:
     """Score an estimate already made on a trial (:func:`score_trial` without the run). Heading
-    and total error only when ``est.heading_meaningful`` (else None: a free heading is no error)."""
+    and total error only when ``est.heading_meaningful`` or ``heading`` is asked for (else None:
+    a free heading is no error) -- the rule of ``score`` too (:func:`scores_heading`)."""
     q = est.quaternion()
     errs = quat_errors_rad(q, truth.q_world_sensor)
     r = broad_rmse_deg(q, truth.q_world_sensor, truth.valid, errs=errs)
     inc = np.degrees(errs["inclination"])
     valid = np.ones(len(truth), bool) if truth.valid is None else truth.valid
-    has_heading = bool(est.heading_meaningful)
+    has_heading = bool(est.heading_meaningful) or heading
     return TrialResult(
         truth.meta.get("trial", stream.source),
         r["total_rmse_deg"] if has_heading else None,
@@ -78,6 +81,15 @@ def score_estimate(est, stream: ImuStream, truth: GroundTruth) -> TrialResult:
         inc,
         valid,
     )
+
+
+def scores_heading(spec, *, heading: bool = False, heading_free: bool = False) -> bool:
+    """The one heading rule of ``score`` and ``broad``: a 9-axis estimator's heading (referenced
+    to magnetic north) is scored, a 6-axis one's (free: integrated from an arbitrary start) only
+    when asked for (``heading``); ``heading_free`` leaves it out for any estimator."""
+    if heading_free:
+        return False
+    return heading or bool(getattr(spec, "uses_mag", False))
 
 
 def mean_of(results: list[TrialResult], key: str) -> float | None:
@@ -102,6 +114,11 @@ class BroadRun:
     defaults : dict          the estimator's defaults
     folder : Path            where the trials are
     trials : list[TrialResult]
+    multi_axis : dict
+        For a per-axis Euler estimator (:func:`~imusim.analysis.scoring.scoring.is_per_axis_euler`):
+        trial -> its :func:`~imusim.analysis.scoring.scoring.multi_axis_motion` where the
+        truth turns about several axes at once (a :class:`PerAxisEulerWarning` is issued); empty
+        otherwise.
     """
 
     estimator: str
@@ -109,6 +126,7 @@ class BroadRun:
     defaults: dict
     folder: Path
     trials: list
+    multi_axis: dict = field(default_factory=dict)
 
     def means(self) -> dict:
         """:data:`MEAN_KEYS` -> mean over the trials [deg] (None where a trial has none)."""
@@ -123,13 +141,28 @@ class BroadRun:
             "dir": str(self.folder),
             "trials": [r.to_dict() for r in self.trials],
             "mean": self.means(),
+            "multi_axis_motion": self.multi_axis,
         }
 
 
-def score_folder(estimator, folder=None, params: dict | None = None, *, on_trial=None) -> BroadRun:
+def score_folder(
+    estimator, folder=None, params: dict | None = None, *, on_trial=None, heading: bool = False
+) -> BroadRun:
     """Run ``estimator`` (anything :func:`imusim.analysis.scoring.evaluate.get_spec` takes) on every
     BROAD trial in ``folder`` (None: :func:`imusim.core.paths.broad_data_dir`) and score each as
-    BROAD does; ``on_trial(result)`` is called as each trial is scored (to write its figure)."""
+    BROAD does; ``on_trial(result)`` is called as each trial is scored (to write its figure).
+    ``heading``: score a 6-axis estimator's heading too (:func:`scores_heading`). A per-axis
+    Euler estimator on trials that turn about several axes at once gets one
+    :class:`~imusim.analysis.scoring.scoring.PerAxisEulerWarning` naming them."""
+    import warnings
+
+    from imusim.analysis.scoring.scoring import (
+        PerAxisEulerWarning,
+        is_per_axis_euler,
+        multi_axis_motion,
+        per_axis_motion_message,
+    )
+
     from imusim.analysis.scoring.evaluate import get_spec, run_estimator
     from imusim.core.paths import broad_data_dir
     from imusim.formats.broad import list_trials
@@ -139,11 +172,26 @@ def score_folder(estimator, folder=None, params: dict | None = None, *, on_trial
     params = dict(params or {})
     folder = Path(folder) if folder else broad_data_dir()
     results = []
+    multi_axis = {}
+    per_axis = is_per_axis_euler(spec)
     for f in list_trials(folder):
         rec = read_recording(f, format="broad")  # the one door (the truth read with the trial)
         stream, truth = rec.stream, rec.truth
-        res = score_estimate(run_estimator(spec, stream, params, path=f), stream, truth)
+        res = score_estimate(run_estimator(spec, stream, params, path=f), stream, truth, heading=heading)
         results.append(res)
+        if per_axis:
+            used = res.valid & np.all(np.isfinite(truth.q_world_sensor), axis=1)
+            motion = multi_axis_motion(truth.t_s, truth.q_world_sensor, used)
+            if motion["is_3d"]:
+                multi_axis[res.trial] = motion
         if on_trial is not None:
             on_trial(res)
-    return BroadRun(spec.name, params, spec.defaults(), folder, results)
+    if multi_axis:
+        worst = max(multi_axis.values(), key=lambda m: m["fraction"])
+        warnings.warn(
+            PerAxisEulerWarning(
+                f"trials {', '.join(multi_axis)}: " + per_axis_motion_message(spec.name, worst)
+            ),
+            stacklevel=2,
+        )
+    return BroadRun(spec.name, params, spec.defaults(), folder, results, multi_axis)

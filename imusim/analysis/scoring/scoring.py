@@ -204,6 +204,28 @@ def scoring_mask(t_s: np.ndarray, usable: np.ndarray, *, window_s=None, settle_s
 # name a delay; and the resampling grid may hold at most this many points per sample.
 LAG_MIN_CORRELATION = 0.5
 _LAG_GRID_PER_SAMPLE = 8
+# The search is bounded by this fraction of the truth's dominant period: on a periodic motion the
+# correlation peaks again one period away, so a wider search can land on a whole period instead
+# of the delay (1991.9 ms on a 0.5 Hz sine). Within +- a quarter period a sine's correlation has
+# one maximum; a delay longer than that is ambiguous on such a motion and is not named.
+LAG_PERIOD_FRACTION = 0.25
+# Two correlation maxima closer than this (in Pearson r) and not joined by the main lobe cannot
+# be told apart (noise moves r by more): the peak is not unique and the lag not determinable.
+LAG_PEAK_UNIQUE_R = 0.01
+
+
+def dominant_period_s(x: np.ndarray, dt: float) -> float:
+    """The period [s] of the strongest non-zero frequency of ``x`` (N,), sampled every ``dt`` [s]
+    (demeaned, zero where unused), from its periodogram zero-padded to four times its length;
+    ``inf`` for fewer than 4 samples or a flat signal. A step or a trend peaks at the lowest
+    frequency, so its period is about the record's length (four times it, at worst)."""
+    x = np.asarray(x, dtype=np.float64)
+    n = len(x)
+    if n < 4 or not np.any(x):
+        return math.inf
+    power = np.abs(np.fft.rfft(x, 4 * n)) ** 2
+    k = 1 + int(np.argmax(power[1:]))
+    return 4 * n * dt / k
 
 
 def _close_gaps(t_s: np.ndarray, max_step_s: float):
@@ -235,8 +257,10 @@ def estimate_lag_s(
     Both signals are brought onto a uniform grid (the median step of ``t_s``), their means over the
     used samples removed, and unused samples (outside ``mask`` or non-finite) set to 0 so they do
     not contribute. The result maximises the normalised correlation of ``est(t)`` and
-    ``true(t - lag)`` over |lag| <= ``max_lag_s`` (at most a third of the record); it is positive
-    when the estimate trails the truth.
+    ``true(t - lag)`` over |lag| <= ``max_lag_s``, at most a third of the record and at most
+    :data:`LAG_PERIOD_FRACTION` of the truth's dominant period (:func:`dominant_period_s`), so a
+    periodic motion cannot alias the lag to a whole period; it is positive when the estimate
+    trails the truth.
 
     Parameters
     ----------
@@ -249,7 +273,8 @@ def estimate_lag_s(
     -------
     float
         Lag [s]; NaN (not determinable) when fewer than 3 usable samples, a flat signal, the
-        correlation peak on the search bound or weaker than :data:`LAG_MIN_CORRELATION`.
+        correlation peak on the search bound, weaker than :data:`LAG_MIN_CORRELATION` or not
+        unique (another maximum within :data:`LAG_PEAK_UNIQUE_R` of it).
         Gaps in time (steps longer than the search bound) are closed up to the bound and left
         out, so the grid spans the samples, not the time.
     """
@@ -287,7 +312,8 @@ def estimate_lag_s(
     from scipy.signal import correlate
 
     n = len(e)
-    k_max = max(1, min((n - 1) // 3, int(round(max_lag_s / dt))))
+    bound_s = min(max_lag_s, LAG_PERIOD_FRACTION * dominant_period_s(g, dt))
+    k_max = max(1, min((n - 1) // 3, int(round(bound_s / dt))))
     # Pearson correlation per lag L over a fixed interior window I = [k_max, n - k_max):
     # r(L) = sum_I e[i] g[i-L] / sqrt(sum_I e[i]^2 * sum_I g[i-L]^2); the fixed window and the
     # normalisation keep the edges of a finite record from pulling the peak.
@@ -308,6 +334,8 @@ def estimate_lag_s(
         # the peak on the search bound, or weak: no delay to speak of (e.g. the error is a bias
         # or a drift, not a delay) -- not determinable
         return math.nan
+    if not _peak_unique(seg, i):
+        return math.nan
     frac = 0.0
     if 0 < i < len(seg) - 1 and np.isfinite(seg[i - 1]) and np.isfinite(seg[i + 1]):
         y0, y1, y2 = seg[i - 1], seg[i], seg[i + 1]
@@ -315,6 +343,19 @@ def estimate_lag_s(
         if den < 0:
             frac = 0.5 * (y0 - y2) / den
     return float((lags[i] + frac) * dt)
+
+
+def _peak_unique(r: np.ndarray, i: int) -> bool:
+    """True when every lag whose correlation comes within :data:`LAG_PEAK_UNIQUE_R` of the peak
+    ``r[i]`` lies in the one run of such lags around ``i`` (the main lobe)."""
+    near = r >= r[i] - LAG_PEAK_UNIQUE_R
+    lo = i
+    while lo > 0 and near[lo - 1]:
+        lo -= 1
+    hi = i
+    while hi < len(r) - 1 and near[hi + 1]:
+        hi += 1
+    return int(near.sum()) == hi - lo + 1
 
 
 def drift_slope(t_s: np.ndarray, err: np.ndarray) -> float:
@@ -325,6 +366,98 @@ def drift_slope(t_s: np.ndarray, err: np.ndarray) -> float:
     t = t_s[ok] - t_s[ok].mean()
     den = float(np.dot(t, t))
     return float(np.dot(t, err[ok] - err[ok].mean()) / den) if den > 0 else math.nan
+
+
+# ---------------------------------------------------------------------------------------------
+# Where Euler angles stop meaning something
+# ---------------------------------------------------------------------------------------------
+
+# Z-X-Y's middle angle is pitch (docs/conventions.md, "Frames and angles"): at pitch +-90 deg yaw
+# and roll turn about the same axis and only their sum (or difference) is defined. Within
+# 90 - margin of it, an attitude error e moves yaw and roll by up to e / cos(pitch): 5.8 e at
+# 80 deg, 11.5 e at 85 deg, so beyond 80 deg the Euler rows measure the parametrisation more
+# than the estimator. Those samples are left out of the Euler rows (the quaternion errors,
+# which have no singularity, keep them) and reported beside them.
+GIMBAL_LOCK_MARGIN_DEG = 10.0
+
+# A per-axis Euler estimator (outputs angles, no quaternion: it filters each angle with its own
+# gyro axis) assumes d(pitch)/dt = gyro_x and d(roll)/dt = gyro_y, true only while one axis
+# turns at a time; with rotation about two axes at once the coupling terms (e.g. gyro_z sin(roll)
+# in d(pitch)/dt) add an error that is the parametrisation's, not the filter's. "Two axes at
+# once": the truth's body rate above MULTI_AXIS_RATE_DEG_S on at least two axes -- 20 deg/s for
+# one second is a 20 deg turn, so coupling errors reach degrees, these estimators' own scale
+# on single-axis motion -- in at least MULTI_AXIS_FRACTION of the scored samples. The rates are
+# taken over MULTI_AXIS_STEP_S so that an optical truth's jitter is not differentiated.
+MULTI_AXIS_RATE_DEG_S = 20.0
+MULTI_AXIS_FRACTION = 0.10
+MULTI_AXIS_STEP_S = 0.05
+
+
+class PerAxisEulerWarning(UserWarning):
+    """A per-axis Euler estimator scored on motion about several axes at once."""
+
+
+def is_per_axis_euler(spec) -> bool:
+    """True for an estimator whose declared outputs (the registry's ``outputs``) are Euler
+    angles without a quaternion: it filters each angle on its own."""
+    return "quaternion" not in tuple(spec.outputs)
+
+
+def near_gimbal_lock(ypr_true: np.ndarray, margin_deg: float = GIMBAL_LOCK_MARGIN_DEG) -> np.ndarray:
+    """(M,) bool: true pitch (``ypr_true[:, 1]`` [rad]) within ``margin_deg`` of +-90 deg."""
+    with np.errstate(invalid="ignore"):
+        return np.abs(ypr_true[:, 1]) > np.radians(90.0 - margin_deg)
+
+
+def body_rates_rad_s(t_s: np.ndarray, q_world_sensor: np.ndarray, step_s: float = MULTI_AXIS_STEP_S):
+    """The truth's angular rate in the sensor frame [rad/s], (M, 3), from the rotation between
+    each row and the row about ``step_s`` later (the last rows repeat the last rate); NaN where
+    either row is not finite. ``t_s`` (M,) [s], increasing."""
+    from imusim.core.rotations import rotation_from_quat
+
+    t_s = np.asarray(t_s, dtype=np.float64)
+    q = np.asarray(q_world_sensor, dtype=np.float64)
+    m = len(t_s)
+    out = np.full((m, 3), np.nan)
+    if m < 2:
+        return out
+    dt = float(np.median(np.diff(t_s)))
+    k = max(1, int(round(step_s / dt))) if dt > 0 else 1
+    if k >= m:
+        k = m - 1
+    a, b = q[:-k], q[k:]
+    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    span = t_s[k:] - t_s[:-k]
+    ok &= span > 0
+    rates = np.full((m - k, 3), np.nan)
+    if ok.any():
+        rel = rotation_from_quat(a[ok]).inv() * rotation_from_quat(b[ok])  # in the sensor frame
+        rates[ok] = rel.as_rotvec() / span[ok, None]
+    out[: m - k] = rates
+    out[m - k :] = rates[-1]
+    return out
+
+
+def multi_axis_motion(t_s, q_true, mask) -> dict:
+    """How much of the scored motion (``mask`` (M,) bool) turns about several sensor axes at once
+    (:data:`MULTI_AXIS_RATE_DEG_S`): ``{"fraction", "rate_deg_s", "is_3d"}``."""
+    rates = np.degrees(np.abs(body_rates_rad_s(t_s, q_true)))
+    with np.errstate(invalid="ignore"):
+        several = (rates > MULTI_AXIS_RATE_DEG_S).sum(axis=1) >= 2
+    n = int(np.count_nonzero(mask))
+    frac = float(np.count_nonzero(several & mask)) / n if n else 0.0
+    return {"fraction": frac, "rate_deg_s": MULTI_AXIS_RATE_DEG_S, "is_3d": frac >= MULTI_AXIS_FRACTION}
+
+
+def per_axis_motion_message(name: str, motion: dict) -> str:
+    """The warning for a per-axis Euler estimator ``name`` on 3-D motion (:func:`multi_axis_motion`)."""
+    return (
+        f"{name} filters each Euler angle on its own (no quaternion), but the truth turns about "
+        f"several axes at once ({100 * motion['fraction']:.0f}% of the scored samples with two "
+        f"body rates above {motion['rate_deg_s']:g} deg/s): its errors include the axes' coupling, "
+        "not only the filter's; an estimator with a quaternion output suits this motion "
+        "(see 'imu-testbench estimators')"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -457,21 +590,26 @@ def score(
 
     angles = _scored_angles(estimate, heading_free)
     ypr_est = estimate.ypr()
+    near_lock = mask & near_gimbal_lock(ypr_true)
+    euler_mask = mask & ~near_lock  # the Euler rows' samples
 
     rmse, mx, mean, std, drift, lag = ({a_: None for a_ in ANGLES} for _ in range(6))
     for j, name in enumerate(ANGLES):
         if name not in angles:
             continue
-        d, d_deg = _angle_errors(ypr_est, ypr_true, mask, j)
+        d, d_deg = _angle_errors(ypr_est, ypr_true, euler_mask, j)
         if len(d_deg):
             rmse[name] = _rmse_deg(d_deg)
             mx[name] = float(np.max(np.abs(d_deg)))
             mean[name] = float(np.mean(d_deg))
             std[name] = float(np.std(d_deg))
-        drift[name] = _none_if_nan(drift_slope(t[mask], np.degrees(d)))
+        drift[name] = _none_if_nan(drift_slope(t[euler_mask], np.degrees(d)))
         # unwrap both angles over the finite samples before correlating (yaw crosses +-180)
         lag[name] = _none_if_nan(
-            1e3 * estimate_lag_s(t, _unwrap_nan(ypr_est[:, j]), _unwrap_nan(ypr_true[:, j]), mask, max_lag_s)
+            1e3
+            * estimate_lag_s(
+                t, _unwrap_nan(ypr_est[:, j]), _unwrap_nan(ypr_true[:, j]), euler_mask, max_lag_s
+            )
         )
 
     # dominant angle: the estimated one whose truth varies most over the scored samples
@@ -479,19 +617,29 @@ def score(
     best = -1.0
     for j, name in enumerate(ANGLES):
         if name in angles and lag[name] is not None:
-            s = float(np.nanstd(_unwrap_nan(ypr_true[:, j])[mask])) if mask.any() else 0.0
+            s = float(np.nanstd(_unwrap_nan(ypr_true[:, j])[euler_mask])) if euler_mask.any() else 0.0
             if s > best:
                 best, lag_angle = s, name
 
     has_tilt = "pitch" in angles and "roll" in angles
     has_all = has_tilt and "yaw" in angles
     inc = head = tot = None
+    errs = None
     if has_tilt and n:
         errs = quat_errors_rad(estimate.quaternion(), q_true)
         inc = _quat_rmse_deg(errs, "inclination", mask)
         if has_all:
             head = _quat_rmse_deg(errs, "heading", mask)
             tot = _quat_rmse_deg(errs, "total", mask)
+    if near_lock.any():
+        extra["gimbal_lock"] = _near_lock_report(angles, ypr_est, ypr_true, near_lock, errs, has_all)
+    if estimate.q_world_sensor is None and n:
+        motion = multi_axis_motion(t, q_true, mask)
+        if motion["is_3d"]:
+            import warnings
+
+            extra["multi_axis_motion"] = motion
+            warnings.warn(PerAxisEulerWarning(per_axis_motion_message("the estimator", motion)), stacklevel=2)
     return Score(
         n_samples=int(mask.sum()),
         rmse_deg=rmse,
@@ -528,6 +676,26 @@ def _scored_angles(estimate: AttitudeEstimate, heading_free: bool) -> tuple[str,
     return tuple(x for x in angles if x != "yaw") if heading_free else angles
 
 
+def _near_lock_report(angles, ypr_est, ypr_true, near_lock, errs, has_all: bool) -> dict:
+    """What the Euler rows leave out near gimbal lock: the samples, their Euler RMSE and, beside
+    it, the quaternion errors there [deg]."""
+    euler = {}
+    for j, name in enumerate(ANGLES):
+        if name in angles:
+            _, d_deg = _angle_errors(ypr_est, ypr_true, near_lock, j)
+            euler[name] = _rmse_deg(d_deg) if len(d_deg) else None
+    quat = {f"{k}_rmse_deg": None for k in ("inclination", "heading", "total")}
+    if errs is not None:
+        for k in ("inclination", "heading", "total") if has_all else ("inclination",):
+            quat[f"{k}_rmse_deg"] = _quat_rmse_deg(errs, k, near_lock)
+    return {
+        "margin_deg": GIMBAL_LOCK_MARGIN_DEG,
+        "samples": int(near_lock.sum()),
+        "euler_rmse_deg": euler,
+        **quat,
+    }
+
+
 def _angle_errors(ypr_est, ypr_true, mask, j: int):
     """Wrapped error of Euler angle ``j`` over the masked samples: (d [rad], its finite part
     [deg])."""
@@ -552,9 +720,10 @@ def heading_free_rmse_deg(estimate: AttitudeEstimate, q_true, ypr_true, mask) ->
     angles = _scored_angles(estimate, True)
     ypr_est = estimate.ypr()
     out = {"pitch": None, "roll": None, "inclination": None}
+    euler_mask = mask & ~near_gimbal_lock(ypr_true)
     for j, name in enumerate(ANGLES):
         if name in angles and name in out:
-            _, d_deg = _angle_errors(ypr_est, ypr_true, mask, j)
+            _, d_deg = _angle_errors(ypr_est, ypr_true, euler_mask, j)
             if len(d_deg):
                 out[name] = _rmse_deg(d_deg)
     if "pitch" in angles and "roll" in angles and len(estimate.t_s):

@@ -335,9 +335,9 @@ class AllanResult:
         }
 
 
-def allan_of_recording(path, *, skip_bad_lines: bool = False, per_octave: int = 4) -> AllanResult:
+def allan_of_recording(path, *, skip_bad_lines: bool = False, per_octave: int = 4, **options) -> AllanResult:
     """:func:`allan_of_stream` of any supported recording, read through the one door
-    (:func:`imusim.formats.recording.read_recording`).
+    (:func:`imusim.formats.recording.read_recording`, ``**options`` its ``units``, ``strict``).
 
     Raises
     ------
@@ -347,7 +347,7 @@ def allan_of_recording(path, *, skip_bad_lines: bool = False, per_octave: int = 
     from imusim.core.errors import UserError
     from imusim.formats.recording import read_recording
 
-    stream = read_recording(path, skip_bad_lines=skip_bad_lines, keep_counts=False).stream
+    stream = read_recording(path, skip_bad_lines=skip_bad_lines, keep_counts=False, **options).stream
     try:
         return allan_of_stream(stream, per_octave=per_octave)
     except ValueError as exc:

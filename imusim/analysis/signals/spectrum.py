@@ -307,13 +307,14 @@ def analyse(
     )
 
 
-def analyse_recording(path, *, skip_bad_lines: bool = False) -> Spectrum:
+def analyse_recording(path, *, skip_bad_lines: bool = False, **options) -> Spectrum:
     """:func:`analyse` of any supported recording, read through the one door
     (:func:`imusim.formats.recording.read_recording`), with its dataset's metadata
-    (:func:`dataset_meta`: rotor speeds, chip rates, range) where it has one."""
+    (:func:`dataset_meta`: rotor speeds, chip rates, range) where it has one; ``**options``:
+    :func:`~imusim.formats.recording.read_recording`'s (``units``, ``strict``)."""
     from imusim.formats.recording import read_recording
 
-    rec = read_recording(path, skip_bad_lines=skip_bad_lines)  # the counts: clipping at full scale
+    rec = read_recording(path, skip_bad_lines=skip_bad_lines, **options)  # the counts: clipping at full scale
     return analyse(rec.stream, dataset_meta(rec.path))
 
 

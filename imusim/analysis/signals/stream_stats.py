@@ -175,13 +175,14 @@ class RazorFileSummary:
         }
 
 
-def summarise_file(path, skip_bad_lines: bool = False) -> RazorFileSummary:
+def summarise_file(path, skip_bad_lines: bool = False, **options) -> RazorFileSummary:
     """Summarise any supported recording, read through the one door
     (:func:`imusim.formats.recording.iter_recording_blocks`: the format sniffed once, a Razor
     ``$SFIMU`` file or pipe block by block in bounded memory, any other format read whole). A
     dataset's ``NAME.json`` or ``NAME.truth.csv`` names its samples file; ``lines`` are the lines
     read where the reader counts them, else the samples; ``counts`` None where the format holds
-    no counts.
+    no counts. ``**options``: :func:`~imusim.formats.recording.read_recording`'s (``units``,
+    ``strict``).
 
     Raises
     ------
@@ -192,7 +193,7 @@ def summarise_file(path, skip_bad_lines: bool = False) -> RazorFileSummary:
 
     stats = BlockStats()
     summary = StreamSummary()
-    for block in iter_recording_blocks(path, skip_bad_lines=skip_bad_lines, stats=stats):
+    for block in iter_recording_blocks(path, skip_bad_lines=skip_bad_lines, stats=stats, **options):
         summary.add(block)
     bad = stats.bad_lines
     if summary.samples == 0:
