@@ -237,3 +237,43 @@ def test_mekf_inclination_with_its_guard(broad_dir):
     plain = [broad.score_trial(spec, s, t, {"acc_guard_tol": 0.0}).inclination_rmse_deg for s, t in trials]
     assert np.mean(guarded) <= 1.0, guarded
     assert np.mean(plain) > 2.0  # the guard is what does it
+
+
+def test_one_heading_rule_in_score_and_broad(tmp_path, capsys):
+    """A 6-axis estimator's heading is free: neither `broad` nor `score` reports it unless asked
+    (--heading); asked, both give the same numbers on the same movement samples."""
+    _write_synthetic_trial(tmp_path / "01_still_tilted.mat")
+    trial = tmp_path / "01_still_tilted.mat"
+    docs = {}
+    for extra in ([], ["--heading"]):
+        assert main(["broad", str(tmp_path), "-e", "vqf6d", "--json", *extra]) == 0
+        b = json.loads(capsys.readouterr().out)["trials"][0]
+        assert main(["score", str(trial), "-e", "vqf6d", "--json", *extra]) == 0
+        s = json.loads(capsys.readouterr().out)
+        assert s["n_samples"] == b["n_samples"] == 750
+        assert s["inclination_rmse_deg"] == pytest.approx(b["inclination_rmse_deg"], abs=1e-12)
+        docs[bool(extra)] = (b, s)
+    for b, s in [docs[False]]:
+        assert b["heading_rmse_deg"] is None and s["heading_rmse_deg"] is None
+        assert s["rmse_deg"]["yaw"] is None
+    b, s = docs[True]
+    assert b["heading_rmse_deg"] is not None
+    assert s["heading_rmse_deg"] == pytest.approx(b["heading_rmse_deg"], abs=1e-9)
+    assert s["total_rmse_deg"] == pytest.approx(b["total_rmse_deg"], abs=1e-9)
+
+
+def test_per_axis_euler_estimator_on_a_rotating_trial_is_warned(broad_dir, tmp_path, capsys):
+    """The issue's case: kalman scored on the slow-rotation trial (motion about several axes at
+    once) without a word; now a warning names the trial, and the JSON says why."""
+    from imusim.analysis.scoring.scoring import PerAxisEulerWarning
+
+    (tmp_path / "02.mat").symlink_to(broad_dir / "02_undisturbed_slow_rotation_B.mat")
+    with pytest.warns(PerAxisEulerWarning, match="trials 02: kalman filters each Euler angle"):
+        run = broad.score_folder("kalman", tmp_path)
+    assert run.multi_axis["02"]["is_3d"] and run.multi_axis["02"]["fraction"] > 0.1
+    assert run.to_dict()["multi_axis_motion"]["02"]["rate_deg_s"] == 20.0
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PerAxisEulerWarning)
+        assert broad.score_folder("madgwick", tmp_path).multi_axis == {}  # a quaternion: no warning

@@ -217,3 +217,110 @@ def test_truth_interpolated_with_slerp_onto_other_times():
     s = score(_est_from_quat(t_est, rot(t_est).as_quat(scalar_first=True)), truth)
     assert s.total_rmse_deg == pytest.approx(0.0, abs=1e-5)
     assert s.n_samples == int(valid.sum())
+
+
+# ------------------------------------------------------------------ a lag that cannot alias
+
+
+@pytest.mark.parametrize("lag_ms", [0.0, 12.3, 80.0, -150.0, 450.0])
+def test_lag_on_a_half_hertz_sine_is_the_planted_one(lag_ms):
+    """The issue's case: a 0.5 Hz sine whose correlation peaks again one period (2 s) away; the
+    old search (|lag| <= 2 s) answered 1991.9 ms for an estimate 8 ms late."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 12, 0.01)
+    truth = np.radians(20) * np.sin(2 * np.pi * 0.5 * t)
+    est = np.radians(20) * np.sin(2 * np.pi * 0.5 * (t - lag_ms / 1e3))
+    est = est + np.radians(0.37) * rng.standard_normal(len(t))  # the issue's 0.37 deg RMSE
+    lag = estimate_lag_s(t, est, truth)
+    assert abs(1e3 * lag - lag_ms) < 5.0
+
+
+def test_lag_beyond_a_quarter_period_is_not_determinable():
+    t = np.arange(0, 12, 0.01)
+    truth = np.sin(2 * np.pi * 0.5 * t)
+    for lag_s in (0.6, 1.0, 1.4):  # 0.3, 0.5 and 0.7 of the period: ambiguous, not named
+        assert np.isnan(estimate_lag_s(t, np.sin(2 * np.pi * 0.5 * (t - lag_s)), truth))
+    # 0.95 of a period behind is 0.05 of one ahead, the same signal: the short delay is named
+    assert estimate_lag_s(t, np.sin(2 * np.pi * 0.5 * (t - 1.9)), truth) == pytest.approx(-0.1, abs=1e-3)
+
+
+@pytest.mark.parametrize("lag_ms", [0.0, 25.0, -60.0])
+def test_lag_on_a_damped_pendulum(lag_ms):
+    """A damped pendulum (period 1.4 s, decay 4 s): the old search found -1374.6 ms for 25 ms."""
+    t = np.arange(0, 12, 0.01)
+    period_s, tau_s = 1.4, 4.0
+
+    def swing(tt):
+        return np.radians(40) * np.exp(-tt / tau_s) * np.cos(2 * np.pi * tt / period_s)
+
+    truth = swing(t)
+    est = swing(t - lag_ms / 1e3) + np.radians(0.3) * np.random.default_rng(5).standard_normal(len(t))
+    assert abs(1e3 * estimate_lag_s(t, est, truth) - lag_ms) < 5.0
+    s = score(
+        AttitudeEstimate(t, pitch_rad=est, roll_rad=np.zeros(len(t))),
+        _truth(t, np.column_stack([0 * t, truth, 0 * t])),
+    )
+    assert s.lag_angle == "pitch" and abs(s.lag_ms - lag_ms) < 5.0
+
+
+def test_dominant_period_and_a_non_unique_peak():
+    from imusim.analysis.scoring.scoring import _peak_unique, dominant_period_s
+
+    t = np.arange(0, 20, 0.01)
+    assert dominant_period_s(np.sin(2 * np.pi * 0.5 * t), 0.01) == pytest.approx(2.0, rel=0.01)
+    # two maxima of equal height apart from each other: which delay is meant cannot be said
+    r = np.array([0.1, 0.9, 0.95, 0.9, 0.2, 0.9, 0.945, 0.9, 0.1])
+    assert not _peak_unique(r, 2)
+    r[6] = 0.8
+    assert _peak_unique(r, 2)
+
+
+# ------------------------------------------------------------------ gimbal lock, 3-D motion
+
+
+def test_euler_rows_leave_out_gimbal_lock_and_report_it_beside():
+    """Truth through pitch 90 deg (Z-X-Y's middle angle): yaw and roll lose their meaning there,
+    a 1 deg attitude error swings them by tens of degrees while the quaternion error stays 1 deg."""
+    n = 2000
+    t = np.arange(n) / FS
+    ypr = np.column_stack([0.3 * np.sin(0.4 * t), np.radians(95) * np.sin(0.3 * t), 0.2 * np.sin(0.5 * t)])
+    q_true = Rotation.from_euler("ZXY", ypr).as_quat(scalar_first=True)
+    tilt = Rotation.from_rotvec([np.radians(1.0), 0.0, 0.0])  # 1 deg about world x
+    q_est = (tilt * Rotation.from_quat(q_true, scalar_first=True)).as_quat(scalar_first=True)
+    s = score(_est_from_quat(t, q_est), GroundTruth(t, q_true))
+    lock = s.extra["gimbal_lock"]
+    near = np.abs(ypr[:, 1]) > np.radians(80)
+    assert lock["samples"] == int(near.sum()) > 0 and lock["margin_deg"] == 10.0
+    assert lock["total_rmse_deg"] == pytest.approx(1.0, abs=1e-6)
+    assert lock["euler_rmse_deg"]["yaw"] > 5.0  # the parametrisation, not the estimator
+    # the Euler rows keep only the samples away from the lock: there 1 deg moves an angle by
+    # at most 1 / cos(80 deg) = 5.8 deg
+    assert max(s.max_abs_deg.values()) < 1.0 / np.cos(np.radians(80)) + 1e-9
+    assert s.n_samples == n and s.total_rmse_deg == pytest.approx(1.0, abs=1e-6)
+
+
+def test_per_axis_euler_estimate_on_multi_axis_motion_is_warned():
+    from imusim.analysis.scoring.scoring import PerAxisEulerWarning
+
+    t, ypr = _motion(n=3000)
+    fast = ypr * 4.0  # pitch 1.6 rad at 0.7 rad/s and roll 2 rad at 0.5 rad/s: both > 20 deg/s
+    truth = _truth(t, fast)
+    est = AttitudeEstimate(t, pitch_rad=fast[:, 1], roll_rad=fast[:, 2])
+    with pytest.warns(PerAxisEulerWarning, match="several axes at once"):
+        s = score(est, truth)
+    assert s.extra["multi_axis_motion"]["is_3d"]
+    slow = score(AttitudeEstimate(t, pitch_rad=ypr[:, 1], roll_rad=ypr[:, 2]), _truth(t, ypr))
+    assert "multi_axis_motion" not in slow.extra  # at most 16 deg/s per axis: no warning
+    # an estimate with a quaternion is never warned about
+    assert "multi_axis_motion" not in score(_est_from_quat(t, truth.q_world_sensor), truth).extra
+
+
+def test_per_axis_euler_is_decided_by_the_registry():
+    from imusim.analysis.scoring.scoring import is_per_axis_euler
+    from imusim.estimators.registry import REGISTRY
+
+    import imusim.estimators  # noqa: F401  (registers the built-ins)
+
+    per_axis = {name for name, spec in REGISTRY.items() if is_per_axis_euler(spec)}
+    assert {"kalman", "kalman_lab", "kalman2", "lowpass", "gyro", "tilt"} <= per_axis
+    assert not per_axis & {"madgwick", "mahony", "mekf", "vqf6d", "vqf9d"}

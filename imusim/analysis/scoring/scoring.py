@@ -12,7 +12,15 @@ Euler angles (intrinsic Z-X-Y, docs/conventions.md, "Frames and angles"), per an
 * drift: the least-squares slope of ``d`` against time [deg/s];
 * lag: the delay [ms] that maximises the cross-correlation of the estimated and the true angle
   (positive when the estimate trails the truth), refined below one sample by fitting a parabola
-  through the peak and its two neighbours.
+  through the peak and its two neighbours; searched within a quarter of the truth's dominant
+  period, so a periodic motion cannot alias it, and None (not determinable) when the peak is on
+  that bound, weak or not unique.
+
+The Euler rows leave out the samples whose true pitch (Z-X-Y's middle angle) is within
+:data:`GIMBAL_LOCK_MARGIN_DEG` of +-90 deg, where yaw and roll lose their meaning; those samples,
+their Euler errors and the quaternion errors there are in ``Score.extra["gimbal_lock"]``. An
+estimate without quaternion (a per-axis Euler estimator) scored on motion about several axes at
+once draws a :class:`PerAxisEulerWarning` (``Score.extra["multi_axis_motion"]``).
 
 Quaternions (BROAD's definitions, Laidig et al. 2021): the error quaternion in the earth frame
 ``q_e = q_est * conj(q_true)`` (both normalised, ``[w x y z]``) gives
@@ -493,6 +501,11 @@ class Score:
         Slope of each angle's wrapped error over time [deg/s].
     window_s : [a, b] or None, settle_s : float
         The scoring window [s from the first sample] and the settling time left out [s].
+    extra : dict
+        ``truth_alignment`` (an interpolated truth), ``gimbal_lock`` (the samples the Euler
+        rows leave out near pitch +-90 deg, with their Euler and quaternion RMSE [deg]),
+        ``multi_axis_motion`` (a per-axis Euler estimate on motion about several axes), where
+        they apply.
     """
 
     n_samples: int
@@ -560,9 +573,11 @@ def score(
         Leave out the first ``settle_s`` seconds (``t - t[0] < settle_s``), >= 0.
     heading_free : bool
         The estimator has no heading reference (6-axis): yaw and heading metrics become None
-        (total too, as it contains the heading).
+        (total too, as it contains the heading). The commands decide it by one rule,
+        :func:`imusim.analysis.scoring.broad.scores_heading`.
     max_lag_s : float
-        Largest delay searched by the lag estimate [s].
+        Largest delay searched by the lag estimate [s] (a quarter of the truth's dominant
+        period bounds it too: :func:`estimate_lag_s`).
     truth_offset_s, max_truth_gap_s : float
         A truth on another clock or rate (:func:`truth_on_times`); when the truth is interpolated,
         ``Score.extra["truth_alignment"]`` reports how.
@@ -639,7 +654,8 @@ def score(
             import warnings
 
             extra["multi_axis_motion"] = motion
-            warnings.warn(PerAxisEulerWarning(per_axis_motion_message("the estimator", motion)), stacklevel=2)
+            what = "the estimator"
+            warnings.warn(PerAxisEulerWarning(per_axis_motion_message(what, motion)), stacklevel=2)
     return Score(
         n_samples=int(mask.sum()),
         rmse_deg=rmse,
