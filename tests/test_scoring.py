@@ -324,3 +324,17 @@ def test_per_axis_euler_is_decided_by_the_registry():
     per_axis = {name for name, spec in REGISTRY.items() if is_per_axis_euler(spec)}
     assert {"kalman", "kalman_lab", "kalman2", "lowpass", "gyro", "tilt"} <= per_axis
     assert not per_axis & {"madgwick", "mahony", "mekf", "vqf6d", "vqf9d"}
+
+
+def test_score_text_flags_the_euler_rows_near_gimbal_lock():
+    from imusim.cli.score import format_score
+
+    n = 1000
+    t = np.arange(n) / FS
+    ypr = np.column_stack([0 * t, np.radians(88) * np.ones(n), 0 * t])
+    ypr[: n // 2, 1] = np.radians(30)  # half the samples away from the lock
+    q_true = Rotation.from_euler("ZXY", ypr).as_quat(scalar_first=True)
+    text = format_score(score(_est_from_quat(t, q_true), GroundTruth(t, q_true)).to_dict())
+    assert "yaw*" in text and "pitch*" in text and "roll*" in text
+    assert f"leave out {n // 2} samples with the true pitch within 10 deg of +-90" in text
+    assert "quaternion inclination 0.000  heading 0.000  total 0.000" in text
