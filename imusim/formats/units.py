@@ -136,9 +136,7 @@ def check_units_apply(fmt: str, units: dict | None, path=None) -> None:
     if units and fmt not in UNITS_FROM_OPTION:
         given = ",".join(f"{k}={v}" for k, v in units.items())
         raise UserError(
-            f"--units {given}: the {fmt} format fixes its own units; units are given only for a "
-            f"CSV ({', '.join(f'{k} in {v}' for k, v in SI_UNIT.items())} otherwise)",
-            path=path,
+            f"--units {given}: the {fmt} format fixes its own units; --units is for a CSV", path=path
         )
 
 
