@@ -124,3 +124,48 @@ def did_you_mean(word: str, choices) -> str:
     key = word.split("=", 1)[0]
     close = difflib.get_close_matches(key, [str(c) for c in choices], n=1, cutoff=0.6)
     return f" (did you mean {close[0]}?)" if close else ""
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading a recording: units and their plausibility (imusim/formats/units.py, plausibility.py)
+# ---------------------------------------------------------------------------------------------
+
+
+def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--units QUANTITY=UNIT,...`` (repeatable) and ``--strict``, the options of every
+    command that reads a recording; read them back with :func:`recording_options`."""
+    parser.add_argument(
+        "--units",
+        action="append",
+        default=[],
+        metavar="Q=UNIT,...",
+        help="units of a CSV without them in its header, e.g. time=ms,acc=g,gyro=deg/s "
+        "(time: s ms us ns; acc: m/s^2 g mg; gyro: rad/s deg/s; mag: uT nT mT G mG); "
+        "default SI",
+    )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="units that look wrong (gravity at rest far from 9.81 m/s^2, gyro peaks beyond "
+        "any IMU's range, time steps that are not seconds) are an error, not a warning",
+    )
+
+
+def recording_options(args: argparse.Namespace) -> dict:
+    """The keywords of :func:`imusim.formats.recording.read_recording` that
+    :func:`add_recording_arguments` sets: ``units`` (checked: each unit of its quantity) and
+    ``strict``."""
+    from imusim.formats.units import parse_units
+
+    return {"units": parse_units(args.units) or None, "strict": bool(args.strict)}
+
+
+def add_heading_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--heading``: score a 6-axis estimator's heading too (the rule of
+    :func:`imusim.analysis.scoring.broad.scores_heading`, the same in ``score`` and ``broad``)."""
+    parser.add_argument(
+        "--heading",
+        action="store_true",
+        help="score the heading of a 6-axis estimator too (by default only a 9-axis "
+        "estimator's heading is scored: a 6-axis one's is free)",
+    )
