@@ -19,7 +19,7 @@ from imusim.core.types import GroundTruth, ImuStream
 from imusim.formats.plausibility import ImplausibleUnitsWarning, findings
 from imusim.formats.recording import read_recording
 from imusim.formats.units import parse_units
-from tests._cli import cli
+from helpers.cli import cli
 
 G = 9.80665
 CUSTOM = {"time": "ms", "acc": "g", "gyro": "deg/s"}
