@@ -152,7 +152,7 @@ def _euroc(root: Path, *, mag: bool):
         (d / "data.csv").write_text("#timestamp [ns],B_x [T],B_y [T],B_z [T]\n" + "\n".join(rows) + "\n")
 
 
-def _bag(path: Path, *, mag: bool):
+def _bag(path: Path, *, mag: bool, second_imu: str | None = None):
     pytest.importorskip("rosbags", reason="rosbags is in the test extras")
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_typestore
@@ -173,6 +173,7 @@ def _bag(path: Path, *, mag: bool):
         ci = w.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=ts)
         ct = w.add_connection("/truth", "geometry_msgs/msg/PoseStamped", typestore=ts)
         cm = w.add_connection("/mag", "sensor_msgs/msg/MagneticField", typestore=ts) if mag else None
+        c2 = None if second_imu is None else w.add_connection(second_imu, "sensor_msgs/msg/Imu", typestore=ts)
         for k in range(N):
             msg = T["sensor_msgs/msg/Imu"](
                 header=header(t_ns[k], "imu"),
@@ -184,6 +185,8 @@ def _bag(path: Path, *, mag: bool):
                 linear_acceleration_covariance=np.zeros(9),
             )
             w.write(ci, int(t_ns[k]), ts.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
+            if c2 is not None:
+                w.write(c2, int(t_ns[k]), ts.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
             pose = T["geometry_msgs/msg/PoseStamped"](
                 header=header(t_ns[k], "world"),
                 pose=T["geometry_msgs/msg/Pose"](
@@ -678,3 +681,18 @@ def test_hold_gives_each_sample_the_latest_reading_and_zeros_before_the_first():
     held = hold_on_samples(t_samples, t_readings, readings)
     # 0 and 10 precede the first reading (12): zeros, "no magnetometer sample here"
     assert held[:, 0].tolist() == [0.0, 0.0, 2.0, 2.0, 3.0, 3.0]
+
+
+def test_a_bag_with_two_imu_topics_is_read_with_the_option_its_error_names(tmp_path):
+    """The reader names ``--imu-topic`` when a bag has several IMU topics: every command that
+    reads a recording takes it (and ``--truth-topic``)."""
+    bag = tmp_path / "two_imus"
+    _bag(bag, mag=False, second_imu="/imu_b")
+    rc, _, err = _cli("info", bag)
+    assert rc == 1 and "--imu-topic" in err and len(err.strip().splitlines()) == 1
+    for cmd in (["info", bag], ["allan", bag], ["estimate", bag, "-e", "tilt"]):
+        _run(*cmd, "--imu-topic", "/imu_b")
+    out, _ = _run("score", bag, "-e", "tilt", "--imu-topic", "/imu", "--truth-topic", "/truth", "--json")
+    assert json.loads(out)["n_samples"] == N
+    rc, _, err = _cli("info", bag, "--imu-topic", "/nothing")
+    assert rc == 1 and "no IMU (sensor_msgs/msg/Imu) topic '/nothing'" in err

@@ -132,8 +132,9 @@ def did_you_mean(word: str, choices) -> str:
 
 
 def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--units QUANTITY=UNIT,...`` (repeatable) and ``--strict``, the options of every
-    command that reads a recording; read them back with :func:`recording_options`."""
+    """Add ``--units QUANTITY=UNIT,...`` (repeatable), ``--imu-topic``, ``--truth-topic`` (a ROS 2
+    bag's, which the reader's errors name) and ``--strict``, the options of every command that
+    reads a recording; read them back with :func:`recording_options`."""
     parser.add_argument(
         "--units",
         action="append",
@@ -142,6 +143,16 @@ def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
         help="units of a CSV without them in its header, e.g. time=ms,acc=g,gyro=deg/s "
         "(time: s ms us ns; acc: m/s^2 g mg; gyro: rad/s deg/s; mag: uT nT mT G mG); "
         "default SI",
+    )
+    parser.add_argument(
+        "--imu-topic",
+        metavar="TOPIC",
+        help="a ROS 2 bag's IMU topic, where it has several (sensor_msgs/msg/Imu)",
+    )
+    parser.add_argument(
+        "--truth-topic",
+        metavar="TOPIC",
+        help="a ROS 2 bag's orientation topic for the truth, where it has several",
     )
     parser.add_argument(
         "--strict",
@@ -153,11 +164,16 @@ def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
 
 def recording_options(args: argparse.Namespace) -> dict:
     """The keywords of :func:`imusim.formats.recording.read_recording` that
-    :func:`add_recording_arguments` sets: ``units`` (checked: each unit of its quantity) and
-    ``strict``."""
+    :func:`add_recording_arguments` sets: ``units`` (checked: each unit of its quantity),
+    ``strict`` and the ROS 2 topics."""
     from imusim.formats.units import parse_units
 
-    return {"units": parse_units(args.units) or None, "strict": bool(args.strict)}
+    return {
+        "units": parse_units(args.units) or None,
+        "strict": bool(args.strict),
+        "imu_topic": args.imu_topic,
+        "truth_topic": args.truth_topic,
+    }
 
 
 def add_heading_argument(parser: argparse.ArgumentParser) -> None:
