@@ -14,6 +14,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import json
+
 import pytest
 
 from imusim.core.errors import UserError
@@ -75,6 +77,10 @@ def test_memory_run_is_what_generate_writes(tmp_path, name, profile, fmt):
             nine = read_recording(paths["ahrs"]).stream
             assert _same(nine.mag_uT, raw.stream.mag_uT)
             np.testing.assert_array_equal(nine.meta["mag_counts"], raw.stream.meta["mag_counts"])
+            # the 9-axis file read back in memory (what a Monte Carlo run of NAME.9dof.txt scores)
+            nine_mem = memory.run(sc, profile, seed=SEED, format="razor_ahrs").stream
+            for key in ARRAYS:
+                assert _same(getattr(nine, key), getattr(nine_mem, key)), key
         else:
             assert _same(rec.stream.mag_uT, raw.stream.mag_uT)
 
@@ -109,3 +115,16 @@ def test_every_in_memory_path_refuses_a_chip_rate_the_physics_cannot_feed():
         assert "model.timestep_s" in str(exc.value)
     with pytest.raises(UserError, match="internal_rate_hz"):
         kalman_theory._simulate_in_memory(sc, load_profile("razor"), 0, None)
+
+
+def test_a_monte_carlo_of_the_9_axis_file_keeps_the_magnetometer(tmp_path):
+    """``score NAME.9dof.txt -e vqf9d --runs N``: each run reads back the 9-axis text, so a
+    9-axis estimator has its magnetometer (it was refused: the runs were read as NAME.txt)."""
+    from helpers.cli import cli
+
+    generate(load_scenario("mag_tumble").with_duration(DURATION_S), "razor9", seed=SEED, out_dir=tmp_path)
+    nine = dataset_paths(tmp_path, "mag_tumble")["ahrs"]
+    rc, out = cli("score", nine, "-e", "vqf9d", "--runs", "2", "--json")
+    assert rc == 0, out
+    doc = json.loads(out)
+    assert doc["runs"] == 2 and doc["samples"] == "9dof"  # the twin: its 9-axis file read back

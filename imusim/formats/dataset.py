@@ -755,18 +755,29 @@ class Twin:
         Simulated time [s]; None: the scenario's own.
     format : str
         The samples file's format (:data:`OUTPUT_FORMATS`): what a run reads back.
+    nine_axis_text : bool
+        The dataset's ``NAME.9dof.txt`` is the file scored: a run reads back its 9-axis text
+        (the magnetometer with it), not ``NAME.txt``.
     """
 
     scenario: str
     profile: str
     duration_s: float | None = None
     format: str = "razor"
+    nine_axis_text: bool = False
+
+    @property
+    def read_back(self) -> str:
+        """The format of :func:`imusim.pipeline.memory.run` a run reads back."""
+        return "razor_ahrs" if self.nine_axis_text else self.format
 
     def describe(self) -> dict:
         """Scenario, profile and duration (and the format, when not ``razor``)."""
         doc = {"scenario": self.scenario, "profile": self.profile, "duration_s": self.duration_s}
         if self.format != "razor":
             doc["format"] = self.format
+        if self.nine_axis_text:
+            doc["samples"] = "9dof"
         return doc
 
 
@@ -1084,6 +1095,7 @@ class DatasetRef:
             profile=self.profile_source(profile),
             duration_s=self.duration_s(),
             format=self.output_format(),
+            nine_axis_text=self.imu_path.name.endswith(".9dof.txt"),
         )
 
     def find_truth(self, truth=None, *, required: bool = True) -> Path | None:

@@ -188,9 +188,10 @@ def run(
         Simulated time [s] instead of the scenario's.
     chunk_steps : int
         Physics rows per chunk (the samples do not depend on it).
-    format : {None, 'razor', 'csv'}
+    format : {None, 'razor', 'razor_ahrs', 'csv'}
         None: the sensor model's stream; a dataset format: the stream its file would hold, as read
-        back (module docstring).
+        back (module docstring); ``razor_ahrs``: a magnetometer dataset's ``NAME.9dof.txt``, the
+        9-axis samples.
     cache_physics : bool
         Keep the physics for the next run of the same scenario (:func:`physics`).
 
@@ -201,7 +202,7 @@ def run(
     """
     sc = _scenario(scenario, duration_s)
     prof = load_profile(profile)
-    if format is not None:
+    if format is not None and format != "razor_ahrs":  # (the 9-axis text: a dataset's second file)
         check_output_format(format)
     if cache_physics:
         sim = physics(sc, prof, chunk_steps=chunk_steps)
@@ -239,6 +240,13 @@ def _through_file(source: str, parts: list, format: str, mag: bool) -> tuple[Imu
     if format == "razor":
         data = b"".join(razor_bytes(s) for s, _ in parts)
         stream = read_razor_bytes(data, name=source, skip_bad_lines=True)
+    elif format == "razor_ahrs":  # a magnetometer dataset's NAME.9dof.txt: the 9-axis samples
+        from imusim.formats.razor_ahrs import read_razor_ahrs_bytes, stream_frames
+
+        if not mag:
+            raise UserError(f"{source}: a 9-axis text file needs a profile with a [magnetometer]")
+        data = b"".join(stream_frames(s) for s, _ in parts)
+        stream = read_razor_ahrs_bytes(data, name=source, skip_bad_lines=True)
     else:
         data = (csv_header(mag=mag) + "\n").encode("ascii") + b"".join(
             format_csv_rows(s, mag=mag) for s, _ in parts

@@ -47,7 +47,7 @@ def simulate(twin: Twin, seed: int):
         twin.profile,
         seed=int(seed),
         duration_s=twin.duration_s,
-        format=twin.format,
+        format=twin.read_back,
         cache_physics=True,
     )
 
