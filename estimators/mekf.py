@@ -318,15 +318,21 @@ MARG_PARAMS = (
 )
 
 
+# what the 9-axis forms of the MEKF (mekf_marg, and the smoother's mekf_rts_marg) declare alike
+MARG_FORM = {
+    "outputs": ("quaternion",),
+    "inputs": ("gyro", "acc", "mag"),
+    "block_form": True,
+    "register": True,
+}
+
+
 @estimator(
     "mekf_marg",
     "MEKF (quaternion + gyro bias) with the acc direction and a heading-only magnetometer update "
     "with magnetic disturbance rejection",
     params=MARG_PARAMS,
-    outputs=("quaternion",),
-    inputs=("gyro", "acc", "mag"),
-    block_form=True,
-    register=True,
+    **MARG_FORM,
 )
 def mekf_marg(
     t_s,

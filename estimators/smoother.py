@@ -84,7 +84,7 @@ from ._quat_common import prepare_inputs
 from ._quat_kernels import MekfParams, mekf_initial_state, mekf_steps
 from ._smoother_kernel import rts_backward, two_sided_guard
 from ._util import row_blocks, time_step_blocks_s
-from .mekf import MARG_PARAMS, NO_MAG, PARAMS, filter_args, marg_setup, mekf_estimate
+from .mekf import MARG_FORM, MARG_PARAMS, NO_MAG, PARAMS, filter_args, marg_setup, mekf_estimate
 from .registry import AttitudeEstimate, Param, estimator
 from .vqf import DETECTOR_PARAMS
 
@@ -197,11 +197,8 @@ def mekf_rts(
     "Offline (acausal) MEKF smoother with the magnetometer: forward mekf_marg (heading-only "
     "update, disturbance rejection) + Rauch-Tung-Striebel backward pass on the error state",
     params=SMOOTHER_MARG_PARAMS,
-    outputs=("quaternion",),
-    inputs=("gyro", "acc", "mag"),
-    block_form=True,
-    register=True,
     acausal=True,
+    **MARG_FORM,
 )
 def mekf_rts_marg(
     t_s,
