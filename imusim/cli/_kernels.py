@@ -317,6 +317,10 @@ def _steps(step) -> None:
             run_estimator(spec, stream)
             for _ in estimate_csv(spec, stream).blocks:
                 pass
+            # a switch can lead to kernels the defaults never reach (the smoother's two-sided guard)
+            flipped = {p.name: not p.default for p in spec.params if isinstance(p.default, bool)}
+            if flipped:
+                run_estimator(spec, stream, flipped)
 
         step(f"estimator {name}", both)
     step(
