@@ -197,3 +197,15 @@ def test_score_of_a_csv_in_g_is_not_silently_wrong(tmp_path, broad_dir):
     # read right, madgwick tracks the slow rotation's tilt to a few degrees; read as SI it does not
     assert right["inclination_rmse_deg"] < 10.0 < wrong["inclination_rmse_deg"]
     assert not math.isnan(right["inclination_rmse_deg"])
+
+
+@pytest.mark.parametrize("profile", ["razor", "ideal"])
+def test_a_vibrating_hover_is_not_taken_for_wrong_units(profile):
+    """A bad propeller shakes the accelerometer (on the ideal sensor, unfiltered, |acc| swings by
+    twice g) without turning it: the window means see gravity and a still gyro, no finding."""
+    from imusim.formats.plausibility import findings
+    from imusim.pipeline.memory import simulate
+
+    stream, _ = simulate("hover_bad_prop", profile, seed=1, duration_s=20.0)
+    assert np.percentile(np.linalg.norm(stream.acc_m_s2, axis=1), 95) > 12.0  # it does vibrate
+    assert findings(stream) == []

@@ -97,29 +97,43 @@ def _rest_magnitude_m_s2(t_s: np.ndarray, acc: np.ndarray) -> float:
         rest = std <= REST_REL_STD * mean
         if rest.any():
             return float(np.median(mean[rest]))
+        # no still window (a rotor's vibration shakes every one): the magnitude of each window's
+        # mean vector, where the vibration averages out and gravity stays
+        means = acc[: n_win * k].reshape(n_win, k, 3).mean(axis=1)
+        return float(np.median(np.linalg.norm(means, axis=1)))
     return float(np.median(mag))
 
 
 def _gyro_over_tilt_rate(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray, rest_m_s2: float) -> float:
     """Median |gyro x a_hat| over the median turn rate of a_hat, on the gravity-dominated samples
-    that turn (:data:`TILT_RATE_MIN_RAD_S`); NaN with fewer than :data:`TILT_MIN_SAMPLES`."""
+    that turn (:data:`TILT_RATE_MIN_RAD_S`); NaN with fewer than :data:`TILT_MIN_SAMPLES`. Both
+    are means over :data:`TILT_STEP_S` windows (the direction's turn between two consecutive
+    windows): a rotor's vibration shakes the accelerometer's direction sample to sample without
+    turning it, and would otherwise read as a fast turn the gyro does not see."""
     n = len(t_s)
     dt = float(np.median(np.diff(t_s))) if n > 1 else 0.0
     if not dt > 0 or not rest_m_s2 > 0:
         return math.nan
     k = max(1, int(round(TILT_STEP_S / dt)))
-    if n <= k + 1:
+    if n <= 2 * k:
         return math.nan
+
+    def box(x):  # (n - k + 1, ...) means over the k samples from each index on
+        c = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)])
+        return (c[k:] - c[:-k]) / k
+
     norm = np.linalg.norm(acc, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        a_hat = acc / norm[:, None]
-        span = (t_s[k:] - t_s[:-k])[:, None]
-        turn = np.linalg.norm(a_hat[k:] - a_hat[:-k], axis=1) / span[:, 0]
-        # the gyro's rate perpendicular to a_hat, averaged over the same k steps
-        cum = np.concatenate([np.zeros((1, 3)), np.cumsum(gyro, axis=0)])
-        w_mean = (cum[k + 1 :] - cum[1:-k]) / k
+        a_box = box(acc / norm[:, None])
+        a_hat = a_box / np.linalg.norm(a_box, axis=1)[:, None]
+        t_mid = box(t_s)
+        # the direction's turn from one window to the next, and the gyro over both windows
+        turn = np.linalg.norm(a_hat[k:] - a_hat[:-k], axis=1) / (t_mid[k:] - t_mid[:-k])
+        w_box = box(gyro)
+        w_mean = 0.5 * (w_box[:-k] + w_box[k:])
         perp = np.linalg.norm(np.cross(w_mean, a_hat[:-k]), axis=1)
-        g_ok = np.abs(norm / rest_m_s2 - 1) < GRAVITY_DOMINATED
+        n_box = box(norm)
+        g_ok = np.abs(n_box / rest_m_s2 - 1) < GRAVITY_DOMINATED
         use = g_ok[:-k] & g_ok[k:] & (turn > TILT_RATE_MIN_RAD_S) & np.isfinite(perp) & np.isfinite(turn)
     if np.count_nonzero(use) < TILT_MIN_SAMPLES:
         return math.nan
