@@ -32,10 +32,12 @@ written to ``$IMU_FUZZ_REPORT`` if that is set.
 
 from __future__ import annotations
 
+import atexit
 import json
 import math
 import os
 import re
+import shutil
 import sys
 import tempfile
 from collections import Counter
@@ -267,6 +269,9 @@ def _tmpfile(data: bytes) -> Path:
 
 
 _TMP_ROOT = tempfile.mkdtemp(prefix="imu-fuzz-")
+# removed when the process ends, not when the module's fixtures end: under xdist's worksteal a
+# worker may run this module's tests in several stretches, and the cached seed files live here
+atexit.register(shutil.rmtree, _TMP_ROOT, ignore_errors=True)
 
 
 def _expected_values(kind: str, good: list[Ref]):
@@ -930,9 +935,6 @@ def test_real_recordings_pass_the_oracle():
 @pytest.fixture(scope="module", autouse=True)
 def _report_cases():
     yield
-    import shutil
-
-    shutil.rmtree(_TMP_ROOT, ignore_errors=True)
     total = sum(CASES.values())
     msg = f"fuzz cases run: {total} ({dict(CASES)}), IMU_FUZZ_EXAMPLES={N_EXAMPLES}"
     print("\n" + msg, file=sys.stderr)
